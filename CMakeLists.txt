@@ -1,0 +1,76 @@
+cmake_minimum_required(VERSION 3.10)
+project(ispace_mapshare)
+
+# Release by default, but never override what the user asked for.
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+# No -march=native: Debian's MRPT is built without SSE/AVX and Eigen's alignment must agree.
+add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+
+find_package(catkin REQUIRED COMPONENTS
+  roscpp rosbag std_msgs std_srvs geometry_msgs sensor_msgs nav_msgs visualization_msgs
+  tf2 tf2_ros tf2_geometry_msgs message_generation)
+find_package(Eigen3 REQUIRED)
+find_package(yaml-cpp REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(mrpt-maps REQUIRED)
+find_package(mrpt-slam REQUIRED)
+find_package(mrpt-ros1bridge REQUIRED)
+
+add_message_files(FILES SensorEstimate.msg SensorEstimateArray.msg)
+add_service_files(FILES ResetSensor.srv)
+generate_messages(DEPENDENCIES std_msgs geometry_msgs)
+
+catkin_package(
+  INCLUDE_DIRS include
+  LIBRARIES ispace_mapshare_core
+  CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs message_runtime
+  DEPENDS EIGEN3)
+
+# ---------------------------------------------------------------------------------------------
+# ROS-free core: MRPT + Eigen (+ OpenCV for report images), time is double.
+add_library(ispace_mapshare_core
+  src/core/laser_scan.cpp
+  src/core/local_map.cpp
+  src/core/local_map_builder.cpp
+  src/core/slope_comparison.cpp
+  src/core/cell_correspondence.cpp
+  src/core/scan_alignment.cpp
+  src/core/sensor_pose_filter.cpp
+  src/core/calibration.cpp
+  src/core/world.cpp
+)
+target_include_directories(ispace_mapshare_core PUBLIC include ${EIGEN3_INCLUDE_DIR})
+target_link_libraries(ispace_mapshare_core PUBLIC yaml-cpp)
+
+# ---------------------------------------------------------------------------------------------
+# Tools
+add_executable(mapshare_core_demo src/tools/core_demo_main.cpp src/tools/synthetic_scene.cpp)
+target_include_directories(mapshare_core_demo PRIVATE src/tools)
+target_link_libraries(mapshare_core_demo ispace_mapshare_core)
+
+install(TARGETS ispace_mapshare_core mapshare_core_demo
+  ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+  LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
+  RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
+install(DIRECTORY include/${PROJECT_NAME}/ DESTINATION ${CATKIN_PACKAGE_INCLUDE_DESTINATION})
+install(DIRECTORY config launch rviz DESTINATION ${CATKIN_PACKAGE_SHARE_DESTINATION})
+
+# ---------------------------------------------------------------------------------------------
+# Tests
+if(CATKIN_ENABLE_TESTING)
+  catkin_add_gtest(test_core
+    test/core/test_laser_scan.cpp
+    test/core/test_local_map.cpp
+    test/core/test_slope_comparison.cpp
+    test/core/test_cell_correspondence.cpp
+    test/core/test_sensor_pose_filter.cpp
+    test/core/test_calibration.cpp
+    src/tools/synthetic_scene.cpp)
+  target_include_directories(test_core PRIVATE src/tools test/core)
+  target_link_libraries(test_core ispace_mapshare_core gtest_main)
+endif()

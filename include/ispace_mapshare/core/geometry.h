@@ -1,0 +1,73 @@
+/** \file
+ * \brief Minimal SE(2) algebra used by the ROS-free core (metres, radians).
+ */
+#pragma once
+
+#include <cmath>
+#include <vector>
+
+namespace ispace_mapshare {
+
+constexpr double kPi = 3.14159265358979323846;
+inline double deg2rad(double d) { return d * kPi / 180.0; }
+inline double rad2deg(double r) { return r * 180.0 / kPi; }
+
+/** \brief Wraps an angle to (-pi, pi]. */
+inline double wrapAngle(double a) {
+  a = std::fmod(a + kPi, 2.0 * kPi);
+  if (a <= 0.0) a += 2.0 * kPi;
+  return a - kPi;
+}
+
+struct Point2 {
+  double x = 0.0;
+  double y = 0.0;
+};
+
+inline double dist2(const Point2& a, const Point2& b) {
+  const double dx = a.x - b.x, dy = a.y - b.y;
+  return dx * dx + dy * dy;
+}
+
+/** \brief A pose in the plane: position and heading (yaw, radians). */
+struct Pose2 {
+  double x = 0.0;
+  double y = 0.0;
+  double yaw = 0.0;
+
+  /** \brief this (+) b: b expressed in this frame, returned in the parent frame. */
+  Pose2 compose(const Pose2& b) const {
+    const double c = std::cos(yaw), s = std::sin(yaw);
+    return {x + c * b.x - s * b.y, y + s * b.x + c * b.y, wrapAngle(yaw + b.yaw)};
+  }
+  Pose2 inverse() const {
+    const double c = std::cos(yaw), s = std::sin(yaw);
+    return {-c * x - s * y, s * x - c * y, wrapAngle(-yaw)};
+  }
+  /** \brief Maps a point from this frame to the parent frame. */
+  Point2 transform(const Point2& p) const {
+    const double c = std::cos(yaw), s = std::sin(yaw);
+    return {x + c * p.x - s * p.y, y + s * p.x + c * p.y};
+  }
+  bool isFinite() const { return std::isfinite(x) && std::isfinite(y) && std::isfinite(yaw); }
+};
+
+/** \brief Maps every point of \a in by \a T into \a out (resized). */
+inline void transformPoints(const Pose2& T, const std::vector<Point2>& in, std::vector<Point2>& out) {
+  const double c = std::cos(T.yaw), s = std::sin(T.yaw);
+  out.resize(in.size());
+  for (size_t i = 0; i < in.size(); ++i) {
+    out[i] = {T.x + c * in[i].x - s * in[i].y, T.y + s * in[i].x + c * in[i].y};
+  }
+}
+
+/** \brief Position and heading error between two poses. */
+struct PoseError {
+  double xy = 0.0;   ///< metres
+  double yaw = 0.0;  ///< radians, absolute
+};
+inline PoseError poseError(const Pose2& est, const Pose2& truth) {
+  return {std::hypot(est.x - truth.x, est.y - truth.y), std::fabs(wrapAngle(est.yaw - truth.yaw))};
+}
+
+}  // namespace ispace_mapshare

@@ -1,0 +1,121 @@
+/** \file
+ * \brief SE(2) particle filter over one fixed sensor's pose in the map frame (paper Fig. 5(1) and
+ * 5(3), Fig. 8), seedable and deterministic.
+ *
+ * Each comparison (one robot scan, already in the map frame) does, for every particle:
+ *  1. slope comparison -> the paper's angle likelihood, and (optionally) a yaw correction used as
+ *     proposal;
+ *  2. (optional) refinement by aligning the scan with the local map's static structure;
+ *  3. corresponding-cell count -> the paper's matched-cell likelihood; a comparison whose best
+ *     particle matches too few cells is rejected (wrong pairing, robot not really in view).
+ * then normalises, estimates (mean + covariance and best particle), low-variance resamples and
+ * jitters. Converged = particle spread below thresholds for a number of accepted comparisons.
+ */
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <random>
+#include <vector>
+
+#include "ispace_mapshare/core/cell_correspondence.h"
+#include "ispace_mapshare/core/geometry.h"
+#include "ispace_mapshare/core/local_map.h"
+#include "ispace_mapshare/core/scan_alignment.h"
+#include "ispace_mapshare/core/slope_comparison.h"
+
+namespace ispace_mapshare {
+
+enum class SensorState : uint8_t { kUnseen = 0, kTracking = 1, kConverged = 2 };
+const char* toString(SensorState s);
+
+struct SensorPoseFilterParams {
+  int num_particles = 30;             ///< the paper uses 30
+  uint64_t seed = 1;
+  double slope_sigma = deg2rad(3.0);  ///< std-dev of the slope-difference likelihood (rad)
+  double slope_miss_loglik = -2.0;    ///< log-likelihood when the slope cannot be measured
+  double match_weight = 20.0;         ///< log-likelihood per unit of matched points / scan points
+  bool slope_proposal = true;         ///< rotate each particle by its slope difference first
+  bool refine = true;                 ///< align each particle with the local map (step 2)
+  double min_match_ratio = 0.15;      ///< best particle below this -> comparison rejected
+  double jitter_xy = 0.03;            ///< roughening after resampling (m)
+  double jitter_yaw = deg2rad(0.5);   ///< (rad)
+  double injection_ratio = 0.1;       ///< particles redrawn from the prior while not converged
+  double converged_sigma_xy = 0.05;   ///< convergence thresholds on the particle spread
+  double converged_sigma_yaw = deg2rad(0.5);
+  int converged_min_comparisons = 3;  ///< accepted comparisons in a row below the thresholds
+  SlopeComparisonParams slope;
+  CorrespondenceParams correspondence;
+  AlignmentParams alignment;
+};
+
+struct Particle {
+  Pose2 pose;
+  double log_w = 0.0;
+};
+
+/** \brief The estimate after the last accepted comparison. */
+struct SensorEstimate {
+  Pose2 mean;                 ///< weighted mean (circular mean for yaw)
+  Pose2 best;                 ///< highest-weight particle
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();  ///< x, y, yaw (m^2, rad^2)
+  SensorState state = SensorState::kUnseen;
+  int comparisons = 0;        ///< comparisons run (accepted or not)
+  int accepted = 0;           ///< accepted comparisons
+  int matched_cells = 0;      ///< matched points of the best particle, last comparison
+  double match_ratio = 0.0;
+  double slope_diff = 0.0;    ///< slope difference of the best particle (rad); NaN if none
+};
+
+/** \brief What one comparison did (also kept as history). */
+struct ComparisonRecord {
+  double stamp = 0.0;
+  bool accepted = false;
+  Pose2 mean;
+  Pose2 best;
+  int matched_cells = 0;
+  double match_ratio = 0.0;
+  double slope_diff = 0.0;  ///< at the best particle, before refinement (rad); NaN if none
+  double ess = 0.0;         ///< effective sample size before resampling
+};
+
+class SensorPoseFilter {
+ public:
+  explicit SensorPoseFilter(const SensorPoseFilterParams& p = {});
+
+  /** \brief Draws the particles around a guess (Gaussian, sigmas in m and rad). */
+  void initAround(const Pose2& guess, double sigma_xy, double sigma_yaw);
+  /** \brief Draws particles uniformly in a disc and over all headings: no initial guess. */
+  void initGlobal(const Point2& center, double radius, int num_particles);
+
+  /** \brief One comparison: \a map is the sensor's local map (sensor frame), \a world_points the
+   * robot scan in the map frame. */
+  ComparisonRecord update(const LocalMap& map, const std::vector<Point2>& world_points,
+                          double stamp = 0.0);
+
+  const SensorEstimate& estimate() const { return est_; }
+  const std::vector<Particle>& particles() const { return particles_; }
+  const std::vector<ComparisonRecord>& history() const { return history_; }
+  const SensorPoseFilterParams& params() const { return p_; }
+  SensorState state() const { return est_.state; }
+
+ private:
+  double evaluate(const LocalMap& map, const std::vector<Point2>& world, Particle& pt,
+                  std::vector<Point2>& scratch, int& matched, double& ratio, double& slope);
+  void computeEstimate();
+  void resample();
+  Pose2 drawPrior();
+
+  SensorPoseFilterParams p_;
+  std::mt19937_64 rng_;
+  std::vector<Particle> particles_;
+  SensorEstimate est_;
+  std::vector<ComparisonRecord> history_;
+  // The prior (for injection): Gaussian around a guess, or a uniform disc.
+  bool prior_global_ = false;
+  Pose2 prior_mean_;
+  double prior_sxy_ = 0.5, prior_syaw_ = 0.2, prior_radius_ = 0.0;
+  int converged_streak_ = 0;
+};
+
+}  // namespace ispace_mapshare

@@ -1,0 +1,13 @@
+# Current estimate of one fixed sensor's pose in the map frame.
+uint8 UNSEEN=0      # the robot has not been in this sensor's monitoring area yet
+uint8 TRACKING=1    # comparisons are running, the estimate is still moving
+uint8 CONVERGED=2   # the particle spread is below the convergence thresholds
+
+int32 id
+string frame_id                             # the sensor's own frame (e.g. sensor_0)
+geometry_msgs/PoseWithCovariance pose       # in the map frame; 6x6 covariance (x, y, yaw used)
+uint8 state
+uint32 comparisons                          # comparisons run so far
+uint32 matched_cells                        # robot scan points on occupied local-map cells, last comparison
+float32 match_ratio                         # matched_cells / robot scan points inside the local map
+float32 slope_diff_deg                      # slope difference at the estimate, last comparison (NaN if none)

@@ -1,0 +1,2 @@
+Header header            # frame_id = map
+SensorEstimate[] sensors

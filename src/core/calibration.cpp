@@ -1,0 +1,285 @@
+#include "ispace_mapshare/core/calibration.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <yaml-cpp/yaml.h>
+
+#include <cerrno>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <iomanip>
+#include <set>
+#include <sstream>
+
+namespace ispace_mapshare {
+
+namespace {
+
+std::string describe(const YAML::Node& n) {
+  if (!n.IsDefined()) return "(missing)";
+  if (n.IsScalar()) return "'" + n.Scalar() + "'";
+  if (n.IsSequence()) return "(a list)";
+  if (n.IsMap()) return "(a map)";
+  return "(null)";
+}
+
+double getDouble(const YAML::Node& parent, const std::string& name, const std::string& key,
+                 const std::string& src, bool required, double def) {
+  const YAML::Node n = parent[name];
+  if (!n.IsDefined() || n.IsNull()) {
+    if (required) throw ConfigError(src, key, "is required (a number)");
+    return def;
+  }
+  double v;
+  try {
+    v = n.as<double>();
+  } catch (const YAML::Exception&) {
+    throw ConfigError(src, key, "value " + describe(n) + " is not a number");
+  }
+  if (!std::isfinite(v)) throw ConfigError(src, key, "value " + describe(n) + " is not finite");
+  return v;
+}
+
+int getInt(const YAML::Node& parent, const std::string& name, const std::string& key,
+           const std::string& src, bool required, int def) {
+  const YAML::Node n = parent[name];
+  if (!n.IsDefined() || n.IsNull()) {
+    if (required) throw ConfigError(src, key, "is required (an integer)");
+    return def;
+  }
+  try {
+    return n.as<int>();
+  } catch (const YAML::Exception&) {
+    throw ConfigError(src, key, "value " + describe(n) + " is not an integer");
+  }
+}
+
+std::string getString(const YAML::Node& parent, const std::string& name, const std::string& key,
+                      const std::string& src, bool required, const std::string& def) {
+  const YAML::Node n = parent[name];
+  if (!n.IsDefined() || n.IsNull()) {
+    if (required) throw ConfigError(src, key, "is required (a string)");
+    return def;
+  }
+  if (!n.IsScalar()) throw ConfigError(src, key, "value " + describe(n) + " is not a string");
+  return n.Scalar();
+}
+
+YAML::Node loadYaml(const std::string& text, const std::string& src) {
+  try {
+    return YAML::Load(text);
+  } catch (const YAML::ParserException& e) {
+    throw ConfigError(src, "(syntax)", std::string("malformed YAML: ") + e.what());
+  }
+}
+
+void checkFrame(const std::string& frame, const std::string& key, const std::string& src) {
+  if (frame.empty()) throw ConfigError(src, key, "frame name is empty");
+  if (frame[0] == '/') throw ConfigError(src, key, "value '" + frame + "' must not start with '/' (tf2)");
+  if (frame.find_first_of(" \t") != std::string::npos)
+    throw ConfigError(src, key, "value '" + frame + "' contains whitespace");
+}
+
+}  // namespace
+
+std::vector<SensorConfig> parseSensorsYaml(const std::string& text, const std::string& src) {
+  const YAML::Node root = loadYaml(text, src);
+  if (!root.IsMap()) throw ConfigError(src, "sensors", "the file must be a map with a 'sensors' list");
+  const YAML::Node list = root["sensors"];
+  if (!list.IsDefined() || !list.IsSequence())
+    throw ConfigError(src, "sensors", "value " + describe(list) + " must be a list of sensors");
+  std::vector<SensorConfig> out;
+  std::set<int> ids;
+  std::set<std::string> frames;
+  for (size_t i = 0; i < list.size(); ++i) {
+    const YAML::Node s = list[i];
+    const std::string k = "sensors[" + std::to_string(i) + "]";
+    if (!s.IsMap()) throw ConfigError(src, k, "value " + describe(s) + " must be a map");
+    SensorConfig c;
+    c.id = getInt(s, "id", k + ".id", src, true, 0);
+    if (c.id < 0) throw ConfigError(src, k + ".id", "value '" + std::to_string(c.id) + "' must be >= 0");
+    if (!ids.insert(c.id).second)
+      throw ConfigError(src, k + ".id", "value '" + std::to_string(c.id) + "' is used twice; ids must be unique");
+    c.frame = getString(s, "frame", k + ".frame", src, false, "sensor_" + std::to_string(c.id));
+    checkFrame(c.frame, k + ".frame", src);
+    if (!frames.insert(c.frame).second)
+      throw ConfigError(src, k + ".frame", "value '" + c.frame + "' is used twice; frames must be unique");
+    c.scan_topic = getString(s, "scan_topic", k + ".scan_topic", src, false, c.frame + "/scan");
+    if (c.scan_topic.empty()) throw ConfigError(src, k + ".scan_topic", "is empty");
+    const YAML::Node ip = s["initial_pose"];
+    if (ip.IsDefined() && !ip.IsNull()) {
+      if (!ip.IsMap()) throw ConfigError(src, k + ".initial_pose", "value " + describe(ip) + " must be {x, y, yaw_deg}");
+      c.has_initial_pose = true;
+      c.initial_pose.x = getDouble(ip, "x", k + ".initial_pose.x", src, true, 0);
+      c.initial_pose.y = getDouble(ip, "y", k + ".initial_pose.y", src, true, 0);
+      c.initial_pose.yaw = wrapAngle(deg2rad(getDouble(ip, "yaw_deg", k + ".initial_pose.yaw_deg", src, true, 0)));
+    }
+    const YAML::Node is = s["initial_sigma"];
+    if (is.IsDefined() && !is.IsNull()) {
+      if (!is.IsMap()) throw ConfigError(src, k + ".initial_sigma", "value " + describe(is) + " must be {xy, yaw_deg}");
+      c.sigma_xy = getDouble(is, "xy", k + ".initial_sigma.xy", src, false, c.sigma_xy);
+      c.sigma_yaw = deg2rad(getDouble(is, "yaw_deg", k + ".initial_sigma.yaw_deg", src, false, rad2deg(c.sigma_yaw)));
+      if (!(c.sigma_xy > 0.0))
+        throw ConfigError(src, k + ".initial_sigma.xy", "value '" + std::to_string(c.sigma_xy) + "' must be > 0");
+      if (!(c.sigma_yaw > 0.0))
+        throw ConfigError(src, k + ".initial_sigma.yaw_deg", "value '" + std::to_string(rad2deg(c.sigma_yaw)) + "' must be > 0");
+    }
+    c.monitoring_range = getDouble(s, "monitoring_range", k + ".monitoring_range", src, false, 0.0);
+    if (c.monitoring_range < 0.0)
+      throw ConfigError(src, k + ".monitoring_range", "value '" + std::to_string(c.monitoring_range) + "' must be > 0 (or omitted)");
+    out.push_back(c);
+  }
+  return out;
+}
+
+std::string readFile(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw std::runtime_error("cannot open '" + path + "': " + std::strerror(errno));
+  std::ostringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+std::vector<SensorConfig> loadSensorsYaml(const std::string& path) {
+  std::string text;
+  try {
+    text = readFile(path);
+  } catch (const std::runtime_error& e) {
+    throw ConfigError(path, "(file)", e.what());
+  }
+  return parseSensorsYaml(text, path);
+}
+
+bool parseSensorState(const std::string& s, SensorState& out) {
+  for (SensorState st : {SensorState::kUnseen, SensorState::kTracking, SensorState::kConverged}) {
+    if (s == toString(st)) { out = st; return true; }
+  }
+  return false;
+}
+
+std::string calibrationToYaml(const Calibration& c) {
+  std::ostringstream o;
+  o << std::setprecision(10);
+  o << "# ispace_mapshare calibration: fixed sensor poses in the map frame.\n"
+    << "# pose: metres and degrees; covariance: 3x3 row-major over x, y, yaw (m, rad).\n";
+  o << "frame_id: " << c.frame_id << "\n";
+  o << "sensors:" << (c.sensors.empty() ? " []\n" : "\n");
+  for (const auto& e : c.sensors) {
+    o << "  - id: " << e.id << "\n"
+      << "    frame: " << e.frame << "\n"
+      << "    pose: {x: " << e.pose.x << ", y: " << e.pose.y << ", yaw_deg: " << rad2deg(e.pose.yaw) << "}\n"
+      << "    covariance: [";
+    for (int k = 0; k < 9; ++k) o << (k ? ", " : "") << e.covariance(k / 3, k % 3);
+    o << "]\n"
+      << "    matched_cells: " << e.matched_cells << "\n"
+      << "    slope_diff_deg: " << (std::isfinite(e.slope_diff_deg) ? std::to_string(e.slope_diff_deg) : std::string(".nan")) << "\n"
+      << "    state: " << toString(e.state) << "\n";
+  }
+  return o.str();
+}
+
+Calibration parseCalibrationYaml(const std::string& text, const std::string& src) {
+  const YAML::Node root = loadYaml(text, src);
+  if (!root.IsMap()) throw ConfigError(src, "frame_id", "the file must be a map with frame_id and sensors");
+  Calibration c;
+  c.frame_id = getString(root, "frame_id", "frame_id", src, true, "");
+  checkFrame(c.frame_id, "frame_id", src);
+  const YAML::Node list = root["sensors"];
+  if (!list.IsDefined() || !list.IsSequence())
+    throw ConfigError(src, "sensors", "value " + describe(list) + " must be a list");
+  for (size_t i = 0; i < list.size(); ++i) {
+    const YAML::Node s = list[i];
+    const std::string k = "sensors[" + std::to_string(i) + "]";
+    if (!s.IsMap()) throw ConfigError(src, k, "value " + describe(s) + " must be a map");
+    CalibrationEntry e;
+    e.id = getInt(s, "id", k + ".id", src, true, 0);
+    e.frame = getString(s, "frame", k + ".frame", src, true, "");
+    checkFrame(e.frame, k + ".frame", src);
+    const YAML::Node p = s["pose"];
+    if (!p.IsMap()) throw ConfigError(src, k + ".pose", "value " + describe(p) + " must be {x, y, yaw_deg}");
+    e.pose.x = getDouble(p, "x", k + ".pose.x", src, true, 0);
+    e.pose.y = getDouble(p, "y", k + ".pose.y", src, true, 0);
+    e.pose.yaw = wrapAngle(deg2rad(getDouble(p, "yaw_deg", k + ".pose.yaw_deg", src, true, 0)));
+    const YAML::Node cov = s["covariance"];
+    if (cov.IsDefined()) {
+      if (!cov.IsSequence() || cov.size() != 9)
+        throw ConfigError(src, k + ".covariance", "value " + describe(cov) + " must be a list of 9 numbers");
+      for (int j = 0; j < 9; ++j) {
+        try {
+          e.covariance(j / 3, j % 3) = cov[j].as<double>();
+        } catch (const YAML::Exception&) {
+          throw ConfigError(src, k + ".covariance[" + std::to_string(j) + "]", "value " + describe(cov[j]) + " is not a number");
+        }
+      }
+    }
+    e.matched_cells = getInt(s, "matched_cells", k + ".matched_cells", src, false, 0);
+    const YAML::Node sd = s["slope_diff_deg"];
+    e.slope_diff_deg = std::numeric_limits<double>::quiet_NaN();
+    if (sd.IsDefined() && !sd.IsNull()) {
+      try {
+        e.slope_diff_deg = sd.as<double>();
+      } catch (const YAML::Exception&) {
+        throw ConfigError(src, k + ".slope_diff_deg", "value " + describe(sd) + " is not a number");
+      }
+    }
+    const std::string st = getString(s, "state", k + ".state", src, false, "unseen");
+    if (!parseSensorState(st, e.state))
+      throw ConfigError(src, k + ".state", "value '" + st + "' must be unseen, tracking or converged");
+    c.sensors.push_back(e);
+  }
+  return c;
+}
+
+Calibration loadCalibrationYaml(const std::string& path) {
+  std::string text;
+  try {
+    text = readFile(path);
+  } catch (const std::runtime_error& e) {
+    throw ConfigError(path, "(file)", e.what());
+  }
+  return parseCalibrationYaml(text, path);
+}
+
+void saveCalibrationYaml(const std::string& path, const Calibration& c) {
+  writeFileAtomic(path, calibrationToYaml(c));
+}
+
+void writeFileAtomic(const std::string& path, const std::string& content) {
+  const std::string tmpl = path + ".tmp.XXXXXX";
+  std::vector<char> name(tmpl.begin(), tmpl.end());
+  name.push_back('\0');
+  const int fd = ::mkstemp(name.data());
+  if (fd < 0) throw std::runtime_error("cannot create a temporary file next to '" + path + "': " + std::strerror(errno));
+  const std::string tmp(name.data());
+  auto fail = [&](const std::string& what) {
+    const int err = errno;
+    ::close(fd);
+    ::unlink(tmp.c_str());
+    throw std::runtime_error(what + " '" + tmp + "': " + std::strerror(err));
+  };
+  size_t off = 0;
+  while (off < content.size()) {
+    const ssize_t n = ::write(fd, content.data() + off, content.size() - off);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      fail("cannot write");
+    }
+    off += static_cast<size_t>(n);
+  }
+  ::fchmod(fd, 0644);
+  if (::fsync(fd) != 0) fail("cannot flush");
+  if (::close(fd) != 0) {
+    const int err = errno;
+    ::unlink(tmp.c_str());
+    throw std::runtime_error("cannot close '" + tmp + "': " + std::strerror(err));
+  }
+  if (::rename(tmp.c_str(), path.c_str()) != 0) {
+    const int err = errno;
+    ::unlink(tmp.c_str());
+    throw std::runtime_error("cannot rename '" + tmp + "' to '" + path + "': " + std::strerror(err));
+  }
+}
+
+}  // namespace ispace_mapshare

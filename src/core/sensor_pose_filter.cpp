@@ -1,0 +1,220 @@
+#include "ispace_mapshare/core/sensor_pose_filter.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+namespace ispace_mapshare {
+
+const char* toString(SensorState s) {
+  switch (s) {
+    case SensorState::kUnseen: return "unseen";
+    case SensorState::kTracking: return "tracking";
+    case SensorState::kConverged: return "converged";
+  }
+  return "unknown";
+}
+
+SensorPoseFilter::SensorPoseFilter(const SensorPoseFilterParams& p) : p_(p), rng_(p.seed) {
+  if (p_.num_particles < 1) throw std::invalid_argument("SensorPoseFilter: num_particles must be >= 1");
+  est_.slope_diff = std::numeric_limits<double>::quiet_NaN();
+}
+
+Pose2 SensorPoseFilter::drawPrior() {
+  if (prior_global_) {
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    const double r = prior_radius_ * std::sqrt(u(rng_)), a = 2.0 * kPi * u(rng_);
+    return {prior_mean_.x + r * std::cos(a), prior_mean_.y + r * std::sin(a),
+            wrapAngle(2.0 * kPi * u(rng_))};
+  }
+  std::normal_distribution<double> nxy(0.0, prior_sxy_), nyaw(0.0, prior_syaw_);
+  return {prior_mean_.x + nxy(rng_), prior_mean_.y + nxy(rng_), wrapAngle(prior_mean_.yaw + nyaw(rng_))};
+}
+
+void SensorPoseFilter::initAround(const Pose2& guess, double sigma_xy, double sigma_yaw) {
+  if (!guess.isFinite() || !(sigma_xy >= 0.0) || !(sigma_yaw >= 0.0))
+    throw std::invalid_argument("SensorPoseFilter::initAround: guess and sigmas must be finite, sigmas >= 0");
+  prior_global_ = false;
+  prior_mean_ = guess;
+  prior_sxy_ = sigma_xy;
+  prior_syaw_ = sigma_yaw;
+  particles_.assign(p_.num_particles, Particle{});
+  particles_[0].pose = guess;  // the guess itself is always a candidate
+  for (size_t i = 1; i < particles_.size(); ++i) particles_[i].pose = drawPrior();
+  est_ = SensorEstimate{};
+  est_.mean = est_.best = guess;
+  est_.covariance = Eigen::Vector3d(sigma_xy * sigma_xy, sigma_xy * sigma_xy, sigma_yaw * sigma_yaw).asDiagonal();
+  est_.slope_diff = std::numeric_limits<double>::quiet_NaN();
+  history_.clear();
+  converged_streak_ = 0;
+}
+
+void SensorPoseFilter::initGlobal(const Point2& center, double radius, int n) {
+  if (!(radius > 0.0) || n < 1) throw std::invalid_argument("SensorPoseFilter::initGlobal: radius > 0 and n >= 1");
+  prior_global_ = true;
+  prior_mean_ = {center.x, center.y, 0.0};
+  prior_radius_ = radius;
+  particles_.assign(n, Particle{});
+  for (auto& pt : particles_) pt.pose = drawPrior();
+  est_ = SensorEstimate{};
+  est_.mean = est_.best = prior_mean_;
+  est_.covariance = Eigen::Vector3d(radius * radius, radius * radius, kPi * kPi).asDiagonal();
+  est_.slope_diff = std::numeric_limits<double>::quiet_NaN();
+  history_.clear();
+  converged_streak_ = 0;
+}
+
+double SensorPoseFilter::evaluate(const LocalMap& map, const std::vector<Point2>& world, Particle& pt,
+                                  std::vector<Point2>& local, int& matched, double& ratio,
+                                  double& slope) {
+  const RepresentativePoints& rep = map.representativePoints();
+  transformPoints(pt.pose.inverse(), world, local);
+  double ll = 0.0;
+  SlopeResult s = compareSlope(rep, local, p_.slope);
+  slope = s.ok() ? s.diff : std::numeric_limits<double>::quiet_NaN();
+  if (s.ok() && p_.slope_proposal) {
+    // Rotate the particle about itself by the measured slope difference (the scan then agrees).
+    pt.pose.yaw = wrapAngle(pt.pose.yaw - s.diff);
+  }
+  if (p_.refine) {
+    const AlignmentResult a = alignToLocalMap(map, world, pt.pose, p_.alignment);
+    if (a.updated && a.pose.isFinite()) pt.pose = a.pose;
+  }
+  if (p_.slope_proposal || p_.refine) {
+    transformPoints(pt.pose.inverse(), world, local);
+    s = compareSlope(rep, local, p_.slope);
+  }
+  if (s.ok()) {
+    ll += -0.5 * (s.diff / p_.slope_sigma) * (s.diff / p_.slope_sigma);
+  } else {
+    ll += p_.slope_miss_loglik;
+  }
+  const CorrespondenceResult c = countCorrespondences(map, local, p_.correspondence);
+  matched = c.matched_points;
+  ratio = c.ratio;
+  // The matched count, over the whole scan: a pose that pushes points out of the local map must
+  // not look better for it (a ratio over the points inside the map would reward that).
+  ll += p_.match_weight * static_cast<double>(c.matched_points) / std::max<size_t>(1, world.size());
+  return ll;
+}
+
+ComparisonRecord SensorPoseFilter::update(const LocalMap& map, const std::vector<Point2>& world,
+                                          double stamp) {
+  if (particles_.empty()) throw std::logic_error("SensorPoseFilter::update before init");
+  ComparisonRecord rec;
+  rec.stamp = stamp;
+  std::vector<Point2> scratch;
+  std::vector<int> matched(particles_.size());
+  std::vector<double> ratio(particles_.size()), slope(particles_.size());
+  for (size_t i = 0; i < particles_.size(); ++i) {
+    particles_[i].log_w += evaluate(map, world, particles_[i], scratch, matched[i], ratio[i], slope[i]);
+  }
+  const auto best_it = std::max_element(particles_.begin(), particles_.end(),
+                                        [](const Particle& a, const Particle& b) { return a.log_w < b.log_w; });
+  const size_t bi = static_cast<size_t>(best_it - particles_.begin());
+  ++est_.comparisons;
+  rec.matched_cells = matched[bi];
+  rec.match_ratio = ratio[bi];
+  rec.slope_diff = slope[bi];
+  // Normalise (log-sum-exp) and the effective sample size.
+  const double mx = best_it->log_w;
+  double sum = 0.0, sum2 = 0.0;
+  for (auto& pt : particles_) {
+    pt.log_w -= mx;
+    const double w = std::exp(pt.log_w);
+    sum += w;
+    sum2 += w * w;
+  }
+  const double lsum = std::log(sum);
+  for (auto& pt : particles_) pt.log_w -= lsum;
+  rec.ess = sum * sum / sum2;
+
+  rec.accepted = ratio[bi] >= p_.min_match_ratio;
+  if (!rec.accepted) {
+    // Wrong pairing or robot not really in view: forget this comparison's weights.
+    for (auto& pt : particles_) pt.log_w = 0.0;
+    converged_streak_ = 0;
+    if (est_.state == SensorState::kUnseen) est_.state = SensorState::kTracking;
+    rec.mean = est_.mean;
+    rec.best = est_.best;
+    history_.push_back(rec);
+    return rec;
+  }
+  ++est_.accepted;
+  est_.matched_cells = matched[bi];
+  est_.match_ratio = ratio[bi];
+  est_.slope_diff = slope[bi];
+  est_.best = particles_[bi].pose;
+  computeEstimate();
+  rec.mean = est_.mean;
+  rec.best = est_.best;
+
+  const double sxy = std::sqrt(est_.covariance(0, 0) + est_.covariance(1, 1));
+  const double syaw = std::sqrt(est_.covariance(2, 2));
+  const bool tight = sxy < p_.converged_sigma_xy && syaw < p_.converged_sigma_yaw;
+  converged_streak_ = tight ? converged_streak_ + 1 : 0;
+  if (converged_streak_ >= p_.converged_min_comparisons) {
+    est_.state = SensorState::kConverged;
+  } else if (est_.state != SensorState::kConverged || !tight) {
+    est_.state = SensorState::kTracking;
+  }
+  resample();
+  history_.push_back(rec);
+  return rec;
+}
+
+void SensorPoseFilter::computeEstimate() {
+  double sx = 0, sy = 0, sc = 0, ss = 0, sw = 0;
+  for (const auto& pt : particles_) {
+    const double w = std::exp(pt.log_w);
+    sx += w * pt.pose.x;
+    sy += w * pt.pose.y;
+    sc += w * std::cos(pt.pose.yaw);
+    ss += w * std::sin(pt.pose.yaw);
+    sw += w;
+  }
+  Pose2 m{sx / sw, sy / sw, std::atan2(ss, sc)};
+  Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+  for (const auto& pt : particles_) {
+    const double w = std::exp(pt.log_w) / sw;
+    const Eigen::Vector3d d(pt.pose.x - m.x, pt.pose.y - m.y, wrapAngle(pt.pose.yaw - m.yaw));
+    C += w * d * d.transpose();
+  }
+  est_.mean = m;
+  est_.covariance = C;
+}
+
+void SensorPoseFilter::resample() {
+  const size_t n = particles_.size();
+  const auto best = std::max_element(particles_.begin(), particles_.end(),
+                                     [](const Particle& a, const Particle& b) { return a.log_w < b.log_w; });
+  const Pose2 best_pose = best->pose;
+  std::vector<Particle> out;
+  out.reserve(n);
+  std::uniform_real_distribution<double> u(0.0, 1.0 / n);
+  const double r = u(rng_);
+  double c = std::exp(particles_[0].log_w);
+  size_t i = 0;
+  for (size_t m = 0; m < n; ++m) {
+    const double target = r + static_cast<double>(m) / n;
+    while (target > c && i + 1 < n) c += std::exp(particles_[++i].log_w);
+    out.push_back({particles_[i].pose, 0.0});
+  }
+  std::normal_distribution<double> jxy(0.0, p_.jitter_xy), jyaw(0.0, p_.jitter_yaw);
+  std::uniform_real_distribution<double> coin(0.0, 1.0);
+  const bool inject = est_.state != SensorState::kConverged && p_.injection_ratio > 0.0;
+  out[0].pose = best_pose;  // the current mode survives exactly, without jitter
+  for (size_t m = 1; m < n; ++m) {
+    if (inject && coin(rng_) < p_.injection_ratio) {
+      out[m].pose = drawPrior();
+      continue;
+    }
+    out[m].pose.x += jxy(rng_);
+    out[m].pose.y += jxy(rng_);
+    out[m].pose.yaw = wrapAngle(out[m].pose.yaw + jyaw(rng_));
+  }
+  particles_ = std::move(out);
+}
+
+}  // namespace ispace_mapshare
