@@ -4,6 +4,13 @@ project(ispace_mapshare)
 # Release by default, but never override what the user asked for.
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release)
+
+  catkin_add_gtest(test_simulated_bag test/ros/test_simulated_bag.cpp)
+  target_link_libraries(test_simulated_bag ispace_mapshare_ros gtest_main)
+  target_compile_definitions(test_simulated_bag PRIVATE
+    ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    MAPSHARE_SIMULATE="$<TARGET_FILE:mapshare_simulate>")
+  add_dependencies(test_simulated_bag mapshare_simulate)
 endif()
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -27,7 +34,7 @@ generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 
 catkin_package(
   INCLUDE_DIRS include
-  LIBRARIES ispace_mapshare_core
+  LIBRARIES ispace_mapshare_core ispace_mapshare_ros
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs message_runtime
   DEPENDS EIGEN3)
 
@@ -43,9 +50,27 @@ add_library(ispace_mapshare_core
   src/core/sensor_pose_filter.cpp
   src/core/calibration.cpp
   src/core/world.cpp
+  src/core/yaml_util.cpp
+  src/core/scenario.cpp
 )
 target_include_directories(ispace_mapshare_core PUBLIC include ${EIGEN3_INCLUDE_DIR})
 target_link_libraries(ispace_mapshare_core PUBLIC yaml-cpp)
+
+target_link_libraries(ispace_mapshare_core PUBLIC opencv_core opencv_imgproc opencv_imgcodecs)
+target_include_directories(ispace_mapshare_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+
+# ---------------------------------------------------------------------------------------------
+# ROS layer: conversions, tools, nodes (thin shells around the core).
+add_library(ispace_mapshare_ros
+  src/ros/conversions.cpp
+  src/ros/simulate_tool.cpp
+)
+target_include_directories(ispace_mapshare_ros PUBLIC include ${catkin_INCLUDE_DIRS})
+target_link_libraries(ispace_mapshare_ros PUBLIC ispace_mapshare_core ${catkin_LIBRARIES})
+add_dependencies(ispace_mapshare_ros ${PROJECT_NAME}_generate_messages_cpp)
+
+add_executable(mapshare_simulate src/tools/simulate_main.cpp)
+target_link_libraries(mapshare_simulate ispace_mapshare_ros)
 
 # ---------------------------------------------------------------------------------------------
 # Tools
@@ -53,7 +78,7 @@ add_executable(mapshare_core_demo src/tools/core_demo_main.cpp src/tools/synthet
 target_include_directories(mapshare_core_demo PRIVATE src/tools)
 target_link_libraries(mapshare_core_demo ispace_mapshare_core)
 
-install(TARGETS ispace_mapshare_core mapshare_core_demo
+install(TARGETS ispace_mapshare_core ispace_mapshare_ros mapshare_core_demo mapshare_simulate
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
@@ -70,7 +95,16 @@ if(CATKIN_ENABLE_TESTING)
     test/core/test_cell_correspondence.cpp
     test/core/test_sensor_pose_filter.cpp
     test/core/test_calibration.cpp
+    test/core/test_scenario.cpp
     src/tools/synthetic_scene.cpp)
+  target_compile_definitions(test_core PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   target_include_directories(test_core PRIVATE src/tools test/core)
   target_link_libraries(test_core ispace_mapshare_core gtest_main)
+
+  catkin_add_gtest(test_simulated_bag test/ros/test_simulated_bag.cpp)
+  target_link_libraries(test_simulated_bag ispace_mapshare_ros gtest_main)
+  target_compile_definitions(test_simulated_bag PRIVATE
+    ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    MAPSHARE_SIMULATE="$<TARGET_FILE:mapshare_simulate>")
+  add_dependencies(test_simulated_bag mapshare_simulate)
 endif()

@@ -1,5 +1,7 @@
 #include "ispace_mapshare/core/calibration.h"
 
+#include "yaml_util.h"
+
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -15,79 +17,15 @@
 
 namespace ispace_mapshare {
 
-namespace {
-
-std::string describe(const YAML::Node& n) {
-  if (!n.IsDefined()) return "(missing)";
-  if (n.IsScalar()) return "'" + n.Scalar() + "'";
-  if (n.IsSequence()) return "(a list)";
-  if (n.IsMap()) return "(a map)";
-  return "(null)";
-}
-
-double getDouble(const YAML::Node& parent, const std::string& name, const std::string& key,
-                 const std::string& src, bool required, double def) {
-  const YAML::Node n = parent[name];
-  if (!n.IsDefined() || n.IsNull()) {
-    if (required) throw ConfigError(src, key, "is required (a number)");
-    return def;
-  }
-  double v;
-  try {
-    v = n.as<double>();
-  } catch (const YAML::Exception&) {
-    throw ConfigError(src, key, "value " + describe(n) + " is not a number");
-  }
-  if (!std::isfinite(v)) throw ConfigError(src, key, "value " + describe(n) + " is not finite");
-  return v;
-}
-
-int getInt(const YAML::Node& parent, const std::string& name, const std::string& key,
-           const std::string& src, bool required, int def) {
-  const YAML::Node n = parent[name];
-  if (!n.IsDefined() || n.IsNull()) {
-    if (required) throw ConfigError(src, key, "is required (an integer)");
-    return def;
-  }
-  try {
-    return n.as<int>();
-  } catch (const YAML::Exception&) {
-    throw ConfigError(src, key, "value " + describe(n) + " is not an integer");
-  }
-}
-
-std::string getString(const YAML::Node& parent, const std::string& name, const std::string& key,
-                      const std::string& src, bool required, const std::string& def) {
-  const YAML::Node n = parent[name];
-  if (!n.IsDefined() || n.IsNull()) {
-    if (required) throw ConfigError(src, key, "is required (a string)");
-    return def;
-  }
-  if (!n.IsScalar()) throw ConfigError(src, key, "value " + describe(n) + " is not a string");
-  return n.Scalar();
-}
-
-YAML::Node loadYaml(const std::string& text, const std::string& src) {
-  try {
-    return YAML::Load(text);
-  } catch (const YAML::ParserException& e) {
-    throw ConfigError(src, "(syntax)", std::string("malformed YAML: ") + e.what());
-  }
-}
-
-void checkFrame(const std::string& frame, const std::string& key, const std::string& src) {
-  if (frame.empty()) throw ConfigError(src, key, "frame name is empty");
-  if (frame[0] == '/') throw ConfigError(src, key, "value '" + frame + "' must not start with '/' (tf2)");
-  if (frame.find_first_of(" \t") != std::string::npos)
-    throw ConfigError(src, key, "value '" + frame + "' contains whitespace");
-}
-
-}  // namespace
+using namespace yaml_util;
 
 std::vector<SensorConfig> parseSensorsYaml(const std::string& text, const std::string& src) {
-  const YAML::Node root = loadYaml(text, src);
+  const YAML::Node root = load(text, src);
   if (!root.IsMap()) throw ConfigError(src, "sensors", "the file must be a map with a 'sensors' list");
-  const YAML::Node list = root["sensors"];
+  return yaml_util::parseSensorList(root["sensors"], src);
+}
+
+std::vector<SensorConfig> yaml_util::parseSensorList(const YAML::Node& list, const std::string& src) {
   if (!list.IsDefined() || !list.IsSequence())
     throw ConfigError(src, "sensors", "value " + describe(list) + " must be a list of sensors");
   std::vector<SensorConfig> out;
@@ -181,7 +119,7 @@ std::string calibrationToYaml(const Calibration& c) {
 }
 
 Calibration parseCalibrationYaml(const std::string& text, const std::string& src) {
-  const YAML::Node root = loadYaml(text, src);
+  const YAML::Node root = load(text, src);
   if (!root.IsMap()) throw ConfigError(src, "frame_id", "the file must be a map with frame_id and sensors");
   Calibration c;
   c.frame_id = getString(root, "frame_id", "frame_id", src, true, "");
@@ -198,7 +136,7 @@ Calibration parseCalibrationYaml(const std::string& text, const std::string& src
     e.frame = getString(s, "frame", k + ".frame", src, true, "");
     checkFrame(e.frame, k + ".frame", src);
     const YAML::Node p = s["pose"];
-    if (!p.IsMap()) throw ConfigError(src, k + ".pose", "value " + describe(p) + " must be {x, y, yaw_deg}");
+    if (!p.IsDefined() || !p.IsMap()) throw ConfigError(src, k + ".pose", "value " + describe(p) + " must be {x, y, yaw_deg}");
     e.pose.x = getDouble(p, "x", k + ".pose.x", src, true, 0);
     e.pose.y = getDouble(p, "y", k + ".pose.y", src, true, 0);
     e.pose.yaw = wrapAngle(deg2rad(getDouble(p, "yaw_deg", k + ".pose.yaw_deg", src, true, 0)));

@@ -1,0 +1,46 @@
+/** \file
+ * \brief Conversions between the ROS-free core types and ROS messages.
+ */
+#pragma once
+
+#include <geometry_msgs/Pose.h>
+#include <geometry_msgs/Transform.h>
+#include <nav_msgs/OccupancyGrid.h>
+#include <ros/time.h>
+#include <sensor_msgs/LaserScan.h>
+
+#include <string>
+
+#include "ispace_mapshare/core/geometry.h"
+#include "ispace_mapshare/core/laser_scan.h"
+#include "ispace_mapshare/core/local_map.h"
+
+namespace ispace_mapshare {
+namespace ros_conv {
+
+/** \brief Time base of simulated bags: t = 0 of a scenario is this ROS time (ROS time 0 means
+ * "latest" to tf, so simulated data never uses it). */
+constexpr double kSimTimeBase = 1.7e9;
+
+inline ros::Time toRosTime(double t) { return ros::Time(t); }
+inline double toSec(const ros::Time& t) { return t.toSec(); }
+
+sensor_msgs::LaserScan toROS(const LaserScan2D& s, const std::string& frame, const ros::Time& stamp);
+LaserScan2D fromROS(const sensor_msgs::LaserScan& m);
+
+geometry_msgs::Pose toPoseMsg(const Pose2& p);
+geometry_msgs::Transform toTransformMsg(const Pose2& p);
+/** \brief Planar part of a 3D pose (yaw from the quaternion; roll/pitch ignored). Returns false
+ * for a non-finite or denormalised quaternion. */
+bool fromPoseMsg(const geometry_msgs::Pose& m, Pose2& out);
+bool fromTransformMsg(const geometry_msgs::Transform& m, Pose2& out);
+
+/** \brief A local map as an OccupancyGrid in the sensor frame: 0..100 probabilities, -1 for
+ * never observed (map_server's "trinary" is applied by the global map publisher instead). */
+nav_msgs::OccupancyGrid toOccupancyGrid(const LocalMap& m, const std::string& frame, const ros::Time& stamp);
+/** \brief Rebuilds a local map from an OccupancyGrid (static cells at cell centres). Throws
+ * std::invalid_argument for a rotated origin, a zero resolution or a size mismatch. */
+LocalMap::ConstPtr fromOccupancyGrid(const nav_msgs::OccupancyGrid& g, const LocalMapFeatureParams& p = {});
+
+}  // namespace ros_conv
+}  // namespace ispace_mapshare

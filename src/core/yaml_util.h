@@ -1,0 +1,37 @@
+// Private helpers for reading YAML with errors that name the key and the value.
+#pragma once
+
+#include <yaml-cpp/yaml.h>
+
+#include <string>
+#include <vector>
+
+#include "ispace_mapshare/core/calibration.h"
+
+namespace ispace_mapshare {
+namespace yaml_util {
+
+std::string describe(const YAML::Node& n);
+YAML::Node load(const std::string& text, const std::string& src);
+double getDouble(const YAML::Node& parent, const std::string& name, const std::string& key,
+                 const std::string& src, bool required, double def);
+int getInt(const YAML::Node& parent, const std::string& name, const std::string& key,
+           const std::string& src, bool required, int def);
+bool getBool(const YAML::Node& parent, const std::string& name, const std::string& key,
+             const std::string& src, bool def);
+std::string getString(const YAML::Node& parent, const std::string& name, const std::string& key,
+                      const std::string& src, bool required, const std::string& def);
+/** A list of \a n numbers, e.g. [x, y]. */
+std::vector<double> getNumbers(const YAML::Node& n, size_t count, const std::string& key,
+                               const std::string& src);
+/** {x, y, yaw_deg} -> Pose2 (yaw in rad). */
+Pose2 getPose(const YAML::Node& n, const std::string& key, const std::string& src);
+/** A number that must be > 0. */
+double getPositive(const YAML::Node& parent, const std::string& name, const std::string& key,
+                   const std::string& src, double def);
+/** The sensors list of a sensors YAML (also embedded in scenario files). */
+std::vector<SensorConfig> parseSensorList(const YAML::Node& list, const std::string& src);
+void checkFrame(const std::string& frame, const std::string& key, const std::string& src);
+
+}  // namespace yaml_util
+}  // namespace ispace_mapshare

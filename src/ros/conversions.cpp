@@ -1,0 +1,120 @@
+#include "ispace_mapshare/ros/conversions.h"
+
+#include <cmath>
+#include <stdexcept>
+
+namespace ispace_mapshare {
+namespace ros_conv {
+
+sensor_msgs::LaserScan toROS(const LaserScan2D& s, const std::string& frame, const ros::Time& stamp) {
+  sensor_msgs::LaserScan m;
+  m.header.frame_id = frame;
+  m.header.stamp = stamp;
+  m.angle_min = static_cast<float>(s.angle_min);
+  m.angle_max = static_cast<float>(s.angle_max);
+  m.angle_increment = static_cast<float>(s.angle_increment);
+  m.range_min = static_cast<float>(s.range_min);
+  m.range_max = static_cast<float>(s.range_max);
+  m.ranges = s.ranges;
+  return m;
+}
+
+LaserScan2D fromROS(const sensor_msgs::LaserScan& m) {
+  LaserScan2D s;
+  s.stamp = m.header.stamp.toSec();
+  s.angle_min = m.angle_min;
+  s.angle_max = m.angle_max;
+  s.angle_increment = m.angle_increment;
+  s.range_min = m.range_min;
+  s.range_max = m.range_max;
+  s.ranges = m.ranges;
+  return s;
+}
+
+geometry_msgs::Pose toPoseMsg(const Pose2& p) {
+  geometry_msgs::Pose m;
+  m.position.x = p.x;
+  m.position.y = p.y;
+  m.orientation.z = std::sin(0.5 * p.yaw);
+  m.orientation.w = std::cos(0.5 * p.yaw);
+  return m;
+}
+
+geometry_msgs::Transform toTransformMsg(const Pose2& p) {
+  geometry_msgs::Transform t;
+  t.translation.x = p.x;
+  t.translation.y = p.y;
+  t.rotation.z = std::sin(0.5 * p.yaw);
+  t.rotation.w = std::cos(0.5 * p.yaw);
+  return t;
+}
+
+namespace {
+bool yawFromQuaternion(double x, double y, double z, double w, double& yaw) {
+  const double n = std::sqrt(x * x + y * y + z * z + w * w);
+  if (!std::isfinite(n) || std::fabs(n - 1.0) > 1e-3) return false;
+  yaw = std::atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z));
+  return true;
+}
+}  // namespace
+
+bool fromPoseMsg(const geometry_msgs::Pose& m, Pose2& out) {
+  double yaw;
+  if (!yawFromQuaternion(m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w, yaw)) return false;
+  out = {m.position.x, m.position.y, yaw};
+  return out.isFinite();
+}
+
+bool fromTransformMsg(const geometry_msgs::Transform& m, Pose2& out) {
+  double yaw;
+  if (!yawFromQuaternion(m.rotation.x, m.rotation.y, m.rotation.z, m.rotation.w, yaw)) return false;
+  out = {m.translation.x, m.translation.y, yaw};
+  return out.isFinite();
+}
+
+nav_msgs::OccupancyGrid toOccupancyGrid(const LocalMap& m, const std::string& frame, const ros::Time& stamp) {
+  nav_msgs::OccupancyGrid g;
+  g.header.frame_id = frame;
+  g.header.stamp = stamp;
+  g.info.map_load_time = stamp;
+  g.info.resolution = static_cast<float>(m.resolution());
+  g.info.width = m.width();
+  g.info.height = m.height();
+  g.info.origin.position.x = m.geometry().origin_x;
+  g.info.origin.position.y = m.geometry().origin_y;
+  g.info.origin.orientation.w = 1.0;
+  g.data.resize(static_cast<size_t>(m.width()) * m.height());
+  for (size_t i = 0; i < g.data.size(); ++i) {
+    const int idx = static_cast<int>(i);
+    g.data[i] = m.observed(idx) ? static_cast<int8_t>(std::lround(100.0 * m.probability(idx))) : -1;
+  }
+  return g;
+}
+
+LocalMap::ConstPtr fromOccupancyGrid(const nav_msgs::OccupancyGrid& g, const LocalMapFeatureParams& p) {
+  const auto& q = g.info.origin.orientation;
+  if (std::fabs(q.x) > 1e-6 || std::fabs(q.y) > 1e-6 || std::fabs(q.z) > 1e-6)
+    throw std::invalid_argument("OccupancyGrid with a rotated origin is not supported");
+  if (!(g.info.resolution > 0.0f)) throw std::invalid_argument("OccupancyGrid resolution must be > 0");
+  if (g.data.size() != static_cast<size_t>(g.info.width) * g.info.height)
+    throw std::invalid_argument("OccupancyGrid data size " + std::to_string(g.data.size()) + " != width*height " +
+                                std::to_string(static_cast<size_t>(g.info.width) * g.info.height));
+  LocalMap::Geometry geom;
+  geom.resolution = g.info.resolution;
+  geom.width = static_cast<int>(g.info.width);
+  geom.height = static_cast<int>(g.info.height);
+  geom.origin_x = g.info.origin.position.x;
+  geom.origin_y = g.info.origin.position.y;
+  std::vector<float> lo(g.data.size());
+  std::vector<uint8_t> obs(g.data.size());
+  for (size_t i = 0; i < g.data.size(); ++i) {
+    const int v = g.data[i];
+    obs[i] = v >= 0;
+    const double pr = std::clamp(v < 0 ? 0.5 : v / 100.0, 0.01, 0.99);
+    lo[i] = static_cast<float>(std::log(pr / (1.0 - pr)));
+  }
+  return LocalMap::build(geom, std::move(lo), {}, {}, std::move(obs), p);
+}
+
+}  // namespace ros_conv
+}  // namespace ispace_mapshare
