@@ -34,7 +34,7 @@ generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 
 catkin_package(
   INCLUDE_DIRS include
-  LIBRARIES ispace_mapshare_core ispace_mapshare_ros
+  LIBRARIES ispace_mapshare_core ispace_mapshare_mrpt_plugin ispace_mapshare_slam ispace_mapshare_ros
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs message_runtime
   DEPENDS EIGEN3)
 
@@ -52,12 +52,36 @@ add_library(ispace_mapshare_core
   src/core/world.cpp
   src/core/yaml_util.cpp
   src/core/scenario.cpp
+  src/core/distributed_sensor_term.cpp
+  src/core/map_sharing.cpp
+  src/core/evaluation.cpp
 )
 target_include_directories(ispace_mapshare_core PUBLIC include ${EIGEN3_INCLUDE_DIR})
 target_link_libraries(ispace_mapshare_core PUBLIC yaml-cpp)
 
 target_link_libraries(ispace_mapshare_core PUBLIC opencv_core opencv_imgproc opencv_imgcodecs)
 target_include_directories(ispace_mapshare_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+
+target_sources(ispace_mapshare_core PRIVATE src/core/grid_map.cpp)
+
+# Guards around MRPT's map registry (no plugin inside: tests use it to prove the named error).
+add_library(ispace_mapshare_mrpt_registry src/core/mrpt_map_registry.cpp)
+target_include_directories(ispace_mapshare_mrpt_registry PUBLIC include)
+target_link_libraries(ispace_mapshare_mrpt_registry PUBLIC mrpt::maps mrpt::obs mrpt::system mrpt::config)
+target_compile_definitions(ispace_mapshare_mrpt_registry PRIVATE
+  ISPACE_MAPSHARE_PLUGIN_PATH="${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_LIB_DESTINATION}/libispace_mapshare_mrpt_plugin.so")
+
+# ---------------------------------------------------------------------------------------------
+# The MRPT plugin: map type + observation type adding the distributed-sensor term to the RBPF.
+add_library(ispace_mapshare_mrpt_plugin SHARED plugins/src/distributed_sensors_plugin.cpp)
+target_include_directories(ispace_mapshare_mrpt_plugin PUBLIC plugins/include include)
+target_link_libraries(ispace_mapshare_mrpt_plugin PUBLIC ispace_mapshare_core mrpt::maps mrpt::obs mrpt::opengl)
+
+# SLAM engine around MRPT's CMetricMapBuilderRBPF (ROS-free, used by node and replay).
+add_library(ispace_mapshare_slam src/core/slam_engine.cpp)
+target_include_directories(ispace_mapshare_slam PUBLIC include plugins/include)
+target_link_libraries(ispace_mapshare_slam PUBLIC ispace_mapshare_core ispace_mapshare_mrpt_plugin
+  ispace_mapshare_mrpt_registry mrpt::slam mrpt::maps mrpt::obs)
 
 # ---------------------------------------------------------------------------------------------
 # ROS layer: conversions, tools, nodes (thin shells around the core).
@@ -69,6 +93,13 @@ target_include_directories(ispace_mapshare_ros PUBLIC include ${catkin_INCLUDE_D
 target_link_libraries(ispace_mapshare_ros PUBLIC ispace_mapshare_core ${catkin_LIBRARIES})
 add_dependencies(ispace_mapshare_ros ${PROJECT_NAME}_generate_messages_cpp)
 
+target_sources(ispace_mapshare_ros PRIVATE src/ros/replay_tool.cpp)
+target_link_libraries(ispace_mapshare_ros PUBLIC ispace_mapshare_slam)
+target_compile_definitions(ispace_mapshare_ros PRIVATE ISPACE_MAPSHARE_SHARE_DIR="${PROJECT_SOURCE_DIR}")
+
+add_executable(mapshare_replay src/tools/replay_main.cpp)
+target_link_libraries(mapshare_replay ispace_mapshare_ros)
+
 add_executable(mapshare_simulate src/tools/simulate_main.cpp)
 target_link_libraries(mapshare_simulate ispace_mapshare_ros)
 
@@ -78,7 +109,7 @@ add_executable(mapshare_core_demo src/tools/core_demo_main.cpp src/tools/synthet
 target_include_directories(mapshare_core_demo PRIVATE src/tools)
 target_link_libraries(mapshare_core_demo ispace_mapshare_core)
 
-install(TARGETS ispace_mapshare_core ispace_mapshare_ros mapshare_core_demo mapshare_simulate
+install(TARGETS ispace_mapshare_core ispace_mapshare_mrpt_registry ispace_mapshare_mrpt_plugin ispace_mapshare_slam ispace_mapshare_ros mapshare_core_demo mapshare_simulate mapshare_replay
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})

@@ -4,6 +4,10 @@
 
 namespace ispace_mapshare {
 
+double correspondenceScore(const CorrespondenceResult& r, size_t n, double w) {
+  return n ? (r.matched_points - w * r.conflict_points) / static_cast<double>(n) : 0.0;
+}
+
 CorrespondenceResult countCorrespondences(const LocalMap& map, const std::vector<Point2>& scan,
                                           const CorrespondenceParams& p) {
   CorrespondenceResult r;
@@ -24,7 +28,10 @@ CorrespondenceResult countCorrespondences(const LocalMap& map, const std::vector
         for (int i = std::max(0, ci - rad); i <= std::min(w - 1, ci + rad); ++i)
           if (map.isStatic(j * w + i)) { hit = j * w + i; break; }
     }
-    if (hit < 0) continue;
+    if (hit < 0) {
+      if (map.probability(idx) < p.free_probability) ++r.conflict_points;
+      continue;
+    }
     ++r.matched_points;
     if (p.collect_cells) r.matched_cells.push_back(hit);
   }

@@ -18,8 +18,8 @@ LocalMapBuilder::LocalMapBuilder(const LocalMapBuilderParams& p) : p_(p) {
 
 void LocalMapBuilder::clear() {
   const size_t n = static_cast<size_t>(geom_.width) * geom_.height;
-  log_odds_.assign(n, 0.0f);
   hits_.assign(n, 0);
+  misses_.assign(n, 0);
   sum_x_.assign(n, 0.0);
   sum_y_.assign(n, 0.0);
   observed_.assign(n, 0);
@@ -27,12 +27,6 @@ void LocalMapBuilder::clear() {
   mark_.assign(n, 0);
   scan_stamp_ = 0;
   scans_ = 0;
-}
-
-void LocalMapBuilder::updateCell(int idx, double delta) {
-  const double v = std::clamp(log_odds_[idx] + delta, p_.log_odds_min, p_.log_odds_max);
-  log_odds_[idx] = static_cast<float>(v);
-  observed_[idx] = 1;
 }
 
 ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
@@ -65,8 +59,8 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
       const int idx = cellOf(beams.back().ex, beams.back().ey);
       if (mark_[idx] != scan_stamp_) {
         mark_[idx] = scan_stamp_;
-        updateCell(idx, p_.log_odds_hit);
-        if (hits_[idx] < 65535) ++hits_[idx];
+        observed_[idx] = 1;
+        ++hits_[idx];
       }
       sum_x_[idx] += beams.back().ex;
       sum_y_[idx] += beams.back().ey;
@@ -74,6 +68,7 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
     }
   }
   for (const Beam& bm : beams) {
+    if (!p_.clear_free_space) break;
     // Walk the ray in half-cell steps; stop before the end cell of a hit.
     const int steps = static_cast<int>(std::ceil(bm.len / (0.5 * res)));
     const int end_idx = cellOf(bm.ex, bm.ey);
@@ -83,7 +78,8 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
       if (bm.hit && idx == end_idx) break;
       if (mark_[idx] == scan_stamp_) continue;  // already updated (hit or miss) in this scan
       mark_[idx] = scan_stamp_;
-      updateCell(idx, p_.log_odds_miss);
+      observed_[idx] = 1;
+      ++misses_[idx];
     }
   }
   ++scans_;
@@ -91,7 +87,14 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
 }
 
 LocalMap::ConstPtr LocalMapBuilder::build() const {
-  const size_t n = log_odds_.size();
+  const size_t n = hits_.size();
+  std::vector<float> log_odds(n);
+  std::vector<uint16_t> hits(n);
+  for (size_t k = 0; k < n; ++k) {
+    const double pr = (hits_[k] + p_.prior_hits) / (hits_[k] + misses_[k] + p_.prior_hits + p_.prior_misses);
+    log_odds[k] = static_cast<float>(std::log(pr / (1.0 - pr)));
+    hits[k] = static_cast<uint16_t>(std::min<uint32_t>(hits_[k], 65535));
+  }
   std::vector<Point2> centroids(n);
   for (size_t k = 0; k < n; ++k) {
     if (sum_n_[k] > 0) {
@@ -102,7 +105,7 @@ LocalMap::ConstPtr LocalMapBuilder::build() const {
                       geom_.origin_y + (j + 0.5) * geom_.resolution};
     }
   }
-  return LocalMap::build(geom_, log_odds_, hits_, std::move(centroids), observed_, p_.features);
+  return LocalMap::build(geom_, std::move(log_odds), std::move(hits), std::move(centroids), observed_, p_.features);
 }
 
 }  // namespace ispace_mapshare

@@ -65,6 +65,21 @@ void SensorPoseFilter::initGlobal(const Point2& center, double radius, int n) {
   converged_streak_ = 0;
 }
 
+double SensorPoseFilter::priorLogDensity(const Pose2& x) const {
+  if (prior_global_) {
+    const double r = std::hypot(x.x - prior_mean_.x, x.y - prior_mean_.y);
+    return r <= prior_radius_ ? 0.0 : -0.5 * std::pow((r - prior_radius_) / (0.1 * prior_radius_), 2);
+  }
+  const double dx = (x.x - prior_mean_.x) / prior_sxy_, dy = (x.y - prior_mean_.y) / prior_sxy_;
+  const double dyaw = wrapAngle(x.yaw - prior_mean_.yaw) / prior_syaw_;
+  return -0.5 * (dx * dx + dy * dy + dyaw * dyaw);
+}
+
+double SensorPoseFilter::slopeLogLik(const SlopeResult& s) const {
+  if (!s.ok() || s.final_assoc_dist > p_.slope_max_pairing_distance) return p_.slope_miss_loglik;
+  return std::max(p_.slope_outlier_loglik, -0.5 * (s.diff / p_.slope_sigma) * (s.diff / p_.slope_sigma));
+}
+
 double SensorPoseFilter::evaluate(const LocalMap& map, const std::vector<Point2>& world, Particle& pt,
                                   std::vector<Point2>& local, int& matched, double& ratio,
                                   double& slope) {
@@ -73,7 +88,8 @@ double SensorPoseFilter::evaluate(const LocalMap& map, const std::vector<Point2>
   double ll = 0.0;
   SlopeResult s = compareSlope(rep, local, p_.slope);
   slope = s.ok() ? s.diff : std::numeric_limits<double>::quiet_NaN();
-  if (s.ok() && p_.slope_proposal) {
+  const Pose2 before = pt.pose;
+  if (s.ok() && p_.slope_proposal && s.final_assoc_dist <= p_.slope_max_pairing_distance) {
     // Rotate the particle about itself by the measured slope difference (the scan then agrees).
     pt.pose.yaw = wrapAngle(pt.pose.yaw - s.diff);
   }
@@ -84,18 +100,13 @@ double SensorPoseFilter::evaluate(const LocalMap& map, const std::vector<Point2>
   if (p_.slope_proposal || p_.refine) {
     transformPoints(pt.pose.inverse(), world, local);
     s = compareSlope(rep, local, p_.slope);
+    if (p_.prior_correction) ll += priorLogDensity(pt.pose) - priorLogDensity(before);
   }
-  if (s.ok()) {
-    ll += -0.5 * (s.diff / p_.slope_sigma) * (s.diff / p_.slope_sigma);
-  } else {
-    ll += p_.slope_miss_loglik;
-  }
+  ll += slopeLogLik(s);
   const CorrespondenceResult c = countCorrespondences(map, local, p_.correspondence);
   matched = c.matched_points;
   ratio = c.ratio;
-  // The matched count, over the whole scan: a pose that pushes points out of the local map must
-  // not look better for it (a ratio over the points inside the map would reward that).
-  ll += p_.match_weight * static_cast<double>(c.matched_points) / std::max<size_t>(1, world.size());
+  ll += p_.match_weight * correspondenceScore(c, world.size(), p_.conflict_weight);
   return ll;
 }
 

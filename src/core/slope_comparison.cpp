@@ -1,5 +1,6 @@
 #include "ispace_mapshare/core/slope_comparison.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -24,6 +25,25 @@ int nearestIndex(const std::vector<Point2>& pts, const Point2& q, double& d2_out
     if (d < bd) { bd = d; best = static_cast<int>(i); }
   }
   d2_out = bd;
+  return best;
+}
+// The point of the scan polyline around point i closest to q: beams are discrete, so the nearest
+// return is up to half a beam spacing from the spot that faces q; interpolating along the
+// neighbouring segments (when they are one surface: closer than max_gap) removes that error.
+Point2 pairedPoint(const std::vector<Point2>& pts, int i, const Point2& q, double max_gap = 0.2) {
+  Point2 best = pts[i];
+  double bd = dist2(best, q);
+  for (int j : {i - 1, i + 1}) {
+    if (j < 0 || j >= static_cast<int>(pts.size())) continue;
+    const Point2& a = pts[i];
+    const Point2& b = pts[j];
+    const double ex = b.x - a.x, ey = b.y - a.y, L2 = ex * ex + ey * ey;
+    if (L2 < 1e-12 || L2 > max_gap * max_gap) continue;
+    const double t = std::clamp(((q.x - a.x) * ex + (q.y - a.y) * ey) / L2, 0.0, 1.0);
+    const Point2 c{a.x + t * ex, a.y + t * ey};
+    const double d = dist2(c, q);
+    if (d < bd) { bd = d; best = c; }
+  }
   return best;
 }
 }  // namespace
@@ -52,9 +72,16 @@ SlopeResult compareSlope(const RepresentativePoints& rep, const std::vector<Poin
       out.assoc_dist1 = std::sqrt(d1);
       out.assoc_dist2 = std::sqrt(d2);
     }
-    const Point2& a = scan[i1];
-    const Point2& b = scan[i2];
-    if (i1 == i2 || dist2(a, b) < p.min_separation * p.min_separation) {
+    out.final_assoc_dist = std::sqrt(std::max(d1, d2));
+    if (i1 == i2) {
+      if (it == 0) { out.status = SlopeStatus::kDegenerate; return out; }
+      break;
+    }
+    // Sub-beam pairing on the moved scan, mapped back to the original scan's frame.
+    const Pose2 back = align.inverse();
+    const Point2 a = back.transform(pairedPoint(moved, i1, rep.p1));
+    const Point2 b = back.transform(pairedPoint(moved, i2, rep.p2));
+    if (dist2(a, b) < p.min_separation * p.min_separation) {
       if (it == 0) { out.status = SlopeStatus::kDegenerate; return out; }
       break;
     }

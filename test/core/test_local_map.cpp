@@ -67,7 +67,7 @@ TEST(LocalMapBuilder, WithoutClearingThePersonWouldStay) {
   const Pose2 sensor{0.3, 0.3, deg2rad(45)};
   const Point2 a{1.0, 3.5}, b{3.5, 1.0};
   LocalMapBuilderParams p;
-  p.log_odds_miss = 0.0;
+  p.clear_free_space = false;
   const auto m = synthetic::buildLocalMap(w, sensor, 50, 7, true, a, b, p);
   const Pose2 inv = sensor.inverse();
   int trail = 0;

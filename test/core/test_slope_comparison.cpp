@@ -12,6 +12,29 @@ struct Scene {
   World2D world = synthetic::lShapedRoom();
   Pose2 sensor{0.3, 0.3, deg2rad(45)};
   LocalMap::ConstPtr map = synthetic::buildLocalMap(world, sensor, 30, 11, false);
+
+  // Whether the robot laser (270 deg, 5 m) at \a robot sees the world point \a q directly.
+  bool visible(const Pose2& robot, const Point2& q) const {
+    const double d = std::hypot(q.x - robot.x, q.y - robot.y);
+    const double a = std::atan2(q.y - robot.y, q.x - robot.x);
+    if (d > 4.8 || std::fabs(wrapAngle(a - robot.yaw)) > deg2rad(130)) return false;
+    return world.raycast({robot.x, robot.y}, a, 10.0) > d - 0.15;
+  }
+  // Robot poses on a grid over the room, filtered by how many representative points they see.
+  std::vector<Pose2> robotPoses(int seen) const {
+    const Point2 p1 = sensor.transform(map->representativePoints().p1);
+    const Point2 p2 = sensor.transform(map->representativePoints().p2);
+    std::vector<Pose2> out;
+    for (double x = 0.6; x < 7.6; x += 0.7)
+      for (double y = 0.6; y < 7.6; y += 0.7)
+        for (double yaw = -kPi; yaw < kPi; yaw += kPi / 3) {
+          if (x > 4.0 && y > 4.0) continue;  // outside the L
+          const Pose2 r{x, y, yaw};
+          if (std::hypot(x - 2.0, y - 2.0) < 0.5 || std::hypot(x - 6.5, y - 1.0) < 0.8) continue;
+          if (visible(r, p1) + visible(r, p2) == seen) out.push_back(r);
+        }
+    return out;
+  }
 };
 }  // namespace
 
@@ -19,8 +42,13 @@ TEST(SlopeComparison, RecoversKnownYawOffset) {
   Scene sc;
   ASSERT_TRUE(sc.map->representativePoints().valid);
   std::mt19937_64 rng(5);
-  // Robot poses from which both representative points (on the walls x = 0 and y = 0) are in view.
-  for (const Pose2 robot : {Pose2{1.5, 2.5, kPi}, Pose2{1.0, 1.5, deg2rad(160)}, Pose2{0.8, 3.5, deg2rad(-120)}}) {
+  // Robot poses from which both representative points are in view.
+  const auto poses = sc.robotPoses(2);
+  ASSERT_GE(poses.size(), 10u);
+  int n = 0, within = 0;
+  std::string log;
+  for (size_t k = 0; k < poses.size(); k += std::max<size_t>(1, poses.size() / 16)) {
+    const Pose2 robot = poses[k];
     const auto world = synthetic::robotScanWorld(sc.world, robot, rng);
     for (double off_deg : {5.0, -5.0}) {
       // A sensor pose whose yaw is too large by off: the scan appears rotated by -off.
@@ -29,35 +57,52 @@ TEST(SlopeComparison, RecoversKnownYawOffset) {
       transformPoints(wrong.inverse(), world, local);
       const SlopeResult r = compareSlope(sc.map->representativePoints(), local);
       ASSERT_TRUE(r.ok()) << toString(r.status);
-      EXPECT_NEAR(rad2deg(r.diff), off_deg, 0.5) << "robot at " << robot.x << "," << robot.y;
+      const double err = std::fabs(rad2deg(r.diff) - off_deg);
+      ++n;
+      within += err <= 0.5;
+      EXPECT_LT(err, 1.0) << "robot at " << robot.x << "," << robot.y;
+      log += std::to_string(err) + " ";
     }
   }
+  // Discrete beams and cell centroids leave a few tenths of a degree in unlucky geometry.
+  EXPECT_GE(within, n * 9 / 10) << log;
 }
 
 TEST(SlopeComparison, ZeroOffsetGivesZero) {
   Scene sc;
   std::mt19937_64 rng(6);
-  const auto world = synthetic::robotScanWorld(sc.world, {1.5, 2.5, kPi}, rng);
+  const auto poses = sc.robotPoses(2);
+  ASSERT_FALSE(poses.empty());
+  const auto world = synthetic::robotScanWorld(sc.world, poses.front(), rng);
   std::vector<Point2> local;
   transformPoints(sc.sensor.inverse(), world, local);
   const SlopeResult r = compareSlope(sc.map->representativePoints(), local);
   ASSERT_TRUE(r.ok());
   EXPECT_NEAR(rad2deg(r.diff), 0.0, 0.5);
+  EXPECT_LT(r.final_assoc_dist, 0.1);
 }
 
 TEST(SlopeComparison, RepresentativePointOutOfViewIsAWrongPairing) {
-  // From here the near representative point is in the robot's blind wedge: the nearest scan
-  // point lies on another part of the wall and the paper's comparison reads a false slope. This
-  // is what the matched-cell evaluation (Fig. 5(3)) must catch; the test pins the behaviour.
+  // From these poses one representative point is out of the robot's view: the nearest scan
+  // point lies on another structure and the paper's comparison pairs wrongly. The pairing
+  // distance that remains after rotation compensation exposes it (the filter then treats the
+  // slope as unmeasured, and the matched-cell evaluation of Fig. 5(3) decides).
   Scene sc;
   std::mt19937_64 rng(6);
-  const auto world = synthetic::robotScanWorld(sc.world, {2.0, 1.0, 0.3}, rng);
-  std::vector<Point2> local;
-  transformPoints(sc.sensor.inverse(), world, local);
-  const SlopeResult r = compareSlope(sc.map->representativePoints(), local);
-  ASSERT_TRUE(r.ok());
-  EXPECT_GT(r.assoc_dist2, 0.5);
-  EXPECT_GT(std::fabs(rad2deg(r.diff)), 3.0);
+  int wrong = 0, flagged = 0;
+  const auto poses = sc.robotPoses(1);
+  ASSERT_GE(poses.size(), 10u);
+  for (const Pose2& robot : poses) {
+    const auto world = synthetic::robotScanWorld(sc.world, robot, rng);
+    std::vector<Point2> local;
+    transformPoints(sc.sensor.inverse(), world, local);
+    const SlopeResult r = compareSlope(sc.map->representativePoints(), local);
+    if (!r.ok() || std::fabs(rad2deg(r.diff)) < 1.0) continue;
+    ++wrong;
+    flagged += r.final_assoc_dist > 0.3;
+  }
+  ASSERT_GT(wrong, 5);
+  EXPECT_GE(flagged, wrong * 8 / 10) << flagged << " of " << wrong << " wrong pairings flagged";
 }
 
 TEST(SlopeComparison, DegenerateCasesGiveNoMeasurementNotNaN) {

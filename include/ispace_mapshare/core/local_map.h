@@ -94,6 +94,11 @@ class LocalMap {
   const std::vector<StaticCell>& staticCells() const { return static_cells_; }
   const RepresentativePoints& representativePoints() const { return rep_; }
   const LocalMapFeatureParams& featureParams() const { return fparams_; }
+  /** \brief The raw per-cell data the map was built from (for serialization). */
+  const std::vector<float>& logOddsData() const { return log_odds_; }
+  const std::vector<uint16_t>& hitsData() const { return hits_; }
+  const std::vector<Point2>& centroidsData() const { return centroids_; }
+  const std::vector<uint8_t>& observedData() const { return observed_; }
   /** \brief Static cell slot of a cell index (-1 if not static). */
   int staticSlot(int idx) const { return static_slot_[idx]; }
 

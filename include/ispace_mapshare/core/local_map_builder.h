@@ -1,6 +1,12 @@
 /** \file
- * \brief Builds a fixed sensor's static local map from its own scans (paper §II.b): log-odds
- * occupancy with free-space ray clearing, so people walking by fade out while walls stay.
+ * \brief Builds a fixed sensor's static local map from its own scans (paper §II.b).
+ *
+ * A fixed sensor sees the same scene thousands of times, so a cell's occupancy is its hit
+ * frequency: scans whose beam ended in it over scans that observed it (ended in it or passed
+ * through it: free-space ray clearing), with a small Beta prior. People walking by occupy a
+ * cell in a few percent of the scans and fade out; walls stay, including walls seen at grazing
+ * angles, which a log-odds update with clearing erodes (hit in a third of the scans, passed
+ * through in the rest).
  */
 #pragma once
 
@@ -15,12 +21,19 @@ namespace ispace_mapshare {
 struct LocalMapBuilderParams {
   double resolution = 0.1;     ///< cell size (m); the paper uses 100 mm
   double max_range = 5.0;      ///< monitoring range (m): returns beyond it are not inserted
-  double log_odds_hit = 0.85;  ///< added to a cell a beam ends in
-  double log_odds_miss = -0.4; ///< added to each cell a beam passes through
-  double log_odds_min = -4.0;
-  double log_odds_max = 3.5;
+  bool clear_free_space = true;    ///< count the cells beams pass through as observed free
   bool clear_on_no_return = true;  ///< +Inf / beyond max_range clears the ray up to max_range
-  LocalMapFeatureParams features;
+  double prior_hits = 0.5;         ///< Beta prior of the hit frequency (pseudo-counts)
+  double prior_misses = 2.0;
+  LocalMapFeatureParams features = staticDefaults();
+
+  /** A cell hit in a quarter of the scans that observed it (and in at least 3) is static. */
+  static LocalMapFeatureParams staticDefaults() {
+    LocalMapFeatureParams f;
+    f.static_probability = 0.25;
+    f.min_hits = 3;
+    return f;
+  }
 };
 
 class LocalMapBuilder {
@@ -39,12 +52,10 @@ class LocalMapBuilder {
   void clear();
 
  private:
-  void updateCell(int idx, double delta);
 
   LocalMapBuilderParams p_;
   LocalMap::Geometry geom_;
-  std::vector<float> log_odds_;
-  std::vector<uint16_t> hits_;
+  std::vector<uint32_t> hits_, misses_;
   std::vector<double> sum_x_, sum_y_;
   std::vector<uint8_t> observed_;
   std::vector<uint32_t> sum_n_;              ///< beams averaged into the centroid

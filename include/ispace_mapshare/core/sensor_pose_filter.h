@@ -34,9 +34,20 @@ struct SensorPoseFilterParams {
   uint64_t seed = 1;
   double slope_sigma = deg2rad(3.0);  ///< std-dev of the slope-difference likelihood (rad)
   double slope_miss_loglik = -2.0;    ///< log-likelihood when the slope cannot be measured
-  double match_weight = 20.0;         ///< log-likelihood per unit of matched points / scan points
-  bool slope_proposal = true;         ///< rotate each particle by its slope difference first
+  /** A slope whose pairing stays farther than this (m) after rotation compensation is a wrong
+   * pairing: it counts as unmeasured (paper §III.b: the two points "may not be correct"). */
+  double slope_max_pairing_distance = 0.3;
+  /** Outlier floor of the slope log-likelihood (a robust Gaussian): one wrong slope cannot
+   * outweigh many matched cells. */
+  double slope_outlier_loglik = -4.5;
+  double match_weight = 20.0;         ///< log-likelihood per unit of correspondenceScore()
+  double conflict_weight = 1.0;       ///< a conflicting point cancels this many matched ones
+  bool slope_proposal = false;        ///< rotate each particle by its slope difference first
   bool refine = true;                 ///< align each particle with the local map (step 2)
+  /** Weight a refined particle by prior(refined) / prior(before) (the importance correction
+   * of a deterministic move): along a featureless corridor the alignment may slide, and the
+   * prior then keeps the particle near the initial guess. */
+  bool prior_correction = true;
   double min_match_ratio = 0.15;      ///< best particle below this -> comparison rejected
   double jitter_xy = 0.03;            ///< roughening after resampling (m)
   double jitter_yaw = deg2rad(0.5);   ///< (rad)
@@ -103,6 +114,8 @@ class SensorPoseFilter {
   double evaluate(const LocalMap& map, const std::vector<Point2>& world, Particle& pt,
                   std::vector<Point2>& scratch, int& matched, double& ratio, double& slope);
   void computeEstimate();
+  double priorLogDensity(const Pose2& x) const;
+  double slopeLogLik(const SlopeResult& s) const;
   void resample();
   Pose2 drawPrior();
 

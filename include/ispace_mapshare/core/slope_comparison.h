@@ -38,6 +38,10 @@ struct SlopeResult {
   Point2 s1, s2;            ///< scan points paired with p1, p2 (first association, sensor frame)
   double assoc_dist1 = 0.0; ///< |s1 - p1| at the first association
   double assoc_dist2 = 0.0;
+  /** Largest distance between a representative point and its paired scan point after the
+   * last iteration (rotation compensated): large = the pairing is wrong (a representative
+   * point out of the robot's view, another structure taken for it). */
+  double final_assoc_dist = 0.0;
   bool ok() const { return status == SlopeStatus::kOk; }
 };
 

@@ -1,0 +1,114 @@
+/** \file
+ * \brief The paper's Fig. 5 pipeline for one robot and N fixed sensors, ROS-free: local maps
+ * from the sensors' scans, monitoring-area gating, a comparison every `comparison_distance` of
+ * robot travel (Fig. 5(1) + 5(3) on the sensor's filter), the sensors handed to the SLAM term
+ * (Fig. 5(2)), and a final re-evaluation against the final robot trajectory.
+ */
+#pragma once
+
+#include <functional>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "ispace_mapshare/core/calibration.h"
+#include "ispace_mapshare/core/distributed_sensor_term.h"
+#include "ispace_mapshare/core/local_map_builder.h"
+#include "ispace_mapshare/core/sensor_pose_filter.h"
+
+namespace ispace_mapshare {
+
+/** \brief The three systems the paper compares (experiments A/B/C). */
+enum class MapSharingMode {
+  kProposed,   ///< slope comparison + matched cells (+ refinement), term in the RBPF
+  kCountOnly,  ///< conventional matching: matched-cell count only, in the filters and the RBPF
+  kNone,       ///< plain FastSLAM: no term in the RBPF (sensors still estimated, for reference)
+};
+const char* toString(MapSharingMode m);
+bool parseMapSharingMode(const std::string& s, MapSharingMode& out);
+
+struct MapSharingParams {
+  MapSharingMode mode = MapSharingMode::kProposed;
+  double comparison_distance = 0.5;   ///< robot travel between comparisons, per sensor (m)
+  double default_monitoring_range = 5.0;  ///< when neither the config nor the scan gives one
+  int local_map_rebuild_scans = 20;   ///< rebuild a local map after this many new sensor scans
+  int min_local_map_scans = 10;       ///< a sensor with fewer scans is not compared yet
+  bool final_refinement = true;       ///< joint alignment of all stored scans at finalize()
+  size_t max_stored_scans = 60;       ///< per sensor, for the final re-evaluation
+  LocalMapBuilderParams local_map;
+  SensorPoseFilterParams filter;
+  AlignmentParams final_alignment;
+  double confidence_sigma_ref = 0.05; ///< see sensorConfidence()
+};
+
+/** \brief What is known of one sensor. */
+struct SensorStatus {
+  SensorConfig config;
+  SensorEstimate estimate;  ///< of the filter (state unseen until the first comparison)
+  Pose2 final_pose;         ///< after finalize(): refined against the final trajectory
+  bool finalized = false;
+  size_t scans = 0;         ///< own scans received
+  size_t rejected_scans = 0;
+  ScanError last_scan_error = ScanError::kOk;
+  std::vector<ComparisonRecord> comparisons;
+  /** The paper's estimator: the filter estimate at the comparison with most matched cells. */
+  Pose2 most_matched_pose;
+  int most_matched_cells = -1;
+};
+
+class MapSharing {
+ public:
+  MapSharing(const std::vector<SensorConfig>& sensors, const MapSharingParams& p);
+
+  /** \brief A fixed sensor's own scan (sensor frame). Bad scans are counted and dropped. */
+  ScanError addSensorScan(size_t sensor_index, const LaserScan2D& scan);
+
+  /** \brief The sensors the robot particle filter should compare with at \a robot_pose: in
+   * range, with a local map, and with their confidence (0 in mode kNone). */
+  std::vector<SharedSensor> sensorsForSlam(const Pose2& robot_pose) const;
+
+  /** \brief One robot scan at its SLAM pose (map frame); runs the comparisons that are due.
+   * Returns the indices of the sensors compared. */
+  std::vector<size_t> onRobotScan(double stamp, const Pose2& robot_pose, const std::vector<Point2>& scan_in_base);
+
+  /** \brief Re-evaluates every visited sensor against the final trajectory (\a pose_at returns
+   * false for an unknown stamp): the estimates then hold in the saved map. */
+  void finalize(const std::function<bool(double, Pose2&)>& pose_at);
+
+  /** \brief The robot scans kept for sensor \a i (stamp, points in base_link). */
+  std::vector<std::pair<double, const std::vector<Point2>*>> storedScans(size_t i) const;
+
+  size_t size() const { return sensors_.size(); }
+  const SensorStatus& status(size_t i) const { return sensors_[i].status; }
+  LocalMap::ConstPtr localMap(size_t i) const;
+  const SensorPoseFilter* filter(size_t i) const { return sensors_[i].filter.get(); }
+  /** \brief The calibration to save (final poses when finalized, else the filter means). */
+  Calibration calibration(const std::string& frame_id = "map") const;
+  /** \brief Re-initialises one sensor's filter (its local map is kept). */
+  void resetSensor(size_t i);
+  const MapSharingParams& params() const { return p_; }
+
+ private:
+  struct Sensor {
+    SensorStatus status;
+    LocalMapBuilder builder;
+    mutable LocalMap::ConstPtr map;
+    mutable size_t map_scans = 0;  ///< builder scans when map was built
+    std::unique_ptr<SensorPoseFilter> filter;
+    bool has_last = false;
+    Pose2 last_compare_robot;
+    double range = 5.0;
+    struct Stored { double stamp; std::vector<Point2> scan_in_base; };
+    std::vector<Stored> stored;
+    explicit Sensor(const LocalMapBuilderParams& lp) : builder(lp) {}
+  };
+  LocalMap::ConstPtr currentMap(const Sensor& s) const;
+  Pose2 currentPose(const Sensor& s) const;
+  void initFilter(Sensor& s, size_t index);
+
+  MapSharingParams p_;
+  std::vector<Sensor> sensors_;
+};
+
+}  // namespace ispace_mapshare

@@ -1,0 +1,87 @@
+/** \file
+ * \brief ROS-free wrapper of MRPT's CMetricMapBuilderRBPF (grid-based FastSLAM), shared by the
+ * SLAM node and the offline replay. It appends the distributed-sensor observation (the plugin's
+ * term) to the sensory frame while sensors are in range.
+ */
+#pragma once
+
+#include <Eigen/Core>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "ispace_mapshare/core/distributed_sensor_term.h"
+#include "ispace_mapshare/core/geometry.h"
+#include "ispace_mapshare/core/grid_map.h"
+#include "ispace_mapshare/core/laser_scan.h"
+
+namespace ispace_mapshare {
+
+struct SlamEngineParams {
+  std::string ini_file;          ///< MRPT ini ([MappingApplication], [MotionModel])
+  int particles = 0;             ///< overrides sampleSize when > 0
+  uint64_t seed = 1;             ///< MRPT's global random generator is seeded with it
+  double robot_max_range = 5.0;  ///< robot returns beyond this are not used (paper: 5 m)
+  bool distributed_sensor_term = true;  ///< append the distributed-sensor observation when given
+  /** Scale of the plugin term set at run time (1 = as in the ini); lets one ini serve the
+   * comparison modes. */
+  double term_scale = 1.0;
+};
+
+/** \brief One processed robot scan, for trajectories re-evaluated against the final map. */
+struct ScanRecord {
+  double stamp = 0.0;
+  Pose2 odom;        ///< odom -> base_link at the stamp
+  int keyframe = -1; ///< index into the particle paths of the last RBPF step at or before it
+};
+
+class SlamEngine {
+ public:
+  /** \brief Loads the ini, checks that every requested map type is registered (throws
+   * MapTypeError naming it), initialises the RBPF at the origin. */
+  explicit SlamEngine(const SlamEngineParams& p);
+  ~SlamEngine();
+  SlamEngine(const SlamEngine&) = delete;
+  SlamEngine& operator=(const SlamEngine&) = delete;
+
+  /** \brief Feeds one robot scan with the odometry (odom -> base_link) at its stamp and the
+   * laser's pose on base_link. \a sensors are the fixed sensors in range (may be empty).
+   * Returns true if the particle filter ran (the robot moved enough). */
+  bool processScan(const LaserScan2D& scan, const Pose2& odom, const Pose2& laser_on_base,
+                   const std::vector<SharedSensor>& sensors);
+
+  /** \brief Current pose of base_link in the map: the best particle at the last RBPF step,
+   * moved by the odometry since. */
+  Pose2 currentPose() const;
+  /** \brief map -> odom such that map -> odom -> base_link = currentPose(). */
+  Pose2 mapToOdom() const;
+  /** \brief Weighted covariance of the particles' last poses (x, y, yaw). */
+  Eigen::Matrix3d poseCovariance() const;
+  std::vector<Pose2> particlePoses() const;
+  /** \brief Index of the most likely particle. */
+  size_t bestParticle() const;
+  /** \brief The best particle's occupancy grid. */
+  GridMap map() const;
+  /** \brief Pose of base_link for every processed scan, along the *current* best particle's
+   * path (call at the end for the trajectory that matches the final map). */
+  std::vector<std::pair<double, Pose2>> trajectory() const;
+  const std::vector<ScanRecord>& scans() const { return scans_; }
+  /** \brief Number of RBPF steps so far. */
+  int keyframes() const { return keyframes_; }
+  /** \brief Whether the ini contains the plugin map (the term is live). */
+  bool hasDistributedSensorsMap() const { return has_plugin_map_; }
+  const SlamEngineParams& params() const { return p_; }
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  SlamEngineParams p_;
+  std::vector<ScanRecord> scans_;
+  std::vector<Pose2> kf_odom_;  ///< odometry at each RBPF step
+  int keyframes_ = 0;
+  bool has_plugin_map_ = false;
+  bool have_odom_ = false;
+  Pose2 last_odom_;
+};
+
+}  // namespace ispace_mapshare

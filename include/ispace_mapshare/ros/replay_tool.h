@@ -1,0 +1,34 @@
+/** \file
+ * \brief mapshare_replay: one process, rosbag C++ API, as fast as the CPU allows, the same core
+ * classes as the nodes (SlamEngine + MapSharing); writes calibration, trajectory, map, reports.
+ */
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "ispace_mapshare/core/map_sharing.h"
+
+namespace ispace_mapshare {
+
+struct ReplayOptions {
+  std::string bag, sensors_yaml, ground_truth, ground_truth_tum, ini, out_dir;
+  MapSharingMode mode = MapSharingMode::kProposed;
+  int particles = 0;  ///< 0 = the ini's
+  uint64_t seed = 1;
+  std::string scan_topic = "/scan";
+  std::string tf_topic = "/tf", tf_static_topic = "/tf_static";
+  std::string odom_frame = "odom", base_frame = "base_link", laser_frame = "laser";
+  double robot_max_range = 5.0;
+  bool figures = true;
+  bool quiet = false;
+};
+
+/** \brief Parses the command line (exits on --help); returns false and prints why on bad input. */
+bool parseReplayArgs(int argc, char** argv, ReplayOptions& o);
+/** \brief Runs the replay; returns the process exit code. */
+int runReplay(const ReplayOptions& o);
+/** \brief main(): parse + run. */
+int runReplayTool(int argc, char** argv);
+
+}  // namespace ispace_mapshare

@@ -1,0 +1,227 @@
+#include "ispace_mapshare/core/map_sharing.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace ispace_mapshare {
+
+const char* toString(MapSharingMode m) {
+  switch (m) {
+    case MapSharingMode::kProposed: return "proposed";
+    case MapSharingMode::kCountOnly: return "count_only";
+    case MapSharingMode::kNone: return "none";
+  }
+  return "unknown";
+}
+
+bool parseMapSharingMode(const std::string& s, MapSharingMode& out) {
+  for (auto m : {MapSharingMode::kProposed, MapSharingMode::kCountOnly, MapSharingMode::kNone})
+    if (s == toString(m)) { out = m; return true; }
+  return false;
+}
+
+MapSharing::MapSharing(const std::vector<SensorConfig>& sensors, const MapSharingParams& p) : p_(p) {
+  if (p_.mode == MapSharingMode::kCountOnly) {
+    // The paper's conventional matching: the count of matched cells is the only likelihood.
+    p_.filter.slope_proposal = false;
+    p_.filter.refine = false;
+    p_.filter.slope_sigma = 1e9;
+    p_.filter.slope_miss_loglik = 0.0;
+  }
+  sensors_.reserve(sensors.size());
+  for (const auto& c : sensors) {
+    LocalMapBuilderParams lp = p_.local_map;
+    const double range = c.monitoring_range > 0.0 ? c.monitoring_range : p_.default_monitoring_range;
+    lp.max_range = range;
+    sensors_.emplace_back(lp);
+    sensors_.back().status.config = c;
+    sensors_.back().range = range;
+    sensors_.back().status.estimate.mean = sensors_.back().status.estimate.best = c.initial_pose;
+    sensors_.back().status.estimate.slope_diff = std::numeric_limits<double>::quiet_NaN();
+  }
+}
+
+ScanError MapSharing::addSensorScan(size_t i, const LaserScan2D& scan) {
+  Sensor& s = sensors_.at(i);
+  const ScanError e = s.builder.insertScan(scan);
+  if (e != ScanError::kOk) {
+    ++s.status.rejected_scans;
+    s.status.last_scan_error = e;
+  } else {
+    ++s.status.scans;
+  }
+  return e;
+}
+
+LocalMap::ConstPtr MapSharing::currentMap(const Sensor& s) const {
+  const size_t n = s.builder.scanCount();
+  if (n < static_cast<size_t>(std::max(1, p_.min_local_map_scans))) return s.map;
+  if (!s.map || n >= s.map_scans + static_cast<size_t>(std::max(1, p_.local_map_rebuild_scans))) {
+    s.map = s.builder.build();
+    s.map_scans = n;
+  }
+  return s.map;
+}
+
+LocalMap::ConstPtr MapSharing::localMap(size_t i) const { return currentMap(sensors_.at(i)); }
+
+Pose2 MapSharing::currentPose(const Sensor& s) const {
+  if (s.status.finalized) return s.status.final_pose;
+  if (s.filter && s.status.estimate.accepted > 0) return s.status.estimate.mean;
+  return s.status.config.initial_pose;
+}
+
+void MapSharing::initFilter(Sensor& s, size_t index) {
+  SensorPoseFilterParams fp = p_.filter;
+  fp.seed = p_.filter.seed * 7919 + index;  // independent, deterministic per sensor
+  s.filter = std::make_unique<SensorPoseFilter>(fp);
+  const SensorConfig& c = s.status.config;
+  if (c.has_initial_pose) {
+    s.filter->initAround(c.initial_pose, c.sigma_xy, c.sigma_yaw);
+  } else {
+    s.filter->initGlobal({s.last_compare_robot.x, s.last_compare_robot.y}, s.range, 10 * fp.num_particles);
+  }
+}
+
+std::vector<SharedSensor> MapSharing::sensorsForSlam(const Pose2& robot) const {
+  std::vector<SharedSensor> out;
+  if (p_.mode == MapSharingMode::kNone) return out;
+  for (const Sensor& s : sensors_) {
+    if (!s.filter || s.status.estimate.accepted == 0) continue;
+    const Pose2 sp = s.status.estimate.best;
+    if (std::hypot(robot.x - sp.x, robot.y - sp.y) > s.range) continue;
+    const auto map = currentMap(s);
+    if (!map) continue;
+    SharedSensor sh;
+    sh.id = s.status.config.id;
+    sh.pose = sp;  // the paper: the highest-likelihood particle of Fig. 5(1)
+    sh.confidence = sensorConfidence(s.status.estimate.covariance, true, p_.confidence_sigma_ref);
+    sh.map = map;
+    sh.slope_term = p_.mode == MapSharingMode::kProposed;
+    out.push_back(sh);
+  }
+  return out;
+}
+
+std::vector<size_t> MapSharing::onRobotScan(double stamp, const Pose2& robot, const std::vector<Point2>& scan_in_base) {
+  std::vector<size_t> compared;
+  if (!robot.isFinite() || scan_in_base.empty()) return compared;
+  std::vector<Point2> world;
+  for (size_t i = 0; i < sensors_.size(); ++i) {
+    Sensor& s = sensors_[i];
+    if (s.status.finalized) continue;
+    // The monitoring area is anchored at the initial guess, as in the paper: anchoring it at
+    // the moving estimate is a feedback loop (along a corridor the estimate follows the robot,
+    // the robot stays "in range", the estimate slides further).
+    const Pose2 anchor = s.status.config.has_initial_pose ? s.status.config.initial_pose : currentPose(s);
+    const bool in_area = !s.status.config.has_initial_pose && !s.filter
+                             ? true
+                             : std::hypot(robot.x - anchor.x, robot.y - anchor.y) <= s.range;
+    if (!in_area) continue;
+    if (s.has_last && std::hypot(robot.x - s.last_compare_robot.x, robot.y - s.last_compare_robot.y) < p_.comparison_distance)
+      continue;
+    const auto map = currentMap(s);
+    if (!map) continue;  // not enough own scans yet
+    s.has_last = true;
+    s.last_compare_robot = robot;
+    if (!s.filter) initFilter(s, i);
+    if (world.empty()) transformPoints(robot, scan_in_base, world);
+    const ComparisonRecord rec = s.filter->update(*map, world, stamp);
+    s.status.estimate = s.filter->estimate();
+    s.status.comparisons.push_back(rec);
+    if (rec.accepted && rec.matched_cells > s.status.most_matched_cells) {
+      s.status.most_matched_cells = rec.matched_cells;
+      s.status.most_matched_pose = rec.mean;
+    }
+    if (s.stored.size() < p_.max_stored_scans) s.stored.push_back({stamp, scan_in_base});
+    compared.push_back(i);
+  }
+  return compared;
+}
+
+void MapSharing::finalize(const std::function<bool(double, Pose2&)>& pose_at) {
+  for (Sensor& s : sensors_) {
+    if (!s.filter || s.status.estimate.accepted == 0) continue;
+    const auto map = currentMap(s);
+    Pose2 est = s.status.estimate.mean;
+    if (p_.final_refinement && map && p_.mode != MapSharingMode::kCountOnly) {
+      // All the robot scans that fell in the monitoring area, placed by the final trajectory,
+      // aligned jointly with the local map from two candidates: the filter's mean and the
+      // estimate at the comparison with the most matched cells (the paper's estimator). The
+      // candidate whose alignment scores best over all scans wins.
+      std::vector<Point2> world, tmp, local;
+      for (const auto& st : s.stored) {
+        Pose2 rp;
+        if (!pose_at(st.stamp, rp)) continue;
+        transformPoints(rp, st.scan_in_base, tmp);
+        world.insert(world.end(), tmp.begin(), tmp.end());
+      }
+      if (!world.empty()) {
+        AlignmentParams ap = p_.final_alignment;
+        ap.min_inliers = std::max(ap.min_inliers, 50);
+        std::vector<Pose2> candidates{s.status.estimate.mean};
+        if (s.status.most_matched_cells >= 0) candidates.push_back(s.status.most_matched_pose);
+        double best_score = -std::numeric_limits<double>::max();
+        for (const Pose2& c : candidates) {
+          const AlignmentResult a = alignToLocalMap(*map, world, c, ap);
+          const Pose2 cand = a.updated && a.pose.isFinite() && std::hypot(a.pose.x - c.x, a.pose.y - c.y) < 0.5 ? a.pose : c;
+          transformPoints(cand.inverse(), world, local);
+          const CorrespondenceResult cr = countCorrespondences(*map, local, p_.filter.correspondence);
+          const double score = correspondenceScore(cr, world.size(), p_.filter.conflict_weight);
+          if (score > best_score) {
+            best_score = score;
+            est = cand;
+            s.status.estimate.matched_cells = cr.matched_points;
+          }
+        }
+      }
+    }
+    s.status.final_pose = est;
+    s.status.finalized = true;
+  }
+}
+
+std::vector<std::pair<double, const std::vector<Point2>*>> MapSharing::storedScans(size_t i) const {
+  std::vector<std::pair<double, const std::vector<Point2>*>> out;
+  for (const auto& st : sensors_.at(i).stored) out.push_back({st.stamp, &st.scan_in_base});
+  return out;
+}
+
+Calibration MapSharing::calibration(const std::string& frame_id) const {
+  Calibration c;
+  c.frame_id = frame_id;
+  for (const Sensor& s : sensors_) {
+    CalibrationEntry e;
+    e.id = s.status.config.id;
+    e.frame = s.status.config.frame;
+    const bool seen = s.filter && s.status.estimate.accepted > 0;
+    e.pose = seen ? currentPose(s) : s.status.config.initial_pose;
+    e.covariance = seen ? s.status.estimate.covariance : Eigen::Matrix3d::Zero();
+    if (!seen) {
+      const double sx = s.status.config.sigma_xy, sy = s.status.config.sigma_yaw;
+      e.covariance.diagonal() << sx * sx, sx * sx, sy * sy;
+    }
+    e.matched_cells = seen ? s.status.estimate.matched_cells : 0;
+    e.slope_diff_deg = seen && std::isfinite(s.status.estimate.slope_diff) ? rad2deg(s.status.estimate.slope_diff)
+                                                                             : std::numeric_limits<double>::quiet_NaN();
+    e.state = seen ? s.status.estimate.state : SensorState::kUnseen;
+    c.sensors.push_back(e);
+  }
+  return c;
+}
+
+void MapSharing::resetSensor(size_t i) {
+  Sensor& s = sensors_.at(i);
+  s.filter.reset();
+  s.has_last = false;
+  s.stored.clear();
+  s.status.comparisons.clear();
+  s.status.finalized = false;
+  s.status.most_matched_cells = -1;
+  s.status.estimate = SensorEstimate{};
+  s.status.estimate.mean = s.status.estimate.best = s.status.config.initial_pose;
+  s.status.estimate.slope_diff = std::numeric_limits<double>::quiet_NaN();
+}
+
+}  // namespace ispace_mapshare

@@ -1,0 +1,62 @@
+#include "ispace_mapshare/core/mrpt_map_registry.h"
+
+#include <mrpt/config/CConfigFile.h>
+#include <mrpt/maps/TMetricMapTypesRegistry.h>
+#include <mrpt/system/filesystem.h>
+#include <mrpt/system/os.h>
+
+#include <sstream>
+
+namespace ispace_mapshare {
+
+std::vector<std::string> requestedMapTypes(const std::string& ini_file, const std::string& section) {
+  if (!mrpt::system::fileExists(ini_file)) throw MapTypeError("ini file '" + ini_file + "' does not exist");
+  mrpt::config::CConfigFile ini(ini_file);
+  if (!ini.sectionExists(section))
+    throw MapTypeError("ini file '" + ini_file + "' has no [" + section + "] section");
+  std::vector<std::string> keys, out;
+  ini.getAllKeys(section, keys);
+  const std::string suffix = "_count";
+  for (const auto& k : keys) {
+    if (k.size() <= suffix.size() || k.compare(k.size() - suffix.size(), suffix.size(), suffix) != 0) continue;
+    if (ini.read_int(section, k, 0) > 0) out.push_back(k.substr(0, k.size() - suffix.size()));
+  }
+  return out;
+}
+
+bool isMapTypeRegistered(const std::string& name) {
+  const auto& all = mrpt::maps::internal::TMetricMapTypesRegistry::Instance().getAllRegistered();
+  return all.count(name) > 0;
+}
+
+std::vector<std::string> registeredMapTypes() {
+  std::vector<std::string> out;
+  for (const auto& kv : mrpt::maps::internal::TMetricMapTypesRegistry::Instance().getAllRegistered())
+    out.push_back(kv.first);
+  return out;
+}
+
+void checkRequestedMapTypes(const std::string& ini_file, const std::string& section) {
+  for (const auto& name : requestedMapTypes(ini_file, section)) {
+    // Keys like "likelihoodMapSelection" never end in _count; anything else that does must be a map.
+    if (isMapTypeRegistered(name)) continue;
+    std::ostringstream msg;
+    msg << "ini '" << ini_file << "' [" << section << "] asks for '" << name << "_count' but no MRPT map type '"
+        << name << "' is registered";
+    if (name == "distributedSensorsMap")
+      msg << ": the ispace_mapshare MRPT plugin (libispace_mapshare_mrpt_plugin.so) is not loaded";
+    msg << ". MRPT would silently ignore this line.";
+    throw MapTypeError(msg.str());
+  }
+}
+
+void loadMrptPlugin(const std::string& path) {
+  std::string err;
+  if (!mrpt::system::fileExists(path)) throw MapTypeError("MRPT plugin '" + path + "' does not exist");
+  if (!mrpt::system::loadPluginModule(path, err))
+    throw MapTypeError("cannot load MRPT plugin '" + path + "': " + err);
+}
+
+std::string defaultPluginPath() { return ISPACE_MAPSHARE_PLUGIN_PATH; }
+
+}  // namespace ispace_mapshare
