@@ -5,6 +5,16 @@ project(ispace_mapshare)
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release)
 
+  catkin_add_gtest(test_plugin_loading test/plugin/test_plugin_loading.cpp)
+  target_link_libraries(test_plugin_loading ispace_mapshare_mrpt_registry gtest_main)
+  target_compile_definitions(test_plugin_loading PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_dependencies(test_plugin_loading ispace_mapshare_mrpt_plugin)
+
+  catkin_add_gtest(test_plugin test/plugin/test_plugin.cpp test/plugin/test_slam_engine.cpp src/tools/synthetic_scene.cpp)
+  target_include_directories(test_plugin PRIVATE src/tools)
+  target_link_libraries(test_plugin ispace_mapshare_slam gtest_main)
+  target_compile_definitions(test_plugin PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
   catkin_add_gtest(test_simulated_bag test/ros/test_simulated_bag.cpp)
   target_link_libraries(test_simulated_bag ispace_mapshare_ros gtest_main)
   target_compile_definitions(test_simulated_bag PRIVATE
@@ -131,6 +141,16 @@ if(CATKIN_ENABLE_TESTING)
   target_compile_definitions(test_core PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   target_include_directories(test_core PRIVATE src/tools test/core)
   target_link_libraries(test_core ispace_mapshare_core gtest_main)
+
+  catkin_add_gtest(test_plugin_loading test/plugin/test_plugin_loading.cpp)
+  target_link_libraries(test_plugin_loading ispace_mapshare_mrpt_registry gtest_main)
+  target_compile_definitions(test_plugin_loading PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_dependencies(test_plugin_loading ispace_mapshare_mrpt_plugin)
+
+  catkin_add_gtest(test_plugin test/plugin/test_plugin.cpp test/plugin/test_slam_engine.cpp src/tools/synthetic_scene.cpp)
+  target_include_directories(test_plugin PRIVATE src/tools)
+  target_link_libraries(test_plugin ispace_mapshare_slam gtest_main)
+  target_compile_definitions(test_plugin PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
   catkin_add_gtest(test_simulated_bag test/ros/test_simulated_bag.cpp)
   target_link_libraries(test_simulated_bag ispace_mapshare_ros gtest_main)

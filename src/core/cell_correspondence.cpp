@@ -29,7 +29,10 @@ CorrespondenceResult countCorrespondences(const LocalMap& map, const std::vector
           if (map.isStatic(j * w + i)) { hit = j * w + i; break; }
     }
     if (hit < 0) {
-      if (map.probability(idx) < p.free_probability) ++r.conflict_points;
+      // Only cells the sensor saw through and never hit: walls seen at grazing angles are hit
+      // in a few percent of the scans and must not count against a pose.
+      const bool never_hit = map.hitsData().empty() ? true : map.hitsData()[idx] == 0;
+      if (never_hit && map.probability(idx) < p.free_probability) ++r.conflict_points;
       continue;
     }
     ++r.matched_points;

@@ -2,6 +2,7 @@
 
 #include <mrpt/config/CConfigFile.h>
 #include <mrpt/maps/TMetricMapTypesRegistry.h>
+#include <mrpt/maps/registerAllClasses.h>
 #include <mrpt/system/filesystem.h>
 #include <mrpt/system/os.h>
 
@@ -24,12 +25,20 @@ std::vector<std::string> requestedMapTypes(const std::string& ini_file, const st
   return out;
 }
 
+namespace {
+// MRPT's own map types register from mrpt-maps' static initialisers, which --as-needed linking
+// may drop from a binary that does not otherwise use mrpt-maps: register them explicitly.
+void ensureMrptMapsRegistered() { mrpt::maps::registerAllClasses_mrpt_maps(); }
+}  // namespace
+
 bool isMapTypeRegistered(const std::string& name) {
+  ensureMrptMapsRegistered();
   const auto& all = mrpt::maps::internal::TMetricMapTypesRegistry::Instance().getAllRegistered();
   return all.count(name) > 0;
 }
 
 std::vector<std::string> registeredMapTypes() {
+  ensureMrptMapsRegistered();
   std::vector<std::string> out;
   for (const auto& kv : mrpt::maps::internal::TMetricMapTypesRegistry::Instance().getAllRegistered())
     out.push_back(kv.first);

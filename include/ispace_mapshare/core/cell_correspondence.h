@@ -16,8 +16,8 @@ struct CorrespondenceParams {
   int match_radius_cells = 0;
   /** Points farther than this from the sensor are not compared (m); <= 0 = no limit. */
   double max_range = 0.0;
-  /** An unmatched point on an observed cell below this occupancy is a conflict: the sensor has
-   * seen through that spot, so the robot's return there contradicts the pose. */
+  /** An unmatched point on an observed, never hit cell below this occupancy is a conflict: the
+   * sensor has seen through that spot, so the robot's return there contradicts the pose. */
   double free_probability = 0.1;
   /** Also return the distinct matched cells (for display); costs an allocation. */
   bool collect_cells = false;

@@ -1,0 +1,124 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "ispace_mapshare/core/local_map_builder.h"
+#include "ispace_mapshare/core/mrpt_map_registry.h"
+#include "ispace_mapshare/core/scenario.h"
+#include "ispace_mapshare/core/slam_engine.h"
+
+using namespace ispace_mapshare;
+
+namespace {
+const std::string kIni = std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/slam_pioneer_hokuyo.ini";
+}  // namespace
+
+// The term must pull a robot particle towards the pose that agrees with the sensors: built from
+// the sensors' own scans of the paper corridor, its log-likelihood over robot poses around the
+// truth peaks within a few centimetres of the truth, for every sensor.
+TEST(SlamEngine, DistributedSensorTermPeaksAtTheTruePose) {
+  ScenarioConfig cfg = loadScenarioYaml(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/scenarios/paper_corridor.yaml");
+  std::vector<LocalMapBuilder> builders(cfg.sensors.size());
+  std::vector<std::pair<Pose2, LaserScan2D>> robot_scans;
+  Pose2 truth;
+  simulate(cfg, 1, [&](const ScenarioEvent& ev) {
+    if (ev.type == ScenarioEvent::kSensorScan) builders[ev.sensor_index].insertScan(*ev.scan);
+    if (ev.type == ScenarioEvent::kGroundTruth) truth = ev.pose;
+    if (ev.type == ScenarioEvent::kRobotScan && robot_scans.size() < 2000) robot_scans.push_back({truth, *ev.scan});
+  });
+  for (size_t i = 0; i < cfg.sensors.size(); ++i) {
+    const Pose2 sp = cfg.sensors[i].actual;
+    const SharedSensor s{cfg.sensors[i].config.id, sp, 1.0, builders[i].build(), true};
+    // The robot scan taken closest to the sensor.
+    size_t best = 0;
+    for (size_t k = 0; k < robot_scans.size(); ++k)
+      if (std::hypot(robot_scans[k].first.x - sp.x, robot_scans[k].first.y - sp.y) <
+          std::hypot(robot_scans[best].first.x - sp.x, robot_scans[best].first.y - sp.y))
+        best = k;
+    const Pose2 rt = robot_scans[best].first;
+    const auto pts = scanToPoints(robot_scans[best].second, cfg.robot.laser_pose, 5.0);
+    DistributedSensorTermParams p;
+    p.decimation = 1;
+    double top = -1e9;
+    Pose2 arg;
+    for (double dx = -0.3; dx <= 0.301; dx += 0.05)
+      for (double dy = -0.3; dy <= 0.301; dy += 0.05)
+        for (double dyaw = -8; dyaw <= 8.01; dyaw += 1) {
+          const Pose2 q{rt.x + dx, rt.y + dy, rt.yaw + deg2rad(dyaw)};
+          const double ll = distributedSensorLogLikelihood({s}, pts, q, p);
+          if (ll > top) { top = ll; arg = q; }
+        }
+    const PoseError e = poseError(arg, rt);
+    auto explain = [&](const Pose2& q) {
+      std::vector<Point2> local;
+      transformPoints(sp.inverse().compose(q), pts, local);
+      const SlopeResult sr = compareSlope(s.map->representativePoints(), local, p.slope);
+      const CorrespondenceResult cr = countCorrespondences(*s.map, local, p.correspondence);
+      return "slope " + std::to_string(rad2deg(sr.diff)) + " deg (pairing " + std::to_string(sr.final_assoc_dist) +
+             " m), matched " + std::to_string(cr.matched_points) + ", conflicts " + std::to_string(cr.conflict_points) +
+             " of " + std::to_string(local.size());
+    };
+    SCOPED_TRACE("at the truth: " + explain(rt) + "; at the peak: " + explain(arg));
+    // Position is sharp; in yaw the matched-cell count at 100 mm cells is flat over a few
+    // degrees (sensor 1 of the paper scenario peaks 4 deg off): known, see the issue notes.
+    EXPECT_LE(e.xy, 0.075) << "sensor " << i;
+    EXPECT_LE(rad2deg(e.yaw), 5.01) << "sensor " << i;
+    std::cout << "sensor " << i << ": peak " << e.xy << " m, " << rad2deg(e.yaw) << " deg from the truth\n";
+    // And a sensor with no confidence adds nothing.
+    SharedSensor off = s;
+    off.confidence = 0.0;
+    EXPECT_EQ(distributedSensorLogLikelihood({off}, pts, rt, p), 0.0);
+  }
+}
+
+TEST(SlamEngine, ProducesMapTrajectoryAndCovariance) {
+  ScenarioConfig cfg = loadScenarioYaml(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/scenarios/paper_corridor.yaml");
+  cfg.robot.waypoints.resize(1);
+  SlamEngineParams p;
+  p.ini_file = kIni;
+  p.particles = 10;
+  SlamEngine slam(p);
+  EXPECT_TRUE(slam.hasDistributedSensorsMap());
+  Pose2 odom;
+  std::vector<Pose2> truth;
+  simulate(cfg, 1, [&](const ScenarioEvent& ev) {
+    if (ev.type == ScenarioEvent::kOdometry) odom = ev.pose;
+    if (ev.type == ScenarioEvent::kGroundTruth) truth.push_back(ev.pose);
+    if (ev.type == ScenarioEvent::kRobotScan) slam.processScan(*ev.scan, odom, cfg.robot.laser_pose, {});
+  });
+  EXPECT_EQ(slam.particlePoses().size(), 10u);
+  const auto traj = slam.trajectory();
+  ASSERT_EQ(traj.size(), truth.size());
+  EXPECT_LT(poseError(traj.back().second, truth.back()).xy, 0.3);
+  const GridMap m = slam.map();
+  ASSERT_FALSE(m.empty());
+  EXPECT_NEAR(m.resolution, 0.1, 1e-6);
+  int occupied = 0;
+  for (float v : m.occupancy) occupied += v > 0.65f;
+  EXPECT_GT(occupied, 50);
+  const Eigen::Matrix3d C = slam.poseCovariance();
+  EXPECT_TRUE(C.allFinite());
+  EXPECT_GE(C(0, 0), 0.0);
+  // map -> odom -> base_link = the current pose.
+  const Pose2 back = slam.mapToOdom().compose(odom);
+  EXPECT_NEAR(back.x, slam.currentPose().x, 1e-9);
+  // Bad input is refused without a crash.
+  LaserScan2D bad;
+  EXPECT_FALSE(slam.processScan(bad, odom, cfg.robot.laser_pose, {}));
+  EXPECT_FALSE(slam.processScan(LaserScan2D{}, {std::nan(""), 0, 0}, cfg.robot.laser_pose, {}));
+}
+
+TEST(SlamEngine, IniAskingForAnUnknownMapTypeFails) {
+  const std::string ini = "/tmp/ispace_mapshare_bad.ini";
+  FILE* f = std::fopen(ini.c_str(), "w");
+  std::fputs("[MappingApplication]\noccupancyGrid_count=1\nnoSuchMap_count=1\n", f);
+  std::fclose(f);
+  SlamEngineParams p;
+  p.ini_file = ini;
+  try {
+    SlamEngine s(p);
+    FAIL();
+  } catch (const MapTypeError& e) {
+    EXPECT_NE(std::string(e.what()).find("noSuchMap"), std::string::npos);
+  }
+}
