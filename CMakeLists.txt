@@ -15,6 +15,27 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   target_link_libraries(test_plugin ispace_mapshare_slam gtest_main)
   target_compile_definitions(test_plugin PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
+  # rostest: a small bag of the paper scenario, generated at test time.
+  find_package(rostest REQUIRED)
+  find_package(roslaunch REQUIRED)
+  set(TEST_SIM_DIR ${CATKIN_DEVEL_PREFIX}/share/${PROJECT_NAME}/test_sim)
+  add_custom_command(OUTPUT ${TEST_SIM_DIR}/scenario.bag
+    COMMAND $<TARGET_FILE:mapshare_simulate> --scenario ${PROJECT_SOURCE_DIR}/config/scenarios/paper_corridor.yaml
+            --seed 1 --robot-rate 10 --sensor-rate 5 --out ${TEST_SIM_DIR} > /dev/null
+    DEPENDS mapshare_simulate ${PROJECT_SOURCE_DIR}/config/scenarios/paper_corridor.yaml
+    COMMENT "Simulating the paper scenario for the rostests")
+  add_custom_target(ispace_mapshare_test_bag DEPENDS ${TEST_SIM_DIR}/scenario.bag)
+  catkin_add_executable_with_gtest(test_paper_scenario_node test/ros/test_paper_scenario_node.cpp)
+  target_link_libraries(test_paper_scenario_node ispace_mapshare_ros ${GTEST_LIBRARIES})
+  add_dependencies(test_paper_scenario_node ispace_mapshare_test_bag local_map_node_exe sensor_pose_node_exe slam_node_exe)
+  add_rostest(test/ros/paper_scenario.test ARGS dir:=${TEST_SIM_DIR} DEPENDENCIES test_paper_scenario_node)
+  add_dependencies(tests ispace_mapshare_test_bag)
+  roslaunch_add_file_check(launch/mapshare.launch USE_TEST_DEPENDENCIES sensors:=x)
+  roslaunch_add_file_check(launch/sensor_unit.launch USE_TEST_DEPENDENCIES id:=0)
+  roslaunch_add_file_check(launch/replay.launch USE_TEST_DEPENDENCIES bag:=x sensors:=x)
+  roslaunch_add_file_check(launch/demo.launch USE_TEST_DEPENDENCIES)
+  roslaunch_add_file_check(test/ros/paper_scenario.test USE_TEST_DEPENDENCIES dir:=x)
+
   catkin_add_gtest(test_simulated_bag test/ros/test_simulated_bag.cpp)
   target_link_libraries(test_simulated_bag ispace_mapshare_ros gtest_main)
   target_compile_definitions(test_simulated_bag PRIVATE
@@ -30,7 +51,7 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
 find_package(catkin REQUIRED COMPONENTS
   roscpp rosbag std_msgs std_srvs geometry_msgs sensor_msgs nav_msgs visualization_msgs
-  tf2 tf2_ros tf2_geometry_msgs message_generation)
+  tf2 tf2_ros tf2_geometry_msgs message_filters message_generation)
 find_package(Eigen3 REQUIRED)
 find_package(yaml-cpp REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
@@ -103,12 +124,21 @@ target_include_directories(ispace_mapshare_ros PUBLIC include ${catkin_INCLUDE_D
 target_link_libraries(ispace_mapshare_ros PUBLIC ispace_mapshare_core ${catkin_LIBRARIES})
 add_dependencies(ispace_mapshare_ros ${PROJECT_NAME}_generate_messages_cpp)
 
-target_sources(ispace_mapshare_ros PRIVATE src/ros/replay_tool.cpp)
+target_sources(ispace_mapshare_ros PRIVATE src/ros/replay_tool.cpp src/ros/node_common.cpp
+  src/ros/local_map_node.cpp src/ros/sensor_pose_node.cpp src/ros/slam_node.cpp)
 target_link_libraries(ispace_mapshare_ros PUBLIC ispace_mapshare_slam)
 target_compile_definitions(ispace_mapshare_ros PRIVATE ISPACE_MAPSHARE_SHARE_DIR="${PROJECT_SOURCE_DIR}")
 
 add_executable(mapshare_replay src/tools/replay_main.cpp)
 target_link_libraries(mapshare_replay ispace_mapshare_ros)
+
+foreach(node local_map_node sensor_pose_node slam_node)
+  add_executable(${node}_exe src/tools/${node}_main.cpp)
+  target_link_libraries(${node}_exe ispace_mapshare_ros)
+endforeach()
+set_target_properties(local_map_node_exe PROPERTIES OUTPUT_NAME local_map_node)
+set_target_properties(sensor_pose_node_exe PROPERTIES OUTPUT_NAME sensor_pose_node)
+set_target_properties(slam_node_exe PROPERTIES OUTPUT_NAME mapshare_slam_node)
 
 add_executable(mapshare_simulate src/tools/simulate_main.cpp)
 target_link_libraries(mapshare_simulate ispace_mapshare_ros)
@@ -120,6 +150,7 @@ target_include_directories(mapshare_core_demo PRIVATE src/tools)
 target_link_libraries(mapshare_core_demo ispace_mapshare_core)
 
 install(TARGETS ispace_mapshare_core ispace_mapshare_mrpt_registry ispace_mapshare_mrpt_plugin ispace_mapshare_slam ispace_mapshare_ros mapshare_core_demo mapshare_simulate mapshare_replay
+  local_map_node_exe sensor_pose_node_exe slam_node_exe
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   RUNTIME DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
@@ -151,6 +182,27 @@ if(CATKIN_ENABLE_TESTING)
   target_include_directories(test_plugin PRIVATE src/tools)
   target_link_libraries(test_plugin ispace_mapshare_slam gtest_main)
   target_compile_definitions(test_plugin PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+  # rostest: a small bag of the paper scenario, generated at test time.
+  find_package(rostest REQUIRED)
+  find_package(roslaunch REQUIRED)
+  set(TEST_SIM_DIR ${CATKIN_DEVEL_PREFIX}/share/${PROJECT_NAME}/test_sim)
+  add_custom_command(OUTPUT ${TEST_SIM_DIR}/scenario.bag
+    COMMAND $<TARGET_FILE:mapshare_simulate> --scenario ${PROJECT_SOURCE_DIR}/config/scenarios/paper_corridor.yaml
+            --seed 1 --robot-rate 10 --sensor-rate 5 --out ${TEST_SIM_DIR} > /dev/null
+    DEPENDS mapshare_simulate ${PROJECT_SOURCE_DIR}/config/scenarios/paper_corridor.yaml
+    COMMENT "Simulating the paper scenario for the rostests")
+  add_custom_target(ispace_mapshare_test_bag DEPENDS ${TEST_SIM_DIR}/scenario.bag)
+  catkin_add_executable_with_gtest(test_paper_scenario_node test/ros/test_paper_scenario_node.cpp)
+  target_link_libraries(test_paper_scenario_node ispace_mapshare_ros ${GTEST_LIBRARIES})
+  add_dependencies(test_paper_scenario_node ispace_mapshare_test_bag local_map_node_exe sensor_pose_node_exe slam_node_exe)
+  add_rostest(test/ros/paper_scenario.test ARGS dir:=${TEST_SIM_DIR} DEPENDENCIES test_paper_scenario_node)
+  add_dependencies(tests ispace_mapshare_test_bag)
+  roslaunch_add_file_check(launch/mapshare.launch USE_TEST_DEPENDENCIES sensors:=x)
+  roslaunch_add_file_check(launch/sensor_unit.launch USE_TEST_DEPENDENCIES id:=0)
+  roslaunch_add_file_check(launch/replay.launch USE_TEST_DEPENDENCIES bag:=x sensors:=x)
+  roslaunch_add_file_check(launch/demo.launch USE_TEST_DEPENDENCIES)
+  roslaunch_add_file_check(test/ros/paper_scenario.test USE_TEST_DEPENDENCIES dir:=x)
 
   catkin_add_gtest(test_simulated_bag test/ros/test_simulated_bag.cpp)
   target_link_libraries(test_simulated_bag ispace_mapshare_ros gtest_main)

@@ -28,6 +28,7 @@
   <depend>tf2</depend>
   <depend>tf2_ros</depend>
   <depend>tf2_geometry_msgs</depend>
+  <depend>message_filters</depend>
   <depend>mrpt2</depend>
   <depend>eigen</depend>
   <depend>libopencv-dev</depend>
@@ -39,6 +40,7 @@
   <test_depend>rosunit</test_depend>
   <test_depend>roslaunch</test_depend>
   <test_depend>gtest</test_depend>
+  <test_depend>rosbag</test_depend>
 
   <export>
   </export>

@@ -122,7 +122,11 @@ std::string reportJson(const ReplayReport& r) {
       << ", \"matched_cells\": " << e.matched_cells << ", \"slope_diff_deg\": " << num(e.slope_diff_deg);
     if (i < r.sensors.size()) {
       const auto& s = r.sensors[i];
-      o << ", \"comparisons\": " << s.comparisons.size();
+      o << ", \"comparisons\": " << s.comparisons.size() << ", \"matched_per_comparison\": [";
+      for (size_t k = 0; k < s.comparisons.size(); ++k) o << (k ? ", " : "") << s.comparisons[k].matched_cells;
+      o << "], \"slope_deg_per_comparison\": [";
+      for (size_t k = 0; k < s.comparisons.size(); ++k) o << (k ? ", " : "") << num(rad2deg(s.comparisons[k].slope_diff), 4);
+      o << "]";
       if (s.most_matched_cells >= 0)
         o << ", \"most_matched_estimate\": {\"x\": " << num(s.most_matched_pose.x, 9) << ", \"y\": "
           << num(s.most_matched_pose.y, 9) << ", \"yaw_deg\": " << num(rad2deg(s.most_matched_pose.yaw), 9) << "}";

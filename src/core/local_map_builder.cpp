@@ -2,7 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <stdexcept>
+
+#include "ispace_mapshare/core/calibration.h"
 
 namespace ispace_mapshare {
 
@@ -84,6 +87,74 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
   }
   ++scans_;
   return ScanError::kOk;
+}
+
+namespace {
+constexpr char kMagic[8] = {'I', 'S', 'P', 'L', 'M', 'A', 'P', '1'};
+template <typename T>
+void put(std::string& b, const T& v) { b.append(reinterpret_cast<const char*>(&v), sizeof(T)); }
+template <typename T>
+void putVec(std::string& b, const std::vector<T>& v) { b.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T)); }
+}  // namespace
+
+void LocalMapBuilder::save(const std::string& path) const {
+  std::string b(kMagic, 8);
+  put(b, geom_.resolution);
+  put(b, p_.max_range);
+  put(b, static_cast<int32_t>(geom_.width));
+  put(b, static_cast<int32_t>(geom_.height));
+  put(b, static_cast<uint64_t>(scans_));
+  putVec(b, hits_);
+  putVec(b, misses_);
+  putVec(b, sum_x_);
+  putVec(b, sum_y_);
+  putVec(b, sum_n_);
+  putVec(b, observed_);
+  writeFileAtomic(path, b);
+}
+
+void LocalMapBuilder::load(const std::string& path) {
+  const std::string b = readFile(path);
+  size_t off = 0;
+  auto take = [&](void* dst, size_t n) {
+    if (off + n > b.size()) throw std::runtime_error("local map file '" + path + "' is truncated");
+    std::memcpy(dst, b.data() + off, n);
+    off += n;
+  };
+  char magic[8];
+  take(magic, 8);
+  if (std::memcmp(magic, kMagic, 8) != 0) throw std::runtime_error("'" + path + "' is not an ispace_mapshare local map");
+  double res, range;
+  int32_t w, h;
+  uint64_t scans;
+  take(&res, sizeof res);
+  take(&range, sizeof range);
+  take(&w, sizeof w);
+  take(&h, sizeof h);
+  take(&scans, sizeof scans);
+  if (std::fabs(res - geom_.resolution) > 1e-9 || w != geom_.width || h != geom_.height)
+    throw std::runtime_error("local map file '" + path + "' was built with resolution " + std::to_string(res) +
+                             " and " + std::to_string(w) + "x" + std::to_string(h) + " cells; this unit uses " +
+                             std::to_string(geom_.resolution) + " and " + std::to_string(geom_.width) + "x" +
+                             std::to_string(geom_.height));
+  const size_t n = static_cast<size_t>(w) * h;
+  std::vector<uint32_t> hits(n), misses(n), sn(n);
+  std::vector<double> sx(n), sy(n);
+  std::vector<uint8_t> obs(n);
+  take(hits.data(), n * sizeof(uint32_t));
+  take(misses.data(), n * sizeof(uint32_t));
+  take(sx.data(), n * sizeof(double));
+  take(sy.data(), n * sizeof(double));
+  take(sn.data(), n * sizeof(uint32_t));
+  take(obs.data(), n);
+  if (off != b.size()) throw std::runtime_error("local map file '" + path + "' has trailing data");
+  hits_ = std::move(hits);
+  misses_ = std::move(misses);
+  sum_x_ = std::move(sx);
+  sum_y_ = std::move(sy);
+  sum_n_ = std::move(sn);
+  observed_ = std::move(obs);
+  scans_ = scans;
 }
 
 LocalMap::ConstPtr LocalMapBuilder::build() const {

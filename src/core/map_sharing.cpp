@@ -54,7 +54,14 @@ ScanError MapSharing::addSensorScan(size_t i, const LaserScan2D& scan) {
   return e;
 }
 
+void MapSharing::setLocalMap(size_t i, LocalMap::ConstPtr map) {
+  Sensor& s = sensors_.at(i);
+  s.map = std::move(map);
+  s.external_map = static_cast<bool>(s.map);
+}
+
 LocalMap::ConstPtr MapSharing::currentMap(const Sensor& s) const {
+  if (s.external_map) return s.map;
   const size_t n = s.builder.scanCount();
   if (n < static_cast<size_t>(std::max(1, p_.min_local_map_scans))) return s.map;
   if (!s.map || n >= s.map_scans + static_cast<size_t>(std::max(1, p_.local_map_rebuild_scans))) {
@@ -68,6 +75,7 @@ LocalMap::ConstPtr MapSharing::localMap(size_t i) const { return currentMap(sens
 
 Pose2 MapSharing::currentPose(const Sensor& s) const {
   if (s.status.finalized) return s.status.final_pose;
+  if (s.status.has_live_pose) return s.status.live_pose;
   if (s.filter && s.status.estimate.accepted > 0) return s.status.estimate.mean;
   return s.status.config.initial_pose;
 }
@@ -134,10 +142,44 @@ std::vector<size_t> MapSharing::onRobotScan(double stamp, const Pose2& robot, co
       s.status.most_matched_cells = rec.matched_cells;
       s.status.most_matched_pose = rec.mean;
     }
-    if (s.stored.size() < p_.max_stored_scans) s.stored.push_back({stamp, scan_in_base});
+    if (s.stored.size() < p_.max_stored_scans) s.stored.push_back({stamp, robot, scan_in_base});
+    if (rec.accepted && p_.final_refinement && p_.mode != MapSharingMode::kCountOnly) {
+      // The live estimate: all stored scans at the robot poses of their time, jointly.
+      std::vector<Point2> all, tmp;
+      for (const auto& st : s.stored) {
+        transformPoints(st.robot, st.scan_in_base, tmp);
+        all.insert(all.end(), tmp.begin(), tmp.end());
+      }
+      int matched = 0;
+      s.status.live_pose = bestJointPose(s, *map, all, matched);
+      s.status.has_live_pose = true;
+    }
     compared.push_back(i);
   }
   return compared;
+}
+
+Pose2 MapSharing::bestJointPose(Sensor& s, const LocalMap& map, const std::vector<Point2>& world, int& matched) const {
+  AlignmentParams ap = p_.final_alignment;
+  ap.min_inliers = std::max(ap.min_inliers, 50);
+  std::vector<Pose2> candidates{s.status.estimate.mean};
+  if (s.status.most_matched_cells >= 0) candidates.push_back(s.status.most_matched_pose);
+  double best_score = -std::numeric_limits<double>::max();
+  Pose2 best = s.status.estimate.mean;
+  std::vector<Point2> local;
+  for (const Pose2& c : candidates) {
+    const AlignmentResult a = alignToLocalMap(map, world, c, ap);
+    const Pose2 cand = a.updated && a.pose.isFinite() && std::hypot(a.pose.x - c.x, a.pose.y - c.y) < 0.5 ? a.pose : c;
+    transformPoints(cand.inverse(), world, local);
+    const CorrespondenceResult cr = countCorrespondences(map, local, p_.filter.correspondence);
+    const double score = correspondenceScore(cr, world.size(), p_.filter.conflict_weight);
+    if (score > best_score) {
+      best_score = score;
+      best = cand;
+      matched = cr.matched_points;
+    }
+  }
+  return best;
 }
 
 void MapSharing::finalize(const std::function<bool(double, Pose2&)>& pose_at) {
@@ -158,23 +200,9 @@ void MapSharing::finalize(const std::function<bool(double, Pose2&)>& pose_at) {
         world.insert(world.end(), tmp.begin(), tmp.end());
       }
       if (!world.empty()) {
-        AlignmentParams ap = p_.final_alignment;
-        ap.min_inliers = std::max(ap.min_inliers, 50);
-        std::vector<Pose2> candidates{s.status.estimate.mean};
-        if (s.status.most_matched_cells >= 0) candidates.push_back(s.status.most_matched_pose);
-        double best_score = -std::numeric_limits<double>::max();
-        for (const Pose2& c : candidates) {
-          const AlignmentResult a = alignToLocalMap(*map, world, c, ap);
-          const Pose2 cand = a.updated && a.pose.isFinite() && std::hypot(a.pose.x - c.x, a.pose.y - c.y) < 0.5 ? a.pose : c;
-          transformPoints(cand.inverse(), world, local);
-          const CorrespondenceResult cr = countCorrespondences(*map, local, p_.filter.correspondence);
-          const double score = correspondenceScore(cr, world.size(), p_.filter.conflict_weight);
-          if (score > best_score) {
-            best_score = score;
-            est = cand;
-            s.status.estimate.matched_cells = cr.matched_points;
-          }
-        }
+        int matched = 0;
+        est = bestJointPose(s, *map, world, matched);
+        s.status.estimate.matched_cells = matched;
       }
     }
     s.status.final_pose = est;
@@ -218,8 +246,9 @@ void MapSharing::resetSensor(size_t i) {
   s.stored.clear();
   s.status.comparisons.clear();
   s.status.finalized = false;
+  s.status.has_live_pose = false;
   s.status.most_matched_cells = -1;
-  s.status.estimate = SensorEstimate{};
+  s.status.estimate = SensorPoseEstimate{};
   s.status.estimate.mean = s.status.estimate.best = s.status.config.initial_pose;
   s.status.estimate.slope_diff = std::numeric_limits<double>::quiet_NaN();
 }

@@ -42,7 +42,7 @@ void SensorPoseFilter::initAround(const Pose2& guess, double sigma_xy, double si
   particles_.assign(p_.num_particles, Particle{});
   particles_[0].pose = guess;  // the guess itself is always a candidate
   for (size_t i = 1; i < particles_.size(); ++i) particles_[i].pose = drawPrior();
-  est_ = SensorEstimate{};
+  est_ = SensorPoseEstimate{};
   est_.mean = est_.best = guess;
   est_.covariance = Eigen::Vector3d(sigma_xy * sigma_xy, sigma_xy * sigma_xy, sigma_yaw * sigma_yaw).asDiagonal();
   est_.slope_diff = std::numeric_limits<double>::quiet_NaN();
@@ -57,7 +57,7 @@ void SensorPoseFilter::initGlobal(const Point2& center, double radius, int n) {
   prior_radius_ = radius;
   particles_.assign(n, Particle{});
   for (auto& pt : particles_) pt.pose = drawPrior();
-  est_ = SensorEstimate{};
+  est_ = SensorPoseEstimate{};
   est_.mean = est_.best = prior_mean_;
   est_.covariance = Eigen::Vector3d(radius * radius, radius * radius, kPi * kPi).asDiagonal();
   est_.slope_diff = std::numeric_limits<double>::quiet_NaN();

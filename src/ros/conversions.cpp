@@ -107,13 +107,17 @@ LocalMap::ConstPtr fromOccupancyGrid(const nav_msgs::OccupancyGrid& g, const Loc
   geom.origin_y = g.info.origin.position.y;
   std::vector<float> lo(g.data.size());
   std::vector<uint8_t> obs(g.data.size());
+  // Hit counts do not travel in an OccupancyGrid: a cell with any occupancy counts as hit
+  // (static cells and "never hit" conflicts stay meaningful), min_hits is then moot.
+  std::vector<uint16_t> hits(g.data.size());
   for (size_t i = 0; i < g.data.size(); ++i) {
     const int v = g.data[i];
     obs[i] = v >= 0;
+    hits[i] = v > 0 ? 65535 : 0;
     const double pr = std::clamp(v < 0 ? 0.5 : v / 100.0, 0.01, 0.99);
     lo[i] = static_cast<float>(std::log(pr / (1.0 - pr)));
   }
-  return LocalMap::build(geom, std::move(lo), {}, {}, std::move(obs), p);
+  return LocalMap::build(geom, std::move(lo), std::move(hits), {}, std::move(obs), p);
 }
 
 }  // namespace ros_conv

@@ -10,6 +10,7 @@
 #include <cstring>
 #include <iomanip>
 #include <iostream>
+#include <random>
 #include <sstream>
 #include <string>
 
@@ -27,7 +28,8 @@ const char* kUsage =
     "  --robot-rate HZ      override the robot laser rate\n"
     "  --sensor-rate HZ     override every fixed sensor's rate\n"
     "  --people N           random building: number of people (default 4)\n"
-    "  --guess-error M,DEG  random building: initial-guess error bounds (default 1.0,10)\n"
+    "  --guess-error M,DEG  initial guesses drawn (per seed) up to M metres and DEG degrees off the\n"
+    "                       actual poses (random buildings: default 1.0,10; scenarios: as written)\n"
     "Writes DIR/scenario.bag, DIR/sensors.yaml, DIR/ground_truth.yaml, DIR/ground_truth.tum.\n";
 
 bool parseDouble(const char* s, double& out) {
@@ -43,6 +45,7 @@ int runSimulateTool(int argc, char** argv) {
   int random_sensors = 0, people = 4;
   uint64_t seed = 1;
   double robot_rate = 0, sensor_rate = 0, guess_xy = 1.0, guess_yaw = 10.0;
+  bool redraw_guesses = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> const char* {
@@ -62,7 +65,8 @@ int runSimulateTool(int argc, char** argv) {
     else if (a == "--sensor-rate" && parseDouble(next(), v) && v > 0) sensor_rate = v;
     else if (a == "--guess-error") {
       const std::string s = next();
-      if (std::sscanf(s.c_str(), "%lf,%lf", &guess_xy, &guess_yaw) != 2) {
+      redraw_guesses = true;
+      if (std::sscanf(s.c_str(), "%lf,%lf", &guess_xy, &guess_yaw) != 2 || guess_xy <= 0 || guess_yaw <= 0) {
         std::cerr << "mapshare_simulate: --guess-error wants M,DEG, got '" << s << "'\n";
         return EXIT_FAILURE;
       }
@@ -93,6 +97,18 @@ int runSimulateTool(int argc, char** argv) {
   } catch (const std::exception& e) {
     std::cerr << "mapshare_simulate: " << e.what() << "\n";
     return EXIT_FAILURE;
+  }
+  if (redraw_guesses && !scenario_file.empty()) {
+    std::mt19937_64 rng(seed * 31337ULL + 7);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    for (auto& s : cfg.sensors) {
+      const double r = guess_xy * u(rng), a = 2 * kPi * u(rng);
+      s.config.has_initial_pose = true;
+      s.config.initial_pose = {s.actual.x + r * std::cos(a), s.actual.y + r * std::sin(a),
+                               wrapAngle(s.actual.yaw + deg2rad(guess_yaw) * (2 * u(rng) - 1))};
+      s.config.sigma_xy = guess_xy;
+      s.config.sigma_yaw = deg2rad(guess_yaw);
+    }
   }
   if (robot_rate > 0) cfg.robot.laser.rate = robot_rate;
   if (sensor_rate > 0)

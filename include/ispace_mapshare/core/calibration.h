@@ -66,6 +66,12 @@ Calibration loadCalibrationYaml(const std::string& path);
 /** \brief Writes the calibration YAML atomically. */
 void saveCalibrationYaml(const std::string& path, const Calibration& c);
 
+/** \brief A roslaunch file with one tf2_ros static_transform_publisher per calibrated sensor
+ * (args "x y z qx qy qz qw parent child": explicit quaternion, parent and child). */
+std::string calibrationToLaunch(const Calibration& c);
+/** \brief A URDF snippet: one fixed joint per sensor from the calibration's frame_id. */
+std::string calibrationToUrdf(const Calibration& c, const std::string& robot_name = "intelligent_space");
+
 /** \brief Writes \a content to \a path atomically: a temporary file in the same directory is
  * written, flushed to disk and renamed over \a path, so a crash never leaves a partial file and
  * the previous version survives any failure. Throws std::runtime_error with errno text. */

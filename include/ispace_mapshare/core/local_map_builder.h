@@ -11,6 +11,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "ispace_mapshare/core/laser_scan.h"
@@ -50,6 +51,12 @@ class LocalMapBuilder {
   LocalMap::ConstPtr build() const;
   const LocalMapBuilderParams& params() const { return p_; }
   void clear();
+
+  /** \brief Saves the accumulated counts (binary, atomic) so a restarted unit keeps its map. */
+  void save(const std::string& path) const;
+  /** \brief Loads counts saved by save(); throws std::runtime_error naming the file if it is
+   * unreadable, truncated or was built with another grid (resolution / range). */
+  void load(const std::string& path);
 
  private:
 

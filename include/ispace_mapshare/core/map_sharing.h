@@ -45,13 +45,17 @@ struct MapSharingParams {
 /** \brief What is known of one sensor. */
 struct SensorStatus {
   SensorConfig config;
-  SensorEstimate estimate;  ///< of the filter (state unseen until the first comparison)
+  SensorPoseEstimate estimate;  ///< of the filter (state unseen until the first comparison)
   Pose2 final_pose;         ///< after finalize(): refined against the final trajectory
   bool finalized = false;
   size_t scans = 0;         ///< own scans received
   size_t rejected_scans = 0;
   ScanError last_scan_error = ScanError::kOk;
   std::vector<ComparisonRecord> comparisons;
+  /** The estimate to use now: the better (over all stored scans, jointly aligned) of the filter
+   * mean and the most-matched estimate; equals final_pose once finalized. */
+  Pose2 live_pose;
+  bool has_live_pose = false;
   /** The paper's estimator: the filter estimate at the comparison with most matched cells. */
   Pose2 most_matched_pose;
   int most_matched_cells = -1;
@@ -63,6 +67,10 @@ class MapSharing {
 
   /** \brief A fixed sensor's own scan (sensor frame). Bad scans are counted and dropped. */
   ScanError addSensorScan(size_t sensor_index, const LaserScan2D& scan);
+
+  /** \brief Uses a local map received from the sensor unit (e.g. its OccupancyGrid) instead of
+   * building one from scans. A later addSensorScan() does not override it. */
+  void setLocalMap(size_t sensor_index, LocalMap::ConstPtr map);
 
   /** \brief The sensors the robot particle filter should compare with at \a robot_pose: in
    * range, with a local map, and with their confidence (0 in mode kNone). */
@@ -95,17 +103,21 @@ class MapSharing {
     LocalMapBuilder builder;
     mutable LocalMap::ConstPtr map;
     mutable size_t map_scans = 0;  ///< builder scans when map was built
+    bool external_map = false;     ///< map given by setLocalMap()
     std::unique_ptr<SensorPoseFilter> filter;
     bool has_last = false;
     Pose2 last_compare_robot;
     double range = 5.0;
-    struct Stored { double stamp; std::vector<Point2> scan_in_base; };
+    struct Stored { double stamp; Pose2 robot; std::vector<Point2> scan_in_base; };
     std::vector<Stored> stored;
     explicit Sensor(const LocalMapBuilderParams& lp) : builder(lp) {}
   };
   LocalMap::ConstPtr currentMap(const Sensor& s) const;
   Pose2 currentPose(const Sensor& s) const;
   void initFilter(Sensor& s, size_t index);
+  /** Joint alignment of \a world (all stored scans, map frame) from the filter mean and from the
+   * most-matched estimate; returns the candidate that scores best and its matched points. */
+  Pose2 bestJointPose(Sensor& s, const LocalMap& map, const std::vector<Point2>& world, int& matched) const;
 
   MapSharingParams p_;
   std::vector<Sensor> sensors_;

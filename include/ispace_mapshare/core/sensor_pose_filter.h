@@ -66,7 +66,7 @@ struct Particle {
 };
 
 /** \brief The estimate after the last accepted comparison. */
-struct SensorEstimate {
+struct SensorPoseEstimate {
   Pose2 mean;                 ///< weighted mean (circular mean for yaw)
   Pose2 best;                 ///< highest-weight particle
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();  ///< x, y, yaw (m^2, rad^2)
@@ -104,7 +104,7 @@ class SensorPoseFilter {
   ComparisonRecord update(const LocalMap& map, const std::vector<Point2>& world_points,
                           double stamp = 0.0);
 
-  const SensorEstimate& estimate() const { return est_; }
+  const SensorPoseEstimate& estimate() const { return est_; }
   const std::vector<Particle>& particles() const { return particles_; }
   const std::vector<ComparisonRecord>& history() const { return history_; }
   const SensorPoseFilterParams& params() const { return p_; }
@@ -122,7 +122,7 @@ class SensorPoseFilter {
   SensorPoseFilterParams p_;
   std::mt19937_64 rng_;
   std::vector<Particle> particles_;
-  SensorEstimate est_;
+  SensorPoseEstimate est_;
   std::vector<ComparisonRecord> history_;
   // The prior (for injection): Gaussian around a guess, or a uniform disc.
   bool prior_global_ = false;

@@ -38,7 +38,8 @@ bool fromTransformMsg(const geometry_msgs::Transform& m, Pose2& out);
 /** \brief A local map as an OccupancyGrid in the sensor frame: 0..100 probabilities, -1 for
  * never observed (map_server's "trinary" is applied by the global map publisher instead). */
 nav_msgs::OccupancyGrid toOccupancyGrid(const LocalMap& m, const std::string& frame, const ros::Time& stamp);
-/** \brief Rebuilds a local map from an OccupancyGrid (static cells at cell centres). Throws
+/** \brief Rebuilds a local map from an OccupancyGrid (static cells at cell centres; any cell
+ * with occupancy > 0 counts as hit, so pass the thresholds the sensor unit used). Throws
  * std::invalid_argument for a rotated origin, a zero resolution or a size mismatch. */
 LocalMap::ConstPtr fromOccupancyGrid(const nav_msgs::OccupancyGrid& g, const LocalMapFeatureParams& p = {});
 

@@ -1,0 +1,67 @@
+/** \file
+ * \brief mapshare_slam_node: MRPT's RBPF grid mapper (core SlamEngine) with the plugin's
+ * distributed-sensor term. Scans come through a tf2 MessageFilter, odometry from TF
+ * odom -> base_link; it owns map -> odom and publishes the map like map_server expects.
+ */
+#pragma once
+
+#include <message_filters/subscriber.h>
+#include <nav_msgs/OccupancyGrid.h>
+#include <nav_msgs/Path.h>
+#include <ros/ros.h>
+#include <sensor_msgs/LaserScan.h>
+#include <std_srvs/Trigger.h>
+#include <tf2_ros/buffer.h>
+#include <tf2_ros/message_filter.h>
+#include <tf2_ros/transform_broadcaster.h>
+#include <tf2_ros/transform_listener.h>
+
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "ispace_mapshare/SensorEstimateArray.h"
+#include "ispace_mapshare/core/calibration.h"
+#include "ispace_mapshare/core/slam_engine.h"
+
+namespace ispace_mapshare {
+
+class SlamNode {
+ public:
+  SlamNode(ros::NodeHandle nh, ros::NodeHandle pnh);
+  bool init();
+
+ private:
+  void onScan(const sensor_msgs::LaserScan::ConstPtr& msg);
+  void onSensors(const SensorEstimateArray::ConstPtr& msg);
+  void onLocalMap(int id, const nav_msgs::OccupancyGrid::ConstPtr& msg);
+  void publishMap(const ros::TimerEvent&);
+  void publishTf(const ros::TimerEvent&);
+  bool onSaveMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
+  std::vector<SharedSensor> sensorsNear(const Pose2& robot) const;
+
+  ros::NodeHandle nh_, pnh_;
+  std::unique_ptr<tf2_ros::Buffer> tf_;
+  std::unique_ptr<tf2_ros::TransformListener> tf_listener_;
+  tf2_ros::TransformBroadcaster tf_pub_;
+  std::unique_ptr<message_filters::Subscriber<sensor_msgs::LaserScan>> scan_sub_;
+  std::unique_ptr<tf2_ros::MessageFilter<sensor_msgs::LaserScan>> scan_filter_;
+  ros::Subscriber sensors_sub_;
+  std::vector<ros::Subscriber> local_map_subs_;
+  ros::Publisher map_pub_, meta_pub_, pose_pub_, cloud_pub_, path_pub_;
+  ros::ServiceServer save_srv_;
+  ros::Timer map_timer_, tf_timer_, watchdog_;
+  std::unique_ptr<SlamEngine> slam_;
+  std::string map_frame_, odom_frame_, base_frame_, map_prefix_;
+  double max_range_ = 5.0, tf_delay_ = 0.1, monitoring_range_ = 5.0;
+  mutable std::mutex mutex_;
+  Pose2 map_to_odom_;
+  bool have_pose_ = false;
+  ros::Time last_scan_;
+  struct Shared { SharedSensor s; bool seen = false; Eigen::Matrix3d cov = Eigen::Matrix3d::Identity(); };
+  std::map<int, Shared> shared_;
+  nav_msgs::Path path_;
+};
+
+}  // namespace ispace_mapshare

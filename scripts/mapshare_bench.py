@@ -1,0 +1,199 @@
+#!/usr/bin/python3
+"""Benchmarks and the paper's experiments for ispace_mapshare (not tests: they write figures).
+
+  scripts/bench        -> bench/results.json + BENCHMARKS.md
+  scripts/experiments  -> bench/experiments.md (+ .json)
+
+Every figure comes from the replay's own report.json (wall time measured inside the process,
+per-scan latency percentiles) and the OS accounting of the child processes (peak memory).
+"""
+import argparse, json, math, os, resource, statistics, subprocess, sys, time
+
+HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BIN = os.path.join(HERE, ".ws", "devel", "lib", "ispace_mapshare")
+SCENARIO = os.path.join(HERE, "config", "scenarios", "paper_corridor.yaml")
+
+
+def run(cmd):
+    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    r = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    if r.returncode != 0:
+        sys.exit("command failed (%d): %s\n%s" % (r.returncode, " ".join(cmd), r.stderr[-2000:]))
+    return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss  # KiB, max over children so far
+
+
+def simulate(out, seed, extra=()):
+    if not os.path.exists(os.path.join(out, "scenario.bag")):
+        run([os.path.join(BIN, "mapshare_simulate"), "--seed", str(seed), "--out", out] + list(extra))
+    return out
+
+
+def replay(sim, out, mode="proposed", seed=1, particles=None, figures=False):
+    cmd = [os.path.join(BIN, "mapshare_replay"), "--bag", sim + "/scenario.bag", "--sensors", sim + "/sensors.yaml",
+           "--ground-truth", sim + "/ground_truth.yaml", "--ground-truth-trajectory", sim + "/ground_truth.tum",
+           "--mode", mode, "--seed", str(seed), "--out", out, "--quiet"]
+    if particles:
+        cmd += ["--particles", str(particles)]
+    if not figures:
+        cmd.append("--no-figures")
+    rss = run(cmd)
+    rep = json.load(open(os.path.join(out, "report.json")))
+    rep["_peak_rss_mib"] = rss / 1024.0
+    return rep
+
+
+def med(v):
+    return statistics.median(v) if v else float("nan")
+
+
+def sensor_errors(rep, key="error"):
+    return [(s[key]["xy_m"], s[key]["yaw_deg"]) for s in rep["sensors"] if key in s]
+
+
+def bench(args):
+    tmp = os.path.join(HERE, "bench", "tmp")
+    os.makedirs(tmp, exist_ok=True)
+    res = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": "%d cores" % os.cpu_count()}
+    # 1. Accuracy over seeds, initial guesses up to 1.5 m / 15 deg off.
+    errs, paper_errs, all_ok, reps = [], [], 0, []
+    for seed in range(1, args.seeds + 1):
+        sim = simulate(os.path.join(tmp, "acc_%d" % seed), seed, ["--scenario", SCENARIO, "--guess-error", "1.5,15"])
+        rep = replay(sim, os.path.join(tmp, "acc_%d_rep" % seed), "proposed", seed)
+        reps.append(rep)
+        e = sensor_errors(rep)
+        errs += e
+        paper_errs += sensor_errors(rep, "most_matched_error")
+        all_ok += all(xy < 0.03 and yaw < 0.5 for xy, yaw in e)
+        print("accuracy seed %d: %s" % (seed, " ".join("%.3fm/%.2fdeg" % x for x in e)), flush=True)
+    ok = [xy < 0.1 and yaw < 1.0 for xy, yaw in errs]
+    res["accuracy"] = {
+        "seeds": args.seeds, "guess_error": "up to 1.5 m / 15 deg", "sensor_runs": len(errs),
+        "success_rate_0.1m_1deg": sum(ok) / max(1, len(ok)),
+        "runs_all_sensors_within_0.03m_0.5deg": all_ok / max(1, args.seeds),
+        "xy_m": {"median": med([e[0] for e in errs]), "p90": sorted(e[0] for e in errs)[int(0.9 * (len(errs) - 1))]},
+        "yaw_deg": {"median": med([e[1] for e in errs]), "p90": sorted(e[1] for e in errs)[int(0.9 * (len(errs) - 1))]},
+        "paper_estimator_xy_m_median": med([e[0] for e in paper_errs]),
+        "paper_estimator_yaw_deg_median": med([e[1] for e in paper_errs]),
+        "slam_ate_rmse_m_median": med([r["slam"]["ate_rmse_m"] for r in reps]),
+    }
+    res["speed"] = {
+        "realtime_factor_median": med([r["timing"]["realtime_factor"] for r in reps]),
+        "scan_ms_p50_median": med([r["timing"]["scan_ms_p50"] for r in reps]),
+        "scan_ms_p99_median": med([r["timing"]["scan_ms_p99"] for r in reps]),
+        "peak_rss_mib": max(r["_peak_rss_mib"] for r in reps),
+        "particles": reps[0]["particles"],
+    }
+    # 2. Plugin overhead: proposed vs none on the same bags, paired per seed.
+    ratios = []
+    for seed in range(1, args.overhead_seeds + 1):
+        sim = os.path.join(tmp, "acc_%d" % seed)
+        a = replay(sim, os.path.join(tmp, "ovh_p_%d" % seed), "proposed", seed)["timing"]["wall_s"]
+        b = replay(sim, os.path.join(tmp, "ovh_n_%d" % seed), "none", seed)["timing"]["wall_s"]
+        ratios.append(a / b)
+    res["plugin_overhead"] = {"pairs": len(ratios), "time_proposed_over_none_median": med(ratios),
+                              "min": min(ratios), "max": max(ratios)}
+    # 3. Scaling with sensors (random buildings) and particles.
+    scal = []
+    for n in args.sensor_counts:
+        sim = simulate(os.path.join(tmp, "bld_%d" % n), 1, ["--random-building", str(n), "--robot-rate", "10", "--sensor-rate", "2"])
+        rep = replay(sim, os.path.join(tmp, "bld_%d_rep" % n), "proposed", 1)
+        cmp = sum(s.get("comparisons", 0) for s in rep["sensors"])
+        scal.append({"sensors": n, "realtime_factor": rep["timing"]["realtime_factor"], "wall_s": rep["timing"]["wall_s"],
+                     "bag_s": rep["timing"]["bag_s"], "scan_ms_p50": rep["timing"]["scan_ms_p50"],
+                     "scan_ms_p99": rep["timing"]["scan_ms_p99"], "comparisons": cmp,
+                     "ms_per_bag_second": 1000 * rep["timing"]["wall_s"] / rep["timing"]["bag_s"],
+                     "peak_rss_mib": rep["_peak_rss_mib"]})
+        print("scaling sensors %d: %s" % (n, scal[-1]), flush=True)
+    res["scaling_sensors"] = scal
+    part = []
+    for n in args.particle_counts:
+        rep = replay(os.path.join(tmp, "acc_1"), os.path.join(tmp, "part_%d" % n), "proposed", 1, particles=n)
+        part.append({"particles": n, "realtime_factor": rep["timing"]["realtime_factor"], "wall_s": rep["timing"]["wall_s"],
+                     "scan_ms_p99": rep["timing"]["scan_ms_p99"], "ate_rmse_m": rep["slam"]["ate_rmse_m"]})
+        print("scaling particles %d: %s" % (n, part[-1]), flush=True)
+    res["scaling_particles"] = part
+    with open(os.path.join(HERE, "bench", "results.json"), "w") as f:
+        json.dump(res, f, indent=2)
+    write_benchmarks_md(res)
+    print(json.dumps(res, indent=2))
+
+
+def write_benchmarks_md(r):
+    a, s, o = r["accuracy"], r["speed"], r["plugin_overhead"]
+    L = ["# Benchmarks", "",
+         "Written by `scripts/bench` on %s (%s); raw figures in `bench/results.json`. Targets from the" % (r["date"], r["machine"]),
+         "replay issue; every number below is measured, met or not.", "",
+         "## Accuracy on the paper scenario (%d seeds, initial guesses %s)" % (a["seeds"], a["guess_error"]), "",
+         "| figure | measured | target |", "|---|---|---|",
+         "| sensor runs within 0.1 m and 1 deg | %.0f %% of %d | - |" % (100 * a["success_rate_0.1m_1deg"], a["sensor_runs"]),
+         "| runs with every sensor within 0.03 m and 0.5 deg | %.0f %% | >= 95 %% |" % (100 * a["runs_all_sensors_within_0.03m_0.5deg"]),
+         "| sensor position error, median / p90 | %.3f / %.3f m | < 0.03 m |" % (a["xy_m"]["median"], a["xy_m"]["p90"]),
+         "| sensor yaw error, median / p90 | %.2f / %.2f deg | < 0.5 deg |" % (a["yaw_deg"]["median"], a["yaw_deg"]["p90"]),
+         "| the paper's estimator (comparison with most matched cells), median | %.3f m / %.2f deg | - |" % (a["paper_estimator_xy_m_median"], a["paper_estimator_yaw_deg_median"]),
+         "| robot SLAM ATE RMSE, median | %.3f m | - |" % a["slam_ate_rmse_m_median"], "",
+         "## Speed (replay, one process, %d particles)" % s["particles"], "",
+         "| figure | measured | target |", "|---|---|---|",
+         "| real-time factor, median | %.1fx | >= 20x |" % s["realtime_factor_median"],
+         "| per-scan latency p50 / p99 (median over seeds) | %.2f / %.2f ms | - |" % (s["scan_ms_p50_median"], s["scan_ms_p99_median"]),
+         "| peak memory of a replay | %.0f MiB | - |" % s["peak_rss_mib"],
+         "| plugin overhead: time(proposed) / time(none), median of %d pairs | %.2f (min %.2f, max %.2f) | <= 1.15 |" % (o["pairs"], o["time_proposed_over_none_median"], o["min"], o["max"]), "",
+         "## Scaling with the number of sensors (random buildings, robot laser 10 Hz, sensors 2 Hz)", "",
+         "| sensors | bag s | wall s | ms per bag second | scan p50 / p99 ms | comparisons | peak MiB |", "|---|---|---|---|---|---|---|"]
+    for x in r["scaling_sensors"]:
+        L.append("| %d | %.0f | %.1f | %.1f | %.2f / %.2f | %d | %.0f |" % (x["sensors"], x["bag_s"], x["wall_s"], x["ms_per_bag_second"], x["scan_ms_p50"], x["scan_ms_p99"], x["comparisons"], x["peak_rss_mib"]))
+    L += ["", "The per-scan cost follows the sensors in range (comparisons), not the total: a random building with",
+          "more sensors is also a longer tour, so compare ms per bag second and the p50/p99 latency.", "",
+          "## Scaling with particles (paper scenario, seed 1)", "", "| particles | real-time factor | wall s | scan p99 ms | ATE m |", "|---|---|---|---|---|"]
+    for x in r["scaling_particles"]:
+        L.append("| %d | %.1fx | %.1f | %.1f | %.3f |" % (x["particles"], x["realtime_factor"], x["wall_s"], x["scan_ms_p99"], x["ate_rmse_m"]))
+    with open(os.path.join(HERE, "BENCHMARKS.md"), "w") as f:
+        f.write("\n".join(L) + "\n")
+
+
+def experiments(args):
+    tmp = os.path.join(HERE, "bench", "tmp")
+    os.makedirs(tmp, exist_ok=True)
+    modes = ["proposed", "count_only", "none"]
+    rows = {m: [] for m in modes}
+    for seed in range(1, args.seeds + 1):
+        sim = simulate(os.path.join(tmp, "exp_%d" % seed), seed, ["--scenario", SCENARIO])
+        for m in modes:
+            rep = replay(sim, os.path.join(tmp, "exp_%d_%s" % (seed, m)), m, seed)
+            per_cmp = [c for s in rep["sensors"] for c in s.get("matched_per_comparison", [])]
+            rows[m].append({"seed": seed, "ate": rep["slam"]["ate_rmse_m"], "loop": rep["slam"]["final_xy_m"],
+                            "matched_mean": statistics.mean(per_cmp) if per_cmp else 0.0,
+                            "errors": sensor_errors(rep)})
+        print("experiments seed %d done" % seed, flush=True)
+    L = ["# The paper's experiments A/B/C (%d seeds per mode, paper scenario with people)" % args.seeds, "",
+         "Written by `scripts/experiments` on %s. A: corresponding (matched) points per comparison;" % time.strftime("%Y-%m-%d %H:%M"),
+         "B: robot SLAM error and loop-closure error; C: sensor pose errors. Medians over seeds.", "",
+         "| mode | A: matched points per comparison | B: ATE RMSE m | B: loop-closure m | C: sensor xy m (median / p90) | C: sensor yaw deg (median / p90) |",
+         "|---|---|---|---|---|---|"]
+    for m in modes:
+        r = rows[m]
+        xy = sorted(e[0] for x in r for e in x["errors"])
+        yaw = sorted(e[1] for x in r for e in x["errors"])
+        L.append("| %s | %.0f | %.3f | %.3f | %.3f / %.3f | %.2f / %.2f |" % (
+            m, med([x["matched_mean"] for x in r]), med([x["ate"] for x in r]), med([x["loop"] for x in r]),
+            med(xy), xy[int(0.9 * (len(xy) - 1))], med(yaw), yaw[int(0.9 * (len(yaw) - 1))]))
+    wins = sum(1 for a, b in zip(rows["proposed"], rows["none"]) if a["ate"] < b["ate"])
+    wins_c = sum(1 for a, b in zip(rows["proposed"], rows["count_only"]) if a["ate"] < b["ate"])
+    L += ["", "proposed has a lower ATE than none in %d of %d seeds, than count_only in %d of %d." % (wins, args.seeds, wins_c, args.seeds)]
+    with open(os.path.join(HERE, "bench", "experiments.md"), "w") as f:
+        f.write("\n".join(L) + "\n")
+    with open(os.path.join(HERE, "bench", "experiments.json"), "w") as f:
+        json.dump(rows, f, indent=1)
+    print("\n".join(L))
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("what", choices=["bench", "experiments"])
+    ap.add_argument("--seeds", type=int, default=None)
+    ap.add_argument("--overhead-seeds", type=int, default=10)
+    ap.add_argument("--sensor-counts", type=int, nargs="+", default=[4, 20, 100])
+    ap.add_argument("--particle-counts", type=int, nargs="+", default=[30, 100, 300])
+    a = ap.parse_args()
+    if a.seeds is None:
+        a.seeds = 50 if a.what == "bench" else 20
+    bench(a) if a.what == "bench" else experiments(a)

@@ -1,0 +1,226 @@
+#include "ispace_mapshare/ros/slam_node.h"
+
+#include <geometry_msgs/PoseArray.h>
+#include <geometry_msgs/PoseWithCovarianceStamped.h>
+#include <nav_msgs/MapMetaData.h>
+
+#include "ispace_mapshare/core/local_map_builder.h"
+#include "ispace_mapshare/core/mrpt_map_registry.h"
+#include "ispace_mapshare/ros/conversions.h"
+#include "ispace_mapshare/ros/node_common.h"
+
+namespace ispace_mapshare {
+
+using namespace ros_util;
+
+SlamNode::SlamNode(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {}
+
+bool SlamNode::init() {
+  SlamEngineParams p;
+  std::string sensors_file, companion;
+  double map_period, tf_period;
+  try {
+    p.ini_file = param<std::string>(pnh_, "config", std::string(ISPACE_MAPSHARE_SHARE_DIR) + "/config/slam_pioneer_hokuyo.ini");
+    p.particles = param<int>(pnh_, "particles", 0);
+    if (p.particles < 0) throw ParamError("parameter '" + pnh_.resolveName("particles") + "' must be >= 0 (0 = the ini's)");
+    p.seed = static_cast<uint64_t>(param<int>(pnh_, "seed", 1));
+    max_range_ = p.robot_max_range = positiveParam(pnh_, "max_range", 5.0);
+    p.distributed_sensor_term = param<bool>(pnh_, "distributed_sensor_term", true);
+    map_frame_ = frameParam(pnh_, "map_frame", "map");
+    odom_frame_ = frameParam(pnh_, "odom_frame", "odom");
+    base_frame_ = frameParam(pnh_, "base_frame", "base_link");
+    if (map_frame_ == odom_frame_ || odom_frame_ == base_frame_ || map_frame_ == base_frame_)
+      throw ParamError("map_frame, odom_frame and base_frame must be distinct (got '" + map_frame_ + "', '" +
+                       odom_frame_ + "', '" + base_frame_ + "')");
+    map_period = positiveParam(pnh_, "map_update_interval", 2.0);
+    tf_period = positiveParam(pnh_, "transform_publish_period", 0.05);
+    tf_delay_ = param<double>(pnh_, "transform_tolerance", 0.1);
+    map_prefix_ = param<std::string>(pnh_, "map_file_prefix", "map");
+    sensors_file = param<std::string>(pnh_, "sensors_file", "");
+    companion = param<std::string>(pnh_, "companion", "sensor_pose_node");
+    monitoring_range_ = positiveParam(pnh_, "monitoring_range", 5.0);
+    slam_ = std::make_unique<SlamEngine>(p);
+  } catch (const std::exception& e) {
+    ROS_FATAL("mapshare_slam_node: %s", e.what());
+    return false;
+  }
+  tf_ = std::make_unique<tf2_ros::Buffer>(ros::Duration(30.0));
+  tf_listener_ = std::make_unique<tf2_ros::TransformListener>(*tf_);
+  scan_sub_ = std::make_unique<message_filters::Subscriber<sensor_msgs::LaserScan>>(nh_, "scan", 20);
+  scan_filter_ = std::make_unique<tf2_ros::MessageFilter<sensor_msgs::LaserScan>>(*scan_sub_, *tf_, odom_frame_, 50, nh_);
+  scan_filter_->registerCallback(&SlamNode::onScan, this);
+  scan_filter_->registerFailureCallback([this](const sensor_msgs::LaserScan::ConstPtr& m, tf2_ros::filter_failure_reasons::FilterFailureReason) {
+    ROS_WARN_THROTTLE(10.0, "mapshare_slam_node: no transform %s <- %s at the scan's stamp (odometry?); scan dropped",
+                      odom_frame_.c_str(), m->header.frame_id.c_str());
+  });
+  if (!sensors_file.empty()) {
+    try {
+      for (const auto& s : loadSensorsYaml(sensors_file)) {
+        shared_[s.id].s.id = s.id;
+        const int id = s.id;
+        local_map_subs_.push_back(nh_.subscribe<nav_msgs::OccupancyGrid>(
+            companion + "/local_map_" + std::to_string(id), 1,
+            [this, id](const nav_msgs::OccupancyGrid::ConstPtr& m) { onLocalMap(id, m); }));
+      }
+    } catch (const std::exception& e) {
+      ROS_FATAL("mapshare_slam_node: %s", e.what());
+      return false;
+    }
+    sensors_sub_ = nh_.subscribe(companion + "/sensors", 1, &SlamNode::onSensors, this);
+  }
+  map_pub_ = nh_.advertise<nav_msgs::OccupancyGrid>("map", 1, true);
+  meta_pub_ = nh_.advertise<nav_msgs::MapMetaData>("map_metadata", 1, true);
+  pose_pub_ = pnh_.advertise<geometry_msgs::PoseWithCovarianceStamped>("pose", 5);
+  cloud_pub_ = pnh_.advertise<geometry_msgs::PoseArray>("particlecloud", 2);
+  path_pub_ = pnh_.advertise<nav_msgs::Path>("path", 1, true);
+  save_srv_ = pnh_.advertiseService("save_map", &SlamNode::onSaveMap, this);
+  map_timer_ = nh_.createTimer(ros::Duration(map_period), &SlamNode::publishMap, this);
+  tf_timer_ = nh_.createTimer(ros::Duration(tf_period), &SlamNode::publishTf, this);
+  watchdog_ = nh_.createTimer(ros::Duration(5.0), [this](const ros::TimerEvent&) {
+    if (last_scan_.isZero() || (ros::Time::now() - last_scan_).toSec() > 5.0)
+      ROS_WARN_THROTTLE(30.0, "mapshare_slam_node: no usable scan on '%s' for 5 s", scan_sub_->getTopic().c_str());
+  });
+  path_.header.frame_id = map_frame_;
+  ROS_INFO("mapshare_slam_node: ini '%s', %zu particles, frames %s -> %s -> %s, range %.1f m, %s",
+           p.ini_file.c_str(), slam_->particlePoses().size(), map_frame_.c_str(), odom_frame_.c_str(),
+           base_frame_.c_str(), max_range_,
+           slam_->hasDistributedSensorsMap() && !shared_.empty() ? "distributed-sensor term on" : "plain FastSLAM");
+  return true;
+}
+
+void SlamNode::onSensors(const SensorEstimateArray::ConstPtr& msg) {
+  std::lock_guard<std::mutex> lk(mutex_);
+  for (const auto& m : msg->sensors) {
+    auto it = shared_.find(m.id);
+    if (it == shared_.end()) {
+      ROS_WARN_THROTTLE(30.0, "mapshare_slam_node: estimate for unknown sensor id %d ignored", m.id);
+      continue;
+    }
+    Pose2 p;
+    if (!ros_conv::fromPoseMsg(m.pose.pose, p)) continue;
+    it->second.s.pose = p;
+    it->second.seen = m.state != ispace_mapshare::SensorEstimate::UNSEEN;
+    const int idx[3] = {0, 1, 5};
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) it->second.cov(r, c) = m.pose.covariance[idx[r] * 6 + idx[c]];
+  }
+}
+
+void SlamNode::onLocalMap(int id, const nav_msgs::OccupancyGrid::ConstPtr& msg) {
+  try {
+    auto map = ros_conv::fromOccupancyGrid(*msg, LocalMapBuilderParams::staticDefaults());
+    std::lock_guard<std::mutex> lk(mutex_);
+    shared_[id].s.map = std::move(map);
+  } catch (const std::exception& e) {
+    ROS_WARN_THROTTLE(10.0, "mapshare_slam_node: bad local map of sensor %d: %s", id, e.what());
+  }
+}
+
+std::vector<SharedSensor> SlamNode::sensorsNear(const Pose2& robot) const {
+  std::lock_guard<std::mutex> lk(mutex_);
+  std::vector<SharedSensor> out;
+  for (const auto& [id, sh] : shared_) {
+    if (!sh.seen || !sh.s.map) continue;
+    if (std::hypot(robot.x - sh.s.pose.x, robot.y - sh.s.pose.y) > monitoring_range_) continue;
+    SharedSensor s = sh.s;
+    s.confidence = sensorConfidence(sh.cov, true);
+    if (s.confidence > 0) out.push_back(s);
+  }
+  return out;
+}
+
+void SlamNode::onScan(const sensor_msgs::LaserScan::ConstPtr& msg) {
+  const LaserScan2D scan = ros_conv::fromROS(*msg);
+  const ScanError e = validateScan(scan);
+  if (e != ScanError::kOk) {
+    ROS_WARN_THROTTLE(10.0, "mapshare_slam_node: dropping scan: %s", toString(e));
+    return;
+  }
+  Pose2 odom, laser;
+  std::string err;
+  if (!lookupPose2(*tf_, odom_frame_, base_frame_, msg->header.stamp, odom, err) ||
+      !lookupPose2(*tf_, base_frame_, msg->header.frame_id, msg->header.stamp, laser, err)) {
+    ROS_WARN_THROTTLE(10.0, "mapshare_slam_node: %s; scan dropped", err.c_str());
+    return;
+  }
+  last_scan_ = ros::Time::now();
+  const bool ran = slam_->processScan(scan, odom, laser, sensorsNear(slam_->currentPose()));
+  {
+    std::lock_guard<std::mutex> lk(mutex_);
+    map_to_odom_ = slam_->mapToOdom();
+    have_pose_ = true;
+  }
+  const Pose2 pose = slam_->currentPose();
+  geometry_msgs::PoseWithCovarianceStamped pm;
+  pm.header.stamp = msg->header.stamp;
+  pm.header.frame_id = map_frame_;
+  pm.pose.pose = ros_conv::toPoseMsg(pose);
+  const Eigen::Matrix3d C = slam_->poseCovariance();
+  const int idx[3] = {0, 1, 5};
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) pm.pose.covariance[idx[r] * 6 + idx[c]] = C(r, c);
+  pose_pub_.publish(pm);
+  if (ran) {
+    geometry_msgs::PoseArray cloud;
+    cloud.header = pm.header;
+    for (const auto& q : slam_->particlePoses()) cloud.poses.push_back(ros_conv::toPoseMsg(q));
+    cloud_pub_.publish(cloud);
+    geometry_msgs::PoseStamped ps;
+    ps.header = pm.header;
+    ps.pose = pm.pose.pose;
+    path_.poses.push_back(ps);
+    path_.header.stamp = msg->header.stamp;
+    path_pub_.publish(path_);
+  }
+}
+
+void SlamNode::publishTf(const ros::TimerEvent&) {
+  Pose2 m2o;
+  {
+    std::lock_guard<std::mutex> lk(mutex_);
+    if (!have_pose_) return;
+    m2o = map_to_odom_;
+  }
+  geometry_msgs::TransformStamped t;
+  t.header.stamp = ros::Time::now() + ros::Duration(tf_delay_);  // valid a little ahead, like gmapping
+  t.header.frame_id = map_frame_;
+  t.child_frame_id = odom_frame_;
+  t.transform = ros_conv::toTransformMsg(m2o);
+  tf_pub_.sendTransform(t);
+}
+
+void SlamNode::publishMap(const ros::TimerEvent&) {
+  if (!have_pose_) return;
+  const GridMap g = slam_->map();
+  if (g.empty()) return;
+  nav_msgs::OccupancyGrid m;
+  m.header.stamp = ros::Time::now();
+  m.header.frame_id = map_frame_;
+  m.info.map_load_time = m.header.stamp;
+  m.info.resolution = static_cast<float>(g.resolution);
+  m.info.width = g.width;
+  m.info.height = g.height;
+  m.info.origin.position.x = g.origin_x;
+  m.info.origin.position.y = g.origin_y;
+  m.info.origin.orientation.w = 1.0;
+  m.data.resize(g.occupancy.size());
+  for (size_t i = 0; i < g.occupancy.size(); ++i) m.data[i] = static_cast<int8_t>(trinary(g.occupancy[i]));
+  map_pub_.publish(m);
+  meta_pub_.publish(m.info);
+}
+
+bool SlamNode::onSaveMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
+  try {
+    const GridMap g = slam_->map();
+    if (g.empty()) throw std::runtime_error("no map yet");
+    saveMapServerMap(g, map_prefix_);
+    res.success = true;
+    res.message = "wrote " + map_prefix_ + ".pgm and " + map_prefix_ + ".yaml";
+  } catch (const std::exception& e) {
+    res.success = false;
+    res.message = std::string("cannot save the map: ") + e.what();
+  }
+  return true;
+}
+
+}  // namespace ispace_mapshare

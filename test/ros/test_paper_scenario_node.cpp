@@ -1,0 +1,115 @@
+// rostest: the nodes on the simulated paper bag. Asserts map -> sensor_i from TF near the ground
+// truth, /tf_static carrying every converged sensor, /map and map -> odom published, and
+// save_calibration writing a YAML that loads back to the same poses.
+#include <gtest/gtest.h>
+#include <nav_msgs/OccupancyGrid.h>
+#include <ros/ros.h>
+#include <std_srvs/Trigger.h>
+#include <tf2_msgs/TFMessage.h>
+#include <tf2_ros/buffer.h>
+#include <tf2_ros/transform_listener.h>
+
+#include <map>
+#include <set>
+
+#include "ispace_mapshare/SensorEstimateArray.h"
+#include "ispace_mapshare/core/calibration.h"
+#include "ispace_mapshare/core/evaluation.h"
+#include "ispace_mapshare/ros/conversions.h"
+
+using namespace ispace_mapshare;
+
+namespace {
+struct Fixture {
+  std::set<std::string> static_children;
+  SensorEstimateArray::ConstPtr sensors;
+  bool have_map = false;
+};
+}  // namespace
+
+TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
+  ros::NodeHandle nh, pnh("~");
+  const std::string gt_file = pnh.param<std::string>("ground_truth", "");
+  const std::string cal_dir = pnh.param<std::string>("calibration_dir", "");
+  const double duration = pnh.param("bag_duration", 83.5);
+  const double xy_tol = pnh.param("xy_tolerance", 0.5), yaw_tol = deg2rad(pnh.param("yaw_tolerance_deg", 5.0));
+  const int min_ok = pnh.param("min_sensors_within_tolerance", 4);
+  const auto truth = loadGroundTruthSensors(gt_file);
+  ASSERT_FALSE(truth.empty());
+
+  Fixture f;
+  tf2_ros::Buffer tf;
+  tf2_ros::TransformListener listener(tf);
+  auto s1 = nh.subscribe<tf2_msgs::TFMessage>("/tf_static", 10, [&](const tf2_msgs::TFMessage::ConstPtr& m) {
+    for (const auto& t : m->transforms)
+      if (t.header.frame_id == "map") f.static_children.insert(t.child_frame_id);
+  });
+  auto s2 = nh.subscribe<SensorEstimateArray>("/sensor_pose_node/sensors", 1, [&](const SensorEstimateArray::ConstPtr& m) { f.sensors = m; });
+  auto s3 = nh.subscribe<nav_msgs::OccupancyGrid>("/map", 1, [&](const nav_msgs::OccupancyGrid::ConstPtr& m) {
+    f.have_map = m->info.width > 0 && !m->data.empty();
+  });
+
+  // Wait (wall clock bounded) until simulated time passes the end of the bag.
+  const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(240.0);
+  ros::Time start;
+  while (ros::ok() && ros::WallTime::now() < deadline) {
+    ros::spinOnce();
+    ros::WallDuration(0.05).sleep();
+    const ros::Time now = ros::Time::now();
+    if (start.isZero() && !now.isZero()) start = now;
+    // /clock stops with the bag's last message, a little before its nominal end.
+    if (!start.isZero() && (now - start).toSec() > duration - 1.0) break;
+  }
+  ASSERT_FALSE(start.isZero()) << "no /clock: the bag did not play";
+  ASSERT_GT((ros::Time::now() - start).toSec(), duration - 1.0) << "timed out before the bag ended";
+  // Let the nodes finish the last scans and publish (wall time: simulated time has stopped).
+  for (int k = 0; k < 30; ++k) {
+    ros::spinOnce();
+    ros::WallDuration(0.1).sleep();
+  }
+  for (int k = 0; k < 40 && (!f.sensors || !f.have_map); ++k) {
+    ros::spinOnce();
+    ros::WallDuration(0.1).sleep();
+  }
+  EXPECT_TRUE(f.have_map) << "/map was never published";
+  ASSERT_TRUE(f.sensors) << "/sensor_pose_node/sensors was never published";
+  EXPECT_TRUE(tf.canTransform("map", "odom", ros::Time(0))) << "no map -> odom";
+
+  int ok = 0;
+  std::string log;
+  std::map<int, Pose2> from_tf;
+  for (const auto& s : f.sensors->sensors) {
+    Pose2 p;
+    std::string err;
+    ASSERT_TRUE(tf.canTransform("map", s.frame_id, ros::Time(0), &err)) << s.frame_id << ": " << err;
+    ASSERT_TRUE(ros_conv::fromTransformMsg(tf.lookupTransform("map", s.frame_id, ros::Time(0)).transform, p));
+    from_tf[s.id] = p;
+    const PoseError e = poseError(p, truth.at(s.id));
+    ok += e.xy < xy_tol && e.yaw < yaw_tol;
+    log += s.frame_id + ": " + std::to_string(e.xy) + " m, " + std::to_string(rad2deg(e.yaw)) + " deg, state " +
+           std::to_string(s.state) + "\n";
+    if (s.state == SensorEstimate::CONVERGED)
+      EXPECT_TRUE(f.static_children.count(s.frame_id)) << s.frame_id << " converged but is not on /tf_static";
+  }
+  std::cout << log;
+  EXPECT_GE(ok, min_ok) << log;
+
+  // save_calibration writes a YAML that loads back to the poses on TF.
+  std_srvs::Trigger srv;
+  ASSERT_TRUE(ros::service::call("/sensor_pose_node/save_calibration", srv));
+  EXPECT_TRUE(srv.response.success) << srv.response.message;
+  const Calibration c = loadCalibrationYaml(cal_dir + "/calibration.yaml");
+  ASSERT_EQ(c.sensors.size(), f.sensors->sensors.size());
+  for (const auto& e : c.sensors) {
+    const PoseError d = poseError(e.pose, from_tf.at(e.id));
+    EXPECT_LT(d.xy, 0.05) << "sensor " << e.id;  // TF may lag the latest estimate by one tick
+  }
+  EXPECT_NE(readFile(cal_dir + "/sensors_static_tf.launch").find("static_transform_publisher"), std::string::npos);
+  EXPECT_NE(readFile(cal_dir + "/sensors.urdf").find("<joint"), std::string::npos);
+}
+
+int main(int argc, char** argv) {
+  testing::InitGoogleTest(&argc, argv);
+  ros::init(argc, argv, "test_paper_scenario");
+  return RUN_ALL_TESTS();
+}
