@@ -4,44 +4,6 @@ project(ispace_mapshare)
 # Release by default, but never override what the user asked for.
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release)
-
-  catkin_add_gtest(test_plugin_loading test/plugin/test_plugin_loading.cpp)
-  target_link_libraries(test_plugin_loading ispace_mapshare_mrpt_registry gtest_main)
-  target_compile_definitions(test_plugin_loading PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  add_dependencies(test_plugin_loading ispace_mapshare_mrpt_plugin)
-
-  catkin_add_gtest(test_plugin test/plugin/test_plugin.cpp test/plugin/test_slam_engine.cpp src/tools/synthetic_scene.cpp)
-  target_include_directories(test_plugin PRIVATE src/tools)
-  target_link_libraries(test_plugin ispace_mapshare_slam gtest_main)
-  target_compile_definitions(test_plugin PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-
-  # rostest: a small bag of the paper scenario, generated at test time.
-  find_package(rostest REQUIRED)
-  find_package(roslaunch REQUIRED)
-  set(TEST_SIM_DIR ${CATKIN_DEVEL_PREFIX}/share/${PROJECT_NAME}/test_sim)
-  add_custom_command(OUTPUT ${TEST_SIM_DIR}/scenario.bag
-    COMMAND $<TARGET_FILE:mapshare_simulate> --scenario ${PROJECT_SOURCE_DIR}/config/scenarios/paper_corridor.yaml
-            --seed 1 --robot-rate 10 --sensor-rate 5 --out ${TEST_SIM_DIR} > /dev/null
-    DEPENDS mapshare_simulate ${PROJECT_SOURCE_DIR}/config/scenarios/paper_corridor.yaml
-    COMMENT "Simulating the paper scenario for the rostests")
-  add_custom_target(ispace_mapshare_test_bag DEPENDS ${TEST_SIM_DIR}/scenario.bag)
-  catkin_add_executable_with_gtest(test_paper_scenario_node test/ros/test_paper_scenario_node.cpp)
-  target_link_libraries(test_paper_scenario_node ispace_mapshare_ros ${GTEST_LIBRARIES})
-  add_dependencies(test_paper_scenario_node ispace_mapshare_test_bag local_map_node_exe sensor_pose_node_exe slam_node_exe)
-  add_rostest(test/ros/paper_scenario.test ARGS dir:=${TEST_SIM_DIR} DEPENDENCIES test_paper_scenario_node)
-  add_dependencies(tests ispace_mapshare_test_bag)
-  roslaunch_add_file_check(launch/mapshare.launch USE_TEST_DEPENDENCIES sensors:=x)
-  roslaunch_add_file_check(launch/sensor_unit.launch USE_TEST_DEPENDENCIES id:=0)
-  roslaunch_add_file_check(launch/replay.launch USE_TEST_DEPENDENCIES bag:=x sensors:=x)
-  roslaunch_add_file_check(launch/demo.launch USE_TEST_DEPENDENCIES)
-  roslaunch_add_file_check(test/ros/paper_scenario.test USE_TEST_DEPENDENCIES dir:=x)
-
-  catkin_add_gtest(test_simulated_bag test/ros/test_simulated_bag.cpp)
-  target_link_libraries(test_simulated_bag ispace_mapshare_ros gtest_main)
-  target_compile_definitions(test_simulated_bag PRIVATE
-    ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    MAPSHARE_SIMULATE="$<TARGET_FILE:mapshare_simulate>")
-  add_dependencies(test_simulated_bag mapshare_simulate)
 endif()
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -203,6 +165,9 @@ if(CATKIN_ENABLE_TESTING)
   roslaunch_add_file_check(launch/replay.launch USE_TEST_DEPENDENCIES bag:=x sensors:=x)
   roslaunch_add_file_check(launch/demo.launch USE_TEST_DEPENDENCIES)
   roslaunch_add_file_check(test/ros/paper_scenario.test USE_TEST_DEPENDENCIES dir:=x)
+
+  catkin_add_gtest(test_conversions test/ros/test_conversions.cpp)
+  target_link_libraries(test_conversions ispace_mapshare_ros gtest_main)
 
   catkin_add_gtest(test_simulated_bag test/ros/test_simulated_bag.cpp)
   target_link_libraries(test_simulated_bag ispace_mapshare_ros gtest_main)

@@ -81,12 +81,7 @@ std::string readFile(const std::string& path) {
 }
 
 std::vector<SensorConfig> loadSensorsYaml(const std::string& path) {
-  std::string text;
-  try {
-    text = readFile(path);
-  } catch (const std::runtime_error& e) {
-    throw ConfigError(path, "(file)", e.what());
-  }
+  const std::string text = readConfigFile(path);
   return parseSensorsYaml(text, path);
 }
 
@@ -171,12 +166,7 @@ Calibration parseCalibrationYaml(const std::string& text, const std::string& src
 }
 
 Calibration loadCalibrationYaml(const std::string& path) {
-  std::string text;
-  try {
-    text = readFile(path);
-  } catch (const std::runtime_error& e) {
-    throw ConfigError(path, "(file)", e.what());
-  }
+  const std::string text = readConfigFile(path);
   return parseCalibrationYaml(text, path);
 }
 

@@ -14,12 +14,7 @@ namespace ispace_mapshare {
 using namespace yaml_util;
 
 std::map<int, Pose2> loadGroundTruthSensors(const std::string& path) {
-  std::string text;
-  try {
-    text = readFile(path);
-  } catch (const std::runtime_error& e) {
-    throw ConfigError(path, "(file)", e.what());
-  }
+  const std::string text = readConfigFile(path);
   const YAML::Node root = load(text, path);
   const YAML::Node list = root.IsMap() ? root["sensors"] : YAML::Node();
   if (!list.IsDefined() || !list.IsSequence()) throw ConfigError(path, "sensors", "must be a list of {id, pose}");
@@ -32,12 +27,7 @@ std::map<int, Pose2> loadGroundTruthSensors(const std::string& path) {
 }
 
 std::vector<TimedPose> loadTum(const std::string& path) {
-  std::string text;
-  try {
-    text = readFile(path);
-  } catch (const std::runtime_error& e) {
-    throw ConfigError(path, "(file)", e.what());
-  }
+  const std::string text = readConfigFile(path);
   std::vector<TimedPose> out;
   std::istringstream in(text);
   std::string line;

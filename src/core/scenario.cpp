@@ -195,12 +195,7 @@ ScenarioConfig parseScenarioYaml(const std::string& text, const std::string& src
 }
 
 ScenarioConfig loadScenarioYaml(const std::string& path) {
-  std::string text;
-  try {
-    text = readFile(path);
-  } catch (const std::runtime_error& e) {
-    throw ConfigError(path, "(file)", e.what());
-  }
+  const std::string text = readConfigFile(path);
   const auto slash = path.find_last_of('/');
   return parseScenarioYaml(text, path, slash == std::string::npos ? "." : path.substr(0, slash));
 }

@@ -104,6 +104,14 @@ Pose2 getPose(const YAML::Node& n, const std::string& key, const std::string& sr
           wrapAngle(deg2rad(getDouble(n, "yaw_deg", key + ".yaw_deg", src, false, 0)))};
 }
 
+std::string readConfigFile(const std::string& path) {
+  try {
+    return readFile(path);
+  } catch (const std::runtime_error& e) {
+    throw ConfigError(path, "(file)", e.what());
+  }
+}
+
 void checkFrame(const std::string& frame, const std::string& key, const std::string& src) {
   if (frame.empty()) throw ConfigError(src, key, "frame name is empty");
   if (frame[0] == '/') throw ConfigError(src, key, "value '" + frame + "' must not start with '/' (tf2)");

@@ -31,6 +31,8 @@ double getPositive(const YAML::Node& parent, const std::string& name, const std:
                    const std::string& src, double def);
 /** The sensors list of a sensors YAML (also embedded in scenario files). */
 std::vector<SensorConfig> parseSensorList(const YAML::Node& list, const std::string& src);
+/** Reads a whole configuration file; a missing or unreadable file is a ConfigError on "(file)". */
+std::string readConfigFile(const std::string& path);
 void checkFrame(const std::string& frame, const std::string& key, const std::string& src);
 
 }  // namespace yaml_util

@@ -72,6 +72,23 @@ bool fromTransformMsg(const geometry_msgs::Transform& m, Pose2& out) {
   return out.isFinite();
 }
 
+namespace {
+constexpr int kPlanar[3] = {0, 1, 5};  // x, y, yaw rows of a 6x6 (x y z roll pitch yaw)
+}
+
+void toCovariance6(const Eigen::Matrix3d& c, boost::array<double, 36>& out) {
+  out.fill(0.0);
+  for (int r = 0; r < 3; ++r)
+    for (int k = 0; k < 3; ++k) out[kPlanar[r] * 6 + kPlanar[k]] = c(r, k);
+}
+
+Eigen::Matrix3d fromCovariance6(const boost::array<double, 36>& in) {
+  Eigen::Matrix3d c;
+  for (int r = 0; r < 3; ++r)
+    for (int k = 0; k < 3; ++k) c(r, k) = in[kPlanar[r] * 6 + kPlanar[k]];
+  return c;
+}
+
 nav_msgs::OccupancyGrid toOccupancyGrid(const LocalMap& m, const std::string& frame, const ros::Time& stamp) {
   nav_msgs::OccupancyGrid g;
   g.header.frame_id = frame;

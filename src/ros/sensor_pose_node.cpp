@@ -165,10 +165,7 @@ void SensorPoseNode::publishState(const ros::TimerEvent&) {
     m.id = e.id;
     m.frame_id = e.frame;
     m.pose.pose = ros_conv::toPoseMsg(e.pose);
-    m.pose.covariance.fill(0.0);
-    const int idx[3] = {0, 1, 5};
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) m.pose.covariance[idx[r] * 6 + idx[c]] = e.covariance(r, c);
+    ros_conv::toCovariance6(e.covariance, m.pose.covariance);
     m.state = static_cast<uint8_t>(e.state);  // same numbering as SensorEstimate.msg
     m.comparisons = static_cast<uint32_t>(st.comparisons.size());
     m.matched_cells = static_cast<uint32_t>(std::max(0, e.matched_cells));

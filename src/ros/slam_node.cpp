@@ -100,9 +100,7 @@ void SlamNode::onSensors(const SensorEstimateArray::ConstPtr& msg) {
     if (!ros_conv::fromPoseMsg(m.pose.pose, p)) continue;
     it->second.s.pose = p;
     it->second.seen = m.state != ispace_mapshare::SensorEstimate::UNSEEN;
-    const int idx[3] = {0, 1, 5};
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) it->second.cov(r, c) = m.pose.covariance[idx[r] * 6 + idx[c]];
+    it->second.cov = ros_conv::fromCovariance6(m.pose.covariance);
   }
 }
 
@@ -155,10 +153,7 @@ void SlamNode::onScan(const sensor_msgs::LaserScan::ConstPtr& msg) {
   pm.header.stamp = msg->header.stamp;
   pm.header.frame_id = map_frame_;
   pm.pose.pose = ros_conv::toPoseMsg(pose);
-  const Eigen::Matrix3d C = slam_->poseCovariance();
-  const int idx[3] = {0, 1, 5};
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) pm.pose.covariance[idx[r] * 6 + idx[c]] = C(r, c);
+  ros_conv::toCovariance6(slam_->poseCovariance(), pm.pose.covariance);
   pose_pub_.publish(pm);
   if (ran) {
     geometry_msgs::PoseArray cloud;

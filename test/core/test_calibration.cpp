@@ -6,6 +6,8 @@
 
 #include <cstdio>
 #include <fstream>
+#include <iomanip>
+#include <sstream>
 
 #include "ispace_mapshare/core/calibration.h"
 
@@ -162,4 +164,39 @@ TEST(AtomicWrite, ReplacesWholeFileAndKeepsOldOnFailure) {
   EXPECT_EQ(countEntries(dir), 2);  // out.yaml and blocked/
   EXPECT_EQ(readFile(path), "second\n");
   EXPECT_THROW(writeFileAtomic("/nonexistent_dir/x.yaml", "x"), std::runtime_error);
+}
+
+TEST(CalibrationExports, LaunchAndUrdfCarryTheSamePoses) {
+  Calibration c;
+  CalibrationEntry a;
+  a.id = 1;
+  a.frame = "sensor_1";
+  a.pose = {8.105, 0.5, deg2rad(-30.0)};
+  a.state = SensorState::kConverged;
+  CalibrationEntry u;
+  u.id = 2;
+  u.frame = "sensor_2";
+  u.state = SensorState::kUnseen;
+  c.sensors = {a, u};
+  const std::string launch = calibrationToLaunch(c);
+  // Parse the static_transform_publisher args back: x y z qx qy qz qw parent child.
+  const auto at = launch.find("args=\"");
+  ASSERT_NE(at, std::string::npos) << launch;
+  std::istringstream args(launch.substr(at + 6, launch.find('"', at + 6) - at - 6));
+  double x, y, z, qx, qy, qz, qw;
+  std::string parent, child;
+  ASSERT_TRUE(args >> x >> y >> z >> qx >> qy >> qz >> qw >> parent >> child);
+  EXPECT_NEAR(x, 8.105, 1e-9);
+  EXPECT_NEAR(y, 0.5, 1e-9);
+  EXPECT_NEAR(2 * std::atan2(qz, qw), deg2rad(-30.0), 1e-9);
+  EXPECT_NEAR(qx * qx + qy * qy + qz * qz + qw * qw, 1.0, 1e-9);
+  EXPECT_EQ(parent, "map");
+  EXPECT_EQ(child, "sensor_1");
+  EXPECT_EQ(launch.find("static_transform_publisher", launch.find("static_transform_publisher") + 1), std::string::npos)
+      << "the unseen sensor must not get a transform";
+  const std::string urdf = calibrationToUrdf(c);
+  EXPECT_NE(urdf.find("<parent link=\"map\"/>"), std::string::npos);
+  EXPECT_NE(urdf.find("<child link=\"sensor_1\"/>"), std::string::npos);
+  EXPECT_NE(urdf.find("rpy=\"0 0 " + [] { std::ostringstream o; o << std::setprecision(10) << deg2rad(-30.0); return o.str(); }()), std::string::npos) << urdf;
+  EXPECT_EQ(urdf.find("sensor_2"), std::string::npos);
 }

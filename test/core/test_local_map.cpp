@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include "ispace_mapshare/core/calibration.h"
 #include "ispace_mapshare/core/local_map_builder.h"
 #include "synthetic_scene.h"
 
@@ -164,4 +165,30 @@ TEST(LocalMap, BuildRejectsWrongSizes) {
                std::invalid_argument);
   g.resolution = 0.0;
   EXPECT_THROW(LocalMap::build(g, std::vector<float>(16), {}, {}, {}), std::invalid_argument);
+}
+
+TEST(LocalMapBuilder, SaveAndLoadKeepTheMap) {
+  const World2D w = synthetic::lShapedRoom();
+  LocalMapBuilder a;
+  std::mt19937_64 rng(4);
+  for (int k = 0; k < 10; ++k) a.insertScan(simulateScan(w, {0.3, 0.3, 0.7}, synthetic::fixedSensorSpec(), &rng));
+  const std::string path = "/tmp/ispace_mapshare_test_local_map.bin";
+  a.save(path);
+  LocalMapBuilder b;
+  b.load(path);
+  EXPECT_EQ(b.scanCount(), 10u);
+  const auto ma = a.build(), mb = b.build();
+  EXPECT_EQ(ma->staticCells().size(), mb->staticCells().size());
+  EXPECT_EQ(ma->logOddsData(), mb->logOddsData());
+  // Another grid, a truncated file, not a map: named errors, the builder is unchanged.
+  LocalMapBuilderParams other;
+  other.resolution = 0.05;
+  LocalMapBuilder c(other);
+  EXPECT_THROW(c.load(path), std::runtime_error);
+  writeFileAtomic(path, readFile(path).substr(0, 100));
+  EXPECT_THROW(b.load(path), std::runtime_error);
+  EXPECT_EQ(b.scanCount(), 10u);
+  writeFileAtomic(path, "hello");
+  EXPECT_THROW(b.load(path), std::runtime_error);
+  EXPECT_THROW(b.load("/nonexistent/map.bin"), std::runtime_error);
 }

@@ -220,3 +220,25 @@ TEST(Scenario, RandomBuildingScalesAndPassesEverySensor) {
     }
   }
 }
+
+TEST(Scenario, OccupancyImageWorldFollowsMapServerConventions) {
+  // A 20 x 10 PGM (map_server: dark = occupied, row 0 = top) with a wall along its top row
+  // and one occupied pixel at column 5, row 9 (the bottom row).
+  const std::string pgm = "/tmp/ispace_mapshare_test_world.pgm";
+  std::string img = "P5\n20 10\n255\n";
+  std::string px(200, static_cast<char>(254));
+  for (int c = 0; c < 20; ++c) px[c] = 0;
+  px[9 * 20 + 5] = 0;
+  writeFileAtomic(pgm, img + px);
+  World2D w;
+  addOccupancyImage(w, pgm, 0.5, {-1.0, -2.0});
+  // Top row spans y in [-2 + 9 * 0.5, -2 + 10 * 0.5) = [2.5, 3.0): a ray up from (0, 0) hits it at 2.5.
+  EXPECT_NEAR(w.raycast({0.0, 0.0}, kPi / 2, 10.0), 2.5, 1e-9);
+  // The bottom-row pixel at column 5: x in [1.5, 2.0), y in [-2.0, -1.5).
+  EXPECT_NEAR(w.raycast({1.75, 0.0}, -kPi / 2, 10.0), 1.5, 1e-9);
+  // negate: light pixels become occupied, the free area is now solid from y = -2.
+  World2D n;
+  addOccupancyImage(n, pgm, 0.5, {-1.0, -2.0}, 0.65, true);
+  EXPECT_LT(n.raycast({-5.0, 0.2}, 0.0, 20.0), 4.01);
+  EXPECT_THROW(addOccupancyImage(w, "/nonexistent.pgm", 0.5, {0, 0}), std::runtime_error);
+}

@@ -9,6 +9,8 @@
 #include <ros/time.h>
 #include <sensor_msgs/LaserScan.h>
 
+#include <Eigen/Core>
+#include <boost/array.hpp>
 #include <string>
 
 #include "ispace_mapshare/core/geometry.h"
@@ -34,6 +36,10 @@ geometry_msgs::Transform toTransformMsg(const Pose2& p);
  * for a non-finite or denormalised quaternion. */
 bool fromPoseMsg(const geometry_msgs::Pose& m, Pose2& out);
 bool fromTransformMsg(const geometry_msgs::Transform& m, Pose2& out);
+
+/** \brief Planar covariance (x, y, yaw) into / out of a ROS 6x6 row-major covariance. */
+void toCovariance6(const Eigen::Matrix3d& c, boost::array<double, 36>& out);
+Eigen::Matrix3d fromCovariance6(const boost::array<double, 36>& in);
 
 /** \brief A local map as an OccupancyGrid in the sensor frame: 0..100 probabilities, -1 for
  * never observed (map_server's "trinary" is applied by the global map publisher instead). */

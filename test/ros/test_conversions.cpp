@@ -1,0 +1,75 @@
+// Conversions built by hand, including NaN / Inf ranges and bad grids.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+#include "ispace_mapshare/core/local_map_builder.h"
+#include "ispace_mapshare/core/world.h"
+#include "ispace_mapshare/ros/conversions.h"
+
+using namespace ispace_mapshare;
+
+TEST(Conversions, LaserScanRoundTripKeepsNaNAndInf) {
+  sensor_msgs::LaserScan m;
+  m.header.frame_id = "laser";
+  m.header.stamp = ros::Time(12.5);
+  m.angle_min = -1.0f;
+  m.angle_increment = 0.5f;
+  m.angle_max = 1.0f;
+  m.range_min = 0.1f;
+  m.range_max = 10.0f;
+  m.ranges = {1.0f, std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity(), 2.0f, 3.0f};
+  const LaserScan2D s = ros_conv::fromROS(m);
+  EXPECT_EQ(validateScan(s), ScanError::kOk);
+  EXPECT_DOUBLE_EQ(s.stamp, 12.5);
+  EXPECT_TRUE(std::isnan(s.ranges[1]));
+  EXPECT_TRUE(std::isinf(s.ranges[2]));
+  EXPECT_EQ(scanToPoints(s).size(), 3u);
+  const sensor_msgs::LaserScan back = ros_conv::toROS(s, "laser", m.header.stamp);
+  EXPECT_EQ(back.ranges.size(), 5u);
+  EXPECT_TRUE(std::isnan(back.ranges[1]));
+  m.ranges.push_back(1.0f);
+  m.ranges.push_back(1.0f);
+  EXPECT_EQ(validateScan(ros_conv::fromROS(m)), ScanError::kSizeMismatch);
+}
+
+TEST(Conversions, PosesAndBadQuaternions) {
+  const Pose2 p{1.0, -2.0, 2.5};
+  Pose2 q;
+  ASSERT_TRUE(ros_conv::fromPoseMsg(ros_conv::toPoseMsg(p), q));
+  EXPECT_NEAR(q.yaw, 2.5, 1e-12);
+  geometry_msgs::Pose bad = ros_conv::toPoseMsg(p);
+  bad.orientation.w = 3.0;  // denormalised
+  EXPECT_FALSE(ros_conv::fromPoseMsg(bad, q));
+  bad.orientation.w = std::nan("");
+  EXPECT_FALSE(ros_conv::fromPoseMsg(bad, q));
+}
+
+TEST(Conversions, LocalMapThroughOccupancyGrid) {
+  World2D w;
+  w.addBox(0, 0, 6, 6);
+  LocalMapBuilder b;
+  for (int k = 0; k < 10; ++k) {
+    LaserSpec spec;
+    spec.noise_sigma = 0.0;
+    b.insertScan(simulateScan(w, {}, spec, nullptr));
+  }
+  const auto m = b.build();
+  const auto g = ros_conv::toOccupancyGrid(*m, "sensor_0", ros::Time(1));
+  EXPECT_EQ(g.header.frame_id, "sensor_0");
+  const auto back = ros_conv::fromOccupancyGrid(g, LocalMapBuilderParams::staticDefaults());
+  EXPECT_EQ(back->width(), m->width());
+  // The walls survive (static cells within one of each other).
+  EXPECT_NEAR(static_cast<double>(back->staticCells().size()), static_cast<double>(m->staticCells().size()),
+              0.05 * m->staticCells().size());
+  nav_msgs::OccupancyGrid bad = g;
+  bad.data.pop_back();
+  EXPECT_THROW(ros_conv::fromOccupancyGrid(bad), std::invalid_argument);
+  bad = g;
+  bad.info.origin.orientation.z = 0.3;
+  EXPECT_THROW(ros_conv::fromOccupancyGrid(bad), std::invalid_argument);
+  bad = g;
+  bad.info.resolution = 0.0f;
+  EXPECT_THROW(ros_conv::fromOccupancyGrid(bad), std::invalid_argument);
+}
