@@ -231,7 +231,7 @@ void SensorPoseNode::publishState(const ros::TimerEvent&) {
         p.y = w.y;
         cells.points.push_back(p);
       }
-      markers.markers.push_back(cells);
+      if (!cells.points.empty()) markers.markers.push_back(cells);  // rviz flags empty lists
     }
   }
   visualization_msgs::Marker scan;
@@ -248,7 +248,7 @@ void SensorPoseNode::publishState(const ros::TimerEvent&) {
     p.y = q.y;
     scan.points.push_back(p);
   }
-  markers.markers.push_back(scan);
+  if (!scan.points.empty()) markers.markers.push_back(scan);
   sensors_pub_.publish(arr);
   particles_pub_.publish(particles);
   markers_pub_.publish(markers);
