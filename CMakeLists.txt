@@ -130,6 +130,7 @@ if(CATKIN_ENABLE_TESTING)
     test/core/test_sensor_pose_filter.cpp
     test/core/test_calibration.cpp
     test/core/test_scenario.cpp
+    test/core/test_map_sharing.cpp
     src/tools/synthetic_scene.cpp)
   target_compile_definitions(test_core PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   target_include_directories(test_core PRIVATE src/tools test/core)

@@ -1,0 +1,95 @@
+#include <gtest/gtest.h>
+
+#include "ispace_mapshare/core/map_sharing.h"
+#include "synthetic_scene.h"
+
+using namespace ispace_mapshare;
+
+namespace {
+// Sensor 0 in the L-shaped room, sensor 1 configured 50 m away (never visited).
+std::vector<SensorConfig> configs(const Pose2& truth) {
+  SensorConfig a;
+  a.id = 0;
+  a.frame = "sensor_0";
+  a.has_initial_pose = true;
+  a.initial_pose = {truth.x + 0.5, truth.y - 0.4, truth.yaw + deg2rad(8)};
+  a.sigma_xy = 0.7;
+  a.sigma_yaw = deg2rad(10);
+  a.monitoring_range = 5.0;
+  SensorConfig b = a;
+  b.id = 1;
+  b.frame = "sensor_1";
+  b.initial_pose = {50, 50, 0};
+  return {a, b};
+}
+}  // namespace
+
+TEST(MapSharing, PipelineEstimatesVisitedSensorsAndLeavesOthersUnseen) {
+  const World2D w = synthetic::lShapedRoom();
+  const Pose2 truth{0.3, 0.3, deg2rad(45)};
+  MapSharingParams p;
+  MapSharing ms(configs(truth), p);
+  std::mt19937_64 rng(3);
+  const LaserSpec spec = synthetic::fixedSensorSpec();
+  for (int k = 0; k < 40; ++k) {
+    const std::vector<Circle> person{synthetic::walkingPerson({1.0, 3.5}, {3.5, 1.0}, k, 40)};
+    ms.addSensorScan(0, simulateScan(w, truth, spec, &rng, 0.1 * k, &person));
+  }
+  // A bad scan is counted and dropped with its reason.
+  LaserScan2D bad;
+  EXPECT_EQ(ms.addSensorScan(0, bad), ScanError::kEmpty);
+  EXPECT_EQ(ms.status(0).rejected_scans, 1u);
+  EXPECT_EQ(ms.status(1).scans, 0u);
+
+  // The robot drives through the room: comparisons only every comparison_distance of travel.
+  std::vector<std::pair<double, Pose2>> traj;
+  size_t compared = 0;
+  for (int k = 0; k < 120; ++k) {
+    const Pose2 robot{1.0 + 0.02 * k, 1.0 + 0.02 * k, 0.8};
+    const auto pts = scanToPoints(simulateScan(w, robot, synthetic::robotLaserSpec(), &rng), Pose2{}, 5.0);
+    compared += ms.onRobotScan(k * 0.1, robot, pts).size();
+    traj.push_back({k * 0.1, robot});
+  }
+  // 120 * 0.028 m of travel = 3.4 m -> one comparison per 0.5 m: 7.
+  EXPECT_EQ(compared, 7u);
+  EXPECT_EQ(ms.status(0).comparisons.size(), 7u);
+  EXPECT_TRUE(ms.status(1).comparisons.empty());
+  // The SLAM term gets the visited sensor only, with a confidence.
+  const auto shared = ms.sensorsForSlam({1.5, 1.5, 0});
+  ASSERT_EQ(shared.size(), 1u);
+  EXPECT_EQ(shared[0].id, 0);
+  EXPECT_GT(shared[0].confidence, 0.0);
+
+  ms.finalize([&](double t, Pose2& out) {
+    for (const auto& [s, q] : traj)
+      if (std::fabs(s - t) < 1e-9) { out = q; return true; }
+    return false;
+  });
+  const Calibration c = ms.calibration();
+  ASSERT_EQ(c.sensors.size(), 2u);
+  const PoseError e = poseError(c.sensors[0].pose, truth);
+  EXPECT_LT(e.xy, 0.05);
+  EXPECT_LT(rad2deg(e.yaw), 0.5);
+  EXPECT_NE(c.sensors[0].state, SensorState::kUnseen);
+  // Never visited: unseen, its initial guess and initial uncertainty, no slope.
+  EXPECT_EQ(c.sensors[1].state, SensorState::kUnseen);
+  EXPECT_EQ(c.sensors[1].pose.x, 50.0);
+  EXPECT_NEAR(c.sensors[1].covariance(0, 0), 0.49, 1e-12);
+  EXPECT_TRUE(std::isnan(c.sensors[1].slope_diff_deg));
+
+  // Reset puts the sensor back to unseen around its guess.
+  ms.resetSensor(0);
+  EXPECT_EQ(ms.calibration().sensors[0].state, SensorState::kUnseen);
+}
+
+TEST(MapSharing, ModeNoneFeedsNothingToTheSlam) {
+  const Pose2 truth{0.3, 0.3, deg2rad(45)};
+  MapSharingParams p;
+  p.mode = MapSharingMode::kNone;
+  MapSharing ms(configs(truth), p);
+  EXPECT_TRUE(ms.sensorsForSlam({1, 1, 0}).empty());
+  MapSharingMode m;
+  EXPECT_TRUE(parseMapSharingMode("count_only", m));
+  EXPECT_EQ(m, MapSharingMode::kCountOnly);
+  EXPECT_FALSE(parseMapSharingMode("best", m));
+}
