@@ -152,14 +152,15 @@ if(CATKIN_ENABLE_TESTING)
   set(TEST_SIM_DIR ${CATKIN_DEVEL_PREFIX}/share/${PROJECT_NAME}/test_sim)
   add_custom_command(OUTPUT ${TEST_SIM_DIR}/scenario.bag
     COMMAND $<TARGET_FILE:mapshare_simulate> --scenario ${PROJECT_SOURCE_DIR}/config/scenarios/paper_corridor.yaml
-            --seed 1 --robot-rate 10 --sensor-rate 5 --out ${TEST_SIM_DIR} > /dev/null
+            --seed 1 --robot-rate 10 --sensor-rate 5 --dropout 0.01 --out ${TEST_SIM_DIR} > /dev/null
     DEPENDS mapshare_simulate ${PROJECT_SOURCE_DIR}/config/scenarios/paper_corridor.yaml
     COMMENT "Simulating the paper scenario for the rostests")
   add_custom_target(ispace_mapshare_test_bag DEPENDS ${TEST_SIM_DIR}/scenario.bag)
   catkin_add_executable_with_gtest(test_paper_scenario_node test/ros/test_paper_scenario_node.cpp)
   target_link_libraries(test_paper_scenario_node ispace_mapshare_ros ${GTEST_LIBRARIES})
   add_dependencies(test_paper_scenario_node ispace_mapshare_test_bag local_map_node_exe sensor_pose_node_exe slam_node_exe)
-  add_rostest(test/ros/paper_scenario.test ARGS dir:=${TEST_SIM_DIR} DEPENDENCIES test_paper_scenario_node)
+  add_rostest(test/ros/paper_scenario.test ARGS dir:=${TEST_SIM_DIR}
+    sensors:=${PROJECT_SOURCE_DIR}/test/data/paper_sensors_with_phantoms.yaml DEPENDENCIES test_paper_scenario_node)
   add_dependencies(tests ispace_mapshare_test_bag)
   roslaunch_add_file_check(launch/mapshare.launch USE_TEST_DEPENDENCIES sensors:=x)
   roslaunch_add_file_check(launch/sensor_unit.launch USE_TEST_DEPENDENCIES id:=0)

@@ -28,6 +28,7 @@ const char* kUsage =
     "  --robot-rate HZ      override the robot laser rate\n"
     "  --sensor-rate HZ     override every fixed sensor's rate\n"
     "  --people N           random building: number of people (default 4)\n"
+    "  --dropout P          every laser returns NaN for a fraction P of its beams\n"
     "  --guess-error M,DEG  initial guesses drawn (per seed) up to M metres and DEG degrees off the\n"
     "                       actual poses (random buildings: default 1.0,10; scenarios: as written)\n"
     "Writes DIR/scenario.bag, DIR/sensors.yaml, DIR/ground_truth.yaml, DIR/ground_truth.tum.\n";
@@ -46,6 +47,7 @@ int runSimulateTool(int argc, char** argv) {
   uint64_t seed = 1;
   double robot_rate = 0, sensor_rate = 0, guess_xy = 1.0, guess_yaw = 10.0;
   bool redraw_guesses = false;
+  double dropout = -1.0;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> const char* {
@@ -63,6 +65,7 @@ int runSimulateTool(int argc, char** argv) {
     else if (a == "--people") people = std::atoi(next());
     else if (a == "--robot-rate" && parseDouble(next(), v) && v > 0) robot_rate = v;
     else if (a == "--sensor-rate" && parseDouble(next(), v) && v > 0) sensor_rate = v;
+    else if (a == "--dropout" && parseDouble(next(), v) && v >= 0 && v <= 1) dropout = v;
     else if (a == "--guess-error") {
       const std::string s = next();
       redraw_guesses = true;
@@ -111,6 +114,10 @@ int runSimulateTool(int argc, char** argv) {
     }
   }
   if (robot_rate > 0) cfg.robot.laser.rate = robot_rate;
+  if (dropout >= 0) {
+    cfg.robot.laser.spec.dropout = dropout;
+    for (auto& s : cfg.sensors) s.laser.spec.dropout = dropout;
+  }
   if (sensor_rate > 0)
     for (auto& s : cfg.sensors) s.laser.rate = sensor_rate;
 

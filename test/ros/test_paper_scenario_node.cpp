@@ -9,6 +9,7 @@
 #include <tf2_ros/buffer.h>
 #include <tf2_ros/transform_listener.h>
 
+#include <algorithm>
 #include <map>
 #include <set>
 
@@ -34,6 +35,8 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
   const double duration = pnh.param("bag_duration", 83.5);
   const double xy_tol = pnh.param("xy_tolerance", 0.5), yaw_tol = deg2rad(pnh.param("yaw_tolerance_deg", 5.0));
   const int min_ok = pnh.param("min_sensors_within_tolerance", 4);
+  std::vector<int> expect_unseen;
+  pnh.param("expect_unseen", expect_unseen, std::vector<int>{});
   const auto truth = loadGroundTruthSensors(gt_file);
   ASSERT_FALSE(truth.empty());
 
@@ -79,6 +82,13 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
   std::string log;
   std::map<int, Pose2> from_tf;
   for (const auto& s : f.sensors->sensors) {
+    if (std::find(expect_unseen.begin(), expect_unseen.end(), s.id) != expect_unseen.end()) {
+      EXPECT_EQ(s.state, SensorEstimate::UNSEEN) << s.frame_id;
+      EXPECT_EQ(s.comparisons, 0u) << s.frame_id;
+      EXPECT_FALSE(tf.canTransform("map", s.frame_id, ros::Time(0))) << s.frame_id << " must not be broadcast";
+      continue;
+    }
+    ASSERT_TRUE(truth.count(s.id)) << "no ground truth for sensor " << s.id;
     Pose2 p;
     std::string err;
     ASSERT_TRUE(tf.canTransform("map", s.frame_id, ros::Time(0), &err)) << s.frame_id << ": " << err;
@@ -101,6 +111,10 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
   const Calibration c = loadCalibrationYaml(cal_dir + "/calibration.yaml");
   ASSERT_EQ(c.sensors.size(), f.sensors->sensors.size());
   for (const auto& e : c.sensors) {
+    if (!from_tf.count(e.id)) {
+      EXPECT_EQ(e.state, SensorState::kUnseen) << "sensor " << e.id;
+      continue;
+    }
     const PoseError d = poseError(e.pose, from_tf.at(e.id));
     EXPECT_LT(d.xy, 0.05) << "sensor " << e.id;  // TF may lag the latest estimate by one tick
   }
