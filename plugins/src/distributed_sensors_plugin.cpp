@@ -43,8 +43,10 @@ void readPoints(mrpt::serialization::CArchive& in, std::vector<Point2>& v) {
 void writeMap(mrpt::serialization::CArchive& out, const LocalMap& m) {
   const auto& g = m.geometry();
   const auto& f = m.featureParams();
-  out << g.resolution << g.origin_x << g.origin_y << static_cast<int32_t>(g.width) << static_cast<int32_t>(g.height);
-  out << f.static_probability << static_cast<int32_t>(f.min_hits) << f.normal_radius << f.nearest_radius << f.tie_tolerance;
+  out << g.resolution << g.origin_x << g.origin_y << static_cast<int32_t>(g.width)
+      << static_cast<int32_t>(g.height);
+  out << f.static_probability << static_cast<int32_t>(f.min_hits) << f.normal_radius
+      << f.nearest_radius << f.tie_tolerance;
   writeVec(out, m.logOddsData());
   writeVec(out, m.hitsData());
   writePoints(out, m.centroidsData());
@@ -68,7 +70,8 @@ LocalMap::ConstPtr readMap(mrpt::serialization::CArchive& in) {
   readVec(in, hits);
   readPoints(in, centroids);
   readVec(in, observed);
-  return LocalMap::build(g, std::move(lo), std::move(hits), std::move(centroids), std::move(observed), f);
+  return LocalMap::build(g, std::move(lo), std::move(hits), std::move(centroids),
+                         std::move(observed), f);
 }
 
 }  // namespace
@@ -79,14 +82,16 @@ void CObservationDistributedSensors::serializeTo(mrpt::serialization::CArchive& 
   out << timestamp << sensorLabel << sensorPose;
   out.WriteAs<uint32_t>(sensors.size());
   for (const auto& s : sensors) {
-    out << static_cast<int32_t>(s.id) << s.pose.x << s.pose.y << s.pose.yaw << s.confidence << s.slope_term;
+    out << static_cast<int32_t>(s.id) << s.pose.x << s.pose.y << s.pose.yaw << s.confidence
+        << s.slope_term;
     out << static_cast<bool>(s.map);
     if (s.map) writeMap(out, *s.map);
   }
   writePoints(out, scan_in_base);
 }
 
-void CObservationDistributedSensors::serializeFrom(mrpt::serialization::CArchive& in, uint8_t version) {
+void CObservationDistributedSensors::serializeFrom(mrpt::serialization::CArchive& in,
+                                                   uint8_t version) {
   if (version != 0) MRPT_THROW_UNKNOWN_SERIALIZATION_VERSION(version);
   in >> timestamp >> sensorLabel >> sensorPose;
   sensors.resize(in.ReadAs<uint32_t>());
@@ -102,16 +107,18 @@ void CObservationDistributedSensors::serializeFrom(mrpt::serialization::CArchive
 
 void CObservationDistributedSensors::getDescriptionAsText(std::ostream& o) const {
   CObservation::getDescriptionAsText(o);
-  o << "Distributed sensors in range: " << sensors.size() << ", robot scan points: " << scan_in_base.size() << "\n";
+  o << "Distributed sensors in range: " << sensors.size()
+    << ", robot scan points: " << scan_in_base.size() << "\n";
   for (const auto& s : sensors)
-    o << "  sensor " << s.id << ": pose (" << s.pose.x << ", " << s.pose.y << ", " << rad2deg(s.pose.yaw)
-      << " deg), confidence " << s.confidence << ", static cells "
+    o << "  sensor " << s.id << ": pose (" << s.pose.x << ", " << s.pose.y << ", "
+      << rad2deg(s.pose.yaw) << " deg), confidence " << s.confidence << ", static cells "
       << (s.map ? s.map->staticCells().size() : 0) << "\n";
 }
 
 // ================================ Map type ===================================
-MAP_DEFINITION_REGISTER("ispace_mapshare::mrpt_plugin::CDistributedSensorsMap,distributedSensorsMap",
-                        ispace_mapshare::mrpt_plugin::CDistributedSensorsMap)
+MAP_DEFINITION_REGISTER(
+    "ispace_mapshare::mrpt_plugin::CDistributedSensorsMap,distributedSensorsMap",
+    ispace_mapshare::mrpt_plugin::CDistributedSensorsMap)
 
 CDistributedSensorsMap::TMapDefinition::TMapDefinition() = default;
 
@@ -120,7 +127,8 @@ void CDistributedSensorsMap::TMapDefinition::loadFromConfigFile_map_specific(
   likelihoodOpts.loadFromConfigFile(source, prefix + "_likelihoodOpts");
 }
 
-void CDistributedSensorsMap::TMapDefinition::dumpToTextStream_map_specific(std::ostream& out) const {
+void CDistributedSensorsMap::TMapDefinition::dumpToTextStream_map_specific(
+    std::ostream& out) const {
   likelihoodOpts.dumpToTextStream(out);
 }
 
@@ -134,8 +142,8 @@ mrpt::maps::CMetricMap* CDistributedSensorsMap::internal_CreateFromMapDefinition
 
 IMPLEMENTS_SERIALIZABLE(CDistributedSensorsMap, CMetricMap, ispace_mapshare::mrpt_plugin)
 
-void CDistributedSensorsMap::TLikelihoodOptions::loadFromConfigFile(const mrpt::config::CConfigFileBase& s,
-                                                                    const std::string& sec) {
+void CDistributedSensorsMap::TLikelihoodOptions::loadFromConfigFile(
+    const mrpt::config::CConfigFileBase& s, const std::string& sec) {
   slope_sigma_deg = s.read_double(sec, "slope_sigma_deg", slope_sigma_deg);
   match_weight = s.read_double(sec, "match_weight", match_weight);
   slope_miss_loglik = s.read_double(sec, "slope_miss_loglik", slope_miss_loglik);
@@ -143,7 +151,8 @@ void CDistributedSensorsMap::TLikelihoodOptions::loadFromConfigFile(const mrpt::
   scale = s.read_double(sec, "scale", scale);
   if (!(slope_sigma_deg > 0.0))
     THROW_EXCEPTION_FMT("[%s] slope_sigma_deg=%f must be > 0", sec.c_str(), slope_sigma_deg);
-  if (decimation < 1) THROW_EXCEPTION_FMT("[%s] decimation=%d must be >= 1", sec.c_str(), decimation);
+  if (decimation < 1)
+    THROW_EXCEPTION_FMT("[%s] decimation=%d must be >= 1", sec.c_str(), decimation);
   if (!(scale >= 0.0)) THROW_EXCEPTION_FMT("[%s] scale=%f must be >= 0", sec.c_str(), scale);
 }
 
@@ -172,7 +181,8 @@ void CDistributedSensorsMap::serializeTo(mrpt::serialization::CArchive& out) con
   // enableObservationLikelihood would reset after the first resampling.
   out << genericMapParams;
   const auto& o = likelihoodOptions;
-  out << o.slope_sigma_deg << o.match_weight << o.slope_miss_loglik << static_cast<int32_t>(o.decimation) << o.scale;
+  out << o.slope_sigma_deg << o.match_weight << o.slope_miss_loglik
+      << static_cast<int32_t>(o.decimation) << o.scale;
 }
 
 void CDistributedSensorsMap::serializeFrom(mrpt::serialization::CArchive& in, uint8_t version) {
@@ -184,17 +194,18 @@ void CDistributedSensorsMap::serializeFrom(mrpt::serialization::CArchive& in, ui
   o.decimation = dec;
 }
 
-bool CDistributedSensorsMap::internal_canComputeObservationLikelihood(const mrpt::obs::CObservation& obs) const {
+bool CDistributedSensorsMap::internal_canComputeObservationLikelihood(
+    const mrpt::obs::CObservation& obs) const {
   return IS_CLASS(obs, CObservationDistributedSensors);
 }
 
-double CDistributedSensorsMap::internal_computeObservationLikelihood(const mrpt::obs::CObservation& obs,
-                                                                     const mrpt::poses::CPose3D& takenFrom) const {
+double CDistributedSensorsMap::internal_computeObservationLikelihood(
+    const mrpt::obs::CObservation& obs, const mrpt::poses::CPose3D& takenFrom) const {
   if (!IS_CLASS(obs, CObservationDistributedSensors) || likelihoodOptions.scale == 0.0) return 0.0;
   const auto& o = static_cast<const CObservationDistributedSensors&>(obs);
   const Pose2 robot{takenFrom.x(), takenFrom.y(), takenFrom.yaw()};
-  return likelihoodOptions.scale *
-         distributedSensorLogLikelihood(o.sensors, o.scan_in_base, robot, likelihoodOptions.toTermParams());
+  return likelihoodOptions.scale * distributedSensorLogLikelihood(o.sensors, o.scan_in_base, robot,
+                                                                  likelihoodOptions.toTermParams());
 }
 
 void CDistributedSensorsMap::saveMetricMapRepresentationToFile(const std::string& prefix) const {
@@ -206,8 +217,9 @@ void CDistributedSensorsMap::getVisualizationInto(mrpt::opengl::CSetOfObjects&) 
 
 std::string CDistributedSensorsMap::asString() const {
   std::ostringstream s;
-  s << "CDistributedSensorsMap (ispace_mapshare): slope_sigma_deg=" << likelihoodOptions.slope_sigma_deg
-    << " match_weight=" << likelihoodOptions.match_weight << " scale=" << likelihoodOptions.scale;
+  s << "CDistributedSensorsMap (ispace_mapshare): slope_sigma_deg="
+    << likelihoodOptions.slope_sigma_deg << " match_weight=" << likelihoodOptions.match_weight
+    << " scale=" << likelihoodOptions.scale;
   return s.str();
 }
 
@@ -220,4 +232,6 @@ extern "C" void ispace_mapshare_mrpt_plugin_register_classes() {
   });
 }
 
-MRPT_INITIALIZER(ispace_mapshare_mrpt_plugin_init) { ispace_mapshare_mrpt_plugin_register_classes(); }
+MRPT_INITIALIZER(ispace_mapshare_mrpt_plugin_init) {
+  ispace_mapshare_mrpt_plugin_register_classes();
+}

@@ -26,7 +26,10 @@ CorrespondenceResult countCorrespondences(const LocalMap& map, const std::vector
       const int ci = idx % w, cj = idx / w;
       for (int j = std::max(0, cj - rad); j <= std::min(h - 1, cj + rad) && hit < 0; ++j)
         for (int i = std::max(0, ci - rad); i <= std::min(w - 1, ci + rad); ++i)
-          if (map.isStatic(j * w + i)) { hit = j * w + i; break; }
+          if (map.isStatic(j * w + i)) {
+            hit = j * w + i;
+            break;
+          }
     }
     if (hit < 0) {
       // Only cells the sensor saw through and never hit: walls seen at grazing angles are hit

@@ -7,7 +7,8 @@
 namespace ispace_mapshare {
 
 double distributedSensorLogLikelihood(const std::vector<SharedSensor>& sensors,
-                                      const std::vector<Point2>& scan_in_base, const Pose2& robot_pose,
+                                      const std::vector<Point2>& scan_in_base,
+                                      const Pose2& robot_pose,
                                       const DistributedSensorTermParams& p) {
   if (scan_in_base.empty()) return 0.0;
   const int dec = std::max(1, p.decimation);
@@ -27,11 +28,13 @@ double distributedSensorLogLikelihood(const std::vector<SharedSensor>& sensors,
     if (s.slope_term) {
       const SlopeResult sr = compareSlope(s.map->representativePoints(), local, p.slope);
       term = sr.ok() && sr.final_assoc_dist <= p.slope_max_pairing_distance
-                 ? std::max(p.slope_outlier_loglik, -0.5 * (sr.diff / p.slope_sigma) * (sr.diff / p.slope_sigma))
+                 ? std::max(p.slope_outlier_loglik,
+                            -0.5 * (sr.diff / p.slope_sigma) * (sr.diff / p.slope_sigma))
                  : p.slope_miss_loglik;
     }
     const CorrespondenceResult cr = countCorrespondences(*s.map, local, p.correspondence);
-    term += p.match_weight * correspondenceScore(cr, local.size(), s.slope_term ? p.conflict_weight : 0.0);
+    term += p.match_weight *
+            correspondenceScore(cr, local.size(), s.slope_term ? p.conflict_weight : 0.0);
     ll += s.confidence * term;
   }
   return ll;
@@ -39,7 +42,8 @@ double distributedSensorLogLikelihood(const std::vector<SharedSensor>& sensors,
 
 double sensorConfidence(const Eigen::Matrix3d& cov, bool seen, double sigma_ref, double lever) {
   if (!seen || !cov.allFinite()) return 0.0;
-  const double v = std::max(0.0, cov(0, 0)) + std::max(0.0, cov(1, 1)) + lever * lever * std::max(0.0, cov(2, 2));
+  const double v = std::max(0.0, cov(0, 0)) + std::max(0.0, cov(1, 1)) +
+                   lever * lever * std::max(0.0, cov(2, 2));
   return sigma_ref * sigma_ref / (sigma_ref * sigma_ref + v);
 }
 

@@ -17,11 +17,13 @@ std::map<int, Pose2> loadGroundTruthSensors(const std::string& path) {
   const std::string text = readConfigFile(path);
   const YAML::Node root = load(text, path);
   const YAML::Node list = root.IsMap() ? root["sensors"] : YAML::Node();
-  if (!list.IsDefined() || !list.IsSequence()) throw ConfigError(path, "sensors", "must be a list of {id, pose}");
+  if (!list.IsDefined() || !list.IsSequence())
+    throw ConfigError(path, "sensors", "must be a list of {id, pose}");
   std::map<int, Pose2> out;
   for (size_t i = 0; i < list.size(); ++i) {
     const std::string k = "sensors[" + std::to_string(i) + "]";
-    out[getInt(list[i], "id", k + ".id", path, true, 0)] = getPose(list[i]["pose"], k + ".pose", path);
+    out[getInt(list[i], "id", k + ".id", path, true, 0)] =
+        getPose(list[i]["pose"], k + ".pose", path);
   }
   return out;
 }
@@ -38,8 +40,10 @@ std::vector<TimedPose> loadTum(const std::string& path) {
     std::istringstream ls(line);
     double t, x, y, z, qx, qy, qz, qw;
     if (!(ls >> t >> x >> y >> z >> qx >> qy >> qz >> qw))
-      throw ConfigError(path, "line " + std::to_string(n), "expected 't x y z qx qy qz qw', got '" + line + "'");
-    out.push_back({t, {x, y, std::atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))}});
+      throw ConfigError(path, "line " + std::to_string(n),
+                        "expected 't x y z qx qy qz qw', got '" + line + "'");
+    out.push_back(
+        {t, {x, y, std::atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))}});
   }
   return out;
 }
@@ -48,16 +52,19 @@ std::string toTum(const std::vector<TimedPose>& traj) {
   std::ostringstream o;
   o << std::fixed << std::setprecision(6);
   for (const auto& [t, p] : traj)
-    o << t << " " << p.x << " " << p.y << " 0 0 0 " << std::sin(0.5 * p.yaw) << " " << std::cos(0.5 * p.yaw) << "\n";
+    o << t << " " << p.x << " " << p.y << " 0 0 0 " << std::sin(0.5 * p.yaw) << " "
+      << std::cos(0.5 * p.yaw) << "\n";
   return o.str();
 }
 
-TrajectoryError trajectoryError(const std::vector<TimedPose>& est, const std::vector<TimedPose>& truth, double tol) {
+TrajectoryError trajectoryError(const std::vector<TimedPose>& est,
+                                const std::vector<TimedPose>& truth, double tol) {
   TrajectoryError e;
   if (truth.empty()) return e;
   double se = 0.0;
   for (const auto& [t, p] : est) {
-    auto it = std::lower_bound(truth.begin(), truth.end(), t, [](const TimedPose& a, double v) { return a.first < v; });
+    auto it = std::lower_bound(truth.begin(), truth.end(), t,
+                               [](const TimedPose& a, double v) { return a.first < v; });
     const TimedPose* best = nullptr;
     if (it != truth.end() && std::fabs(it->first - t) <= tol) best = &*it;
     if (it != truth.begin() && std::fabs(std::prev(it)->first - t) <= tol &&
@@ -102,33 +109,40 @@ std::string quoted(const std::string& s) {
 
 std::string reportJson(const ReplayReport& r) {
   std::ostringstream o;
-  o << "{\n  \"mode\": " << quoted(r.mode) << ",\n  \"seed\": " << r.seed << ",\n  \"bag\": " << quoted(r.bag)
-    << ",\n  \"particles\": " << r.particles << ",\n  \"keyframes\": " << r.keyframes << ",\n  \"sensors\": [";
+  o << "{\n  \"mode\": " << quoted(r.mode) << ",\n  \"seed\": " << r.seed
+    << ",\n  \"bag\": " << quoted(r.bag) << ",\n  \"particles\": " << r.particles
+    << ",\n  \"keyframes\": " << r.keyframes << ",\n  \"sensors\": [";
   for (size_t i = 0; i < r.calibration.sensors.size(); ++i) {
     const auto& e = r.calibration.sensors[i];
     o << (i ? ",\n" : "\n") << "    {\"id\": " << e.id << ", \"frame\": " << quoted(e.frame)
       << ", \"estimate\": {\"x\": " << num(e.pose.x, 9) << ", \"y\": " << num(e.pose.y, 9)
-      << ", \"yaw_deg\": " << num(rad2deg(e.pose.yaw), 9) << "}, \"state\": " << quoted(toString(e.state))
-      << ", \"matched_cells\": " << e.matched_cells << ", \"slope_diff_deg\": " << num(e.slope_diff_deg);
+      << ", \"yaw_deg\": " << num(rad2deg(e.pose.yaw), 9)
+      << "}, \"state\": " << quoted(toString(e.state)) << ", \"matched_cells\": " << e.matched_cells
+      << ", \"slope_diff_deg\": " << num(e.slope_diff_deg);
     if (i < r.sensors.size()) {
       const auto& s = r.sensors[i];
       o << ", \"comparisons\": " << s.comparisons.size() << ", \"matched_per_comparison\": [";
-      for (size_t k = 0; k < s.comparisons.size(); ++k) o << (k ? ", " : "") << s.comparisons[k].matched_cells;
+      for (size_t k = 0; k < s.comparisons.size(); ++k)
+        o << (k ? ", " : "") << s.comparisons[k].matched_cells;
       o << "], \"slope_deg_per_comparison\": [";
-      for (size_t k = 0; k < s.comparisons.size(); ++k) o << (k ? ", " : "") << num(rad2deg(s.comparisons[k].slope_diff), 4);
+      for (size_t k = 0; k < s.comparisons.size(); ++k)
+        o << (k ? ", " : "") << num(rad2deg(s.comparisons[k].slope_diff), 4);
       o << "]";
       if (s.most_matched_cells >= 0)
-        o << ", \"most_matched_estimate\": {\"x\": " << num(s.most_matched_pose.x, 9) << ", \"y\": "
-          << num(s.most_matched_pose.y, 9) << ", \"yaw_deg\": " << num(rad2deg(s.most_matched_pose.yaw), 9) << "}";
+        o << ", \"most_matched_estimate\": {\"x\": " << num(s.most_matched_pose.x, 9)
+          << ", \"y\": " << num(s.most_matched_pose.y, 9)
+          << ", \"yaw_deg\": " << num(rad2deg(s.most_matched_pose.yaw), 9) << "}";
       o << ", \"rejected_scans\": " << s.rejected_scans;
     }
     const auto t = r.truth.find(e.id);
     if (t != r.truth.end()) {
       const PoseError pe = poseError(e.pose, t->second);
-      o << ", \"error\": {\"xy_m\": " << num(pe.xy) << ", \"yaw_deg\": " << num(rad2deg(pe.yaw)) << "}";
+      o << ", \"error\": {\"xy_m\": " << num(pe.xy) << ", \"yaw_deg\": " << num(rad2deg(pe.yaw))
+        << "}";
       if (i < r.sensors.size() && r.sensors[i].most_matched_cells >= 0) {
         const PoseError pm = poseError(r.sensors[i].most_matched_pose, t->second);
-        o << ", \"most_matched_error\": {\"xy_m\": " << num(pm.xy) << ", \"yaw_deg\": " << num(rad2deg(pm.yaw)) << "}";
+        o << ", \"most_matched_error\": {\"xy_m\": " << num(pm.xy)
+          << ", \"yaw_deg\": " << num(rad2deg(pm.yaw)) << "}";
       }
     }
     o << "}";
@@ -136,12 +150,14 @@ std::string reportJson(const ReplayReport& r) {
   o << "\n  ],\n  \"slam\": {";
   if (r.has_truth_trajectory)
     o << "\"ate_rmse_m\": " << num(r.slam.ate_rmse) << ", \"final_xy_m\": " << num(r.slam.final_xy)
-      << ", \"final_yaw_deg\": " << num(rad2deg(r.slam.final_yaw)) << ", \"max_xy_m\": " << num(r.slam.max_xy)
-      << ", \"matched_poses\": " << r.slam.matched;
-  o << "},\n  \"timing\": {\"wall_s\": " << num(r.timing.wall_s) << ", \"bag_s\": " << num(r.timing.bag_s)
-    << ", \"realtime_factor\": " << num(r.timing.wall_s > 0 ? r.timing.bag_s / r.timing.wall_s : 0.0)
-    << ", \"scan_ms_p50\": " << num(percentile(r.timing.scan_ms, 50)) << ", \"scan_ms_p99\": "
-    << num(percentile(r.timing.scan_ms, 99)) << ", \"scans\": " << r.timing.scan_ms.size() << "}\n}\n";
+      << ", \"final_yaw_deg\": " << num(rad2deg(r.slam.final_yaw))
+      << ", \"max_xy_m\": " << num(r.slam.max_xy) << ", \"matched_poses\": " << r.slam.matched;
+  o << "},\n  \"timing\": {\"wall_s\": " << num(r.timing.wall_s)
+    << ", \"bag_s\": " << num(r.timing.bag_s) << ", \"realtime_factor\": "
+    << num(r.timing.wall_s > 0 ? r.timing.bag_s / r.timing.wall_s : 0.0)
+    << ", \"scan_ms_p50\": " << num(percentile(r.timing.scan_ms, 50))
+    << ", \"scan_ms_p99\": " << num(percentile(r.timing.scan_ms, 99))
+    << ", \"scans\": " << r.timing.scan_ms.size() << "}\n}\n";
   return o.str();
 }
 
@@ -150,14 +166,18 @@ struct Canvas {
   cv::Mat img;
   double x0, y0, scale;
   cv::Point px(double x, double y) const {
-    return {static_cast<int>(std::lround((x - x0) * scale)), static_cast<int>(std::lround(img.rows - 1 - (y - y0) * scale))};
+    return {static_cast<int>(std::lround((x - x0) * scale)),
+            static_cast<int>(std::lround(img.rows - 1 - (y - y0) * scale))};
   }
 };
 
 Canvas mapCanvas(const GridMap& m, const ReplayReport& r, const std::vector<TimedPose>& traj) {
   double xmin = 1e9, ymin = 1e9, xmax = -1e9, ymax = -1e9;
   auto grow = [&](double x, double y) {
-    xmin = std::min(xmin, x); xmax = std::max(xmax, x); ymin = std::min(ymin, y); ymax = std::max(ymax, y);
+    xmin = std::min(xmin, x);
+    xmax = std::max(xmax, x);
+    ymin = std::min(ymin, y);
+    ymax = std::max(ymax, y);
   };
   if (!m.empty())
     for (int j = 0; j < m.height; ++j)
@@ -166,19 +186,28 @@ Canvas mapCanvas(const GridMap& m, const ReplayReport& r, const std::vector<Time
   for (const auto& [t, p] : traj) grow(p.x, p.y);
   for (const auto& e : r.calibration.sensors) grow(e.pose.x, e.pose.y);
   for (const auto& [id, p] : r.truth) grow(p.x, p.y);
-  if (xmin > xmax) { xmin = ymin = -1; xmax = ymax = 1; }
-  xmin -= 1; ymin -= 1; xmax += 1; ymax += 1;
+  if (xmin > xmax) {
+    xmin = ymin = -1;
+    xmax = ymax = 1;
+  }
+  xmin -= 1;
+  ymin -= 1;
+  xmax += 1;
+  ymax += 1;
   const double scale = std::min(1400.0 / (xmax - xmin), 1000.0 / (ymax - ymin));
-  Canvas c{cv::Mat(static_cast<int>((ymax - ymin) * scale), static_cast<int>((xmax - xmin) * scale), CV_8UC3,
-                   cv::Scalar(205, 205, 205)), xmin, ymin, scale};
+  Canvas c{cv::Mat(static_cast<int>((ymax - ymin) * scale), static_cast<int>((xmax - xmin) * scale),
+                   CV_8UC3, cv::Scalar(205, 205, 205)),
+           xmin, ymin, scale};
   if (!m.empty())
     for (int j = 0; j < m.height; ++j)
       for (int i = 0; i < m.width; ++i) {
         const float p = m.at(i, j);
         if (p < 0) continue;
         const int v = static_cast<int>(255 * (1.0 - p));
-        const cv::Point a = c.px(m.origin_x + i * m.resolution, m.origin_y + (j + 1) * m.resolution);
-        const cv::Point b = c.px(m.origin_x + (i + 1) * m.resolution, m.origin_y + j * m.resolution);
+        const cv::Point a =
+            c.px(m.origin_x + i * m.resolution, m.origin_y + (j + 1) * m.resolution);
+        const cv::Point b =
+            c.px(m.origin_x + (i + 1) * m.resolution, m.origin_y + j * m.resolution);
         cv::rectangle(c.img, a, b, cv::Scalar(v, v, v), cv::FILLED);
       }
   return c;
@@ -187,7 +216,8 @@ Canvas mapCanvas(const GridMap& m, const ReplayReport& r, const std::vector<Time
 void drawPose(Canvas& c, const Pose2& p, const cv::Scalar& col, int r) {
   const cv::Point a = c.px(p.x, p.y);
   cv::circle(c.img, a, r, col, 2, cv::LINE_AA);
-  cv::arrowedLine(c.img, a, c.px(p.x + 0.6 * std::cos(p.yaw), p.y + 0.6 * std::sin(p.yaw)), col, 2, cv::LINE_AA, 0, 0.3);
+  cv::arrowedLine(c.img, a, c.px(p.x + 0.6 * std::cos(p.yaw), p.y + 0.6 * std::sin(p.yaw)), col, 2,
+                  cv::LINE_AA, 0, 0.3);
 }
 
 void writePng(const std::string& path, const cv::Mat& img) {
@@ -211,17 +241,21 @@ void drawMapFigure(const std::string& png, const GridMap& map, const ReplayRepor
     const auto& e = r.calibration.sensors[i];
     if (i < r.sensors.size() && r.sensors[i].config.has_initial_pose) {
       drawPose(c, r.sensors[i].config.initial_pose, cv::Scalar(255, 80, 0), 7);  // blue: initial
-      const double range = r.sensors[i].config.monitoring_range > 0 ? r.sensors[i].config.monitoring_range : 5.0;
-      cv::circle(c.img, c.px(e.pose.x, e.pose.y), static_cast<int>(range * c.scale), cv::Scalar(230, 170, 120), 1, cv::LINE_AA);
+      const double range =
+          r.sensors[i].config.monitoring_range > 0 ? r.sensors[i].config.monitoring_range : 5.0;
+      cv::circle(c.img, c.px(e.pose.x, e.pose.y), static_cast<int>(range * c.scale),
+                 cv::Scalar(230, 170, 120), 1, cv::LINE_AA);
     }
     const auto t = r.truth.find(e.id);
     if (t != r.truth.end()) drawPose(c, t->second, cv::Scalar(0, 170, 0), 9);  // green: actual
-    drawPose(c, e.pose, cv::Scalar(0, 0, 230), 5);                               // red: estimated
+    drawPose(c, e.pose, cv::Scalar(0, 0, 230), 5);                             // red: estimated
     cv::putText(c.img, "sensor " + std::to_string(e.id), c.px(e.pose.x + 0.3, e.pose.y + 0.3),
                 cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   }
-  cv::putText(c.img, "blue: initial guess  green: actual  red: estimated  orange: SLAM path  green line: truth",
-              {10, 25}, cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+  cv::putText(
+      c.img,
+      "blue: initial guess  green: actual  red: estimated  orange: SLAM path  green line: truth",
+      {10, 25}, cv::FONT_HERSHEY_SIMPLEX, 0.6, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
   writePng(png, c.img);
 }
 
@@ -233,8 +267,11 @@ void drawComparisonsFigure(const std::string& png, const ReplayReport& r) {
     const auto& cmp = r.sensors[s].comparisons;
     const int top = s * rowh + 30, h = rowh - 60, left = 60, right = w - 60;
     cv::rectangle(img, {left, top}, {right, top + h}, cv::Scalar(0, 0, 0), 1);
-    cv::putText(img, "sensor " + std::to_string(r.sensors[s].config.id) + ": matched cells (blue, left), |slope diff| deg (red, right)",
-                {left, top - 8}, cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+    cv::putText(img,
+                "sensor " + std::to_string(r.sensors[s].config.id) +
+                    ": matched cells (blue, left), |slope diff| deg (red, right)",
+                {left, top - 8}, cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(0, 0, 0), 1,
+                cv::LINE_AA);
     if (cmp.empty()) continue;
     int maxm = 1;
     double maxs = 1.0;
@@ -244,17 +281,21 @@ void drawComparisonsFigure(const std::string& png, const ReplayReport& r) {
     }
     for (size_t k = 0; k < cmp.size(); ++k) {
       const int x = left + static_cast<int>((k + 0.5) * (right - left) / cmp.size());
-      const int ym = top + h - static_cast<int>(h * cmp[k].matched_cells / static_cast<double>(maxm));
-      cv::circle(img, {x, ym}, 4, cmp[k].accepted ? cv::Scalar(255, 0, 0) : cv::Scalar(200, 200, 200), cv::FILLED);
+      const int ym =
+          top + h - static_cast<int>(h * cmp[k].matched_cells / static_cast<double>(maxm));
+      cv::circle(img, {x, ym}, 4,
+                 cmp[k].accepted ? cv::Scalar(255, 0, 0) : cv::Scalar(200, 200, 200), cv::FILLED);
       if (std::isfinite(cmp[k].slope_diff)) {
         const int ys = top + h - static_cast<int>(h * std::fabs(rad2deg(cmp[k].slope_diff)) / maxs);
         cv::drawMarker(img, {x, ys}, cv::Scalar(0, 0, 255), cv::MARKER_CROSS, 8, 2);
       }
     }
-    cv::putText(img, std::to_string(maxm), {5, top + 12}, cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(255, 0, 0), 1);
+    cv::putText(img, std::to_string(maxm), {5, top + 12}, cv::FONT_HERSHEY_SIMPLEX, 0.45,
+                cv::Scalar(255, 0, 0), 1);
     std::ostringstream ms;
     ms << std::setprecision(3) << maxs;
-    cv::putText(img, ms.str(), {right + 5, top + 12}, cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(0, 0, 255), 1);
+    cv::putText(img, ms.str(), {right + 5, top + 12}, cv::FONT_HERSHEY_SIMPLEX, 0.45,
+                cv::Scalar(0, 0, 255), 1);
   }
   writePng(png, img);
 }
@@ -266,17 +307,20 @@ void drawSensorFigure(const std::string& png, const LocalMap& m, const std::vect
     if (!m.observed(idx)) continue;
     const int v = static_cast<int>(255 * (1.0 - m.probability(idx)));
     const int i = idx % m.width(), j = idx / m.width();
-    cv::rectangle(img, {i * px, (m.height() - 1 - j) * px}, {(i + 1) * px - 1, (m.height() - j) * px - 1},
+    cv::rectangle(img, {i * px, (m.height() - 1 - j) * px},
+                  {(i + 1) * px - 1, (m.height() - j) * px - 1},
                   m.isStatic(idx) ? cv::Scalar(0, 0, 0) : cv::Scalar(v, v, v), cv::FILLED);
   }
   auto toPx = [&](const Point2& p) {
-    return cv::Point(static_cast<int>((p.x - m.geometry().origin_x) / m.resolution() * px),
-                     static_cast<int>((m.height() - (p.y - m.geometry().origin_y) / m.resolution()) * px));
+    return cv::Point(
+        static_cast<int>((p.x - m.geometry().origin_x) / m.resolution() * px),
+        static_cast<int>((m.height() - (p.y - m.geometry().origin_y) / m.resolution()) * px));
   };
   for (const auto& q : scan) {
     const int idx = m.cellIndex(q);
     const bool matched = idx >= 0 && m.isStatic(idx);
-    cv::circle(img, toPx(q), matched ? 2 : 1, matched ? cv::Scalar(255, 0, 0) : cv::Scalar(0, 0, 255), cv::FILLED);
+    cv::circle(img, toPx(q), matched ? 2 : 1,
+               matched ? cv::Scalar(255, 0, 0) : cv::Scalar(0, 0, 255), cv::FILLED);
   }
   const auto& rep = m.representativePoints();
   if (rep.valid) {
@@ -292,21 +336,25 @@ std::string reportMarkdown(const ReplayReport& r, const std::vector<std::string>
   std::ostringstream o;
   o << std::fixed;
   o << "# ispace_mapshare replay report\n\n";
-  o << "- bag: `" << r.bag << "`\n- mode: `" << r.mode << "`, seed " << r.seed << ", " << r.particles
-    << " particles, " << r.keyframes << " RBPF steps\n";
-  o << std::setprecision(2) << "- timing: " << r.timing.wall_s << " s wall for " << r.timing.bag_s << " s of data ("
-    << (r.timing.wall_s > 0 ? r.timing.bag_s / r.timing.wall_s : 0.0) << "x real time), per scan p50 "
-    << percentile(r.timing.scan_ms, 50) << " ms, p99 " << percentile(r.timing.scan_ms, 99) << " ms\n";
+  o << "- bag: `" << r.bag << "`\n- mode: `" << r.mode << "`, seed " << r.seed << ", "
+    << r.particles << " particles, " << r.keyframes << " RBPF steps\n";
+  o << std::setprecision(2) << "- timing: " << r.timing.wall_s << " s wall for " << r.timing.bag_s
+    << " s of data (" << (r.timing.wall_s > 0 ? r.timing.bag_s / r.timing.wall_s : 0.0)
+    << "x real time), per scan p50 " << percentile(r.timing.scan_ms, 50) << " ms, p99 "
+    << percentile(r.timing.scan_ms, 99) << " ms\n";
   if (r.has_truth_trajectory)
-    o << std::setprecision(3) << "- SLAM: ATE RMSE " << r.slam.ate_rmse << " m, final (loop closure) error "
-      << r.slam.final_xy << " m / " << rad2deg(r.slam.final_yaw) << " deg\n";
-  o << "\n| sensor | state | comparisons | estimate x, y (m), yaw (deg) | error xy (m) | error yaw (deg) | matched cells |\n";
+    o << std::setprecision(3) << "- SLAM: ATE RMSE " << r.slam.ate_rmse
+      << " m, final (loop closure) error " << r.slam.final_xy << " m / "
+      << rad2deg(r.slam.final_yaw) << " deg\n";
+  o << "\n| sensor | state | comparisons | estimate x, y (m), yaw (deg) | error xy (m) | error yaw "
+       "(deg) | matched cells |\n";
   o << "|---|---|---|---|---|---|---|\n";
   for (size_t i = 0; i < r.calibration.sensors.size(); ++i) {
     const auto& e = r.calibration.sensors[i];
-    o << "| " << e.id << " | " << toString(e.state) << " | " << (i < r.sensors.size() ? r.sensors[i].comparisons.size() : 0)
-      << " | " << std::setprecision(3) << e.pose.x << ", " << e.pose.y << ", " << std::setprecision(2) << rad2deg(e.pose.yaw)
-      << " | ";
+    o << "| " << e.id << " | " << toString(e.state) << " | "
+      << (i < r.sensors.size() ? r.sensors[i].comparisons.size() : 0) << " | "
+      << std::setprecision(3) << e.pose.x << ", " << e.pose.y << ", " << std::setprecision(2)
+      << rad2deg(e.pose.yaw) << " | ";
     const auto t = r.truth.find(e.id);
     if (t != r.truth.end()) {
       const PoseError pe = poseError(e.pose, t->second);

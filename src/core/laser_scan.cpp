@@ -7,17 +7,24 @@ namespace ispace_mapshare {
 
 const char* toString(ScanError e) {
   switch (e) {
-    case ScanError::kOk: return "ok";
-    case ScanError::kEmpty: return "scan has no ranges";
-    case ScanError::kNonFiniteHeader: return "angle or range limits are NaN/Inf";
-    case ScanError::kZeroIncrement: return "angle_increment is zero";
+    case ScanError::kOk:
+      return "ok";
+    case ScanError::kEmpty:
+      return "scan has no ranges";
+    case ScanError::kNonFiniteHeader:
+      return "angle or range limits are NaN/Inf";
+    case ScanError::kZeroIncrement:
+      return "angle_increment is zero";
     case ScanError::kInconsistentIncrement:
       return "angle_increment sign disagrees with angle_max - angle_min";
     case ScanError::kSizeMismatch:
       return "ranges.size() disagrees with (angle_max - angle_min) / angle_increment + 1";
-    case ScanError::kNegativeRangeLimits: return "range_min or range_max is negative";
-    case ScanError::kInvertedRangeLimits: return "range_min >= range_max";
-    case ScanError::kAllNaN: return "every range is NaN";
+    case ScanError::kNegativeRangeLimits:
+      return "range_min or range_max is negative";
+    case ScanError::kInvertedRangeLimits:
+      return "range_min >= range_max";
+    case ScanError::kAllNaN:
+      return "every range is NaN";
   }
   return "unknown scan error";
 }

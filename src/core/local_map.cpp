@@ -32,7 +32,8 @@ LocalMap::ConstPtr LocalMap::build(const Geometry& g, std::vector<float> log_odd
 
 void LocalMap::computeFeatures() {
   const int n = geom_.width * geom_.height;
-  const double lo_static = std::log(fparams_.static_probability / (1.0 - fparams_.static_probability));
+  const double lo_static =
+      std::log(fparams_.static_probability / (1.0 - fparams_.static_probability));
   static_slot_.assign(n, -1);
   static_cells_.clear();
   for (int idx = 0; idx < n; ++idx) {
@@ -47,7 +48,8 @@ void LocalMap::computeFeatures() {
   }
 
   // Structure normals: principal axes of the neighbouring static centroids.
-  const int rn = std::max(1, static_cast<int>(std::ceil(fparams_.normal_radius / geom_.resolution)));
+  const int rn =
+      std::max(1, static_cast<int>(std::ceil(fparams_.normal_radius / geom_.resolution)));
   const double r2 = fparams_.normal_radius * fparams_.normal_radius;
   for (auto& c : static_cells_) {
     const int ci = c.index % geom_.width, cj = c.index / geom_.width;
@@ -59,7 +61,12 @@ void LocalMap::computeFeatures() {
         if (k < 0) continue;
         const Point2& q = static_cells_[k].centroid;
         if (dist2(q, c.centroid) > r2) continue;
-        sx += q.x; sy += q.y; sxx += q.x * q.x; syy += q.y * q.y; sxy += q.x * q.y; ++cnt;
+        sx += q.x;
+        sy += q.y;
+        sxx += q.x * q.x;
+        syy += q.y * q.y;
+        sxy += q.x * q.y;
+        ++cnt;
       }
     if (cnt < 3) continue;
     const double mx = sx / cnt, my = sy / cnt;
@@ -79,7 +86,8 @@ void LocalMap::computeFeatures() {
   // Nearest static cell for every cell within nearest_radius.
   nearest_.assign(n, -1);
   std::vector<float> best(n, std::numeric_limits<float>::max());
-  const int rr = std::max(1, static_cast<int>(std::ceil(fparams_.nearest_radius / geom_.resolution)));
+  const int rr =
+      std::max(1, static_cast<int>(std::ceil(fparams_.nearest_radius / geom_.resolution)));
   const double rr2 = fparams_.nearest_radius * fparams_.nearest_radius;
   for (size_t k = 0; k < static_cells_.size(); ++k) {
     const auto& c = static_cells_[k];
@@ -107,8 +115,14 @@ void LocalMap::computeFeatures() {
       tied.push_back(c.index);
       const Point2 cc = cellCenter(c.index);
       const double d = cc.x * cc.x + cc.y * cc.y;
-      if (d > dfar) { dfar = d; far = c.index; }
-      if (d < dnear) { dnear = d; near = c.index; }
+      if (d > dfar) {
+        dfar = d;
+        far = c.index;
+      }
+      if (d < dnear) {
+        dnear = d;
+        near = c.index;
+      }
     }
     if (tied.size() < 2) {
       // A single top cell: the second representative is the best of the rest (farthest on ties).
@@ -120,8 +134,11 @@ void LocalMap::computeFeatures() {
         const Point2 cc = cellCenter(c.index);
         const double d = cc.x * cc.x + cc.y * cc.y;
         const float lo = log_odds_[c.index];
-        if (lo > second + fparams_.tie_tolerance || (std::fabs(lo - second) <= fparams_.tie_tolerance && d > dsec)) {
-          second = lo; sec = c.index; dsec = d;
+        if (lo > second + fparams_.tie_tolerance ||
+            (std::fabs(lo - second) <= fparams_.tie_tolerance && d > dsec)) {
+          second = lo;
+          sec = c.index;
+          dsec = d;
         }
       }
       near = sec;

@@ -46,13 +46,20 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
   // otherwise a miss if a beam passed through it. Beams grazing a wall therefore never erase
   // the wall cells that their neighbours hit, and near cells are not cleared once per beam.
   ++scan_stamp_;
-  if (scan_stamp_ == 0) { std::fill(mark_.begin(), mark_.end(), 0); scan_stamp_ = 1; }
-  struct Beam { double ex, ey, len; bool hit; };
+  if (scan_stamp_ == 0) {
+    std::fill(mark_.begin(), mark_.end(), 0);
+    scan_stamp_ = 1;
+  }
+  struct Beam {
+    double ex, ey, len;
+    bool hit;
+  };
   std::vector<Beam> beams;
   beams.reserve(scan.ranges.size());
   for (size_t b = 0; b < scan.ranges.size(); ++b) {
     const double r = scan.ranges[b];
-    if (std::isnan(r) || r == -std::numeric_limits<float>::infinity() || r < scan.range_min) continue;
+    if (std::isnan(r) || r == -std::numeric_limits<float>::infinity() || r < scan.range_min)
+      continue;
     const bool hit = std::isfinite(r) && r <= rmax;
     if (!hit && !p_.clear_on_no_return) continue;
     const double len = hit ? r : rmax;
@@ -92,9 +99,13 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
 namespace {
 constexpr char kMagic[8] = {'I', 'S', 'P', 'L', 'M', 'A', 'P', '1'};
 template <typename T>
-void put(std::string& b, const T& v) { b.append(reinterpret_cast<const char*>(&v), sizeof(T)); }
+void put(std::string& b, const T& v) {
+  b.append(reinterpret_cast<const char*>(&v), sizeof(T));
+}
 template <typename T>
-void putVec(std::string& b, const std::vector<T>& v) { b.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T)); }
+void putVec(std::string& b, const std::vector<T>& v) {
+  b.append(reinterpret_cast<const char*>(v.data()), v.size() * sizeof(T));
+}
 }  // namespace
 
 void LocalMapBuilder::save(const std::string& path) const {
@@ -123,7 +134,8 @@ void LocalMapBuilder::load(const std::string& path) {
   };
   char magic[8];
   take(magic, 8);
-  if (std::memcmp(magic, kMagic, 8) != 0) throw std::runtime_error("'" + path + "' is not an ispace_mapshare local map");
+  if (std::memcmp(magic, kMagic, 8) != 0)
+    throw std::runtime_error("'" + path + "' is not an ispace_mapshare local map");
   double res, range;
   int32_t w, h;
   uint64_t scans;
@@ -133,10 +145,11 @@ void LocalMapBuilder::load(const std::string& path) {
   take(&h, sizeof h);
   take(&scans, sizeof scans);
   if (std::fabs(res - geom_.resolution) > 1e-9 || w != geom_.width || h != geom_.height)
-    throw std::runtime_error("local map file '" + path + "' was built with resolution " + std::to_string(res) +
-                             " and " + std::to_string(w) + "x" + std::to_string(h) + " cells; this unit uses " +
-                             std::to_string(geom_.resolution) + " and " + std::to_string(geom_.width) + "x" +
-                             std::to_string(geom_.height));
+    throw std::runtime_error("local map file '" + path + "' was built with resolution " +
+                             std::to_string(res) + " and " + std::to_string(w) + "x" +
+                             std::to_string(h) + " cells; this unit uses " +
+                             std::to_string(geom_.resolution) + " and " +
+                             std::to_string(geom_.width) + "x" + std::to_string(geom_.height));
   const size_t n = static_cast<size_t>(w) * h;
   std::vector<uint32_t> hits(n), misses(n), sn(n);
   std::vector<double> sx(n), sy(n);
@@ -162,7 +175,8 @@ LocalMap::ConstPtr LocalMapBuilder::build() const {
   std::vector<float> log_odds(n);
   std::vector<uint16_t> hits(n);
   for (size_t k = 0; k < n; ++k) {
-    const double pr = (hits_[k] + p_.prior_hits) / (hits_[k] + misses_[k] + p_.prior_hits + p_.prior_misses);
+    const double pr =
+        (hits_[k] + p_.prior_hits) / (hits_[k] + misses_[k] + p_.prior_hits + p_.prior_misses);
     log_odds[k] = static_cast<float>(std::log(pr / (1.0 - pr)));
     hits[k] = static_cast<uint16_t>(std::min<uint32_t>(hits_[k], 65535));
   }
@@ -176,7 +190,8 @@ LocalMap::ConstPtr LocalMapBuilder::build() const {
                       geom_.origin_y + (j + 0.5) * geom_.resolution};
     }
   }
-  return LocalMap::build(geom_, std::move(log_odds), std::move(hits), std::move(centroids), observed_, p_.features);
+  return LocalMap::build(geom_, std::move(log_odds), std::move(hits), std::move(centroids),
+                         observed_, p_.features);
 }
 
 }  // namespace ispace_mapshare

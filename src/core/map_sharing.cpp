@@ -8,20 +8,27 @@ namespace ispace_mapshare {
 
 const char* toString(MapSharingMode m) {
   switch (m) {
-    case MapSharingMode::kProposed: return "proposed";
-    case MapSharingMode::kCountOnly: return "count_only";
-    case MapSharingMode::kNone: return "none";
+    case MapSharingMode::kProposed:
+      return "proposed";
+    case MapSharingMode::kCountOnly:
+      return "count_only";
+    case MapSharingMode::kNone:
+      return "none";
   }
   return "unknown";
 }
 
 bool parseMapSharingMode(const std::string& s, MapSharingMode& out) {
   for (auto m : {MapSharingMode::kProposed, MapSharingMode::kCountOnly, MapSharingMode::kNone})
-    if (s == toString(m)) { out = m; return true; }
+    if (s == toString(m)) {
+      out = m;
+      return true;
+    }
   return false;
 }
 
-MapSharing::MapSharing(const std::vector<SensorConfig>& sensors, const MapSharingParams& p) : p_(p) {
+MapSharing::MapSharing(const std::vector<SensorConfig>& sensors, const MapSharingParams& p)
+    : p_(p) {
   if (p_.mode == MapSharingMode::kCountOnly) {
     // The paper's conventional matching: the count of matched cells is the only likelihood.
     p_.filter.slope_proposal = false;
@@ -32,7 +39,8 @@ MapSharing::MapSharing(const std::vector<SensorConfig>& sensors, const MapSharin
   sensors_.reserve(sensors.size());
   for (const auto& c : sensors) {
     LocalMapBuilderParams lp = p_.local_map;
-    const double range = c.monitoring_range > 0.0 ? c.monitoring_range : p_.default_monitoring_range;
+    const double range =
+        c.monitoring_range > 0.0 ? c.monitoring_range : p_.default_monitoring_range;
     lp.max_range = range;
     sensors_.emplace_back(lp);
     sensors_.back().status.config = c;
@@ -88,7 +96,8 @@ void MapSharing::initFilter(Sensor& s, size_t index) {
   if (c.has_initial_pose) {
     s.filter->initAround(c.initial_pose, c.sigma_xy, c.sigma_yaw);
   } else {
-    s.filter->initGlobal({s.last_compare_robot.x, s.last_compare_robot.y}, s.range, 10 * fp.num_particles);
+    s.filter->initGlobal({s.last_compare_robot.x, s.last_compare_robot.y}, s.range,
+                         10 * fp.num_particles);
   }
 }
 
@@ -112,7 +121,8 @@ std::vector<SharedSensor> MapSharing::sensorsForSlam(const Pose2& robot) const {
   return out;
 }
 
-std::vector<size_t> MapSharing::onRobotScan(double stamp, const Pose2& robot, const std::vector<Point2>& scan_in_base) {
+std::vector<size_t> MapSharing::onRobotScan(double stamp, const Pose2& robot,
+                                            const std::vector<Point2>& scan_in_base) {
   std::vector<size_t> compared;
   if (!robot.isFinite() || scan_in_base.empty()) return compared;
   std::vector<Point2> world;
@@ -122,12 +132,14 @@ std::vector<size_t> MapSharing::onRobotScan(double stamp, const Pose2& robot, co
     // The monitoring area is anchored at the initial guess, as in the paper: anchoring it at
     // the moving estimate is a feedback loop (along a corridor the estimate follows the robot,
     // the robot stays "in range", the estimate slides further).
-    const Pose2 anchor = s.status.config.has_initial_pose ? s.status.config.initial_pose : currentPose(s);
+    const Pose2 anchor =
+        s.status.config.has_initial_pose ? s.status.config.initial_pose : currentPose(s);
     const bool in_area = !s.status.config.has_initial_pose && !s.filter
                              ? true
                              : std::hypot(robot.x - anchor.x, robot.y - anchor.y) <= s.range;
     if (!in_area) continue;
-    if (s.has_last && std::hypot(robot.x - s.last_compare_robot.x, robot.y - s.last_compare_robot.y) < p_.comparison_distance)
+    if (s.has_last && std::hypot(robot.x - s.last_compare_robot.x,
+                                 robot.y - s.last_compare_robot.y) < p_.comparison_distance)
       continue;
     const auto map = currentMap(s);
     if (!map) continue;  // not enough own scans yet
@@ -159,7 +171,8 @@ std::vector<size_t> MapSharing::onRobotScan(double stamp, const Pose2& robot, co
   return compared;
 }
 
-Pose2 MapSharing::bestJointPose(Sensor& s, const LocalMap& map, const std::vector<Point2>& world, int& matched) const {
+Pose2 MapSharing::bestJointPose(Sensor& s, const LocalMap& map, const std::vector<Point2>& world,
+                                int& matched) const {
   AlignmentParams ap = p_.final_alignment;
   ap.min_inliers = std::max(ap.min_inliers, 50);
   std::vector<Pose2> candidates{s.status.estimate.mean};
@@ -169,7 +182,9 @@ Pose2 MapSharing::bestJointPose(Sensor& s, const LocalMap& map, const std::vecto
   std::vector<Point2> local;
   for (const Pose2& c : candidates) {
     const AlignmentResult a = alignToLocalMap(map, world, c, ap);
-    const Pose2 cand = a.updated && a.pose.isFinite() && std::hypot(a.pose.x - c.x, a.pose.y - c.y) < 0.5 ? a.pose : c;
+    const Pose2 cand =
+        a.updated && a.pose.isFinite() && std::hypot(a.pose.x - c.x, a.pose.y - c.y) < 0.5 ? a.pose
+                                                                                           : c;
     transformPoints(cand.inverse(), world, local);
     const CorrespondenceResult cr = countCorrespondences(map, local, p_.filter.correspondence);
     const double score = correspondenceScore(cr, world.size(), p_.filter.conflict_weight);
@@ -231,8 +246,9 @@ Calibration MapSharing::calibration(const std::string& frame_id) const {
       e.covariance.diagonal() << sx * sx, sx * sx, sy * sy;
     }
     e.matched_cells = seen ? s.status.estimate.matched_cells : 0;
-    e.slope_diff_deg = seen && std::isfinite(s.status.estimate.slope_diff) ? rad2deg(s.status.estimate.slope_diff)
-                                                                             : std::numeric_limits<double>::quiet_NaN();
+    e.slope_diff_deg = seen && std::isfinite(s.status.estimate.slope_diff)
+                           ? rad2deg(s.status.estimate.slope_diff)
+                           : std::numeric_limits<double>::quiet_NaN();
     e.state = seen ? s.status.estimate.state : SensorState::kUnseen;
     c.sensors.push_back(e);
   }

@@ -10,8 +10,10 @@
 
 namespace ispace_mapshare {
 
-std::vector<std::string> requestedMapTypes(const std::string& ini_file, const std::string& section) {
-  if (!mrpt::system::fileExists(ini_file)) throw MapTypeError("ini file '" + ini_file + "' does not exist");
+std::vector<std::string> requestedMapTypes(const std::string& ini_file,
+                                           const std::string& section) {
+  if (!mrpt::system::fileExists(ini_file))
+    throw MapTypeError("ini file '" + ini_file + "' does not exist");
   mrpt::config::CConfigFile ini(ini_file);
   if (!ini.sectionExists(section))
     throw MapTypeError("ini file '" + ini_file + "' has no [" + section + "] section");
@@ -19,7 +21,9 @@ std::vector<std::string> requestedMapTypes(const std::string& ini_file, const st
   ini.getAllKeys(section, keys);
   const std::string suffix = "_count";
   for (const auto& k : keys) {
-    if (k.size() <= suffix.size() || k.compare(k.size() - suffix.size(), suffix.size(), suffix) != 0) continue;
+    if (k.size() <= suffix.size() ||
+        k.compare(k.size() - suffix.size(), suffix.size(), suffix) != 0)
+      continue;
     if (ini.read_int(section, k, 0) > 0) out.push_back(k.substr(0, k.size() - suffix.size()));
   }
   return out;
@@ -40,18 +44,20 @@ bool isMapTypeRegistered(const std::string& name) {
 std::vector<std::string> registeredMapTypes() {
   ensureMrptMapsRegistered();
   std::vector<std::string> out;
-  for (const auto& kv : mrpt::maps::internal::TMetricMapTypesRegistry::Instance().getAllRegistered())
+  for (const auto& kv :
+       mrpt::maps::internal::TMetricMapTypesRegistry::Instance().getAllRegistered())
     out.push_back(kv.first);
   return out;
 }
 
 void checkRequestedMapTypes(const std::string& ini_file, const std::string& section) {
   for (const auto& name : requestedMapTypes(ini_file, section)) {
-    // Keys like "likelihoodMapSelection" never end in _count; anything else that does must be a map.
+    // Keys like "likelihoodMapSelection" never end in _count; anything else that does must be a
+    // map.
     if (isMapTypeRegistered(name)) continue;
     std::ostringstream msg;
-    msg << "ini '" << ini_file << "' [" << section << "] asks for '" << name << "_count' but no MRPT map type '"
-        << name << "' is registered";
+    msg << "ini '" << ini_file << "' [" << section << "] asks for '" << name
+        << "_count' but no MRPT map type '" << name << "' is registered";
     if (name == "distributedSensorsMap")
       msg << ": the ispace_mapshare MRPT plugin (libispace_mapshare_mrpt_plugin.so) is not loaded";
     msg << ". MRPT would silently ignore this line.";
@@ -61,7 +67,8 @@ void checkRequestedMapTypes(const std::string& ini_file, const std::string& sect
 
 void loadMrptPlugin(const std::string& path) {
   std::string err;
-  if (!mrpt::system::fileExists(path)) throw MapTypeError("MRPT plugin '" + path + "' does not exist");
+  if (!mrpt::system::fileExists(path))
+    throw MapTypeError("MRPT plugin '" + path + "' does not exist");
   if (!mrpt::system::loadPluginModule(path, err))
     throw MapTypeError("cannot load MRPT plugin '" + path + "': " + err);
 }

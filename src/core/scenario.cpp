@@ -21,15 +21,19 @@ LaserConfig parseLaser(const YAML::Node& n, const std::string& key, const std::s
   LaserConfig l = def;
   l.spec.fov = deg2rad(getPositive(n, "fov_deg", key + ".fov_deg", src, rad2deg(def.spec.fov)));
   l.spec.beams = getInt(n, "beams", key + ".beams", src, false, def.spec.beams);
-  if (l.spec.beams < 2) throw ConfigError(src, key + ".beams", "value '" + std::to_string(l.spec.beams) + "' must be >= 2");
+  if (l.spec.beams < 2)
+    throw ConfigError(src, key + ".beams",
+                      "value '" + std::to_string(l.spec.beams) + "' must be >= 2");
   l.spec.range_min = getDouble(n, "range_min", key + ".range_min", src, false, def.spec.range_min);
   l.spec.range_max = getPositive(n, "range_max", key + ".range_max", src, def.spec.range_max);
   if (l.spec.range_min < 0.0 || l.spec.range_min >= l.spec.range_max)
-    throw ConfigError(src, key + ".range_min", "value '" + std::to_string(l.spec.range_min) + "' must be in [0, range_max)");
+    throw ConfigError(src, key + ".range_min",
+                      "value '" + std::to_string(l.spec.range_min) + "' must be in [0, range_max)");
   l.spec.noise_sigma = getDouble(n, "noise", key + ".noise", src, false, def.spec.noise_sigma);
   if (l.spec.noise_sigma < 0.0) throw ConfigError(src, key + ".noise", "must be >= 0");
   l.spec.dropout = getDouble(n, "dropout", key + ".dropout", src, false, def.spec.dropout);
-  if (l.spec.dropout < 0.0 || l.spec.dropout > 1.0) throw ConfigError(src, key + ".dropout", "must be in [0, 1]");
+  if (l.spec.dropout < 0.0 || l.spec.dropout > 1.0)
+    throw ConfigError(src, key + ".dropout", "must be in [0, 1]");
   l.rate = getPositive(n, "rate", key + ".rate", src, def.rate);
   return l;
 }
@@ -56,8 +60,10 @@ LaserConfig defaultFixedLaser() {
   return l;
 }
 
-std::vector<Point2> parsePoints(const YAML::Node& n, const std::string& key, const std::string& src) {
-  if (!n.IsDefined() || !n.IsSequence()) throw ConfigError(src, key, "value " + describe(n) + " must be a list of [x, y]");
+std::vector<Point2> parsePoints(const YAML::Node& n, const std::string& key,
+                                const std::string& src) {
+  if (!n.IsDefined() || !n.IsSequence())
+    throw ConfigError(src, key, "value " + describe(n) + " must be a list of [x, y]");
   std::vector<Point2> out;
   for (size_t i = 0; i < n.size(); ++i) {
     const auto v = getNumbers(n[i], 2, key + "[" + std::to_string(i) + "]", src);
@@ -67,7 +73,8 @@ std::vector<Point2> parsePoints(const YAML::Node& n, const std::string& key, con
 }
 
 template <typename F>
-void forEach(const YAML::Node& root, const char* name, const std::string& prefix, const std::string& src, F f) {
+void forEach(const YAML::Node& root, const char* name, const std::string& prefix,
+             const std::string& src, F f) {
   const YAML::Node n = root[name];
   if (!n.IsDefined() || n.IsNull()) return;
   const std::string key = prefix + name;
@@ -103,29 +110,38 @@ void addOccupancyImage(World2D& world, const std::string& path, double res, cons
   }
 }
 
-ScenarioConfig parseScenarioYaml(const std::string& text, const std::string& src, const std::string& base_dir) {
+ScenarioConfig parseScenarioYaml(const std::string& text, const std::string& src,
+                                 const std::string& base_dir) {
   const YAML::Node root = load(text, src);
-  if (!root.IsMap()) throw ConfigError(src, "(root)", "a scenario must be a map with world, robot and sensors");
+  if (!root.IsMap())
+    throw ConfigError(src, "(root)", "a scenario must be a map with world, robot and sensors");
   ScenarioConfig c;
   c.name = getString(root, "name", "name", src, false, "scenario");
   c.lead_in = getDouble(root, "lead_in", "lead_in", src, false, c.lead_in);
   c.lead_out = getDouble(root, "lead_out", "lead_out", src, false, c.lead_out);
-  if (c.lead_in < 0 || c.lead_out < 0) throw ConfigError(src, "lead_in", "lead_in and lead_out must be >= 0");
+  if (c.lead_in < 0 || c.lead_out < 0)
+    throw ConfigError(src, "lead_in", "lead_in and lead_out must be >= 0");
 
   const YAML::Node w = root["world"];
-  if (!w.IsDefined() || !w.IsMap()) throw ConfigError(src, "world", "value " + describe(w) + " must be a map of segments/polylines/boxes/circles/images");
+  if (!w.IsDefined() || !w.IsMap())
+    throw ConfigError(
+        src, "world",
+        "value " + describe(w) + " must be a map of segments/polylines/boxes/circles/images");
   forEach(w, "segments", "world.", src, [&](const YAML::Node& n, const std::string& k) {
     const auto v = getNumbers(n, 4, k, src);
     c.world.addSegment({v[0], v[1]}, {v[2], v[3]});
   });
   forEach(w, "polylines", "world.", src, [&](const YAML::Node& n, const std::string& k) {
-    c.world.addPolyline(parsePoints(n["points"], k + ".points", src), getBool(n, "closed", k + ".closed", src, false));
+    c.world.addPolyline(parsePoints(n["points"], k + ".points", src),
+                        getBool(n, "closed", k + ".closed", src, false));
   });
   forEach(w, "boxes", "world.", src, [&](const YAML::Node& n, const std::string& k) {
     const auto ctr = getNumbers(n["center"], 2, k + ".center", src);
     const auto size = getNumbers(n["size"], 2, k + ".size", src);
-    if (!(size[0] > 0 && size[1] > 0)) throw ConfigError(src, k + ".size", "both sides must be > 0");
-    c.world.addBox(ctr[0], ctr[1], size[0], size[1], deg2rad(getDouble(n, "yaw_deg", k + ".yaw_deg", src, false, 0)));
+    if (!(size[0] > 0 && size[1] > 0))
+      throw ConfigError(src, k + ".size", "both sides must be > 0");
+    c.world.addBox(ctr[0], ctr[1], size[0], size[1],
+                   deg2rad(getDouble(n, "yaw_deg", k + ".yaw_deg", src, false, 0)));
   });
   forEach(w, "circles", "world.", src, [&](const YAML::Node& n, const std::string& k) {
     const auto ctr = getNumbers(n["center"], 2, k + ".center", src);
@@ -136,7 +152,8 @@ ScenarioConfig parseScenarioYaml(const std::string& text, const std::string& src
     if (!file.empty() && file[0] != '/') file = base_dir + "/" + file;
     const auto org = getNumbers(n["origin"], 2, k + ".origin", src);
     try {
-      addOccupancyImage(c.world, file, getPositive(n, "resolution", k + ".resolution", src, 0.05), {org[0], org[1]},
+      addOccupancyImage(c.world, file, getPositive(n, "resolution", k + ".resolution", src, 0.05),
+                        {org[0], org[1]},
                         getDouble(n, "occupied_thresh", k + ".occupied_thresh", src, false, 0.65),
                         getBool(n, "negate", k + ".negate", src, false));
     } catch (const std::runtime_error& e) {
@@ -148,22 +165,31 @@ ScenarioConfig parseScenarioYaml(const std::string& text, const std::string& src
     throw ConfigError(src, "world", "the world has no geometry");
 
   const YAML::Node r = root["robot"];
-  if (!r.IsDefined() || !r.IsMap()) throw ConfigError(src, "robot", "value " + describe(r) + " must be a map");
+  if (!r.IsDefined() || !r.IsMap())
+    throw ConfigError(src, "robot", "value " + describe(r) + " must be a map");
   RobotConfig& rc = c.robot;
   if (r["start"].IsDefined()) rc.start = getPose(r["start"], "robot.start", src);
   rc.waypoints = parsePoints(r["waypoints"], "robot.waypoints", src);
-  if (rc.waypoints.empty()) throw ConfigError(src, "robot.waypoints", "needs at least one waypoint");
+  if (rc.waypoints.empty())
+    throw ConfigError(src, "robot.waypoints", "needs at least one waypoint");
   rc.speed = getPositive(r, "speed", "robot.speed", src, rc.speed);
-  rc.angular_speed = deg2rad(getPositive(r, "angular_speed_deg", "robot.angular_speed_deg", src, rad2deg(rc.angular_speed)));
-  if (r["laser_pose"].IsDefined()) rc.laser_pose = getPose(r["laser_pose"], "robot.laser_pose", src);
+  rc.angular_speed = deg2rad(getPositive(r, "angular_speed_deg", "robot.angular_speed_deg", src,
+                                         rad2deg(rc.angular_speed)));
+  if (r["laser_pose"].IsDefined())
+    rc.laser_pose = getPose(r["laser_pose"], "robot.laser_pose", src);
   rc.laser = parseLaser(r["laser"], "robot.laser", src, defaultRobotLaser());
   const YAML::Node o = r["odometry"];
   if (o.IsDefined() && !o.IsNull()) {
-    if (!o.IsMap()) throw ConfigError(src, "robot.odometry", "value " + describe(o) + " must be a map");
-    rc.odometry.trans_pct = getDouble(o, "trans_pct", "robot.odometry.trans_pct", src, false, rc.odometry.trans_pct);
-    rc.odometry.rot_deg_per_m = getDouble(o, "rot_deg_per_m", "robot.odometry.rot_deg_per_m", src, false, rc.odometry.rot_deg_per_m);
-    rc.odometry.noise_xy = getDouble(o, "noise_xy", "robot.odometry.noise_xy", src, false, rc.odometry.noise_xy);
-    rc.odometry.noise_yaw_deg = getDouble(o, "noise_yaw_deg", "robot.odometry.noise_yaw_deg", src, false, rc.odometry.noise_yaw_deg);
+    if (!o.IsMap())
+      throw ConfigError(src, "robot.odometry", "value " + describe(o) + " must be a map");
+    rc.odometry.trans_pct =
+        getDouble(o, "trans_pct", "robot.odometry.trans_pct", src, false, rc.odometry.trans_pct);
+    rc.odometry.rot_deg_per_m = getDouble(o, "rot_deg_per_m", "robot.odometry.rot_deg_per_m", src,
+                                          false, rc.odometry.rot_deg_per_m);
+    rc.odometry.noise_xy =
+        getDouble(o, "noise_xy", "robot.odometry.noise_xy", src, false, rc.odometry.noise_xy);
+    rc.odometry.noise_yaw_deg = getDouble(o, "noise_yaw_deg", "robot.odometry.noise_yaw_deg", src,
+                                          false, rc.odometry.noise_yaw_deg);
     rc.odometry.rate = getPositive(o, "rate", "robot.odometry.rate", src, rc.odometry.rate);
     if (rc.odometry.noise_xy < 0 || rc.odometry.noise_yaw_deg < 0)
       throw ConfigError(src, "robot.odometry", "noise_xy and noise_yaw_deg must be >= 0");
@@ -233,21 +259,28 @@ Pose2 RobotTrajectory::at(double t, double* v, double* w) const {
     const double a = dt > 0 ? (t - s.t0) / dt : 1.0;
     if (v && dt > 0) *v = s.dist / dt;
     if (w && dt > 0) *w = s.dyaw / dt;
-    return {s.from.x + a * s.dist * std::cos(s.from.yaw), s.from.y + a * s.dist * std::sin(s.from.yaw),
-            wrapAngle(s.from.yaw + a * s.dyaw)};
+    return {s.from.x + a * s.dist * std::cos(s.from.yaw),
+            s.from.y + a * s.dist * std::sin(s.from.yaw), wrapAngle(s.from.yaw + a * s.dyaw)};
   }
   const Seg& s = segments_.back();
-  return {s.from.x + s.dist * std::cos(s.from.yaw), s.from.y + s.dist * std::sin(s.from.yaw), wrapAngle(s.from.yaw + s.dyaw)};
+  return {s.from.x + s.dist * std::cos(s.from.yaw), s.from.y + s.dist * std::sin(s.from.yaw),
+          wrapAngle(s.from.yaw + s.dyaw)};
 }
 
 bool personAt(const PersonConfig& p, double t, Point2& out) {
   if (t < p.start_time || t > p.end_time || p.waypoints.empty()) return false;
-  if (p.waypoints.size() == 1) { out = p.waypoints[0]; return true; }
+  if (p.waypoints.size() == 1) {
+    out = p.waypoints[0];
+    return true;
+  }
   std::vector<double> cum{0.0};
   for (size_t i = 1; i < p.waypoints.size(); ++i)
     cum.push_back(cum.back() + std::sqrt(dist2(p.waypoints[i - 1], p.waypoints[i])));
   const double L = cum.back();
-  if (L <= 0) { out = p.waypoints[0]; return true; }
+  if (L <= 0) {
+    out = p.waypoints[0];
+    return true;
+  }
   double s = (t - p.start_time) * p.speed;
   if (p.loop) {
     s = std::fmod(s, 2.0 * L);
@@ -255,7 +288,8 @@ bool personAt(const PersonConfig& p, double t, Point2& out) {
   } else if (s > L) {
     return false;  // walked off the end: gone
   }
-  const size_t i = std::min<size_t>(std::upper_bound(cum.begin(), cum.end(), s) - cum.begin(), cum.size() - 1);
+  const size_t i =
+      std::min<size_t>(std::upper_bound(cum.begin(), cum.end(), s) - cum.begin(), cum.size() - 1);
   const double a = (s - cum[i - 1]) / std::max(1e-12, cum[i] - cum[i - 1]);
   out = {p.waypoints[i - 1].x + a * (p.waypoints[i].x - p.waypoints[i - 1].x),
          p.waypoints[i - 1].y + a * (p.waypoints[i].y - p.waypoints[i - 1].y)};
@@ -273,9 +307,14 @@ SimulationStats simulate(const ScenarioConfig& cfg, uint64_t seed,
   // Independent streams so that, e.g., adding a sensor does not change the robot's noise.
   std::mt19937_64 rng_odom(seed * 1000003ULL + 1), rng_robot(seed * 1000003ULL + 2);
   std::vector<std::mt19937_64> rng_sensor;
-  for (size_t i = 0; i < cfg.sensors.size(); ++i) rng_sensor.emplace_back(seed * 1000003ULL + 100 + i);
+  for (size_t i = 0; i < cfg.sensors.size(); ++i)
+    rng_sensor.emplace_back(seed * 1000003ULL + 100 + i);
 
-  struct Tick { double t; int kind; int idx; };  // kind: 0 odom, 1 robot scan, 2 sensor scan
+  struct Tick {
+    double t;
+    int kind;
+    int idx;
+  };  // kind: 0 odom, 1 robot scan, 2 sensor scan
   std::vector<Tick> ticks;
   auto addStream = [&](double rate, int kind, int idx, double phase) {
     const double dt = 1.0 / rate;
@@ -284,8 +323,10 @@ SimulationStats simulate(const ScenarioConfig& cfg, uint64_t seed,
   addStream(cfg.robot.odometry.rate, 0, 0, 0.0);
   addStream(cfg.robot.laser.rate, 1, 0, 0.5 / cfg.robot.laser.rate);
   for (size_t i = 0; i < cfg.sensors.size(); ++i)  // unsynchronised sensors
-    addStream(cfg.sensors[i].laser.rate, 2, static_cast<int>(i), (0.37 + 0.13 * i) / cfg.sensors[i].laser.rate);
-  std::stable_sort(ticks.begin(), ticks.end(), [](const Tick& a, const Tick& b) { return a.t < b.t; });
+    addStream(cfg.sensors[i].laser.rate, 2, static_cast<int>(i),
+              (0.37 + 0.13 * i) / cfg.sensors[i].laser.rate);
+  std::stable_sort(ticks.begin(), ticks.end(),
+                   [](const Tick& a, const Tick& b) { return a.t < b.t; });
 
   const OdometryConfig& oc = cfg.robot.odometry;
   std::normal_distribution<double> n01(0.0, 1.0);
@@ -316,7 +357,8 @@ SimulationStats simulate(const ScenarioConfig& cfg, uint64_t seed,
         yaw_odo += deg2rad(oc.noise_yaw_deg) * n01(rng_odom);
       }
       // Mid-point integration of a differential drive.
-      odom = odom.compose({d_odo * std::cos(0.5 * yaw_odo), d_odo * std::sin(0.5 * yaw_odo), yaw_odo});
+      odom =
+          odom.compose({d_odo * std::cos(0.5 * yaw_odo), d_odo * std::sin(0.5 * yaw_odo), yaw_odo});
       ev.type = ScenarioEvent::kOdometry;
       ev.pose = odom;
       sink(ev);
@@ -324,8 +366,8 @@ SimulationStats simulate(const ScenarioConfig& cfg, uint64_t seed,
     } else if (k.kind == 1) {
       const Pose2 gt = traj.at(k.t);
       peopleAt(k.t);
-      const LaserScan2D scan = simulateScan(cfg.world, gt.compose(cfg.robot.laser_pose), cfg.robot.laser.spec,
-                                            &rng_robot, k.t, &people);
+      const LaserScan2D scan = simulateScan(cfg.world, gt.compose(cfg.robot.laser_pose),
+                                            cfg.robot.laser.spec, &rng_robot, k.t, &people);
       ScenarioEvent g;
       g.type = ScenarioEvent::kGroundTruth;
       g.t = k.t;
@@ -342,7 +384,8 @@ SimulationStats simulate(const ScenarioConfig& cfg, uint64_t seed,
       // The robot is seen by the fixed sensors too: a 0.25 m disc at its true pose.
       const Pose2 robot = traj.at(k.t);
       people.push_back({{robot.x, robot.y}, 0.25});
-      const LaserScan2D scan = simulateScan(cfg.world, s.actual, s.laser.spec, &rng_sensor[k.idx], k.t, &people);
+      const LaserScan2D scan =
+          simulateScan(cfg.world, s.actual, s.laser.spec, &rng_sensor[k.idx], k.t, &people);
       ev.type = ScenarioEvent::kSensorScan;
       ev.sensor_index = k.idx;
       ev.scan = &scan;
@@ -356,11 +399,13 @@ SimulationStats simulate(const ScenarioConfig& cfg, uint64_t seed,
 std::string sensorsYaml(const ScenarioConfig& cfg) {
   std::ostringstream o;
   o << std::setprecision(10);
-  o << "# Fixed sensors of scenario '" << cfg.name << "' with their initial guesses (map frame, m and deg).\n";
+  o << "# Fixed sensors of scenario '" << cfg.name
+    << "' with their initial guesses (map frame, m and deg).\n";
   o << "sensors:" << (cfg.sensors.empty() ? " []" : "") << "\n";
   for (const auto& s : cfg.sensors) {
     const SensorConfig& c = s.config;
-    o << "  - id: " << c.id << "\n    frame: " << c.frame << "\n    scan_topic: " << c.scan_topic << "\n";
+    o << "  - id: " << c.id << "\n    frame: " << c.frame << "\n    scan_topic: " << c.scan_topic
+      << "\n";
     if (c.has_initial_pose)
       o << "    initial_pose: {x: " << c.initial_pose.x << ", y: " << c.initial_pose.y
         << ", yaw_deg: " << rad2deg(c.initial_pose.yaw) << "}\n";
@@ -374,7 +419,8 @@ void writeScenarioSidecars(const ScenarioConfig& cfg, const std::string& dir) {
   writeFileAtomic(dir + "/sensors.yaml", sensorsYaml(cfg));
   std::ostringstream o;
   o << std::setprecision(10);
-  o << "# Ground truth of scenario '" << cfg.name << "': actual sensor poses (map frame, m and deg).\n";
+  o << "# Ground truth of scenario '" << cfg.name
+    << "': actual sensor poses (map frame, m and deg).\n";
   o << "sensors:" << (cfg.sensors.empty() ? " []" : "") << "\n";
   for (const auto& s : cfg.sensors)
     o << "  - {id: " << s.config.id << ", pose: {x: " << s.actual.x << ", y: " << s.actual.y
@@ -384,7 +430,8 @@ void writeScenarioSidecars(const ScenarioConfig& cfg, const std::string& dir) {
 
 ScenarioConfig generateRandomBuilding(const RandomBuildingParams& p, uint64_t seed) {
   if (p.sensors < 1 || p.cell <= p.corridor_width + 1.0)
-    throw std::invalid_argument("generateRandomBuilding: need sensors >= 1 and cell > corridor_width + 1");
+    throw std::invalid_argument(
+        "generateRandomBuilding: need sensors >= 1 and cell > corridor_width + 1");
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u(0.0, 1.0);
   ScenarioConfig c;
@@ -428,7 +475,8 @@ ScenarioConfig generateRandomBuilding(const RandomBuildingParams& p, uint64_t se
   }
   // Corridor centre lines at x = i * L (i = 0..nx), y = j * L (j = 0..ny).
   // Outer walls, then the blocks (buildings between corridors) with random niches.
-  c.world.addPolyline({{-hw, -hw}, {nx * L + hw, -hw}, {nx * L + hw, ny * L + hw}, {-hw, ny * L + hw}}, true);
+  c.world.addPolyline(
+      {{-hw, -hw}, {nx * L + hw, -hw}, {nx * L + hw, ny * L + hw}, {-hw, ny * L + hw}}, true);
   for (int i = 0; i < nx; ++i)
     for (int j = 0; j < ny; ++j) {
       const double x0 = i * L + hw, x1 = (i + 1) * L - hw, y0 = j * L + hw, y1 = (j + 1) * L - hw;
@@ -441,7 +489,8 @@ ScenarioConfig generateRandomBuilding(const RandomBuildingParams& p, uint64_t se
         poly.push_back(a);
         poly.push_back({a.x + ux * pos, a.y + uy * pos});
         poly.push_back({a.x + ux * pos + inward.x * 0.3, a.y + uy * pos + inward.y * 0.3});
-        poly.push_back({a.x + ux * (pos + 0.9) + inward.x * 0.3, a.y + uy * (pos + 0.9) + inward.y * 0.3});
+        poly.push_back(
+            {a.x + ux * (pos + 0.9) + inward.x * 0.3, a.y + uy * (pos + 0.9) + inward.y * 0.3});
         poly.push_back({a.x + ux * (pos + 0.9), a.y + uy * (pos + 0.9)});
       };
       side({x0, y0}, {x1, y0}, {0, 1});
@@ -454,15 +503,22 @@ ScenarioConfig generateRandomBuilding(const RandomBuildingParams& p, uint64_t se
         const int s = static_cast<int>(u(rng) * 4);
         const double a = 0.15 + 0.7 * u(rng);
         Point2 q;
-        if (s == 0) q = {x0 + a * (x1 - x0), y0 - 0.25};
-        else if (s == 1) q = {x1 + 0.25, y0 + a * (y1 - y0)};
-        else if (s == 2) q = {x0 + a * (x1 - x0), y1 + 0.25};
-        else q = {x0 - 0.25, y0 + a * (y1 - y0)};
+        if (s == 0)
+          q = {x0 + a * (x1 - x0), y0 - 0.25};
+        else if (s == 1)
+          q = {x1 + 0.25, y0 + a * (y1 - y0)};
+        else if (s == 2)
+          q = {x0 + a * (x1 - x0), y1 + 0.25};
+        else
+          q = {x0 - 0.25, y0 + a * (y1 - y0)};
         bool near_sensor = false;
-        for (const auto& f : c.sensors) near_sensor = near_sensor || std::hypot(f.actual.x - q.x, f.actual.y - q.y) < 1.5;
+        for (const auto& f : c.sensors)
+          near_sensor = near_sensor || std::hypot(f.actual.x - q.x, f.actual.y - q.y) < 1.5;
         if (near_sensor) continue;  // keep every sensor's view open
-        if (u(rng) < 0.5) c.world.addCircle(q, 0.15 + 0.1 * u(rng));
-        else c.world.addBox(q.x, q.y, (s % 2 == 0) ? 0.8 : 0.4, (s % 2 == 0) ? 0.4 : 0.8);
+        if (u(rng) < 0.5)
+          c.world.addCircle(q, 0.15 + 0.1 * u(rng));
+        else
+          c.world.addBox(q.x, q.y, (s % 2 == 0) ? 0.8 : 0.4, (s % 2 == 0) ? 0.4 : 0.8);
       }
     }
   // Robot tour: serpentine along the horizontal corridors, then back along x = 0.

@@ -9,15 +9,19 @@ namespace ispace_mapshare {
 
 const char* toString(SensorState s) {
   switch (s) {
-    case SensorState::kUnseen: return "unseen";
-    case SensorState::kTracking: return "tracking";
-    case SensorState::kConverged: return "converged";
+    case SensorState::kUnseen:
+      return "unseen";
+    case SensorState::kTracking:
+      return "tracking";
+    case SensorState::kConverged:
+      return "converged";
   }
   return "unknown";
 }
 
 SensorPoseFilter::SensorPoseFilter(const SensorPoseFilterParams& p) : p_(p), rng_(p.seed) {
-  if (p_.num_particles < 1) throw std::invalid_argument("SensorPoseFilter: num_particles must be >= 1");
+  if (p_.num_particles < 1)
+    throw std::invalid_argument("SensorPoseFilter: num_particles must be >= 1");
   est_.slope_diff = std::numeric_limits<double>::quiet_NaN();
 }
 
@@ -29,12 +33,14 @@ Pose2 SensorPoseFilter::drawPrior() {
             wrapAngle(2.0 * kPi * u(rng_))};
   }
   std::normal_distribution<double> nxy(0.0, prior_sxy_), nyaw(0.0, prior_syaw_);
-  return {prior_mean_.x + nxy(rng_), prior_mean_.y + nxy(rng_), wrapAngle(prior_mean_.yaw + nyaw(rng_))};
+  return {prior_mean_.x + nxy(rng_), prior_mean_.y + nxy(rng_),
+          wrapAngle(prior_mean_.yaw + nyaw(rng_))};
 }
 
 void SensorPoseFilter::initAround(const Pose2& guess, double sigma_xy, double sigma_yaw) {
   if (!guess.isFinite() || !(sigma_xy >= 0.0) || !(sigma_yaw >= 0.0))
-    throw std::invalid_argument("SensorPoseFilter::initAround: guess and sigmas must be finite, sigmas >= 0");
+    throw std::invalid_argument(
+        "SensorPoseFilter::initAround: guess and sigmas must be finite, sigmas >= 0");
   prior_global_ = false;
   prior_mean_ = guess;
   prior_sxy_ = sigma_xy;
@@ -44,14 +50,16 @@ void SensorPoseFilter::initAround(const Pose2& guess, double sigma_xy, double si
   for (size_t i = 1; i < particles_.size(); ++i) particles_[i].pose = drawPrior();
   est_ = SensorPoseEstimate{};
   est_.mean = est_.best = guess;
-  est_.covariance = Eigen::Vector3d(sigma_xy * sigma_xy, sigma_xy * sigma_xy, sigma_yaw * sigma_yaw).asDiagonal();
+  est_.covariance =
+      Eigen::Vector3d(sigma_xy * sigma_xy, sigma_xy * sigma_xy, sigma_yaw * sigma_yaw).asDiagonal();
   est_.slope_diff = std::numeric_limits<double>::quiet_NaN();
   history_.clear();
   converged_streak_ = 0;
 }
 
 void SensorPoseFilter::initGlobal(const Point2& center, double radius, int n) {
-  if (!(radius > 0.0) || n < 1) throw std::invalid_argument("SensorPoseFilter::initGlobal: radius > 0 and n >= 1");
+  if (!(radius > 0.0) || n < 1)
+    throw std::invalid_argument("SensorPoseFilter::initGlobal: radius > 0 and n >= 1");
   prior_global_ = true;
   prior_mean_ = {center.x, center.y, 0.0};
   prior_radius_ = radius;
@@ -68,7 +76,8 @@ void SensorPoseFilter::initGlobal(const Point2& center, double radius, int n) {
 double SensorPoseFilter::priorLogDensity(const Pose2& x) const {
   if (prior_global_) {
     const double r = std::hypot(x.x - prior_mean_.x, x.y - prior_mean_.y);
-    return r <= prior_radius_ ? 0.0 : -0.5 * std::pow((r - prior_radius_) / (0.1 * prior_radius_), 2);
+    return r <= prior_radius_ ? 0.0
+                              : -0.5 * std::pow((r - prior_radius_) / (0.1 * prior_radius_), 2);
   }
   const double dx = (x.x - prior_mean_.x) / prior_sxy_, dy = (x.y - prior_mean_.y) / prior_sxy_;
   const double dyaw = wrapAngle(x.yaw - prior_mean_.yaw) / prior_syaw_;
@@ -77,12 +86,13 @@ double SensorPoseFilter::priorLogDensity(const Pose2& x) const {
 
 double SensorPoseFilter::slopeLogLik(const SlopeResult& s) const {
   if (!s.ok() || s.final_assoc_dist > p_.slope_max_pairing_distance) return p_.slope_miss_loglik;
-  return std::max(p_.slope_outlier_loglik, -0.5 * (s.diff / p_.slope_sigma) * (s.diff / p_.slope_sigma));
+  return std::max(p_.slope_outlier_loglik,
+                  -0.5 * (s.diff / p_.slope_sigma) * (s.diff / p_.slope_sigma));
 }
 
-double SensorPoseFilter::evaluate(const LocalMap& map, const std::vector<Point2>& world, Particle& pt,
-                                  std::vector<Point2>& local, int& matched, double& ratio,
-                                  double& slope) {
+double SensorPoseFilter::evaluate(const LocalMap& map, const std::vector<Point2>& world,
+                                  Particle& pt, std::vector<Point2>& local, int& matched,
+                                  double& ratio, double& slope) {
   const RepresentativePoints& rep = map.representativePoints();
   transformPoints(pt.pose.inverse(), world, local);
   double ll = 0.0;
@@ -119,10 +129,12 @@ ComparisonRecord SensorPoseFilter::update(const LocalMap& map, const std::vector
   std::vector<int> matched(particles_.size());
   std::vector<double> ratio(particles_.size()), slope(particles_.size());
   for (size_t i = 0; i < particles_.size(); ++i) {
-    particles_[i].log_w += evaluate(map, world, particles_[i], scratch, matched[i], ratio[i], slope[i]);
+    particles_[i].log_w +=
+        evaluate(map, world, particles_[i], scratch, matched[i], ratio[i], slope[i]);
   }
-  const auto best_it = std::max_element(particles_.begin(), particles_.end(),
-                                        [](const Particle& a, const Particle& b) { return a.log_w < b.log_w; });
+  const auto best_it =
+      std::max_element(particles_.begin(), particles_.end(),
+                       [](const Particle& a, const Particle& b) { return a.log_w < b.log_w; });
   const size_t bi = static_cast<size_t>(best_it - particles_.begin());
   ++est_.comparisons;
   rec.matched_cells = matched[bi];
@@ -198,8 +210,9 @@ void SensorPoseFilter::computeEstimate() {
 
 void SensorPoseFilter::resample() {
   const size_t n = particles_.size();
-  const auto best = std::max_element(particles_.begin(), particles_.end(),
-                                     [](const Particle& a, const Particle& b) { return a.log_w < b.log_w; });
+  const auto best =
+      std::max_element(particles_.begin(), particles_.end(),
+                       [](const Particle& a, const Particle& b) { return a.log_w < b.log_w; });
   const Pose2 best_pose = best->pose;
   std::vector<Particle> out;
   out.reserve(n);

@@ -88,7 +88,8 @@ bool SlamEngine::processScan(const LaserScan2D& scan, const Pose2& odom, const P
   obs->aperture = static_cast<float>(std::fabs(scan.angle_increment) * (n - 1));
   obs->rightToLeft = scan.angle_increment > 0;
   obs->maxRange = static_cast<float>(std::min(scan.range_max, p_.robot_max_range));
-  obs->sensorPose = mrpt::poses::CPose3D(laser_on_base.x, laser_on_base.y, 0.0, laser_on_base.yaw + centre, 0, 0);
+  obs->sensorPose =
+      mrpt::poses::CPose3D(laser_on_base.x, laser_on_base.y, 0.0, laser_on_base.yaw + centre, 0, 0);
   obs->timestamp = act.timestamp;
   obs->sensorLabel = "LASER";
   obs->resizeScan(n);
@@ -143,7 +144,8 @@ Pose2 SlamEngine::mapToOdom() const {
 std::vector<Pose2> SlamEngine::particlePoses() const {
   std::vector<Pose2> out;
   const Pose2 rel = have_odom_ ? kf_odom_.back().inverse().compose(last_odom_) : Pose2{};
-  for (const auto& pt : impl_->rbpf->mapPDF.m_particles) out.push_back(toPose2(pt.d->robotPath.back()).compose(rel));
+  for (const auto& pt : impl_->rbpf->mapPDF.m_particles)
+    out.push_back(toPose2(pt.d->robotPath.back()).compose(rel));
   return out;
 }
 
@@ -186,7 +188,8 @@ GridMap SlamEngine::map() const {
   for (int j = 0; j < out.height; ++j)
     for (int i = 0; i < out.width; ++i) {
       const float pr = 1.0f - grid->getCell(i, j);  // MRPT stores p(free)
-      out.occupancy[static_cast<size_t>(j) * out.width + i] = std::fabs(pr - 0.5f) < 1e-3f ? -1.0f : pr;
+      out.occupancy[static_cast<size_t>(j) * out.width + i] =
+          std::fabs(pr - 0.5f) < 1e-3f ? -1.0f : pr;
     }
   return out;
 }

@@ -8,10 +8,14 @@ namespace ispace_mapshare {
 
 const char* toString(SlopeStatus s) {
   switch (s) {
-    case SlopeStatus::kOk: return "ok";
-    case SlopeStatus::kNoRepresentativePoints: return "local map has no two representative points";
-    case SlopeStatus::kNoScanPointNear: return "no robot scan point near a representative point";
-    case SlopeStatus::kDegenerate: return "the two paired scan points coincide";
+    case SlopeStatus::kOk:
+      return "ok";
+    case SlopeStatus::kNoRepresentativePoints:
+      return "local map has no two representative points";
+    case SlopeStatus::kNoScanPointNear:
+      return "no robot scan point near a representative point";
+    case SlopeStatus::kDegenerate:
+      return "the two paired scan points coincide";
   }
   return "unknown slope status";
 }
@@ -22,7 +26,10 @@ int nearestIndex(const std::vector<Point2>& pts, const Point2& q, double& d2_out
   double bd = std::numeric_limits<double>::max();
   for (size_t i = 0; i < pts.size(); ++i) {
     const double d = dist2(pts[i], q);
-    if (d < bd) { bd = d; best = static_cast<int>(i); }
+    if (d < bd) {
+      bd = d;
+      best = static_cast<int>(i);
+    }
   }
   d2_out = bd;
   return best;
@@ -42,7 +49,10 @@ Point2 pairedPoint(const std::vector<Point2>& pts, int i, const Point2& q, doubl
     const double t = std::clamp(((q.x - a.x) * ex + (q.y - a.y) * ey) / L2, 0.0, 1.0);
     const Point2 c{a.x + t * ex, a.y + t * ey};
     const double d = dist2(c, q);
-    if (d < bd) { bd = d; best = c; }
+    if (d < bd) {
+      bd = d;
+      best = c;
+    }
   }
   return best;
 }
@@ -52,7 +62,10 @@ SlopeResult compareSlope(const RepresentativePoints& rep, const std::vector<Poin
                          const SlopeComparisonParams& p) {
   SlopeResult out;
   if (!rep.valid || dist2(rep.p1, rep.p2) < 1e-12) return out;
-  if (scan.empty()) { out.status = SlopeStatus::kNoScanPointNear; return out; }
+  if (scan.empty()) {
+    out.status = SlopeStatus::kNoScanPointNear;
+    return out;
+  }
   const double map_angle = std::atan2(rep.p2.y - rep.p1.y, rep.p2.x - rep.p1.x);
   const double max_d2 = p.max_association_distance * p.max_association_distance;
 
@@ -66,7 +79,10 @@ SlopeResult compareSlope(const RepresentativePoints& rep, const std::vector<Poin
     const int i1 = nearestIndex(moved, rep.p1, d1);
     const int i2 = nearestIndex(moved, rep.p2, d2);
     if (it == 0) {
-      if (d1 > max_d2 || d2 > max_d2) { out.status = SlopeStatus::kNoScanPointNear; return out; }
+      if (d1 > max_d2 || d2 > max_d2) {
+        out.status = SlopeStatus::kNoScanPointNear;
+        return out;
+      }
       out.s1 = scan[i1];
       out.s2 = scan[i2];
       out.assoc_dist1 = std::sqrt(d1);
@@ -74,7 +90,10 @@ SlopeResult compareSlope(const RepresentativePoints& rep, const std::vector<Poin
     }
     out.final_assoc_dist = std::sqrt(std::max(d1, d2));
     if (i1 == i2) {
-      if (it == 0) { out.status = SlopeStatus::kDegenerate; return out; }
+      if (it == 0) {
+        out.status = SlopeStatus::kDegenerate;
+        return out;
+      }
       break;
     }
     // Sub-beam pairing on the moved scan, mapped back to the original scan's frame.
@@ -82,7 +101,10 @@ SlopeResult compareSlope(const RepresentativePoints& rep, const std::vector<Poin
     const Point2 a = back.transform(pairedPoint(moved, i1, rep.p1));
     const Point2 b = back.transform(pairedPoint(moved, i2, rep.p2));
     if (dist2(a, b) < p.min_separation * p.min_separation) {
-      if (it == 0) { out.status = SlopeStatus::kDegenerate; return out; }
+      if (it == 0) {
+        out.status = SlopeStatus::kDegenerate;
+        return out;
+      }
       break;
     }
     const double scan_angle = std::atan2(b.y - a.y, b.x - a.x);

@@ -46,7 +46,8 @@ void World2D::addBox(double cx, double cy, double w, double h, double yaw) {
   const Pose2 T{cx, cy, yaw};
   const double hw = 0.5 * w, hh = 0.5 * h;
   addPolyline({T.transform({-hw, -hh}), T.transform({hw, -hh}), T.transform({hw, hh}),
-               T.transform({-hw, hh})}, true);
+               T.transform({-hw, hh})},
+              true);
 }
 void World2D::addCircle(const Point2& c, double r) {
   circles_.push_back({c, r});
@@ -58,12 +59,16 @@ void World2D::bounds(double& xmin, double& ymin, double& xmax, double& ymax) con
   xmax = ymax = -kInf;
   for (const auto& s : segments_)
     for (const auto& p : {s.a, s.b}) {
-      xmin = std::min(xmin, p.x); xmax = std::max(xmax, p.x);
-      ymin = std::min(ymin, p.y); ymax = std::max(ymax, p.y);
+      xmin = std::min(xmin, p.x);
+      xmax = std::max(xmax, p.x);
+      ymin = std::min(ymin, p.y);
+      ymax = std::max(ymax, p.y);
     }
   for (const auto& c : circles_) {
-    xmin = std::min(xmin, c.c.x - c.r); xmax = std::max(xmax, c.c.x + c.r);
-    ymin = std::min(ymin, c.c.y - c.r); ymax = std::max(ymax, c.c.y + c.r);
+    xmin = std::min(xmin, c.c.x - c.r);
+    xmax = std::max(xmax, c.c.x + c.r);
+    ymin = std::min(ymin, c.c.y - c.r);
+    ymax = std::max(ymax, c.c.y + c.r);
   }
   if (xmin > xmax) xmin = ymin = xmax = ymax = 0.0;
 }
@@ -79,15 +84,20 @@ void World2D::ensureIndex() const {
   bh_ = std::max(1, static_cast<int>(std::ceil((y1 - y0 + 2.0) / bsize_)));
   bucket_.assign(static_cast<size_t>(bw_) * bh_, {});
   auto cellRange = [&](double ax, double ay, double bx, double by, int id) {
-    const int i0 = std::clamp(static_cast<int>(std::floor((std::min(ax, bx) - bx0_) / bsize_)), 0, bw_ - 1);
-    const int i1 = std::clamp(static_cast<int>(std::floor((std::max(ax, bx) - bx0_) / bsize_)), 0, bw_ - 1);
-    const int j0 = std::clamp(static_cast<int>(std::floor((std::min(ay, by) - by0_) / bsize_)), 0, bh_ - 1);
-    const int j1 = std::clamp(static_cast<int>(std::floor((std::max(ay, by) - by0_) / bsize_)), 0, bh_ - 1);
+    const int i0 =
+        std::clamp(static_cast<int>(std::floor((std::min(ax, bx) - bx0_) / bsize_)), 0, bw_ - 1);
+    const int i1 =
+        std::clamp(static_cast<int>(std::floor((std::max(ax, bx) - bx0_) / bsize_)), 0, bw_ - 1);
+    const int j0 =
+        std::clamp(static_cast<int>(std::floor((std::min(ay, by) - by0_) / bsize_)), 0, bh_ - 1);
+    const int j1 =
+        std::clamp(static_cast<int>(std::floor((std::max(ay, by) - by0_) / bsize_)), 0, bh_ - 1);
     for (int j = j0; j <= j1; ++j)
       for (int i = i0; i <= i1; ++i) bucket_[j * bw_ + i].push_back(id);
   };
   for (size_t k = 0; k < segments_.size(); ++k)
-    cellRange(segments_[k].a.x, segments_[k].a.y, segments_[k].b.x, segments_[k].b.y, static_cast<int>(k));
+    cellRange(segments_[k].a.x, segments_[k].a.y, segments_[k].b.x, segments_[k].b.y,
+              static_cast<int>(k));
   for (size_t k = 0; k < circles_.size(); ++k) {
     const auto& c = circles_[k];
     cellRange(c.c.x - c.r, c.c.y - c.r, c.c.x + c.r, c.c.y + c.r, -1 - static_cast<int>(k));
@@ -106,14 +116,19 @@ double World2D::raycast(const Point2& o, double angle, double max_range,
     for (const auto& c : *dynamic) best = std::min(best, rayCircle(o, dx, dy, c));
   // March the bucket grid along the ray (Amanatides-Woo) and stop at the first bucket that
   // contains a hit closer than the bucket's exit.
-  if (++query_ == std::numeric_limits<int>::max()) { std::fill(stamp_.begin(), stamp_.end(), -1); query_ = 0; }
+  if (++query_ == std::numeric_limits<int>::max()) {
+    std::fill(stamp_.begin(), stamp_.end(), -1);
+    query_ = 0;
+  }
   double px = (o.x - bx0_) / bsize_, py = (o.y - by0_) / bsize_;
   int i = static_cast<int>(std::floor(px)), j = static_cast<int>(std::floor(py));
   const int si = dx > 0 ? 1 : -1, sj = dy > 0 ? 1 : -1;
   const double tdx = std::fabs(dx) > 1e-15 ? bsize_ / std::fabs(dx) : kInf;
   const double tdy = std::fabs(dy) > 1e-15 ? bsize_ / std::fabs(dy) : kInf;
-  double tx = std::fabs(dx) > 1e-15 ? ((dx > 0 ? (i + 1 - px) : (px - i)) * bsize_) / std::fabs(dx) : kInf;
-  double ty = std::fabs(dy) > 1e-15 ? ((dy > 0 ? (j + 1 - py) : (py - j)) * bsize_) / std::fabs(dy) : kInf;
+  double tx =
+      std::fabs(dx) > 1e-15 ? ((dx > 0 ? (i + 1 - px) : (px - i)) * bsize_) / std::fabs(dx) : kInf;
+  double ty =
+      std::fabs(dy) > 1e-15 ? ((dy > 0 ? (j + 1 - py) : (py - j)) * bsize_) / std::fabs(dy) : kInf;
   const double limit = std::min(max_range, best);
   double t_enter = 0.0;
   // A ray starting outside the grid: fall back to testing everything.
@@ -125,14 +140,23 @@ double World2D::raycast(const Point2& o, double angle, double max_range,
   }
   while (i >= 0 && j >= 0 && i < bw_ && j < bh_ && t_enter <= limit && t_enter <= best) {
     for (int id : bucket_[j * bw_ + i]) {
-      const size_t slot = id >= 0 ? static_cast<size_t>(id) : segments_.size() + static_cast<size_t>(-1 - id);
+      const size_t slot =
+          id >= 0 ? static_cast<size_t>(id) : segments_.size() + static_cast<size_t>(-1 - id);
       if (stamp_[slot] == query_) continue;
       stamp_[slot] = query_;
-      const double t = id >= 0 ? raySegment(o, dx, dy, segments_[id]) : rayCircle(o, dx, dy, circles_[-1 - id]);
+      const double t =
+          id >= 0 ? raySegment(o, dx, dy, segments_[id]) : rayCircle(o, dx, dy, circles_[-1 - id]);
       best = std::min(best, t);
     }
-    if (tx < ty) { t_enter = tx; tx += tdx; i += si; }
-    else { t_enter = ty; ty += tdy; j += sj; }
+    if (tx < ty) {
+      t_enter = tx;
+      tx += tdx;
+      i += si;
+    } else {
+      t_enter = ty;
+      ty += tdy;
+      j += sj;
+    }
   }
   return best <= max_range ? best : kInf;
 }
@@ -155,7 +179,8 @@ LaserScan2D simulateScan(const World2D& world, const Pose2& pose, const LaserSpe
     if (std::isfinite(r) && rng && spec.noise_sigma > 0.0) r += noise(*rng);
     if (std::isfinite(r) && r > spec.range_max) r = std::numeric_limits<double>::infinity();
     if (std::isfinite(r) && r < spec.range_min) r = spec.range_min;
-    if (rng && spec.dropout > 0.0 && u(*rng) < spec.dropout) r = std::numeric_limits<double>::quiet_NaN();
+    if (rng && spec.dropout > 0.0 && u(*rng) < spec.dropout)
+      r = std::numeric_limits<double>::quiet_NaN();
     s.ranges[b] = static_cast<float>(r);
   }
   return s;

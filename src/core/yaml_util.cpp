@@ -84,22 +84,27 @@ std::string getString(const YAML::Node& parent, const std::string& name, const s
 std::vector<double> getNumbers(const YAML::Node& n, size_t count, const std::string& key,
                                const std::string& src) {
   if (!n.IsDefined() || !n.IsSequence() || n.size() != count)
-    throw ConfigError(src, key, "value " + describe(n) + " must be a list of " + std::to_string(count) + " numbers");
+    throw ConfigError(
+        src, key,
+        "value " + describe(n) + " must be a list of " + std::to_string(count) + " numbers");
   std::vector<double> out(count);
   for (size_t i = 0; i < count; ++i) {
     try {
       out[i] = n[i].as<double>();
     } catch (const YAML::Exception&) {
-      throw ConfigError(src, key + "[" + std::to_string(i) + "]", "value " + describe(n[i]) + " is not a number");
+      throw ConfigError(src, key + "[" + std::to_string(i) + "]",
+                        "value " + describe(n[i]) + " is not a number");
     }
     if (!std::isfinite(out[i]))
-      throw ConfigError(src, key + "[" + std::to_string(i) + "]", "value " + describe(n[i]) + " is not finite");
+      throw ConfigError(src, key + "[" + std::to_string(i) + "]",
+                        "value " + describe(n[i]) + " is not finite");
   }
   return out;
 }
 
 Pose2 getPose(const YAML::Node& n, const std::string& key, const std::string& src) {
-  if (!n.IsDefined() || !n.IsMap()) throw ConfigError(src, key, "value " + describe(n) + " must be {x, y, yaw_deg}");
+  if (!n.IsDefined() || !n.IsMap())
+    throw ConfigError(src, key, "value " + describe(n) + " must be {x, y, yaw_deg}");
   return {getDouble(n, "x", key + ".x", src, true, 0), getDouble(n, "y", key + ".y", src, true, 0),
           wrapAngle(deg2rad(getDouble(n, "yaw_deg", key + ".yaw_deg", src, false, 0)))};
 }
@@ -114,7 +119,8 @@ std::string readConfigFile(const std::string& path) {
 
 void checkFrame(const std::string& frame, const std::string& key, const std::string& src) {
   if (frame.empty()) throw ConfigError(src, key, "frame name is empty");
-  if (frame[0] == '/') throw ConfigError(src, key, "value '" + frame + "' must not start with '/' (tf2)");
+  if (frame[0] == '/')
+    throw ConfigError(src, key, "value '" + frame + "' must not start with '/' (tf2)");
   if (frame.find_first_of(" \t") != std::string::npos)
     throw ConfigError(src, key, "value '" + frame + "' contains whitespace");
 }

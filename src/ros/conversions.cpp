@@ -6,7 +6,8 @@
 namespace ispace_mapshare {
 namespace ros_conv {
 
-sensor_msgs::LaserScan toROS(const LaserScan2D& s, const std::string& frame, const ros::Time& stamp) {
+sensor_msgs::LaserScan toROS(const LaserScan2D& s, const std::string& frame,
+                             const ros::Time& stamp) {
   sensor_msgs::LaserScan m;
   m.header.frame_id = frame;
   m.header.stamp = stamp;
@@ -60,7 +61,8 @@ bool yawFromQuaternion(double x, double y, double z, double w, double& yaw) {
 
 bool fromPoseMsg(const geometry_msgs::Pose& m, Pose2& out) {
   double yaw;
-  if (!yawFromQuaternion(m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w, yaw)) return false;
+  if (!yawFromQuaternion(m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w, yaw))
+    return false;
   out = {m.position.x, m.position.y, yaw};
   return out.isFinite();
 }
@@ -89,7 +91,8 @@ Eigen::Matrix3d fromCovariance6(const boost::array<double, 36>& in) {
   return c;
 }
 
-nav_msgs::OccupancyGrid toOccupancyGrid(const LocalMap& m, const std::string& frame, const ros::Time& stamp) {
+nav_msgs::OccupancyGrid toOccupancyGrid(const LocalMap& m, const std::string& frame,
+                                        const ros::Time& stamp) {
   nav_msgs::OccupancyGrid g;
   g.header.frame_id = frame;
   g.header.stamp = stamp;
@@ -108,13 +111,16 @@ nav_msgs::OccupancyGrid toOccupancyGrid(const LocalMap& m, const std::string& fr
   return g;
 }
 
-LocalMap::ConstPtr fromOccupancyGrid(const nav_msgs::OccupancyGrid& g, const LocalMapFeatureParams& p) {
+LocalMap::ConstPtr fromOccupancyGrid(const nav_msgs::OccupancyGrid& g,
+                                     const LocalMapFeatureParams& p) {
   const auto& q = g.info.origin.orientation;
   if (std::fabs(q.x) > 1e-6 || std::fabs(q.y) > 1e-6 || std::fabs(q.z) > 1e-6)
     throw std::invalid_argument("OccupancyGrid with a rotated origin is not supported");
-  if (!(g.info.resolution > 0.0f)) throw std::invalid_argument("OccupancyGrid resolution must be > 0");
+  if (!(g.info.resolution > 0.0f))
+    throw std::invalid_argument("OccupancyGrid resolution must be > 0");
   if (g.data.size() != static_cast<size_t>(g.info.width) * g.info.height)
-    throw std::invalid_argument("OccupancyGrid data size " + std::to_string(g.data.size()) + " != width*height " +
+    throw std::invalid_argument("OccupancyGrid data size " + std::to_string(g.data.size()) +
+                                " != width*height " +
                                 std::to_string(static_cast<size_t>(g.info.width) * g.info.height));
   LocalMap::Geometry geom;
   geom.resolution = g.info.resolution;

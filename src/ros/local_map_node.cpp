@@ -16,7 +16,8 @@ LocalMapNode::~LocalMapNode() {
     try {
       builder_->save(map_file_);
     } catch (const std::exception& e) {
-      ROS_ERROR("local_map_node: cannot save the local map to '%s': %s", map_file_.c_str(), e.what());
+      ROS_ERROR("local_map_node: cannot save the local map to '%s': %s", map_file_.c_str(),
+                e.what());
     }
   }
 }
@@ -27,12 +28,15 @@ bool LocalMapNode::init() {
   try {
     frame_ = param<std::string>(pnh_, "frame", "");
     if (!frame_.empty() && !badFrameReason(frame_).empty())
-      throw ParamError("parameter '" + pnh_.resolveName("frame") + "' = '" + frame_ + "' " + badFrameReason(frame_));
+      throw ParamError("parameter '" + pnh_.resolveName("frame") + "' = '" + frame_ + "' " +
+                       badFrameReason(frame_));
     p.resolution = positiveParam(pnh_, "resolution", p.resolution);
     p.max_range = positiveParam(pnh_, "max_range", p.max_range);
-    p.features.static_probability = positiveParam(pnh_, "static_probability", p.features.static_probability);
+    p.features.static_probability =
+        positiveParam(pnh_, "static_probability", p.features.static_probability);
     if (p.features.static_probability >= 1.0)
-      throw ParamError("parameter '" + pnh_.resolveName("static_probability") + "' must be in (0, 1)");
+      throw ParamError("parameter '" + pnh_.resolveName("static_probability") +
+                       "' must be in (0, 1)");
     publish_period = positiveParam(pnh_, "publish_period", 2.0);
     save_period = positiveParam(pnh_, "save_period", 30.0);
     map_file_ = param<std::string>(pnh_, "map_file", "");
@@ -44,7 +48,8 @@ bool LocalMapNode::init() {
   if (!map_file_.empty() && std::ifstream(map_file_).good()) {
     try {
       builder_->load(map_file_);
-      ROS_INFO("local_map_node: loaded %zu scans of local map from '%s'", builder_->scanCount(), map_file_.c_str());
+      ROS_INFO("local_map_node: loaded %zu scans of local map from '%s'", builder_->scanCount(),
+               map_file_.c_str());
     } catch (const std::exception& e) {
       ROS_WARN("local_map_node: ignoring saved map: %s", e.what());
       builder_->clear();
@@ -53,24 +58,29 @@ bool LocalMapNode::init() {
   map_pub_ = nh_.advertise<nav_msgs::OccupancyGrid>("local_map", 1, true);
   scan_sub_ = nh_.subscribe("scan", 10, &LocalMapNode::onScan, this);
   publish_timer_ = nh_.createTimer(ros::Duration(publish_period), &LocalMapNode::publish, this);
-  if (!map_file_.empty()) save_timer_ = nh_.createTimer(ros::Duration(save_period), &LocalMapNode::save, this);
+  if (!map_file_.empty())
+    save_timer_ = nh_.createTimer(ros::Duration(save_period), &LocalMapNode::save, this);
   watchdog_ = nh_.createTimer(ros::Duration(5.0), [this](const ros::TimerEvent&) {
     if (last_scan_.isZero() || (ros::Time::now() - last_scan_).toSec() > 5.0)
-      ROS_WARN_THROTTLE(30.0, "local_map_node: no scan on '%s' for 5 s", scan_sub_.getTopic().c_str());
+      ROS_WARN_THROTTLE(30.0, "local_map_node: no scan on '%s' for 5 s",
+                        scan_sub_.getTopic().c_str());
   });
-  ROS_INFO("local_map_node: scan '%s', %.3f m cells, %.1f m range, local map on '%s' every %.1f s%s%s",
-           scan_sub_.getTopic().c_str(), p.resolution, p.max_range, map_pub_.getTopic().c_str(), publish_period,
-           map_file_.empty() ? "" : ", saved to ", map_file_.c_str());
+  ROS_INFO(
+      "local_map_node: scan '%s', %.3f m cells, %.1f m range, local map on '%s' every %.1f s%s%s",
+      scan_sub_.getTopic().c_str(), p.resolution, p.max_range, map_pub_.getTopic().c_str(),
+      publish_period, map_file_.empty() ? "" : ", saved to ", map_file_.c_str());
   return true;
 }
 
 void LocalMapNode::onScan(const sensor_msgs::LaserScan::ConstPtr& msg) {
   last_scan_ = ros::Time::now();
   const std::string frame = !msg->header.frame_id.empty() && msg->header.frame_id[0] == '/'
-                                ? msg->header.frame_id.substr(1) : msg->header.frame_id;
+                                ? msg->header.frame_id.substr(1)
+                                : msg->header.frame_id;
   if (frame_.empty()) frame_ = frame;
   if (frame != frame_) {
-    ROS_WARN_THROTTLE(10.0, "local_map_node: scan in frame '%s' but this unit's frame is '%s'; dropped",
+    ROS_WARN_THROTTLE(10.0,
+                      "local_map_node: scan in frame '%s' but this unit's frame is '%s'; dropped",
                       frame.c_str(), frame_.c_str());
     ++dropped_;
     return;
@@ -78,7 +88,8 @@ void LocalMapNode::onScan(const sensor_msgs::LaserScan::ConstPtr& msg) {
   const ScanError e = builder_->insertScan(ros_conv::fromROS(*msg));
   if (e != ScanError::kOk) {
     ++dropped_;
-    ROS_WARN_THROTTLE(10.0, "local_map_node: dropping scan: %s (%zu dropped so far)", toString(e), dropped_);
+    ROS_WARN_THROTTLE(10.0, "local_map_node: dropping scan: %s (%zu dropped so far)", toString(e),
+                      dropped_);
   }
 }
 
@@ -92,7 +103,8 @@ void LocalMapNode::save(const ros::TimerEvent&) {
   try {
     builder_->save(map_file_);
   } catch (const std::exception& e) {
-    ROS_ERROR_THROTTLE(60.0, "local_map_node: cannot save the local map to '%s': %s", map_file_.c_str(), e.what());
+    ROS_ERROR_THROTTLE(60.0, "local_map_node: cannot save the local map to '%s': %s",
+                       map_file_.c_str(), e.what());
   }
 }
 

@@ -8,7 +8,8 @@ namespace ros_util {
 double positiveParam(const ros::NodeHandle& nh, const std::string& key, double def) {
   const double v = param<double>(nh, key, def);
   if (!(v > 0.0) || !std::isfinite(v))
-    throw ParamError("parameter '" + nh.resolveName(key) + "' = " + std::to_string(v) + ": must be a finite number > 0");
+    throw ParamError("parameter '" + nh.resolveName(key) + "' = " + std::to_string(v) +
+                     ": must be a finite number > 0");
   return v;
 }
 
@@ -22,7 +23,8 @@ std::string badFrameReason(const std::string& f) {
 std::string frameParam(const ros::NodeHandle& nh, const std::string& key, const std::string& def) {
   const std::string f = param<std::string>(nh, key, def);
   const std::string why = badFrameReason(f);
-  if (!why.empty()) throw ParamError("parameter '" + nh.resolveName(key) + "' = '" + f + "' " + why);
+  if (!why.empty())
+    throw ParamError("parameter '" + nh.resolveName(key) + "' = '" + f + "' " + why);
   return f;
 }
 

@@ -44,7 +44,8 @@ struct Progress {
   double last_print = -1;
   void update(double frac, double scans_per_s, double eta, bool force = false) {
     if (quiet) return;
-    const auto now = std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+    const auto now =
+        std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
     if (!force && now - last_print < (tty ? 0.2 : 5.0)) return;
     last_print = now;
     if (tty) {
@@ -76,16 +77,25 @@ bool parseReplayArgs(int argc, char** argv, ReplayOptions& o) {
     if (a == "-h" || a == "--help") {
       std::cout << kUsage;
       std::exit(EXIT_SUCCESS);
-    } else if (a == "--bag") { if (!next(o.bag)) return false; }
-    else if (a == "--sensors") { if (!next(o.sensors_yaml)) return false; }
-    else if (a == "--ground-truth") { if (!next(o.ground_truth)) return false; }
-    else if (a == "--ground-truth-trajectory") { if (!next(o.ground_truth_tum)) return false; }
-    else if (a == "--config") { if (!next(o.ini)) return false; }
-    else if (a == "--out") { if (!next(o.out_dir)) return false; }
-    else if (a == "--scan-topic") { if (!next(o.scan_topic)) return false; }
-    else if (a == "--odom-frame") { if (!next(o.odom_frame)) return false; }
-    else if (a == "--base-frame") { if (!next(o.base_frame)) return false; }
-    else if (a == "--mode") {
+    } else if (a == "--bag") {
+      if (!next(o.bag)) return false;
+    } else if (a == "--sensors") {
+      if (!next(o.sensors_yaml)) return false;
+    } else if (a == "--ground-truth") {
+      if (!next(o.ground_truth)) return false;
+    } else if (a == "--ground-truth-trajectory") {
+      if (!next(o.ground_truth_tum)) return false;
+    } else if (a == "--config") {
+      if (!next(o.ini)) return false;
+    } else if (a == "--out") {
+      if (!next(o.out_dir)) return false;
+    } else if (a == "--scan-topic") {
+      if (!next(o.scan_topic)) return false;
+    } else if (a == "--odom-frame") {
+      if (!next(o.odom_frame)) return false;
+    } else if (a == "--base-frame") {
+      if (!next(o.base_frame)) return false;
+    } else if (a == "--mode") {
       if (!next(v)) return false;
       if (!parseMapSharingMode(v, o.mode)) {
         std::cerr << "mapshare_replay: --mode '" << v << "' must be proposed, count_only or none\n";
@@ -108,8 +118,10 @@ bool parseReplayArgs(int argc, char** argv, ReplayOptions& o) {
         std::cerr << "mapshare_replay: --max-range '" << v << "' must be > 0\n";
         return false;
       }
-    } else if (a == "--no-figures") o.figures = false;
-    else if (a == "--quiet") o.quiet = true;
+    } else if (a == "--no-figures")
+      o.figures = false;
+    else if (a == "--quiet")
+      o.quiet = true;
     else {
       std::cerr << "mapshare_replay: unknown argument '" << a << "'\n" << kUsage;
       return false;
@@ -203,7 +215,9 @@ int runReplay(const ReplayOptions& o) {
     const LaserScan2D scan = ros_conv::fromROS(m);
     const ScanError err = validateScan(scan);
     if (err != ScanError::kOk) {
-      if (bad_scans++ < 5) std::cerr << "mapshare_replay: dropping robot scan at " << scan.stamp << ": " << toString(err) << "\n";
+      if (bad_scans++ < 5)
+        std::cerr << "mapshare_replay: dropping robot scan at " << scan.stamp << ": "
+                  << toString(err) << "\n";
       return true;
     }
     if (!have_laser || stripSlash(m.header.frame_id) != laser_frame) {
@@ -215,14 +229,17 @@ int runReplay(const ReplayOptions& o) {
     Pose2 od;
     if (!odomAt(scan.stamp, od)) {
       if (!final_flush) return false;  // wait for newer odometry
-      if (no_tf++ < 5) std::cerr << "mapshare_replay: no odometry at " << scan.stamp << "; dropping the scan\n";
+      if (no_tf++ < 5)
+        std::cerr << "mapshare_replay: no odometry at " << scan.stamp << "; dropping the scan\n";
       return true;
     }
     const auto t0 = std::chrono::steady_clock::now();
     const std::vector<SharedSensor> in_range = sharing.sensorsForSlam(slam->currentPose());
     slam->processScan(scan, od, laser_on_base, in_range);
-    sharing.onRobotScan(scan.stamp, slam->currentPose(), scanToPoints(scan, laser_on_base, o.robot_max_range));
-    timing.scan_ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    sharing.onRobotScan(scan.stamp, slam->currentPose(),
+                        scanToPoints(scan, laser_on_base, o.robot_max_range));
+    timing.scan_ms.push_back(
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
     ++processed;
     return true;
   };
@@ -235,7 +252,8 @@ int runReplay(const ReplayOptions& o) {
       for (const auto& t : tf->transforms) {
         Pose2 p;
         if (!ros_conv::fromTransformMsg(t.transform, p)) continue;
-        const std::string parent = stripSlash(t.header.frame_id), child = stripSlash(t.child_frame_id);
+        const std::string parent = stripSlash(t.header.frame_id),
+                          child = stripSlash(t.child_frame_id);
         if (parent == odom_frame && child == base_frame) {
           odom.push_back({t.header.stamp.toSec(), p});
           while (odom.size() > 200) odom.pop_front();
@@ -258,11 +276,14 @@ int runReplay(const ReplayOptions& o) {
       if (auto s = msg.instantiate<sensor_msgs::LaserScan>()) {
         const ScanError e = sharing.addSensorScan(it->second, ros_conv::fromROS(*s));
         if (e != ScanError::kOk && sharing.status(it->second).rejected_scans <= 3)
-          std::cerr << "mapshare_replay: dropping a scan of sensor " << sensors[it->second].id << ": " << toString(e) << "\n";
+          std::cerr << "mapshare_replay: dropping a scan of sensor " << sensors[it->second].id
+                    << ": " << toString(e) << "\n";
       }
     }
-    const double frac = bag_end > bag_begin ? (msg.getTime().toSec() - bag_begin) / (bag_end - bag_begin) : 1.0;
-    const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_loop).count();
+    const double frac =
+        bag_end > bag_begin ? (msg.getTime().toSec() - bag_begin) / (bag_end - bag_begin) : 1.0;
+    const double el =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_loop).count();
     progress.update(frac, el > 0 ? processed / el : 0.0, frac > 0 ? el * (1 - frac) / frac : 0.0);
   }
   for (auto& s : pending) processRobotScan(*s, true);
@@ -298,7 +319,8 @@ int runReplay(const ReplayOptions& o) {
       std::cerr << "mapshare_replay: sensor " << sensors[i].id << " (" << sensors[i].scan_topic
                 << ") published no scan in the bag\n";
     else if (sharing.status(i).comparisons.empty())
-      std::cerr << "mapshare_replay: sensor " << sensors[i].id << " was never visited by the robot: state unseen\n";
+      std::cerr << "mapshare_replay: sensor " << sensors[i].id
+                << " was never visited by the robot: state unseen\n";
 
   try {
     const GridMap map = slam->map();
@@ -332,16 +354,21 @@ int runReplay(const ReplayOptions& o) {
     }
     writeFileAtomic(o.out_dir + "/report.md", reportMarkdown(rep, figs));
   } catch (const std::exception& e) {
-    std::cerr << "mapshare_replay: cannot write results to '" << o.out_dir << "': " << e.what() << "\n";
+    std::cerr << "mapshare_replay: cannot write results to '" << o.out_dir << "': " << e.what()
+              << "\n";
     return EXIT_FAILURE;
   }
   if (!o.quiet) {
-    std::printf("replayed %zu robot scans (%d RBPF steps) in %.2f s: %.1fx real time, scan p50 %.1f ms p99 %.1f ms\n",
-                processed, rep.keyframes, timing.wall_s, timing.wall_s > 0 ? timing.bag_s / timing.wall_s : 0.0,
-                percentile(timing.scan_ms, 50), percentile(timing.scan_ms, 99));
+    std::printf(
+        "replayed %zu robot scans (%d RBPF steps) in %.2f s: %.1fx real time, scan p50 %.1f ms p99 "
+        "%.1f ms\n",
+        processed, rep.keyframes, timing.wall_s,
+        timing.wall_s > 0 ? timing.bag_s / timing.wall_s : 0.0, percentile(timing.scan_ms, 50),
+        percentile(timing.scan_ms, 99));
     if (bad_scans + no_tf + unknown_frame)
-      std::printf("dropped robot scans: %zu invalid, %zu without odometry, %zu without laser transform\n", bad_scans,
-                  no_tf, unknown_frame);
+      std::printf(
+          "dropped robot scans: %zu invalid, %zu without odometry, %zu without laser transform\n",
+          bad_scans, no_tf, unknown_frame);
   }
   return EXIT_SUCCESS;
 }

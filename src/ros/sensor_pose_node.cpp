@@ -29,13 +29,15 @@ bool SensorPoseNode::init() {
   double tf_rate, state_rate;
   try {
     sensors_file = param<std::string>(pnh_, "sensors_file", "");
-    if (sensors_file.empty()) throw ParamError("parameter '" + pnh_.resolveName("sensors_file") + "' is required");
+    if (sensors_file.empty())
+      throw ParamError("parameter '" + pnh_.resolveName("sensors_file") + "' is required");
     sensors_ = loadSensorsYaml(sensors_file);
     map_frame_ = frameParam(pnh_, "map_frame", "map");
     base_frame_ = frameParam(pnh_, "base_frame", "base_link");
     mode = param<std::string>(pnh_, "mode", "proposed");
     if (!parseMapSharingMode(mode, mp.mode))
-      throw ParamError("parameter '" + pnh_.resolveName("mode") + "' = '" + mode + "': must be proposed, count_only or none");
+      throw ParamError("parameter '" + pnh_.resolveName("mode") + "' = '" + mode +
+                       "': must be proposed, count_only or none");
     mp.comparison_distance = positiveParam(pnh_, "comparison_distance", mp.comparison_distance);
     mp.filter.num_particles = param<int>(pnh_, "sensor_particles", mp.filter.num_particles);
     if (mp.filter.num_particles < 1)
@@ -46,12 +48,15 @@ bool SensorPoseNode::init() {
     state_rate = positiveParam(pnh_, "publish_rate", 2.0);
     local_maps_source_ = param<std::string>(pnh_, "local_maps", "scans");
     if (local_maps_source_ != "scans" && local_maps_source_ != "topics")
-      throw ParamError("parameter '" + pnh_.resolveName("local_maps") + "' = '" + local_maps_source_ + "': must be scans or topics");
+      throw ParamError("parameter '" + pnh_.resolveName("local_maps") + "' = '" +
+                       local_maps_source_ + "': must be scans or topics");
     const char* home = std::getenv("ROS_HOME");
-    output_dir_ = param<std::string>(pnh_, "output_dir", std::string(home ? home : "/tmp") + "/ispace_mapshare");
+    output_dir_ = param<std::string>(pnh_, "output_dir",
+                                     std::string(home ? home : "/tmp") + "/ispace_mapshare");
     for (const auto& s : sensors_)
       if (s.frame == map_frame_ || s.frame == base_frame_)
-        throw ParamError("sensor " + std::to_string(s.id) + " frame '" + s.frame + "' collides with the map or base frame");
+        throw ParamError("sensor " + std::to_string(s.id) + " frame '" + s.frame +
+                         "' collides with the map or base frame");
   } catch (const std::exception& e) {
     ROS_FATAL("sensor_pose_node: %s", e.what());
     return false;
@@ -64,35 +69,46 @@ bool SensorPoseNode::init() {
 
   tf_ = std::make_unique<tf2_ros::Buffer>(ros::Duration(30.0));
   tf_listener_ = std::make_unique<tf2_ros::TransformListener>(*tf_);
-  scan_sub_ = std::make_unique<message_filters::Subscriber<sensor_msgs::LaserScan>>(nh_, "scan", 20);
-  scan_filter_ = std::make_unique<tf2_ros::MessageFilter<sensor_msgs::LaserScan>>(*scan_sub_, *tf_, map_frame_, 50, nh_);
+  scan_sub_ =
+      std::make_unique<message_filters::Subscriber<sensor_msgs::LaserScan>>(nh_, "scan", 20);
+  scan_filter_ = std::make_unique<tf2_ros::MessageFilter<sensor_msgs::LaserScan>>(
+      *scan_sub_, *tf_, map_frame_, 50, nh_);
   scan_filter_->registerCallback(&SensorPoseNode::onRobotScan, this);
-  scan_filter_->registerFailureCallback([this](const sensor_msgs::LaserScan::ConstPtr& m, tf2_ros::filter_failure_reasons::FilterFailureReason) {
-    ROS_WARN_THROTTLE(10.0, "sensor_pose_node: no transform %s <- %s for a robot scan (is the SLAM node running?); dropped",
-                      map_frame_.c_str(), m->header.frame_id.c_str());
-  });
+  scan_filter_->registerFailureCallback(
+      [this](const sensor_msgs::LaserScan::ConstPtr& m,
+             tf2_ros::filter_failure_reasons::FilterFailureReason) {
+        ROS_WARN_THROTTLE(10.0,
+                          "sensor_pose_node: no transform %s <- %s for a robot scan (is the SLAM "
+                          "node running?); dropped",
+                          map_frame_.c_str(), m->header.frame_id.c_str());
+      });
   for (size_t i = 0; i < sensors_.size(); ++i) {
     if (local_maps_source_ == "scans") {
       sensor_subs_.push_back(nh_.subscribe<sensor_msgs::LaserScan>(
-          sensors_[i].scan_topic, 10, [this, i](const sensor_msgs::LaserScan::ConstPtr& m) { onSensorScan(i, m); }));
+          sensors_[i].scan_topic, 10,
+          [this, i](const sensor_msgs::LaserScan::ConstPtr& m) { onSensorScan(i, m); }));
     } else {
       const std::string topic = namespaceOf(sensors_[i].scan_topic) + "/local_map";
       sensor_subs_.push_back(nh_.subscribe<nav_msgs::OccupancyGrid>(
           topic, 1, [this, i](const nav_msgs::OccupancyGrid::ConstPtr& m) { onLocalMap(i, m); }));
     }
-    local_map_pubs_.push_back(pnh_.advertise<nav_msgs::OccupancyGrid>("local_map_" + std::to_string(sensors_[i].id), 1, true));
+    local_map_pubs_.push_back(pnh_.advertise<nav_msgs::OccupancyGrid>(
+        "local_map_" + std::to_string(sensors_[i].id), 1, true));
   }
   sensors_pub_ = pnh_.advertise<SensorEstimateArray>("sensors", 1, true);
   particles_pub_ = pnh_.advertise<geometry_msgs::PoseArray>("sensor_particles", 1);
   markers_pub_ = pnh_.advertise<visualization_msgs::MarkerArray>("markers", 1);
   save_srv_ = pnh_.advertiseService("save_calibration", &SensorPoseNode::onSave, this);
   reset_srv_ = pnh_.advertiseService("reset_sensor", &SensorPoseNode::onReset, this);
-  state_timer_ = nh_.createTimer(ros::Duration(1.0 / state_rate), &SensorPoseNode::publishState, this);
+  state_timer_ =
+      nh_.createTimer(ros::Duration(1.0 / state_rate), &SensorPoseNode::publishState, this);
   tf_timer_ = nh_.createTimer(ros::Duration(1.0 / tf_rate), &SensorPoseNode::publishTf, this);
-  ROS_INFO("sensor_pose_node: %zu sensors from '%s', mode %s, comparison every %.2f m, local maps from %s, "
-           "frames %s/%s, calibration to '%s'",
-           sensors_.size(), sensors_file.c_str(), toString(mp.mode), mp.comparison_distance, local_maps_source_.c_str(),
-           map_frame_.c_str(), base_frame_.c_str(), output_dir_.c_str());
+  ROS_INFO(
+      "sensor_pose_node: %zu sensors from '%s', mode %s, comparison every %.2f m, local maps from "
+      "%s, "
+      "frames %s/%s, calibration to '%s'",
+      sensors_.size(), sensors_file.c_str(), toString(mp.mode), mp.comparison_distance,
+      local_maps_source_.c_str(), map_frame_.c_str(), base_frame_.c_str(), output_dir_.c_str());
   return true;
 }
 
@@ -101,21 +117,25 @@ void SensorPoseNode::onSensorScan(size_t i, const sensor_msgs::LaserScan::ConstP
   std::string frame = msg->header.frame_id;
   if (!frame.empty() && frame[0] == '/') frame = frame.substr(1);
   if (frame != sensors_[i].frame) {
-    ROS_WARN_THROTTLE(10.0, "sensor_pose_node: scan on '%s' is in frame '%s', sensor %d is '%s'; dropped",
-                      sensors_[i].scan_topic.c_str(), frame.c_str(), sensors_[i].id, sensors_[i].frame.c_str());
+    ROS_WARN_THROTTLE(
+        10.0, "sensor_pose_node: scan on '%s' is in frame '%s', sensor %d is '%s'; dropped",
+        sensors_[i].scan_topic.c_str(), frame.c_str(), sensors_[i].id, sensors_[i].frame.c_str());
     return;
   }
   const ScanError e = sharing_->addSensorScan(i, ros_conv::fromROS(*msg));
   if (e != ScanError::kOk)
-    ROS_WARN_THROTTLE(10.0, "sensor_pose_node: dropping a scan of sensor %d: %s", sensors_[i].id, toString(e));
+    ROS_WARN_THROTTLE(10.0, "sensor_pose_node: dropping a scan of sensor %d: %s", sensors_[i].id,
+                      toString(e));
 }
 
 void SensorPoseNode::onLocalMap(size_t i, const nav_msgs::OccupancyGrid::ConstPtr& msg) {
   last_sensor_scan_[i] = ros::Time::now();
   try {
-    sharing_->setLocalMap(i, ros_conv::fromOccupancyGrid(*msg, LocalMapBuilderParams::staticDefaults()));
+    sharing_->setLocalMap(
+        i, ros_conv::fromOccupancyGrid(*msg, LocalMapBuilderParams::staticDefaults()));
   } catch (const std::exception& e) {
-    ROS_WARN_THROTTLE(10.0, "sensor_pose_node: bad local map for sensor %d: %s", sensors_[i].id, e.what());
+    ROS_WARN_THROTTLE(10.0, "sensor_pose_node: bad local map for sensor %d: %s", sensors_[i].id,
+                      e.what());
   }
 }
 
@@ -138,8 +158,8 @@ void SensorPoseNode::onRobotScan(const sensor_msgs::LaserScan::ConstPtr& msg) {
   if (!compared.empty()) transformPoints(robot, pts, last_scan_world_);
   for (size_t i : compared) {
     const auto& st = sharing_->status(i);
-    ROS_DEBUG("sensor_pose_node: sensor %d comparison %zu: matched %d, state %s", sensors_[i].id, st.comparisons.size(),
-              st.estimate.matched_cells, toString(st.estimate.state));
+    ROS_DEBUG("sensor_pose_node: sensor %d comparison %zu: matched %d, state %s", sensors_[i].id,
+              st.comparisons.size(), st.estimate.matched_cells, toString(st.estimate.state));
   }
 }
 
@@ -156,11 +176,12 @@ void SensorPoseNode::publishState(const ros::TimerEvent&) {
     const auto& st = sharing_->status(i);
     const auto& e = cal.sensors[i];
     if (!last_sensor_scan_[i].isZero() && (now - last_sensor_scan_[i]).toSec() > 10.0)
-      ROS_WARN_THROTTLE(30.0, "sensor_pose_node: sensor %d ('%s') has published nothing for %.0f s", e.id,
-                        sensors_[i].scan_topic.c_str(), (now - last_sensor_scan_[i]).toSec());
+      ROS_WARN_THROTTLE(30.0, "sensor_pose_node: sensor %d ('%s') has published nothing for %.0f s",
+                        e.id, sensors_[i].scan_topic.c_str(), (now - last_sensor_scan_[i]).toSec());
     else if (last_sensor_scan_[i].isZero())
-      ROS_WARN_THROTTLE(30.0, "sensor_pose_node: no data from sensor %d yet ('%s')", e.id,
-                        local_maps_source_ == "scans" ? sensors_[i].scan_topic.c_str() : "its local_map");
+      ROS_WARN_THROTTLE(
+          30.0, "sensor_pose_node: no data from sensor %d yet ('%s')", e.id,
+          local_maps_source_ == "scans" ? sensors_[i].scan_topic.c_str() : "its local_map");
     ispace_mapshare::SensorEstimate m;
     m.id = e.id;
     m.frame_id = e.frame;
@@ -294,7 +315,8 @@ bool SensorPoseNode::saveCalibration(const std::string& dir, std::string& messag
     int unseen = 0;
     for (const auto& e : cal.sensors) unseen += e.state == SensorState::kUnseen;
     message = "wrote " + dir + "/calibration.yaml, sensors_static_tf.launch, sensors.urdf (" +
-              std::to_string(cal.sensors.size() - unseen) + " calibrated, " + std::to_string(unseen) + " unseen)";
+              std::to_string(cal.sensors.size() - unseen) + " calibrated, " +
+              std::to_string(unseen) + " unseen)";
     return true;
   } catch (const std::exception& e) {
     message = std::string("cannot save the calibration: ") + e.what();

@@ -29,8 +29,10 @@ const char* kUsage =
     "  --sensor-rate HZ     override every fixed sensor's rate\n"
     "  --people N           random building: number of people (default 4)\n"
     "  --dropout P          every laser returns NaN for a fraction P of its beams\n"
-    "  --guess-error M,DEG  initial guesses drawn (per seed) up to M metres and DEG degrees off the\n"
-    "                       actual poses (random buildings: default 1.0,10; scenarios: as written)\n"
+    "  --guess-error M,DEG  initial guesses drawn (per seed) up to M metres and DEG degrees off "
+    "the\n"
+    "                       actual poses (random buildings: default 1.0,10; scenarios: as "
+    "written)\n"
     "Writes DIR/scenario.bag, DIR/sensors.yaml, DIR/ground_truth.yaml, DIR/ground_truth.tum.\n";
 
 bool parseDouble(const char* s, double& out) {
@@ -58,18 +60,27 @@ int runSimulateTool(int argc, char** argv) {
       return argv[++i];
     };
     double v;
-    if (a == "--scenario") scenario_file = next();
-    else if (a == "--out") out_dir = next();
-    else if (a == "--seed") seed = std::strtoull(next(), nullptr, 10);
-    else if (a == "--random-building") random_sensors = std::atoi(next());
-    else if (a == "--people") people = std::atoi(next());
-    else if (a == "--robot-rate" && parseDouble(next(), v) && v > 0) robot_rate = v;
-    else if (a == "--sensor-rate" && parseDouble(next(), v) && v > 0) sensor_rate = v;
-    else if (a == "--dropout" && parseDouble(next(), v) && v >= 0 && v <= 1) dropout = v;
+    if (a == "--scenario")
+      scenario_file = next();
+    else if (a == "--out")
+      out_dir = next();
+    else if (a == "--seed")
+      seed = std::strtoull(next(), nullptr, 10);
+    else if (a == "--random-building")
+      random_sensors = std::atoi(next());
+    else if (a == "--people")
+      people = std::atoi(next());
+    else if (a == "--robot-rate" && parseDouble(next(), v) && v > 0)
+      robot_rate = v;
+    else if (a == "--sensor-rate" && parseDouble(next(), v) && v > 0)
+      sensor_rate = v;
+    else if (a == "--dropout" && parseDouble(next(), v) && v >= 0 && v <= 1)
+      dropout = v;
     else if (a == "--guess-error") {
       const std::string s = next();
       redraw_guesses = true;
-      if (std::sscanf(s.c_str(), "%lf,%lf", &guess_xy, &guess_yaw) != 2 || guess_xy <= 0 || guess_yaw <= 0) {
+      if (std::sscanf(s.c_str(), "%lf,%lf", &guess_xy, &guess_yaw) != 2 || guess_xy <= 0 ||
+          guess_yaw <= 0) {
         std::cerr << "mapshare_simulate: --guess-error wants M,DEG, got '" << s << "'\n";
         return EXIT_FAILURE;
       }
@@ -156,7 +167,8 @@ int runSimulateTool(int argc, char** argv) {
           break;
         }
         case ScenarioEvent::kRobotScan:
-          bag.write(bag_layout::kScanTopic, stamp, ros_conv::toROS(*ev.scan, bag_layout::kLaserFrame, stamp));
+          bag.write(bag_layout::kScanTopic, stamp,
+                    ros_conv::toROS(*ev.scan, bag_layout::kLaserFrame, stamp));
           break;
         case ScenarioEvent::kSensorScan: {
           const SensorConfig& sc = cfg.sensors[ev.sensor_index].config;
@@ -187,10 +199,11 @@ int runSimulateTool(int argc, char** argv) {
     std::cerr << "mapshare_simulate: " << e.what() << "\n";
     return EXIT_FAILURE;
   }
-  std::printf("scenario '%s' seed %llu: %.1f s, robot path %.1f m, %zu robot scans, %zu sensor scans, "
-              "%zu sensors, %zu people -> %s\n",
-              cfg.name.c_str(), static_cast<unsigned long long>(seed), st.duration, st.robot_path_length,
-              st.robot_scans, st.sensor_scans, cfg.sensors.size(), cfg.people.size(), bag_path.c_str());
+  std::printf(
+      "scenario '%s' seed %llu: %.1f s, robot path %.1f m, %zu robot scans, %zu sensor scans, "
+      "%zu sensors, %zu people -> %s\n",
+      cfg.name.c_str(), static_cast<unsigned long long>(seed), st.duration, st.robot_path_length,
+      st.robot_scans, st.sensor_scans, cfg.sensors.size(), cfg.people.size(), bag_path.c_str());
   return EXIT_SUCCESS;
 }
 

@@ -20,9 +20,12 @@ bool SlamNode::init() {
   std::string sensors_file, companion;
   double map_period, tf_period;
   try {
-    p.ini_file = param<std::string>(pnh_, "config", std::string(ISPACE_MAPSHARE_SHARE_DIR) + "/config/slam_pioneer_hokuyo.ini");
+    p.ini_file = param<std::string>(
+        pnh_, "config", std::string(ISPACE_MAPSHARE_SHARE_DIR) + "/config/slam_pioneer_hokuyo.ini");
     p.particles = param<int>(pnh_, "particles", 0);
-    if (p.particles < 0) throw ParamError("parameter '" + pnh_.resolveName("particles") + "' must be >= 0 (0 = the ini's)");
+    if (p.particles < 0)
+      throw ParamError("parameter '" + pnh_.resolveName("particles") +
+                       "' must be >= 0 (0 = the ini's)");
     p.seed = static_cast<uint64_t>(param<int>(pnh_, "seed", 1));
     max_range_ = p.robot_max_range = positiveParam(pnh_, "max_range", 5.0);
     p.distributed_sensor_term = param<bool>(pnh_, "distributed_sensor_term", true);
@@ -30,8 +33,8 @@ bool SlamNode::init() {
     odom_frame_ = frameParam(pnh_, "odom_frame", "odom");
     base_frame_ = frameParam(pnh_, "base_frame", "base_link");
     if (map_frame_ == odom_frame_ || odom_frame_ == base_frame_ || map_frame_ == base_frame_)
-      throw ParamError("map_frame, odom_frame and base_frame must be distinct (got '" + map_frame_ + "', '" +
-                       odom_frame_ + "', '" + base_frame_ + "')");
+      throw ParamError("map_frame, odom_frame and base_frame must be distinct (got '" + map_frame_ +
+                       "', '" + odom_frame_ + "', '" + base_frame_ + "')");
     map_period = positiveParam(pnh_, "map_update_interval", 2.0);
     tf_period = positiveParam(pnh_, "transform_publish_period", 0.05);
     tf_delay_ = param<double>(pnh_, "transform_tolerance", 0.1);
@@ -46,12 +49,18 @@ bool SlamNode::init() {
   }
   tf_ = std::make_unique<tf2_ros::Buffer>(ros::Duration(30.0));
   tf_listener_ = std::make_unique<tf2_ros::TransformListener>(*tf_);
-  scan_sub_ = std::make_unique<message_filters::Subscriber<sensor_msgs::LaserScan>>(nh_, "scan", 20);
-  scan_filter_ = std::make_unique<tf2_ros::MessageFilter<sensor_msgs::LaserScan>>(*scan_sub_, *tf_, odom_frame_, 50, nh_);
+  scan_sub_ =
+      std::make_unique<message_filters::Subscriber<sensor_msgs::LaserScan>>(nh_, "scan", 20);
+  scan_filter_ = std::make_unique<tf2_ros::MessageFilter<sensor_msgs::LaserScan>>(
+      *scan_sub_, *tf_, odom_frame_, 50, nh_);
   scan_filter_->registerCallback(&SlamNode::onScan, this);
-  scan_filter_->registerFailureCallback([this](const sensor_msgs::LaserScan::ConstPtr& m, tf2_ros::filter_failure_reasons::FilterFailureReason) {
-    ROS_WARN_THROTTLE(10.0, "mapshare_slam_node: no transform %s <- %s at the scan's stamp (odometry?); scan dropped",
-                      odom_frame_.c_str(), m->header.frame_id.c_str());
+  scan_filter_->registerFailureCallback([this](
+                                            const sensor_msgs::LaserScan::ConstPtr& m,
+                                            tf2_ros::filter_failure_reasons::FilterFailureReason) {
+    ROS_WARN_THROTTLE(
+        10.0,
+        "mapshare_slam_node: no transform %s <- %s at the scan's stamp (odometry?); scan dropped",
+        odom_frame_.c_str(), m->header.frame_id.c_str());
   });
   if (!sensors_file.empty()) {
     try {
@@ -78,13 +87,15 @@ bool SlamNode::init() {
   tf_timer_ = nh_.createTimer(ros::Duration(tf_period), &SlamNode::publishTf, this);
   watchdog_ = nh_.createTimer(ros::Duration(5.0), [this](const ros::TimerEvent&) {
     if (last_scan_.isZero() || (ros::Time::now() - last_scan_).toSec() > 5.0)
-      ROS_WARN_THROTTLE(30.0, "mapshare_slam_node: no usable scan on '%s' for 5 s", scan_sub_->getTopic().c_str());
+      ROS_WARN_THROTTLE(30.0, "mapshare_slam_node: no usable scan on '%s' for 5 s",
+                        scan_sub_->getTopic().c_str());
   });
   path_.header.frame_id = map_frame_;
   ROS_INFO("mapshare_slam_node: ini '%s', %zu particles, frames %s -> %s -> %s, range %.1f m, %s",
-           p.ini_file.c_str(), slam_->particlePoses().size(), map_frame_.c_str(), odom_frame_.c_str(),
-           base_frame_.c_str(), max_range_,
-           slam_->hasDistributedSensorsMap() && !shared_.empty() ? "distributed-sensor term on" : "plain FastSLAM");
+           p.ini_file.c_str(), slam_->particlePoses().size(), map_frame_.c_str(),
+           odom_frame_.c_str(), base_frame_.c_str(), max_range_,
+           slam_->hasDistributedSensorsMap() && !shared_.empty() ? "distributed-sensor term on"
+                                                                 : "plain FastSLAM");
   return true;
 }
 
@@ -93,7 +104,8 @@ void SlamNode::onSensors(const SensorEstimateArray::ConstPtr& msg) {
   for (const auto& m : msg->sensors) {
     auto it = shared_.find(m.id);
     if (it == shared_.end()) {
-      ROS_WARN_THROTTLE(30.0, "mapshare_slam_node: estimate for unknown sensor id %d ignored", m.id);
+      ROS_WARN_THROTTLE(30.0, "mapshare_slam_node: estimate for unknown sensor id %d ignored",
+                        m.id);
       continue;
     }
     Pose2 p;
@@ -177,7 +189,8 @@ void SlamNode::publishTf(const ros::TimerEvent&) {
     m2o = map_to_odom_;
   }
   geometry_msgs::TransformStamped t;
-  t.header.stamp = ros::Time::now() + ros::Duration(tf_delay_);  // valid a little ahead, like gmapping
+  t.header.stamp =
+      ros::Time::now() + ros::Duration(tf_delay_);  // valid a little ahead, like gmapping
   t.header.frame_id = map_frame_;
   t.child_frame_id = odom_frame_;
   t.transform = ros_conv::toTransformMsg(m2o);
@@ -199,7 +212,8 @@ void SlamNode::publishMap(const ros::TimerEvent&) {
   m.info.origin.position.y = g.origin_y;
   m.info.origin.orientation.w = 1.0;
   m.data.resize(g.occupancy.size());
-  for (size_t i = 0; i < g.occupancy.size(); ++i) m.data[i] = static_cast<int8_t>(trinary(g.occupancy[i]));
+  for (size_t i = 0; i < g.occupancy.size(); ++i)
+    m.data[i] = static_cast<int8_t>(trinary(g.occupancy[i]));
   map_pub_.publish(m);
   meta_pub_.publish(m.info);
 }

@@ -25,7 +25,7 @@ int main() {
                 rec.matched_cells, toString(e.state));
   }
   const PoseError err = poseError(f.estimate().mean, truth);
-  std::printf("truth %.4f %.4f %.3f | error %.4f m %.3f deg\n", truth.x, truth.y, rad2deg(truth.yaw),
-              err.xy, rad2deg(err.yaw));
+  std::printf("truth %.4f %.4f %.3f | error %.4f m %.3f deg\n", truth.x, truth.y,
+              rad2deg(truth.yaw), err.xy, rad2deg(err.yaw));
   return err.xy < 0.1 && rad2deg(err.yaw) < 1.0 ? EXIT_SUCCESS : EXIT_FAILURE;
 }

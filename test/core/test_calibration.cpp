@@ -60,7 +60,7 @@ TEST(SensorsYaml, ParsesSchemaAndDefaults) {
   EXPECT_NEAR(s[0].initial_pose.yaw, deg2rad(-90), 1e-12);
   EXPECT_DOUBLE_EQ(s[0].sigma_xy, 0.5);
   EXPECT_DOUBLE_EQ(s[0].monitoring_range, 5.0);
-  EXPECT_EQ(s[1].frame, "sensor_3");          // default frame
+  EXPECT_EQ(s[1].frame, "sensor_3");            // default frame
   EXPECT_EQ(s[1].scan_topic, "sensor_3/scan");  // default topic, relative
   EXPECT_DOUBLE_EQ(s[1].monitoring_range, 0.0);
 }
@@ -76,13 +76,17 @@ TEST(SensorsYaml, MalformedNamesTheKey) {
             "sensors[0].initial_pose.y");
   EXPECT_EQ(errorKey("sensors:\n  - id: 1\n  - id: 1\n"), "sensors[1].id");
   EXPECT_EQ(errorKey("sensors:\n  - id: 1\n    frame: /sensor_1\n"), "sensors[0].frame");
-  EXPECT_EQ(errorKey("sensors:\n  - id: 1\n    frame: a\n  - id: 2\n    frame: a\n"), "sensors[1].frame");
-  EXPECT_EQ(errorKey("sensors:\n  - id: 1\n    initial_sigma: {xy: -1}\n"), "sensors[0].initial_sigma.xy");
-  EXPECT_EQ(errorKey("sensors:\n  - id: 1\n    monitoring_range: .nan\n"), "sensors[0].monitoring_range");
+  EXPECT_EQ(errorKey("sensors:\n  - id: 1\n    frame: a\n  - id: 2\n    frame: a\n"),
+            "sensors[1].frame");
+  EXPECT_EQ(errorKey("sensors:\n  - id: 1\n    initial_sigma: {xy: -1}\n"),
+            "sensors[0].initial_sigma.xy");
+  EXPECT_EQ(errorKey("sensors:\n  - id: 1\n    monitoring_range: .nan\n"),
+            "sensors[0].monitoring_range");
   EXPECT_EQ(errorKey("sensors: [ {id: 1"), "(syntax)");
   // The message carries the bad value too.
   try {
-    parseSensorsYaml("sensors:\n  - id: 1\n    initial_pose: {x: 1, y: 2, yaw_deg: north}\n", "f.yaml");
+    parseSensorsYaml("sensors:\n  - id: 1\n    initial_pose: {x: 1, y: 2, yaw_deg: north}\n",
+                     "f.yaml");
     FAIL();
   } catch (const ConfigError& e) {
     EXPECT_NE(std::string(e.what()).find("'north'"), std::string::npos) << e.what();
@@ -130,13 +134,17 @@ TEST(CalibrationYaml, RoundTrip) {
 
 TEST(CalibrationYaml, MalformedNamesTheKey) {
   try {
-    parseCalibrationYaml("frame_id: map\nsensors:\n  - {id: 1, frame: s, pose: {x: 1, y: 2, yaw_deg: 0}, state: lost}\n");
+    parseCalibrationYaml(
+        "frame_id: map\nsensors:\n  - {id: 1, frame: s, pose: {x: 1, y: 2, yaw_deg: 0}, state: "
+        "lost}\n");
     FAIL();
   } catch (const ConfigError& e) {
     EXPECT_EQ(e.key(), "sensors[0].state");
   }
   try {
-    parseCalibrationYaml("frame_id: map\nsensors:\n  - {id: 1, frame: s, pose: {x: 1, y: 2, yaw_deg: 0}, covariance: [1, 2]}\n");
+    parseCalibrationYaml(
+        "frame_id: map\nsensors:\n  - {id: 1, frame: s, pose: {x: 1, y: 2, yaw_deg: 0}, "
+        "covariance: [1, 2]}\n");
     FAIL();
   } catch (const ConfigError& e) {
     EXPECT_EQ(e.key(), "sensors[0].covariance");
@@ -192,11 +200,20 @@ TEST(CalibrationExports, LaunchAndUrdfCarryTheSamePoses) {
   EXPECT_NEAR(qx * qx + qy * qy + qz * qz + qw * qw, 1.0, 1e-9);
   EXPECT_EQ(parent, "map");
   EXPECT_EQ(child, "sensor_1");
-  EXPECT_EQ(launch.find("static_transform_publisher", launch.find("static_transform_publisher") + 1), std::string::npos)
+  EXPECT_EQ(
+      launch.find("static_transform_publisher", launch.find("static_transform_publisher") + 1),
+      std::string::npos)
       << "the unseen sensor must not get a transform";
   const std::string urdf = calibrationToUrdf(c);
   EXPECT_NE(urdf.find("<parent link=\"map\"/>"), std::string::npos);
   EXPECT_NE(urdf.find("<child link=\"sensor_1\"/>"), std::string::npos);
-  EXPECT_NE(urdf.find("rpy=\"0 0 " + [] { std::ostringstream o; o << std::setprecision(10) << deg2rad(-30.0); return o.str(); }()), std::string::npos) << urdf;
+  EXPECT_NE(urdf.find("rpy=\"0 0 " +
+                      [] {
+                        std::ostringstream o;
+                        o << std::setprecision(10) << deg2rad(-30.0);
+                        return o.str();
+                      }()),
+            std::string::npos)
+      << urdf;
   EXPECT_EQ(urdf.find("sensor_2"), std::string::npos);
 }

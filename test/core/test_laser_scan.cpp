@@ -62,7 +62,8 @@ TEST(ScanValidation, EachBadCaseHasItsReason) {
 
   // Every reason has its own text.
   EXPECT_STRNE(toString(ScanError::kSizeMismatch), toString(ScanError::kEmpty));
-  EXPECT_NE(std::string(toString(ScanError::kNegativeRangeLimits)).find("negative"), std::string::npos);
+  EXPECT_NE(std::string(toString(ScanError::kNegativeRangeLimits)).find("negative"),
+            std::string::npos);
 }
 
 TEST(ScanValidation, DecreasingAnglesAreValid) {
@@ -81,11 +82,11 @@ TEST(ScanValidation, OffByOneBeamCountIsAccepted) {
 TEST(ScanToPoints, SkipsNaNInfAndOutOfLimits) {
   LaserScan2D s = goodScan();
   s.ranges[0] = kNaN;
-  s.ranges[1] = kInf;    // REP 117: no return
-  s.ranges[2] = -kInf;   // too close
-  s.ranges[3] = 0.05f;   // below range_min
-  s.ranges[4] = 11.0f;   // above range_max
-  s.ranges[5] = 1.0f;    // angle 0: straight ahead
+  s.ranges[1] = kInf;   // REP 117: no return
+  s.ranges[2] = -kInf;  // too close
+  s.ranges[3] = 0.05f;  // below range_min
+  s.ranges[4] = 11.0f;  // above range_max
+  s.ranges[5] = 1.0f;   // angle 0: straight ahead
   const auto pts = scanToPoints(s);
   EXPECT_EQ(pts.size(), 6u);  // beams 5..10
   EXPECT_NEAR(pts[0].x, 1.0, 1e-9);

@@ -29,7 +29,8 @@ double wallRecall(const LocalMap& m, const World2D& w, const Pose2& sensor) {
       const Point2 q = inv.transform(p);
       // The wall lies on a cell border here and there: accept the cell or its 4-neighbours.
       bool st = false;
-      for (const auto& o : {Point2{0, 0}, Point2{0.03, 0}, Point2{-0.03, 0}, Point2{0, 0.03}, Point2{0, -0.03}}) {
+      for (const auto& o :
+           {Point2{0, 0}, Point2{0.03, 0}, Point2{-0.03, 0}, Point2{0, 0.03}, Point2{0, -0.03}}) {
         const int idx = m.cellIndex({q.x + o.x, q.y + o.y});
         st = st || (idx >= 0 && m.isStatic(idx));
       }
@@ -54,7 +55,8 @@ TEST(LocalMapBuilder, KeepsWallsAndDropsWalkingPerson) {
     for (double ang = 0; ang < 2 * kPi; ang += 0.3) {
       const Point2 p = inv.transform({c.c.x + c.r * std::cos(ang), c.c.y + c.r * std::sin(ang)});
       const int idx = m->cellIndex(p);
-      if (idx >= 0 && m->isStatic(idx) && dist2(m->cellCenter(idx), inv.transform({2.0, 2.0})) > 0.5 * 0.5)
+      if (idx >= 0 && m->isStatic(idx) &&
+          dist2(m->cellCenter(idx), inv.transform({2.0, 2.0})) > 0.5 * 0.5)
         ++on_path;
     }
   }
@@ -77,7 +79,10 @@ TEST(LocalMapBuilder, WithoutClearingThePersonWouldStay) {
     for (int dj = -3; dj <= 3; ++dj)
       for (int di = -3; di <= 3; ++di) {
         const int j = idx + dj * m->width() + di;
-        if (j >= 0 && j < m->width() * m->height() && m->isStatic(j)) { ++trail; dj = di = 4; }
+        if (j >= 0 && j < m->width() * m->height() && m->isStatic(j)) {
+          ++trail;
+          dj = di = 4;
+        }
       }
   }
   EXPECT_GE(trail, 5);
@@ -103,7 +108,10 @@ TEST(LocalMapBuilder, CentroidsAreSubCell) {
   int n = 0;
   double sum = 0;
   for (const auto& c : m->staticCells())
-    if (std::fabs(c.centroid.y) < 1.0) { sum += c.centroid.x; ++n; }
+    if (std::fabs(c.centroid.y) < 1.0) {
+      sum += c.centroid.x;
+      ++n;
+    }
   ASSERT_GT(n, 5);
   EXPECT_NEAR(sum / n, 2.03, 0.005);
   // Normals of a straight wall point along x.
@@ -171,7 +179,8 @@ TEST(LocalMapBuilder, SaveAndLoadKeepTheMap) {
   const World2D w = synthetic::lShapedRoom();
   LocalMapBuilder a;
   std::mt19937_64 rng(4);
-  for (int k = 0; k < 10; ++k) a.insertScan(simulateScan(w, {0.3, 0.3, 0.7}, synthetic::fixedSensorSpec(), &rng));
+  for (int k = 0; k < 10; ++k)
+    a.insertScan(simulateScan(w, {0.3, 0.3, 0.7}, synthetic::fixedSensorSpec(), &rng));
   const std::string path = "/tmp/ispace_mapshare_test_local_map.bin";
   a.save(path);
   LocalMapBuilder b;

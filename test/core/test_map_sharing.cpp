@@ -46,7 +46,8 @@ TEST(MapSharing, PipelineEstimatesVisitedSensorsAndLeavesOthersUnseen) {
   size_t compared = 0;
   for (int k = 0; k < 120; ++k) {
     const Pose2 robot{1.0 + 0.02 * k, 1.0 + 0.02 * k, 0.8};
-    const auto pts = scanToPoints(simulateScan(w, robot, synthetic::robotLaserSpec(), &rng), Pose2{}, 5.0);
+    const auto pts =
+        scanToPoints(simulateScan(w, robot, synthetic::robotLaserSpec(), &rng), Pose2{}, 5.0);
     compared += ms.onRobotScan(k * 0.1, robot, pts).size();
     traj.push_back({k * 0.1, robot});
   }
@@ -62,7 +63,10 @@ TEST(MapSharing, PipelineEstimatesVisitedSensorsAndLeavesOthersUnseen) {
 
   ms.finalize([&](double t, Pose2& out) {
     for (const auto& [s, q] : traj)
-      if (std::fabs(s - t) < 1e-9) { out = q; return true; }
+      if (std::fabs(s - t) < 1e-9) {
+        out = q;
+        return true;
+      }
     return false;
   });
   const Calibration c = ms.calibration();

@@ -59,8 +59,10 @@ TEST(World, NoiselessScanEqualsExactRayCastWithin1mm) {
   for (int b = 0; b < spec.beams; ++b) {
     const double a = pose.yaw + s.angle_min + b * s.angle_increment;
     double best = std::numeric_limits<double>::infinity();
-    for (const auto& seg : w.segments()) best = std::min(best, raySegment({pose.x, pose.y}, std::cos(a), std::sin(a), seg));
-    for (const auto& c : w.circles()) best = std::min(best, rayCircle({pose.x, pose.y}, std::cos(a), std::sin(a), c));
+    for (const auto& seg : w.segments())
+      best = std::min(best, raySegment({pose.x, pose.y}, std::cos(a), std::sin(a), seg));
+    for (const auto& c : w.circles())
+      best = std::min(best, rayCircle({pose.x, pose.y}, std::cos(a), std::sin(a), c));
     EXPECT_NEAR(s.ranges[b], best, 1e-3) << "beam " << b;
   }
 }
@@ -75,11 +77,15 @@ TEST(World, LargeBuildingBucketsAgreeWithBruteForce) {
     const Point2 o{x0 + u(rng) * (x1 - x0), y0 + u(rng) * (y1 - y0)};
     const double a = 2 * kPi * u(rng);
     double best = std::numeric_limits<double>::infinity();
-    for (const auto& s : c.world.segments()) best = std::min(best, raySegment(o, std::cos(a), std::sin(a), s));
-    for (const auto& ci : c.world.circles()) best = std::min(best, rayCircle(o, std::cos(a), std::sin(a), ci));
+    for (const auto& s : c.world.segments())
+      best = std::min(best, raySegment(o, std::cos(a), std::sin(a), s));
+    for (const auto& ci : c.world.circles())
+      best = std::min(best, rayCircle(o, std::cos(a), std::sin(a), ci));
     const double r = c.world.raycast(o, a, 1e6);
-    if (std::isinf(best)) EXPECT_TRUE(std::isinf(r));
-    else EXPECT_NEAR(r, best, 1e-9);
+    if (std::isinf(best))
+      EXPECT_TRUE(std::isinf(r));
+    else
+      EXPECT_NEAR(r, best, 1e-9);
   }
 }
 
@@ -133,11 +139,12 @@ TEST(Scenario, OdometryDriftMatchesItsParameters) {
   o.noise_yaw_deg = 0.0;
   Recorder r;
   simulate(straightLine(10.0, o), 1, std::ref(r));
-  const Pose2 last = r.events[r.events.size() - 1].type == ScenarioEvent::kOdometry ? r.events.back().pose : [&] {
-    for (auto it = r.events.rbegin(); it != r.events.rend(); ++it)
-      if (it->type == ScenarioEvent::kOdometry) return it->pose;
-    return Pose2{};
-  }();
+  const Pose2 last =
+      r.events[r.events.size() - 1].type == ScenarioEvent::kOdometry ? r.events.back().pose : [&] {
+        for (auto it = r.events.rbegin(); it != r.events.rend(); ++it)
+          if (it->type == ScenarioEvent::kOdometry) return it->pose;
+        return Pose2{};
+      }();
   EXPECT_NEAR(rad2deg(last.yaw), 10.0, 1e-6);  // 1 deg/m over 10 m
   // Arc length of the odometry = 10.2 m (2 %), on a constant-curvature arc.
   const double chord = std::hypot(last.x, last.y);
@@ -153,7 +160,10 @@ TEST(Scenario, OdometryDriftMatchesItsParameters) {
     Recorder rr;
     simulate(straightLine(4.0, o), seed, std::ref(rr));
     for (auto it = rr.events.rbegin(); it != rr.events.rend(); ++it)
-      if (it->type == ScenarioEvent::kOdometry) { ends.push_back(it->pose.x); break; }
+      if (it->type == ScenarioEvent::kOdometry) {
+        ends.push_back(it->pose.x);
+        break;
+      }
   }
   double m = 0, v = 0;
   for (double e : ends) m += e;
@@ -191,12 +201,19 @@ TEST(Scenario, MalformedYamlNamesTheKey) {
   const std::string base = "world: {segments: [[0, 0, 1, 0]]}\nrobot: {waypoints: [[1, 0]]}\n";
   EXPECT_EQ(key(base + "sensors: []\n"), "(no error)");
   EXPECT_EQ(key("robot: {waypoints: [[1, 0]]}\nsensors: []\n"), "world");
-  EXPECT_EQ(key("world: {segments: [[0, 0, 1]]}\nrobot: {waypoints: [[1, 0]]}\nsensors: []\n"), "world.segments[0]");
-  EXPECT_EQ(key(base + "sensors: [{id: 0, initial_pose: {x: 0, y: 0, yaw_deg: 0}}]\n"), "sensors[0].actual");
-  EXPECT_EQ(key(base + "sensors: [{id: 0, actual: {x: 0, y: 0}, laser: {beams: 1}}]\n"), "sensors[0].laser.beams");
-  EXPECT_EQ(key("world: {segments: [[0, 0, 1, 0]]}\nrobot: {waypoints: [[1, 0]], speed: -1}\nsensors: []\n"), "robot.speed");
-  EXPECT_EQ(key(base + "sensors: []\npeople: [{waypoints: [[0, 0]], speed: fast}]\n"), "people[0].speed");
-  EXPECT_EQ(key("world: {images: [{file: /nonexistent.pgm, origin: [0, 0]}]}\nrobot: {waypoints: [[1, 0]]}\nsensors: []\n"),
+  EXPECT_EQ(key("world: {segments: [[0, 0, 1]]}\nrobot: {waypoints: [[1, 0]]}\nsensors: []\n"),
+            "world.segments[0]");
+  EXPECT_EQ(key(base + "sensors: [{id: 0, initial_pose: {x: 0, y: 0, yaw_deg: 0}}]\n"),
+            "sensors[0].actual");
+  EXPECT_EQ(key(base + "sensors: [{id: 0, actual: {x: 0, y: 0}, laser: {beams: 1}}]\n"),
+            "sensors[0].laser.beams");
+  EXPECT_EQ(key("world: {segments: [[0, 0, 1, 0]]}\nrobot: {waypoints: [[1, 0]], speed: "
+                "-1}\nsensors: []\n"),
+            "robot.speed");
+  EXPECT_EQ(key(base + "sensors: []\npeople: [{waypoints: [[0, 0]], speed: fast}]\n"),
+            "people[0].speed");
+  EXPECT_EQ(key("world: {images: [{file: /nonexistent.pgm, origin: [0, 0]}]}\nrobot: {waypoints: "
+                "[[1, 0]]}\nsensors: []\n"),
             "world.images[0].file");
 }
 
@@ -232,7 +249,8 @@ TEST(Scenario, OccupancyImageWorldFollowsMapServerConventions) {
   writeFileAtomic(pgm, img + px);
   World2D w;
   addOccupancyImage(w, pgm, 0.5, {-1.0, -2.0});
-  // Top row spans y in [-2 + 9 * 0.5, -2 + 10 * 0.5) = [2.5, 3.0): a ray up from (0, 0) hits it at 2.5.
+  // Top row spans y in [-2 + 9 * 0.5, -2 + 10 * 0.5) = [2.5, 3.0): a ray up from (0, 0) hits it
+  // at 2.5.
   EXPECT_NEAR(w.raycast({0.0, 0.0}, kPi / 2, 10.0), 2.5, 1e-9);
   // The bottom-row pixel at column 5: x in [1.5, 2.0), y in [-2.0, -1.5).
   EXPECT_NEAR(w.raycast({1.75, 0.0}, -kPi / 2, 10.0), 1.5, 1e-9);

@@ -9,11 +9,13 @@ namespace {
 struct Scene {
   World2D world = synthetic::lShapedRoom();
   Pose2 truth{0.3, 0.3, deg2rad(45)};
-  LocalMap::ConstPtr map = synthetic::buildLocalMap(world, truth, 40, 21, true, {1.0, 3.5}, {3.5, 1.0});
+  LocalMap::ConstPtr map =
+      synthetic::buildLocalMap(world, truth, 40, 21, true, {1.0, 3.5}, {3.5, 1.0});
   // The robot drives through the room; one comparison per pose.
   std::vector<Pose2> path() const {
     std::vector<Pose2> p;
-    for (int k = 0; k < 12; ++k) p.push_back({1.2 + 0.45 * k * 0.5, 1.0 + 0.25 * k, 0.6 + 0.05 * k});
+    for (int k = 0; k < 12; ++k)
+      p.push_back({1.2 + 0.45 * k * 0.5, 1.0 + 0.25 * k, 0.6 + 0.05 * k});
     return p;
   }
 };

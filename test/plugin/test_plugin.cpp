@@ -8,8 +8,8 @@
 
 #include <cmath>
 
-#include "ispace_mapshare/core/scenario.h"
 #include "ispace_mapshare/core/local_map_builder.h"
+#include "ispace_mapshare/core/scenario.h"
 #include "ispace_mapshare/core/slam_engine.h"
 #include "ispace_mapshare/plugin/CDistributedSensorsMap.h"
 #include "ispace_mapshare/plugin/CObservationDistributedSensors.h"
@@ -83,7 +83,9 @@ TEST(Plugin, MultiMapFromIniAddsTheHandComputedTerm) {
   EXPECT_LT(ll2, ll);
   // Any other observation: the plugin adds exactly 0.
   mrpt::obs::CObservation2DRangeScan scan;
-  EXPECT_EQ(mm.mapByClass<CDistributedSensorsMap>()->computeObservationLikelihood(scan, mrpt::poses::CPose3D()), 0.0);
+  EXPECT_EQ(mm.mapByClass<CDistributedSensorsMap>()->computeObservationLikelihood(
+                scan, mrpt::poses::CPose3D()),
+            0.0);
   EXPECT_FALSE(mm.mapByClass<CDistributedSensorsMap>()->canComputeObservationLikelihood(scan));
 }
 
@@ -103,7 +105,8 @@ TEST(Plugin, OptionsSurviveParticleCopies) {
   EXPECT_EQ(copy.computeObservationLikelihood(*handObservation(), mrpt::poses::CPose3D()), 0.0);
   c->genericMapParams.enableObservationLikelihood = true;
   mrpt::maps::CMultiMetricMap copy2(copy);
-  EXPECT_TRUE(copy2.mapByClass<CDistributedSensorsMap>()->genericMapParams.enableObservationLikelihood);
+  EXPECT_TRUE(
+      copy2.mapByClass<CDistributedSensorsMap>()->genericMapParams.enableObservationLikelihood);
 }
 
 TEST(Plugin, ObservationSerialisesWithItsLocalMap) {

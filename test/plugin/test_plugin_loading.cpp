@@ -7,7 +7,8 @@
 using namespace ispace_mapshare;
 
 namespace {
-const std::string kIni = std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/slam_pioneer_hokuyo.ini";
+const std::string kIni =
+    std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/slam_pioneer_hokuyo.ini";
 }
 
 TEST(PluginLoading, MissingPluginGivesTheNamedError) {

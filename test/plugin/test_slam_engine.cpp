@@ -10,21 +10,24 @@
 using namespace ispace_mapshare;
 
 namespace {
-const std::string kIni = std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/slam_pioneer_hokuyo.ini";
+const std::string kIni =
+    std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/slam_pioneer_hokuyo.ini";
 }  // namespace
 
 // The term must pull a robot particle towards the pose that agrees with the sensors: built from
 // the sensors' own scans of the paper corridor, its log-likelihood over robot poses around the
 // truth peaks within a few centimetres of the truth, for every sensor.
 TEST(SlamEngine, DistributedSensorTermPeaksAtTheTruePose) {
-  ScenarioConfig cfg = loadScenarioYaml(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/scenarios/paper_corridor.yaml");
+  ScenarioConfig cfg = loadScenarioYaml(std::string(ISPACE_MAPSHARE_SOURCE_DIR) +
+                                        "/config/scenarios/paper_corridor.yaml");
   std::vector<LocalMapBuilder> builders(cfg.sensors.size());
   std::vector<std::pair<Pose2, LaserScan2D>> robot_scans;
   Pose2 truth;
   simulate(cfg, 1, [&](const ScenarioEvent& ev) {
     if (ev.type == ScenarioEvent::kSensorScan) builders[ev.sensor_index].insertScan(*ev.scan);
     if (ev.type == ScenarioEvent::kGroundTruth) truth = ev.pose;
-    if (ev.type == ScenarioEvent::kRobotScan && robot_scans.size() < 2000) robot_scans.push_back({truth, *ev.scan});
+    if (ev.type == ScenarioEvent::kRobotScan && robot_scans.size() < 2000)
+      robot_scans.push_back({truth, *ev.scan});
   });
   for (size_t i = 0; i < cfg.sensors.size(); ++i) {
     const Pose2 sp = cfg.sensors[i].actual;
@@ -46,7 +49,10 @@ TEST(SlamEngine, DistributedSensorTermPeaksAtTheTruePose) {
         for (double dyaw = -8; dyaw <= 8.01; dyaw += 1) {
           const Pose2 q{rt.x + dx, rt.y + dy, rt.yaw + deg2rad(dyaw)};
           const double ll = distributedSensorLogLikelihood({s}, pts, q, p);
-          if (ll > top) { top = ll; arg = q; }
+          if (ll > top) {
+            top = ll;
+            arg = q;
+          }
         }
     const PoseError e = poseError(arg, rt);
     auto explain = [&](const Pose2& q) {
@@ -54,16 +60,18 @@ TEST(SlamEngine, DistributedSensorTermPeaksAtTheTruePose) {
       transformPoints(sp.inverse().compose(q), pts, local);
       const SlopeResult sr = compareSlope(s.map->representativePoints(), local, p.slope);
       const CorrespondenceResult cr = countCorrespondences(*s.map, local, p.correspondence);
-      return "slope " + std::to_string(rad2deg(sr.diff)) + " deg (pairing " + std::to_string(sr.final_assoc_dist) +
-             " m), matched " + std::to_string(cr.matched_points) + ", conflicts " + std::to_string(cr.conflict_points) +
-             " of " + std::to_string(local.size());
+      return "slope " + std::to_string(rad2deg(sr.diff)) + " deg (pairing " +
+             std::to_string(sr.final_assoc_dist) + " m), matched " +
+             std::to_string(cr.matched_points) + ", conflicts " +
+             std::to_string(cr.conflict_points) + " of " + std::to_string(local.size());
     };
     SCOPED_TRACE("at the truth: " + explain(rt) + "; at the peak: " + explain(arg));
     // Position is sharp; in yaw the matched-cell count at 100 mm cells is flat over a few
     // degrees (sensor 1 of the paper scenario peaks 4 deg off): known, see the issue notes.
     EXPECT_LE(e.xy, 0.075) << "sensor " << i;
     EXPECT_LE(rad2deg(e.yaw), 5.01) << "sensor " << i;
-    std::cout << "sensor " << i << ": peak " << e.xy << " m, " << rad2deg(e.yaw) << " deg from the truth\n";
+    std::cout << "sensor " << i << ": peak " << e.xy << " m, " << rad2deg(e.yaw)
+              << " deg from the truth\n";
     // And a sensor with no confidence adds nothing.
     SharedSensor off = s;
     off.confidence = 0.0;
@@ -72,7 +80,8 @@ TEST(SlamEngine, DistributedSensorTermPeaksAtTheTruePose) {
 }
 
 TEST(SlamEngine, ProducesMapTrajectoryAndCovariance) {
-  ScenarioConfig cfg = loadScenarioYaml(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/scenarios/paper_corridor.yaml");
+  ScenarioConfig cfg = loadScenarioYaml(std::string(ISPACE_MAPSHARE_SOURCE_DIR) +
+                                        "/config/scenarios/paper_corridor.yaml");
   cfg.robot.waypoints.resize(1);
   SlamEngineParams p;
   p.ini_file = kIni;
@@ -84,7 +93,8 @@ TEST(SlamEngine, ProducesMapTrajectoryAndCovariance) {
   simulate(cfg, 1, [&](const ScenarioEvent& ev) {
     if (ev.type == ScenarioEvent::kOdometry) odom = ev.pose;
     if (ev.type == ScenarioEvent::kGroundTruth) truth.push_back(ev.pose);
-    if (ev.type == ScenarioEvent::kRobotScan) slam.processScan(*ev.scan, odom, cfg.robot.laser_pose, {});
+    if (ev.type == ScenarioEvent::kRobotScan)
+      slam.processScan(*ev.scan, odom, cfg.robot.laser_pose, {});
   });
   EXPECT_EQ(slam.particlePoses().size(), 10u);
   const auto traj = slam.trajectory();

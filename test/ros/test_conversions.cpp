@@ -19,7 +19,8 @@ TEST(Conversions, LaserScanRoundTripKeepsNaNAndInf) {
   m.angle_max = 1.0f;
   m.range_min = 0.1f;
   m.range_max = 10.0f;
-  m.ranges = {1.0f, std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity(), 2.0f, 3.0f};
+  m.ranges = {1.0f, std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity(),
+              2.0f, 3.0f};
   const LaserScan2D s = ros_conv::fromROS(m);
   EXPECT_EQ(validateScan(s), ScanError::kOk);
   EXPECT_DOUBLE_EQ(s.stamp, 12.5);
@@ -61,8 +62,8 @@ TEST(Conversions, LocalMapThroughOccupancyGrid) {
   const auto back = ros_conv::fromOccupancyGrid(g, LocalMapBuilderParams::staticDefaults());
   EXPECT_EQ(back->width(), m->width());
   // The walls survive (static cells within one of each other).
-  EXPECT_NEAR(static_cast<double>(back->staticCells().size()), static_cast<double>(m->staticCells().size()),
-              0.05 * m->staticCells().size());
+  EXPECT_NEAR(static_cast<double>(back->staticCells().size()),
+              static_cast<double>(m->staticCells().size()), 0.05 * m->staticCells().size());
   nav_msgs::OccupancyGrid bad = g;
   bad.data.pop_back();
   EXPECT_THROW(ros_conv::fromOccupancyGrid(bad), std::invalid_argument);

@@ -33,7 +33,8 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
   const std::string gt_file = pnh.param<std::string>("ground_truth", "");
   const std::string cal_dir = pnh.param<std::string>("calibration_dir", "");
   const double duration = pnh.param("bag_duration", 83.5);
-  const double xy_tol = pnh.param("xy_tolerance", 0.5), yaw_tol = deg2rad(pnh.param("yaw_tolerance_deg", 5.0));
+  const double xy_tol = pnh.param("xy_tolerance", 0.5),
+               yaw_tol = deg2rad(pnh.param("yaw_tolerance_deg", 5.0));
   const int min_ok = pnh.param("min_sensors_within_tolerance", 4);
   std::vector<int> expect_unseen;
   pnh.param("expect_unseen", expect_unseen, std::vector<int>{});
@@ -43,14 +44,19 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
   Fixture f;
   tf2_ros::Buffer tf;
   tf2_ros::TransformListener listener(tf);
-  auto s1 = nh.subscribe<tf2_msgs::TFMessage>("/tf_static", 10, [&](const tf2_msgs::TFMessage::ConstPtr& m) {
-    for (const auto& t : m->transforms)
-      if (t.header.frame_id == "map") f.static_children.insert(t.child_frame_id);
-  });
-  auto s2 = nh.subscribe<SensorEstimateArray>("/sensor_pose_node/sensors", 1, [&](const SensorEstimateArray::ConstPtr& m) { f.sensors = m; });
-  auto s3 = nh.subscribe<nav_msgs::OccupancyGrid>("/map", 1, [&](const nav_msgs::OccupancyGrid::ConstPtr& m) {
-    f.have_map = m->info.width > 0 && !m->data.empty();
-  });
+  auto s1 = nh.subscribe<tf2_msgs::TFMessage>("/tf_static", 10,
+                                              [&](const tf2_msgs::TFMessage::ConstPtr& m) {
+                                                for (const auto& t : m->transforms)
+                                                  if (t.header.frame_id == "map")
+                                                    f.static_children.insert(t.child_frame_id);
+                                              });
+  auto s2 = nh.subscribe<SensorEstimateArray>(
+      "/sensor_pose_node/sensors", 1,
+      [&](const SensorEstimateArray::ConstPtr& m) { f.sensors = m; });
+  auto s3 = nh.subscribe<nav_msgs::OccupancyGrid>(
+      "/map", 1, [&](const nav_msgs::OccupancyGrid::ConstPtr& m) {
+        f.have_map = m->info.width > 0 && !m->data.empty();
+      });
 
   // Wait (wall clock bounded) until simulated time passes the end of the bag.
   const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(240.0);
@@ -85,21 +91,25 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
     if (std::find(expect_unseen.begin(), expect_unseen.end(), s.id) != expect_unseen.end()) {
       EXPECT_EQ(s.state, SensorEstimate::UNSEEN) << s.frame_id;
       EXPECT_EQ(s.comparisons, 0u) << s.frame_id;
-      EXPECT_FALSE(tf.canTransform("map", s.frame_id, ros::Time(0))) << s.frame_id << " must not be broadcast";
+      EXPECT_FALSE(tf.canTransform("map", s.frame_id, ros::Time(0)))
+          << s.frame_id << " must not be broadcast";
       continue;
     }
     ASSERT_TRUE(truth.count(s.id)) << "no ground truth for sensor " << s.id;
     Pose2 p;
     std::string err;
-    ASSERT_TRUE(tf.canTransform("map", s.frame_id, ros::Time(0), &err)) << s.frame_id << ": " << err;
-    ASSERT_TRUE(ros_conv::fromTransformMsg(tf.lookupTransform("map", s.frame_id, ros::Time(0)).transform, p));
+    ASSERT_TRUE(tf.canTransform("map", s.frame_id, ros::Time(0), &err))
+        << s.frame_id << ": " << err;
+    ASSERT_TRUE(ros_conv::fromTransformMsg(
+        tf.lookupTransform("map", s.frame_id, ros::Time(0)).transform, p));
     from_tf[s.id] = p;
     const PoseError e = poseError(p, truth.at(s.id));
     ok += e.xy < xy_tol && e.yaw < yaw_tol;
-    log += s.frame_id + ": " + std::to_string(e.xy) + " m, " + std::to_string(rad2deg(e.yaw)) + " deg, state " +
-           std::to_string(s.state) + "\n";
+    log += s.frame_id + ": " + std::to_string(e.xy) + " m, " + std::to_string(rad2deg(e.yaw)) +
+           " deg, state " + std::to_string(s.state) + "\n";
     if (s.state == SensorEstimate::CONVERGED)
-      EXPECT_TRUE(f.static_children.count(s.frame_id)) << s.frame_id << " converged but is not on /tf_static";
+      EXPECT_TRUE(f.static_children.count(s.frame_id))
+          << s.frame_id << " converged but is not on /tf_static";
   }
   std::cout << log;
   EXPECT_GE(ok, min_ok) << log;
@@ -118,7 +128,8 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
     const PoseError d = poseError(e.pose, from_tf.at(e.id));
     EXPECT_LT(d.xy, 0.05) << "sensor " << e.id;  // TF may lag the latest estimate by one tick
   }
-  EXPECT_NE(readFile(cal_dir + "/sensors_static_tf.launch").find("static_transform_publisher"), std::string::npos);
+  EXPECT_NE(readFile(cal_dir + "/sensors_static_tf.launch").find("static_transform_publisher"),
+            std::string::npos);
   EXPECT_NE(readFile(cal_dir + "/sensors.urdf").find("<joint"), std::string::npos);
 }
 

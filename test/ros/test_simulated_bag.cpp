@@ -21,9 +21,10 @@ class SimulatedBag : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     std::system(("rm -rf " + kOut).c_str());
-    const std::string cmd = std::string(MAPSHARE_SIMULATE) + " --scenario " + ISPACE_MAPSHARE_SOURCE_DIR +
-                            "/config/scenarios/paper_corridor.yaml --seed 2 --robot-rate 5 --sensor-rate 2 --out " +
-                            kOut + " > /dev/null";
+    const std::string cmd =
+        std::string(MAPSHARE_SIMULATE) + " --scenario " + ISPACE_MAPSHARE_SOURCE_DIR +
+        "/config/scenarios/paper_corridor.yaml --seed 2 --robot-rate 5 --sensor-rate 2 --out " +
+        kOut + " > /dev/null";
     ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
   }
 };
@@ -40,7 +41,8 @@ TEST_F(SimulatedBag, TopicsCountsAndFrames) {
     ++count[m.getTopic()];
     if (auto s = m.instantiate<sensor_msgs::LaserScan>()) {
       frame[m.getTopic()] = s->header.frame_id;
-      EXPECT_EQ(ispace_mapshare::validateScan(ispace_mapshare::ros_conv::fromROS(*s)), ispace_mapshare::ScanError::kOk);
+      EXPECT_EQ(ispace_mapshare::validateScan(ispace_mapshare::ros_conv::fromROS(*s)),
+                ispace_mapshare::ScanError::kOk);
       EXPECT_EQ(s->header.stamp, m.getTime());
     } else if (auto t = m.instantiate<tf2_msgs::TFMessage>()) {
       for (const auto& tr : t->transforms) {
@@ -83,5 +85,8 @@ TEST_F(SimulatedBag, SidecarsLoad) {
 
 TEST(SimulateTool, BadArgumentsFailWithUsage) {
   EXPECT_NE(std::system((std::string(MAPSHARE_SIMULATE) + " --out /tmp/x 2>/dev/null").c_str()), 0);
-  EXPECT_NE(std::system((std::string(MAPSHARE_SIMULATE) + " --scenario /nonexistent.yaml --out /tmp/x 2>/dev/null").c_str()), 0);
+  EXPECT_NE(std::system((std::string(MAPSHARE_SIMULATE) +
+                         " --scenario /nonexistent.yaml --out /tmp/x 2>/dev/null")
+                            .c_str()),
+            0);
 }

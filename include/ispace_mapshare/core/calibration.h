@@ -29,18 +29,19 @@ class ConfigError : public std::runtime_error {
 /** \brief One fixed sensor as configured by the user. */
 struct SensorConfig {
   int id = 0;
-  std::string frame;         ///< tf frame, no leading '/'
-  std::string scan_topic;    ///< its LaserScan topic
+  std::string frame;       ///< tf frame, no leading '/'
+  std::string scan_topic;  ///< its LaserScan topic
   bool has_initial_pose = false;
-  Pose2 initial_pose;        ///< map frame (yaw in rad)
-  double sigma_xy = 0.5;     ///< initial uncertainty (m)
+  Pose2 initial_pose;                ///< map frame (yaw in rad)
+  double sigma_xy = 0.5;             ///< initial uncertainty (m)
   double sigma_yaw = deg2rad(10.0);  ///< (rad)
   double monitoring_range = 0.0;     ///< m; 0 = the scan's range_max
 };
 
 /** \brief Parses the sensors YAML text. Throws ConfigError naming the key (e.g.
  * "sensors[1].initial_pose.yaw_deg") and the bad value. */
-std::vector<SensorConfig> parseSensorsYaml(const std::string& text, const std::string& source = "<string>");
+std::vector<SensorConfig> parseSensorsYaml(const std::string& text,
+                                           const std::string& source = "<string>");
 /** \brief Reads and parses a sensors YAML file (ConfigError if missing or malformed). */
 std::vector<SensorConfig> loadSensorsYaml(const std::string& path);
 
@@ -70,7 +71,8 @@ void saveCalibrationYaml(const std::string& path, const Calibration& c);
  * (args "x y z qx qy qz qw parent child": explicit quaternion, parent and child). */
 std::string calibrationToLaunch(const Calibration& c);
 /** \brief A URDF snippet: one fixed joint per sensor from the calibration's frame_id. */
-std::string calibrationToUrdf(const Calibration& c, const std::string& robot_name = "intelligent_space");
+std::string calibrationToUrdf(const Calibration& c,
+                              const std::string& robot_name = "intelligent_space");
 
 /** \brief Writes \a content to \a path atomically: a temporary file in the same directory is
  * written, flushed to disk and renamed over \a path, so a crash never leaves a partial file and

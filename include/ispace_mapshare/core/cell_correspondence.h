@@ -35,9 +35,11 @@ struct CorrespondenceResult {
  * conflicts) / scan points. Normalised by the whole scan (not by the points inside the map,
  * which would reward pushing the scan out of the map), and penalising conflicts (without them,
  * sliding the local map over more of the robot's view would look better). */
-double correspondenceScore(const CorrespondenceResult& r, size_t scan_points, double conflict_weight = 1.0);
+double correspondenceScore(const CorrespondenceResult& r, size_t scan_points,
+                           double conflict_weight = 1.0);
 
-CorrespondenceResult countCorrespondences(const LocalMap& map, const std::vector<Point2>& scan_in_sensor,
+CorrespondenceResult countCorrespondences(const LocalMap& map,
+                                          const std::vector<Point2>& scan_in_sensor,
                                           const CorrespondenceParams& p = {});
 
 }  // namespace ispace_mapshare

@@ -19,7 +19,7 @@ namespace ispace_mapshare {
 /** \brief One fixed sensor as the robot's particle filter sees it. */
 struct SharedSensor {
   int id = 0;
-  Pose2 pose;               ///< best sensor pose in the map frame (paper: highest-likelihood particle)
+  Pose2 pose;  ///< best sensor pose in the map frame (paper: highest-likelihood particle)
   double confidence = 0.0;  ///< in [0, 1]: scales the term (0 = the sensor does not pull)
   LocalMap::ConstPtr map;   ///< immutable, shared by every particle
   bool slope_term = true;   ///< false: matched cells only (the paper's "conventional matching")
@@ -29,10 +29,10 @@ struct DistributedSensorTermParams {
   double slope_sigma = deg2rad(2.0);  ///< std-dev of the slope-difference likelihood (rad)
   double match_weight = 20.0;         ///< log-likelihood per unit of correspondenceScore()
   double conflict_weight = 1.0;
-  double slope_miss_loglik = -2.0;    ///< when the slope cannot be measured
+  double slope_miss_loglik = -2.0;          ///< when the slope cannot be measured
   double slope_max_pairing_distance = 0.3;  ///< farther = wrong pairing = unmeasured (m)
   double slope_outlier_loglik = -4.5;       ///< robust floor of the slope term
-  int decimation = 2;                 ///< use every n-th scan point (cost vs accuracy)
+  int decimation = 2;                       ///< use every n-th scan point (cost vs accuracy)
   SlopeComparisonParams slope;
   CorrespondenceParams correspondence;
 };
@@ -40,12 +40,14 @@ struct DistributedSensorTermParams {
 /** \brief The log-likelihood added to a robot particle at \a robot_pose (map frame), from its
  * scan \a scan_in_base (points in base_link). 0 when no sensor has confidence. */
 double distributedSensorLogLikelihood(const std::vector<SharedSensor>& sensors,
-                                      const std::vector<Point2>& scan_in_base, const Pose2& robot_pose,
+                                      const std::vector<Point2>& scan_in_base,
+                                      const Pose2& robot_pose,
                                       const DistributedSensorTermParams& p = {});
 
 /** \brief Confidence of a sensor estimate from its covariance: sigma_ref^2 / (sigma_ref^2 +
  * sigma_xy^2 + (lever * sigma_yaw)^2), 0 for an unseen sensor. A sensor still a metre off thus
  * barely pulls the robot's particles (the circularity pitfall), a converged one pulls fully. */
-double sensorConfidence(const Eigen::Matrix3d& cov, bool seen, double sigma_ref = 0.05, double lever = 3.0);
+double sensorConfidence(const Eigen::Matrix3d& cov, bool seen, double sigma_ref = 0.05,
+                        double lever = 3.0);
 
 }  // namespace ispace_mapshare

@@ -18,19 +18,21 @@ using TimedPose = std::pair<double, Pose2>;
 
 /** \brief ground_truth.yaml: {sensors: [{id, pose: {x, y, yaw_deg}}]}. */
 std::map<int, Pose2> loadGroundTruthSensors(const std::string& path);
-/** \brief TUM trajectory "t x y z qx qy qz qw" (comments with #). Throws ConfigError naming the line. */
+/** \brief TUM trajectory "t x y z qx qy qz qw" (comments with #). Throws ConfigError naming the
+ * line. */
 std::vector<TimedPose> loadTum(const std::string& path);
 std::string toTum(const std::vector<TimedPose>& traj);
 
 /** \brief RMSE of position over poses of \a est whose stamp has a ground truth within \a tol s. */
 struct TrajectoryError {
   double ate_rmse = 0.0;
-  double final_xy = 0.0;   ///< position error at the last matched pose (loop-closure error)
+  double final_xy = 0.0;  ///< position error at the last matched pose (loop-closure error)
   double final_yaw = 0.0;
   double max_xy = 0.0;
   size_t matched = 0;
 };
-TrajectoryError trajectoryError(const std::vector<TimedPose>& est, const std::vector<TimedPose>& truth, double tol = 0.02);
+TrajectoryError trajectoryError(const std::vector<TimedPose>& est,
+                                const std::vector<TimedPose>& truth, double tol = 0.02);
 
 /** \brief Percentiles of a sample (copy-sorted); p in [0, 100]. */
 double percentile(std::vector<double> v, double p);
@@ -64,7 +66,8 @@ void drawMapFigure(const std::string& png, const GridMap& map, const ReplayRepor
 void drawComparisonsFigure(const std::string& png, const ReplayReport& r);
 /** \brief One sensor's local map with the robot scan of its best comparison: matched cells in
  * blue, scan points in red, representative points (the paper's Fig. 6/7 view). */
-void drawSensorFigure(const std::string& png, const LocalMap& map, const std::vector<Point2>& scan_in_sensor);
+void drawSensorFigure(const std::string& png, const LocalMap& map,
+                      const std::vector<Point2>& scan_in_sensor);
 
 /** \brief report.md: tables, figure links. */
 std::string reportMarkdown(const ReplayReport& r, const std::vector<std::string>& figures);

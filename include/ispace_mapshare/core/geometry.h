@@ -53,7 +53,8 @@ struct Pose2 {
 };
 
 /** \brief Maps every point of \a in by \a T into \a out (resized). */
-inline void transformPoints(const Pose2& T, const std::vector<Point2>& in, std::vector<Point2>& out) {
+inline void transformPoints(const Pose2& T, const std::vector<Point2>& in,
+                            std::vector<Point2>& out) {
   const double c = std::cos(T.yaw), s = std::sin(T.yaw);
   out.resize(in.size());
   for (size_t i = 0; i < in.size(); ++i) {

@@ -31,6 +31,7 @@ int trinary(float p, const MapServerThresholds& t = {});
 
 /** \brief Writes \a prefix.pgm and \a prefix.yaml exactly as map_server's map_saver does
  * (trinary: 0 occupied, 254 free, 205 unknown; image path relative). Atomic. */
-void saveMapServerMap(const GridMap& m, const std::string& prefix, const MapServerThresholds& t = {});
+void saveMapServerMap(const GridMap& m, const std::string& prefix,
+                      const MapServerThresholds& t = {});
 
 }  // namespace ispace_mapshare

@@ -20,8 +20,8 @@
 namespace ispace_mapshare {
 
 struct LocalMapBuilderParams {
-  double resolution = 0.1;     ///< cell size (m); the paper uses 100 mm
-  double max_range = 5.0;      ///< monitoring range (m): returns beyond it are not inserted
+  double resolution = 0.1;         ///< cell size (m); the paper uses 100 mm
+  double max_range = 5.0;          ///< monitoring range (m): returns beyond it are not inserted
   bool clear_free_space = true;    ///< count the cells beams pass through as observed free
   bool clear_on_no_return = true;  ///< +Inf / beyond max_range clears the ray up to max_range
   double prior_hits = 0.5;         ///< Beta prior of the hit frequency (pseudo-counts)
@@ -59,14 +59,13 @@ class LocalMapBuilder {
   void load(const std::string& path);
 
  private:
-
   LocalMapBuilderParams p_;
   LocalMap::Geometry geom_;
   std::vector<uint32_t> hits_, misses_;
   std::vector<double> sum_x_, sum_y_;
   std::vector<uint8_t> observed_;
-  std::vector<uint32_t> sum_n_;              ///< beams averaged into the centroid
-  std::vector<uint32_t> mark_;  ///< per-scan stamp: one update per cell and scan
+  std::vector<uint32_t> sum_n_;  ///< beams averaged into the centroid
+  std::vector<uint32_t> mark_;   ///< per-scan stamp: one update per cell and scan
   uint32_t scan_stamp_ = 0;
   size_t scans_ = 0;
 };

@@ -30,25 +30,25 @@ bool parseMapSharingMode(const std::string& s, MapSharingMode& out);
 
 struct MapSharingParams {
   MapSharingMode mode = MapSharingMode::kProposed;
-  double comparison_distance = 0.5;   ///< robot travel between comparisons, per sensor (m)
+  double comparison_distance = 0.5;       ///< robot travel between comparisons, per sensor (m)
   double default_monitoring_range = 5.0;  ///< when neither the config nor the scan gives one
-  int local_map_rebuild_scans = 20;   ///< rebuild a local map after this many new sensor scans
-  int min_local_map_scans = 10;       ///< a sensor with fewer scans is not compared yet
-  bool final_refinement = true;       ///< joint alignment of all stored scans at finalize()
-  size_t max_stored_scans = 60;       ///< per sensor, for the final re-evaluation
+  int local_map_rebuild_scans = 20;       ///< rebuild a local map after this many new sensor scans
+  int min_local_map_scans = 10;           ///< a sensor with fewer scans is not compared yet
+  bool final_refinement = true;           ///< joint alignment of all stored scans at finalize()
+  size_t max_stored_scans = 60;           ///< per sensor, for the final re-evaluation
   LocalMapBuilderParams local_map;
   SensorPoseFilterParams filter;
   AlignmentParams final_alignment;
-  double confidence_sigma_ref = 0.05; ///< see sensorConfidence()
+  double confidence_sigma_ref = 0.05;  ///< see sensorConfidence()
 };
 
 /** \brief What is known of one sensor. */
 struct SensorStatus {
   SensorConfig config;
   SensorPoseEstimate estimate;  ///< of the filter (state unseen until the first comparison)
-  Pose2 final_pose;         ///< after finalize(): refined against the final trajectory
+  Pose2 final_pose;             ///< after finalize(): refined against the final trajectory
   bool finalized = false;
-  size_t scans = 0;         ///< own scans received
+  size_t scans = 0;  ///< own scans received
   size_t rejected_scans = 0;
   ScanError last_scan_error = ScanError::kOk;
   std::vector<ComparisonRecord> comparisons;
@@ -78,7 +78,8 @@ class MapSharing {
 
   /** \brief One robot scan at its SLAM pose (map frame); runs the comparisons that are due.
    * Returns the indices of the sensors compared. */
-  std::vector<size_t> onRobotScan(double stamp, const Pose2& robot_pose, const std::vector<Point2>& scan_in_base);
+  std::vector<size_t> onRobotScan(double stamp, const Pose2& robot_pose,
+                                  const std::vector<Point2>& scan_in_base);
 
   /** \brief Re-evaluates every visited sensor against the final trajectory (\a pose_at returns
    * false for an unknown stamp): the estimates then hold in the saved map. */
@@ -108,7 +109,11 @@ class MapSharing {
     bool has_last = false;
     Pose2 last_compare_robot;
     double range = 5.0;
-    struct Stored { double stamp; Pose2 robot; std::vector<Point2> scan_in_base; };
+    struct Stored {
+      double stamp;
+      Pose2 robot;
+      std::vector<Point2> scan_in_base;
+    };
     std::vector<Stored> stored;
     explicit Sensor(const LocalMapBuilderParams& lp) : builder(lp) {}
   };
@@ -117,7 +122,8 @@ class MapSharing {
   void initFilter(Sensor& s, size_t index);
   /** Joint alignment of \a world (all stored scans, map frame) from the filter mean and from the
    * most-matched estimate; returns the candidate that scores best and its matched points. */
-  Pose2 bestJointPose(Sensor& s, const LocalMap& map, const std::vector<Point2>& world, int& matched) const;
+  Pose2 bestJointPose(Sensor& s, const LocalMap& map, const std::vector<Point2>& world,
+                      int& matched) const;
 
   MapSharingParams p_;
   std::vector<Sensor> sensors_;

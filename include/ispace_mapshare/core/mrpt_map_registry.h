@@ -18,7 +18,8 @@ class MapTypeError : public std::runtime_error {
 };
 
 /** \brief The map types an ini asks for: every `<name>_count = N` (N > 0) of \a section. */
-std::vector<std::string> requestedMapTypes(const std::string& ini_file, const std::string& section = "MappingApplication");
+std::vector<std::string> requestedMapTypes(const std::string& ini_file,
+                                           const std::string& section = "MappingApplication");
 
 /** \brief Whether MRPT's registry knows a map type name (short or full class name). */
 bool isMapTypeRegistered(const std::string& name);
@@ -28,7 +29,8 @@ std::vector<std::string> registeredMapTypes();
 
 /** \brief Throws MapTypeError naming the first requested but unregistered type, the ini and the
  * library that provides ispace_mapshare's types. */
-void checkRequestedMapTypes(const std::string& ini_file, const std::string& section = "MappingApplication");
+void checkRequestedMapTypes(const std::string& ini_file,
+                            const std::string& section = "MappingApplication");
 
 /** \brief dlopen()s an MRPT plugin library (mrpt::system::loadPluginModule). Throws MapTypeError
  * with the loader's message on failure. */

@@ -14,18 +14,18 @@ namespace ispace_mapshare {
 
 struct AlignmentParams {
   int iterations = 12;
-  double max_distance = 0.5;        ///< correspondences farther than this are ignored (m)
-  double final_max_distance = 0.15; ///< ... shrinking linearly to this at the last iteration
-  double huber = 0.05;              ///< Huber threshold on residuals (m)
-  int min_inliers = 20;             ///< fewer correspondences -> no update
-  double max_step_xy = 0.3;         ///< largest translation per iteration (m)
-  double max_step_yaw = 0.15;       ///< largest rotation per iteration (rad)
+  double max_distance = 0.5;         ///< correspondences farther than this are ignored (m)
+  double final_max_distance = 0.15;  ///< ... shrinking linearly to this at the last iteration
+  double huber = 0.05;               ///< Huber threshold on residuals (m)
+  int min_inliers = 20;              ///< fewer correspondences -> no update
+  double max_step_xy = 0.3;          ///< largest translation per iteration (m)
+  double max_step_yaw = 0.15;        ///< largest rotation per iteration (rad)
 };
 
 struct AlignmentResult {
-  Pose2 pose;          ///< refined sensor pose (world frame)
-  int inliers = 0;     ///< correspondences at the last iteration
-  double rms = 0.0;    ///< RMS residual of the inliers (m)
+  Pose2 pose;        ///< refined sensor pose (world frame)
+  int inliers = 0;   ///< correspondences at the last iteration
+  double rms = 0.0;  ///< RMS residual of the inliers (m)
   bool updated = false;
 };
 

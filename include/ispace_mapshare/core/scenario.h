@@ -32,9 +32,9 @@ struct OdometryConfig {
 };
 
 struct RobotConfig {
-  Pose2 start;                   ///< in the map frame (= the world: map is the robot's start)
-  std::vector<Point2> waypoints; ///< driven in order: turn in place, then straight
-  double speed = 0.4;            ///< m/s
+  Pose2 start;                    ///< in the map frame (= the world: map is the robot's start)
+  std::vector<Point2> waypoints;  ///< driven in order: turn in place, then straight
+  double speed = 0.4;             ///< m/s
   double angular_speed = deg2rad(45.0);  ///< rad/s while turning in place
   Pose2 laser_pose{0.15, 0.0, 0.0};      ///< base_link -> laser
   LaserConfig laser;
@@ -51,9 +51,9 @@ struct PersonConfig {
   std::vector<Point2> waypoints;
   double radius = 0.2;
   double speed = 1.0;
-  bool loop = true;          ///< go back and forth (ping-pong) over the waypoints
-  double start_time = 0.0;   ///< appears at this time (s)
-  double end_time = 1e9;     ///< leaves at this time
+  bool loop = true;         ///< go back and forth (ping-pong) over the waypoints
+  double start_time = 0.0;  ///< appears at this time (s)
+  double end_time = 1e9;    ///< leaves at this time
 };
 
 struct ScenarioConfig {
@@ -81,8 +81,8 @@ void addOccupancyImage(World2D& world, const std::string& image_path, double res
 struct ScenarioEvent {
   enum Type { kOdometry, kRobotScan, kSensorScan, kGroundTruth } type;
   double t = 0.0;
-  Pose2 pose;            ///< kOdometry: odom -> base_link; kGroundTruth: map -> base_link
-  int sensor_index = -1; ///< kSensorScan: index into ScenarioConfig::sensors
+  Pose2 pose;             ///< kOdometry: odom -> base_link; kGroundTruth: map -> base_link
+  int sensor_index = -1;  ///< kSensorScan: index into ScenarioConfig::sensors
   const LaserScan2D* scan = nullptr;  ///< kRobotScan / kSensorScan (valid during the callback)
 };
 
@@ -121,13 +121,13 @@ SimulationStats simulate(const ScenarioConfig& cfg, uint64_t seed,
 /** \brief Parameters of the random-building generator (benchmarks, scaling). */
 struct RandomBuildingParams {
   int sensors = 4;
-  double cell = 8.0;          ///< corridor lattice spacing (m); blocks between corridors
+  double cell = 8.0;  ///< corridor lattice spacing (m); blocks between corridors
   double corridor_width = 2.2;
   int blocks_x = 0, blocks_y = 0;  ///< 0 = chosen from the number of sensors
-  int clutter_per_block = 3;  ///< boxes and pillars along the corridors
+  int clutter_per_block = 3;       ///< boxes and pillars along the corridors
   int people = 4;
-  double guess_error_xy = 1.0;     ///< initial guesses off by up to this (m) ...
-  double guess_error_yaw_deg = 10; ///< ... and this (deg), uniformly
+  double guess_error_xy = 1.0;      ///< initial guesses off by up to this (m) ...
+  double guess_error_yaw_deg = 10;  ///< ... and this (deg), uniformly
   double robot_laser_rate = 20.0;
   double sensor_rate = 10.0;
 };

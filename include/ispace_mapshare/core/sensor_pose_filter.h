@@ -30,7 +30,7 @@ enum class SensorState : uint8_t { kUnseen = 0, kTracking = 1, kConverged = 2 };
 const char* toString(SensorState s);
 
 struct SensorPoseFilterParams {
-  int num_particles = 30;             ///< the paper uses 30
+  int num_particles = 30;  ///< the paper uses 30
   uint64_t seed = 1;
   double slope_sigma = deg2rad(3.0);  ///< std-dev of the slope-difference likelihood (rad)
   double slope_miss_loglik = -2.0;    ///< log-likelihood when the slope cannot be measured
@@ -40,19 +40,19 @@ struct SensorPoseFilterParams {
   /** Outlier floor of the slope log-likelihood (a robust Gaussian): one wrong slope cannot
    * outweigh many matched cells. */
   double slope_outlier_loglik = -4.5;
-  double match_weight = 20.0;         ///< log-likelihood per unit of correspondenceScore()
-  double conflict_weight = 1.0;       ///< a conflicting point cancels this many matched ones
-  bool slope_proposal = false;        ///< rotate each particle by its slope difference first
-  bool refine = true;                 ///< align each particle with the local map (step 2)
+  double match_weight = 20.0;    ///< log-likelihood per unit of correspondenceScore()
+  double conflict_weight = 1.0;  ///< a conflicting point cancels this many matched ones
+  bool slope_proposal = false;   ///< rotate each particle by its slope difference first
+  bool refine = true;            ///< align each particle with the local map (step 2)
   /** Weight a refined particle by prior(refined) / prior(before) (the importance correction
    * of a deterministic move): along a featureless corridor the alignment may slide, and the
    * prior then keeps the particle near the initial guess. */
   bool prior_correction = true;
-  double min_match_ratio = 0.15;      ///< best particle below this -> comparison rejected
-  double jitter_xy = 0.03;            ///< roughening after resampling (m)
-  double jitter_yaw = deg2rad(0.5);   ///< (rad)
-  double injection_ratio = 0.1;       ///< particles redrawn from the prior while not converged
-  double converged_sigma_xy = 0.05;   ///< convergence thresholds on the particle spread
+  double min_match_ratio = 0.15;     ///< best particle below this -> comparison rejected
+  double jitter_xy = 0.03;           ///< roughening after resampling (m)
+  double jitter_yaw = deg2rad(0.5);  ///< (rad)
+  double injection_ratio = 0.1;      ///< particles redrawn from the prior while not converged
+  double converged_sigma_xy = 0.05;  ///< convergence thresholds on the particle spread
   double converged_sigma_yaw = deg2rad(0.5);
   int converged_min_comparisons = 3;  ///< accepted comparisons in a row below the thresholds
   SlopeComparisonParams slope;
@@ -67,15 +67,15 @@ struct Particle {
 
 /** \brief The estimate after the last accepted comparison. */
 struct SensorPoseEstimate {
-  Pose2 mean;                 ///< weighted mean (circular mean for yaw)
-  Pose2 best;                 ///< highest-weight particle
+  Pose2 mean;                                            ///< weighted mean (circular mean for yaw)
+  Pose2 best;                                            ///< highest-weight particle
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();  ///< x, y, yaw (m^2, rad^2)
   SensorState state = SensorState::kUnseen;
-  int comparisons = 0;        ///< comparisons run (accepted or not)
-  int accepted = 0;           ///< accepted comparisons
-  int matched_cells = 0;      ///< matched points of the best particle, last comparison
+  int comparisons = 0;    ///< comparisons run (accepted or not)
+  int accepted = 0;       ///< accepted comparisons
+  int matched_cells = 0;  ///< matched points of the best particle, last comparison
   double match_ratio = 0.0;
-  double slope_diff = 0.0;    ///< slope difference of the best particle (rad); NaN if none
+  double slope_diff = 0.0;  ///< slope difference of the best particle (rad); NaN if none
 };
 
 /** \brief What one comparison did (also kept as history). */

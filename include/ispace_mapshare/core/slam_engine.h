@@ -18,10 +18,10 @@
 namespace ispace_mapshare {
 
 struct SlamEngineParams {
-  std::string ini_file;          ///< MRPT ini ([MappingApplication], [MotionModel])
-  int particles = 0;             ///< overrides sampleSize when > 0
-  uint64_t seed = 1;             ///< MRPT's global random generator is seeded with it
-  double robot_max_range = 5.0;  ///< robot returns beyond this are not used (paper: 5 m)
+  std::string ini_file;                 ///< MRPT ini ([MappingApplication], [MotionModel])
+  int particles = 0;                    ///< overrides sampleSize when > 0
+  uint64_t seed = 1;                    ///< MRPT's global random generator is seeded with it
+  double robot_max_range = 5.0;         ///< robot returns beyond this are not used (paper: 5 m)
   bool distributed_sensor_term = true;  ///< append the distributed-sensor observation when given
   /** Scale of the plugin term set at run time (1 = as in the ini); lets one ini serve the
    * comparison modes. */
@@ -31,8 +31,8 @@ struct SlamEngineParams {
 /** \brief One processed robot scan, for trajectories re-evaluated against the final map. */
 struct ScanRecord {
   double stamp = 0.0;
-  Pose2 odom;        ///< odom -> base_link at the stamp
-  int keyframe = -1; ///< index into the particle paths of the last RBPF step at or before it
+  Pose2 odom;         ///< odom -> base_link at the stamp
+  int keyframe = -1;  ///< index into the particle paths of the last RBPF step at or before it
 };
 
 class SlamEngine {

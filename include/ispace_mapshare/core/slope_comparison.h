@@ -35,8 +35,8 @@ struct SlopeResult {
    * +diff about the sensor origin aligns it with the map, i.e. a sensor pose whose yaw is too
    * large by d gives diff = +d. Only meaningful when ok(). */
   double diff = 0.0;
-  Point2 s1, s2;            ///< scan points paired with p1, p2 (first association, sensor frame)
-  double assoc_dist1 = 0.0; ///< |s1 - p1| at the first association
+  Point2 s1, s2;             ///< scan points paired with p1, p2 (first association, sensor frame)
+  double assoc_dist1 = 0.0;  ///< |s1 - p1| at the first association
   double assoc_dist2 = 0.0;
   /** Largest distance between a representative point and its paired scan point after the
    * last iteration (rotation compensated): large = the pairing is wrong (a representative

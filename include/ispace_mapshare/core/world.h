@@ -20,11 +20,13 @@ struct Circle {
   double r = 0.0;
 };
 
-/** \brief Exact distance along a ray (origin o, unit direction d) to a segment / circle, or +Inf. */
+/** \brief Exact distance along a ray (origin o, unit direction d) to a segment / circle, or +Inf.
+ */
 double raySegment(const Point2& o, double dx, double dy, const Segment& s);
 double rayCircle(const Point2& o, double dx, double dy, const Circle& c);
 
-/** \brief Static geometry with a uniform bucket grid so ray casting stays fast in large buildings. */
+/** \brief Static geometry with a uniform bucket grid so ray casting stays fast in large buildings.
+ */
 class World2D {
  public:
   void addSegment(const Point2& a, const Point2& b);

@@ -27,7 +27,8 @@ constexpr double kSimTimeBase = 1.7e9;
 inline ros::Time toRosTime(double t) { return ros::Time(t); }
 inline double toSec(const ros::Time& t) { return t.toSec(); }
 
-sensor_msgs::LaserScan toROS(const LaserScan2D& s, const std::string& frame, const ros::Time& stamp);
+sensor_msgs::LaserScan toROS(const LaserScan2D& s, const std::string& frame,
+                             const ros::Time& stamp);
 LaserScan2D fromROS(const sensor_msgs::LaserScan& m);
 
 geometry_msgs::Pose toPoseMsg(const Pose2& p);
@@ -43,11 +44,13 @@ Eigen::Matrix3d fromCovariance6(const boost::array<double, 36>& in);
 
 /** \brief A local map as an OccupancyGrid in the sensor frame: 0..100 probabilities, -1 for
  * never observed (map_server's "trinary" is applied by the global map publisher instead). */
-nav_msgs::OccupancyGrid toOccupancyGrid(const LocalMap& m, const std::string& frame, const ros::Time& stamp);
+nav_msgs::OccupancyGrid toOccupancyGrid(const LocalMap& m, const std::string& frame,
+                                        const ros::Time& stamp);
 /** \brief Rebuilds a local map from an OccupancyGrid (static cells at cell centres; any cell
  * with occupancy > 0 counts as hit, so pass the thresholds the sensor unit used). Throws
  * std::invalid_argument for a rotated origin, a zero resolution or a size mismatch. */
-LocalMap::ConstPtr fromOccupancyGrid(const nav_msgs::OccupancyGrid& g, const LocalMapFeatureParams& p = {});
+LocalMap::ConstPtr fromOccupancyGrid(const nav_msgs::OccupancyGrid& g,
+                                     const LocalMapFeatureParams& p = {});
 
 }  // namespace ros_conv
 }  // namespace ispace_mapshare

@@ -59,7 +59,11 @@ class SlamNode {
   Pose2 map_to_odom_;
   bool have_pose_ = false;
   ros::Time last_scan_;
-  struct Shared { SharedSensor s; bool seen = false; Eigen::Matrix3d cov = Eigen::Matrix3d::Identity(); };
+  struct Shared {
+    SharedSensor s;
+    bool seen = false;
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Identity();
+  };
   std::map<int, Shared> shared_;
   nav_msgs::Path path_;
 };

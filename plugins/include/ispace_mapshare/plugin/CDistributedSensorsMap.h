@@ -9,8 +9,8 @@
  */
 #pragma once
 
-#include <mrpt/maps/CMetricMap.h>
 #include <mrpt/config/CLoadableOptions.h>
+#include <mrpt/maps/CMetricMap.h>
 
 #include "ispace_mapshare/core/distributed_sensor_term.h"
 
@@ -22,14 +22,16 @@ class CDistributedSensorsMap : public mrpt::maps::CMetricMap {
  public:
   /** \brief [<prefix>_likelihoodOpts] of the ini. */
   struct TLikelihoodOptions : public mrpt::config::CLoadableOptions {
-    double slope_sigma_deg = 2.0;   ///< slope-difference std-dev (deg)
-    double match_weight = 20.0;     ///< log-likelihood per unit of matched/scan points
+    double slope_sigma_deg = 2.0;  ///< slope-difference std-dev (deg)
+    double match_weight = 20.0;    ///< log-likelihood per unit of matched/scan points
     double slope_miss_loglik = -2.0;
-    int decimation = 2;             ///< every n-th scan point
-    double scale = 1.0;             ///< overall factor on the term (0 disables it)
+    int decimation = 2;  ///< every n-th scan point
+    double scale = 1.0;  ///< overall factor on the term (0 disables it)
 
-    void loadFromConfigFile(const mrpt::config::CConfigFileBase& source, const std::string& section) override;
-    void saveToConfigFile(mrpt::config::CConfigFileBase& target, const std::string& section) const override;
+    void loadFromConfigFile(const mrpt::config::CConfigFileBase& source,
+                            const std::string& section) override;
+    void saveToConfigFile(mrpt::config::CConfigFileBase& target,
+                          const std::string& section) const override;
     DistributedSensorTermParams toTermParams() const;
   } likelihoodOptions;
 
@@ -46,12 +48,13 @@ class CDistributedSensorsMap : public mrpt::maps::CMetricMap {
 
  private:
   void internal_clear() override {}
-  bool internal_insertObservation(const mrpt::obs::CObservation&,
-                                  const std::optional<const mrpt::poses::CPose3D>& = std::nullopt) override {
+  bool internal_insertObservation(
+      const mrpt::obs::CObservation&,
+      const std::optional<const mrpt::poses::CPose3D>& = std::nullopt) override {
     return false;
   }
-  double internal_computeObservationLikelihood(const mrpt::obs::CObservation& obs,
-                                               const mrpt::poses::CPose3D& takenFrom) const override;
+  double internal_computeObservationLikelihood(
+      const mrpt::obs::CObservation& obs, const mrpt::poses::CPose3D& takenFrom) const override;
   bool internal_canComputeObservationLikelihood(const mrpt::obs::CObservation& obs) const override;
 };
 
