@@ -149,6 +149,10 @@ void CDistributedSensorsMap::TLikelihoodOptions::loadFromConfigFile(
   slope_miss_loglik = s.read_double(sec, "slope_miss_loglik", slope_miss_loglik);
   decimation = s.read_int(sec, "decimation", decimation);
   scale = s.read_double(sec, "scale", scale);
+  field_weight = s.read_double(sec, "field_weight", field_weight);
+  field_sigma = s.read_double(sec, "field_sigma", field_sigma);
+  if (!(field_weight >= 0.0) || !(field_sigma > 0.0))
+    THROW_EXCEPTION_FMT("[%s] field_weight=%f must be >= 0 and field_sigma=%f > 0", sec.c_str(), field_weight, field_sigma);
   if (!(slope_sigma_deg > 0.0))
     THROW_EXCEPTION_FMT("[%s] slope_sigma_deg=%f must be > 0", sec.c_str(), slope_sigma_deg);
   if (decimation < 1)
@@ -163,6 +167,8 @@ void CDistributedSensorsMap::TLikelihoodOptions::saveToConfigFile(mrpt::config::
   t.write(sec, "slope_miss_loglik", slope_miss_loglik);
   t.write(sec, "decimation", decimation);
   t.write(sec, "scale", scale);
+  t.write(sec, "field_weight", field_weight);
+  t.write(sec, "field_sigma", field_sigma);
 }
 
 DistributedSensorTermParams CDistributedSensorsMap::TLikelihoodOptions::toTermParams() const {
@@ -171,10 +177,12 @@ DistributedSensorTermParams CDistributedSensorsMap::TLikelihoodOptions::toTermPa
   p.match_weight = match_weight;
   p.slope_miss_loglik = slope_miss_loglik;
   p.decimation = decimation;
+  p.field_weight = field_weight;
+  p.field_sigma = field_sigma;
   return p;
 }
 
-uint8_t CDistributedSensorsMap::serializeGetVersion() const { return 0; }
+uint8_t CDistributedSensorsMap::serializeGetVersion() const { return 1; }
 
 void CDistributedSensorsMap::serializeTo(mrpt::serialization::CArchive& out) const {
   // genericMapParams must travel: particle copies are serialised, and without it
@@ -183,15 +191,17 @@ void CDistributedSensorsMap::serializeTo(mrpt::serialization::CArchive& out) con
   const auto& o = likelihoodOptions;
   out << o.slope_sigma_deg << o.match_weight << o.slope_miss_loglik
       << static_cast<int32_t>(o.decimation) << o.scale;
+  out << o.field_weight << o.field_sigma;  // v1
 }
 
 void CDistributedSensorsMap::serializeFrom(mrpt::serialization::CArchive& in, uint8_t version) {
-  if (version != 0) MRPT_THROW_UNKNOWN_SERIALIZATION_VERSION(version);
+  if (version > 1) MRPT_THROW_UNKNOWN_SERIALIZATION_VERSION(version);
   in >> genericMapParams;
   auto& o = likelihoodOptions;
   int32_t dec;
   in >> o.slope_sigma_deg >> o.match_weight >> o.slope_miss_loglik >> dec >> o.scale;
   o.decimation = dec;
+  if (version >= 1) in >> o.field_weight >> o.field_sigma;
 }
 
 bool CDistributedSensorsMap::internal_canComputeObservationLikelihood(

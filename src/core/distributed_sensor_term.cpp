@@ -6,6 +6,30 @@
 
 namespace ispace_mapshare {
 
+namespace {
+// Mean over the points inside the local map of -0.5 (d / sigma)^2, d = distance to the structure
+// (point-to-line where the static cell has a normal), capped.
+double structureFieldLogLik(const LocalMap& map, const std::vector<Point2>& local, const DistributedSensorTermParams& p) {
+  double sum = 0.0;
+  int n = 0;
+  const double cap = p.field_max_distance;
+  for (const Point2& q : local) {
+    const int idx = map.cellIndex(q);
+    if (idx < 0 || !map.observed(idx)) continue;
+    double d = cap;
+    if (const StaticCell* c = map.nearestStatic(q)) {
+      const double dx = q.x - c->centroid.x, dy = q.y - c->centroid.y;
+      d = (c->normal.x != 0.0 || c->normal.y != 0.0) ? std::fabs(c->normal.x * dx + c->normal.y * dy)
+                                                     : std::hypot(dx, dy);
+      d = std::min(d, cap);
+    }
+    sum += -0.5 * (d / p.field_sigma) * (d / p.field_sigma);
+    ++n;
+  }
+  return n ? sum / n : 0.0;
+}
+}  // namespace
+
 double distributedSensorLogLikelihood(const std::vector<SharedSensor>& sensors,
                                       const std::vector<Point2>& scan_in_base,
                                       const Pose2& robot_pose,
@@ -35,6 +59,7 @@ double distributedSensorLogLikelihood(const std::vector<SharedSensor>& sensors,
     const CorrespondenceResult cr = countCorrespondences(*s.map, local, p.correspondence);
     term += p.match_weight *
             correspondenceScore(cr, local.size(), s.slope_term ? p.conflict_weight : 0.0);
+    if (s.slope_term && p.field_weight > 0.0) term += p.field_weight * structureFieldLogLik(*s.map, local, p);
     ll += s.confidence * term;
   }
   return ll;

@@ -94,6 +94,7 @@ TEST(Plugin, OptionsSurviveParticleCopies) {
   auto m = mm.mapByClass<CDistributedSensorsMap>();
   m->genericMapParams.enableObservationLikelihood = false;
   m->likelihoodOptions.match_weight = 7.0;
+  m->likelihoodOptions.field_weight = 3.0;
   // CMultiMetricMap copies serialise and deserialise the whole map (as every RBPF resampling).
   mrpt::maps::CMultiMetricMap copy;
   copy = mm;
@@ -102,6 +103,7 @@ TEST(Plugin, OptionsSurviveParticleCopies) {
   EXPECT_FALSE(c->genericMapParams.enableObservationLikelihood);
   EXPECT_EQ(c->likelihoodOptions.match_weight, 7.0);
   EXPECT_EQ(c->likelihoodOptions.scale, 2.0);
+  EXPECT_EQ(c->likelihoodOptions.field_weight, 3.0);
   EXPECT_EQ(copy.computeObservationLikelihood(*handObservation(), mrpt::poses::CPose3D()), 0.0);
   c->genericMapParams.enableObservationLikelihood = true;
   mrpt::maps::CMultiMetricMap copy2(copy);

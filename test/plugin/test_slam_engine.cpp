@@ -72,6 +72,31 @@ TEST(SlamEngine, DistributedSensorTermPeaksAtTheTruePose) {
     EXPECT_LE(rad2deg(e.yaw), 5.01) << "sensor " << i;
     std::cout << "sensor " << i << ": peak " << e.xy << " m, " << rad2deg(e.yaw)
               << " deg from the truth\n";
+    // The optional structure-distance term peaks near the truth too (sensor 1 of this scenario:
+    // 0.11 m / 1.5 deg off, a bias of its local map's walls seen at grazing angles; see notes).
+    DistributedSensorTermParams pf = p;
+    pf.match_weight = 0.0;
+    pf.field_weight = 1.0;
+    double ftop = -1e9;
+    Pose2 farg;
+    for (double dx = -0.2; dx <= 0.201; dx += 0.05)
+      for (double dy = -0.2; dy <= 0.201; dy += 0.05)
+        for (double dyaw = -4; dyaw <= 4.01; dyaw += 0.5) {
+          const Pose2 q{rt.x + dx, rt.y + dy, rt.yaw + deg2rad(dyaw)};
+          const double ll = distributedSensorLogLikelihood({s}, pts, q, pf) -
+                            distributedSensorLogLikelihood({s}, pts, q, [&] {
+                              DistributedSensorTermParams z = pf;
+                              z.field_weight = 0.0;
+                              return z;
+                            }());
+          if (ll > ftop) {
+            ftop = ll;
+            farg = q;
+          }
+        }
+    const PoseError fe = poseError(farg, rt);
+    EXPECT_LE(fe.xy, 0.15) << "structure term, sensor " << i;
+    EXPECT_LE(rad2deg(fe.yaw), 2.01) << "structure term, sensor " << i;
     // And a sensor with no confidence adds nothing.
     SharedSensor off = s;
     off.confidence = 0.0;

@@ -29,6 +29,12 @@ struct DistributedSensorTermParams {
   double slope_sigma = deg2rad(2.0);  ///< std-dev of the slope-difference likelihood (rad)
   double match_weight = 20.0;         ///< log-likelihood per unit of correspondenceScore()
   double conflict_weight = 1.0;
+  /** Weight of a structure-distance term (0 = the paper's terms only): the mean over points of
+   * -0.5 (d / field_sigma)^2, d the point-to-structure distance capped at field_max_distance.
+   * Sharper than the matched-cell count at 100 mm cells, in yaw especially. Proposed mode only. */
+  double field_weight = 0.0;
+  double field_sigma = 0.05;
+  double field_max_distance = 0.3;
   double slope_miss_loglik = -2.0;          ///< when the slope cannot be measured
   double slope_max_pairing_distance = 0.3;  ///< farther = wrong pairing = unmeasured (m)
   double slope_outlier_loglik = -4.5;       ///< robust floor of the slope term

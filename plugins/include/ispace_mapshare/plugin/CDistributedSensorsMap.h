@@ -27,6 +27,8 @@ class CDistributedSensorsMap : public mrpt::maps::CMetricMap {
     double slope_miss_loglik = -2.0;
     int decimation = 2;  ///< every n-th scan point
     double scale = 1.0;  ///< overall factor on the term (0 disables it)
+    double field_weight = 0.0;  ///< structure-distance term weight (0 = the paper's terms only)
+    double field_sigma = 0.05;  ///< its std-dev (m)
 
     void loadFromConfigFile(const mrpt::config::CConfigFileBase& source,
                             const std::string& section) override;
