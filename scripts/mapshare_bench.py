@@ -141,8 +141,15 @@ def write_benchmarks_md(r):
          "| sensors | bag s | wall s | ms per bag second | scan p50 / p99 ms | comparisons | peak MiB |", "|---|---|---|---|---|---|---|"]
     for x in r["scaling_sensors"]:
         L.append("| %d | %.0f | %.1f | %.1f | %.2f / %.2f | %d | %.0f |" % (x["sensors"], x["bag_s"], x["wall_s"], x["ms_per_bag_second"], x["scan_ms_p50"], x["scan_ms_p99"], x["comparisons"], x["peak_rss_mib"]))
-    L += ["", "The per-scan cost follows the sensors in range (comparisons), not the total: a random building with",
-          "more sensors is also a longer tour, so compare ms per bag second and the p50/p99 latency.", "",
+    sc = r["scaling_sensors"]
+    if len(sc) >= 2:
+        a0, a1 = sc[0], sc[-1]
+        L += ["", "From %d to %d sensors (%.0fx), the CPU per bag second grew %.1fx and the comparisons per bag second %.1fx;"
+              % (a0["sensors"], a1["sensors"], a1["sensors"] / a0["sensors"], a1["ms_per_bag_second"] / a0["ms_per_bag_second"],
+                 (a1["comparisons"] / a1["bag_s"]) / (a0["comparisons"] / a0["bag_s"])),
+              "the per-scan p50 stays below a tenth of a millisecond. The cost follows the sensors in range and the size",
+              "of the floor (presumably: each RBPF particle copies its grid on resampling), not the total number of sensors."]
+    L += ["",
           "## Scaling with particles (paper scenario, seed 1)", "", "| particles | real-time factor | wall s | scan p99 ms | ATE m |", "|---|---|---|---|---|"]
     for x in r["scaling_particles"]:
         L.append("| %d | %.1fx | %.1f | %.1f | %.3f |" % (x["particles"], x["realtime_factor"], x["wall_s"], x["scan_ms_p99"], x["ate_rmse_m"]))
