@@ -44,5 +44,19 @@ bool lookupPose2(const tf2_ros::Buffer& tf, const std::string& target, const std
   }
 }
 
+bool prepareRobotScan(const sensor_msgs::LaserScan& msg, const tf2_ros::Buffer& tf,
+                      const std::string& fixed_frame, const std::string& base_frame,
+                      LaserScan2D& scan, Pose2& base_in_fixed, Pose2& laser_on_base,
+                      std::string& why) {
+  scan = ros_conv::fromROS(msg);
+  const ScanError e = validateScan(scan);
+  if (e != ScanError::kOk) {
+    why = std::string("invalid scan: ") + toString(e);
+    return false;
+  }
+  return lookupPose2(tf, fixed_frame, base_frame, msg.header.stamp, base_in_fixed, why) &&
+         lookupPose2(tf, base_frame, msg.header.frame_id, msg.header.stamp, laser_on_base, why);
+}
+
 }  // namespace ros_util
 }  // namespace ispace_mapshare

@@ -140,17 +140,11 @@ void SensorPoseNode::onLocalMap(size_t i, const nav_msgs::OccupancyGrid::ConstPt
 }
 
 void SensorPoseNode::onRobotScan(const sensor_msgs::LaserScan::ConstPtr& msg) {
-  const LaserScan2D scan = ros_conv::fromROS(*msg);
-  const ScanError e = validateScan(scan);
-  if (e != ScanError::kOk) {
-    ROS_WARN_THROTTLE(10.0, "sensor_pose_node: dropping robot scan: %s", toString(e));
-    return;
-  }
+  LaserScan2D scan;
   Pose2 robot, laser;
-  std::string err;
-  if (!lookupPose2(*tf_, map_frame_, base_frame_, msg->header.stamp, robot, err) ||
-      !lookupPose2(*tf_, base_frame_, msg->header.frame_id, msg->header.stamp, laser, err)) {
-    ROS_WARN_THROTTLE(10.0, "sensor_pose_node: %s; robot scan dropped", err.c_str());
+  std::string why;
+  if (!prepareRobotScan(*msg, *tf_, map_frame_, base_frame_, scan, robot, laser, why)) {
+    ROS_WARN_THROTTLE(10.0, "sensor_pose_node: robot scan dropped: %s", why.c_str());
     return;
   }
   const auto pts = scanToPoints(scan, laser, robot_max_range_);

@@ -140,17 +140,11 @@ std::vector<SharedSensor> SlamNode::sensorsNear(const Pose2& robot) const {
 }
 
 void SlamNode::onScan(const sensor_msgs::LaserScan::ConstPtr& msg) {
-  const LaserScan2D scan = ros_conv::fromROS(*msg);
-  const ScanError e = validateScan(scan);
-  if (e != ScanError::kOk) {
-    ROS_WARN_THROTTLE(10.0, "mapshare_slam_node: dropping scan: %s", toString(e));
-    return;
-  }
+  LaserScan2D scan;
   Pose2 odom, laser;
-  std::string err;
-  if (!lookupPose2(*tf_, odom_frame_, base_frame_, msg->header.stamp, odom, err) ||
-      !lookupPose2(*tf_, base_frame_, msg->header.frame_id, msg->header.stamp, laser, err)) {
-    ROS_WARN_THROTTLE(10.0, "mapshare_slam_node: %s; scan dropped", err.c_str());
+  std::string why;
+  if (!prepareRobotScan(*msg, *tf_, odom_frame_, base_frame_, scan, odom, laser, why)) {
+    ROS_WARN_THROTTLE(10.0, "mapshare_slam_node: scan dropped: %s", why.c_str());
     return;
   }
   last_scan_ = ros::Time::now();

@@ -1,6 +1,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <functional>
+#include <limits>
 
 #include "ispace_mapshare/core/local_map_builder.h"
 #include "ispace_mapshare/core/mrpt_map_registry.h"
@@ -12,6 +14,23 @@ using namespace ispace_mapshare;
 namespace {
 const std::string kIni =
     std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/slam_pioneer_hokuyo.ini";
+// The pose of a grid around \a c (+-xy_half in steps, +-yaw_half deg in steps) where f peaks.
+Pose2 argmaxAround(const Pose2& c, double xy_half, double xy_step, double yaw_half_deg,
+                   double yaw_step_deg, const std::function<double(const Pose2&)>& f) {
+  double top = -std::numeric_limits<double>::max();
+  Pose2 arg = c;
+  for (double dx = -xy_half; dx <= xy_half + 1e-9; dx += xy_step)
+    for (double dy = -xy_half; dy <= xy_half + 1e-9; dy += xy_step)
+      for (double dyaw = -yaw_half_deg; dyaw <= yaw_half_deg + 1e-9; dyaw += yaw_step_deg) {
+        const Pose2 q{c.x + dx, c.y + dy, c.yaw + deg2rad(dyaw)};
+        const double v = f(q);
+        if (v > top) {
+          top = v;
+          arg = q;
+        }
+      }
+  return arg;
+}
 }  // namespace
 
 // The term must pull a robot particle towards the pose that agrees with the sensors: built from
@@ -42,18 +61,9 @@ TEST(SlamEngine, DistributedSensorTermPeaksAtTheTruePose) {
     const auto pts = scanToPoints(robot_scans[best].second, cfg.robot.laser_pose, 5.0);
     DistributedSensorTermParams p;
     p.decimation = 1;
-    double top = -1e9;
-    Pose2 arg;
-    for (double dx = -0.3; dx <= 0.301; dx += 0.05)
-      for (double dy = -0.3; dy <= 0.301; dy += 0.05)
-        for (double dyaw = -8; dyaw <= 8.01; dyaw += 1) {
-          const Pose2 q{rt.x + dx, rt.y + dy, rt.yaw + deg2rad(dyaw)};
-          const double ll = distributedSensorLogLikelihood({s}, pts, q, p);
-          if (ll > top) {
-            top = ll;
-            arg = q;
-          }
-        }
+    const Pose2 arg = argmaxAround(rt, 0.3, 0.05, 8.0, 1.0, [&](const Pose2& q) {
+      return distributedSensorLogLikelihood({s}, pts, q, p);
+    });
     const PoseError e = poseError(arg, rt);
     auto explain = [&](const Pose2& q) {
       std::vector<Point2> local;
@@ -67,7 +77,7 @@ TEST(SlamEngine, DistributedSensorTermPeaksAtTheTruePose) {
     };
     SCOPED_TRACE("at the truth: " + explain(rt) + "; at the peak: " + explain(arg));
     // Position is sharp; in yaw the matched-cell count at 100 mm cells is flat over a few
-    // degrees (sensor 1 of the paper scenario peaks 4 deg off): known, see the issue notes.
+    // degrees (sensor 1 of the paper scenario peaks 2 deg off): known, see the issue notes.
     EXPECT_LE(e.xy, 0.075) << "sensor " << i;
     EXPECT_LE(rad2deg(e.yaw), 5.01) << "sensor " << i;
     std::cout << "sensor " << i << ": peak " << e.xy << " m, " << rad2deg(e.yaw)
@@ -77,23 +87,12 @@ TEST(SlamEngine, DistributedSensorTermPeaksAtTheTruePose) {
     DistributedSensorTermParams pf = p;
     pf.match_weight = 0.0;
     pf.field_weight = 1.0;
-    double ftop = -1e9;
-    Pose2 farg;
-    for (double dx = -0.2; dx <= 0.201; dx += 0.05)
-      for (double dy = -0.2; dy <= 0.201; dy += 0.05)
-        for (double dyaw = -4; dyaw <= 4.01; dyaw += 0.5) {
-          const Pose2 q{rt.x + dx, rt.y + dy, rt.yaw + deg2rad(dyaw)};
-          const double ll = distributedSensorLogLikelihood({s}, pts, q, pf) -
-                            distributedSensorLogLikelihood({s}, pts, q, [&] {
-                              DistributedSensorTermParams z = pf;
-                              z.field_weight = 0.0;
-                              return z;
-                            }());
-          if (ll > ftop) {
-            ftop = ll;
-            farg = q;
-          }
-        }
+    DistributedSensorTermParams without_field = pf;
+    without_field.field_weight = 0.0;
+    const Pose2 farg = argmaxAround(rt, 0.2, 0.05, 4.0, 0.5, [&](const Pose2& q) {
+      return distributedSensorLogLikelihood({s}, pts, q, pf) -
+             distributedSensorLogLikelihood({s}, pts, q, without_field);
+    });
     const PoseError fe = poseError(farg, rt);
     EXPECT_LE(fe.xy, 0.15) << "structure term, sensor " << i;
     EXPECT_LE(rad2deg(fe.yaw), 2.01) << "structure term, sensor " << i;
