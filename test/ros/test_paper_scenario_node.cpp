@@ -53,6 +53,16 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
   auto s2 = nh.subscribe<SensorEstimateArray>(
       "/sensor_pose_node/sensors", 1,
       [&](const SensorEstimateArray::ConstPtr& m) { f.sensors = m; });
+  // The sensor units' own local maps (local_map_node), latched in each sensor's frame.
+  std::map<std::string, int> unit_maps;
+  std::vector<ros::Subscriber> unit_subs;
+  for (const auto& [id, pose] : truth) {
+    const std::string ns = "/sensor_" + std::to_string(id);
+    unit_subs.push_back(nh.subscribe<nav_msgs::OccupancyGrid>(
+        ns + "/local_map", 1, [&unit_maps, ns](const nav_msgs::OccupancyGrid::ConstPtr& m) {
+          if (m->header.frame_id == ns.substr(1) && !m->data.empty()) ++unit_maps[ns];
+        }));
+  }
   auto s3 = nh.subscribe<nav_msgs::OccupancyGrid>(
       "/map", 1, [&](const nav_msgs::OccupancyGrid::ConstPtr& m) {
         f.have_map = m->info.width > 0 && !m->data.empty();
@@ -81,6 +91,9 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
     ros::WallDuration(0.1).sleep();
   }
   EXPECT_TRUE(f.have_map) << "/map was never published";
+  for (const auto& [id, pose] : truth)
+    EXPECT_GT(unit_maps["/sensor_" + std::to_string(id)], 0)
+        << "no local map from the unit of sensor " << id;
   ASSERT_TRUE(f.sensors) << "/sensor_pose_node/sensors was never published";
   EXPECT_TRUE(tf.canTransform("map", "odom", ros::Time(0))) << "no map -> odom";
 
