@@ -157,11 +157,10 @@ std::vector<size_t> MapSharing::onRobotScan(double stamp, const Pose2& robot,
     if (s.stored.size() < p_.max_stored_scans) s.stored.push_back({stamp, robot, scan_in_base});
     if (rec.accepted && p_.final_refinement && p_.mode != MapSharingMode::kCountOnly) {
       // The live estimate: all stored scans at the robot poses of their time, jointly.
-      std::vector<Point2> all, tmp;
-      for (const auto& st : s.stored) {
-        transformPoints(st.robot, st.scan_in_base, tmp);
-        all.insert(all.end(), tmp.begin(), tmp.end());
-      }
+      const std::vector<Point2> all = storedScansInMap(s, [](const Sensor::Stored& st, Pose2& rp) {
+        rp = st.robot;
+        return true;
+      });
       int matched = 0;
       s.status.live_pose = bestJointPose(s, *map, all, matched);
       s.status.has_live_pose = true;
@@ -197,6 +196,18 @@ Pose2 MapSharing::bestJointPose(Sensor& s, const LocalMap& map, const std::vecto
   return best;
 }
 
+std::vector<Point2> MapSharing::storedScansInMap(
+    const Sensor& s, const std::function<bool(const Sensor::Stored&, Pose2&)>& pose_of) const {
+  std::vector<Point2> world, tmp;
+  for (const auto& st : s.stored) {
+    Pose2 rp;
+    if (!pose_of(st, rp)) continue;
+    transformPoints(rp, st.scan_in_base, tmp);
+    world.insert(world.end(), tmp.begin(), tmp.end());
+  }
+  return world;
+}
+
 void MapSharing::finalize(const std::function<bool(double, Pose2&)>& pose_at) {
   for (Sensor& s : sensors_) {
     if (!s.filter || s.status.estimate.accepted == 0) continue;
@@ -207,13 +218,8 @@ void MapSharing::finalize(const std::function<bool(double, Pose2&)>& pose_at) {
       // aligned jointly with the local map from two candidates: the filter's mean and the
       // estimate at the comparison with the most matched cells (the paper's estimator). The
       // candidate whose alignment scores best over all scans wins.
-      std::vector<Point2> world, tmp, local;
-      for (const auto& st : s.stored) {
-        Pose2 rp;
-        if (!pose_at(st.stamp, rp)) continue;
-        transformPoints(rp, st.scan_in_base, tmp);
-        world.insert(world.end(), tmp.begin(), tmp.end());
-      }
+      const std::vector<Point2> world = storedScansInMap(
+          s, [&pose_at](const Sensor::Stored& st, Pose2& rp) { return pose_at(st.stamp, rp); });
       if (!world.empty()) {
         int matched = 0;
         est = bestJointPose(s, *map, world, matched);

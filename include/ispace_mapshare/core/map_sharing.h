@@ -120,6 +120,10 @@ class MapSharing {
   LocalMap::ConstPtr currentMap(const Sensor& s) const;
   Pose2 currentPose(const Sensor& s) const;
   void initFilter(Sensor& s, size_t index);
+  /** All stored robot scans of \a s in the map frame, each placed by \a pose_of (skipped when it
+   * returns false). */
+  std::vector<Point2> storedScansInMap(
+      const Sensor& s, const std::function<bool(const Sensor::Stored&, Pose2&)>& pose_of) const;
   /** Joint alignment of \a world (all stored scans, map frame) from the filter mean and from the
    * most-matched estimate; returns the candidate that scores best and its matched points. */
   Pose2 bestJointPose(Sensor& s, const LocalMap& map, const std::vector<Point2>& world,
