@@ -48,6 +48,9 @@ add_library(ispace_mapshare_core
   src/core/distributed_sensor_term.cpp
   src/core/map_sharing.cpp
   src/core/evaluation.cpp
+  src/core/sensor.cpp
+  src/core/map_io.cpp
+  src/core/trajectory_io.cpp
 )
 target_include_directories(ispace_mapshare_core PUBLIC include ${EIGEN3_INCLUDE_DIR})
 target_link_libraries(ispace_mapshare_core PUBLIC yaml-cpp)
@@ -105,13 +108,7 @@ set_target_properties(slam_node_exe PROPERTIES OUTPUT_NAME mapshare_slam_node)
 add_executable(mapshare_simulate src/tools/simulate_main.cpp)
 target_link_libraries(mapshare_simulate ispace_mapshare_ros)
 
-# ---------------------------------------------------------------------------------------------
-# Tools
-add_executable(mapshare_core_demo src/tools/core_demo_main.cpp src/tools/synthetic_scene.cpp)
-target_include_directories(mapshare_core_demo PRIVATE src/tools)
-target_link_libraries(mapshare_core_demo ispace_mapshare_core)
-
-install(TARGETS ispace_mapshare_core ispace_mapshare_mrpt_registry ispace_mapshare_mrpt_plugin ispace_mapshare_slam ispace_mapshare_ros mapshare_core_demo mapshare_simulate mapshare_replay
+install(TARGETS ispace_mapshare_core ispace_mapshare_mrpt_registry ispace_mapshare_mrpt_plugin ispace_mapshare_slam ispace_mapshare_ros mapshare_simulate mapshare_replay
   local_map_node_exe sensor_pose_node_exe slam_node_exe
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}

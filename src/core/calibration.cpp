@@ -100,16 +100,6 @@ std::vector<SensorConfig> loadSensorsYaml(const std::string& path) {
   return parseSensorsYaml(text, path);
 }
 
-bool parseSensorState(const std::string& s, SensorState& out) {
-  for (SensorState st : {SensorState::kUnseen, SensorState::kTracking, SensorState::kConverged}) {
-    if (s == toString(st)) {
-      out = st;
-      return true;
-    }
-  }
-  return false;
-}
-
 std::string calibrationToYaml(const Calibration& c) {
   std::ostringstream o;
   o << std::setprecision(10);

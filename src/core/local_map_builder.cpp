@@ -5,7 +5,6 @@
 #include <cstring>
 #include <stdexcept>
 
-#include "ispace_mapshare/core/calibration.h"
 
 namespace ispace_mapshare {
 
@@ -108,7 +107,7 @@ void putVec(std::string& b, const std::vector<T>& v) {
 }
 }  // namespace
 
-void LocalMapBuilder::save(const std::string& path) const {
+std::string LocalMapBuilder::serialize() const {
   std::string b(kMagic, 8);
   put(b, geom_.resolution);
   put(b, p_.max_range);
@@ -121,11 +120,10 @@ void LocalMapBuilder::save(const std::string& path) const {
   putVec(b, sum_y_);
   putVec(b, sum_n_);
   putVec(b, observed_);
-  writeFileAtomic(path, b);
+  return b;
 }
 
-void LocalMapBuilder::load(const std::string& path) {
-  const std::string b = readFile(path);
+void LocalMapBuilder::deserialize(const std::string& b, const std::string& path) {
   size_t off = 0;
   auto take = [&](void* dst, size_t n) {
     if (off + n > b.size()) throw std::runtime_error("local map file '" + path + "' is truncated");

@@ -7,18 +7,6 @@
 
 namespace ispace_mapshare {
 
-const char* toString(SensorState s) {
-  switch (s) {
-    case SensorState::kUnseen:
-      return "unseen";
-    case SensorState::kTracking:
-      return "tracking";
-    case SensorState::kConverged:
-      return "converged";
-  }
-  return "unknown";
-}
-
 SensorPoseFilter::SensorPoseFilter(const SensorPoseFilterParams& p) : p_(p), rng_(p.seed) {
   if (p_.num_particles < 1)
     throw std::invalid_argument("SensorPoseFilter: num_particles must be >= 1");

@@ -2,6 +2,7 @@
 
 #include <fstream>
 
+#include "ispace_mapshare/core/map_io.h"
 #include "ispace_mapshare/ros/conversions.h"
 #include "ispace_mapshare/ros/node_common.h"
 
@@ -14,7 +15,7 @@ LocalMapNode::LocalMapNode(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), p
 LocalMapNode::~LocalMapNode() {
   if (builder_ && !map_file_.empty() && builder_->scanCount() > 0) {
     try {
-      builder_->save(map_file_);
+      saveLocalMapCounts(*builder_, map_file_);
     } catch (const std::exception& e) {
       ROS_ERROR("local_map_node: cannot save the local map to '%s': %s", map_file_.c_str(),
                 e.what());
@@ -47,7 +48,7 @@ bool LocalMapNode::init() {
   builder_ = std::make_unique<LocalMapBuilder>(p);
   if (!map_file_.empty() && std::ifstream(map_file_).good()) {
     try {
-      builder_->load(map_file_);
+      loadLocalMapCounts(*builder_, map_file_);
       ROS_INFO("local_map_node: loaded %zu scans of local map from '%s'", builder_->scanCount(),
                map_file_.c_str());
     } catch (const std::exception& e) {
@@ -101,7 +102,7 @@ void LocalMapNode::publish(const ros::TimerEvent&) {
 void LocalMapNode::save(const ros::TimerEvent&) {
   if (builder_->scanCount() == 0) return;
   try {
-    builder_->save(map_file_);
+    saveLocalMapCounts(*builder_, map_file_);
   } catch (const std::exception& e) {
     ROS_ERROR_THROTTLE(60.0, "local_map_node: cannot save the local map to '%s': %s",
                        map_file_.c_str(), e.what());

@@ -14,6 +14,7 @@
 #include <map>
 
 #include "ispace_mapshare/core/evaluation.h"
+#include "ispace_mapshare/core/map_io.h"
 #include "ispace_mapshare/core/mrpt_map_registry.h"
 #include "ispace_mapshare/core/slam_engine.h"
 #include "ispace_mapshare/ros/conversions.h"

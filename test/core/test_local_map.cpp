@@ -2,6 +2,7 @@
 
 #include "ispace_mapshare/core/calibration.h"
 #include "ispace_mapshare/core/local_map_builder.h"
+#include "ispace_mapshare/core/map_io.h"
 #include "synthetic_scene.h"
 
 using namespace ispace_mapshare;
@@ -182,9 +183,9 @@ TEST(LocalMapBuilder, SaveAndLoadKeepTheMap) {
   for (int k = 0; k < 10; ++k)
     a.insertScan(simulateScan(w, {0.3, 0.3, 0.7}, synthetic::fixedSensorSpec(), &rng));
   const std::string path = "/tmp/ispace_mapshare_test_local_map.bin";
-  a.save(path);
+  saveLocalMapCounts(a, path);
   LocalMapBuilder b;
-  b.load(path);
+  loadLocalMapCounts(b, path);
   EXPECT_EQ(b.scanCount(), 10u);
   const auto ma = a.build(), mb = b.build();
   EXPECT_EQ(ma->staticCells().size(), mb->staticCells().size());
@@ -193,11 +194,11 @@ TEST(LocalMapBuilder, SaveAndLoadKeepTheMap) {
   LocalMapBuilderParams other;
   other.resolution = 0.05;
   LocalMapBuilder c(other);
-  EXPECT_THROW(c.load(path), std::runtime_error);
+  EXPECT_THROW(loadLocalMapCounts(c, path), std::runtime_error);
   writeFileAtomic(path, readFile(path).substr(0, 100));
-  EXPECT_THROW(b.load(path), std::runtime_error);
+  EXPECT_THROW(loadLocalMapCounts(b, path), std::runtime_error);
   EXPECT_EQ(b.scanCount(), 10u);
   writeFileAtomic(path, "hello");
-  EXPECT_THROW(b.load(path), std::runtime_error);
-  EXPECT_THROW(b.load("/nonexistent/map.bin"), std::runtime_error);
+  EXPECT_THROW(loadLocalMapCounts(b, path), std::runtime_error);
+  EXPECT_THROW(loadLocalMapCounts(b, "/nonexistent/map.bin"), std::runtime_error);
 }

@@ -11,17 +11,9 @@
 #include "ispace_mapshare/core/calibration.h"
 #include "ispace_mapshare/core/grid_map.h"
 #include "ispace_mapshare/core/map_sharing.h"
+#include "ispace_mapshare/core/trajectory_io.h"
 
 namespace ispace_mapshare {
-
-using TimedPose = std::pair<double, Pose2>;
-
-/** \brief ground_truth.yaml: {sensors: [{id, pose: {x, y, yaw_deg}}]}. */
-std::map<int, Pose2> loadGroundTruthSensors(const std::string& path);
-/** \brief TUM trajectory "t x y z qx qy qz qw" (comments with #). Throws ConfigError naming the
- * line. */
-std::vector<TimedPose> loadTum(const std::string& path);
-std::string toTum(const std::vector<TimedPose>& traj);
 
 /** \brief RMSE of position over poses of \a est whose stamp has a ground truth within \a tol s. */
 struct TrajectoryError {

@@ -1,5 +1,5 @@
 /** \file
- * \brief A global occupancy grid (map frame) and its map_server I/O (PGM + YAML, trinary).
+ * \brief A global occupancy grid (map frame) and map_server's trinary interpretation of it.
  */
 #pragma once
 
@@ -28,10 +28,5 @@ struct MapServerThresholds {
 
 /** \brief Trinary value as map_server publishes it: 100 occupied, 0 free, -1 unknown. */
 int trinary(float p, const MapServerThresholds& t = {});
-
-/** \brief Writes \a prefix.pgm and \a prefix.yaml exactly as map_server's map_saver does
- * (trinary: 0 occupied, 254 free, 205 unknown; image path relative). Atomic. */
-void saveMapServerMap(const GridMap& m, const std::string& prefix,
-                      const MapServerThresholds& t = {});
 
 }  // namespace ispace_mapshare

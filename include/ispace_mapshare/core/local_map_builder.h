@@ -52,11 +52,12 @@ class LocalMapBuilder {
   const LocalMapBuilderParams& params() const { return p_; }
   void clear();
 
-  /** \brief Saves the accumulated counts (binary, atomic) so a restarted unit keeps its map. */
-  void save(const std::string& path) const;
-  /** \brief Loads counts saved by save(); throws std::runtime_error naming the file if it is
-   * unreadable, truncated or was built with another grid (resolution / range). */
-  void load(const std::string& path);
+  /** \brief The accumulated counts as bytes (so a restarted unit keeps its map; files: io). */
+  std::string serialize() const;
+  /** \brief Restores counts from serialize()'s bytes; throws std::runtime_error naming \a source
+   * if they are truncated, not a local map or of another grid (resolution / size). The builder
+   * is unchanged on error. */
+  void deserialize(const std::string& bytes, const std::string& source);
 
  private:
   LocalMapBuilderParams p_;

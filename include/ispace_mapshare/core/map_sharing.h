@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-#include "ispace_mapshare/core/calibration.h"
+#include "ispace_mapshare/core/sensor.h"
 #include "ispace_mapshare/core/distributed_sensor_term.h"
 #include "ispace_mapshare/core/local_map_builder.h"
 #include "ispace_mapshare/core/sensor_pose_filter.h"

@@ -22,12 +22,10 @@
 #include "ispace_mapshare/core/geometry.h"
 #include "ispace_mapshare/core/local_map.h"
 #include "ispace_mapshare/core/scan_alignment.h"
+#include "ispace_mapshare/core/sensor.h"
 #include "ispace_mapshare/core/slope_comparison.h"
 
 namespace ispace_mapshare {
-
-enum class SensorState : uint8_t { kUnseen = 0, kTracking = 1, kConverged = 2 };
-const char* toString(SensorState s);
 
 struct SensorPoseFilterParams {
   int num_particles = 30;  ///< the paper uses 30

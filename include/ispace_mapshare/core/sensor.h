@@ -1,0 +1,50 @@
+/** \file
+ * \brief What describes one fixed sensor, one type per role: SensorConfig (what the user
+ * configured: the input) and CalibrationEntry (what was estimated: the output, as saved).
+ */
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "ispace_mapshare/core/geometry.h"
+
+namespace ispace_mapshare {
+
+/** \brief Where a sensor's estimate stands (numbering as in SensorEstimate.msg). */
+enum class SensorState : uint8_t { kUnseen = 0, kTracking = 1, kConverged = 2 };
+const char* toString(SensorState s);
+/** \brief Parses a state name ("unseen", "tracking", "converged"). */
+bool parseSensorState(const std::string& s, SensorState& out);
+
+/** \brief One fixed sensor as configured by the user. */
+struct SensorConfig {
+  int id = 0;
+  std::string frame;       ///< tf frame, no leading '/'
+  std::string scan_topic;  ///< its LaserScan topic
+  bool has_initial_pose = false;
+  Pose2 initial_pose;                ///< map frame (yaw in rad)
+  double sigma_xy = 0.5;             ///< initial uncertainty (m)
+  double sigma_yaw = deg2rad(10.0);  ///< (rad)
+  double monitoring_range = 0.0;     ///< m; 0 = the scan's range_max
+};
+
+/** \brief One calibrated sensor. */
+struct CalibrationEntry {
+  int id = 0;
+  std::string frame;
+  Pose2 pose;
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();  ///< x, y, yaw in m and rad
+  int matched_cells = 0;
+  double slope_diff_deg = 0.0;  ///< NaN if never measured
+  SensorState state = SensorState::kUnseen;
+};
+
+struct Calibration {
+  std::string frame_id = "map";
+  std::vector<CalibrationEntry> sensors;
+};
+
+}  // namespace ispace_mapshare
