@@ -2,7 +2,7 @@
 
 #include <fstream>
 
-#include "ispace_mapshare/core/map_io.h"
+#include "ispace_mapshare/io/map_io.h"
 #include "ispace_mapshare/ros/conversions.h"
 #include "ispace_mapshare/ros/node_common.h"
 

@@ -7,7 +7,7 @@
 #include <cmath>
 
 #include "ispace_mapshare/SensorEstimateArray.h"
-#include "ispace_mapshare/core/calibration.h"
+#include "ispace_mapshare/io/calibration.h"
 #include "ispace_mapshare/ros/conversions.h"
 #include "ispace_mapshare/ros/node_common.h"
 

@@ -5,8 +5,8 @@
 #include <nav_msgs/MapMetaData.h>
 
 #include "ispace_mapshare/core/local_map_builder.h"
-#include "ispace_mapshare/core/map_io.h"
-#include "ispace_mapshare/core/mrpt_map_registry.h"
+#include "ispace_mapshare/io/map_io.h"
+#include "ispace_mapshare/slam/mrpt_map_registry.h"
 #include "ispace_mapshare/ros/conversions.h"
 #include "ispace_mapshare/ros/node_common.h"
 

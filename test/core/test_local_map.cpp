@@ -1,9 +1,9 @@
 #include <gtest/gtest.h>
 
-#include "ispace_mapshare/core/calibration.h"
+#include "ispace_mapshare/io/calibration.h"
 #include "ispace_mapshare/core/local_map_builder.h"
-#include "ispace_mapshare/core/map_io.h"
-#include "synthetic_scene.h"
+#include "ispace_mapshare/io/map_io.h"
+#include "fixtures/synthetic_scene.h"
 
 using namespace ispace_mapshare;
 

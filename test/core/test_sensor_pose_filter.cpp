@@ -1,7 +1,7 @@
 #include <gtest/gtest.h>
 
 #include "ispace_mapshare/core/sensor_pose_filter.h"
-#include "synthetic_scene.h"
+#include "fixtures/synthetic_scene.h"
 
 using namespace ispace_mapshare;
 

@@ -3,7 +3,7 @@
 #include <cmath>
 
 #include "ispace_mapshare/core/slope_comparison.h"
-#include "synthetic_scene.h"
+#include "fixtures/synthetic_scene.h"
 
 using namespace ispace_mapshare;
 

@@ -9,8 +9,8 @@
 #include <cmath>
 
 #include "ispace_mapshare/core/local_map_builder.h"
-#include "ispace_mapshare/core/scenario.h"
-#include "ispace_mapshare/core/slam_engine.h"
+#include "ispace_mapshare/sim/scenario.h"
+#include "ispace_mapshare/slam/slam_engine.h"
 #include "ispace_mapshare/plugin/CDistributedSensorsMap.h"
 #include "ispace_mapshare/plugin/CObservationDistributedSensors.h"
 

@@ -2,7 +2,7 @@
 // missing, and that mrpt::system::loadPluginModule() brings the map type in.
 #include <gtest/gtest.h>
 
-#include "ispace_mapshare/core/mrpt_map_registry.h"
+#include "ispace_mapshare/slam/mrpt_map_registry.h"
 
 using namespace ispace_mapshare;
 

@@ -5,7 +5,7 @@
 #include <limits>
 
 #include "ispace_mapshare/core/local_map_builder.h"
-#include "ispace_mapshare/core/world.h"
+#include "ispace_mapshare/sim/world.h"
 #include "ispace_mapshare/ros/conversions.h"
 
 using namespace ispace_mapshare;

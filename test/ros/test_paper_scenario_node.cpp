@@ -14,8 +14,8 @@
 #include <set>
 
 #include "ispace_mapshare/SensorEstimateArray.h"
-#include "ispace_mapshare/core/calibration.h"
-#include "ispace_mapshare/core/evaluation.h"
+#include "ispace_mapshare/io/calibration.h"
+#include "ispace_mapshare/eval/evaluation.h"
 #include "ispace_mapshare/ros/conversions.h"
 
 using namespace ispace_mapshare;

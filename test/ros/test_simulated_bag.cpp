@@ -10,7 +10,7 @@
 #include <map>
 #include <string>
 
-#include "ispace_mapshare/core/calibration.h"
+#include "ispace_mapshare/io/calibration.h"
 #include "ispace_mapshare/core/laser_scan.h"
 #include "ispace_mapshare/ros/conversions.h"
 

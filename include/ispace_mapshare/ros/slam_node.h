@@ -22,8 +22,8 @@
 #include <string>
 
 #include "ispace_mapshare/SensorEstimateArray.h"
-#include "ispace_mapshare/core/calibration.h"
-#include "ispace_mapshare/core/slam_engine.h"
+#include "ispace_mapshare/io/calibration.h"
+#include "ispace_mapshare/slam/slam_engine.h"
 
 namespace ispace_mapshare {
 

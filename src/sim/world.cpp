@@ -1,4 +1,4 @@
-#include "ispace_mapshare/core/world.h"
+#include "ispace_mapshare/sim/world.h"
 
 #include <algorithm>
 #include <cmath>

@@ -2,7 +2,7 @@
 
 #include <cmath>
 
-#include "ispace_mapshare/core/scenario.h"
+#include "ispace_mapshare/sim/scenario.h"
 
 using namespace ispace_mapshare;
 

@@ -1,4 +1,4 @@
-#include "ispace_mapshare/ros/simulate_tool.h"
+#include "ispace_mapshare/ros/tools/simulate_tool.h"
 
 #include <geometry_msgs/PoseStamped.h>
 #include <rosbag/bag.h>
@@ -14,7 +14,7 @@
 #include <sstream>
 #include <string>
 
-#include "ispace_mapshare/core/scenario.h"
+#include "ispace_mapshare/sim/scenario.h"
 #include "ispace_mapshare/ros/bag_layout.h"
 #include "ispace_mapshare/ros/conversions.h"
 

@@ -1,3 +1,3 @@
-#include "ispace_mapshare/ros/simulate_tool.h"
+#include "ispace_mapshare/ros/tools/simulate_tool.h"
 
 int main(int argc, char** argv) { return ispace_mapshare::runSimulateTool(argc, argv); }

@@ -1,4 +1,4 @@
-#include "yaml_util.h"
+#include "ispace_mapshare/io/yaml_util.h"
 
 #include <cmath>
 

@@ -1,4 +1,4 @@
-#include "ispace_mapshare/core/scenario.h"
+#include "ispace_mapshare/sim/scenario.h"
 
 #include <algorithm>
 #include <cmath>
@@ -6,7 +6,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 
-#include "yaml_util.h"
+#include "ispace_mapshare/io/yaml_util.h"
 
 namespace ispace_mapshare {
 

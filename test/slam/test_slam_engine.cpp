@@ -5,9 +5,9 @@
 #include <limits>
 
 #include "ispace_mapshare/core/local_map_builder.h"
-#include "ispace_mapshare/core/mrpt_map_registry.h"
-#include "ispace_mapshare/core/scenario.h"
-#include "ispace_mapshare/core/slam_engine.h"
+#include "ispace_mapshare/slam/mrpt_map_registry.h"
+#include "ispace_mapshare/sim/scenario.h"
+#include "ispace_mapshare/slam/slam_engine.h"
 
 using namespace ispace_mapshare;
 

@@ -1,3 +1,3 @@
-#include "ispace_mapshare/ros/replay_tool.h"
+#include "ispace_mapshare/ros/tools/replay_tool.h"
 
 int main(int argc, char** argv) { return ispace_mapshare::runReplayTool(argc, argv); }

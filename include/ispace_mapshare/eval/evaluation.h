@@ -8,10 +8,10 @@
 #include <string>
 #include <vector>
 
-#include "ispace_mapshare/core/calibration.h"
+#include "ispace_mapshare/io/calibration.h"
 #include "ispace_mapshare/core/grid_map.h"
 #include "ispace_mapshare/core/map_sharing.h"
-#include "ispace_mapshare/core/trajectory_io.h"
+#include "ispace_mapshare/io/trajectory_io.h"
 
 namespace ispace_mapshare {
 

@@ -1,4 +1,4 @@
-#include "ispace_mapshare/ros/replay_tool.h"
+#include "ispace_mapshare/ros/tools/replay_tool.h"
 
 #include <rosbag/bag.h>
 #include <rosbag/view.h>
@@ -13,10 +13,10 @@
 #include <iostream>
 #include <map>
 
-#include "ispace_mapshare/core/evaluation.h"
-#include "ispace_mapshare/core/map_io.h"
-#include "ispace_mapshare/core/mrpt_map_registry.h"
-#include "ispace_mapshare/core/slam_engine.h"
+#include "ispace_mapshare/eval/evaluation.h"
+#include "ispace_mapshare/io/map_io.h"
+#include "ispace_mapshare/slam/mrpt_map_registry.h"
+#include "ispace_mapshare/slam/slam_engine.h"
 #include "ispace_mapshare/ros/conversions.h"
 
 namespace ispace_mapshare {

@@ -9,7 +9,7 @@
 #include <iomanip>
 #include <sstream>
 
-#include "ispace_mapshare/core/calibration.h"
+#include "ispace_mapshare/io/calibration.h"
 
 using namespace ispace_mapshare;
 

@@ -1,10 +1,10 @@
-#include "ispace_mapshare/core/map_io.h"
+#include "ispace_mapshare/io/map_io.h"
 
 #include <cmath>
 #include <iomanip>
 #include <sstream>
 
-#include "ispace_mapshare/core/calibration.h"
+#include "ispace_mapshare/io/calibration.h"
 
 namespace ispace_mapshare {
 

@@ -1,6 +1,6 @@
-#include "ispace_mapshare/core/calibration.h"
+#include "ispace_mapshare/io/calibration.h"
 
-#include "yaml_util.h"
+#include "ispace_mapshare/io/yaml_util.h"
 
 #include <fcntl.h>
 #include <sys/stat.h>

@@ -1,4 +1,6 @@
-// Private helpers for reading YAML with errors that name the key and the value.
+/** \file
+ * \brief Helpers for reading YAML with errors that name the key and the value (io and sim).
+ */
 #pragma once
 
 #include <yaml-cpp/yaml.h>
@@ -6,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "ispace_mapshare/core/calibration.h"
+#include "ispace_mapshare/io/calibration.h"
 
 namespace ispace_mapshare {
 namespace yaml_util {

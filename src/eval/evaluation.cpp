@@ -1,6 +1,6 @@
-#include "ispace_mapshare/core/evaluation.h"
+#include "ispace_mapshare/eval/evaluation.h"
 
-#include "ispace_mapshare/core/trajectory_io.h"
+#include "ispace_mapshare/io/trajectory_io.h"
 
 #include <algorithm>
 #include <cmath>
@@ -9,11 +9,9 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
-#include "yaml_util.h"
 
 namespace ispace_mapshare {
 
-using namespace yaml_util;
 
 TrajectoryError trajectoryError(const std::vector<TimedPose>& est,
                                 const std::vector<TimedPose>& truth, double tol) {

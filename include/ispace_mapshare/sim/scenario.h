@@ -12,9 +12,9 @@
 #include <string>
 #include <vector>
 
-#include "ispace_mapshare/core/calibration.h"
+#include "ispace_mapshare/io/calibration.h"
 #include "ispace_mapshare/core/laser_scan.h"
-#include "ispace_mapshare/core/world.h"
+#include "ispace_mapshare/sim/world.h"
 
 namespace ispace_mapshare {
 

@@ -1,4 +1,4 @@
-#include "ispace_mapshare/core/slam_engine.h"
+#include "ispace_mapshare/slam/slam_engine.h"
 
 #include <mrpt/config/CConfigFile.h>
 #include <mrpt/maps/CMultiMetricMap.h>
@@ -14,7 +14,7 @@
 
 #include <cmath>
 
-#include "ispace_mapshare/core/mrpt_map_registry.h"
+#include "ispace_mapshare/slam/mrpt_map_registry.h"
 #include "ispace_mapshare/plugin/CDistributedSensorsMap.h"
 #include "ispace_mapshare/plugin/CObservationDistributedSensors.h"
 

@@ -1,10 +1,10 @@
-#include "ispace_mapshare/core/trajectory_io.h"
+#include "ispace_mapshare/io/trajectory_io.h"
 
 #include <cmath>
 #include <iomanip>
 #include <sstream>
 
-#include "yaml_util.h"
+#include "ispace_mapshare/io/yaml_util.h"
 
 namespace ispace_mapshare {
 

@@ -1,4 +1,4 @@
-#include "ispace_mapshare/core/mrpt_map_registry.h"
+#include "ispace_mapshare/slam/mrpt_map_registry.h"
 
 #include <mrpt/config/CConfigFile.h>
 #include <mrpt/maps/TMetricMapTypesRegistry.h>
