@@ -38,6 +38,7 @@ catkin_package(
 # src/core: the paper's algorithms. Eigen only: no ROS, no OpenCV, no YAML, no simulator.
 add_library(ispace_mapshare_core
   src/core/cell_correspondence.cpp
+  src/core/comparison.cpp
   src/core/distributed_sensor_term.cpp
   src/core/grid_map.cpp
   src/core/laser_scan.cpp

@@ -173,9 +173,9 @@ void CDistributedSensorsMap::TLikelihoodOptions::saveToConfigFile(mrpt::config::
 
 DistributedSensorTermParams CDistributedSensorsMap::TLikelihoodOptions::toTermParams() const {
   DistributedSensorTermParams p;
-  p.slope_sigma = deg2rad(slope_sigma_deg);
-  p.match_weight = match_weight;
-  p.slope_miss_loglik = slope_miss_loglik;
+  p.comparison.slope_sigma = deg2rad(slope_sigma_deg);
+  p.comparison.match_weight = match_weight;
+  p.comparison.slope_miss_loglik = slope_miss_loglik;
   p.decimation = decimation;
   p.field_weight = field_weight;
   p.field_sigma = field_sigma;

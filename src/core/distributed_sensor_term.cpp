@@ -48,17 +48,9 @@ double distributedSensorLogLikelihood(const std::vector<SharedSensor>& sensors,
       const Point2& q = scan_in_base[i];
       local.push_back({T.x + c * q.x - sn * q.y, T.y + sn * q.x + c * q.y});
     }
-    double term = 0.0;
-    if (s.slope_term) {
-      const SlopeResult sr = compareSlope(s.map->representativePoints(), local, p.slope);
-      term = sr.ok() && sr.final_assoc_dist <= p.slope_max_pairing_distance
-                 ? std::max(p.slope_outlier_loglik,
-                            -0.5 * (sr.diff / p.slope_sigma) * (sr.diff / p.slope_sigma))
-                 : p.slope_miss_loglik;
-    }
-    const CorrespondenceResult cr = countCorrespondences(*s.map, local, p.correspondence);
-    term += p.match_weight *
-            correspondenceScore(cr, local.size(), s.slope_term ? p.conflict_weight : 0.0);
+    ComparisonParams cp = p.comparison;
+    cp.count_only = cp.count_only || !s.slope_term;
+    double term = compareScan(*s.map, local, cp).loglik;
     if (s.slope_term && p.field_weight > 0.0) term += p.field_weight * structureFieldLogLik(*s.map, local, p);
     ll += s.confidence * term;
   }

@@ -33,8 +33,7 @@ MapSharing::MapSharing(const std::vector<SensorConfig>& sensors, const MapSharin
     // The paper's conventional matching: the count of matched cells is the only likelihood.
     p_.filter.slope_proposal = false;
     p_.filter.refine = false;
-    p_.filter.slope_sigma = 1e9;
-    p_.filter.slope_miss_loglik = 0.0;
+    p_.filter.comparison.count_only = true;
   }
   sensors_.reserve(sensors.size());
   for (const auto& c : sensors) {
@@ -185,8 +184,9 @@ Pose2 MapSharing::bestJointPose(Sensor& s, const LocalMap& map, const std::vecto
         a.updated && a.pose.isFinite() && std::hypot(a.pose.x - c.x, a.pose.y - c.y) < 0.5 ? a.pose
                                                                                            : c;
     transformPoints(cand.inverse(), world, local);
-    const CorrespondenceResult cr = countCorrespondences(map, local, p_.filter.correspondence);
-    const double score = correspondenceScore(cr, world.size(), p_.filter.conflict_weight);
+    const CorrespondenceResult cr =
+        countCorrespondences(map, local, p_.filter.comparison.correspondence);
+    const double score = correspondenceScore(cr, world.size(), p_.filter.comparison.conflict_weight);
     if (score > best_score) {
       best_score = score;
       best = cand;

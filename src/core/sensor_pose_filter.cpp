@@ -72,22 +72,17 @@ double SensorPoseFilter::priorLogDensity(const Pose2& x) const {
   return -0.5 * (dx * dx + dy * dy + dyaw * dyaw);
 }
 
-double SensorPoseFilter::slopeLogLik(const SlopeResult& s) const {
-  if (!s.ok() || s.final_assoc_dist > p_.slope_max_pairing_distance) return p_.slope_miss_loglik;
-  return std::max(p_.slope_outlier_loglik,
-                  -0.5 * (s.diff / p_.slope_sigma) * (s.diff / p_.slope_sigma));
-}
-
 double SensorPoseFilter::evaluate(const LocalMap& map, const std::vector<Point2>& world,
                                   Particle& pt, std::vector<Point2>& local, int& matched,
                                   double& ratio, double& slope) {
-  const RepresentativePoints& rep = map.representativePoints();
   transformPoints(pt.pose.inverse(), world, local);
   double ll = 0.0;
-  SlopeResult s = compareSlope(rep, local, p_.slope);
+  // The slope before any move: recorded, and the proposal's rotation.
+  const SlopeResult s = compareSlope(map.representativePoints(), local, p_.comparison.slope);
   slope = s.ok() ? s.diff : std::numeric_limits<double>::quiet_NaN();
   const Pose2 before = pt.pose;
-  if (s.ok() && p_.slope_proposal && s.final_assoc_dist <= p_.slope_max_pairing_distance) {
+  if (s.ok() && p_.slope_proposal &&
+      s.final_assoc_dist <= p_.comparison.slope_max_pairing_distance) {
     // Rotate the particle about itself by the measured slope difference (the scan then agrees).
     pt.pose.yaw = wrapAngle(pt.pose.yaw - s.diff);
   }
@@ -97,15 +92,12 @@ double SensorPoseFilter::evaluate(const LocalMap& map, const std::vector<Point2>
   }
   if (p_.slope_proposal || p_.refine) {
     transformPoints(pt.pose.inverse(), world, local);
-    s = compareSlope(rep, local, p_.slope);
     if (p_.prior_correction) ll += priorLogDensity(pt.pose) - priorLogDensity(before);
   }
-  ll += slopeLogLik(s);
-  const CorrespondenceResult c = countCorrespondences(map, local, p_.correspondence);
-  matched = c.matched_points;
-  ratio = c.ratio;
-  ll += p_.match_weight * correspondenceScore(c, world.size(), p_.conflict_weight);
-  return ll;
+  const Comparison cmp = compareScan(map, local, p_.comparison);
+  matched = cmp.cells.matched_points;
+  ratio = cmp.cells.ratio;
+  return ll + cmp.loglik;
 }
 
 ComparisonRecord SensorPoseFilter::update(const LocalMap& map, const std::vector<Point2>& world,
@@ -176,24 +168,13 @@ ComparisonRecord SensorPoseFilter::update(const LocalMap& map, const std::vector
 }
 
 void SensorPoseFilter::computeEstimate() {
-  double sx = 0, sy = 0, sc = 0, ss = 0, sw = 0;
-  for (const auto& pt : particles_) {
-    const double w = std::exp(pt.log_w);
-    sx += w * pt.pose.x;
-    sy += w * pt.pose.y;
-    sc += w * std::cos(pt.pose.yaw);
-    ss += w * std::sin(pt.pose.yaw);
-    sw += w;
+  std::vector<Pose2> poses(particles_.size());
+  std::vector<double> w(particles_.size());
+  for (size_t i = 0; i < particles_.size(); ++i) {
+    poses[i] = particles_[i].pose;
+    w[i] = std::exp(particles_[i].log_w);
   }
-  Pose2 m{sx / sw, sy / sw, std::atan2(ss, sc)};
-  Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
-  for (const auto& pt : particles_) {
-    const double w = std::exp(pt.log_w) / sw;
-    const Eigen::Vector3d d(pt.pose.x - m.x, pt.pose.y - m.y, wrapAngle(pt.pose.yaw - m.yaw));
-    C += w * d * d.transpose();
-  }
-  est_.mean = m;
-  est_.covariance = C;
+  est_.mean = weightedPoseMean(poses, w, &est_.covariance);
 }
 
 void SensorPoseFilter::resample() {

@@ -151,25 +151,12 @@ std::vector<Pose2> SlamEngine::particlePoses() const {
 
 Eigen::Matrix3d SlamEngine::poseCovariance() const {
   const auto& parts = impl_->rbpf->mapPDF.m_particles;
-  const auto poses = particlePoses();
   double mx = std::numeric_limits<double>::lowest();
   for (const auto& pt : parts) mx = std::max(mx, pt.log_w);
   std::vector<double> w(parts.size());
-  double sw = 0, x = 0, y = 0, c = 0, s = 0;
-  for (size_t i = 0; i < parts.size(); ++i) {
-    w[i] = std::exp(parts[i].log_w - mx);
-    sw += w[i];
-    x += w[i] * poses[i].x;
-    y += w[i] * poses[i].y;
-    c += w[i] * std::cos(poses[i].yaw);
-    s += w[i] * std::sin(poses[i].yaw);
-  }
-  const Pose2 m{x / sw, y / sw, std::atan2(s, c)};
-  Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
-  for (size_t i = 0; i < parts.size(); ++i) {
-    const Eigen::Vector3d d(poses[i].x - m.x, poses[i].y - m.y, wrapAngle(poses[i].yaw - m.yaw));
-    C += (w[i] / sw) * d * d.transpose();
-  }
+  for (size_t i = 0; i < parts.size(); ++i) w[i] = std::exp(parts[i].log_w - mx);
+  Eigen::Matrix3d C;
+  weightedPoseMean(particlePoses(), w, &C);
   return C;
 }
 

@@ -2,6 +2,7 @@
 
 #include <cmath>
 
+#include "ispace_mapshare/core/comparison.h"
 #include "ispace_mapshare/core/slope_comparison.h"
 #include "fixtures/synthetic_scene.h"
 
@@ -136,4 +137,50 @@ TEST(SlopeComparison, HandComputedAngle) {
   EXPECT_NEAR(r.diff, -std::atan2(0.2, 2.0), 1e-12);
   EXPECT_NEAR(r.assoc_dist1, 0.1, 1e-12);
   EXPECT_NEAR(r.assoc_dist2, 0.3, 1e-12);
+}
+
+// The one comparison likelihood: count_only is the matched-cell count alone, the full
+// comparison adds the robust slope term and penalises conflicts.
+TEST(Comparison, CountOnlyIsTheMatchedCountAndTheFullOneAddsTheSlope) {
+  const World2D w = synthetic::lShapedRoom();
+  const Pose2 sensor{0.3, 0.3, 0.7};
+  const auto map = synthetic::buildLocalMap(w, sensor, 40, 3, false);
+  std::mt19937_64 rng(5);
+  const auto world = synthetic::robotScanWorld(w, {2.0, 2.0, 0.3}, rng);
+  std::vector<Point2> local;
+  transformPoints(sensor.inverse(), world, local);
+  ComparisonParams p;
+  p.match_weight = 10.0;
+  const Comparison full = compareScan(*map, local, p);
+  ASSERT_TRUE(full.slope.ok());
+  EXPECT_NEAR(full.loglik, slopeLogLikelihood(full.slope, p) +
+                               10.0 * correspondenceScore(full.cells, local.size(), 1.0), 1e-9);
+  p.count_only = true;
+  const Comparison count = compareScan(*map, local, p);
+  EXPECT_FALSE(count.slope.ok());
+  EXPECT_EQ(count.cells.matched_points, full.cells.matched_points);
+  EXPECT_NEAR(count.loglik, 10.0 * full.cells.matched_points / double(local.size()), 1e-9);
+  // The slope term: Gaussian near zero, floored for outliers, a miss for a wrong pairing.
+  p.count_only = false;
+  SlopeResult s = full.slope;
+  s.final_assoc_dist = 0.0;
+  s.diff = 0.0;
+  EXPECT_DOUBLE_EQ(slopeLogLikelihood(s, p), 0.0);
+  s.diff = p.slope_sigma;
+  EXPECT_NEAR(slopeLogLikelihood(s, p), -0.5, 1e-12);
+  s.diff = 1.0;
+  EXPECT_DOUBLE_EQ(slopeLogLikelihood(s, p), p.slope_outlier_loglik);
+  s.final_assoc_dist = p.slope_max_pairing_distance + 0.01;
+  EXPECT_DOUBLE_EQ(slopeLogLikelihood(s, p), p.slope_miss_loglik);
+}
+
+TEST(Geometry, WeightedPoseMeanIsCircularInYaw) {
+  const std::vector<Pose2> poses{{0, 0, kPi - 0.1}, {2, 0, -kPi + 0.1}, {1, 3, kPi}};
+  Eigen::Matrix3d C;
+  const Pose2 m = weightedPoseMean(poses, {1.0, 1.0, 0.0}, &C);
+  EXPECT_NEAR(m.x, 1.0, 1e-12);
+  EXPECT_NEAR(m.y, 0.0, 1e-12);
+  EXPECT_NEAR(std::fabs(m.yaw), kPi, 1e-9);  // not 0: the mean of +-(pi - 0.1) wraps
+  EXPECT_NEAR(C(0, 0), 1.0, 1e-12);
+  EXPECT_NEAR(C(2, 2), 0.01, 1e-9);
 }

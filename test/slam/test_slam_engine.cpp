@@ -68,8 +68,8 @@ TEST(SlamEngine, DistributedSensorTermPeaksAtTheTruePose) {
     auto explain = [&](const Pose2& q) {
       std::vector<Point2> local;
       transformPoints(sp.inverse().compose(q), pts, local);
-      const SlopeResult sr = compareSlope(s.map->representativePoints(), local, p.slope);
-      const CorrespondenceResult cr = countCorrespondences(*s.map, local, p.correspondence);
+      const SlopeResult sr = compareSlope(s.map->representativePoints(), local, p.comparison.slope);
+      const CorrespondenceResult cr = countCorrespondences(*s.map, local, p.comparison.correspondence);
       return "slope " + std::to_string(rad2deg(sr.diff)) + " deg (pairing " +
              std::to_string(sr.final_assoc_dist) + " m), matched " +
              std::to_string(cr.matched_points) + ", conflicts " +
@@ -85,7 +85,7 @@ TEST(SlamEngine, DistributedSensorTermPeaksAtTheTruePose) {
     // The optional structure-distance term peaks near the truth too (sensor 1 of this scenario:
     // 0.11 m / 1.5 deg off, a bias of its local map's walls seen at grazing angles; see notes).
     DistributedSensorTermParams pf = p;
-    pf.match_weight = 0.0;
+    pf.comparison.match_weight = 0.0;
     pf.field_weight = 1.0;
     DistributedSensorTermParams without_field = pf;
     without_field.field_weight = 0.0;

@@ -9,10 +9,9 @@
 #include <Eigen/Core>
 #include <vector>
 
-#include "ispace_mapshare/core/cell_correspondence.h"
+#include "ispace_mapshare/core/comparison.h"
 #include "ispace_mapshare/core/geometry.h"
 #include "ispace_mapshare/core/local_map.h"
-#include "ispace_mapshare/core/slope_comparison.h"
 
 namespace ispace_mapshare {
 
@@ -26,21 +25,22 @@ struct SharedSensor {
 };
 
 struct DistributedSensorTermParams {
-  double slope_sigma = deg2rad(2.0);  ///< std-dev of the slope-difference likelihood (rad)
-  double match_weight = 20.0;         ///< log-likelihood per unit of correspondenceScore()
-  double conflict_weight = 1.0;
+  /** The comparison (as in the sensor filters, sharper slope by default); a sensor whose
+   * slope_term is false is compared with count_only set. */
+  ComparisonParams comparison = defaultComparison();
   /** Weight of a structure-distance term (0 = the paper's terms only): the mean over points of
    * -0.5 (d / field_sigma)^2, d the point-to-structure distance capped at field_max_distance.
    * Sharper than the matched-cell count at 100 mm cells, in yaw especially. Proposed mode only. */
   double field_weight = 0.0;
   double field_sigma = 0.05;
   double field_max_distance = 0.3;
-  double slope_miss_loglik = -2.0;          ///< when the slope cannot be measured
-  double slope_max_pairing_distance = 0.3;  ///< farther = wrong pairing = unmeasured (m)
-  double slope_outlier_loglik = -4.5;       ///< robust floor of the slope term
-  int decimation = 2;                       ///< use every n-th scan point (cost vs accuracy)
-  SlopeComparisonParams slope;
-  CorrespondenceParams correspondence;
+  int decimation = 2;  ///< use every n-th scan point (cost vs accuracy)
+
+  static ComparisonParams defaultComparison() {
+    ComparisonParams c;
+    c.slope_sigma = deg2rad(2.0);
+    return c;
+  }
 };
 
 /** \brief The log-likelihood added to a robot particle at \a robot_pose (map frame), from its

@@ -3,6 +3,7 @@
  */
 #pragma once
 
+#include <Eigen/Core>
 #include <cmath>
 #include <vector>
 
@@ -60,6 +61,29 @@ inline void transformPoints(const Pose2& T, const std::vector<Point2>& in,
   for (size_t i = 0; i < in.size(); ++i) {
     out[i] = {T.x + c * in[i].x - s * in[i].y, T.y + s * in[i].x + c * in[i].y};
   }
+}
+
+/** \brief Weighted mean of poses (circular mean for yaw) and, if \a cov is given, their
+ * weighted covariance over (x, y, yaw). Weights need not be normalised; their sum must be > 0. */
+inline Pose2 weightedPoseMean(const std::vector<Pose2>& poses, const std::vector<double>& w,
+                              Eigen::Matrix3d* cov = nullptr) {
+  double sx = 0, sy = 0, sc = 0, ss = 0, sw = 0;
+  for (size_t i = 0; i < poses.size(); ++i) {
+    sx += w[i] * poses[i].x;
+    sy += w[i] * poses[i].y;
+    sc += w[i] * std::cos(poses[i].yaw);
+    ss += w[i] * std::sin(poses[i].yaw);
+    sw += w[i];
+  }
+  const Pose2 m{sx / sw, sy / sw, std::atan2(ss, sc)};
+  if (cov) {
+    cov->setZero();
+    for (size_t i = 0; i < poses.size(); ++i) {
+      const Eigen::Vector3d d(poses[i].x - m.x, poses[i].y - m.y, wrapAngle(poses[i].yaw - m.yaw));
+      *cov += (w[i] / sw) * d * d.transpose();
+    }
+  }
+  return m;
 }
 
 /** \brief Position and heading error between two poses. */

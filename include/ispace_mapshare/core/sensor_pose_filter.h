@@ -18,28 +18,18 @@
 #include <random>
 #include <vector>
 
-#include "ispace_mapshare/core/cell_correspondence.h"
+#include "ispace_mapshare/core/comparison.h"
 #include "ispace_mapshare/core/geometry.h"
 #include "ispace_mapshare/core/local_map.h"
 #include "ispace_mapshare/core/scan_alignment.h"
 #include "ispace_mapshare/core/sensor.h"
-#include "ispace_mapshare/core/slope_comparison.h"
 
 namespace ispace_mapshare {
 
 struct SensorPoseFilterParams {
   int num_particles = 30;  ///< the paper uses 30
   uint64_t seed = 1;
-  double slope_sigma = deg2rad(3.0);  ///< std-dev of the slope-difference likelihood (rad)
-  double slope_miss_loglik = -2.0;    ///< log-likelihood when the slope cannot be measured
-  /** A slope whose pairing stays farther than this (m) after rotation compensation is a wrong
-   * pairing: it counts as unmeasured (paper §III.b: the two points "may not be correct"). */
-  double slope_max_pairing_distance = 0.3;
-  /** Outlier floor of the slope log-likelihood (a robust Gaussian): one wrong slope cannot
-   * outweigh many matched cells. */
-  double slope_outlier_loglik = -4.5;
-  double match_weight = 20.0;    ///< log-likelihood per unit of correspondenceScore()
-  double conflict_weight = 1.0;  ///< a conflicting point cancels this many matched ones
+  ComparisonParams comparison;  ///< the likelihood of one comparison (shared with the term)
   bool slope_proposal = false;   ///< rotate each particle by its slope difference first
   bool refine = true;            ///< align each particle with the local map (step 2)
   /** Weight a refined particle by prior(refined) / prior(before) (the importance correction
@@ -53,8 +43,6 @@ struct SensorPoseFilterParams {
   double converged_sigma_xy = 0.05;  ///< convergence thresholds on the particle spread
   double converged_sigma_yaw = deg2rad(0.5);
   int converged_min_comparisons = 3;  ///< accepted comparisons in a row below the thresholds
-  SlopeComparisonParams slope;
-  CorrespondenceParams correspondence;
   AlignmentParams alignment;
 };
 
@@ -113,7 +101,6 @@ class SensorPoseFilter {
                   std::vector<Point2>& scratch, int& matched, double& ratio, double& slope);
   void computeEstimate();
   double priorLogDensity(const Pose2& x) const;
-  double slopeLogLik(const SlopeResult& s) const;
   void resample();
   Pose2 drawPrior();
 
