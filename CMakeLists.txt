@@ -21,7 +21,7 @@ find_package(mrpt-maps REQUIRED)
 find_package(mrpt-slam REQUIRED)
 find_package(mrpt-ros1bridge REQUIRED)
 
-add_message_files(FILES SensorEstimate.msg SensorEstimateArray.msg)
+add_message_files(FILES LocalMapData.msg SensorEstimate.msg SensorEstimateArray.msg)
 add_service_files(FILES ResetSensor.srv)
 generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 
@@ -89,8 +89,10 @@ add_library(ispace_mapshare_ros
   src/ros/conversions.cpp
   src/ros/local_map_node.cpp
   src/ros/node_common.cpp
+  src/ros/robot_step.cpp
   src/ros/sensor_pose_node.cpp
-  src/ros/slam_node.cpp)
+  src/ros/slam_node.cpp
+  src/ros/visualization.cpp)
 target_include_directories(ispace_mapshare_ros PUBLIC ${catkin_INCLUDE_DIRS})
 target_link_libraries(ispace_mapshare_ros PUBLIC ispace_mapshare_slam ispace_mapshare_io ${catkin_LIBRARIES})
 target_compile_definitions(ispace_mapshare_ros PRIVATE ISPACE_MAPSHARE_SHARE_DIR="${PROJECT_SOURCE_DIR}")
@@ -174,7 +176,14 @@ if(CATKIN_ENABLE_TESTING)
             --seed 1 --robot-rate 10 --sensor-rate 5 --dropout 0.01 --out ${TEST_SIM_DIR} > /dev/null
     DEPENDS mapshare_simulate ${PROJECT_SOURCE_DIR}/config/scenarios/paper_corridor.yaml
     COMMENT "Simulating the paper scenario for the rostests")
-  add_custom_target(ispace_mapshare_test_bag DEPENDS ${TEST_SIM_DIR}/scenario.bag)
+  add_custom_command(OUTPUT ${TEST_SIM_DIR}/replay/calibration.yaml
+    COMMAND $<TARGET_FILE:mapshare_replay> --bag ${TEST_SIM_DIR}/scenario.bag
+            --sensors ${PROJECT_SOURCE_DIR}/test/fixtures/paper_sensors_with_phantoms.yaml
+            --seed 1 --no-figures --quiet --out ${TEST_SIM_DIR}/replay
+    DEPENDS mapshare_replay ${TEST_SIM_DIR}/scenario.bag
+    COMMENT "Replaying the rostest bag with mapshare_replay (the nodes must agree with it)")
+  add_custom_target(ispace_mapshare_test_bag DEPENDS ${TEST_SIM_DIR}/scenario.bag
+    ${TEST_SIM_DIR}/replay/calibration.yaml)
   catkin_add_executable_with_gtest(test_paper_scenario_node test/ros/test_paper_scenario_node.cpp)
   target_link_libraries(test_paper_scenario_node ispace_mapshare_ros ispace_mapshare_eval ${GTEST_LIBRARIES})
   add_dependencies(test_paper_scenario_node ispace_mapshare_test_bag local_map_node_exe sensor_pose_node_exe slam_node_exe)

@@ -11,3 +11,9 @@ uint32 comparisons                          # comparisons run so far
 uint32 matched_cells                        # robot scan points on occupied local-map cells, last comparison
 float32 match_ratio                         # matched_cells / robot scan points inside the local map
 float32 slope_diff_deg                      # slope difference at the estimate, last comparison (NaN if none)
+# What the robot's particle filter uses for this sensor (decided once, by the companion's core;
+# the SLAM node selects the sensors in range with it and adds the plugin term).
+geometry_msgs/Pose term_pose                # the filter's best particle (the paper's choice)
+float64 term_confidence                     # in [0, 1]; 0 = the sensor does not pull the robot
+bool term_slope                             # false = matched cells only (mode count_only)
+float64 monitoring_range                    # m

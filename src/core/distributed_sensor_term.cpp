@@ -57,6 +57,15 @@ double distributedSensorLogLikelihood(const std::vector<SharedSensor>& sensors,
   return ll;
 }
 
+std::vector<SharedSensor> sensorsInRange(const std::vector<SharedSensor>& all,
+                                         const Pose2& robot) {
+  std::vector<SharedSensor> out;
+  for (const SharedSensor& s : all)
+    if (s.map && s.confidence > 0.0 && std::hypot(robot.x - s.pose.x, robot.y - s.pose.y) <= s.range)
+      out.push_back(s);
+  return out;
+}
+
 double sensorConfidence(const Eigen::Matrix3d& cov, bool seen, double sigma_ref, double lever) {
   if (!seen || !cov.allFinite()) return 0.0;
   const double v = std::max(0.0, cov(0, 0)) + std::max(0.0, cov(1, 1)) +

@@ -55,8 +55,14 @@ ScanError MapSharing::addSensorScan(size_t i, const LaserScan2D& scan) {
   if (e != ScanError::kOk) {
     ++s.status.rejected_scans;
     s.status.last_scan_error = e;
-  } else {
-    ++s.status.scans;
+    return e;
+  }
+  ++s.status.scans;
+  const size_t n = s.builder.scanCount();
+  if (!s.external_map && n >= static_cast<size_t>(std::max(1, p_.min_local_map_scans)) &&
+      (!s.map || n >= s.map_scans + static_cast<size_t>(std::max(1, p_.local_map_rebuild_scans)))) {
+    s.map = s.builder.build();
+    s.map_scans = n;
   }
   return e;
 }
@@ -67,18 +73,7 @@ void MapSharing::setLocalMap(size_t i, LocalMap::ConstPtr map) {
   s.external_map = static_cast<bool>(s.map);
 }
 
-LocalMap::ConstPtr MapSharing::currentMap(const Sensor& s) const {
-  if (s.external_map) return s.map;
-  const size_t n = s.builder.scanCount();
-  if (n < static_cast<size_t>(std::max(1, p_.min_local_map_scans))) return s.map;
-  if (!s.map || n >= s.map_scans + static_cast<size_t>(std::max(1, p_.local_map_rebuild_scans))) {
-    s.map = s.builder.build();
-    s.map_scans = n;
-  }
-  return s.map;
-}
-
-LocalMap::ConstPtr MapSharing::localMap(size_t i) const { return currentMap(sensors_.at(i)); }
+LocalMap::ConstPtr MapSharing::localMap(size_t i) const { return sensors_.at(i).map; }
 
 Pose2 MapSharing::currentPose(const Sensor& s) const {
   if (s.status.finalized) return s.status.final_pose;
@@ -100,24 +95,25 @@ void MapSharing::initFilter(Sensor& s, size_t index) {
   }
 }
 
-std::vector<SharedSensor> MapSharing::sensorsForSlam(const Pose2& robot) const {
+std::vector<SharedSensor> MapSharing::termSensors() const {
   std::vector<SharedSensor> out;
   if (p_.mode == MapSharingMode::kNone) return out;
   for (const Sensor& s : sensors_) {
-    if (!s.filter || s.status.estimate.accepted == 0) continue;
-    const Pose2 sp = s.status.estimate.best;
-    if (std::hypot(robot.x - sp.x, robot.y - sp.y) > s.range) continue;
-    const auto map = currentMap(s);
-    if (!map) continue;
+    if (!s.filter || s.status.estimate.accepted == 0 || !s.map) continue;
     SharedSensor sh;
     sh.id = s.status.config.id;
-    sh.pose = sp;  // the paper: the highest-likelihood particle of Fig. 5(1)
+    sh.pose = s.status.estimate.best;  // the paper: the highest-likelihood particle of Fig. 5(1)
     sh.confidence = sensorConfidence(s.status.estimate.covariance, true, p_.confidence_sigma_ref);
-    sh.map = map;
+    sh.map = s.map;
     sh.slope_term = p_.mode == MapSharingMode::kProposed;
+    sh.range = s.range;
     out.push_back(sh);
   }
   return out;
+}
+
+std::vector<SharedSensor> MapSharing::sensorsForSlam(const Pose2& robot) const {
+  return sensorsInRange(termSensors(), robot);
 }
 
 std::vector<size_t> MapSharing::onRobotScan(double stamp, const Pose2& robot,
@@ -140,7 +136,7 @@ std::vector<size_t> MapSharing::onRobotScan(double stamp, const Pose2& robot,
     if (s.has_last && std::hypot(robot.x - s.last_compare_robot.x,
                                  robot.y - s.last_compare_robot.y) < p_.comparison_distance)
       continue;
-    const auto map = currentMap(s);
+    const auto map = s.map;
     if (!map) continue;  // not enough own scans yet
     s.has_last = true;
     s.last_compare_robot = robot;
@@ -208,25 +204,29 @@ std::vector<Point2> MapSharing::storedScansInMap(
   return world;
 }
 
-void MapSharing::finalize(const std::function<bool(double, Pose2&)>& pose_at) {
+void MapSharing::reevaluate(const std::function<bool(double, Pose2&)>& pose_at) {
+  if (!p_.final_refinement || p_.mode == MapSharingMode::kCountOnly) return;
   for (Sensor& s : sensors_) {
-    if (!s.filter || s.status.estimate.accepted == 0) continue;
-    const auto map = currentMap(s);
-    Pose2 est = s.status.estimate.mean;
-    if (p_.final_refinement && map && p_.mode != MapSharingMode::kCountOnly) {
-      // All the robot scans that fell in the monitoring area, placed by the final trajectory,
-      // aligned jointly with the local map from two candidates: the filter's mean and the
-      // estimate at the comparison with the most matched cells (the paper's estimator). The
-      // candidate whose alignment scores best over all scans wins.
-      const std::vector<Point2> world = storedScansInMap(
-          s, [&pose_at](const Sensor::Stored& st, Pose2& rp) { return pose_at(st.stamp, rp); });
-      if (!world.empty()) {
-        int matched = 0;
-        est = bestJointPose(s, *map, world, matched);
-        s.status.estimate.matched_cells = matched;
-      }
-    }
-    s.status.final_pose = est;
+    if (!s.filter || s.status.estimate.accepted == 0 || !s.map || s.status.finalized) continue;
+    // All the robot scans that fell in the monitoring area, placed by the trajectory, aligned
+    // jointly with the local map from two candidates: the filter's mean and the estimate at the
+    // comparison with the most matched cells (the paper's estimator). The candidate whose
+    // alignment scores best over all scans wins.
+    const std::vector<Point2> world = storedScansInMap(
+        s, [&pose_at](const Sensor::Stored& st, Pose2& rp) { return pose_at(st.stamp, rp); });
+    if (world.empty()) continue;
+    int matched = 0;
+    s.status.live_pose = bestJointPose(s, *s.map, world, matched);
+    s.status.has_live_pose = true;
+    s.status.estimate.matched_cells = matched;
+  }
+}
+
+void MapSharing::finalize(const std::function<bool(double, Pose2&)>& pose_at) {
+  reevaluate(pose_at);
+  for (Sensor& s : sensors_) {
+    if (!s.filter || s.status.estimate.accepted == 0 || s.status.finalized) continue;
+    s.status.final_pose = currentPose(s);
     s.status.finalized = true;
   }
 }

@@ -1,5 +1,6 @@
 #include "ispace_mapshare/ros/conversions.h"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -141,6 +142,91 @@ LocalMap::ConstPtr fromOccupancyGrid(const nav_msgs::OccupancyGrid& g,
     lo[i] = static_cast<float>(std::log(pr / (1.0 - pr)));
   }
   return LocalMap::build(geom, std::move(lo), std::move(hits), {}, std::move(obs), p);
+}
+
+ispace_mapshare::LocalMapData toLocalMapMsg(const LocalMap& m, const std::string& frame,
+                                        const ros::Time& stamp, uint32_t scans) {
+  ispace_mapshare::LocalMapData g;
+  g.header.frame_id = frame;
+  g.header.stamp = stamp;
+  g.scans = scans;
+  const auto& geo = m.geometry();
+  g.resolution = geo.resolution;
+  g.origin_x = geo.origin_x;
+  g.origin_y = geo.origin_y;
+  g.width = static_cast<uint32_t>(geo.width);
+  g.height = static_cast<uint32_t>(geo.height);
+  g.log_odds = m.logOddsData();
+  g.hits = m.hitsData();
+  g.centroid_x.reserve(m.centroidsData().size());
+  g.centroid_y.reserve(m.centroidsData().size());
+  for (const Point2& c : m.centroidsData()) {
+    g.centroid_x.push_back(c.x);
+    g.centroid_y.push_back(c.y);
+  }
+  g.observed = m.observedData();
+  const LocalMapFeatureParams& f = m.featureParams();
+  g.static_probability = f.static_probability;
+  g.min_hits = f.min_hits;
+  g.normal_radius = f.normal_radius;
+  g.nearest_radius = f.nearest_radius;
+  g.tie_tolerance = f.tie_tolerance;
+  return g;
+}
+
+LocalMap::ConstPtr fromLocalMapMsg(const ispace_mapshare::LocalMapData& g) {
+  const size_t n = static_cast<size_t>(g.width) * g.height;
+  if (n == 0 || !(g.resolution > 0.0) || !std::isfinite(g.origin_x) || !std::isfinite(g.origin_y))
+    throw std::invalid_argument("local map: empty grid or unusable resolution/origin");
+  auto check = [n](size_t size, const char* field, bool may_be_empty) {
+    if (size != n && !(may_be_empty && size == 0))
+      throw std::invalid_argument(std::string("local map: ") + field + " has " +
+                                  std::to_string(size) + " entries, width * height is " +
+                                  std::to_string(n));
+  };
+  check(g.log_odds.size(), "log_odds", false);
+  check(g.hits.size(), "hits", true);
+  check(g.centroid_x.size(), "centroid_x", true);
+  check(g.centroid_y.size(), "centroid_y", g.centroid_x.empty());
+  check(g.observed.size(), "observed", true);
+  LocalMap::Geometry geo;
+  geo.resolution = g.resolution;
+  geo.origin_x = g.origin_x;
+  geo.origin_y = g.origin_y;
+  geo.width = static_cast<int>(g.width);
+  geo.height = static_cast<int>(g.height);
+  std::vector<Point2> centroids(g.centroid_x.size());
+  for (size_t k = 0; k < centroids.size(); ++k) centroids[k] = {g.centroid_x[k], g.centroid_y[k]};
+  LocalMapFeatureParams f;
+  f.static_probability = g.static_probability;
+  f.min_hits = g.min_hits;
+  f.normal_radius = g.normal_radius;
+  f.nearest_radius = g.nearest_radius;
+  f.tie_tolerance = g.tie_tolerance;
+  return LocalMap::build(geo, g.log_odds, g.hits, std::move(centroids), g.observed, f);
+}
+
+bool termSensorFromMsg(const ispace_mapshare::SensorEstimate& m, LocalMap::ConstPtr map,
+                       SharedSensor& out) {
+  Pose2 p;
+  if (!fromPoseMsg(m.term_pose, p) || !std::isfinite(m.term_confidence) ||
+      !std::isfinite(m.monitoring_range))
+    return false;
+  out.id = m.id;
+  out.pose = p;
+  out.confidence = std::max(0.0, std::min(1.0, m.term_confidence));
+  out.slope_term = m.term_slope;
+  out.range = m.monitoring_range;
+  out.map = std::move(map);
+  return true;
+}
+
+void termSensorToMsg(const SharedSensor* s, double monitoring_range,
+                     ispace_mapshare::SensorEstimate& m) {
+  m.term_pose = toPoseMsg(s ? s->pose : Pose2{});
+  m.term_confidence = s ? s->confidence : 0.0;
+  m.term_slope = s && s->slope_term;
+  m.monitoring_range = s ? s->range : monitoring_range;
 }
 
 }  // namespace ros_conv

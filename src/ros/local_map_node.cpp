@@ -5,6 +5,7 @@
 #include "ispace_mapshare/io/map_io.h"
 #include "ispace_mapshare/ros/conversions.h"
 #include "ispace_mapshare/ros/node_common.h"
+#include "ispace_mapshare/ros/robot_step.h"
 
 namespace ispace_mapshare {
 
@@ -52,11 +53,16 @@ bool LocalMapNode::init() {
       ROS_INFO("local_map_node: loaded %zu scans of local map from '%s'", builder_->scanCount(),
                map_file_.c_str());
     } catch (const std::exception& e) {
-      ROS_WARN("local_map_node: ignoring saved map: %s", e.what());
-      builder_->clear();
+      // Never overwrite a file this unit cannot read back: it may be someone else's file, or a
+      // map of another grid that would be lost.
+      ROS_FATAL("local_map_node: parameter '%s': %s; refusing to overwrite it (move it away or "
+                "choose another map_file)",
+                pnh_.resolveName("map_file").c_str(), e.what());
+      return false;
     }
   }
   map_pub_ = nh_.advertise<nav_msgs::OccupancyGrid>("local_map", 1, true);
+  data_pub_ = nh_.advertise<ispace_mapshare::LocalMapData>("local_map_data", 1, true);
   scan_sub_ = nh_.subscribe("scan", 10, &LocalMapNode::onScan, this);
   publish_timer_ = nh_.createTimer(ros::Duration(publish_period), &LocalMapNode::publish, this);
   if (!map_file_.empty())
@@ -75,9 +81,7 @@ bool LocalMapNode::init() {
 
 void LocalMapNode::onScan(const sensor_msgs::LaserScan::ConstPtr& msg) {
   last_scan_ = ros::Time::now();
-  const std::string frame = !msg->header.frame_id.empty() && msg->header.frame_id[0] == '/'
-                                ? msg->header.frame_id.substr(1)
-                                : msg->header.frame_id;
+  const std::string frame = stripLeadingSlash(msg->header.frame_id);
   if (frame_.empty()) frame_ = frame;
   if (frame != frame_) {
     ROS_WARN_THROTTLE(10.0,
@@ -96,7 +100,10 @@ void LocalMapNode::onScan(const sensor_msgs::LaserScan::ConstPtr& msg) {
 
 void LocalMapNode::publish(const ros::TimerEvent&) {
   if (builder_->scanCount() == 0 || frame_.empty()) return;
-  map_pub_.publish(ros_conv::toOccupancyGrid(*builder_->build(), frame_, ros::Time::now()));
+  const auto map = builder_->build();
+  const ros::Time now = ros::Time::now();
+  map_pub_.publish(ros_conv::toOccupancyGrid(*map, frame_, now));
+  data_pub_.publish(ros_conv::toLocalMapMsg(*map, frame_, now, builder_->scanCount()));
 }
 
 void LocalMapNode::save(const ros::TimerEvent&) {

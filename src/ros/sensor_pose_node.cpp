@@ -5,17 +5,29 @@
 #include <visualization_msgs/MarkerArray.h>
 
 #include <cmath>
+#include <map>
 
 #include "ispace_mapshare/SensorEstimateArray.h"
 #include "ispace_mapshare/io/calibration.h"
 #include "ispace_mapshare/ros/conversions.h"
 #include "ispace_mapshare/ros/node_common.h"
+#include "ispace_mapshare/ros/robot_step.h"
+#include "ispace_mapshare/ros/visualization.h"
 
 namespace ispace_mapshare {
 
 using namespace ros_util;
 
 SensorPoseNode::SensorPoseNode(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {}
+
+SensorPoseNode::~SensorPoseNode() {
+  if (!sharing_ || !save_on_shutdown_) return;
+  std::string msg;
+  if (saveCalibration(output_dir_, msg))
+    ROS_INFO("sensor_pose_node: at shutdown %s", msg.c_str());
+  else
+    ROS_ERROR("sensor_pose_node: at shutdown %s", msg.c_str());
+}
 
 namespace {
 std::string namespaceOf(const std::string& topic) {
@@ -25,28 +37,42 @@ std::string namespaceOf(const std::string& topic) {
 }  // namespace
 
 bool SensorPoseNode::init() {
-  MapSharingParams mp;
-  std::string sensors_file, mode;
-  double tf_rate, state_rate;
+  if (!setParams()) return false;
+  sharing_ = std::make_unique<MapSharing>(sensors_, mp_);
+  static_sent_.assign(sensors_.size(), false);
+  static_pose_.assign(sensors_.size(), Pose2{});
+  last_sensor_scan_.assign(sensors_.size(), ros::Time());
+  published_maps_.assign(sensors_.size(), nullptr);
+  matched_cells_.assign(sensors_.size(), {});
+  setRosInterfaces();
+  return true;
+}
+
+bool SensorPoseNode::setParams() {
   try {
-    sensors_file = param<std::string>(pnh_, "sensors_file", "");
-    if (sensors_file.empty())
+    sensors_file_ = param<std::string>(pnh_, "sensors_file", "");
+    if (sensors_file_.empty())
       throw ParamError("parameter '" + pnh_.resolveName("sensors_file") + "' is required");
-    sensors_ = loadSensorsYaml(sensors_file);
+    sensors_ = loadSensorsYaml(sensors_file_);
     map_frame_ = frameParam(pnh_, "map_frame", "map");
     base_frame_ = frameParam(pnh_, "base_frame", "base_link");
-    mode = param<std::string>(pnh_, "mode", "proposed");
-    if (!parseMapSharingMode(mode, mp.mode))
+    const std::string mode = param<std::string>(pnh_, "mode", "proposed");
+    if (!parseMapSharingMode(mode, mp_.mode))
       throw ParamError("parameter '" + pnh_.resolveName("mode") + "' = '" + mode +
                        "': must be proposed, count_only or none");
-    mp.comparison_distance = positiveParam(pnh_, "comparison_distance", mp.comparison_distance);
-    mp.filter.num_particles = param<int>(pnh_, "sensor_particles", mp.filter.num_particles);
-    if (mp.filter.num_particles < 1)
+    mp_.comparison_distance = positiveParam(pnh_, "comparison_distance", mp_.comparison_distance);
+    mp_.filter.num_particles = param<int>(pnh_, "sensor_particles", mp_.filter.num_particles);
+    if (mp_.filter.num_particles < 1)
       throw ParamError("parameter '" + pnh_.resolveName("sensor_particles") + "' must be >= 1");
-    mp.filter.seed = static_cast<uint64_t>(param<int>(pnh_, "seed", 1));
+    const int seed = param<int>(pnh_, "seed", 1);
+    if (seed < 0) throw ParamError("parameter '" + pnh_.resolveName("seed") + "' must be >= 0");
+    mp_.filter.seed = static_cast<uint64_t>(seed);
     robot_max_range_ = positiveParam(pnh_, "robot_max_range", 5.0);
-    tf_rate = positiveParam(pnh_, "tf_rate", 10.0);
-    state_rate = positiveParam(pnh_, "publish_rate", 2.0);
+    tf_rate_ = positiveParam(pnh_, "tf_rate", 10.0);
+    state_rate_ = positiveParam(pnh_, "publish_rate", 2.0);
+    robot_pose_topic_ = param<std::string>(pnh_, "robot_pose_topic", "mapshare_slam_node/pose");
+    trajectory_topic_ =
+        param<std::string>(pnh_, "trajectory_topic", "mapshare_slam_node/trajectory");
     local_maps_source_ = param<std::string>(pnh_, "local_maps", "scans");
     if (local_maps_source_ != "scans" && local_maps_source_ != "topics")
       throw ParamError("parameter '" + pnh_.resolveName("local_maps") + "' = '" +
@@ -54,6 +80,7 @@ bool SensorPoseNode::init() {
     const char* home = std::getenv("ROS_HOME");
     output_dir_ = param<std::string>(pnh_, "output_dir",
                                      std::string(home ? home : "/tmp") + "/ispace_mapshare");
+    save_on_shutdown_ = param<bool>(pnh_, "save_on_shutdown", true);
     for (const auto& s : sensors_)
       if (s.frame == map_frame_ || s.frame == base_frame_)
         throw ParamError("sensor " + std::to_string(s.id) + " frame '" + s.frame +
@@ -62,121 +89,162 @@ bool SensorPoseNode::init() {
     ROS_FATAL("sensor_pose_node: %s", e.what());
     return false;
   }
-  sharing_ = std::make_unique<MapSharing>(sensors_, mp);
-  static_sent_.assign(sensors_.size(), false);
-  static_pose_.assign(sensors_.size(), Pose2{});
-  last_sensor_scan_.assign(sensors_.size(), ros::Time());
-  local_map_published_.assign(sensors_.size(), 0);
+  return true;
+}
 
+void SensorPoseNode::setRosInterfaces() {
   tf_ = std::make_unique<tf2_ros::Buffer>(ros::Duration(30.0));
   tf_listener_ = std::make_unique<tf2_ros::TransformListener>(*tf_);
   scan_sub_ =
-      std::make_unique<message_filters::Subscriber<sensor_msgs::LaserScan>>(nh_, "scan", 20);
-  scan_filter_ = std::make_unique<tf2_ros::MessageFilter<sensor_msgs::LaserScan>>(
-      *scan_sub_, *tf_, map_frame_, 50, nh_);
-  scan_filter_->registerCallback(&SensorPoseNode::onRobotScan, this);
-  scan_filter_->registerFailureCallback(
-      [this](const sensor_msgs::LaserScan::ConstPtr& m,
-             tf2_ros::filter_failure_reasons::FilterFailureReason) {
-        ROS_WARN_THROTTLE(10.0,
-                          "sensor_pose_node: no transform %s <- %s for a robot scan (is the SLAM "
-                          "node running?); dropped",
-                          map_frame_.c_str(), m->header.frame_id.c_str());
-      });
+      std::make_unique<message_filters::Subscriber<sensor_msgs::LaserScan>>(nh_, "scan", 50);
+  if (!robot_pose_topic_.empty()) {
+    // The SLAM node's pose of each scan, paired by stamp: the very pose the replay uses.
+    pose_sub_ = std::make_unique<
+        message_filters::Subscriber<geometry_msgs::PoseWithCovarianceStamped>>(
+        nh_, robot_pose_topic_, 50);
+    sync_ = std::make_unique<decltype(sync_)::element_type>(*scan_sub_, *pose_sub_, 100);
+    sync_->registerCallback(&SensorPoseNode::onRobotScanWithPose, this);
+  } else {
+    scan_filter_ = std::make_unique<tf2_ros::MessageFilter<sensor_msgs::LaserScan>>(
+        *scan_sub_, *tf_, map_frame_, 50, nh_);
+    scan_filter_->registerCallback(&SensorPoseNode::onRobotScanTf, this);
+  }
+  if (!trajectory_topic_.empty())
+    trajectory_sub_ = nh_.subscribe(trajectory_topic_, 1, &SensorPoseNode::onTrajectory, this);
   for (size_t i = 0; i < sensors_.size(); ++i) {
     if (local_maps_source_ == "scans") {
       sensor_subs_.push_back(nh_.subscribe<sensor_msgs::LaserScan>(
-          sensors_[i].scan_topic, 10,
+          sensors_[i].scan_topic, 20,
           [this, i](const sensor_msgs::LaserScan::ConstPtr& m) { onSensorScan(i, m); }));
     } else {
-      const std::string topic = namespaceOf(sensors_[i].scan_topic) + "/local_map";
-      sensor_subs_.push_back(nh_.subscribe<nav_msgs::OccupancyGrid>(
-          topic, 1, [this, i](const nav_msgs::OccupancyGrid::ConstPtr& m) { onLocalMap(i, m); }));
+      const std::string topic = namespaceOf(sensors_[i].scan_topic) + "/local_map_data";
+      sensor_subs_.push_back(nh_.subscribe<LocalMapData>(
+          topic, 1, [this, i](const LocalMapData::ConstPtr& m) { onLocalMap(i, m); }));
     }
-    local_map_pubs_.push_back(pnh_.advertise<nav_msgs::OccupancyGrid>(
-        "local_map_" + std::to_string(sensors_[i].id), 1, true));
+    const std::string id = std::to_string(sensors_[i].id);
+    local_map_pubs_.push_back(pnh_.advertise<nav_msgs::OccupancyGrid>("local_map_" + id, 1, true));
+    local_map_data_pubs_.push_back(pnh_.advertise<LocalMapData>("local_map_data_" + id, 1, true));
   }
   sensors_pub_ = pnh_.advertise<SensorEstimateArray>("sensors", 1, true);
   particles_pub_ = pnh_.advertise<geometry_msgs::PoseArray>("sensor_particles", 1);
   markers_pub_ = pnh_.advertise<visualization_msgs::MarkerArray>("markers", 1);
   save_srv_ = pnh_.advertiseService("save_calibration", &SensorPoseNode::onSave, this);
   reset_srv_ = pnh_.advertiseService("reset_sensor", &SensorPoseNode::onReset, this);
-  state_timer_ =
-      nh_.createTimer(ros::Duration(1.0 / state_rate), &SensorPoseNode::publishState, this);
-  tf_timer_ = nh_.createTimer(ros::Duration(1.0 / tf_rate), &SensorPoseNode::publishTf, this);
+  state_timer_ = nh_.createTimer(ros::Duration(1.0 / state_rate_),
+                                 &SensorPoseNode::publishVisualisation, this);
+  tf_timer_ = nh_.createTimer(ros::Duration(1.0 / tf_rate_), &SensorPoseNode::publishTf, this);
   ROS_INFO(
       "sensor_pose_node: %zu sensors from '%s', mode %s, comparison every %.2f m, local maps from "
-      "%s, "
-      "frames %s/%s, calibration to '%s'",
-      sensors_.size(), sensors_file.c_str(), toString(mp.mode), mp.comparison_distance,
-      local_maps_source_.c_str(), map_frame_.c_str(), base_frame_.c_str(), output_dir_.c_str());
-  return true;
+      "%s, robot pose from %s, frames %s/%s, calibration to '%s'",
+      sensors_.size(), sensors_file_.c_str(), toString(mp_.mode), mp_.comparison_distance,
+      local_maps_source_.c_str(),
+      robot_pose_topic_.empty() ? "tf" : pose_sub_->getTopic().c_str(), map_frame_.c_str(),
+      base_frame_.c_str(), output_dir_.c_str());
 }
 
 void SensorPoseNode::onSensorScan(size_t i, const sensor_msgs::LaserScan::ConstPtr& msg) {
   last_sensor_scan_[i] = ros::Time::now();
-  std::string frame = msg->header.frame_id;
-  if (!frame.empty() && frame[0] == '/') frame = frame.substr(1);
-  if (frame != sensors_[i].frame) {
-    ROS_WARN_THROTTLE(
-        10.0, "sensor_pose_node: scan on '%s' is in frame '%s', sensor %d is '%s'; dropped",
-        sensors_[i].scan_topic.c_str(), frame.c_str(), sensors_[i].id, sensors_[i].frame.c_str());
-    return;
-  }
-  const ScanError e = sharing_->addSensorScan(i, ros_conv::fromROS(*msg));
-  if (e != ScanError::kOk)
-    ROS_WARN_THROTTLE(10.0, "sensor_pose_node: dropping a scan of sensor %d: %s", sensors_[i].id,
-                      toString(e));
+  const std::string why = sensorStep(*sharing_, i, sensors_[i], *msg);
+  if (!why.empty())
+    ROS_WARN_THROTTLE(10.0, "sensor_pose_node: dropping a scan of sensor %d on '%s': %s",
+                      sensors_[i].id, sensors_[i].scan_topic.c_str(), why.c_str());
+  if (sharing_->localMap(i) != published_maps_[i]) publishEstimates();
 }
 
-void SensorPoseNode::onLocalMap(size_t i, const nav_msgs::OccupancyGrid::ConstPtr& msg) {
+void SensorPoseNode::onLocalMap(size_t i, const LocalMapData::ConstPtr& msg) {
   last_sensor_scan_[i] = ros::Time::now();
+  if (stripLeadingSlash(msg->header.frame_id) != sensors_[i].frame) {
+    ROS_WARN_THROTTLE(10.0, "sensor_pose_node: local map in frame '%s', sensor %d is '%s'; dropped",
+                      msg->header.frame_id.c_str(), sensors_[i].id, sensors_[i].frame.c_str());
+    return;
+  }
   try {
-    sharing_->setLocalMap(
-        i, ros_conv::fromOccupancyGrid(*msg, LocalMapBuilderParams::staticDefaults()));
+    sharing_->setLocalMap(i, ros_conv::fromLocalMapMsg(*msg));
+    publishEstimates();
   } catch (const std::exception& e) {
     ROS_WARN_THROTTLE(10.0, "sensor_pose_node: bad local map for sensor %d: %s", sensors_[i].id,
                       e.what());
   }
 }
 
-void SensorPoseNode::onRobotScan(const sensor_msgs::LaserScan::ConstPtr& msg) {
-  LaserScan2D scan;
-  Pose2 robot, laser;
+void SensorPoseNode::onRobotScanWithPose(
+    const sensor_msgs::LaserScan::ConstPtr& scan,
+    const geometry_msgs::PoseWithCovarianceStamped::ConstPtr& pose) {
+  Pose2 p;
+  if (!ros_conv::fromPoseMsg(pose->pose.pose, p)) {
+    ROS_WARN_THROTTLE(10.0, "sensor_pose_node: non-finite robot pose; scan dropped");
+    return;
+  }
+  onRobotScan(*scan, &p);
+}
+
+void SensorPoseNode::onRobotScanTf(const sensor_msgs::LaserScan::ConstPtr& msg) {
+  onRobotScan(*msg, nullptr);
+}
+
+void SensorPoseNode::onRobotScan(const sensor_msgs::LaserScan& msg, const Pose2* robot_in_map) {
+  RobotScan scan;
   std::string why;
-  if (!prepareRobotScan(*msg, *tf_, map_frame_, base_frame_, scan, robot, laser, why)) {
+  // base_link in the map from TF only without the SLAM node's pose; laser on base_link always.
+  if (prepareRobotScan(msg, *tf_, robot_in_map ? base_frame_ : map_frame_, base_frame_,
+                       robot_max_range_, scan, why) != PrepareStatus::kOk) {
     ROS_WARN_THROTTLE(10.0, "sensor_pose_node: robot scan dropped: %s", why.c_str());
     return;
   }
-  const auto pts = scanToPoints(scan, laser, robot_max_range_);
-  const auto compared = sharing_->onRobotScan(msg->header.stamp.toSec(), robot, pts);
-  if (!compared.empty()) transformPoints(robot, pts, last_scan_world_);
-  for (size_t i : compared) {
-    const auto& st = sharing_->status(i);
+  const Pose2 robot = robot_in_map ? *robot_in_map : scan.base_in_fixed;
+  const RobotStepResult r = robotStep(scan, nullptr, {}, sharing_.get(), robot);
+  if (r.compared.empty()) return;
+  transformPoints(robot, scan.points_in_base, last_scan_world_);
+  std::vector<Point2> local;
+  for (size_t i : r.compared) {
+    const auto lm = sharing_->localMap(i);
+    const Pose2 est = sharing_->calibration(map_frame_).sensors[i].pose;
+    transformPoints(est.inverse(), last_scan_world_, local);
+    CorrespondenceParams cp = mp_.filter.comparison.correspondence;
+    cp.collect_cells = true;
+    matched_cells_[i] = lm ? countCorrespondences(*lm, local, cp).matched_cells : std::vector<int>{};
     ROS_DEBUG("sensor_pose_node: sensor %d comparison %zu: matched %d, state %s", sensors_[i].id,
-              st.comparisons.size(), st.estimate.matched_cells, toString(st.estimate.state));
+              sharing_->status(i).comparisons.size(), sharing_->status(i).estimate.matched_cells,
+              toString(sharing_->status(i).estimate.state));
   }
+  publishEstimates();
 }
 
-void SensorPoseNode::publishState(const ros::TimerEvent&) {
+void SensorPoseNode::onTrajectory(const nav_msgs::Path::ConstPtr& msg) {
+  std::map<double, Pose2> by_stamp;
+  for (const auto& ps : msg->poses) {
+    Pose2 p;
+    if (ros_conv::fromPoseMsg(ps.pose, p)) by_stamp[ps.header.stamp.toSec()] = p;
+  }
+  sharing_->reevaluate([&by_stamp](double t, Pose2& p) {
+    const auto it = by_stamp.find(t);
+    if (it == by_stamp.end()) return false;
+    p = it->second;
+    return true;
+  });
+  publishEstimates();
+}
+
+void SensorPoseNode::publishEstimates() {
   const ros::Time now = ros::Time::now();
+  for (size_t i = 0; i < sensors_.size(); ++i) {
+    const auto lm = sharing_->localMap(i);
+    if (!lm || lm == published_maps_[i]) continue;
+    // The map first: the SLAM node needs it when the estimate that refers to it arrives.
+    const auto scans = static_cast<uint32_t>(sharing_->status(i).scans);
+    local_map_data_pubs_[i].publish(ros_conv::toLocalMapMsg(*lm, sensors_[i].frame, now, scans));
+    local_map_pubs_[i].publish(ros_conv::toOccupancyGrid(*lm, sensors_[i].frame, now));
+    published_maps_[i] = lm;
+  }
+  std::map<int, SharedSensor> term;
+  for (const SharedSensor& s : sharing_->termSensors()) term[s.id] = s;
   SensorEstimateArray arr;
   arr.header.stamp = now;
   arr.header.frame_id = map_frame_;
-  geometry_msgs::PoseArray particles;
-  particles.header = arr.header;
-  visualization_msgs::MarkerArray markers;
   const Calibration cal = sharing_->calibration(map_frame_);
   for (size_t i = 0; i < sensors_.size(); ++i) {
     const auto& st = sharing_->status(i);
     const auto& e = cal.sensors[i];
-    if (!last_sensor_scan_[i].isZero() && (now - last_sensor_scan_[i]).toSec() > 10.0)
-      ROS_WARN_THROTTLE(30.0, "sensor_pose_node: sensor %d ('%s') has published nothing for %.0f s",
-                        e.id, sensors_[i].scan_topic.c_str(), (now - last_sensor_scan_[i]).toSec());
-    else if (last_sensor_scan_[i].isZero())
-      ROS_WARN_THROTTLE(
-          30.0, "sensor_pose_node: no data from sensor %d yet ('%s')", e.id,
-          local_maps_source_ == "scans" ? sensors_[i].scan_topic.c_str() : "its local_map");
     ispace_mapshare::SensorEstimate m;
     m.id = e.id;
     m.frame_id = e.frame;
@@ -187,85 +255,44 @@ void SensorPoseNode::publishState(const ros::TimerEvent&) {
     m.matched_cells = static_cast<uint32_t>(std::max(0, e.matched_cells));
     m.match_ratio = static_cast<float>(st.estimate.match_ratio);
     m.slope_diff_deg = static_cast<float>(e.slope_diff_deg);
+    const auto it = term.find(e.id);
+    const double range = sensors_[i].monitoring_range > 0 ? sensors_[i].monitoring_range
+                                                          : mp_.default_monitoring_range;
+    ros_conv::termSensorToMsg(it == term.end() ? nullptr : &it->second, range, m);
     arr.sensors.push_back(m);
+  }
+  sensors_pub_.publish(arr);
+}
+
+void SensorPoseNode::publishVisualisation(const ros::TimerEvent&) {
+  const ros::Time now = ros::Time::now();
+  std_msgs::Header h;
+  h.stamp = now;
+  h.frame_id = map_frame_;
+  geometry_msgs::PoseArray particles;
+  particles.header = h;
+  visualization_msgs::MarkerArray markers;
+  const Calibration cal = sharing_->calibration(map_frame_);
+  for (size_t i = 0; i < sensors_.size(); ++i) {
+    const auto& e = cal.sensors[i];
+    if (last_sensor_scan_[i].isZero())
+      ROS_WARN_THROTTLE(
+          30.0, "sensor_pose_node: no data from sensor %d yet ('%s')", e.id,
+          local_maps_source_ == "scans" ? sensors_[i].scan_topic.c_str() : "its local_map_data");
+    else if ((now - last_sensor_scan_[i]).toSec() > 10.0)
+      ROS_WARN_THROTTLE(30.0, "sensor_pose_node: sensor %d ('%s') has published nothing for %.0f s",
+                        e.id, sensors_[i].scan_topic.c_str(), (now - last_sensor_scan_[i]).toSec());
     if (const auto* f = sharing_->filter(i))
       for (const auto& pt : f->particles()) particles.poses.push_back(ros_conv::toPoseMsg(pt.pose));
-    // The local map the comparisons use, for the SLAM node's term and for rviz.
+    const double range = sensors_[i].monitoring_range > 0 ? sensors_[i].monitoring_range
+                                                          : mp_.default_monitoring_range;
+    markers.markers.push_back(viz::monitoringRange(h, e.id, e.pose, range));
+    markers.markers.push_back(viz::label(h, e.id, e.pose, e.frame + " (" + toString(e.state) + ")"));
     const auto lm = sharing_->localMap(i);
-    if (lm && (local_map_published_[i] != st.scans || st.scans == 0)) {
-      local_map_pubs_[i].publish(ros_conv::toOccupancyGrid(*lm, e.frame, now));
-      local_map_published_[i] = st.scans;
-    }
-    // Markers: monitoring range, label, matched cells (blue) of the last comparison.
-    visualization_msgs::Marker ring;
-    ring.header = arr.header;
-    ring.ns = "monitoring_range";
-    ring.id = e.id;
-    ring.type = visualization_msgs::Marker::LINE_STRIP;
-    ring.scale.x = 0.03;
-    ring.color.b = 1.0;
-    ring.color.a = 0.6;
-    ring.pose.orientation.w = 1.0;
-    const double range = sensors_[i].monitoring_range > 0 ? sensors_[i].monitoring_range : 5.0;
-    for (int k = 0; k <= 72; ++k) {
-      geometry_msgs::Point p;
-      p.x = e.pose.x + range * std::cos(k * kPi / 36);
-      p.y = e.pose.y + range * std::sin(k * kPi / 36);
-      ring.points.push_back(p);
-    }
-    markers.markers.push_back(ring);
-    visualization_msgs::Marker label;
-    label.header = arr.header;
-    label.ns = "labels";
-    label.id = e.id;
-    label.type = visualization_msgs::Marker::TEXT_VIEW_FACING;
-    label.pose = ros_conv::toPoseMsg(e.pose);
-    label.pose.position.z = 0.5;
-    label.scale.z = 0.3;
-    label.color.r = label.color.g = label.color.b = label.color.a = 1.0;
-    label.text = e.frame + " (" + toString(e.state) + ")";
-    markers.markers.push_back(label);
-    if (lm) {
-      visualization_msgs::Marker cells;
-      cells.header = arr.header;
-      cells.ns = "matched_cells";
-      cells.id = e.id;
-      cells.type = visualization_msgs::Marker::CUBE_LIST;
-      cells.scale.x = cells.scale.y = lm->resolution();
-      cells.scale.z = 0.02;
-      cells.color.b = 1.0;
-      cells.color.a = 0.9;
-      cells.pose.orientation.w = 1.0;
-      std::vector<Point2> local;
-      transformPoints(e.pose.inverse(), last_scan_world_, local);
-      CorrespondenceParams cp;
-      cp.collect_cells = true;
-      for (int c : countCorrespondences(*lm, local, cp).matched_cells) {
-        const Point2 w = e.pose.transform(lm->cellCenter(c));
-        geometry_msgs::Point p;
-        p.x = w.x;
-        p.y = w.y;
-        cells.points.push_back(p);
-      }
-      if (!cells.points.empty()) markers.markers.push_back(cells);  // rviz flags empty lists
-    }
+    if (lm && !matched_cells_[i].empty())  // rviz flags empty lists
+      markers.markers.push_back(viz::matchedCells(h, e.id, e.pose, *lm, matched_cells_[i]));
   }
-  visualization_msgs::Marker scan;
-  scan.header = arr.header;
-  scan.ns = "robot_scan";
-  scan.type = visualization_msgs::Marker::POINTS;
-  scan.scale.x = scan.scale.y = 0.04;
-  scan.color.r = 1.0;
-  scan.color.a = 0.8;
-  scan.pose.orientation.w = 1.0;
-  for (const auto& q : last_scan_world_) {
-    geometry_msgs::Point p;
-    p.x = q.x;
-    p.y = q.y;
-    scan.points.push_back(p);
-  }
-  if (!scan.points.empty()) markers.markers.push_back(scan);
-  sensors_pub_.publish(arr);
+  if (!last_scan_world_.empty()) markers.markers.push_back(viz::robotScan(h, last_scan_world_));
   particles_pub_.publish(particles);
   markers_pub_.publish(markers);
 }
@@ -334,6 +361,8 @@ bool SensorPoseNode::onReset(ResetSensor::Request& req, ResetSensor::Response& r
     if (sensors_[i].id != req.id) continue;
     sharing_->resetSensor(i);
     static_sent_[i] = false;
+    matched_cells_[i].clear();
+    publishEstimates();
     res.success = true;
     res.message = "sensor " + std::to_string(req.id) + " re-initialised around its initial guess";
     return true;

@@ -4,11 +4,12 @@
 #include <geometry_msgs/PoseWithCovarianceStamped.h>
 #include <nav_msgs/MapMetaData.h>
 
-#include "ispace_mapshare/core/local_map_builder.h"
+#include "ispace_mapshare/io/calibration.h"
 #include "ispace_mapshare/io/map_io.h"
 #include "ispace_mapshare/slam/mrpt_map_registry.h"
 #include "ispace_mapshare/ros/conversions.h"
 #include "ispace_mapshare/ros/node_common.h"
+#include "ispace_mapshare/ros/robot_step.h"
 
 namespace ispace_mapshare {
 
@@ -42,7 +43,6 @@ bool SlamNode::init() {
     map_prefix_ = param<std::string>(pnh_, "map_file_prefix", "map");
     sensors_file = param<std::string>(pnh_, "sensors_file", "");
     companion = param<std::string>(pnh_, "companion", "sensor_pose_node");
-    monitoring_range_ = positiveParam(pnh_, "monitoring_range", 5.0);
     slam_ = std::make_unique<SlamEngine>(p);
   } catch (const std::exception& e) {
     ROS_FATAL("mapshare_slam_node: %s", e.what());
@@ -66,11 +66,11 @@ bool SlamNode::init() {
   if (!sensors_file.empty()) {
     try {
       for (const auto& s : loadSensorsYaml(sensors_file)) {
-        shared_[s.id].s.id = s.id;
+        shared_[s.id].term.id = s.id;
         const int id = s.id;
-        local_map_subs_.push_back(nh_.subscribe<nav_msgs::OccupancyGrid>(
-            companion + "/local_map_" + std::to_string(id), 1,
-            [this, id](const nav_msgs::OccupancyGrid::ConstPtr& m) { onLocalMap(id, m); }));
+        local_map_subs_.push_back(nh_.subscribe<LocalMapData>(
+            companion + "/local_map_data_" + std::to_string(id), 1,
+            [this, id](const LocalMapData::ConstPtr& m) { onLocalMap(id, m); }));
       }
     } catch (const std::exception& e) {
       ROS_FATAL("mapshare_slam_node: %s", e.what());
@@ -83,6 +83,7 @@ bool SlamNode::init() {
   pose_pub_ = pnh_.advertise<geometry_msgs::PoseWithCovarianceStamped>("pose", 5);
   cloud_pub_ = pnh_.advertise<geometry_msgs::PoseArray>("particlecloud", 2);
   path_pub_ = pnh_.advertise<nav_msgs::Path>("path", 1, true);
+  trajectory_pub_ = pnh_.advertise<nav_msgs::Path>("trajectory", 1, true);
   save_srv_ = pnh_.advertiseService("save_map", &SlamNode::onSaveMap, this);
   map_timer_ = nh_.createTimer(ros::Duration(map_period), &SlamNode::publishMap, this);
   tf_timer_ = nh_.createTimer(ros::Duration(tf_period), &SlamNode::publishTf, this);
@@ -109,60 +110,62 @@ void SlamNode::onSensors(const SensorEstimateArray::ConstPtr& msg) {
                         m.id);
       continue;
     }
-    Pose2 p;
-    if (!ros_conv::fromPoseMsg(m.pose.pose, p)) continue;
-    it->second.s.pose = p;
-    it->second.seen = m.state != ispace_mapshare::SensorEstimate::UNSEEN;
-    it->second.cov = ros_conv::fromCovariance6(m.pose.covariance);
+    SharedSensor s;
+    if (!ros_conv::termSensorFromMsg(m, it->second.map, s)) {
+      ROS_WARN_THROTTLE(10.0, "mapshare_slam_node: non-finite estimate of sensor %d ignored", m.id);
+      continue;
+    }
+    it->second.term = s;
   }
 }
 
-void SlamNode::onLocalMap(int id, const nav_msgs::OccupancyGrid::ConstPtr& msg) {
+void SlamNode::onLocalMap(int id, const LocalMapData::ConstPtr& msg) {
   try {
-    auto map = ros_conv::fromOccupancyGrid(*msg, LocalMapBuilderParams::staticDefaults());
+    auto map = ros_conv::fromLocalMapMsg(*msg);
     std::lock_guard<std::mutex> lk(mutex_);
-    shared_[id].s.map = std::move(map);
+    shared_[id].map = map;
+    shared_[id].term.map = map;
   } catch (const std::exception& e) {
     ROS_WARN_THROTTLE(10.0, "mapshare_slam_node: bad local map of sensor %d: %s", id, e.what());
   }
 }
 
-std::vector<SharedSensor> SlamNode::sensorsNear(const Pose2& robot) const {
+std::vector<SharedSensor> SlamNode::termSensors() const {
   std::lock_guard<std::mutex> lk(mutex_);
   std::vector<SharedSensor> out;
-  for (const auto& [id, sh] : shared_) {
-    if (!sh.seen || !sh.s.map) continue;
-    if (std::hypot(robot.x - sh.s.pose.x, robot.y - sh.s.pose.y) > monitoring_range_) continue;
-    SharedSensor s = sh.s;
-    s.confidence = sensorConfidence(sh.cov, true);
-    if (s.confidence > 0) out.push_back(s);
-  }
+  for (const auto& [id, sh] : shared_) out.push_back(sh.term);
   return out;
 }
 
 void SlamNode::onScan(const sensor_msgs::LaserScan::ConstPtr& msg) {
-  LaserScan2D scan;
-  Pose2 odom, laser;
+  RobotScan scan;
   std::string why;
-  if (!prepareRobotScan(*msg, *tf_, odom_frame_, base_frame_, scan, odom, laser, why)) {
+  if (prepareRobotScan(*msg, *tf_, odom_frame_, base_frame_, max_range_, scan, why) !=
+      PrepareStatus::kOk) {
     ROS_WARN_THROTTLE(10.0, "mapshare_slam_node: scan dropped: %s", why.c_str());
     return;
   }
+  if (msg->header.stamp <= last_stamp_) {
+    ROS_WARN_THROTTLE(10.0, "mapshare_slam_node: scan dropped: out of order (not after the "
+                            "previous one)");
+    return;
+  }
+  last_stamp_ = msg->header.stamp;
   last_scan_ = ros::Time::now();
-  const bool ran = slam_->processScan(scan, odom, laser, sensorsNear(slam_->currentPose()));
+  const RobotStepResult r = robotStep(scan, slam_.get(), termSensors(), nullptr);
   {
     std::lock_guard<std::mutex> lk(mutex_);
     map_to_odom_ = slam_->mapToOdom();
     have_pose_ = true;
   }
-  const Pose2 pose = slam_->currentPose();
+  // The pose of this very scan: the companion pairs it with the scan by stamp.
   geometry_msgs::PoseWithCovarianceStamped pm;
   pm.header.stamp = msg->header.stamp;
   pm.header.frame_id = map_frame_;
-  pm.pose.pose = ros_conv::toPoseMsg(pose);
+  pm.pose.pose = ros_conv::toPoseMsg(r.pose);
   ros_conv::toCovariance6(slam_->poseCovariance(), pm.pose.covariance);
   pose_pub_.publish(pm);
-  if (ran) {
+  if (r.slam_ran) {
     geometry_msgs::PoseArray cloud;
     cloud.header = pm.header;
     for (const auto& q : slam_->particlePoses()) cloud.poses.push_back(ros_conv::toPoseMsg(q));
@@ -174,6 +177,20 @@ void SlamNode::onScan(const sensor_msgs::LaserScan::ConstPtr& msg) {
     path_.header.stamp = msg->header.stamp;
     path_pub_.publish(path_);
   }
+}
+
+void SlamNode::publishTrajectory() {
+  nav_msgs::Path t;
+  t.header.frame_id = map_frame_;
+  t.header.stamp = last_stamp_;
+  for (const auto& [stamp, pose] : slam_->trajectory()) {
+    geometry_msgs::PoseStamped ps;
+    ps.header.frame_id = map_frame_;
+    ps.header.stamp = ros::Time(stamp);
+    ps.pose = ros_conv::toPoseMsg(pose);
+    t.poses.push_back(ps);
+  }
+  trajectory_pub_.publish(t);
 }
 
 void SlamNode::publishTf(const ros::TimerEvent&) {
@@ -194,6 +211,7 @@ void SlamNode::publishTf(const ros::TimerEvent&) {
 
 void SlamNode::publishMap(const ros::TimerEvent&) {
   if (!have_pose_) return;
+  publishTrajectory();
   const GridMap g = slam_->map();
   if (g.empty()) return;
   nav_msgs::OccupancyGrid m;
@@ -218,6 +236,7 @@ bool SlamNode::onSaveMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Respons
     const GridMap g = slam_->map();
     if (g.empty()) throw std::runtime_error("no map yet");
     saveMapServerMap(g, map_prefix_);
+    publishTrajectory();  // the companion re-evaluates the sensors in this very map
     res.success = true;
     res.message = "wrote " + map_prefix_ + ".pgm and " + map_prefix_ + ".yaml";
   } catch (const std::exception& e) {

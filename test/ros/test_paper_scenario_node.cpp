@@ -36,6 +36,9 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
   const double xy_tol = pnh.param("xy_tolerance", 0.5),
                yaw_tol = deg2rad(pnh.param("yaw_tolerance_deg", 5.0));
   const int min_ok = pnh.param("min_sensors_within_tolerance", 4);
+  const std::string replay_file = pnh.param<std::string>("replay_calibration", "");
+  const double parity_xy = pnh.param("parity_xy_tolerance", 0.02),
+               parity_yaw = deg2rad(pnh.param("parity_yaw_tolerance_deg", 0.2));
   std::vector<int> expect_unseen;
   pnh.param("expect_unseen", expect_unseen, std::vector<int>{});
   const auto truth = loadGroundTruthSensors(gt_file);
@@ -90,6 +93,17 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
     ros::spinOnce();
     ros::WallDuration(0.1).sleep();
   }
+  // Saving the map publishes the final trajectory; the companion re-evaluates the sensors in it
+  // (what mapshare_replay does at the end of a bag) and publishes them again.
+  std_srvs::Trigger save_map;
+  ASSERT_TRUE(ros::service::call("/mapshare_slam_node/save_map", save_map));
+  EXPECT_TRUE(save_map.response.success) << save_map.response.message;
+  const SensorEstimateArray::ConstPtr before = f.sensors;
+  for (int k = 0; k < 50 && f.sensors == before; ++k) {
+    ros::spinOnce();
+    ros::WallDuration(0.1).sleep();
+  }
+  EXPECT_NE(f.sensors, before) << "no estimates after the final trajectory";
   EXPECT_TRUE(f.have_map) << "/map was never published";
   for (const auto& [id, pose] : truth)
     EXPECT_GT(unit_maps["/sensor_" + std::to_string(id)], 0)
@@ -126,6 +140,24 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
   }
   std::cout << log;
   EXPECT_GE(ok, min_ok) << log;
+
+  // One code path: mapshare_replay on the same bag with the same seed gives the same sensors.
+  if (!replay_file.empty()) {
+    const Calibration r = loadCalibrationYaml(replay_file);
+    std::string diff;
+    for (const auto& e : r.sensors) {
+      if (!from_tf.count(e.id)) {
+        EXPECT_EQ(e.state, SensorState::kUnseen) << "replay: sensor " << e.id;
+        continue;
+      }
+      const PoseError d = poseError(from_tf.at(e.id), e.pose);
+      diff += "sensor " + std::to_string(e.id) + ": nodes - replay " + std::to_string(d.xy) +
+              " m, " + std::to_string(rad2deg(d.yaw)) + " deg\n";
+      EXPECT_LT(d.xy, parity_xy) << "sensor " << e.id;
+      EXPECT_LT(d.yaw, parity_yaw) << "sensor " << e.id;
+    }
+    std::cout << diff;
+  }
 
   // save_calibration writes a YAML that loads back to the poses on TF.
   std_srvs::Trigger srv;

@@ -22,7 +22,14 @@ struct SharedSensor {
   double confidence = 0.0;  ///< in [0, 1]: scales the term (0 = the sensor does not pull)
   LocalMap::ConstPtr map;   ///< immutable, shared by every particle
   bool slope_term = true;   ///< false: matched cells only (the paper's "conventional matching")
+  double range = 5.0;       ///< monitoring range (m): the robot must be this close to the pose
 };
+
+/** \brief The sensors of \a all that take part in the term for a robot at \a robot_pose:
+ * within their monitoring range of the robot, with a local map and a confidence > 0. The SLAM
+ * node and the replay both select with it. */
+std::vector<SharedSensor> sensorsInRange(const std::vector<SharedSensor>& all,
+                                         const Pose2& robot_pose);
 
 struct DistributedSensorTermParams {
   /** The comparison (as in the sensor filters, sharper slope by default); a sensor whose

@@ -65,15 +65,21 @@ class MapSharing {
  public:
   MapSharing(const std::vector<SensorConfig>& sensors, const MapSharingParams& p);
 
-  /** \brief A fixed sensor's own scan (sensor frame). Bad scans are counted and dropped. */
+  /** \brief A fixed sensor's own scan (sensor frame). Bad scans are counted and dropped. The
+   * local map is rebuilt here when due (after min_local_map_scans, then every
+   * local_map_rebuild_scans), so it depends only on the sequence of scans, not on when it is
+   * read. */
   ScanError addSensorScan(size_t sensor_index, const LaserScan2D& scan);
 
   /** \brief Uses a local map received from the sensor unit (e.g. its OccupancyGrid) instead of
    * building one from scans. A later addSensorScan() does not override it. */
   void setLocalMap(size_t sensor_index, LocalMap::ConstPtr map);
 
-  /** \brief The sensors the robot particle filter should compare with at \a robot_pose: in
-   * range, with a local map, and with their confidence (0 in mode kNone). */
+  /** \brief Every sensor the robot's particle filter may compare with (decided here once for
+   * the nodes and the replay): with a local map and accepted comparisons, at its best particle's
+   * pose, with its confidence, slope term and monitoring range. Empty in mode kNone. */
+  std::vector<SharedSensor> termSensors() const;
+  /** \brief sensorsInRange(termSensors(), robot_pose). */
   std::vector<SharedSensor> sensorsForSlam(const Pose2& robot_pose) const;
 
   /** \brief One robot scan at its SLAM pose (map frame); runs the comparisons that are due.
@@ -81,8 +87,13 @@ class MapSharing {
   std::vector<size_t> onRobotScan(double stamp, const Pose2& robot_pose,
                                   const std::vector<Point2>& scan_in_base);
 
-  /** \brief Re-evaluates every visited sensor against the final trajectory (\a pose_at returns
-   * false for an unknown stamp): the estimates then hold in the saved map. */
+  /** \brief Re-evaluates every visited sensor against a trajectory (\a pose_at returns false
+   * for an unknown stamp): all its stored robot scans, placed by the trajectory, jointly
+   * aligned with the local map. Comparisons go on; the live estimates then hold in the map of
+   * that trajectory (the nodes call it on every trajectory the SLAM node publishes). */
+  void reevaluate(const std::function<bool(double, Pose2&)>& pose_at);
+  /** \brief reevaluate() against the final trajectory, then no more comparisons: the estimates
+   * hold in the saved map. */
   void finalize(const std::function<bool(double, Pose2&)>& pose_at);
 
   /** \brief The robot scans kept for sensor \a i (stamp, points in base_link). */
@@ -102,8 +113,8 @@ class MapSharing {
   struct Sensor {
     SensorStatus status;
     LocalMapBuilder builder;
-    mutable LocalMap::ConstPtr map;
-    mutable size_t map_scans = 0;  ///< builder scans when map was built
+    LocalMap::ConstPtr map;
+    size_t map_scans = 0;  ///< builder scans when map was built
     bool external_map = false;     ///< map given by setLocalMap()
     std::unique_ptr<SensorPoseFilter> filter;
     bool has_last = false;
@@ -117,7 +128,6 @@ class MapSharing {
     std::vector<Stored> stored;
     explicit Sensor(const LocalMapBuilderParams& lp) : builder(lp) {}
   };
-  LocalMap::ConstPtr currentMap(const Sensor& s) const;
   Pose2 currentPose(const Sensor& s) const;
   void initFilter(Sensor& s, size_t index);
   /** All stored robot scans of \a s in the map frame, each placed by \a pose_of (skipped when it

@@ -15,6 +15,9 @@
 
 #include "ispace_mapshare/core/geometry.h"
 #include "ispace_mapshare/core/laser_scan.h"
+#include "ispace_mapshare/LocalMapData.h"
+#include "ispace_mapshare/SensorEstimate.h"
+#include "ispace_mapshare/core/distributed_sensor_term.h"
 #include "ispace_mapshare/core/local_map.h"
 
 namespace ispace_mapshare {
@@ -51,6 +54,22 @@ nav_msgs::OccupancyGrid toOccupancyGrid(const LocalMap& m, const std::string& fr
  * std::invalid_argument for a rotated origin, a zero resolution or a size mismatch. */
 LocalMap::ConstPtr fromOccupancyGrid(const nav_msgs::OccupancyGrid& g,
                                      const LocalMapFeatureParams& p = {});
+
+/** \brief A local map with its cells, hit counts, centroids and feature parameters: what
+ * fromLocalMapMsg() needs to rebuild exactly the same map (same features, same comparisons). */
+ispace_mapshare::LocalMapData toLocalMapMsg(const LocalMap& m, const std::string& frame,
+                                        const ros::Time& stamp, uint32_t scans);
+/** \brief Throws std::invalid_argument naming the field when a size disagrees or the geometry
+ * is unusable. */
+LocalMap::ConstPtr fromLocalMapMsg(const ispace_mapshare::LocalMapData& msg);
+
+/** \brief The term inputs of a SensorEstimate (term_pose, term_confidence, term_slope,
+ * monitoring_range) with \a map; false when the pose is not finite. */
+bool termSensorFromMsg(const ispace_mapshare::SensorEstimate& m, LocalMap::ConstPtr map,
+                       SharedSensor& out);
+/** \brief Fills those fields of \a m from \a s (a sensor absent from the term: confidence 0). */
+void termSensorToMsg(const SharedSensor* s, double monitoring_range,
+                     ispace_mapshare::SensorEstimate& m);
 
 }  // namespace ros_conv
 }  // namespace ispace_mapshare

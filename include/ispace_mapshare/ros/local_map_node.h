@@ -1,7 +1,9 @@
 /** \file
  * \brief local_map_node: runs on a fixed sensor unit. Builds the sensor's static local map from
- * its own scans (core LocalMapBuilder) and publishes it latched as nav_msgs/OccupancyGrid in the
- * sensor's frame; saves it to disk periodically and loads it at start-up.
+ * its own scans (core LocalMapBuilder) and publishes it latched in the sensor's frame, as
+ * nav_msgs/OccupancyGrid (`local_map`, for rviz and map tools) and as ispace_mapshare/LocalMap
+ * (`local_map_data`, with hit counts and centroids: what the companion compares with); saves it
+ * to disk periodically and loads it at start-up (never overwriting a file it cannot read).
  */
 #pragma once
 
@@ -30,7 +32,7 @@ class LocalMapNode {
 
   ros::NodeHandle nh_, pnh_;
   ros::Subscriber scan_sub_;
-  ros::Publisher map_pub_;
+  ros::Publisher map_pub_, data_pub_;
   ros::Timer publish_timer_, save_timer_, watchdog_;
   std::unique_ptr<LocalMapBuilder> builder_;
   std::string frame_, map_file_;

@@ -1,15 +1,20 @@
 /** \file
  * \brief sensor_pose_node (the companion): one particle filter per fixed sensor (core
- * MapSharing). Decides when the robot is in a sensor's monitoring area, runs the paper's
- * Fig. 5(1) + 5(3) comparisons every `comparison_distance` of robot travel, publishes the
- * estimates (for the SLAM node's plugin term, rviz and users) and broadcasts map -> sensor
- * frames: on /tf while tracking, on /tf_static (all converged sensors in one message) once
- * converged. Saves the calibration (YAML + launch + URDF) on request.
+ * MapSharing). Pairs each robot scan with the SLAM node's pose of that very scan (or, with
+ * robot_pose_topic "", with TF map -> base_link), runs the paper's Fig. 5(1) + 5(3) comparisons
+ * that are due (the robot step shared with the replay), and publishes at once what the SLAM
+ * node's plugin term needs (~sensors with the term inputs, ~local_map_data_<id>). Re-evaluates
+ * the sensors on every trajectory the SLAM node publishes, so its estimates hold in that map.
+ * Broadcasts map -> sensor frames (on /tf while tracking, on /tf_static once converged) and saves
+ * the calibration (YAML + launch + URDF) on request and at shutdown.
  */
 #pragma once
 
+#include <geometry_msgs/PoseWithCovarianceStamped.h>
 #include <message_filters/subscriber.h>
+#include <message_filters/time_synchronizer.h>
 #include <nav_msgs/OccupancyGrid.h>
+#include <nav_msgs/Path.h>
 #include <ros/ros.h>
 #include <sensor_msgs/LaserScan.h>
 #include <std_srvs/Trigger.h>
@@ -23,6 +28,7 @@
 #include <string>
 #include <vector>
 
+#include "ispace_mapshare/LocalMapData.h"
 #include "ispace_mapshare/ResetSensor.h"
 #include "ispace_mapshare/core/map_sharing.h"
 
@@ -31,15 +37,25 @@ namespace ispace_mapshare {
 class SensorPoseNode {
  public:
   SensorPoseNode(ros::NodeHandle nh, ros::NodeHandle pnh);
+  ~SensorPoseNode();
+  /** \brief setParams() then setRosInterfaces(); false on a fatal error (logged). */
   bool init();
   /** \brief Writes calibration.yaml, sensors_static_tf.launch and sensors.urdf to \a dir. */
   bool saveCalibration(const std::string& dir, std::string& message);
 
  private:
-  void onRobotScan(const sensor_msgs::LaserScan::ConstPtr& msg);
+  bool setParams();
+  void setRosInterfaces();
+  void onRobotScanWithPose(const sensor_msgs::LaserScan::ConstPtr& scan,
+                           const geometry_msgs::PoseWithCovarianceStamped::ConstPtr& pose);
+  void onRobotScanTf(const sensor_msgs::LaserScan::ConstPtr& msg);
+  void onRobotScan(const sensor_msgs::LaserScan& msg, const Pose2* robot_in_map);
   void onSensorScan(size_t i, const sensor_msgs::LaserScan::ConstPtr& msg);
-  void onLocalMap(size_t i, const nav_msgs::OccupancyGrid::ConstPtr& msg);
-  void publishState(const ros::TimerEvent&);
+  void onLocalMap(size_t i, const LocalMapData::ConstPtr& msg);
+  void onTrajectory(const nav_msgs::Path::ConstPtr& msg);
+  /** Local maps that changed (data + grid), then ~sensors with the term inputs. */
+  void publishEstimates();
+  void publishVisualisation(const ros::TimerEvent&);
   void publishTf(const ros::TimerEvent&);
   bool onSave(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
   bool onReset(ResetSensor::Request& req, ResetSensor::Response& res);
@@ -50,21 +66,30 @@ class SensorPoseNode {
   tf2_ros::TransformBroadcaster tf_pub_;
   tf2_ros::StaticTransformBroadcaster tf_static_pub_;
   std::unique_ptr<message_filters::Subscriber<sensor_msgs::LaserScan>> scan_sub_;
+  std::unique_ptr<message_filters::Subscriber<geometry_msgs::PoseWithCovarianceStamped>> pose_sub_;
+  std::unique_ptr<message_filters::TimeSynchronizer<sensor_msgs::LaserScan,
+                                                    geometry_msgs::PoseWithCovarianceStamped>>
+      sync_;
   std::unique_ptr<tf2_ros::MessageFilter<sensor_msgs::LaserScan>> scan_filter_;
+  ros::Subscriber trajectory_sub_;
   std::vector<ros::Subscriber> sensor_subs_;
-  std::vector<ros::Publisher> local_map_pubs_;
-  std::vector<size_t> local_map_published_;
+  std::vector<ros::Publisher> local_map_pubs_, local_map_data_pubs_;
+  std::vector<LocalMap::ConstPtr> published_maps_;
   ros::Publisher sensors_pub_, particles_pub_, markers_pub_;
   ros::ServiceServer save_srv_, reset_srv_;
   ros::Timer state_timer_, tf_timer_;
+  MapSharingParams mp_;
   std::vector<SensorConfig> sensors_;
   std::unique_ptr<MapSharing> sharing_;
-  std::string map_frame_, base_frame_, output_dir_, local_maps_source_;
-  double robot_max_range_ = 5.0;
+  std::string sensors_file_, map_frame_, base_frame_, output_dir_, local_maps_source_;
+  std::string robot_pose_topic_, trajectory_topic_;
+  double robot_max_range_ = 5.0, tf_rate_ = 10.0, state_rate_ = 2.0;
+  bool save_on_shutdown_ = true;
   std::vector<bool> static_sent_;
   std::vector<Pose2> static_pose_;
   std::vector<ros::Time> last_sensor_scan_;
   std::vector<Point2> last_scan_world_;
+  std::vector<std::vector<int>> matched_cells_;  ///< per sensor, at its last comparison
 };
 
 }  // namespace ispace_mapshare

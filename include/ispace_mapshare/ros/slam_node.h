@@ -21,8 +21,9 @@
 #include <mutex>
 #include <string>
 
+#include "ispace_mapshare/LocalMapData.h"
 #include "ispace_mapshare/SensorEstimateArray.h"
-#include "ispace_mapshare/io/calibration.h"
+#include "ispace_mapshare/core/distributed_sensor_term.h"
 #include "ispace_mapshare/slam/slam_engine.h"
 
 namespace ispace_mapshare {
@@ -35,11 +36,15 @@ class SlamNode {
  private:
   void onScan(const sensor_msgs::LaserScan::ConstPtr& msg);
   void onSensors(const SensorEstimateArray::ConstPtr& msg);
-  void onLocalMap(int id, const nav_msgs::OccupancyGrid::ConstPtr& msg);
+  void onLocalMap(int id, const LocalMapData::ConstPtr& msg);
+  /** The companion's term inputs of every sensor (SensorEstimate.term_*), with its local map. */
+  std::vector<SharedSensor> termSensors() const;
+  /** ~trajectory: the best particle's pose at every processed scan (the companion re-evaluates
+   * the sensors against it; latched, with the map). */
+  void publishTrajectory();
   void publishMap(const ros::TimerEvent&);
   void publishTf(const ros::TimerEvent&);
   bool onSaveMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
-  std::vector<SharedSensor> sensorsNear(const Pose2& robot) const;
 
   ros::NodeHandle nh_, pnh_;
   std::unique_ptr<tf2_ros::Buffer> tf_;
@@ -49,20 +54,19 @@ class SlamNode {
   std::unique_ptr<tf2_ros::MessageFilter<sensor_msgs::LaserScan>> scan_filter_;
   ros::Subscriber sensors_sub_;
   std::vector<ros::Subscriber> local_map_subs_;
-  ros::Publisher map_pub_, meta_pub_, pose_pub_, cloud_pub_, path_pub_;
+  ros::Publisher map_pub_, meta_pub_, pose_pub_, cloud_pub_, path_pub_, trajectory_pub_;
   ros::ServiceServer save_srv_;
   ros::Timer map_timer_, tf_timer_, watchdog_;
   std::unique_ptr<SlamEngine> slam_;
   std::string map_frame_, odom_frame_, base_frame_, map_prefix_;
-  double max_range_ = 5.0, tf_delay_ = 0.1, monitoring_range_ = 5.0;
+  double max_range_ = 5.0, tf_delay_ = 0.1;
   mutable std::mutex mutex_;
   Pose2 map_to_odom_;
   bool have_pose_ = false;
-  ros::Time last_scan_;
+  ros::Time last_scan_, last_stamp_;
   struct Shared {
-    SharedSensor s;
-    bool seen = false;
-    Eigen::Matrix3d cov = Eigen::Matrix3d::Identity();
+    SharedSensor term;  ///< confidence 0 until the companion says otherwise
+    LocalMap::ConstPtr map;
   };
   std::map<int, Shared> shared_;
   nav_msgs::Path path_;

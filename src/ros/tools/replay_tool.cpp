@@ -4,6 +4,7 @@
 #include <rosbag/view.h>
 #include <sensor_msgs/LaserScan.h>
 #include <sys/stat.h>
+#include <tf2/buffer_core.h>
 #include <tf2_msgs/TFMessage.h>
 #include <unistd.h>
 
@@ -14,10 +15,12 @@
 #include <map>
 
 #include "ispace_mapshare/eval/evaluation.h"
+#include "ispace_mapshare/io/calibration.h"
 #include "ispace_mapshare/io/map_io.h"
 #include "ispace_mapshare/slam/mrpt_map_registry.h"
 #include "ispace_mapshare/slam/slam_engine.h"
 #include "ispace_mapshare/ros/conversions.h"
+#include "ispace_mapshare/ros/robot_step.h"
 
 namespace ispace_mapshare {
 
@@ -36,8 +39,6 @@ const char* kUsage =
     "  --no-figures                     skip the PNG figures\n"
     "  --quiet                          no progress output\n"
     "A bag without sensors (or --sensors with an empty list) just runs SLAM.\n";
-
-std::string stripSlash(const std::string& s) { return !s.empty() && s[0] == '/' ? s.substr(1) : s; }
 
 struct Progress {
   bool tty = ::isatty(1);
@@ -128,6 +129,8 @@ bool parseReplayArgs(int argc, char** argv, ReplayOptions& o) {
       return false;
     }
   }
+  o.odom_frame = stripLeadingSlash(o.odom_frame);
+  o.base_frame = stripLeadingSlash(o.base_frame);
   if (o.bag.empty() || o.out_dir.empty()) {
     std::cerr << "mapshare_replay: --bag and --out are required\n" << kUsage;
     return false;
@@ -135,165 +138,235 @@ bool parseReplayArgs(int argc, char** argv, ReplayOptions& o) {
   return true;
 }
 
+namespace {
+
+/** \brief Robot scans wait here until the bag's /tf covers their stamp, as a tf2 MessageFilter
+ * holds them in the nodes. A scan is dropped alone (never stalling the queue) when it can no
+ * longer become usable: invalid, older than the last one used, or still without a transform
+ * when the odometry is already past its stamp. */
+class Replay {
+ public:
+  Replay(const ReplayOptions& o, SlamEngine& slam, MapSharing& sharing,
+         const std::vector<SensorConfig>& sensors)
+      : o_(o), slam_(slam), sharing_(sharing), sensors_(sensors), tf_(ros::Duration(60.0)) {
+    for (size_t i = 0; i < sensors.size(); ++i)
+      sensor_by_topic_["/" + stripLeadingSlash(sensors[i].scan_topic)] = i;
+  }
+
+  /** \brief Every /tf_static of the bag first: a static transform recorded after the first
+   * scans (rosbag record started before the publisher) is valid from the start. */
+  void loadStatic(rosbag::Bag& bag) {
+    rosbag::View statics(bag, rosbag::TopicQuery(o_.tf_static_topic));
+    for (const rosbag::MessageInstance& m : statics)
+      if (const auto tf = m.instantiate<tf2_msgs::TFMessage>()) addTf(*tf, true);
+  }
+
+  void onMessage(const rosbag::MessageInstance& msg) {
+    const std::string& topic = msg.getTopic();
+    if (topic == o_.tf_topic) {
+      if (const auto tf = msg.instantiate<tf2_msgs::TFMessage>()) addTf(*tf, false);
+      drain(false);
+    } else if (topic == o_.scan_topic) {
+      if (auto s = msg.instantiate<sensor_msgs::LaserScan>()) {
+        pending_.push_back(s);
+        drain(false);
+      }
+    } else if (topic != o_.tf_static_topic) {
+      const auto it = sensor_by_topic_.find(topic);
+      if (it == sensor_by_topic_.end()) return;
+      if (auto s = msg.instantiate<sensor_msgs::LaserScan>()) {
+        const std::string why = sensorStep(sharing_, it->second, sensors_[it->second], *s);
+        if (!why.empty() && sensor_drops_++ < 5)
+          std::cerr << "mapshare_replay: dropping a scan of sensor " << sensors_[it->second].id
+                    << ": " << why << "\n";
+      }
+    }
+  }
+
+  /** \brief At the end of the bag: what still waits has no odometry after it. */
+  void flush() { drain(true); }
+
+  size_t processed() const { return processed_; }
+  const ReplayTiming& timing() const { return timing_; }
+  ReplayTiming& timing() { return timing_; }
+  /** \brief Dropped robot scans by reason, for the summary. */
+  const std::map<std::string, size_t>& drops() const { return drops_; }
+
+ private:
+  void addTf(const tf2_msgs::TFMessage& m, bool is_static) {
+    for (auto t : m.transforms) {
+      t.header.frame_id = stripLeadingSlash(t.header.frame_id);
+      t.child_frame_id = stripLeadingSlash(t.child_frame_id);
+      try {
+        tf_.setTransform(t, "bag", is_static);
+      } catch (const std::exception& e) {
+        if (bad_tf_++ < 5) std::cerr << "mapshare_replay: transform ignored: " << e.what() << "\n";
+        continue;
+      }
+      if (!is_static && t.child_frame_id == o_.base_frame)
+        latest_odom_ = std::max(latest_odom_, t.header.stamp.toSec());
+    }
+  }
+
+  void drop(const std::string& reason, double stamp) {
+    if (drops_[reason]++ < 3)
+      std::cerr << "mapshare_replay: robot scan at " << std::fixed << stamp << " dropped: "
+                << reason << "\n";
+  }
+
+  void drain(bool final_flush) {
+    while (!pending_.empty()) {
+      const sensor_msgs::LaserScan& m = *pending_.front();
+      const double stamp = m.header.stamp.toSec();
+      RobotScan rs;
+      std::string why;
+      const PrepareStatus st =
+          prepareRobotScan(m, tf_, o_.odom_frame, o_.base_frame, o_.robot_max_range, rs, why);
+      if (st == PrepareStatus::kNoTransform && !final_flush && stamp >= latest_odom_) return;
+      pending_.pop_front();
+      if (st == PrepareStatus::kInvalidScan) {
+        drop(why, stamp);
+      } else if (st == PrepareStatus::kNoTransform) {
+        drop("no transform at its stamp (" + why + ")", stamp);
+      } else if (stamp <= last_stamp_) {
+        drop("out of order (not after the previous scan)", stamp);
+      } else {
+        last_stamp_ = stamp;
+        const auto t0 = std::chrono::steady_clock::now();
+        robotStep(rs, &slam_, sharing_.termSensors(), &sharing_);
+        timing_.scan_ms.push_back(std::chrono::duration<double, std::milli>(
+                                      std::chrono::steady_clock::now() - t0)
+                                      .count());
+        ++processed_;
+      }
+    }
+  }
+
+  const ReplayOptions& o_;
+  SlamEngine& slam_;
+  MapSharing& sharing_;
+  const std::vector<SensorConfig>& sensors_;
+  tf2::BufferCore tf_;
+  std::map<std::string, size_t> sensor_by_topic_;
+  std::deque<sensor_msgs::LaserScan::ConstPtr> pending_;
+  double latest_odom_ = -1e300, last_stamp_ = -1e300;
+  size_t processed_ = 0, sensor_drops_ = 0, bad_tf_ = 0;
+  std::map<std::string, size_t> drops_;
+  ReplayTiming timing_;
+};
+
+/** \brief Writes calibration, trajectory, map, report.json, figures and report.md. */
+void writeOutputs(const ReplayOptions& o, const SlamEngine& slam, const MapSharing& sharing,
+                  const ReplayReport& rep, const std::vector<TimedPose>& traj,
+                  const std::vector<TimedPose>& truth_traj) {
+  std::map<double, Pose2> by_stamp(traj.begin(), traj.end());
+  const GridMap map = slam.map();
+  saveCalibrationYaml(o.out_dir + "/calibration.yaml", rep.calibration);
+  writeFileAtomic(o.out_dir + "/trajectory.tum", toTum(traj));
+  if (!map.empty()) saveMapServerMap(map, o.out_dir + "/map");
+  writeFileAtomic(o.out_dir + "/report.json", reportJson(rep));
+  std::vector<std::string> figs;
+  if (o.figures) {
+    drawMapFigure(o.out_dir + "/map_sensors.png", map, rep, traj, truth_traj);
+    figs.push_back("map_sensors.png");
+    drawComparisonsFigure(o.out_dir + "/comparisons.png", rep);
+    figs.push_back("comparisons.png");
+    for (size_t i = 0; i < sharing.size(); ++i) {
+      const auto lm = sharing.localMap(i);
+      if (!lm || !sharing.status(i).finalized) continue;
+      // Every robot scan compared with this sensor, placed by the final trajectory, in the
+      // sensor frame of the final estimate.
+      std::vector<Point2> pts, tmp;
+      const Pose2 inv = sharing.status(i).final_pose.inverse();
+      for (const auto& [stamp, scan] : sharing.storedScans(i)) {
+        const auto it = by_stamp.find(stamp);
+        if (it == by_stamp.end()) continue;
+        transformPoints(inv.compose(it->second), *scan, tmp);
+        pts.insert(pts.end(), tmp.begin(), tmp.end());
+      }
+      const std::string f = "sensor_" + std::to_string(sharing.status(i).config.id) + ".png";
+      drawSensorFigure(o.out_dir + "/" + f, *lm, pts);
+      figs.push_back(f);
+    }
+  }
+  writeFileAtomic(o.out_dir + "/report.md", reportMarkdown(rep, figs));
+}
+
+void warnUnusedSensors(const MapSharing& sharing) {
+  for (size_t i = 0; i < sharing.size(); ++i) {
+    const SensorStatus& st = sharing.status(i);
+    if (st.scans == 0)
+      std::cerr << "mapshare_replay: sensor " << st.config.id << " (" << st.config.scan_topic
+                << ") published no usable scan in the bag\n";
+    else if (st.comparisons.empty())
+      std::cerr << "mapshare_replay: sensor " << st.config.id
+                << " was never visited by the robot: state unseen\n";
+  }
+}
+
+void printSummary(const Replay& r, const ReplayReport& rep) {
+  const ReplayTiming& t = rep.timing;
+  std::printf(
+      "replayed %zu robot scans (%d RBPF steps) in %.2f s: %.1fx real time, scan p50 %.1f ms p99 "
+      "%.1f ms\n",
+      r.processed(), rep.keyframes, t.wall_s, t.wall_s > 0 ? t.bag_s / t.wall_s : 0.0,
+      percentile(t.scan_ms, 50), percentile(t.scan_ms, 99));
+  for (const auto& [reason, n] : r.drops())
+    std::printf("dropped robot scans: %zu, %s\n", n, reason.c_str());
+}
+
+}  // namespace
+
 int runReplay(const ReplayOptions& o) {
   const auto t_start = std::chrono::steady_clock::now();
   std::vector<SensorConfig> sensors;
   std::map<int, Pose2> truth;
   std::vector<TimedPose> truth_traj;
-  try {
-    if (!o.sensors_yaml.empty()) sensors = loadSensorsYaml(o.sensors_yaml);
-    if (!o.ground_truth.empty()) truth = loadGroundTruthSensors(o.ground_truth);
-    if (!o.ground_truth_tum.empty()) truth_traj = loadTum(o.ground_truth_tum);
-  } catch (const std::exception& e) {
-    std::cerr << "mapshare_replay: " << e.what() << "\n";
-    return EXIT_FAILURE;
-  }
-  ::mkdir(o.out_dir.c_str(), 0755);
-
+  std::unique_ptr<SlamEngine> slam;
   SlamEngineParams sp;
   sp.ini_file = o.ini;
   sp.particles = o.particles;
   sp.seed = o.seed;
   sp.robot_max_range = o.robot_max_range;
   sp.distributed_sensor_term = o.mode != MapSharingMode::kNone;
-  MapSharingParams mp;
-  mp.mode = o.mode;
-  mp.filter.seed = o.seed;
-  std::unique_ptr<SlamEngine> slam;
+  rosbag::Bag bag;
   try {
+    if (!o.sensors_yaml.empty()) sensors = loadSensorsYaml(o.sensors_yaml);
+    if (!o.ground_truth.empty()) truth = loadGroundTruthSensors(o.ground_truth);
+    if (!o.ground_truth_tum.empty()) truth_traj = loadTum(o.ground_truth_tum);
     slam = std::make_unique<SlamEngine>(sp);
+    bag.open(o.bag, rosbag::bagmode::Read);
   } catch (const std::exception& e) {
     std::cerr << "mapshare_replay: " << e.what() << "\n";
     return EXIT_FAILURE;
   }
+  ::mkdir(o.out_dir.c_str(), 0755);
+  MapSharingParams mp;
+  mp.mode = o.mode;
+  mp.filter.seed = o.seed;
   MapSharing sharing(sensors, mp);
-  std::map<std::string, size_t> sensor_by_topic;
-  for (size_t i = 0; i < sensors.size(); ++i) {
-    std::string t = sensors[i].scan_topic;
-    if (t.empty() || t[0] != '/') t = "/" + t;
-    sensor_by_topic[t] = i;
-  }
-
-  rosbag::Bag bag;
-  try {
-    bag.open(o.bag, rosbag::bagmode::Read);
-  } catch (const std::exception& e) {
-    std::cerr << "mapshare_replay: cannot open bag '" << o.bag << "': " << e.what() << "\n";
-    return EXIT_FAILURE;
-  }
+  Replay replay(o, *slam, sharing, sensors);
+  replay.loadStatic(bag);
   rosbag::View view(bag);
   const double bag_begin = view.getBeginTime().toSec(), bag_end = view.getEndTime().toSec();
-  const std::string odom_frame = stripSlash(o.odom_frame), base_frame = stripSlash(o.base_frame);
-
-  std::deque<std::pair<double, Pose2>> odom;  // recent odom -> base_link
-  bool have_laser = false;
-  Pose2 laser_on_base;
-  std::string laser_frame;
-  std::deque<sensor_msgs::LaserScan::ConstPtr> pending;
-  ReplayTiming timing;
-  size_t bad_scans = 0, no_tf = 0, unknown_frame = 0, processed = 0;
   Progress progress;
   progress.quiet = o.quiet;
   const auto t_loop = std::chrono::steady_clock::now();
-
-  auto odomAt = [&](double t, Pose2& out) {
-    if (odom.empty() || t < odom.front().first - 1e-6) return false;
-    for (size_t k = 1; k < odom.size(); ++k) {
-      if (odom[k].first < t) continue;
-      const auto& a = odom[k - 1];
-      const auto& b = odom[k];
-      const double u = b.first > a.first ? (t - a.first) / (b.first - a.first) : 0.0;
-      out = {a.second.x + u * (b.second.x - a.second.x), a.second.y + u * (b.second.y - a.second.y),
-             wrapAngle(a.second.yaw + u * wrapAngle(b.second.yaw - a.second.yaw))};
-      return true;
-    }
-    if (t - odom.back().first > 0.1) return false;  // no odometry that recent
-    out = odom.back().second;
-    return true;
-  };
-
-  auto processRobotScan = [&](const sensor_msgs::LaserScan& m, bool final_flush) {
-    const LaserScan2D scan = ros_conv::fromROS(m);
-    const ScanError err = validateScan(scan);
-    if (err != ScanError::kOk) {
-      if (bad_scans++ < 5)
-        std::cerr << "mapshare_replay: dropping robot scan at " << scan.stamp << ": "
-                  << toString(err) << "\n";
-      return true;
-    }
-    if (!have_laser || stripSlash(m.header.frame_id) != laser_frame) {
-      if (unknown_frame++ < 5)
-        std::cerr << "mapshare_replay: no " << base_frame << " -> '" << m.header.frame_id
-                  << "' transform on /tf_static yet; dropping the scan\n";
-      return true;
-    }
-    Pose2 od;
-    if (!odomAt(scan.stamp, od)) {
-      if (!final_flush) return false;  // wait for newer odometry
-      if (no_tf++ < 5)
-        std::cerr << "mapshare_replay: no odometry at " << scan.stamp << "; dropping the scan\n";
-      return true;
-    }
-    const auto t0 = std::chrono::steady_clock::now();
-    const std::vector<SharedSensor> in_range = sharing.sensorsForSlam(slam->currentPose());
-    slam->processScan(scan, od, laser_on_base, in_range);
-    sharing.onRobotScan(scan.stamp, slam->currentPose(),
-                        scanToPoints(scan, laser_on_base, o.robot_max_range));
-    timing.scan_ms.push_back(
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-    ++processed;
-    return true;
-  };
-
   for (const rosbag::MessageInstance& msg : view) {
-    const std::string& topic = msg.getTopic();
-    if (topic == o.tf_topic || topic == o.tf_static_topic) {
-      const auto tf = msg.instantiate<tf2_msgs::TFMessage>();
-      if (!tf) continue;
-      for (const auto& t : tf->transforms) {
-        Pose2 p;
-        if (!ros_conv::fromTransformMsg(t.transform, p)) continue;
-        const std::string parent = stripSlash(t.header.frame_id),
-                          child = stripSlash(t.child_frame_id);
-        if (parent == odom_frame && child == base_frame) {
-          odom.push_back({t.header.stamp.toSec(), p});
-          while (odom.size() > 200) odom.pop_front();
-        } else if (parent == base_frame && topic == o.tf_static_topic) {
-          // base_link -> laser (the frame of the robot scans, checked per scan)
-          laser_on_base = p;
-          laser_frame = child;
-          have_laser = true;
-        }
-      }
-      while (!pending.empty() && processRobotScan(*pending.front(), false)) pending.pop_front();
-    } else if (topic == o.scan_topic) {
-      if (auto s = msg.instantiate<sensor_msgs::LaserScan>()) {
-        pending.push_back(s);
-        while (!pending.empty() && processRobotScan(*pending.front(), false)) pending.pop_front();
-      }
-    } else {
-      const auto it = sensor_by_topic.find(topic);
-      if (it == sensor_by_topic.end()) continue;
-      if (auto s = msg.instantiate<sensor_msgs::LaserScan>()) {
-        const ScanError e = sharing.addSensorScan(it->second, ros_conv::fromROS(*s));
-        if (e != ScanError::kOk && sharing.status(it->second).rejected_scans <= 3)
-          std::cerr << "mapshare_replay: dropping a scan of sensor " << sensors[it->second].id
-                    << ": " << toString(e) << "\n";
-      }
-    }
+    replay.onMessage(msg);
     const double frac =
         bag_end > bag_begin ? (msg.getTime().toSec() - bag_begin) / (bag_end - bag_begin) : 1.0;
     const double el =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t_loop).count();
-    progress.update(frac, el > 0 ? processed / el : 0.0, frac > 0 ? el * (1 - frac) / frac : 0.0);
+    progress.update(frac, el > 0 ? replay.processed() / el : 0.0,
+                    frac > 0 ? el * (1 - frac) / frac : 0.0);
   }
-  for (auto& s : pending) processRobotScan(*s, true);
-  pending.clear();
+  replay.flush();
   progress.update(1.0, 0, 0, true);
 
   // Re-evaluate the sensors against the final best particle's trajectory.
   const auto traj = slam->trajectory();
-  std::map<double, Pose2> by_stamp(traj.begin(), traj.end());
+  const std::map<double, Pose2> by_stamp(traj.begin(), traj.end());
   sharing.finalize([&](double t, Pose2& p) {
     const auto it = by_stamp.find(t);
     if (it == by_stamp.end()) return false;
@@ -312,64 +385,24 @@ int runReplay(const ReplayOptions& o) {
   rep.slam = trajectoryError(traj, truth_traj);
   rep.particles = static_cast<int>(slam->particlePoses().size());
   rep.keyframes = slam->keyframes();
-  timing.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-  timing.bag_s = bag_end - bag_begin;
-  rep.timing = timing;
-  for (size_t i = 0; i < sharing.size(); ++i)
-    if (sharing.status(i).scans == 0)
-      std::cerr << "mapshare_replay: sensor " << sensors[i].id << " (" << sensors[i].scan_topic
-                << ") published no scan in the bag\n";
-    else if (sharing.status(i).comparisons.empty())
-      std::cerr << "mapshare_replay: sensor " << sensors[i].id
-                << " was never visited by the robot: state unseen\n";
-
+  rep.timing = replay.timing();
+  rep.timing.wall_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  rep.timing.bag_s = std::max(0.0, bag_end - bag_begin);
+  warnUnusedSensors(sharing);
   try {
-    const GridMap map = slam->map();
-    saveCalibrationYaml(o.out_dir + "/calibration.yaml", rep.calibration);
-    writeFileAtomic(o.out_dir + "/trajectory.tum", toTum(traj));
-    if (!map.empty()) saveMapServerMap(map, o.out_dir + "/map");
-    writeFileAtomic(o.out_dir + "/report.json", reportJson(rep));
-    std::vector<std::string> figs;
-    if (o.figures) {
-      drawMapFigure(o.out_dir + "/map_sensors.png", map, rep, traj, truth_traj);
-      figs.push_back("map_sensors.png");
-      drawComparisonsFigure(o.out_dir + "/comparisons.png", rep);
-      figs.push_back("comparisons.png");
-      for (size_t i = 0; i < sharing.size(); ++i) {
-        const auto lm = sharing.localMap(i);
-        if (!lm || !sharing.status(i).finalized) continue;
-        // Every robot scan compared with this sensor, placed by the final trajectory, in the
-        // sensor frame of the final estimate.
-        std::vector<Point2> pts, tmp;
-        const Pose2 inv = sharing.status(i).final_pose.inverse();
-        for (const auto& [stamp, scan] : sharing.storedScans(i)) {
-          const auto it = by_stamp.find(stamp);
-          if (it == by_stamp.end()) continue;
-          transformPoints(inv.compose(it->second), *scan, tmp);
-          pts.insert(pts.end(), tmp.begin(), tmp.end());
-        }
-        const std::string f = "sensor_" + std::to_string(sensors[i].id) + ".png";
-        drawSensorFigure(o.out_dir + "/" + f, *lm, pts);
-        figs.push_back(f);
-      }
-    }
-    writeFileAtomic(o.out_dir + "/report.md", reportMarkdown(rep, figs));
+    writeOutputs(o, *slam, sharing, rep, traj, truth_traj);
   } catch (const std::exception& e) {
     std::cerr << "mapshare_replay: cannot write results to '" << o.out_dir << "': " << e.what()
               << "\n";
     return EXIT_FAILURE;
   }
-  if (!o.quiet) {
-    std::printf(
-        "replayed %zu robot scans (%d RBPF steps) in %.2f s: %.1fx real time, scan p50 %.1f ms p99 "
-        "%.1f ms\n",
-        processed, rep.keyframes, timing.wall_s,
-        timing.wall_s > 0 ? timing.bag_s / timing.wall_s : 0.0, percentile(timing.scan_ms, 50),
-        percentile(timing.scan_ms, 99));
-    if (bad_scans + no_tf + unknown_frame)
-      std::printf(
-          "dropped robot scans: %zu invalid, %zu without odometry, %zu without laser transform\n",
-          bad_scans, no_tf, unknown_frame);
+  if (!o.quiet) printSummary(replay, rep);
+  if (replay.processed() == 0) {
+    std::cerr << "mapshare_replay: no robot scan on '" << o.scan_topic
+              << "' could be used: nothing was mapped (check --scan-topic and the frames "
+              << o.odom_frame << " -> " << o.base_frame << " -> laser in /tf and /tf_static)\n";
+    return EXIT_FAILURE;
   }
   return EXIT_SUCCESS;
 }

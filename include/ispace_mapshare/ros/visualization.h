@@ -1,0 +1,32 @@
+/** \file
+ * \brief Every rviz marker of the package, in one place (as slam_toolbox's visualization utils).
+ */
+#pragma once
+
+#include <std_msgs/Header.h>
+#include <visualization_msgs/Marker.h>
+
+#include <string>
+#include <vector>
+
+#include "ispace_mapshare/core/geometry.h"
+#include "ispace_mapshare/core/local_map.h"
+
+namespace ispace_mapshare {
+namespace viz {
+
+/** \brief A circle of \a range around \a pose (the sensor's monitoring area), blue. */
+visualization_msgs::Marker monitoringRange(const std_msgs::Header& h, int id, const Pose2& pose,
+                                           double range);
+/** \brief The sensor's frame name and state above it. */
+visualization_msgs::Marker label(const std_msgs::Header& h, int id, const Pose2& pose,
+                                 const std::string& text);
+/** \brief The local-map cells that the robot scan matched (blue cubes) at the sensor pose. */
+visualization_msgs::Marker matchedCells(const std_msgs::Header& h, int id, const Pose2& pose,
+                                        const LocalMap& map, const std::vector<int>& cells);
+/** \brief The robot scan of the last comparison (red points), map frame. */
+visualization_msgs::Marker robotScan(const std_msgs::Header& h,
+                                     const std::vector<Point2>& points_in_map);
+
+}  // namespace viz
+}  // namespace ispace_mapshare

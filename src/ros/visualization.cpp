@@ -1,0 +1,74 @@
+#include "ispace_mapshare/ros/visualization.h"
+
+#include <cmath>
+
+#include "ispace_mapshare/ros/conversions.h"
+
+namespace ispace_mapshare {
+namespace viz {
+
+namespace {
+visualization_msgs::Marker base(const std_msgs::Header& h, const std::string& ns, int id,
+                                int type) {
+  visualization_msgs::Marker m;
+  m.header = h;
+  m.ns = ns;
+  m.id = id;
+  m.type = type;
+  m.pose.orientation.w = 1.0;
+  return m;
+}
+geometry_msgs::Point point(const Point2& p) {
+  geometry_msgs::Point q;
+  q.x = p.x;
+  q.y = p.y;
+  return q;
+}
+}  // namespace
+
+visualization_msgs::Marker monitoringRange(const std_msgs::Header& h, int id, const Pose2& pose,
+                                           double range) {
+  auto m = base(h, "monitoring_range", id, visualization_msgs::Marker::LINE_STRIP);
+  m.scale.x = 0.03;
+  m.color.b = 1.0;
+  m.color.a = 0.6;
+  for (int k = 0; k <= 72; ++k)
+    m.points.push_back(
+        point({pose.x + range * std::cos(k * kPi / 36), pose.y + range * std::sin(k * kPi / 36)}));
+  return m;
+}
+
+visualization_msgs::Marker label(const std_msgs::Header& h, int id, const Pose2& pose,
+                                 const std::string& text) {
+  auto m = base(h, "labels", id, visualization_msgs::Marker::TEXT_VIEW_FACING);
+  m.pose = ros_conv::toPoseMsg(pose);
+  m.pose.position.z = 0.5;
+  m.scale.z = 0.3;
+  m.color.r = m.color.g = m.color.b = m.color.a = 1.0;
+  m.text = text;
+  return m;
+}
+
+visualization_msgs::Marker matchedCells(const std_msgs::Header& h, int id, const Pose2& pose,
+                                        const LocalMap& map, const std::vector<int>& cells) {
+  auto m = base(h, "matched_cells", id, visualization_msgs::Marker::CUBE_LIST);
+  m.scale.x = m.scale.y = map.resolution();
+  m.scale.z = 0.02;
+  m.color.b = 1.0;
+  m.color.a = 0.9;
+  for (int c : cells) m.points.push_back(point(pose.transform(map.cellCenter(c))));
+  return m;
+}
+
+visualization_msgs::Marker robotScan(const std_msgs::Header& h,
+                                     const std::vector<Point2>& points_in_map) {
+  auto m = base(h, "robot_scan", 0, visualization_msgs::Marker::POINTS);
+  m.scale.x = m.scale.y = 0.04;
+  m.color.r = 1.0;
+  m.color.a = 0.8;
+  for (const auto& q : points_in_map) m.points.push_back(point(q));
+  return m;
+}
+
+}  // namespace viz
+}  // namespace ispace_mapshare
