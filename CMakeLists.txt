@@ -99,7 +99,8 @@ target_compile_definitions(ispace_mapshare_ros PRIVATE ISPACE_MAPSHARE_SHARE_DIR
 add_dependencies(ispace_mapshare_ros ${PROJECT_NAME}_generate_messages_cpp)
 
 # src/ros/tools: the offline tools (replay, simulate).
-add_library(ispace_mapshare_tools src/ros/tools/replay_tool.cpp src/ros/tools/simulate_tool.cpp)
+add_library(ispace_mapshare_tools src/ros/tools/args.cpp src/ros/tools/replay_tool.cpp
+  src/ros/tools/simulate_tool.cpp)
 target_link_libraries(ispace_mapshare_tools PUBLIC ispace_mapshare_ros ispace_mapshare_sim ispace_mapshare_eval)
 target_compile_definitions(ispace_mapshare_tools PRIVATE ISPACE_MAPSHARE_SHARE_DIR="${PROJECT_SOURCE_DIR}")
 

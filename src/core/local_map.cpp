@@ -31,6 +31,13 @@ LocalMap::ConstPtr LocalMap::build(const Geometry& g, std::vector<float> log_odd
 }
 
 void LocalMap::computeFeatures() {
+  findStaticCells();
+  computeNormals();
+  computeNearest();
+  findRepresentativePoints();
+}
+
+void LocalMap::findStaticCells() {
   const int n = geom_.width * geom_.height;
   const double lo_static =
       std::log(fparams_.static_probability / (1.0 - fparams_.static_probability));
@@ -46,8 +53,10 @@ void LocalMap::computeFeatures() {
     static_slot_[idx] = static_cast<int>(static_cells_.size());
     static_cells_.push_back(c);
   }
+}
 
-  // Structure normals: principal axes of the neighbouring static centroids.
+// Structure normals: principal axes of the neighbouring static centroids.
+void LocalMap::computeNormals() {
   const int rn =
       std::max(1, static_cast<int>(std::ceil(fparams_.normal_radius / geom_.resolution)));
   const double r2 = fparams_.normal_radius * fparams_.normal_radius;
@@ -82,8 +91,11 @@ void LocalMap::computeFeatures() {
     const double nn = std::hypot(dx, dy);
     c.normal = {-dy / nn, dx / nn};
   }
+}
 
-  // Nearest static cell for every cell within nearest_radius.
+// Nearest static cell for every cell within nearest_radius.
+void LocalMap::computeNearest() {
+  const int n = geom_.width * geom_.height;
   nearest_.assign(n, -1);
   std::vector<float> best(n, std::numeric_limits<float>::max());
   const int rr =
@@ -101,8 +113,10 @@ void LocalMap::computeFeatures() {
         nearest_[idx] = static_cast<int>(k);
       }
   }
+}
 
-  // Representative points: highest occupancy; ties -> farthest and closest from the sensor.
+// Representative points: highest occupancy; ties -> farthest and closest from the sensor.
+void LocalMap::findRepresentativePoints() {
   rep_ = RepresentativePoints{};
   if (static_cells_.size() >= 2) {
     float top = -std::numeric_limits<float>::max();

@@ -18,9 +18,13 @@ using namespace ros_util;
 SlamNode::SlamNode(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {}
 
 bool SlamNode::init() {
+  if (!setParams()) return false;
+  setRosInterfaces();
+  return true;
+}
+
+bool SlamNode::setParams() {
   SlamEngineParams p;
-  std::string sensors_file, companion;
-  double map_period, tf_period;
   try {
     p.ini_file = param<std::string>(
         pnh_, "config", std::string(ISPACE_MAPSHARE_SHARE_DIR) + "/config/slam_pioneer_hokuyo.ini");
@@ -28,7 +32,9 @@ bool SlamNode::init() {
     if (p.particles < 0)
       throw ParamError("parameter '" + pnh_.resolveName("particles") +
                        "' must be >= 0 (0 = the ini's)");
-    p.seed = static_cast<uint64_t>(param<int>(pnh_, "seed", 1));
+    const int seed = param<int>(pnh_, "seed", 1);
+    if (seed < 0) throw ParamError("parameter '" + pnh_.resolveName("seed") + "' must be >= 0");
+    p.seed = static_cast<uint64_t>(seed);
     max_range_ = p.robot_max_range = positiveParam(pnh_, "max_range", 5.0);
     p.distributed_sensor_term = param<bool>(pnh_, "distributed_sensor_term", true);
     map_frame_ = frameParam(pnh_, "map_frame", "map");
@@ -37,17 +43,28 @@ bool SlamNode::init() {
     if (map_frame_ == odom_frame_ || odom_frame_ == base_frame_ || map_frame_ == base_frame_)
       throw ParamError("map_frame, odom_frame and base_frame must be distinct (got '" + map_frame_ +
                        "', '" + odom_frame_ + "', '" + base_frame_ + "')");
-    map_period = positiveParam(pnh_, "map_update_interval", 2.0);
-    tf_period = positiveParam(pnh_, "transform_publish_period", 0.05);
+    map_period_ = positiveParam(pnh_, "map_update_interval", 2.0);
+    tf_period_ = positiveParam(pnh_, "transform_publish_period", 0.05);
     tf_delay_ = param<double>(pnh_, "transform_tolerance", 0.1);
     map_prefix_ = param<std::string>(pnh_, "map_file_prefix", "map");
-    sensors_file = param<std::string>(pnh_, "sensors_file", "");
-    companion = param<std::string>(pnh_, "companion", "sensor_pose_node");
+    companion_ = param<std::string>(pnh_, "companion", "sensor_pose_node");
+    const std::string sensors_file = param<std::string>(pnh_, "sensors_file", "");
+    if (!sensors_file.empty())
+      for (const auto& s : loadSensorsYaml(sensors_file)) shared_[s.id].term.id = s.id;
     slam_ = std::make_unique<SlamEngine>(p);
   } catch (const std::exception& e) {
     ROS_FATAL("mapshare_slam_node: %s", e.what());
     return false;
   }
+  ROS_INFO("mapshare_slam_node: ini '%s', %zu particles, frames %s -> %s -> %s, range %.1f m, %s",
+           p.ini_file.c_str(), slam_->particlePoses().size(), map_frame_.c_str(),
+           odom_frame_.c_str(), base_frame_.c_str(), max_range_,
+           slam_->hasDistributedSensorsMap() && !shared_.empty() ? "distributed-sensor term on"
+                                                                 : "plain FastSLAM");
+  return true;
+}
+
+void SlamNode::setRosInterfaces() {
   tf_ = std::make_unique<tf2_ros::Buffer>(ros::Duration(30.0));
   tf_listener_ = std::make_unique<tf2_ros::TransformListener>(*tf_);
   scan_sub_ =
@@ -63,42 +80,29 @@ bool SlamNode::init() {
         "mapshare_slam_node: no transform %s <- %s at the scan's stamp (odometry?); scan dropped",
         odom_frame_.c_str(), m->header.frame_id.c_str());
   });
-  if (!sensors_file.empty()) {
-    try {
-      for (const auto& s : loadSensorsYaml(sensors_file)) {
-        shared_[s.id].term.id = s.id;
-        const int id = s.id;
-        local_map_subs_.push_back(nh_.subscribe<LocalMapData>(
-            companion + "/local_map_data_" + std::to_string(id), 1,
-            [this, id](const LocalMapData::ConstPtr& m) { onLocalMap(id, m); }));
-      }
-    } catch (const std::exception& e) {
-      ROS_FATAL("mapshare_slam_node: %s", e.what());
-      return false;
-    }
-    sensors_sub_ = nh_.subscribe(companion + "/sensors", 1, &SlamNode::onSensors, this);
+  for (const auto& [id_, sh] : shared_) {
+    const int id = id_;
+    local_map_subs_.push_back(nh_.subscribe<LocalMapData>(
+        companion_ + "/local_map_data_" + std::to_string(id), 1,
+        [this, id](const LocalMapData::ConstPtr& m) { onLocalMap(id, m); }));
   }
+  if (!shared_.empty())
+    sensors_sub_ = nh_.subscribe(companion_ + "/sensors", 1, &SlamNode::onSensors, this);
   map_pub_ = nh_.advertise<nav_msgs::OccupancyGrid>("map", 1, true);
   meta_pub_ = nh_.advertise<nav_msgs::MapMetaData>("map_metadata", 1, true);
-  pose_pub_ = pnh_.advertise<geometry_msgs::PoseWithCovarianceStamped>("pose", 5);
+  pose_pub_ = pnh_.advertise<geometry_msgs::PoseWithCovarianceStamped>("pose", 50);
   cloud_pub_ = pnh_.advertise<geometry_msgs::PoseArray>("particlecloud", 2);
   path_pub_ = pnh_.advertise<nav_msgs::Path>("path", 1, true);
   trajectory_pub_ = pnh_.advertise<nav_msgs::Path>("trajectory", 1, true);
   save_srv_ = pnh_.advertiseService("save_map", &SlamNode::onSaveMap, this);
-  map_timer_ = nh_.createTimer(ros::Duration(map_period), &SlamNode::publishMap, this);
-  tf_timer_ = nh_.createTimer(ros::Duration(tf_period), &SlamNode::publishTf, this);
+  map_timer_ = nh_.createTimer(ros::Duration(map_period_), &SlamNode::publishMap, this);
+  tf_timer_ = nh_.createTimer(ros::Duration(tf_period_), &SlamNode::publishTf, this);
   watchdog_ = nh_.createTimer(ros::Duration(5.0), [this](const ros::TimerEvent&) {
     if (last_scan_.isZero() || (ros::Time::now() - last_scan_).toSec() > 5.0)
       ROS_WARN_THROTTLE(30.0, "mapshare_slam_node: no usable scan on '%s' for 5 s",
                         scan_sub_->getTopic().c_str());
   });
   path_.header.frame_id = map_frame_;
-  ROS_INFO("mapshare_slam_node: ini '%s', %zu particles, frames %s -> %s -> %s, range %.1f m, %s",
-           p.ini_file.c_str(), slam_->particlePoses().size(), map_frame_.c_str(),
-           odom_frame_.c_str(), base_frame_.c_str(), max_range_,
-           slam_->hasDistributedSensorsMap() && !shared_.empty() ? "distributed-sensor term on"
-                                                                 : "plain FastSLAM");
-  return true;
 }
 
 void SlamNode::onSensors(const SensorEstimateArray::ConstPtr& msg) {

@@ -110,18 +110,10 @@ void addOccupancyImage(World2D& world, const std::string& path, double res, cons
   }
 }
 
-ScenarioConfig parseScenarioYaml(const std::string& text, const std::string& src,
-                                 const std::string& base_dir) {
-  const YAML::Node root = load(text, src);
-  if (!root.IsMap())
-    throw ConfigError(src, "(root)", "a scenario must be a map with world, robot and sensors");
-  ScenarioConfig c;
-  c.name = getString(root, "name", "name", src, false, "scenario");
-  c.lead_in = getDouble(root, "lead_in", "lead_in", src, false, c.lead_in);
-  c.lead_out = getDouble(root, "lead_out", "lead_out", src, false, c.lead_out);
-  if (c.lead_in < 0 || c.lead_out < 0)
-    throw ConfigError(src, "lead_in", "lead_in and lead_out must be >= 0");
+namespace {
 
+void parseWorld(const YAML::Node& root, const std::string& src, const std::string& base_dir,
+                ScenarioConfig& c) {
   const YAML::Node w = root["world"];
   if (!w.IsDefined() || !w.IsMap())
     throw ConfigError(
@@ -164,6 +156,9 @@ ScenarioConfig parseScenarioYaml(const std::string& text, const std::string& src
   if (c.world.segments().empty() && c.world.circles().empty())
     throw ConfigError(src, "world", "the world has no geometry");
 
+}
+
+void parseRobot(const YAML::Node& root, const std::string& src, ScenarioConfig& c) {
   const YAML::Node r = root["robot"];
   if (!r.IsDefined() || !r.IsMap())
     throw ConfigError(src, "robot", "value " + describe(r) + " must be a map");
@@ -195,6 +190,9 @@ ScenarioConfig parseScenarioYaml(const std::string& text, const std::string& src
       throw ConfigError(src, "robot.odometry", "noise_xy and noise_yaw_deg must be >= 0");
   }
 
+}
+
+void parseFixedSensors(const YAML::Node& root, const std::string& src, ScenarioConfig& c) {
   const YAML::Node s = root["sensors"];
   const std::vector<SensorConfig> cfgs = parseSensorList(s, src);
   for (size_t i = 0; i < cfgs.size(); ++i) {
@@ -206,6 +204,9 @@ ScenarioConfig parseScenarioYaml(const std::string& text, const std::string& src
     c.sensors.push_back(f);
   }
 
+}
+
+void parsePeople(const YAML::Node& root, const std::string& src, ScenarioConfig& c) {
   forEach(root, "people", "", src, [&](const YAML::Node& n, const std::string& k) {
     PersonConfig p;
     p.waypoints = parsePoints(n["waypoints"], k + ".waypoints", src);
@@ -217,6 +218,25 @@ ScenarioConfig parseScenarioYaml(const std::string& text, const std::string& src
     p.end_time = getDouble(n, "end_time", k + ".end_time", src, false, p.end_time);
     c.people.push_back(p);
   });
+}
+
+}  // namespace
+
+ScenarioConfig parseScenarioYaml(const std::string& text, const std::string& src,
+                                 const std::string& base_dir) {
+  const YAML::Node root = load(text, src);
+  if (!root.IsMap())
+    throw ConfigError(src, "(root)", "a scenario must be a map with world, robot and sensors");
+  ScenarioConfig c;
+  c.name = getString(root, "name", "name", src, false, "scenario");
+  c.lead_in = getDouble(root, "lead_in", "lead_in", src, false, c.lead_in);
+  c.lead_out = getDouble(root, "lead_out", "lead_out", src, false, c.lead_out);
+  if (c.lead_in < 0 || c.lead_out < 0)
+    throw ConfigError(src, "lead_in", "lead_in and lead_out must be >= 0");
+  parseWorld(root, src, base_dir, c);
+  parseRobot(root, src, c);
+  parseFixedSensors(root, src, c);
+  parsePeople(root, src, c);
   return c;
 }
 
@@ -296,6 +316,48 @@ bool personAt(const PersonConfig& p, double t, Point2& out) {
   return true;
 }
 
+namespace {
+
+struct Tick {
+  double t;
+  int kind;  ///< 0 odometry, 1 robot scan, 2 sensor scan
+  int idx;
+};
+
+/** Every event of the run in time order: odometry, robot scans, unsynchronised sensors. */
+std::vector<Tick> scheduleTicks(const ScenarioConfig& cfg, double T) {
+  std::vector<Tick> ticks;
+  auto addStream = [&](double rate, int kind, int idx, double phase) {
+    const double dt = 1.0 / rate;
+    for (double t = phase; t <= T + 1e-9; t += dt) ticks.push_back({t, kind, idx});
+  };
+  addStream(cfg.robot.odometry.rate, 0, 0, 0.0);
+  addStream(cfg.robot.laser.rate, 1, 0, 0.5 / cfg.robot.laser.rate);
+  for (size_t i = 0; i < cfg.sensors.size(); ++i)
+    addStream(cfg.sensors[i].laser.rate, 2, static_cast<int>(i),
+              (0.37 + 0.13 * i) / cfg.sensors[i].laser.rate);
+  std::stable_sort(ticks.begin(), ticks.end(),
+                   [](const Tick& a, const Tick& b) { return a.t < b.t; });
+  return ticks;
+}
+
+/** The odometry's reading of the true motion \a rel: scale error, heading drift per metre,
+ * noise while moving, mid-point integration of a differential drive. */
+Pose2 odometryIncrement(const OdometryConfig& oc, const Pose2& rel, std::mt19937_64& rng) {
+  std::normal_distribution<double> n01(0.0, 1.0);
+  const double d = std::hypot(rel.x, rel.y) * (rel.x < 0 ? -1.0 : 1.0);
+  const bool moving = std::fabs(d) > 1e-9 || std::fabs(rel.yaw) > 1e-9;
+  double d_odo = d * (1.0 + oc.trans_pct / 100.0);
+  double yaw_odo = rel.yaw + deg2rad(oc.rot_deg_per_m) * std::fabs(d);
+  if (moving) {
+    d_odo += oc.noise_xy * n01(rng);
+    yaw_odo += deg2rad(oc.noise_yaw_deg) * n01(rng);
+  }
+  return {d_odo * std::cos(0.5 * yaw_odo), d_odo * std::sin(0.5 * yaw_odo), yaw_odo};
+}
+
+}  // namespace
+
 SimulationStats simulate(const ScenarioConfig& cfg, uint64_t seed,
                          const std::function<void(const ScenarioEvent&)>& sink) {
   const RobotTrajectory traj(cfg.robot, cfg.lead_in);
@@ -310,26 +372,9 @@ SimulationStats simulate(const ScenarioConfig& cfg, uint64_t seed,
   for (size_t i = 0; i < cfg.sensors.size(); ++i)
     rng_sensor.emplace_back(seed * 1000003ULL + 100 + i);
 
-  struct Tick {
-    double t;
-    int kind;
-    int idx;
-  };  // kind: 0 odom, 1 robot scan, 2 sensor scan
-  std::vector<Tick> ticks;
-  auto addStream = [&](double rate, int kind, int idx, double phase) {
-    const double dt = 1.0 / rate;
-    for (double t = phase; t <= T + 1e-9; t += dt) ticks.push_back({t, kind, idx});
-  };
-  addStream(cfg.robot.odometry.rate, 0, 0, 0.0);
-  addStream(cfg.robot.laser.rate, 1, 0, 0.5 / cfg.robot.laser.rate);
-  for (size_t i = 0; i < cfg.sensors.size(); ++i)  // unsynchronised sensors
-    addStream(cfg.sensors[i].laser.rate, 2, static_cast<int>(i),
-              (0.37 + 0.13 * i) / cfg.sensors[i].laser.rate);
-  std::stable_sort(ticks.begin(), ticks.end(),
-                   [](const Tick& a, const Tick& b) { return a.t < b.t; });
+  const std::vector<Tick> ticks = scheduleTicks(cfg, T);
 
   const OdometryConfig& oc = cfg.robot.odometry;
-  std::normal_distribution<double> n01(0.0, 1.0);
   Pose2 odom;  // odom frame = where the robot started
   Pose2 last_true = traj.at(0.0);
   std::vector<Circle> people;
@@ -348,17 +393,7 @@ SimulationStats simulate(const ScenarioConfig& cfg, uint64_t seed,
       const Pose2 cur = traj.at(k.t);
       const Pose2 rel = last_true.inverse().compose(cur);
       last_true = cur;
-      const double d = std::hypot(rel.x, rel.y) * (rel.x < 0 ? -1.0 : 1.0);
-      const bool moving = std::fabs(d) > 1e-9 || std::fabs(rel.yaw) > 1e-9;
-      double d_odo = d * (1.0 + oc.trans_pct / 100.0);
-      double yaw_odo = rel.yaw + deg2rad(oc.rot_deg_per_m) * std::fabs(d);
-      if (moving) {
-        d_odo += oc.noise_xy * n01(rng_odom);
-        yaw_odo += deg2rad(oc.noise_yaw_deg) * n01(rng_odom);
-      }
-      // Mid-point integration of a differential drive.
-      odom =
-          odom.compose({d_odo * std::cos(0.5 * yaw_odo), d_odo * std::sin(0.5 * yaw_odo), yaw_odo});
+      odom = odom.compose(odometryIncrement(oc, rel, rng_odom));
       ev.type = ScenarioEvent::kOdometry;
       ev.pose = odom;
       sink(ev);
@@ -428,23 +463,13 @@ void writeScenarioSidecars(const ScenarioConfig& cfg, const std::string& dir) {
   writeFileAtomic(dir + "/ground_truth.yaml", o.str());
 }
 
-ScenarioConfig generateRandomBuilding(const RandomBuildingParams& p, uint64_t seed) {
-  if (p.sensors < 1 || p.cell <= p.corridor_width + 1.0)
-    throw std::invalid_argument(
-        "generateRandomBuilding: need sensors >= 1 and cell > corridor_width + 1");
-  std::mt19937_64 rng(seed);
+namespace {
+
+// Sensors along the corridors, against a wall, looking across.
+void placeRandomSensors(const RandomBuildingParams& p, int nx, int ny, std::mt19937_64& rng,
+                        ScenarioConfig& c) {
   std::uniform_real_distribution<double> u(0.0, 1.0);
-  ScenarioConfig c;
-  c.name = "random_building_" + std::to_string(p.sensors) + "_" + std::to_string(seed);
-  // Lattice of corridors: nx x ny blocks, about 2 sensors per block edge.
-  int nx = p.blocks_x, ny = p.blocks_y;
-  if (nx <= 0 || ny <= 0) {
-    const int blocks = std::max(1, (p.sensors + 3) / 4);
-    nx = std::max(1, static_cast<int>(std::ceil(std::sqrt(static_cast<double>(blocks)))));
-    ny = std::max(1, (blocks + nx - 1) / nx);
-  }
   const double L = p.cell, hw = 0.5 * p.corridor_width;
-  // Sensors along the corridors, against a wall, looking across.
   for (int s = 0; s < p.sensors; ++s) {
     FixedSensorConfig f;
     f.laser = defaultFixedLaser();
@@ -473,6 +498,12 @@ ScenarioConfig generateRandomBuilding(const RandomBuildingParams& p, uint64_t se
     sc.monitoring_range = 5.0;
     c.sensors.push_back(f);
   }
+}
+
+void addRandomBlocks(const RandomBuildingParams& p, int nx, int ny, std::mt19937_64& rng,
+                     ScenarioConfig& c) {
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const double L = p.cell, hw = 0.5 * p.corridor_width;
   // Corridor centre lines at x = i * L (i = 0..nx), y = j * L (j = 0..ny).
   // Outer walls, then the blocks (buildings between corridors) with random niches.
   c.world.addPolyline(
@@ -521,6 +552,10 @@ ScenarioConfig generateRandomBuilding(const RandomBuildingParams& p, uint64_t se
           c.world.addBox(q.x, q.y, (s % 2 == 0) ? 0.8 : 0.4, (s % 2 == 0) ? 0.4 : 0.8);
       }
     }
+}
+
+void serpentineTour(const RandomBuildingParams& p, int nx, int ny, ScenarioConfig& c) {
+  const double L = p.cell;
   // Robot tour: serpentine along the horizontal corridors, then back along x = 0.
   c.robot.start = {0.0, 0.0, 0.0};
   for (int j = 0; j <= ny; ++j) {
@@ -536,8 +571,12 @@ ScenarioConfig generateRandomBuilding(const RandomBuildingParams& p, uint64_t se
     c.robot.waypoints.push_back({i * L, y_from});
     c.robot.waypoints.push_back({i * L, y_to});
   }
-  c.robot.laser = defaultRobotLaser();
-  c.robot.laser.rate = p.robot_laser_rate;
+}
+
+void addRandomPeople(const RandomBuildingParams& p, int nx, int ny, std::mt19937_64& rng,
+                     ScenarioConfig& c) {
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const double L = p.cell, hw = 0.5 * p.corridor_width;
   // People walking along random corridors.
   for (int k = 0; k < p.people; ++k) {
     PersonConfig pc;
@@ -555,6 +594,30 @@ ScenarioConfig generateRandomBuilding(const RandomBuildingParams& p, uint64_t se
     pc.start_time = 5.0 * u(rng);
     c.people.push_back(pc);
   }
+}
+
+}  // namespace
+
+ScenarioConfig generateRandomBuilding(const RandomBuildingParams& p, uint64_t seed) {
+  if (p.sensors < 1 || p.cell <= p.corridor_width + 1.0)
+    throw std::invalid_argument(
+        "generateRandomBuilding: need sensors >= 1 and cell > corridor_width + 1");
+  std::mt19937_64 rng(seed);
+  ScenarioConfig c;
+  c.name = "random_building_" + std::to_string(p.sensors) + "_" + std::to_string(seed);
+  // Lattice of corridors: nx x ny blocks, about 2 sensors per block edge.
+  int nx = p.blocks_x, ny = p.blocks_y;
+  if (nx <= 0 || ny <= 0) {
+    const int blocks = std::max(1, (p.sensors + 3) / 4);
+    nx = std::max(1, static_cast<int>(std::ceil(std::sqrt(static_cast<double>(blocks)))));
+    ny = std::max(1, (blocks + nx - 1) / nx);
+  }
+  placeRandomSensors(p, nx, ny, rng, c);
+  addRandomBlocks(p, nx, ny, rng, c);
+  serpentineTour(p, nx, ny, c);
+  c.robot.laser = defaultRobotLaser();
+  c.robot.laser.rate = p.robot_laser_rate;
+  addRandomPeople(p, nx, ny, rng, c);
   return c;
 }
 

@@ -105,6 +105,10 @@ class LocalMap {
  private:
   LocalMap() = default;
   void computeFeatures();
+  void findStaticCells();
+  void computeNormals();
+  void computeNearest();
+  void findRepresentativePoints();
 
   Geometry geom_;
   LocalMapFeatureParams fparams_;

@@ -31,9 +31,12 @@ namespace ispace_mapshare {
 class SlamNode {
  public:
   SlamNode(ros::NodeHandle nh, ros::NodeHandle pnh);
+  /** \brief setParams() then setRosInterfaces(); false on a fatal error (logged). */
   bool init();
 
  private:
+  bool setParams();
+  void setRosInterfaces();
   void onScan(const sensor_msgs::LaserScan::ConstPtr& msg);
   void onSensors(const SensorEstimateArray::ConstPtr& msg);
   void onLocalMap(int id, const LocalMapData::ConstPtr& msg);
@@ -58,7 +61,8 @@ class SlamNode {
   ros::ServiceServer save_srv_;
   ros::Timer map_timer_, tf_timer_, watchdog_;
   std::unique_ptr<SlamEngine> slam_;
-  std::string map_frame_, odom_frame_, base_frame_, map_prefix_;
+  std::string map_frame_, odom_frame_, base_frame_, map_prefix_, companion_;
+  double map_period_ = 2.0, tf_period_ = 0.05;
   double max_range_ = 5.0, tf_delay_ = 0.1;
   mutable std::mutex mutex_;
   Pose2 map_to_odom_;

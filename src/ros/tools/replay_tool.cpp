@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <deque>
 #include <iostream>
+#include <limits>
 #include <map>
 
 #include "ispace_mapshare/eval/evaluation.h"
@@ -21,6 +22,7 @@
 #include "ispace_mapshare/slam/slam_engine.h"
 #include "ispace_mapshare/ros/conversions.h"
 #include "ispace_mapshare/ros/robot_step.h"
+#include "ispace_mapshare/ros/tools/args.h"
 
 namespace ispace_mapshare {
 
@@ -65,76 +67,52 @@ struct Progress {
 
 bool parseReplayArgs(int argc, char** argv, ReplayOptions& o) {
   o.ini = std::string(ISPACE_MAPSHARE_SHARE_DIR) + "/config/slam_pioneer_hokuyo.ini";
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto next = [&](std::string& dst) {
-      if (i + 1 >= argc) {
-        std::cerr << "mapshare_replay: " << a << " needs a value\n";
-        return false;
+  args::ArgReader r(argc, argv);
+  try {
+    while (r.next()) {
+      const std::string a = r.option();
+      if (a == "-h" || a == "--help") {
+        std::cout << kUsage;
+        std::exit(EXIT_SUCCESS);
       }
-      dst = argv[++i];
-      return true;
-    };
-    std::string v;
-    if (a == "-h" || a == "--help") {
-      std::cout << kUsage;
-      std::exit(EXIT_SUCCESS);
-    } else if (a == "--bag") {
-      if (!next(o.bag)) return false;
-    } else if (a == "--sensors") {
-      if (!next(o.sensors_yaml)) return false;
-    } else if (a == "--ground-truth") {
-      if (!next(o.ground_truth)) return false;
-    } else if (a == "--ground-truth-trajectory") {
-      if (!next(o.ground_truth_tum)) return false;
-    } else if (a == "--config") {
-      if (!next(o.ini)) return false;
-    } else if (a == "--out") {
-      if (!next(o.out_dir)) return false;
-    } else if (a == "--scan-topic") {
-      if (!next(o.scan_topic)) return false;
-    } else if (a == "--odom-frame") {
-      if (!next(o.odom_frame)) return false;
-    } else if (a == "--base-frame") {
-      if (!next(o.base_frame)) return false;
-    } else if (a == "--mode") {
-      if (!next(v)) return false;
-      if (!parseMapSharingMode(v, o.mode)) {
-        std::cerr << "mapshare_replay: --mode '" << v << "' must be proposed, count_only or none\n";
-        return false;
+      std::string* text = a == "--bag"                       ? &o.bag
+                          : a == "--sensors"                 ? &o.sensors_yaml
+                          : a == "--ground-truth"            ? &o.ground_truth
+                          : a == "--ground-truth-trajectory" ? &o.ground_truth_tum
+                          : a == "--config"                  ? &o.ini
+                          : a == "--out"                     ? &o.out_dir
+                          : a == "--scan-topic"              ? &o.scan_topic
+                          : a == "--odom-frame"              ? &o.odom_frame
+                          : a == "--base-frame"              ? &o.base_frame
+                                                             : nullptr;
+      if (text) {
+        *text = r.value();
+      } else if (a == "--mode") {
+        const std::string v = r.value();
+        if (!parseMapSharingMode(v, o.mode))
+          throw args::ArgError("--mode '" + v + "' must be proposed, count_only or none");
+      } else if (a == "--particles") {
+        o.particles = static_cast<int>(r.integer(1, 10000));
+      } else if (a == "--seed") {
+        o.seed = static_cast<uint64_t>(r.integer(0, std::numeric_limits<int32_t>::max()));
+      } else if (a == "--max-range") {
+        o.robot_max_range = r.real(0.05, 1000.0);
+      } else if (a == "--no-figures") {
+        o.figures = false;
+      } else if (a == "--quiet") {
+        o.quiet = true;
+      } else {
+        throw args::ArgError("unknown argument '" + a + "'");
       }
-    } else if (a == "--particles") {
-      if (!next(v)) return false;
-      o.particles = std::atoi(v.c_str());
-      if (o.particles < 1) {
-        std::cerr << "mapshare_replay: --particles '" << v << "' must be >= 1\n";
-        return false;
-      }
-    } else if (a == "--seed") {
-      if (!next(v)) return false;
-      o.seed = std::strtoull(v.c_str(), nullptr, 10);
-    } else if (a == "--max-range") {
-      if (!next(v)) return false;
-      o.robot_max_range = std::atof(v.c_str());
-      if (!(o.robot_max_range > 0)) {
-        std::cerr << "mapshare_replay: --max-range '" << v << "' must be > 0\n";
-        return false;
-      }
-    } else if (a == "--no-figures")
-      o.figures = false;
-    else if (a == "--quiet")
-      o.quiet = true;
-    else {
-      std::cerr << "mapshare_replay: unknown argument '" << a << "'\n" << kUsage;
-      return false;
     }
-  }
-  o.odom_frame = stripLeadingSlash(o.odom_frame);
-  o.base_frame = stripLeadingSlash(o.base_frame);
-  if (o.bag.empty() || o.out_dir.empty()) {
-    std::cerr << "mapshare_replay: --bag and --out are required\n" << kUsage;
+    if (o.bag.empty() || o.out_dir.empty()) throw args::ArgError("--bag and --out are required");
+  } catch (const args::ArgError& e) {
+    std::cerr << "mapshare_replay: " << e.what() << "\n" << kUsage;
     return false;
   }
+  o.scan_topic = "/" + stripLeadingSlash(o.scan_topic);
+  o.odom_frame = stripLeadingSlash(o.odom_frame);
+  o.base_frame = stripLeadingSlash(o.base_frame);
   return true;
 }
 
@@ -292,6 +270,23 @@ void writeOutputs(const ReplayOptions& o, const SlamEngine& slam, const MapShari
   writeFileAtomic(o.out_dir + "/report.md", reportMarkdown(rep, figs));
 }
 
+ReplayReport makeReport(const ReplayOptions& o, const SlamEngine& slam, const MapSharing& sharing,
+                        const std::vector<TimedPose>& traj, const std::map<int, Pose2>& truth,
+                        const std::vector<TimedPose>& truth_traj) {
+  ReplayReport rep;
+  rep.mode = toString(o.mode);
+  rep.seed = o.seed;
+  rep.bag = o.bag;
+  rep.calibration = sharing.calibration();
+  for (size_t i = 0; i < sharing.size(); ++i) rep.sensors.push_back(sharing.status(i));
+  rep.truth = truth;
+  rep.has_truth_trajectory = !truth_traj.empty();
+  rep.slam = trajectoryError(traj, truth_traj);
+  rep.particles = static_cast<int>(slam.particlePoses().size());
+  rep.keyframes = slam.keyframes();
+  return rep;
+}
+
 void warnUnusedSensors(const MapSharing& sharing) {
   for (size_t i = 0; i < sharing.size(); ++i) {
     const SensorStatus& st = sharing.status(i);
@@ -323,24 +318,24 @@ int runReplay(const ReplayOptions& o) {
   std::map<int, Pose2> truth;
   std::vector<TimedPose> truth_traj;
   std::unique_ptr<SlamEngine> slam;
-  SlamEngineParams sp;
-  sp.ini_file = o.ini;
-  sp.particles = o.particles;
-  sp.seed = o.seed;
-  sp.robot_max_range = o.robot_max_range;
-  sp.distributed_sensor_term = o.mode != MapSharingMode::kNone;
   rosbag::Bag bag;
   try {
     if (!o.sensors_yaml.empty()) sensors = loadSensorsYaml(o.sensors_yaml);
     if (!o.ground_truth.empty()) truth = loadGroundTruthSensors(o.ground_truth);
     if (!o.ground_truth_tum.empty()) truth_traj = loadTum(o.ground_truth_tum);
+    SlamEngineParams sp;
+    sp.ini_file = o.ini;
+    sp.particles = o.particles;
+    sp.seed = o.seed;
+    sp.robot_max_range = o.robot_max_range;
+    sp.distributed_sensor_term = o.mode != MapSharingMode::kNone;
     slam = std::make_unique<SlamEngine>(sp);
     bag.open(o.bag, rosbag::bagmode::Read);
+    args::ensureWritableDir(o.out_dir);
   } catch (const std::exception& e) {
     std::cerr << "mapshare_replay: " << e.what() << "\n";
     return EXIT_FAILURE;
   }
-  ::mkdir(o.out_dir.c_str(), 0755);
   MapSharingParams mp;
   mp.mode = o.mode;
   mp.filter.seed = o.seed;
@@ -374,17 +369,7 @@ int runReplay(const ReplayOptions& o) {
     return true;
   });
 
-  ReplayReport rep;
-  rep.mode = toString(o.mode);
-  rep.seed = o.seed;
-  rep.bag = o.bag;
-  rep.calibration = sharing.calibration();
-  for (size_t i = 0; i < sharing.size(); ++i) rep.sensors.push_back(sharing.status(i));
-  rep.truth = truth;
-  rep.has_truth_trajectory = !truth_traj.empty();
-  rep.slam = trajectoryError(traj, truth_traj);
-  rep.particles = static_cast<int>(slam->particlePoses().size());
-  rep.keyframes = slam->keyframes();
+  ReplayReport rep = makeReport(o, *slam, sharing, traj, truth, truth_traj);
   rep.timing = replay.timing();
   rep.timing.wall_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();

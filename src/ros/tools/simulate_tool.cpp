@@ -10,13 +10,18 @@
 #include <cstring>
 #include <iomanip>
 #include <iostream>
+#include <limits>
 #include <random>
 #include <sstream>
 #include <string>
 
 #include "ispace_mapshare/sim/scenario.h"
 #include "ispace_mapshare/ros/bag_layout.h"
+#include "ispace_mapshare/io/calibration.h"
+#include "ispace_mapshare/io/trajectory_io.h"
 #include "ispace_mapshare/ros/conversions.h"
+#include "ispace_mapshare/ros/robot_step.h"
+#include "ispace_mapshare/ros/tools/args.h"
 
 namespace ispace_mapshare {
 
@@ -35,165 +40,174 @@ const char* kUsage =
     "written)\n"
     "Writes DIR/scenario.bag, DIR/sensors.yaml, DIR/ground_truth.yaml, DIR/ground_truth.tum.\n";
 
-bool parseDouble(const char* s, double& out) {
-  char* end = nullptr;
-  out = std::strtod(s, &end);
-  return end && *end == '\0' && std::isfinite(out);
+struct SimulateOptions {
+  std::string scenario_file, out_dir;
+  int random_sensors = 0, people = 4;
+  uint64_t seed = 1;
+  double robot_rate = 0, sensor_rate = 0, guess_xy = 1.0, guess_yaw = 10.0, dropout = -1.0;
+  bool redraw_guesses = false;
+};
+
+/** Returns false after printing why (or the usage for --help, with \a exit_code 0). */
+bool parseSimulateArgs(int argc, char** argv, SimulateOptions& o, int& exit_code) {
+  args::ArgReader r(argc, argv);
+  exit_code = EXIT_FAILURE;
+  try {
+    while (r.next()) {
+      const std::string a = r.option();
+      if (a == "-h" || a == "--help") {
+        std::cout << kUsage;
+        exit_code = EXIT_SUCCESS;
+        return false;
+      } else if (a == "--scenario") {
+        o.scenario_file = r.value();
+      } else if (a == "--out") {
+        o.out_dir = r.value();
+      } else if (a == "--seed") {
+        o.seed = static_cast<uint64_t>(r.integer(0, std::numeric_limits<int32_t>::max()));
+      } else if (a == "--random-building") {
+        o.random_sensors = static_cast<int>(r.integer(1, 1000));
+      } else if (a == "--people") {
+        o.people = static_cast<int>(r.integer(0, 1000));
+      } else if (a == "--robot-rate") {
+        o.robot_rate = r.real(0.1, 1000.0);
+      } else if (a == "--sensor-rate") {
+        o.sensor_rate = r.real(0.1, 1000.0);
+      } else if (a == "--dropout") {
+        o.dropout = r.real(0.0, 1.0);
+      } else if (a == "--guess-error") {
+        const std::string v = r.value();
+        const auto comma = v.find(',');
+        if (comma == std::string::npos)
+          throw args::ArgError("--guess-error wants M,DEG, got '" + v + "'");
+        o.guess_xy = args::parseReal("--guess-error", v.substr(0, comma), 1e-6, 100.0);
+        o.guess_yaw = args::parseReal("--guess-error", v.substr(comma + 1), 1e-6, 180.0);
+        o.redraw_guesses = true;
+      } else {
+        throw args::ArgError("unknown argument '" + a + "'");
+      }
+    }
+    if (o.out_dir.empty() || (o.scenario_file.empty() == (o.random_sensors <= 0)))
+      throw args::ArgError("--out and one of --scenario or --random-building are required");
+  } catch (const args::ArgError& e) {
+    std::cerr << "mapshare_simulate: " << e.what() << "\n" << kUsage;
+    return false;
+  }
+  return true;
+}
+
+/** The scenario with the command line's overrides. Throws on a bad scenario file. */
+ScenarioConfig buildScenario(const SimulateOptions& o) {
+  ScenarioConfig cfg;
+  if (!o.scenario_file.empty()) {
+    cfg = loadScenarioYaml(o.scenario_file);
+  } else {
+    RandomBuildingParams p;
+    p.sensors = o.random_sensors;
+    p.people = o.people;
+    p.guess_error_xy = o.guess_xy;
+    p.guess_error_yaw_deg = o.guess_yaw;
+    cfg = generateRandomBuilding(p, o.seed);
+  }
+  if (o.redraw_guesses && !o.scenario_file.empty()) {
+    std::mt19937_64 rng(o.seed * 31337ULL + 7);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    for (auto& s : cfg.sensors) {
+      const double r = o.guess_xy * u(rng), a = 2 * kPi * u(rng);
+      s.config.has_initial_pose = true;
+      s.config.initial_pose = {s.actual.x + r * std::cos(a), s.actual.y + r * std::sin(a),
+                               wrapAngle(s.actual.yaw + deg2rad(o.guess_yaw) * (2 * u(rng) - 1))};
+      s.config.sigma_xy = o.guess_xy;
+      s.config.sigma_yaw = deg2rad(o.guess_yaw);
+    }
+  }
+  if (o.robot_rate > 0) cfg.robot.laser.rate = o.robot_rate;
+  if (o.dropout >= 0) {
+    cfg.robot.laser.spec.dropout = o.dropout;
+    for (auto& s : cfg.sensors) s.laser.spec.dropout = o.dropout;
+  }
+  if (o.sensor_rate > 0)
+    for (auto& s : cfg.sensors) s.laser.rate = o.sensor_rate;
+  return cfg;
+}
+
+void writeTf(rosbag::Bag& bag, const std::string& topic, const ros::Time& stamp,
+             const std::string& parent, const std::string& child, const Pose2& pose) {
+  tf2_msgs::TFMessage m;
+  geometry_msgs::TransformStamped t;
+  t.header.stamp = stamp;
+  t.header.frame_id = parent;
+  t.child_frame_id = child;
+  t.transform = ros_conv::toTransformMsg(pose);
+  m.transforms.push_back(t);
+  bag.write(topic, stamp, m);
+}
+
+/** Simulates into \a bag (the layout of a real Pioneer + Hokuyo recording); returns the
+ * ground-truth trajectory. */
+std::vector<TimedPose> simulateIntoBag(const ScenarioConfig& cfg, uint64_t seed, rosbag::Bag& bag,
+                                       SimulationStats& st) {
+  const double base = ros_conv::kSimTimeBase;
+  writeTf(bag, bag_layout::kTfStaticTopic, ros::Time(base), bag_layout::kBaseFrame,
+          bag_layout::kLaserFrame, cfg.robot.laser_pose);
+  std::vector<TimedPose> truth;
+  st = simulate(cfg, seed, [&](const ScenarioEvent& ev) {
+    const ros::Time stamp(base + ev.t);
+    switch (ev.type) {
+      case ScenarioEvent::kOdometry:
+        writeTf(bag, bag_layout::kTfTopic, stamp, bag_layout::kOdomFrame, bag_layout::kBaseFrame,
+                ev.pose);
+        break;
+      case ScenarioEvent::kRobotScan:
+        bag.write(bag_layout::kScanTopic, stamp,
+                  ros_conv::toROS(*ev.scan, bag_layout::kLaserFrame, stamp));
+        break;
+      case ScenarioEvent::kSensorScan: {
+        const SensorConfig& sc = cfg.sensors[ev.sensor_index].config;
+        bag.write("/" + stripLeadingSlash(sc.scan_topic), stamp,
+                  ros_conv::toROS(*ev.scan, sc.frame, stamp));
+        break;
+      }
+      case ScenarioEvent::kGroundTruth: {
+        geometry_msgs::PoseStamped p;
+        p.header.stamp = stamp;
+        p.header.frame_id = bag_layout::kMapFrame;
+        p.pose = ros_conv::toPoseMsg(ev.pose);
+        bag.write(bag_layout::kGroundTruthTopic, stamp, p);
+        truth.push_back({base + ev.t, ev.pose});
+        break;
+      }
+    }
+  });
+  return truth;
 }
 
 }  // namespace
 
 int runSimulateTool(int argc, char** argv) {
-  std::string scenario_file, out_dir;
-  int random_sensors = 0, people = 4;
-  uint64_t seed = 1;
-  double robot_rate = 0, sensor_rate = 0, guess_xy = 1.0, guess_yaw = 10.0;
-  bool redraw_guesses = false;
-  double dropout = -1.0;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto next = [&]() -> const char* {
-      if (i + 1 >= argc) {
-        std::cerr << "mapshare_simulate: " << a << " needs a value\n" << kUsage;
-        std::exit(EXIT_FAILURE);
-      }
-      return argv[++i];
-    };
-    double v;
-    if (a == "--scenario")
-      scenario_file = next();
-    else if (a == "--out")
-      out_dir = next();
-    else if (a == "--seed")
-      seed = std::strtoull(next(), nullptr, 10);
-    else if (a == "--random-building")
-      random_sensors = std::atoi(next());
-    else if (a == "--people")
-      people = std::atoi(next());
-    else if (a == "--robot-rate" && parseDouble(next(), v) && v > 0)
-      robot_rate = v;
-    else if (a == "--sensor-rate" && parseDouble(next(), v) && v > 0)
-      sensor_rate = v;
-    else if (a == "--dropout" && parseDouble(next(), v) && v >= 0 && v <= 1)
-      dropout = v;
-    else if (a == "--guess-error") {
-      const std::string s = next();
-      redraw_guesses = true;
-      if (std::sscanf(s.c_str(), "%lf,%lf", &guess_xy, &guess_yaw) != 2 || guess_xy <= 0 ||
-          guess_yaw <= 0) {
-        std::cerr << "mapshare_simulate: --guess-error wants M,DEG, got '" << s << "'\n";
-        return EXIT_FAILURE;
-      }
-    } else if (a == "-h" || a == "--help") {
-      std::cout << kUsage;
-      return EXIT_SUCCESS;
-    } else {
-      std::cerr << "mapshare_simulate: bad argument '" << a << "'\n" << kUsage;
-      return EXIT_FAILURE;
-    }
-  }
-  if (out_dir.empty() || (scenario_file.empty() == (random_sensors <= 0))) {
-    std::cerr << kUsage;
-    return EXIT_FAILURE;
-  }
+  SimulateOptions o;
+  int exit_code = EXIT_FAILURE;
+  if (!parseSimulateArgs(argc, argv, o, exit_code)) return exit_code;
   ScenarioConfig cfg;
   try {
-    if (!scenario_file.empty()) {
-      cfg = loadScenarioYaml(scenario_file);
-    } else {
-      RandomBuildingParams p;
-      p.sensors = random_sensors;
-      p.people = people;
-      p.guess_error_xy = guess_xy;
-      p.guess_error_yaw_deg = guess_yaw;
-      cfg = generateRandomBuilding(p, seed);
-    }
+    cfg = buildScenario(o);
+    args::ensureWritableDir(o.out_dir);
   } catch (const std::exception& e) {
     std::cerr << "mapshare_simulate: " << e.what() << "\n";
     return EXIT_FAILURE;
   }
-  if (redraw_guesses && !scenario_file.empty()) {
-    std::mt19937_64 rng(seed * 31337ULL + 7);
-    std::uniform_real_distribution<double> u(0.0, 1.0);
-    for (auto& s : cfg.sensors) {
-      const double r = guess_xy * u(rng), a = 2 * kPi * u(rng);
-      s.config.has_initial_pose = true;
-      s.config.initial_pose = {s.actual.x + r * std::cos(a), s.actual.y + r * std::sin(a),
-                               wrapAngle(s.actual.yaw + deg2rad(guess_yaw) * (2 * u(rng) - 1))};
-      s.config.sigma_xy = guess_xy;
-      s.config.sigma_yaw = deg2rad(guess_yaw);
-    }
-  }
-  if (robot_rate > 0) cfg.robot.laser.rate = robot_rate;
-  if (dropout >= 0) {
-    cfg.robot.laser.spec.dropout = dropout;
-    for (auto& s : cfg.sensors) s.laser.spec.dropout = dropout;
-  }
-  if (sensor_rate > 0)
-    for (auto& s : cfg.sensors) s.laser.rate = sensor_rate;
-
-  ::mkdir(out_dir.c_str(), 0755);
-  const std::string bag_path = out_dir + "/scenario.bag";
+  const std::string bag_path = o.out_dir + "/scenario.bag";
   const std::string tmp_bag = bag_path + ".part";
-  std::ostringstream tum;
-  tum << std::fixed << std::setprecision(6);
   SimulationStats st;
   try {
     rosbag::Bag bag(tmp_bag, rosbag::bagmode::Write);
     bag.setCompression(rosbag::compression::LZ4);
-    const double base = ros_conv::kSimTimeBase;
-    {
-      tf2_msgs::TFMessage tfs;
-      geometry_msgs::TransformStamped t;
-      t.header.stamp = ros::Time(base);
-      t.header.frame_id = bag_layout::kBaseFrame;
-      t.child_frame_id = bag_layout::kLaserFrame;
-      t.transform = ros_conv::toTransformMsg(cfg.robot.laser_pose);
-      tfs.transforms.push_back(t);
-      bag.write(bag_layout::kTfStaticTopic, ros::Time(base), tfs);
-    }
-    st = simulate(cfg, seed, [&](const ScenarioEvent& ev) {
-      const ros::Time stamp(base + ev.t);
-      switch (ev.type) {
-        case ScenarioEvent::kOdometry: {
-          tf2_msgs::TFMessage m;
-          geometry_msgs::TransformStamped t;
-          t.header.stamp = stamp;
-          t.header.frame_id = bag_layout::kOdomFrame;
-          t.child_frame_id = bag_layout::kBaseFrame;
-          t.transform = ros_conv::toTransformMsg(ev.pose);
-          m.transforms.push_back(t);
-          bag.write(bag_layout::kTfTopic, stamp, m);
-          break;
-        }
-        case ScenarioEvent::kRobotScan:
-          bag.write(bag_layout::kScanTopic, stamp,
-                    ros_conv::toROS(*ev.scan, bag_layout::kLaserFrame, stamp));
-          break;
-        case ScenarioEvent::kSensorScan: {
-          const SensorConfig& sc = cfg.sensors[ev.sensor_index].config;
-          std::string topic = sc.scan_topic;
-          if (topic.empty() || topic[0] != '/') topic = "/" + topic;
-          bag.write(topic, stamp, ros_conv::toROS(*ev.scan, sc.frame, stamp));
-          break;
-        }
-        case ScenarioEvent::kGroundTruth: {
-          geometry_msgs::PoseStamped p;
-          p.header.stamp = stamp;
-          p.header.frame_id = bag_layout::kMapFrame;
-          p.pose = ros_conv::toPoseMsg(ev.pose);
-          bag.write(bag_layout::kGroundTruthTopic, stamp, p);
-          tum << base + ev.t << " " << ev.pose.x << " " << ev.pose.y << " 0 0 0 "
-              << std::sin(0.5 * ev.pose.yaw) << " " << std::cos(0.5 * ev.pose.yaw) << "\n";
-          break;
-        }
-      }
-    });
+    const std::vector<TimedPose> truth = simulateIntoBag(cfg, o.seed, bag, st);
     bag.close();
     if (std::rename(tmp_bag.c_str(), bag_path.c_str()) != 0)
       throw std::runtime_error("cannot rename " + tmp_bag + ": " + std::strerror(errno));
-    writeScenarioSidecars(cfg, out_dir);
-    writeFileAtomic(out_dir + "/ground_truth.tum", tum.str());
+    writeScenarioSidecars(cfg, o.out_dir);
+    writeFileAtomic(o.out_dir + "/ground_truth.tum", toTum(truth));
   } catch (const std::exception& e) {
     std::remove(tmp_bag.c_str());
     std::cerr << "mapshare_simulate: " << e.what() << "\n";
@@ -202,8 +216,9 @@ int runSimulateTool(int argc, char** argv) {
   std::printf(
       "scenario '%s' seed %llu: %.1f s, robot path %.1f m, %zu robot scans, %zu sensor scans, "
       "%zu sensors, %zu people -> %s\n",
-      cfg.name.c_str(), static_cast<unsigned long long>(seed), st.duration, st.robot_path_length,
-      st.robot_scans, st.sensor_scans, cfg.sensors.size(), cfg.people.size(), bag_path.c_str());
+      cfg.name.c_str(), static_cast<unsigned long long>(o.seed), st.duration,
+      st.robot_path_length, st.robot_scans, st.sensor_scans, cfg.sensors.size(),
+      cfg.people.size(), bag_path.c_str());
   return EXIT_SUCCESS;
 }
 
