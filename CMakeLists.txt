@@ -141,13 +141,17 @@ if(CATKIN_ENABLE_TESTING)
     test/core/test_laser_scan.cpp
     test/core/test_local_map.cpp
     test/core/test_map_sharing.cpp
+    test/core/test_scan_alignment.cpp
     test/core/test_sensor_pose_filter.cpp
     test/core/test_slope_comparison.cpp)
   target_link_libraries(test_core ispace_mapshare_core ispace_mapshare_test_fixtures gtest_main)
 
-  catkin_add_gtest(test_io test/io/test_calibration.cpp)
+  catkin_add_gtest(test_io test/io/test_calibration.cpp test/io/test_map_io.cpp)
   target_compile_definitions(test_io PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   target_link_libraries(test_io ispace_mapshare_io gtest_main)
+
+  catkin_add_gtest(test_eval test/eval/test_evaluation.cpp)
+  target_link_libraries(test_eval ispace_mapshare_eval gtest_main)
 
   catkin_add_gtest(test_sim test/sim/test_scenario.cpp)
   target_compile_definitions(test_sim PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
@@ -199,6 +203,10 @@ if(CATKIN_ENABLE_TESTING)
 
   catkin_add_gtest(test_conversions test/ros/test_conversions.cpp)
   target_link_libraries(test_conversions ispace_mapshare_ros ispace_mapshare_sim gtest_main)
+
+  catkin_add_gtest(test_replay test/ros/test_replay.cpp)
+  target_link_libraries(test_replay ispace_mapshare_tools gtest_main)
+  target_compile_definitions(test_replay PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
   catkin_add_gtest(test_simulated_bag test/ros/test_simulated_bag.cpp)
   target_link_libraries(test_simulated_bag ispace_mapshare_ros gtest_main)

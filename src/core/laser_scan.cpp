@@ -25,6 +25,8 @@ const char* toString(ScanError e) {
       return "range_min >= range_max";
     case ScanError::kAllNaN:
       return "every range is NaN";
+    case ScanError::kTooFewBeams:
+      return "fewer than 2 beams or a zero angular span (a planar scan needs at least 2)";
   }
   return "unknown scan error";
 }
@@ -42,6 +44,7 @@ ScanError validateScan(const LaserScan2D& s) {
     return ScanError::kNonFiniteHeader;
   if (s.angle_increment == 0.0) return ScanError::kZeroIncrement;
   const double span = s.angle_max - s.angle_min;
+  if (s.ranges.size() < 2 || span == 0.0) return ScanError::kTooFewBeams;
   if (span != 0.0 && (span > 0.0) != (s.angle_increment > 0.0))
     return ScanError::kInconsistentIncrement;
   if (s.range_min < 0.0 || s.range_max < 0.0) return ScanError::kNegativeRangeLimits;

@@ -60,6 +60,15 @@ TEST(ScanValidation, EachBadCaseHasItsReason) {
   s.ranges.assign(s.ranges.size(), kNaN);
   EXPECT_EQ(validateScan(s), ScanError::kAllNaN);
 
+  // Regression: a 1-beam scan (angle_min == angle_max) passed and aborted MRPT (nRays >= 2).
+  s = goodScan(1);
+  EXPECT_EQ(s.angle_min, s.angle_max);
+  EXPECT_EQ(validateScan(s), ScanError::kTooFewBeams);
+  s = goodScan(2);
+  s.angle_max = s.angle_min;
+  EXPECT_EQ(validateScan(s), ScanError::kTooFewBeams);
+  EXPECT_EQ(validateScan(goodScan(2)), ScanError::kOk);
+
   // Every reason has its own text.
   EXPECT_STRNE(toString(ScanError::kSizeMismatch), toString(ScanError::kEmpty));
   EXPECT_NE(std::string(toString(ScanError::kNegativeRangeLimits)).find("negative"),

@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <limits>
+#include <random>
 
 #include "ispace_mapshare/core/local_map_builder.h"
 #include "ispace_mapshare/sim/world.h"
@@ -73,4 +74,64 @@ TEST(Conversions, LocalMapThroughOccupancyGrid) {
   bad = g;
   bad.info.resolution = 0.0f;
   EXPECT_THROW(ros_conv::fromOccupancyGrid(bad), std::invalid_argument);
+}
+
+// A local map that crossed the network compares exactly as the original (one code path).
+TEST(Conversions, LocalMapDataIsLossless) {
+  World2D w;
+  w.addBox(0, 0, 6, 6);
+  w.addCircle({1.0, 1.2}, 0.3);
+  LocalMapBuilder b;
+  std::mt19937_64 rng(3);
+  for (int k = 0; k < 15; ++k) b.insertScan(simulateScan(w, {0.2, -0.4, 0.3}, LaserSpec{}, &rng));
+  const auto m = b.build();
+  const auto msg = ros_conv::toLocalMapMsg(*m, "sensor_3", ros::Time(5), 15);
+  EXPECT_EQ(msg.header.frame_id, "sensor_3");
+  EXPECT_EQ(msg.scans, 15u);
+  const auto back = ros_conv::fromLocalMapMsg(msg);
+  ASSERT_EQ(back->staticCells().size(), m->staticCells().size());
+  for (size_t k = 0; k < m->staticCells().size(); ++k) {
+    EXPECT_EQ(back->staticCells()[k].index, m->staticCells()[k].index);
+    EXPECT_EQ(back->staticCells()[k].centroid.x, m->staticCells()[k].centroid.x);
+    EXPECT_EQ(back->staticCells()[k].normal.y, m->staticCells()[k].normal.y);
+  }
+  EXPECT_EQ(back->representativePoints().p1.x, m->representativePoints().p1.x);
+  EXPECT_EQ(back->representativePoints().cell2, m->representativePoints().cell2);
+  EXPECT_EQ(back->hitsData(), m->hitsData());
+  auto bad = msg;
+  bad.hits.pop_back();
+  EXPECT_THROW(ros_conv::fromLocalMapMsg(bad), std::invalid_argument);
+  bad = msg;
+  bad.resolution = 0.0;
+  EXPECT_THROW(ros_conv::fromLocalMapMsg(bad), std::invalid_argument);
+  bad = msg;
+  bad.width = 0;
+  EXPECT_THROW(ros_conv::fromLocalMapMsg(bad), std::invalid_argument);
+}
+
+TEST(Conversions, TermInputsRoundTripThroughSensorEstimate) {
+  SharedSensor s;
+  s.id = 4;
+  s.pose = {1.0, -2.0, 0.7};
+  s.confidence = 0.25;
+  s.slope_term = false;
+  s.range = 4.5;
+  ispace_mapshare::SensorEstimate m;
+  m.id = 4;
+  ros_conv::termSensorToMsg(&s, 9.0, m);
+  SharedSensor back;
+  ASSERT_TRUE(ros_conv::termSensorFromMsg(m, nullptr, back));
+  EXPECT_EQ(back.id, 4);
+  EXPECT_NEAR(poseError(back.pose, s.pose).xy, 0.0, 1e-12);
+  EXPECT_NEAR(poseError(back.pose, s.pose).yaw, 0.0, 1e-12);
+  EXPECT_DOUBLE_EQ(back.confidence, 0.25);
+  EXPECT_FALSE(back.slope_term);
+  EXPECT_DOUBLE_EQ(back.range, 4.5);
+  // A sensor out of the term: confidence 0, its configured range.
+  ros_conv::termSensorToMsg(nullptr, 9.0, m);
+  ASSERT_TRUE(ros_conv::termSensorFromMsg(m, nullptr, back));
+  EXPECT_DOUBLE_EQ(back.confidence, 0.0);
+  EXPECT_DOUBLE_EQ(back.range, 9.0);
+  m.term_confidence = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_FALSE(ros_conv::termSensorFromMsg(m, nullptr, back));
 }

@@ -32,6 +32,7 @@ enum class ScanError {
   kNegativeRangeLimits,    ///< range_min or range_max < 0
   kInvertedRangeLimits,    ///< range_min >= range_max
   kAllNaN,                 ///< every beam is NaN
+  kTooFewBeams,            ///< fewer than 2 beams or angle_min == angle_max (MRPT asserts on it)
 };
 
 /** \brief Human-readable reason for a ScanError (stable text, used in warnings). */

@@ -14,6 +14,7 @@
 #include <iostream>
 #include <limits>
 #include <map>
+#include <set>
 
 #include "ispace_mapshare/eval/evaluation.h"
 #include "ispace_mapshare/io/calibration.h"
@@ -299,6 +300,15 @@ void warnUnusedSensors(const MapSharing& sharing) {
   }
 }
 
+std::string laserScanTopics(rosbag::View& view) {
+  std::set<std::string> topics;
+  for (const rosbag::ConnectionInfo* c : view.getConnections())
+    if (c->datatype == "sensor_msgs/LaserScan") topics.insert(c->topic);
+  std::string out;
+  for (const auto& t : topics) out += (out.empty() ? "" : ", ") + t;
+  return out.empty() ? "none" : out;
+}
+
 void printSummary(const Replay& r, const ReplayReport& rep) {
   const ReplayTiming& t = rep.timing;
   std::printf(
@@ -385,8 +395,9 @@ int runReplay(const ReplayOptions& o) {
   if (!o.quiet) printSummary(replay, rep);
   if (replay.processed() == 0) {
     std::cerr << "mapshare_replay: no robot scan on '" << o.scan_topic
-              << "' could be used: nothing was mapped (check --scan-topic and the frames "
-              << o.odom_frame << " -> " << o.base_frame << " -> laser in /tf and /tf_static)\n";
+              << "' could be used: nothing was mapped (the bag's LaserScan topics: "
+              << laserScanTopics(view) << "; check --scan-topic and the frames " << o.odom_frame
+              << " -> " << o.base_frame << " -> laser in /tf and /tf_static)\n";
     return EXIT_FAILURE;
   }
   return EXIT_SUCCESS;

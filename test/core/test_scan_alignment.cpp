@@ -1,0 +1,51 @@
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "fixtures/synthetic_scene.h"
+#include "ispace_mapshare/core/scan_alignment.h"
+
+using namespace ispace_mapshare;
+
+namespace {
+struct AlignScene {
+  World2D world = synthetic::lShapedRoom();
+  Pose2 sensor{0.4, 0.3, 0.6};
+  LocalMap::ConstPtr map = synthetic::buildLocalMap(world, sensor, 40, 7, false);
+  std::vector<Point2> scan() const {
+    std::mt19937_64 rng(11);
+    std::vector<Point2> all, one;
+    for (const Pose2& r : {Pose2{2.0, 2.0, 0.2}, Pose2{3.0, 1.5, 1.4}}) {
+      one = synthetic::robotScanWorld(world, r, rng);
+      all.insert(all.end(), one.begin(), one.end());
+    }
+    return all;
+  }
+};
+}  // namespace
+
+TEST(ScanAlignment, RecoversAnOffsetSensorPose) {
+  const AlignScene s;
+  const auto pts = s.scan();
+  const Pose2 start{s.sensor.x + 0.15, s.sensor.y - 0.10, s.sensor.yaw + deg2rad(2.0)};
+  const AlignmentResult a = alignToLocalMap(*s.map, pts, start);
+  ASSERT_TRUE(a.updated);
+  const PoseError e = poseError(a.pose, s.sensor);
+  EXPECT_LT(e.xy, 0.03);
+  EXPECT_LT(rad2deg(e.yaw), 0.5);
+  EXPECT_GT(a.inliers, 100);
+  EXPECT_LT(a.rms, 0.05);
+}
+
+TEST(ScanAlignment, StaysPutAtTheTruthAndRefusesTooFewPoints) {
+  const AlignScene s;
+  const auto pts = s.scan();
+  const AlignmentResult at = alignToLocalMap(*s.map, pts, s.sensor);
+  EXPECT_LT(poseError(at.pose, s.sensor).xy, 0.02);
+  const std::vector<Point2> few(pts.begin(), pts.begin() + 5);
+  const AlignmentResult none = alignToLocalMap(*s.map, few, s.sensor);
+  EXPECT_FALSE(none.updated);
+  // A scan far from any structure has no correspondences: no update, pose unchanged.
+  const AlignmentResult away = alignToLocalMap(*s.map, pts, {s.sensor.x + 30, s.sensor.y, 0});
+  EXPECT_FALSE(away.updated);
+}

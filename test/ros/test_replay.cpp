@@ -1,0 +1,178 @@
+// mapshare_replay and mapshare_simulate as a user runs them: strict options, and one regression
+// bag per defect of the replay (each a copy of a short simulated bag with one thing wrong).
+#include <gtest/gtest.h>
+#include <rosbag/bag.h>
+#include <rosbag/view.h>
+#include <sensor_msgs/LaserScan.h>
+#include <tf2_msgs/TFMessage.h>
+
+#include <cstdlib>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "ispace_mapshare/io/calibration.h"
+#include "ispace_mapshare/ros/tools/args.h"
+#include "ispace_mapshare/ros/tools/replay_tool.h"
+#include "ispace_mapshare/ros/tools/simulate_tool.h"
+
+using namespace ispace_mapshare;
+
+namespace {
+const std::string kDir = "/tmp/ispace_mapshare_test_replay";
+
+bool parse(std::vector<std::string> words, ReplayOptions& o) {
+  words.insert(words.begin(), "mapshare_replay");
+  std::vector<char*> argv;
+  for (auto& w : words) argv.push_back(&w[0]);
+  return parseReplayArgs(static_cast<int>(argv.size()), argv.data(), o);
+}
+
+int simulate(std::vector<std::string> words) {
+  words.insert(words.begin(), "mapshare_simulate");
+  std::vector<char*> argv;
+  for (auto& w : words) argv.push_back(&w[0]);
+  return runSimulateTool(static_cast<int>(argv.size()), argv.data());
+}
+
+/** Copies the first \a seconds of the base bag into \a out, letting \a edit change, drop (return
+ * false) or add messages. */
+using Edit = std::function<bool(const rosbag::MessageInstance&, rosbag::Bag&)>;
+void copyBag(const std::string& out, double seconds, const Edit& edit) {
+  rosbag::Bag in(kDir + "/sim/scenario.bag", rosbag::bagmode::Read);
+  rosbag::Bag o(out, rosbag::bagmode::Write);
+  rosbag::View view(in);
+  const ros::Time end = view.getBeginTime() + ros::Duration(seconds);
+  for (const rosbag::MessageInstance& m : view) {
+    if (m.getTime() > end) break;
+    if (edit(m, o)) o.write(m.getTopic(), m.getTime(), m);
+  }
+}
+
+std::string readReport(const std::string& dir) { return readFile(dir + "/report.json"); }
+size_t scansUsed(const std::string& report) {
+  const auto k = report.find("\"scans\": ");
+  return k == std::string::npos ? 0 : std::stoul(report.substr(k + 9));
+}
+
+class Replay : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    ASSERT_EQ(std::system(("rm -rf " + kDir + " && mkdir -p " + kDir).c_str()), 0);
+    ASSERT_EQ(simulate({"--scenario",
+                        std::string(ISPACE_MAPSHARE_SOURCE_DIR) +
+                            "/config/scenarios/paper_corridor.yaml",
+                        "--seed", "4", "--robot-rate", "5", "--sensor-rate", "2", "--out",
+                        kDir + "/sim"}),
+              EXIT_SUCCESS);
+  }
+  int run(const std::string& bag, const std::string& out, std::vector<std::string> extra = {}) {
+    ReplayOptions o;
+    std::vector<std::string> w{"--bag",  bag,         "--sensors", kDir + "/sim/sensors.yaml",
+                               "--out",  kDir + "/" + out, "--no-figures", "--quiet"};
+    w.insert(w.end(), extra.begin(), extra.end());
+    if (!parse(w, o)) return -1;
+    return runReplay(o);
+  }
+};
+}  // namespace
+
+TEST(ReplayArgs, StrictValuesNameTheOption) {
+  ReplayOptions o;
+  EXPECT_TRUE(parse({"--bag", "b", "--out", "o", "--particles", "50", "--seed", "0",
+                     "--scan-topic", "base_scan", "--odom-frame", "/odom"},
+                    o));
+  EXPECT_EQ(o.particles, 50);
+  EXPECT_EQ(o.seed, 0u);
+  EXPECT_EQ(o.scan_topic, "/base_scan");
+  EXPECT_EQ(o.odom_frame, "odom");
+  for (const std::vector<std::string>& bad :
+       {std::vector<std::string>{"--bag", "b", "--out", "o", "--particles", "1e3"},
+        {"--bag", "b", "--out", "o", "--particles", "100000"},
+        {"--bag", "b", "--out", "o", "--particles", "0"},
+        {"--bag", "b", "--out", "o", "--seed", "-1"},
+        {"--bag", "b", "--out", "o", "--max-range", "five"},
+        {"--bag", "b", "--out", "--no-figures"},
+        {"--bag", "b", "--out", "o", "--mode", "fancy"},
+        {"--bag", "b", "--out", "o", "--typo"},
+        {"--bag", "b"}}) {
+    ReplayOptions x;
+    EXPECT_FALSE(parse(bad, x)) << bad.back();
+  }
+  try {
+    args::parseInteger("--particles", "12abc", 1, 10);
+    FAIL();
+  } catch (const args::ArgError& e) {
+    EXPECT_NE(std::string(e.what()).find("--particles '12abc'"), std::string::npos) << e.what();
+  }
+}
+
+TEST(ReplayArgs, OutFolderCheckedBeforeAnyWork) {
+  EXPECT_NO_THROW(args::ensureWritableDir(kDir + "/new/deeper"));
+  writeFileAtomic(kDir + "/a_file", "x");
+  EXPECT_THROW(args::ensureWritableDir(kDir + "/a_file"), args::ArgError);
+  EXPECT_THROW(args::ensureWritableDir(kDir + "/a_file/sub"), args::ArgError);
+}
+
+TEST(SimulateArgs, BadArgumentsFail) {
+  EXPECT_EQ(simulate({"--random-building", "3", "--out", kDir + "/s", "--seed", "x"}),
+            EXIT_FAILURE);
+  EXPECT_EQ(simulate({"--random-building", "3"}), EXIT_FAILURE);
+  EXPECT_EQ(simulate({"--random-building", "3", "--out", kDir + "/s", "--guess-error", "1"}),
+            EXIT_FAILURE);
+  EXPECT_EQ(simulate({"--help"}), EXIT_SUCCESS);
+}
+
+// Regressions: a 1-beam scan (aborted MRPT), a scan stamped 5 s in the past (stalled the queue:
+// 179 of 1670 scans used), /tf_static recorded after the first scans, sensor scans in a wrong
+// frame. Each is dropped alone; every other scan is used.
+TEST_F(Replay, BadScansAreDroppedAloneAndLateStaticsUsedFromTheStart) {
+  ASSERT_EQ(run(kDir + "/sim/scenario.bag", "clean"), EXIT_SUCCESS);
+  const size_t clean = scansUsed(readReport(kDir + "/clean"));
+  ASSERT_GT(clean, 300u);
+
+  std::vector<tf2_msgs::TFMessage> statics;
+  int scans = 0;
+  copyBag(kDir + "/bad.bag", 1e9, [&](const rosbag::MessageInstance& m, rosbag::Bag& o) {
+    if (m.getTopic() == "/tf_static") {
+      statics.push_back(*m.instantiate<tf2_msgs::TFMessage>());
+      return false;  // written later, after 20 scans
+    }
+    if (m.getTopic() == "/sensor_1/scan") {
+      auto s = *m.instantiate<sensor_msgs::LaserScan>();
+      s.header.frame_id = "sensor_2";  // a miswired unit
+      o.write(m.getTopic(), m.getTime(), s);
+      return false;
+    }
+    if (m.getTopic() != "/scan") return true;
+    if (++scans == 20)
+      for (const auto& t : statics) o.write("/tf_static", m.getTime(), t);
+    if (scans == 100) {
+      auto one = *m.instantiate<sensor_msgs::LaserScan>();
+      one.angle_max = one.angle_min;
+      one.ranges.resize(1);
+      one.header.stamp += ros::Duration(0.001);
+      o.write("/scan", m.getTime(), one);
+    }
+    if (scans == 150) {
+      auto old = *m.instantiate<sensor_msgs::LaserScan>();
+      old.header.stamp -= ros::Duration(5.0);
+      o.write("/scan", m.getTime(), old);
+    }
+    return true;
+  });
+  ASSERT_EQ(run(kDir + "/bad.bag", "bad"), EXIT_SUCCESS);
+  const std::string rep = readReport(kDir + "/bad");
+  EXPECT_EQ(scansUsed(rep), clean) << rep;
+  const Calibration c = loadCalibrationYaml(kDir + "/bad/calibration.yaml");
+  for (const auto& e : c.sensors)
+    if (e.id == 1) EXPECT_EQ(e.state, SensorState::kUnseen) << "scans in a wrong frame were used";
+}
+
+TEST_F(Replay, ARunThatUsesNoScanFails) {
+  copyBag(kDir + "/no_scan.bag", 20.0,
+          [](const rosbag::MessageInstance& m, rosbag::Bag&) { return m.getTopic() != "/scan"; });
+  EXPECT_NE(run(kDir + "/no_scan.bag", "no_scan"), EXIT_SUCCESS);
+  EXPECT_NE(run(kDir + "/sim/scenario.bag", "typo", {"--scan-topic", "/scna"}), EXIT_SUCCESS);
+  EXPECT_NE(run(kDir + "/missing.bag", "missing"), EXIT_SUCCESS);
+}
