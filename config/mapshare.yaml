@@ -11,12 +11,17 @@ map_update_interval: 2.0      # s between /map publications
 transform_publish_period: 0.05  # s between map -> odom broadcasts
 transform_tolerance: 0.1      # map -> odom is stamped this far ahead (s), like gmapping
 map_file_prefix: map          # ~save_map writes <prefix>.pgm and <prefix>.yaml
-monitoring_range: 5.0         # sensors within this distance of the robot feed the term (m)
-companion: sensor_pose_node   # where the sensor estimates and local maps come from
+companion: sensor_pose_node   # where the sensor estimates (with the term inputs: pose,
+                              # confidence, slope term, monitoring range) and local maps come from
 
 # --- sensor_pose_node ---
 comparison_distance: 0.5      # robot travel between two comparisons of one sensor (m)
 sensor_particles: 30          # particles of each sensor's filter (the paper: 30)
 robot_max_range: 5.0          # robot scan points beyond this are not compared (m)
 tf_rate: 10.0                 # Hz of map -> sensor on /tf while a sensor is tracking
-publish_rate: 2.0             # Hz of ~sensors, ~sensor_particles, ~markers
+publish_rate: 2.0             # Hz of ~sensor_particles and ~markers (~sensors is sent at once
+                              # after every comparison, local map change and trajectory)
+robot_pose_topic: mapshare_slam_node/pose  # the SLAM node's pose of each scan, paired with the
+                              # scan by stamp; "" = use TF map -> base_link (another SLAM)
+trajectory_topic: mapshare_slam_node/trajectory  # re-evaluate the sensors on it; "" = never
+save_on_shutdown: true        # write the calibration to output_dir when the node stops

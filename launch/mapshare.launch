@@ -13,7 +13,7 @@
   <arg name="odom_frame" default="odom"/>
   <arg name="base_frame" default="base_link"/>
   <arg name="mode" default="proposed" doc="proposed | count_only | none"/>
-  <arg name="local_maps" default="scans" doc="scans: build local maps from the sensors' scans here; topics: use each unit's local_map"/>
+  <arg name="local_maps" default="scans" doc="scans: build local maps from the sensors' scans here; topics: use each unit's local_map_data (LocalMapData)"/>
   <arg name="output_dir" default="$(env HOME)/.ros/ispace_mapshare" doc="where save_calibration writes"/>
   <arg name="seed" default="1"/>
   <arg name="rviz" default="false"/>
