@@ -2,6 +2,10 @@
 // missing, and that mrpt::system::loadPluginModule() brings the map type in.
 #include <gtest/gtest.h>
 
+#include <cstdio>
+#include <string>
+#include <vector>
+
 #include "ispace_mapshare/slam/mrpt_map_registry.h"
 
 using namespace ispace_mapshare;
@@ -38,4 +42,27 @@ TEST(PluginLoading, LoadPluginModuleRegistersTheMapType) {
 
 TEST(PluginLoading, BadIniIsNamed) {
   EXPECT_THROW(requestedMapTypes("/nonexistent.ini"), MapTypeError);
+}
+
+// The plugin links the core and MRPT only: MRPT's stock rbpf-slam, preloading it, loads no
+// OpenCV, YAML parser or simulator of ours (OpenCV may still come with MRPT's own libraries).
+TEST(PluginLoading, PluginNeedsOnlyTheCoreAndMrpt) {
+  const std::string cmd = "readelf -d '" + std::string(ISPACE_MAPSHARE_PLUGIN_PATH) + "'";
+  FILE* p = popen(cmd.c_str(), "r");
+  ASSERT_NE(p, nullptr);
+  std::string out;
+  char buf[512];
+  while (fgets(buf, sizeof buf, p)) out += buf;
+  ASSERT_EQ(pclose(p), 0) << cmd;
+  std::vector<std::string> needed;
+  for (size_t k = out.find("Shared library: ["); k != std::string::npos;
+       k = out.find("Shared library: [", k + 1))
+    needed.push_back(out.substr(k + 17, out.find(']', k) - k - 17));
+  ASSERT_FALSE(needed.empty()) << out;
+  for (const std::string& lib : needed) {
+    const bool ours = lib.find("ispace_mapshare") != std::string::npos;
+    EXPECT_TRUE(!ours || lib == "libispace_mapshare_core.so") << lib;
+    EXPECT_EQ(lib.find("opencv"), std::string::npos) << lib;
+    EXPECT_EQ(lib.find("yaml"), std::string::npos) << lib;
+  }
 }
