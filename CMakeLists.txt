@@ -79,7 +79,8 @@ target_link_libraries(ispace_mapshare_mrpt_plugin PUBLIC ispace_mapshare_core mr
 # src/slam: SlamEngine around CMetricMapBuilderRBPF, guards around MRPT's map registry.
 set(ISPACE_MAPSHARE_PLUGIN_SO
   "${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_LIB_DESTINATION}/libispace_mapshare_mrpt_plugin.so")
-add_library(ispace_mapshare_slam src/slam/slam_engine.cpp src/slam/mrpt_map_registry.cpp)
+add_library(ispace_mapshare_slam src/slam/distance_field.cpp src/slam/improved_proposal.cpp src/slam/mrpt_map_registry.cpp
+  src/slam/slam_engine.cpp)
 target_link_libraries(ispace_mapshare_slam PUBLIC ispace_mapshare_core ispace_mapshare_mrpt_plugin
   mrpt::slam mrpt::maps mrpt::obs mrpt::system mrpt::config)
 target_compile_definitions(ispace_mapshare_slam PRIVATE ISPACE_MAPSHARE_PLUGIN_PATH="${ISPACE_MAPSHARE_PLUGIN_SO}")
@@ -168,7 +169,7 @@ if(CATKIN_ENABLE_TESTING)
   target_link_libraries(test_plugin ispace_mapshare_slam ispace_mapshare_test_fixtures gtest_main)
   target_compile_definitions(test_plugin PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-  catkin_add_gtest(test_slam test/slam/test_slam_engine.cpp)
+  catkin_add_gtest(test_slam test/slam/test_slam_engine.cpp test/slam/test_improved_proposal.cpp)
   target_link_libraries(test_slam ispace_mapshare_slam ispace_mapshare_test_fixtures gtest_main)
   target_compile_definitions(test_slam PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 

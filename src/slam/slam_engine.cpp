@@ -3,6 +3,7 @@
 #include <mrpt/config/CConfigFile.h>
 #include <mrpt/maps/CMultiMetricMap.h>
 #include <mrpt/maps/COccupancyGridMap2D.h>
+#include <mrpt/maps/CSimplePointsMap.h>
 #include <mrpt/obs/CActionCollection.h>
 #include <mrpt/obs/CActionRobotMovement2D.h>
 #include <mrpt/obs/CObservation2DRangeScan.h>
@@ -13,7 +14,11 @@
 #include <mrpt/slam/CMetricMapBuilderRBPF.h>
 
 #include <cmath>
+#include <deque>
+#include <random>
+#include <stdexcept>
 
+#include "ispace_mapshare/slam/distance_field.h"
 #include "ispace_mapshare/slam/mrpt_map_registry.h"
 #include "ispace_mapshare/plugin/CDistributedSensorsMap.h"
 #include "ispace_mapshare/plugin/CObservationDistributedSensors.h"
@@ -25,12 +30,151 @@ using mrpt::slam::CMetricMapBuilderRBPF;
 struct SlamEngine::Impl {
   std::unique_ptr<CMetricMapBuilderRBPF> rbpf;
   mrpt::obs::CActionRobotMovement2D::TMotionModelOptions motion;
+  mrpt::bayes::CParticleFilter::TParticleFilterOptions pf;
+  double keyframe_lin = 0.25, keyframe_ang = deg2rad(10.0);
+  ProposalParams proposal;
+  std::mt19937_64 rng;
+  /** The last keyframes' scans (base_link, with normals): every particle matches the new scan
+   * against them, placed by its own path (exact points: sub-cell, unlike its grid). */
+  struct RefScan {
+    size_t path_index;
+    std::vector<SurfaceElement> elements;
+  };
+  std::deque<RefScan> refs;
   size_t pathSize() const { return rbpf->mapPDF.m_particles.front().d->robotPath.size(); }
 };
 
 namespace {
 Pose2 toPose2(const mrpt::math::TPose3D& p) { return {p.x, p.y, p.yaw}; }
+
+ProposalParams loadProposalParams(const mrpt::config::CConfigFileBase& ini) {
+  const std::string sec = "ImprovedProposal";
+  ProposalParams p;
+  p.enabled = ini.read_bool(sec, "enabled", false);
+  p.step_xy = ini.read_double(sec, "step_xy", p.step_xy);
+  p.step_yaw = deg2rad(ini.read_double(sec, "step_yaw_deg", rad2deg(p.step_yaw)));
+  p.refinements = ini.read_int(sec, "refinements", p.refinements);
+  p.hessian_xy = ini.read_double(sec, "hessian_xy", p.hessian_xy);
+  p.hessian_yaw = deg2rad(ini.read_double(sec, "hessian_yaw_deg", rad2deg(p.hessian_yaw)));
+  p.min_match_fraction = ini.read_double(sec, "min_match_fraction", p.min_match_fraction);
+  p.reference_scans = ini.read_int(sec, "reference_scans", p.reference_scans);
+  p.field_resolution = ini.read_double(sec, "field_resolution", p.field_resolution);
+  p.tangent_reach = ini.read_double(sec, "tangent_reach", p.tangent_reach);
+  p.max_tangent_reach = ini.read_double(sec, "max_tangent_reach", p.max_tangent_reach);
+  p.match_sigma = ini.read_double(sec, "match_sigma", p.match_sigma);
+  p.match_max_distance = ini.read_double(sec, "match_max_distance", p.match_max_distance);
+  p.match_range = ini.read_double(sec, "match_range", p.match_range);
+  p.stride = ini.read_int(sec, "stride", p.stride);
+  p.edge_margin = ini.read_double(sec, "edge_margin", p.edge_margin);
+  p.gauss_newton = ini.read_bool(sec, "gauss_newton", p.gauss_newton);
+  p.gauss_newton_iterations = ini.read_int(sec, "gauss_newton_iterations", p.gauss_newton_iterations);
+  p.information_divisor = ini.read_double(sec, "information_divisor", p.information_divisor);
+  if (!(p.step_xy > 0) || !(p.step_yaw > 0) || p.refinements < 0 || !(p.hessian_xy > 0) ||
+      !(p.hessian_yaw > 0) || p.min_match_fraction < 0 || p.min_match_fraction > 1 ||
+      p.reference_scans < 1 || !(p.field_resolution > 0) || !(p.tangent_reach >= 0) ||
+      p.max_tangent_reach < p.tangent_reach ||
+      !(p.match_sigma > 0) || !(p.match_max_distance > 0) || !(p.match_range > 0) || p.stride < 1 ||
+      !(p.edge_margin >= 0) || p.gauss_newton_iterations < 0 || !(p.information_divisor > 0))
+    throw std::invalid_argument(
+        "[ImprovedProposal]: steps, field_resolution, match_sigma, match_max_distance and "
+        "match_range must be > 0, refinements >= 0, reference_scans and stride >= 1, "
+        "min_match_fraction in [0, 1]");
+  return p;
+}
+
 }  // namespace
+
+namespace {
+/** The reference scans placed by one particle's path, in the map frame. */
+void placeReferences(const std::deque<SlamEngine::RefScanView>& refs,
+                     const std::deque<mrpt::math::TPose3D>& path,
+                     std::vector<SurfaceElement>& out) {
+  out.clear();
+  for (const auto& r : refs) {
+    const Pose2 T = toPose2(path[r.path_index]);
+    for (const SurfaceElement& e : *r.elements) out.push_back(transformElement(T, e));
+  }
+}
+}  // namespace
+
+Pose2 SlamEngine::drawParticle(const Pose2& pred, const Eigen::Matrix3d& cov,
+                               const std::vector<Point2>& scan,
+                               const std::vector<SurfaceElement>& refs) {
+  const ProposalParams& pp = impl_->proposal;
+  double reach = 0.5;
+  for (const Point2& q : scan) reach = std::max(reach, std::hypot(q.x, q.y) + 0.5);
+  reach = std::min(reach, pp.match_range + 0.5);
+  LikelihoodFieldParams lp;
+  lp.sigma = pp.match_sigma;
+  lp.max_distance = pp.match_max_distance;
+  lp.max_range = reach;
+  const DistanceField field =
+      DistanceField::fromElements(pp.field_resolution, {pred.x, pred.y}, reach, refs, lp);
+  const auto loglik = [&](const Pose2& x) { return field.logLikelihood(scan, x, pp.stride); };
+  const GaussNewtonTerms gn = [&](const Pose2& x, Eigen::Matrix3d& H, Eigen::Vector3d& grad) {
+    field.gaussNewton(scan, x, pp.stride, 3.0 * pp.match_sigma, pp.match_sigma, H, grad);
+  };
+  const ProposalGaussian g = fitProposal(loglik, pred, cov, pp, pp.gauss_newton ? gn : GaussNewtonTerms{});
+  if (field.matchedFraction(scan, g.mean, 2.0 * pp.field_resolution) >= pp.min_match_fraction)
+    return samplePose(g.mean, g.covariance, impl_->rng);
+  return samplePose(pred, cov, impl_->rng);  // nothing to match: the motion model alone
+}
+
+bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Point2>& scan_in_base,
+                              const Pose2& odom) {
+  auto& pdf = impl_->rbpf->mapPDF;
+  const bool first = pdf.getNumberOfObservationsInSimplemap() == 0;
+  const Pose2 delta = kf_odom_.back().inverse().compose(odom);
+  if (!first && std::hypot(delta.x, delta.y) <= impl_->keyframe_lin &&
+      std::fabs(delta.yaw) <= impl_->keyframe_ang)
+    return false;
+  mrpt::obs::CActionRobotMovement2D act;
+  act.computeFromOdometry(mrpt::poses::CPose2D(delta.x, delta.y, delta.yaw), impl_->motion);
+  const auto [cov_mrpt, mean_mrpt] = act.poseChange->getCovarianceAndMean();
+  Eigen::Matrix3d local_cov;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) local_cov(i, j) = cov_mrpt(i, j);
+  std::deque<RefScanView> refs;
+  for (const auto& r : impl_->refs) refs.push_back({r.path_index, &r.elements});
+  // The points matched: not the farthest ones, which the reference scans (taken behind) do not
+  // cover yet and which would pull every particle back along a corridor.
+  double far = 0.0;
+  for (const Point2& q : scan_in_base) far = std::max(far, std::hypot(q.x, q.y));
+  const double limit = std::min(impl_->proposal.match_range, far - impl_->proposal.edge_margin);
+  std::vector<Point2> match_pts;
+  for (const Point2& q : scan_in_base)
+    if (std::hypot(q.x, q.y) <= limit) match_pts.push_back(q);
+  std::vector<SurfaceElement> ref_elements;
+  for (auto& part : pdf.m_particles) {
+    auto& d = *part.d;
+    const Pose2 prev = toPose2(d.robotPath.back());
+    Pose2 next = prev;
+    if (!first) {
+      placeReferences(refs, d.robotPath, ref_elements);
+      next = drawParticle(prev.compose(delta), rotateCovariance(local_cov, prev.yaw), match_pts,
+                          ref_elements);
+      // The weight as MRPT's standard proposal gives it: the multi-map likelihood (grid + the
+      // distributed-sensor term) at the drawn pose.
+      const mrpt::poses::CPose3D q(next.x, next.y, 0.0, next.yaw, 0.0, 0.0);
+      double ll = 0.0;
+      for (const auto& o : sf) ll += d.mapTillNow.computeObservationLikelihood(*o, q);
+      part.log_w += impl_->pf.powFactor * ll;
+    }
+    d.robotPath.push_back(mrpt::math::TPose3D(next.x, next.y, 0.0, next.yaw, 0.0, 0.0));
+  }
+  pdf.normalizeWeights();
+  if (pdf.ESS() < impl_->pf.BETA) pdf.performResampling(impl_->pf);
+  pdf.insertObservation(sf);
+  // This scan is a reference for the next ones.
+  Impl::RefScan r;
+  r.path_index = impl_->pathSize() - 1;
+  r.elements = scanElements(scan_in_base, impl_->proposal.stride, impl_->proposal.tangent_reach,
+                            impl_->proposal.max_tangent_reach);
+  impl_->refs.push_back(std::move(r));
+  while (static_cast<int>(impl_->refs.size()) > impl_->proposal.reference_scans)
+    impl_->refs.pop_front();
+  return true;
+}
 
 SlamEngine::SlamEngine(const SlamEngineParams& p) : impl_(new Impl), p_(p) {
   ispace_mapshare_mrpt_plugin_register_classes();
@@ -56,6 +200,11 @@ SlamEngine::SlamEngine(const SlamEngineParams& p) : impl_(new Impl), p_(p) {
   g.minStdXY = ini.read_double("MotionModel", "minStdXY", 0.01);
   g.minStdPHI = deg2rad(ini.read_double("MotionModel", "minStdPHI_deg", 0.5));
 
+  impl_->pf = opts.PF_options;
+  impl_->keyframe_lin = std::min(opts.insertionLinDistance, opts.localizeLinDistance);
+  impl_->keyframe_ang = std::min(opts.insertionAngDistance, opts.localizeAngDistance);
+  impl_->proposal = loadProposalParams(ini);
+  impl_->rng.seed(p_.seed * 2654435761ULL + 17);
   mrpt::random::getRandomGenerator().randomize(static_cast<uint32_t>(p_.seed));
   impl_->rbpf = std::make_unique<CMetricMapBuilderRBPF>(opts);
   impl_->rbpf->setVerbosityLevel(mrpt::system::LVL_ERROR);
@@ -111,7 +260,10 @@ bool SlamEngine::processScan(const LaserScan2D& scan, const Pose2& odom, const P
     sf.insert(d);
   }
   const size_t before = impl_->pathSize();
-  impl_->rbpf->processActionObservation(acts, sf);
+  if (impl_->proposal.enabled)
+    improvedStep(sf, scanToPoints(scan, laser_on_base, p_.robot_max_range), odom);
+  else
+    impl_->rbpf->processActionObservation(acts, sf);
   const size_t after = impl_->pathSize();
   const bool ran = after > before;
   if (ran) {

@@ -14,6 +14,12 @@
 #include "ispace_mapshare/core/geometry.h"
 #include "ispace_mapshare/core/grid_map.h"
 #include "ispace_mapshare/core/laser_scan.h"
+#include "ispace_mapshare/slam/distance_field.h"
+#include "ispace_mapshare/slam/improved_proposal.h"
+
+namespace mrpt::obs {
+class CSensoryFrame;
+}
 
 namespace ispace_mapshare {
 
@@ -73,6 +79,25 @@ class SlamEngine {
   const SlamEngineParams& params() const { return p_; }
 
  private:
+  /** One RBPF step with the improved proposal (ini section [ImprovedProposal]) when the robot
+   * moved a keyframe distance: per particle fitProposal() on its own grid, a draw, the weight
+   * (Laplace marginal + the plugin term) and the path; resampling on low ESS; map insertion. */
+  bool improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Point2>& scan_in_base,
+                    const Pose2& odom);
+  /** One particle's new pose: the proposal fitted on its reference scans, or the motion model
+   * when the scan matches too little of them. */
+  Pose2 drawParticle(const Pose2& pred, const Eigen::Matrix3d& cov, const std::vector<Point2>& scan,
+                     const std::vector<SurfaceElement>& refs);
+
+ public:
+  /** A reference scan as the step reads it (internal). */
+  struct RefScanView {
+    size_t path_index;
+    const std::vector<SurfaceElement>* elements;
+  };
+
+ private:
+
   struct Impl;
   std::unique_ptr<Impl> impl_;
   SlamEngineParams p_;

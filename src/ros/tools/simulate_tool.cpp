@@ -34,6 +34,8 @@ const char* kUsage =
     "  --sensor-rate HZ     override every fixed sensor's rate\n"
     "  --people N           random building: number of people (default 4)\n"
     "  --dropout P          every laser returns NaN for a fraction P of its beams\n"
+    "  --perfect            exact odometry and noiseless ranges (what the SLAM itself adds)\n"
+    "  --no-people          nobody walks through the scene\n"
     "  --guess-error M,DEG  initial guesses drawn (per seed) up to M metres and DEG degrees off "
     "the\n"
     "                       actual poses (random buildings: default 1.0,10; scenarios: as "
@@ -45,7 +47,7 @@ struct SimulateOptions {
   int random_sensors = 0, people = 4;
   uint64_t seed = 1;
   double robot_rate = 0, sensor_rate = 0, guess_xy = 1.0, guess_yaw = 10.0, dropout = -1.0;
-  bool redraw_guesses = false;
+  bool redraw_guesses = false, perfect = false, no_people = false;
 };
 
 /** Returns false after printing why (or the usage for --help, with \a exit_code 0). */
@@ -75,6 +77,10 @@ bool parseSimulateArgs(int argc, char** argv, SimulateOptions& o, int& exit_code
         o.sensor_rate = r.real(0.1, 1000.0);
       } else if (a == "--dropout") {
         o.dropout = r.real(0.0, 1.0);
+      } else if (a == "--perfect") {
+        o.perfect = true;
+      } else if (a == "--no-people") {
+        o.no_people = true;
       } else if (a == "--guess-error") {
         const std::string v = r.value();
         const auto comma = v.find(',');
@@ -128,6 +134,13 @@ ScenarioConfig buildScenario(const SimulateOptions& o) {
   }
   if (o.sensor_rate > 0)
     for (auto& s : cfg.sensors) s.laser.rate = o.sensor_rate;
+  if (o.perfect) {  // exact odometry and noiseless ranges: what the SLAM itself adds
+    cfg.robot.odometry.trans_pct = cfg.robot.odometry.rot_deg_per_m = 0.0;
+    cfg.robot.odometry.noise_xy = cfg.robot.odometry.noise_yaw_deg = 0.0;
+    cfg.robot.laser.spec.noise_sigma = 0.0;
+    for (auto& s : cfg.sensors) s.laser.spec.noise_sigma = 0.0;
+  }
+  if (o.no_people) cfg.people.clear();
   return cfg;
 }
 

@@ -1,0 +1,95 @@
+/** \file
+ * \brief The improved proposal of grid-based FastSLAM (Grisetti et al., IEEE T-RO 2007), for one
+ * particle: the scan is matched against that particle's own map starting from the odometry
+ * prediction, the match is fused with the motion model, and the particle is drawn from the
+ * result and weighted by the marginal likelihood of the scan.
+ *
+ * Here the match maximises the log-posterior f(x) = log p(z | x, map) + log p(x | x', u) by hill
+ * climbing from the prediction, and the Gaussian around the optimum comes from the Hessian of f
+ * (central differences): along a corridor, where the scan says nothing, the Hessian is the
+ * motion prior's and the particle keeps the odometry along it, instead of sliding as a match
+ * without the odometry does (MRPT's ICP "optimal" proposal). The marginal is the Laplace
+ * approximation exp(f(x*)) sqrt(det(2 pi Sigma)).
+ */
+#pragma once
+
+#include <Eigen/Core>
+#include <functional>
+#include <random>
+
+#include "ispace_mapshare/core/geometry.h"
+
+namespace ispace_mapshare {
+
+struct ProposalParams {
+  bool enabled = true;
+  double step_xy = 0.05;              ///< first hill-climbing step (m), halved `refinements` times
+  double step_yaw = deg2rad(1.0);     ///< (rad)
+  int refinements = 5;
+  int max_iterations = 60;            ///< likelihood evaluations budget of the climb, per level
+  double hessian_xy = 0.02;           ///< central-difference steps of the Hessian (m)
+  double hessian_yaw = deg2rad(0.5);  ///< (rad)
+  double min_std_xy = 0.002;          ///< floor of the proposal's standard deviations (m)
+  double min_std_yaw = deg2rad(0.05);
+  /** The scan matches when at least this fraction of its points lies near the particle's map
+   * structure at the optimum; otherwise the particle is drawn from the motion model (an empty
+   * or unknown map, a new room). */
+  double min_match_fraction = 0.3;
+  /** What the scan is matched against: the last `reference_scans` keyframe scans, placed by the
+   * particle's own path, as a distance field of `field_resolution` cells (point-to-line along each
+   * point's surface within [tangent_reach, max_tangent_reach]), through a hit model of std-dev `match_sigma` capped at
+   * `match_max_distance`, for scan points within `match_range`, every `stride`-th point. */
+  int reference_scans = 10;
+  double field_resolution = 0.05;
+  double tangent_reach = 0.1;       ///< smallest reach of a reference element along its surface
+  double max_tangent_reach = 0.5;   ///< largest (sparse returns at grazing angles)
+  double match_sigma = 0.015;
+  double match_max_distance = 0.2;
+  double match_range = 12.0;
+  int stride = 2;
+  /** Scan points within this of the scan's farthest return are not matched: the reference scans,
+   * taken behind, do not cover them yet, and they would pull every particle back. */
+  double edge_margin = 0.5;
+  /** Refine and take the covariance from Gauss-Newton on the point-to-surface residuals (true)
+   * or from central differences of the log-likelihood (false). */
+  bool gauss_newton = false;
+  int gauss_newton_iterations = 3;
+  /** The scan's information is divided by this: neighbouring returns are not independent (the
+   * same wall, the same map error), so the plain sum would be overconfident. */
+  double information_divisor = 10.0;
+};
+
+/** \brief The Gaussian proposal of one particle. */
+struct ProposalGaussian {
+  Pose2 mean;                                     ///< the fused optimum x*
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Identity();
+  double log_marginal = 0.0;                      ///< Laplace approximation of log p(z | x', u)
+  int evaluations = 0;                            ///< log-likelihood calls used
+};
+
+/** \brief log N(x; mean, cov) over (x, y, yaw) with the yaw difference wrapped, up to the
+ * normalising constant. */
+double logGaussian(const Pose2& x, const Pose2& mean, const Eigen::Matrix3d& inv_cov);
+
+/** \brief Gauss-Newton terms of the scan at a pose: H (information) and g (gradient of the
+ * half squared residuals), both over (x, y, yaw). */
+using GaussNewtonTerms = std::function<void(const Pose2&, Eigen::Matrix3d&, Eigen::Vector3d&)>;
+
+/** \brief Fits the proposal for one particle: \a loglik is the scan's log-likelihood at a pose of
+ * the map frame, \a predicted the odometry prediction, \a motion_cov its covariance (map
+ * frame). With \a gauss_newton the optimum is refined by Gauss-Newton on the scan's residuals
+ * plus the motion prior and the covariance is the inverse of their information (exact along a
+ * degenerate direction: the prior's); without, both come from central differences of
+ * \a loglik. */
+ProposalGaussian fitProposal(const std::function<double(const Pose2&)>& loglik,
+                             const Pose2& predicted, const Eigen::Matrix3d& motion_cov,
+                             const ProposalParams& p, const GaussNewtonTerms& gauss_newton = {});
+
+/** \brief Draws a pose from N(mean, cov). */
+Pose2 samplePose(const Pose2& mean, const Eigen::Matrix3d& cov, std::mt19937_64& rng);
+
+/** \brief The motion model's covariance in the map frame for a particle at heading \a yaw, from
+ * the covariance \a local in the frame of the previous pose. */
+Eigen::Matrix3d rotateCovariance(const Eigen::Matrix3d& local, double yaw);
+
+}  // namespace ispace_mapshare

@@ -1,0 +1,156 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "ispace_mapshare/core/laser_scan.h"
+#include "ispace_mapshare/sim/world.h"
+#include "ispace_mapshare/slam/distance_field.h"
+#include "ispace_mapshare/slam/improved_proposal.h"
+
+using namespace ispace_mapshare;
+
+namespace {
+std::vector<Point2> scanAt(const World2D& w, const Pose2& pose, uint64_t seed = 0) {
+  LaserSpec spec;
+  spec.noise_sigma = seed ? 0.01 : 0.0;
+  spec.range_max = 5.0;
+  std::mt19937_64 rng(seed);
+  return scanToPoints(simulateScan(w, pose, spec, seed ? &rng : nullptr), Pose2{}, 5.0);
+}
+
+/** The reference field of a scan taken at \a ref (what a particle builds from its keyframes). */
+DistanceField referenceField(const World2D& w, const Pose2& ref, const ProposalParams& p) {
+  std::vector<SurfaceElement> els;
+  for (const SurfaceElement& e :
+       scanElements(scanAt(w, ref, 3), p.stride, p.tangent_reach, p.max_tangent_reach))
+    els.push_back(transformElement(ref, e));
+  LikelihoodFieldParams lp;
+  lp.sigma = p.match_sigma;
+  lp.max_distance = p.match_max_distance;
+  return DistanceField::fromElements(p.field_resolution, {ref.x, ref.y}, 6.0, els, lp);
+}
+
+Eigen::Matrix3d cov(double sxy, double syaw) {
+  return Eigen::Vector3d(sxy * sxy, sxy * sxy, syaw * syaw).asDiagonal();
+}
+}  // namespace
+
+TEST(DistanceField, ElementsGiveExactPointToLineDistances) {
+  std::vector<Point2> pts;
+  for (double x = -2; x <= 2; x += 0.04) pts.push_back({x, 0.013});
+  const auto els = scanElements(pts, 1, 0.1, 0.5);
+  EXPECT_NEAR(std::fabs(els[10].normal.y), 1.0, 1e-9);
+  const DistanceField f = DistanceField::fromElements(0.05, {0, 0}, 3.0, els, LikelihoodFieldParams{});
+  for (double x : {-1.0, -0.33, 0.0, 0.017, 0.5}) {
+    EXPECT_NEAR(f.distance(x, 0.013), 0.0, 1e-9) << x;
+    EXPECT_NEAR(f.distance(x, 0.043), 0.03, 1e-9) << x;
+    EXPECT_NEAR(f.distance(x, -0.05), 0.063, 1e-9) << x;
+  }
+  EXPECT_NEAR(f.distance(0.0, 1.0), 0.3, 1e-9);  // capped
+  // Sparse returns (0.3 m apart, as at grazing angles) still tile the wall.
+  std::vector<Point2> sparse;
+  for (double x = -2; x <= 2; x += 0.3) sparse.push_back({x, 0.0});
+  const auto se = scanElements(sparse, 1, 0.1, 0.5, 0.7);
+  const DistanceField g = DistanceField::fromElements(0.05, {0, 0}, 3.0, se, LikelihoodFieldParams{});
+  EXPECT_NEAR(g.distance(0.15, 0.02), 0.02, 1e-9);
+  // A corner has no normal: point-to-point there.
+  const std::vector<Point2> corner{{0, 1}, {0, 0.5}, {0, 0}, {0.5, 0}, {1, 0}};
+  const auto ce = scanElements(corner, 1, 0.1, 0.5, 2.0);
+  EXPECT_EQ(ce[2].normal.x, 0.0);
+  EXPECT_EQ(ce[2].normal.y, 0.0);
+}
+
+// In an asymmetric room the proposal finds the true pose from a prediction 0.12 m / 3 deg off
+// (the scan noisy, the reference another noisy scan 0.3 m back), with a tight covariance.
+TEST(ImprovedProposal, MatchesAndIsConfidentInARoom) {
+  World2D w;
+  w.addPolyline({{-4, -3}, {4, -3}, {4, 3}, {1, 3}, {1, 1.5}, {-1, 1.5}, {-1, 3}, {-4, 3}}, true);
+  w.addBox(2.0, -1.0, 0.6, 0.4);
+  const Pose2 truth{0.3, -0.2, 0.4};
+  const ProposalParams p;
+  const DistanceField f = referenceField(w, {0.0, -0.3, 0.3}, p);
+  const auto pts = scanAt(w, truth, 7);
+  const Pose2 pred{truth.x + 0.12, truth.y - 0.09, truth.yaw + deg2rad(3.0)};
+  const ProposalGaussian r = fitProposal(
+      [&](const Pose2& x) { return f.logLikelihood(pts, x, p.stride); }, pred,
+      cov(0.2, deg2rad(5)), p,
+      [&](const Pose2& x, Eigen::Matrix3d& H, Eigen::Vector3d& g) {
+        f.gaussNewton(pts, x, p.stride, 3 * p.match_sigma, p.match_sigma, H, g);
+      });
+  const PoseError e = poseError(r.mean, truth);
+  EXPECT_LT(e.xy, 0.005);
+  EXPECT_LT(rad2deg(e.yaw), 0.1);
+  EXPECT_LT(std::sqrt(r.covariance(0, 0)), 0.01);
+  EXPECT_LT(std::sqrt(r.covariance(2, 2)), deg2rad(0.3));
+  EXPECT_LT(r.evaluations, 600);
+  EXPECT_GT(f.matchedFraction(pts, r.mean, 0.1), 0.9);
+  EXPECT_LT(f.matchedFraction(pts, {truth.x + 1.0, truth.y, truth.yaw + 0.5}, 0.1), 0.5);
+}
+
+// A corridor is degenerate along its axis: the proposal keeps the odometry along it (with the
+// motion model's uncertainty) and still corrects across it.
+TEST(ImprovedProposal, CorridorFallsBackToOdometryAlongIt) {
+  World2D w;
+  w.addSegment({-30, -1.0}, {30, -1.0});
+  w.addSegment({-30, 1.0}, {30, 1.0});
+  const ProposalParams p;
+  const DistanceField f = referenceField(w, {-0.3, 0.0, 0.0}, p);
+  const Pose2 truth{0.0, 0.1, 0.0};
+  std::vector<Point2> pts;  // without the farthest returns (edge_margin), as SlamEngine does
+  for (const Point2& q : scanAt(w, truth, 9))
+    if (std::hypot(q.x, q.y) < 5.0 - p.edge_margin) pts.push_back(q);
+  const Pose2 pred{0.25, 0.18, deg2rad(1.0)};  // odometry 0.25 m ahead along, 0.08 m across
+  const double s_along = 0.05;
+  const ProposalGaussian r = fitProposal(
+      [&](const Pose2& x) { return f.logLikelihood(pts, x, p.stride); }, pred,
+      cov(s_along, deg2rad(3)), p,
+      [&](const Pose2& x, Eigen::Matrix3d& H, Eigen::Vector3d& g) {
+        f.gaussNewton(pts, x, p.stride, 3 * p.match_sigma, p.match_sigma, H, g);
+      });
+  EXPECT_NEAR(r.mean.x, pred.x, 0.02) << "slid along the corridor";
+  EXPECT_NEAR(r.mean.y, truth.y, 0.01) << "not corrected across";
+  EXPECT_NEAR(r.mean.yaw, truth.yaw, deg2rad(0.2));
+  EXPECT_NEAR(std::sqrt(r.covariance(0, 0)), s_along, 0.2 * s_along) << "along: the prior's";
+  EXPECT_LT(std::sqrt(r.covariance(1, 1)), 0.01);
+}
+
+TEST(ImprovedProposal, SamplesFollowTheCovariance) {
+  std::mt19937_64 rng(5);
+  const Eigen::Matrix3d c = cov(0.1, 0.05);
+  double sx = 0, sy = 0;
+  const int n = 20000;
+  for (int k = 0; k < n; ++k) {
+    const Pose2 q = samplePose({1, 2, 0}, c, rng);
+    sx += (q.x - 1) * (q.x - 1);
+    sy += (q.yaw) * (q.yaw);
+  }
+  EXPECT_NEAR(std::sqrt(sx / n), 0.1, 0.005);
+  EXPECT_NEAR(std::sqrt(sy / n), 0.05, 0.003);
+  // The motion model's covariance turns with the particle's heading.
+  const Eigen::Matrix3d r = rotateCovariance(Eigen::Vector3d(0.04, 0.01, 0.001).asDiagonal(), kPi / 2);
+  EXPECT_NEAR(r(0, 0), 0.01, 1e-12);
+  EXPECT_NEAR(r(1, 1), 0.04, 1e-12);
+}
+
+
+// The default (central differences of the likelihood) does not slide along the corridor either.
+TEST(ImprovedProposal, CorridorWithoutGaussNewtonKeepsTheOdometryAlongIt) {
+  World2D w;
+  w.addSegment({-30, -1.0}, {30, -1.0});
+  w.addSegment({-30, 1.0}, {30, 1.0});
+  ProposalParams p;
+  p.gauss_newton = false;
+  const DistanceField f = referenceField(w, {-0.3, 0.0, 0.0}, p);
+  const Pose2 truth{0.0, 0.1, 0.0};
+  std::vector<Point2> pts;
+  for (const Point2& q : scanAt(w, truth, 9))
+    if (std::hypot(q.x, q.y) < 5.0 - p.edge_margin) pts.push_back(q);
+  const Pose2 pred{0.25, 0.18, deg2rad(1.0)};
+  const ProposalGaussian r = fitProposal(
+      [&](const Pose2& x) { return f.logLikelihood(pts, x, p.stride); }, pred,
+      cov(0.05, deg2rad(3)), p);
+  EXPECT_NEAR(r.mean.x, pred.x, 0.03) << "slid along the corridor";
+  EXPECT_NEAR(r.mean.y, truth.y, 0.01) << "not corrected across";
+  EXPECT_NEAR(r.mean.yaw, truth.yaw, deg2rad(0.2));
+}
