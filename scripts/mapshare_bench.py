@@ -1,7 +1,8 @@
 #!/usr/bin/python3
 """Benchmarks and the paper's experiments for ispace_mapshare (not tests: they write figures).
 
-  scripts/bench        -> bench/results.json + BENCHMARKS.md
+  scripts/bench        -> bench/results.json + BENCHMARKS.md (with bench/slam.md when present)
+  scripts/bench slam   -> bench/slam.md + .json: the robot SLAM, improved proposal vs MRPT's step
   scripts/experiments  -> bench/experiments.md (+ .json)
 
 Every figure comes from the replay's own report.json (wall time measured inside the process,
@@ -28,10 +29,10 @@ def simulate(out, seed, extra=()):
     return out
 
 
-def replay(sim, out, mode="proposed", seed=1, particles=None, figures=False):
+def replay(sim, out, mode="proposed", seed=1, particles=None, figures=False, extra=()):
     cmd = [os.path.join(BIN, "mapshare_replay"), "--bag", sim + "/scenario.bag", "--sensors", sim + "/sensors.yaml",
            "--ground-truth", sim + "/ground_truth.yaml", "--ground-truth-trajectory", sim + "/ground_truth.tum",
-           "--mode", mode, "--seed", str(seed), "--out", out, "--quiet"]
+           "--mode", mode, "--seed", str(seed), "--out", out, "--quiet"] + list(extra)
     if particles:
         cmd += ["--particles", str(particles)]
     if not figures:
@@ -153,8 +154,63 @@ def write_benchmarks_md(r):
           "## Scaling with particles (paper scenario, seed 1)", "", "| particles | real-time factor | wall s | scan p99 ms | ATE m |", "|---|---|---|---|---|"]
     for x in r["scaling_particles"]:
         L.append("| %d | %.1fx | %.1f | %.1f | %.3f |" % (x["particles"], x["realtime_factor"], x["wall_s"], x["scan_ms_p99"], x["ate_rmse_m"]))
+    slam_md = os.path.join(HERE, "bench", "slam.md")
+    if os.path.exists(slam_md):  # written by `scripts/bench slam`
+        L += [""] + open(slam_md).read().rstrip().split("\n")
     with open(os.path.join(HERE, "BENCHMARKS.md"), "w") as f:
         f.write("\n".join(L) + "\n")
+
+
+INI = os.path.join(HERE, "config", "slam_pioneer_hokuyo.ini")
+
+
+def mrpt_step_ini(tmp):
+    """The package ini with the improved proposal off: MRPT's own RBPF step (the old proposal)."""
+    path = os.path.join(tmp, "mrpt_step.ini")
+    with open(INI) as f:
+        text = f.read()
+    with open(path, "w") as f:
+        f.write(text.replace("[ImprovedProposal]\nenabled = 1", "[ImprovedProposal]\nenabled = 0"))
+    return path
+
+
+def slam(args):
+    """Robot SLAM alone: the improved proposal against MRPT's own step, same bags and seeds."""
+    tmp = os.path.join(HERE, "bench", "tmp")
+    os.makedirs(tmp, exist_ok=True)
+    configs = [("improved proposal (default)", []), ("MRPT's step (enabled = 0)", ["--config", mrpt_step_ini(tmp)])]
+    cases = [("paper scenario", ["--scenario", SCENARIO], [], args.seeds),
+             ("paper scenario, perfect odometry, noiseless, no people", ["--scenario", SCENARIO, "--perfect", "--no-people"], [], args.seeds),
+             ("random buildings (4 sensors), 30 m range", ["--random-building", "4"], ["--max-range", "30"], args.building_seeds)]
+    rows = []
+    for name, sim_flags, rep_flags, seeds in cases:
+        for cname, cflags in configs:
+            ates, rts, rss = [], [], []
+            for seed in range(1, seeds + 1):
+                tag = "slam_%s_%d" % ("".join(c for c in name if c.isalnum())[:24], seed)
+                sim = simulate(os.path.join(tmp, tag), seed, sim_flags)
+                rep = replay(sim, os.path.join(tmp, tag + ("_mrpt" if cflags else "_new")), "proposed", seed,
+                             extra=rep_flags + cflags)
+                ates.append(rep["slam"]["ate_rmse_m"])
+                rts.append(rep["timing"]["realtime_factor"])
+                rss.append(rep["_peak_rss_mib"])
+            rows.append({"case": name, "config": cname, "seeds": seeds, "ate_median": med(ates), "ate_max": max(ates),
+                         "ate": ates, "realtime_factor_median": med(rts), "peak_rss_mib": max(rss)})
+            print("slam: %s / %s: ATE median %.3f max %.3f, %.1fx real time" % (name, cname, med(ates), max(ates), med(rts)), flush=True)
+    L = ["## Robot SLAM (`scripts/bench slam`, %s)" % time.strftime("%Y-%m-%d %H:%M"), "",
+         "ATE RMSE of the best particle's trajectory against the simulator's ground truth, in the same run for both",
+         "proposals (same bags, same seeds, defaults otherwise). Targets of the SLAM issue: paper scenario median <= 0.03 m",
+         "and worst <= 0.08 m; perfect odometry <= 0.02 m; random buildings median <= 0.04 m, none above 0.10 m;",
+         ">= 20x real time.", "",
+         "| case | proposal | seeds | ATE median m | ATE worst m | real-time factor | peak MiB |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        L.append("| %s | %s | %d | %.3f | %.3f | %.1fx | %.0f |" % (r["case"], r["config"], r["seeds"], r["ate_median"], r["ate_max"],
+                                                              r["realtime_factor_median"], r["peak_rss_mib"]))
+    with open(os.path.join(HERE, "bench", "slam.md"), "w") as f:
+        f.write("\n".join(L) + "\n")
+    with open(os.path.join(HERE, "bench", "slam.json"), "w") as f:
+        json.dump(rows, f, indent=1)
+    print("\n".join(L))
 
 
 def experiments(args):
@@ -195,12 +251,13 @@ def experiments(args):
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("what", choices=["bench", "experiments"])
+    ap.add_argument("what", choices=["bench", "slam", "experiments"])
+    ap.add_argument("--building-seeds", type=int, default=5)
     ap.add_argument("--seeds", type=int, default=None)
     ap.add_argument("--overhead-seeds", type=int, default=10)
     ap.add_argument("--sensor-counts", type=int, nargs="+", default=[4, 20, 100])
     ap.add_argument("--particle-counts", type=int, nargs="+", default=[30, 100, 300])
     a = ap.parse_args()
     if a.seeds is None:
-        a.seeds = 50 if a.what == "bench" else 20
-    bench(a) if a.what == "bench" else experiments(a)
+        a.seeds = {"bench": 50, "slam": 10, "experiments": 20}[a.what]
+    {"bench": bench, "slam": slam, "experiments": experiments}[a.what](a)
