@@ -207,7 +207,9 @@ if(CATKIN_ENABLE_TESTING)
 
   catkin_add_gtest(test_replay test/ros/test_replay.cpp)
   target_link_libraries(test_replay ispace_mapshare_tools gtest_main)
-  target_compile_definitions(test_replay PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  target_compile_definitions(test_replay PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    MAPSHARE_REPLAY="$<TARGET_FILE:mapshare_replay>")
+  add_dependencies(test_replay mapshare_replay)
 
   catkin_add_gtest(test_simulated_bag test/ros/test_simulated_bag.cpp)
   target_link_libraries(test_simulated_bag ispace_mapshare_ros gtest_main)

@@ -67,7 +67,8 @@ std::string reportJson(const ReplayReport& r) {
   std::ostringstream o;
   o << "{\n  \"mode\": " << quoted(r.mode) << ",\n  \"seed\": " << r.seed
     << ",\n  \"bag\": " << quoted(r.bag) << ",\n  \"particles\": " << r.particles
-    << ",\n  \"keyframes\": " << r.keyframes << ",\n  \"sensors\": [";
+    << ",\n  \"keyframes\": " << r.keyframes
+    << ",\n  \"interrupted\": " << (r.interrupted ? "true" : "false") << ",\n  \"sensors\": [";
   for (size_t i = 0; i < r.calibration.sensors.size(); ++i) {
     const auto& e = r.calibration.sensors[i];
     o << (i ? ",\n" : "\n") << "    {\"id\": " << e.id << ", \"frame\": " << quoted(e.frame)
@@ -292,6 +293,7 @@ std::string reportMarkdown(const ReplayReport& r, const std::vector<std::string>
   std::ostringstream o;
   o << std::fixed;
   o << "# ispace_mapshare replay report\n\n";
+  if (r.interrupted) o << "**Interrupted**: the results cover the part of the bag read before it.\n\n";
   o << "- bag: `" << r.bag << "`\n- mode: `" << r.mode << "`, seed " << r.seed << ", "
     << r.particles << " particles, " << r.keyframes << " RBPF steps\n";
   o << std::setprecision(2) << "- timing: " << r.timing.wall_s << " s wall for " << r.timing.bag_s

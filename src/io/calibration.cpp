@@ -23,11 +23,16 @@ std::vector<SensorConfig> parseSensorsYaml(const std::string& text, const std::s
   const YAML::Node root = load(text, src);
   if (!root.IsMap())
     throw ConfigError(src, "sensors", "the file must be a map with a 'sensors' list");
+  checkKeys(root, {"sensors"}, "", src);
   return yaml_util::parseSensorList(root["sensors"], src);
 }
 
 std::vector<SensorConfig> yaml_util::parseSensorList(const YAML::Node& list,
-                                                     const std::string& src) {
+                                                     const std::string& src,
+                                                     const std::vector<std::string>& extra_keys) {
+  std::vector<std::string> known{"id",           "frame",         "scan_topic",
+                                 "initial_pose", "initial_sigma", "monitoring_range"};
+  known.insert(known.end(), extra_keys.begin(), extra_keys.end());
   if (!list.IsDefined() || !list.IsSequence())
     throw ConfigError(src, "sensors", "value " + describe(list) + " must be a list of sensors");
   std::vector<SensorConfig> out;
@@ -37,6 +42,7 @@ std::vector<SensorConfig> yaml_util::parseSensorList(const YAML::Node& list,
     const YAML::Node s = list[i];
     const std::string k = "sensors[" + std::to_string(i) + "]";
     if (!s.IsMap()) throw ConfigError(src, k, "value " + describe(s) + " must be a map");
+    checkKeys(s, known, k + ".", src);
     SensorConfig c;
     c.id = getInt(s, "id", k + ".id", src, true, 0);
     if (c.id < 0)
@@ -56,17 +62,19 @@ std::vector<SensorConfig> yaml_util::parseSensorList(const YAML::Node& list,
       if (!ip.IsMap())
         throw ConfigError(src, k + ".initial_pose",
                           "value " + describe(ip) + " must be {x, y, yaw_deg}");
+      checkKeys(ip, {"x", "y", "yaw_deg"}, k + ".initial_pose.", src);
       c.has_initial_pose = true;
       c.initial_pose.x = getDouble(ip, "x", k + ".initial_pose.x", src, true, 0);
       c.initial_pose.y = getDouble(ip, "y", k + ".initial_pose.y", src, true, 0);
       c.initial_pose.yaw =
-          wrapAngle(deg2rad(getDouble(ip, "yaw_deg", k + ".initial_pose.yaw_deg", src, true, 0)));
+          wrapAngle(deg2rad(getYawDeg(ip, "yaw_deg", k + ".initial_pose.yaw_deg", src, true, 0)));
     }
     const YAML::Node is = s["initial_sigma"];
     if (is.IsDefined() && !is.IsNull()) {
       if (!is.IsMap())
         throw ConfigError(src, k + ".initial_sigma",
                           "value " + describe(is) + " must be {xy, yaw_deg}");
+      checkKeys(is, {"xy", "yaw_deg"}, k + ".initial_sigma.", src);
       c.sigma_xy = getDouble(is, "xy", k + ".initial_sigma.xy", src, false, c.sigma_xy);
       c.sigma_yaw = deg2rad(
           getDouble(is, "yaw_deg", k + ".initial_sigma.yaw_deg", src, false, rad2deg(c.sigma_yaw)));
@@ -138,6 +146,8 @@ Calibration parseCalibrationYaml(const std::string& text, const std::string& src
     const YAML::Node s = list[i];
     const std::string k = "sensors[" + std::to_string(i) + "]";
     if (!s.IsMap()) throw ConfigError(src, k, "value " + describe(s) + " must be a map");
+    checkKeys(s, {"id", "frame", "pose", "covariance", "matched_cells", "slope_diff_deg", "state"},
+              k + ".", src);
     CalibrationEntry e;
     e.id = getInt(s, "id", k + ".id", src, true, 0);
     e.frame = getString(s, "frame", k + ".frame", src, true, "");

@@ -1,6 +1,9 @@
 #include "ispace_mapshare/io/yaml_util.h"
 
 #include <cmath>
+#include <iostream>
+
+#include "ispace_mapshare/core/names.h"
 
 namespace ispace_mapshare {
 namespace yaml_util {
@@ -102,11 +105,37 @@ std::vector<double> getNumbers(const YAML::Node& n, size_t count, const std::str
   return out;
 }
 
+void checkKeys(const YAML::Node& n, const std::vector<std::string>& known,
+               const std::string& prefix, const std::string& src) {
+  if (!n.IsMap()) return;
+  for (const auto& kv : n) {
+    const std::string k = kv.first.as<std::string>();
+    if (std::find(known.begin(), known.end(), k) != known.end()) continue;
+    throw ConfigError(src, prefix + k,
+                      "unknown key (did you mean '" + closestName(k, known) + "'?)");
+  }
+}
+
+double getYawDeg(const YAML::Node& parent, const std::string& name, const std::string& key,
+                 const std::string& src, bool required, double def) {
+  const double v = getDouble(parent, name, key, src, required, def);
+  if (std::fabs(v) > 360.0)
+    throw ConfigError(src, key, "value '" + std::to_string(v) + "' must be in [-360, 360] degrees");
+  const double step = kPi / 12.0;  // 15 degrees, in radians
+  const double k = std::round(v / step);
+  if (v != std::round(v) && k != 0.0 && std::fabs(v) <= 2.0 * kPi + 1e-9 &&
+      std::fabs(v - k * step) < 2e-3)
+    std::cerr << src << ": " << key << ": warning: " << v << " deg looks like radians ("
+              << k * 15.0 << " deg?); yaw_deg is in degrees\n";
+  return v;
+}
+
 Pose2 getPose(const YAML::Node& n, const std::string& key, const std::string& src) {
   if (!n.IsDefined() || !n.IsMap())
     throw ConfigError(src, key, "value " + describe(n) + " must be {x, y, yaw_deg}");
+  checkKeys(n, {"x", "y", "yaw_deg"}, key + ".", src);
   return {getDouble(n, "x", key + ".x", src, true, 0), getDouble(n, "y", key + ".y", src, true, 0),
-          wrapAngle(deg2rad(getDouble(n, "yaw_deg", key + ".yaw_deg", src, false, 0)))};
+          wrapAngle(deg2rad(getYawDeg(n, "yaw_deg", key + ".yaw_deg", src, false, 0)))};
 }
 
 std::string readConfigFile(const std::string& path) {

@@ -52,6 +52,10 @@ bool SlamNode::setParams() {
     if (!sensors_file.empty())
       for (const auto& s : loadSensorsYaml(sensors_file)) shared_[s.id].term.id = s.id;
     slam_ = std::make_unique<SlamEngine>(p);
+    if (p.distributed_sensor_term && !shared_.empty() && !slam_->hasDistributedSensorsMap())
+      throw ParamError("parameter '" + pnh_.resolveName("sensors_file") +
+                       "' asks for the distributed-sensor term, but the ini '" + p.ini_file +
+                       "' has no 'distributedSensorsMap_count = 1' in [MappingApplication]");
   } catch (const std::exception& e) {
     ROS_FATAL("mapshare_slam_node: %s", e.what());
     return false;

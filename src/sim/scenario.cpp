@@ -18,6 +18,8 @@ LaserConfig parseLaser(const YAML::Node& n, const std::string& key, const std::s
                        LaserConfig def) {
   if (!n.IsDefined() || n.IsNull()) return def;
   if (!n.IsMap()) throw ConfigError(src, key, "value " + describe(n) + " must be a map");
+  checkKeys(n, {"fov_deg", "beams", "range_min", "range_max", "noise", "rate", "dropout"},
+            key + ".", src);
   LaserConfig l = def;
   l.spec.fov = deg2rad(getPositive(n, "fov_deg", key + ".fov_deg", src, rad2deg(def.spec.fov)));
   l.spec.beams = getInt(n, "beams", key + ".beams", src, false, def.spec.beams);
@@ -119,15 +121,18 @@ void parseWorld(const YAML::Node& root, const std::string& src, const std::strin
     throw ConfigError(
         src, "world",
         "value " + describe(w) + " must be a map of segments/polylines/boxes/circles/images");
+  checkKeys(w, {"segments", "polylines", "boxes", "circles", "images"}, "world.", src);
   forEach(w, "segments", "world.", src, [&](const YAML::Node& n, const std::string& k) {
     const auto v = getNumbers(n, 4, k, src);
     c.world.addSegment({v[0], v[1]}, {v[2], v[3]});
   });
   forEach(w, "polylines", "world.", src, [&](const YAML::Node& n, const std::string& k) {
+    checkKeys(n, {"points", "closed"}, k + ".", src);
     c.world.addPolyline(parsePoints(n["points"], k + ".points", src),
                         getBool(n, "closed", k + ".closed", src, false));
   });
   forEach(w, "boxes", "world.", src, [&](const YAML::Node& n, const std::string& k) {
+    checkKeys(n, {"center", "size", "yaw_deg"}, k + ".", src);
     const auto ctr = getNumbers(n["center"], 2, k + ".center", src);
     const auto size = getNumbers(n["size"], 2, k + ".size", src);
     if (!(size[0] > 0 && size[1] > 0))
@@ -136,10 +141,12 @@ void parseWorld(const YAML::Node& root, const std::string& src, const std::strin
                    deg2rad(getDouble(n, "yaw_deg", k + ".yaw_deg", src, false, 0)));
   });
   forEach(w, "circles", "world.", src, [&](const YAML::Node& n, const std::string& k) {
+    checkKeys(n, {"center", "radius"}, k + ".", src);
     const auto ctr = getNumbers(n["center"], 2, k + ".center", src);
     c.world.addCircle({ctr[0], ctr[1]}, getPositive(n, "radius", k + ".radius", src, 0.1));
   });
   forEach(w, "images", "world.", src, [&](const YAML::Node& n, const std::string& k) {
+    checkKeys(n, {"file", "resolution", "origin", "occupied_thresh", "negate"}, k + ".", src);
     std::string file = getString(n, "file", k + ".file", src, true, "");
     if (!file.empty() && file[0] != '/') file = base_dir + "/" + file;
     const auto org = getNumbers(n["origin"], 2, k + ".origin", src);
@@ -162,6 +169,8 @@ void parseRobot(const YAML::Node& root, const std::string& src, ScenarioConfig& 
   const YAML::Node r = root["robot"];
   if (!r.IsDefined() || !r.IsMap())
     throw ConfigError(src, "robot", "value " + describe(r) + " must be a map");
+  checkKeys(r, {"start", "waypoints", "speed", "angular_speed_deg", "laser_pose", "laser", "odometry"},
+            "robot.", src);
   RobotConfig& rc = c.robot;
   if (r["start"].IsDefined()) rc.start = getPose(r["start"], "robot.start", src);
   rc.waypoints = parsePoints(r["waypoints"], "robot.waypoints", src);
@@ -177,6 +186,8 @@ void parseRobot(const YAML::Node& root, const std::string& src, ScenarioConfig& 
   if (o.IsDefined() && !o.IsNull()) {
     if (!o.IsMap())
       throw ConfigError(src, "robot.odometry", "value " + describe(o) + " must be a map");
+    checkKeys(o, {"trans_pct", "rot_deg_per_m", "noise_xy", "noise_yaw_deg", "rate"},
+              "robot.odometry.", src);
     rc.odometry.trans_pct =
         getDouble(o, "trans_pct", "robot.odometry.trans_pct", src, false, rc.odometry.trans_pct);
     rc.odometry.rot_deg_per_m = getDouble(o, "rot_deg_per_m", "robot.odometry.rot_deg_per_m", src,
@@ -194,7 +205,7 @@ void parseRobot(const YAML::Node& root, const std::string& src, ScenarioConfig& 
 
 void parseFixedSensors(const YAML::Node& root, const std::string& src, ScenarioConfig& c) {
   const YAML::Node s = root["sensors"];
-  const std::vector<SensorConfig> cfgs = parseSensorList(s, src);
+  const std::vector<SensorConfig> cfgs = parseSensorList(s, src, {"actual", "laser"});
   for (size_t i = 0; i < cfgs.size(); ++i) {
     const std::string k = "sensors[" + std::to_string(i) + "]";
     FixedSensorConfig f;
@@ -208,6 +219,7 @@ void parseFixedSensors(const YAML::Node& root, const std::string& src, ScenarioC
 
 void parsePeople(const YAML::Node& root, const std::string& src, ScenarioConfig& c) {
   forEach(root, "people", "", src, [&](const YAML::Node& n, const std::string& k) {
+    checkKeys(n, {"waypoints", "speed", "radius", "loop", "start_time", "end_time"}, k + ".", src);
     PersonConfig p;
     p.waypoints = parsePoints(n["waypoints"], k + ".waypoints", src);
     if (p.waypoints.empty()) throw ConfigError(src, k + ".waypoints", "needs at least one point");
@@ -227,6 +239,7 @@ ScenarioConfig parseScenarioYaml(const std::string& text, const std::string& src
   const YAML::Node root = load(text, src);
   if (!root.IsMap())
     throw ConfigError(src, "(root)", "a scenario must be a map with world, robot and sensors");
+  checkKeys(root, {"name", "lead_in", "lead_out", "world", "robot", "sensors", "people"}, "", src);
   ScenarioConfig c;
   c.name = getString(root, "name", "name", src, false, "scenario");
   c.lead_in = getDouble(root, "lead_in", "lead_in", src, false, c.lead_in);

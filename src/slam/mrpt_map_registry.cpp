@@ -6,7 +6,10 @@
 #include <mrpt/system/filesystem.h>
 #include <mrpt/system/os.h>
 
+#include <algorithm>
 #include <sstream>
+
+#include "ispace_mapshare/core/names.h"
 
 namespace ispace_mapshare {
 
@@ -51,6 +54,20 @@ std::vector<std::string> registeredMapTypes() {
 }
 
 void checkRequestedMapTypes(const std::string& ini_file, const std::string& section) {
+  // A misspelt count key ("distributedSensorsMap_cuont") is not a count key at all: MRPT would
+  // ignore it and run without that map. Anything within two edits of "<type>_count" is one.
+  mrpt::config::CConfigFile ini(ini_file);
+  std::vector<std::string> keys, counts;
+  ini.getAllKeys(section, keys);
+  for (const auto& t : registeredMapTypes())
+    if (t.find("::") == std::string::npos) counts.push_back(t + "_count");
+  for (const auto& k : keys) {
+    if (std::find(counts.begin(), counts.end(), k) != counts.end()) continue;
+    const std::string near = closestName(k, counts);
+    if (!near.empty() && editDistance(k, near) <= 2)
+      throw MapTypeError("ini '" + ini_file + "' [" + section + "] has the unknown key '" + k +
+                         "' (did you mean '" + near + "'?); MRPT would silently ignore it");
+  }
   for (const auto& name : requestedMapTypes(ini_file, section)) {
     // Keys like "likelihoodMapSelection" never end in _count; anything else that does must be a
     // map.

@@ -187,6 +187,10 @@ SlamEngine::SlamEngine(const SlamEngineParams& p) : impl_(new Impl), p_(p) {
   CMetricMapBuilderRBPF::TConstructionOptions opts;
   opts.loadFromConfigFile(ini, "MappingApplication");
   if (p_.particles > 0) opts.PF_options.sampleSize = static_cast<unsigned int>(p_.particles);
+  if (opts.PF_options.sampleSize < 1 || opts.PF_options.sampleSize > 10000)
+    throw std::invalid_argument("ini '" + p_.ini_file + "' [MappingApplication] sampleSize = '" +
+                                ini.read_string("MappingApplication", "sampleSize", "") +
+                                "': must be a whole number from 1 to 10000");
   for (auto& def : opts.mapsInitializers) {
     if (auto* d = dynamic_cast<mrpt_plugin::CDistributedSensorsMap::TMapDefinition*>(def.get()))
       d->likelihoodOpts.scale *= p_.term_scale;

@@ -67,7 +67,7 @@ TEST(SensorsYaml, ParsesSchemaAndDefaults) {
 
 TEST(SensorsYaml, MalformedNamesTheKey) {
   EXPECT_EQ(errorKey("sensors: 3"), "sensors");
-  EXPECT_EQ(errorKey("foo: []"), "sensors");
+  EXPECT_EQ(errorKey("foo: []"), "foo");  // unknown key (did you mean 'sensors'?)
   EXPECT_EQ(errorKey("sensors:\n  - frame: a\n"), "sensors[0].id");
   EXPECT_EQ(errorKey("sensors:\n  - id: zero\n"), "sensors[0].id");
   EXPECT_EQ(errorKey("sensors:\n  - id: 1\n    initial_pose: {x: 1, y: 2, yaw_deg: north}\n"),
@@ -92,6 +92,30 @@ TEST(SensorsYaml, MalformedNamesTheKey) {
     EXPECT_NE(std::string(e.what()).find("'north'"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("f.yaml"), std::string::npos) << e.what();
   }
+}
+
+// Typos and radians never pass silently (regressions: "initial_pos:" meant "no guess", -1.5708 and
+// 1570.8 degrees were accepted).
+TEST(SensorsYaml, UnknownKeysAndImpossibleYawsAreErrors) {
+  EXPECT_EQ(errorKey("sensors:\n  - id: 1\n    initial_pos: {x: 1, y: 2, yaw_deg: 0}\n"),
+            "sensors[0].initial_pos");
+  EXPECT_EQ(errorKey("sensors:\n  - id: 1\n    initial_pose: {x: 1, y: 2, yaw: 0}\n"),
+            "sensors[0].initial_pose.yaw");
+  EXPECT_EQ(errorKey("sensors:\n  - id: 1\n    initial_sigma: {xy: 1, yaw: 2}\n"),
+            "sensors[0].initial_sigma.yaw");
+  EXPECT_EQ(errorKey("sensor:\n  - id: 1\n"), "sensor");
+  EXPECT_EQ(errorKey("sensors:\n  - id: 1\n    initial_pose: {x: 1, y: 2, yaw_deg: 1570.8}\n"),
+            "sensors[0].initial_pose.yaw_deg");
+  try {
+    parseSensorsYaml("sensors:\n  - id: 1\n    initial_pos: {x: 1, y: 2, yaw_deg: 0}\n", "f.yaml");
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("did you mean 'initial_pose'"), std::string::npos)
+        << e.what();
+  }
+  // Radian-looking degrees are accepted with a warning (a real -1.5708 deg is possible).
+  const auto s = parseSensorsYaml("sensors:\n  - id: 1\n    initial_pose: {x: 1, y: 2, yaw_deg: -1.5708}\n");
+  EXPECT_NEAR(rad2deg(s[0].initial_pose.yaw), -1.5708, 1e-9);
 }
 
 TEST(SensorsYaml, MissingFileIsAConfigError) {

@@ -6,6 +6,10 @@
 #include <sensor_msgs/LaserScan.h>
 #include <tf2_msgs/TFMessage.h>
 
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
 #include <cstdlib>
 #include <functional>
 #include <string>
@@ -175,4 +179,38 @@ TEST_F(Replay, ARunThatUsesNoScanFails) {
   EXPECT_NE(run(kDir + "/no_scan.bag", "no_scan"), EXIT_SUCCESS);
   EXPECT_NE(run(kDir + "/sim/scenario.bag", "typo", {"--scan-topic", "/scna"}), EXIT_SUCCESS);
   EXPECT_NE(run(kDir + "/missing.bag", "missing"), EXIT_SUCCESS);
+}
+
+TEST_F(Replay, AnInterruptedRunWritesWhatItProcessedAndSaysSo) {
+  const std::string out = kDir + "/interrupted";
+  const std::string bag = kDir + "/sim/scenario.bag", sensors = kDir + "/sim/sensors.yaml";
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    execl(MAPSHARE_REPLAY, MAPSHARE_REPLAY, "--bag", bag.c_str(), "--sensors", sensors.c_str(),
+          "--out", out.c_str(), "--no-figures", "--quiet", static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  usleep(1500 * 1000);  // well into the bag (the whole replay takes several seconds)
+  kill(pid, SIGINT);
+  int status = 0;
+  ASSERT_EQ(waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFEXITED(status)) << "killed by the signal instead of finishing";
+  EXPECT_EQ(WEXITSTATUS(status), 130);
+  const std::string rep = readReport(out);
+  EXPECT_NE(rep.find("\"interrupted\": true"), std::string::npos) << rep;
+  EXPECT_GT(scansUsed(rep), 0u);
+  EXPECT_NO_THROW(loadCalibrationYaml(out + "/calibration.yaml"));
+  EXPECT_NE(readFile(out + "/trajectory.tum").find(" "), std::string::npos);
+}
+
+TEST_F(Replay, TheTermWithoutItsMapTypeInTheIniIsAnError) {
+  const std::string ini = kDir + "/no_term.ini";
+  std::string text = readFile(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/slam_pioneer_hokuyo.ini");
+  const std::string key = "distributedSensorsMap_count = 1";
+  ASSERT_NE(text.find(key), std::string::npos);
+  writeFileAtomic(ini, text.replace(text.find(key), key.size(), "distributedSensorsMap_count = 0"));
+  EXPECT_NE(run(kDir + "/sim/scenario.bag", "no_term", {"--config", ini}), EXIT_SUCCESS);
+  EXPECT_EQ(run(kDir + "/sim/scenario.bag", "no_term_none", {"--config", ini, "--mode", "none"}),
+            EXIT_SUCCESS);
 }

@@ -1,5 +1,8 @@
 #include <gtest/gtest.h>
 
+#include <fstream>
+#include <sstream>
+
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -10,6 +13,15 @@
 #include "ispace_mapshare/slam/slam_engine.h"
 
 using namespace ispace_mapshare;
+
+namespace {
+std::string readFileOrEmpty(const std::string& path) {
+  std::ifstream f(path);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+}  // namespace
 
 namespace {
 const std::string kIni =
@@ -140,6 +152,42 @@ TEST(SlamEngine, ProducesMapTrajectoryAndCovariance) {
   LaserScan2D bad;
   EXPECT_FALSE(slam.processScan(bad, odom, cfg.robot.laser_pose, {}));
   EXPECT_FALSE(slam.processScan(LaserScan2D{}, {std::nan(""), 0, 0}, cfg.robot.laser_pose, {}));
+}
+
+// Regressions: "distributedSensorsMap_cuont" turned the term off silently; sampleSize = 0 aborted.
+TEST(SlamEngine, MisspeltMapCountAndZeroParticlesAreNamedErrors) {
+  const std::string good =
+      readFileOrEmpty(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/slam_pioneer_hokuyo.ini");
+  ASSERT_FALSE(good.empty());
+  auto withReplaced = [&](const std::string& from, const std::string& to) {
+    std::string t = good;
+    const auto k = t.find(from);
+    EXPECT_NE(k, std::string::npos) << from;
+    t.replace(k, from.size(), to);
+    const std::string path = "/tmp/ispace_mapshare_variant.ini";
+    FILE* f = std::fopen(path.c_str(), "w");
+    std::fputs(t.c_str(), f);
+    std::fclose(f);
+    SlamEngineParams p;
+    p.ini_file = path;
+    return p;
+  };
+  try {
+    SlamEngine s(withReplaced("distributedSensorsMap_count", "distributedSensorsMap_cuont"));
+    FAIL();
+  } catch (const MapTypeError& e) {
+    EXPECT_NE(std::string(e.what()).find("did you mean 'distributedSensorsMap_count'"),
+              std::string::npos)
+        << e.what();
+  }
+  for (const char* bad : {"sampleSize         = 0", "sampleSize         = lots"}) {
+    try {
+      SlamEngine s(withReplaced("sampleSize         = 30", bad));
+      FAIL() << bad;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("sampleSize"), std::string::npos) << e.what();
+    }
+  }
 }
 
 TEST(SlamEngine, IniAskingForAnUnknownMapTypeFails) {

@@ -46,6 +46,7 @@ struct ReplayReport {
   ReplayTiming timing;
   int particles = 0;
   int keyframes = 0;
+  bool interrupted = false;  ///< the run was stopped (SIGINT / SIGTERM) before the bag's end
 };
 
 std::string reportJson(const ReplayReport& r);

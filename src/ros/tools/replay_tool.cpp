@@ -9,6 +9,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <csignal>
 #include <cstdio>
 #include <deque>
 #include <iostream>
@@ -118,6 +119,9 @@ bool parseReplayArgs(int argc, char** argv, ReplayOptions& o) {
 }
 
 namespace {
+
+volatile std::sig_atomic_t g_interrupted = 0;
+extern "C" void onInterrupt(int) { g_interrupted = 1; }
 
 /** \brief Robot scans wait here until the bag's /tf covers their stamp, as a tf2 MessageFilter
  * holds them in the nodes. A scan is dropped alone (never stalling the queue) when it can no
@@ -340,6 +344,11 @@ int runReplay(const ReplayOptions& o) {
     sp.robot_max_range = o.robot_max_range;
     sp.distributed_sensor_term = o.mode != MapSharingMode::kNone;
     slam = std::make_unique<SlamEngine>(sp);
+    if (o.mode != MapSharingMode::kNone && !sensors.empty() && !slam->hasDistributedSensorsMap())
+      throw std::invalid_argument("--mode " + std::string(toString(o.mode)) +
+                                  " adds the distributed-sensor term, but the ini '" + o.ini +
+                                  "' has no 'distributedSensorsMap_count = 1' in "
+                                  "[MappingApplication] (or use --mode none: plain FastSLAM)");
     bag.open(o.bag, rosbag::bagmode::Read);
     args::ensureWritableDir(o.out_dir);
   } catch (const std::exception& e) {
@@ -357,7 +366,11 @@ int runReplay(const ReplayOptions& o) {
   Progress progress;
   progress.quiet = o.quiet;
   const auto t_loop = std::chrono::steady_clock::now();
+  // SIGINT / SIGTERM stop the reading; what was processed is finalised and written, flagged.
+  std::signal(SIGINT, onInterrupt);
+  std::signal(SIGTERM, onInterrupt);
   for (const rosbag::MessageInstance& msg : view) {
+    if (g_interrupted) break;
     replay.onMessage(msg);
     const double frac =
         bag_end > bag_begin ? (msg.getTime().toSec() - bag_begin) / (bag_end - bag_begin) : 1.0;
@@ -380,6 +393,9 @@ int runReplay(const ReplayOptions& o) {
   });
 
   ReplayReport rep = makeReport(o, *slam, sharing, traj, truth, truth_traj);
+  rep.interrupted = g_interrupted != 0;
+  if (rep.interrupted)
+    std::cerr << "mapshare_replay: interrupted: writing the results of what was read so far\n";
   rep.timing = replay.timing();
   rep.timing.wall_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
@@ -393,6 +409,7 @@ int runReplay(const ReplayOptions& o) {
     return EXIT_FAILURE;
   }
   if (!o.quiet) printSummary(replay, rep);
+  if (rep.interrupted) return 130;  // the shell's code for SIGINT: outputs written, run not complete
   if (replay.processed() == 0) {
     std::cerr << "mapshare_replay: no robot scan on '" << o.scan_topic
               << "' could be used: nothing was mapped (the bag's LaserScan topics: "
