@@ -11,6 +11,8 @@ map_update_interval: 2.0      # s between /map publications
 transform_publish_period: 0.05  # s between map -> odom broadcasts
 transform_tolerance: 0.1      # map -> odom is stamped this far ahead (s), like gmapping
 map_file_prefix: map          # ~save_map writes <prefix>.pgm and <prefix>.yaml
+save_on_shutdown: true        # both nodes: the SLAM node saves the map, the companion the
+                              # calibration (to output_dir) when they stop
 companion: sensor_pose_node   # where the sensor estimates (with the term inputs: pose,
                               # confidence, slope term, monitoring range) and local maps come from
 
@@ -24,4 +26,3 @@ publish_rate: 2.0             # Hz of ~sensor_particles and ~markers (~sensors i
 robot_pose_topic: mapshare_slam_node/pose  # the SLAM node's pose of each scan, paired with the
                               # scan by stamp; "" = use TF map -> base_link (another SLAM)
 trajectory_topic: mapshare_slam_node/trajectory  # re-evaluate the sensors on it; "" = never
-save_on_shutdown: true        # write the calibration to output_dir when the node stops

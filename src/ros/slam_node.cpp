@@ -17,6 +17,17 @@ using namespace ros_util;
 
 SlamNode::SlamNode(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh), pnh_(pnh) {}
 
+SlamNode::~SlamNode() {
+  if (!slam_ || !save_on_shutdown_ || !have_pose_) return;
+  std_srvs::Trigger::Request req;
+  std_srvs::Trigger::Response res;
+  onSaveMap(req, res);
+  if (res.success)
+    ROS_INFO("mapshare_slam_node: at shutdown %s", res.message.c_str());
+  else
+    ROS_ERROR("mapshare_slam_node: at shutdown %s", res.message.c_str());
+}
+
 bool SlamNode::init() {
   if (!setParams()) return false;
   setRosInterfaces();
@@ -47,6 +58,7 @@ bool SlamNode::setParams() {
     tf_period_ = positiveParam(pnh_, "transform_publish_period", 0.05);
     tf_delay_ = param<double>(pnh_, "transform_tolerance", 0.1);
     map_prefix_ = param<std::string>(pnh_, "map_file_prefix", "map");
+    save_on_shutdown_ = param<bool>(pnh_, "save_on_shutdown", true);
     companion_ = param<std::string>(pnh_, "companion", "sensor_pose_node");
     const std::string sensors_file = param<std::string>(pnh_, "sensors_file", "");
     if (!sensors_file.empty())

@@ -11,7 +11,9 @@
 #include <unistd.h>
 
 #include <cstdlib>
+#include <algorithm>
 #include <functional>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -179,6 +181,15 @@ TEST_F(Replay, ARunThatUsesNoScanFails) {
   EXPECT_NE(run(kDir + "/no_scan.bag", "no_scan"), EXIT_SUCCESS);
   EXPECT_NE(run(kDir + "/sim/scenario.bag", "typo", {"--scan-topic", "/scna"}), EXIT_SUCCESS);
   EXPECT_NE(run(kDir + "/missing.bag", "missing"), EXIT_SUCCESS);
+  // Every robot scan +Inf (a laser that returns nothing): no scan was of any use.
+  copyBag(kDir + "/all_inf.bag", 20.0, [](const rosbag::MessageInstance& m, rosbag::Bag& o) {
+    if (m.getTopic() != "/scan") return true;
+    auto s = *m.instantiate<sensor_msgs::LaserScan>();
+    std::fill(s.ranges.begin(), s.ranges.end(), std::numeric_limits<float>::infinity());
+    o.write("/scan", m.getTime(), s);
+    return false;
+  });
+  EXPECT_NE(run(kDir + "/all_inf.bag", "all_inf"), EXIT_SUCCESS);
 }
 
 TEST_F(Replay, AnInterruptedRunWritesWhatItProcessedAndSaysSo) {

@@ -31,6 +31,8 @@ namespace ispace_mapshare {
 class SlamNode {
  public:
   SlamNode(ros::NodeHandle nh, ros::NodeHandle pnh);
+  /** \brief Saves the map (map_file_prefix) when save_on_shutdown is set. */
+  ~SlamNode();
   /** \brief setParams() then setRosInterfaces(); false on a fatal error (logged). */
   bool init();
 
@@ -63,6 +65,7 @@ class SlamNode {
   std::unique_ptr<SlamEngine> slam_;
   std::string map_frame_, odom_frame_, base_frame_, map_prefix_, companion_;
   double map_period_ = 2.0, tf_period_ = 0.05;
+  bool save_on_shutdown_ = true;
   double max_range_ = 5.0, tf_delay_ = 0.1;
   mutable std::mutex mutex_;
   Pose2 map_to_odom_;

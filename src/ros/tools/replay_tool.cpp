@@ -170,6 +170,8 @@ class Replay {
   void flush() { drain(true); }
 
   size_t processed() const { return processed_; }
+  /** \brief Robot scans used that had at least one valid return. */
+  size_t withReturns() const { return with_returns_; }
   const ReplayTiming& timing() const { return timing_; }
   ReplayTiming& timing() { return timing_; }
   /** \brief Dropped robot scans by reason, for the summary. */
@@ -214,7 +216,11 @@ class Replay {
       } else if (stamp <= last_stamp_) {
         drop("out of order (not after the previous scan)", stamp);
       } else {
+        if (last_stamp_ > -1e300 && stamp - last_stamp_ > kGapWarning)
+          std::cerr << "mapshare_replay: warning: no robot scan for " << stamp - last_stamp_
+                    << " s before " << std::fixed << stamp << " (a gap in the recording?)\n";
         last_stamp_ = stamp;
+        with_returns_ += !rs.points_in_base.empty();
         const auto t0 = std::chrono::steady_clock::now();
         robotStep(rs, &slam_, sharing_.termSensors(), &sharing_);
         timing_.scan_ms.push_back(std::chrono::duration<double, std::milli>(
@@ -233,7 +239,8 @@ class Replay {
   std::map<std::string, size_t> sensor_by_topic_;
   std::deque<sensor_msgs::LaserScan::ConstPtr> pending_;
   double latest_odom_ = -1e300, last_stamp_ = -1e300;
-  size_t processed_ = 0, sensor_drops_ = 0, bad_tf_ = 0;
+  size_t processed_ = 0, with_returns_ = 0, sensor_drops_ = 0, bad_tf_ = 0;
+  static constexpr double kGapWarning = 5.0;  ///< s between robot scans that is worth a word
   std::map<std::string, size_t> drops_;
   ReplayTiming timing_;
 };
@@ -410,6 +417,12 @@ int runReplay(const ReplayOptions& o) {
   }
   if (!o.quiet) printSummary(replay, rep);
   if (rep.interrupted) return 130;  // the shell's code for SIGINT: outputs written, run not complete
+  if (replay.processed() > 0 && replay.withReturns() == 0) {
+    std::cerr << "mapshare_replay: none of the " << replay.processed() << " robot scans on '"
+              << o.scan_topic << "' had a valid return within " << o.robot_max_range
+              << " m (all +Inf / NaN / out of range): nothing was mapped\n";
+    return EXIT_FAILURE;
+  }
   if (replay.processed() == 0) {
     std::cerr << "mapshare_replay: no robot scan on '" << o.scan_topic
               << "' could be used: nothing was mapped (the bag's LaserScan topics: "
