@@ -17,6 +17,7 @@
 #include <deque>
 #include <random>
 #include <stdexcept>
+#include <tuple>
 
 #include "ispace_mapshare/slam/distance_field.h"
 #include "ispace_mapshare/slam/mrpt_map_registry.h"
@@ -76,15 +77,13 @@ ProposalParams loadProposalParams(const mrpt::config::CConfigFileBase& ini) {
       !(p.match_sigma > 0) || !(p.match_max_distance > 0) || !(p.match_range > 0) || p.stride < 1 ||
       !(p.edge_margin >= 0) || p.gauss_newton_iterations < 0 || !(p.information_divisor > 0))
     throw std::invalid_argument(
-        "[ImprovedProposal]: steps, field_resolution, match_sigma, match_max_distance and "
-        "match_range must be > 0, refinements >= 0, reference_scans and stride >= 1, "
-        "min_match_fraction in [0, 1]");
+        "[ImprovedProposal]: steps, field_resolution, match_sigma, match_max_distance, "
+        "match_range and information_divisor must be > 0, refinements, edge_margin and "
+        "gauss_newton_iterations >= 0, reference_scans and stride >= 1, max_tangent_reach >= "
+        "tangent_reach >= 0, min_match_fraction in [0, 1]");
   return p;
 }
 
-}  // namespace
-
-namespace {
 /** The reference scans placed by one particle's path, in the map frame. */
 void placeReferences(const std::deque<SlamEngine::RefScanView>& refs,
                      const std::deque<mrpt::math::TPose3D>& path,
@@ -130,7 +129,7 @@ bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Po
     return false;
   mrpt::obs::CActionRobotMovement2D act;
   act.computeFromOdometry(mrpt::poses::CPose2D(delta.x, delta.y, delta.yaw), impl_->motion);
-  const auto [cov_mrpt, mean_mrpt] = act.poseChange->getCovarianceAndMean();
+  const auto cov_mrpt = std::get<0>(act.poseChange->getCovarianceAndMean());
   Eigen::Matrix3d local_cov;
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j) local_cov(i, j) = cov_mrpt(i, j);
