@@ -1,6 +1,13 @@
 /** \file
  * \brief What describes one fixed sensor, one type per role: SensorConfig (what the user
  * configured: the input) and CalibrationEntry (what was estimated: the output, as saved).
+ *
+ * The other types that mention a sensor each serve one stage and are built from these:
+ * SensorPoseEstimate (sensor_pose_filter.h) is one filter's state, SensorStatus (map_sharing.h)
+ * the pipeline's record of a sensor (config, estimate, comparisons), SharedSensor
+ * (distributed_sensor_term.h) what the robot's particle filter needs of it (pose, confidence,
+ * local map; SensorEstimate.msg carries it between the nodes), FixedSensorConfig (sim/scenario.h)
+ * a simulated sensor: a SensorConfig plus its true pose and laser.
  */
 #pragma once
 
