@@ -193,7 +193,14 @@ if(CATKIN_ENABLE_TESTING)
   catkin_add_executable_with_gtest(test_paper_scenario_node test/ros/test_paper_scenario_node.cpp)
   target_link_libraries(test_paper_scenario_node ispace_mapshare_ros ispace_mapshare_eval ${GTEST_LIBRARIES})
   add_dependencies(test_paper_scenario_node ispace_mapshare_test_bag local_map_node_exe sensor_pose_node_exe slam_node_exe)
-  add_rostest(test/ros/paper_scenario.test ARGS dir:=${TEST_SIM_DIR}
+  # The nodes pass estimates to each other by messages: played faster than they compute (an
+  # instrumented build is several times slower), they would use older estimates than the replay.
+  if(CMAKE_CXX_FLAGS MATCHES "sanitize")
+    set(ROSTEST_RATE 0.4)
+  else()
+    set(ROSTEST_RATE 1.0)
+  endif()
+  add_rostest(test/ros/paper_scenario.test ARGS dir:=${TEST_SIM_DIR} rate:=${ROSTEST_RATE}
     sensors:=${PROJECT_SOURCE_DIR}/test/fixtures/paper_sensors_with_phantoms.yaml DEPENDENCIES test_paper_scenario_node)
   add_dependencies(tests ispace_mapshare_test_bag)
   roslaunch_add_file_check(launch/mapshare.launch USE_TEST_DEPENDENCIES sensors:=x)

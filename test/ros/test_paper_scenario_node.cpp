@@ -72,7 +72,7 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
       });
 
   // Wait (wall clock bounded) until simulated time passes the end of the bag.
-  const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(240.0);
+  const ros::WallTime deadline = ros::WallTime::now() + ros::WallDuration(500.0);
   ros::Time start;
   while (ros::ok() && ros::WallTime::now() < deadline) {
     ros::spinOnce();
