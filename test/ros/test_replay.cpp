@@ -25,7 +25,8 @@
 using namespace ispace_mapshare;
 
 namespace {
-const std::string kDir = "/tmp/ispace_mapshare_test_replay";
+// Per process: two suites on one machine (a plain and a sanitized build) must not share it.
+const std::string kDir = "/tmp/ispace_mapshare_test_replay_" + std::to_string(getpid());
 
 bool parse(std::vector<std::string> words, ReplayOptions& o) {
   words.insert(words.begin(), "mapshare_replay");
@@ -63,6 +64,7 @@ size_t scansUsed(const std::string& report) {
 
 class Replay : public ::testing::Test {
  protected:
+  static void TearDownTestSuite() { std::system(("rm -rf " + kDir).c_str()); }
   static void SetUpTestSuite() {
     ASSERT_EQ(std::system(("rm -rf " + kDir + " && mkdir -p " + kDir).c_str()), 0);
     ASSERT_EQ(simulate({"--scenario",

@@ -6,6 +6,8 @@
 #include <sensor_msgs/LaserScan.h>
 #include <tf2_msgs/TFMessage.h>
 
+#include <unistd.h>
+
 #include <cstdlib>
 #include <map>
 #include <string>
@@ -15,10 +17,11 @@
 #include "ispace_mapshare/ros/conversions.h"
 
 namespace {
-const std::string kOut = "/tmp/ispace_mapshare_test_bag";
+const std::string kOut = "/tmp/ispace_mapshare_test_bag_" + std::to_string(getpid());
 
 class SimulatedBag : public ::testing::Test {
  protected:
+  static void TearDownTestSuite() { std::system(("rm -rf " + kOut).c_str()); }
   static void SetUpTestSuite() {
     std::system(("rm -rf " + kOut).c_str());
     const std::string cmd =
