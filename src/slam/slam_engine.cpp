@@ -13,12 +13,14 @@
 #include <mrpt/random/RandomGenerators.h>
 #include <mrpt/slam/CMetricMapBuilderRBPF.h>
 
+#include <algorithm>
 #include <cmath>
 #include <deque>
 #include <random>
 #include <stdexcept>
 #include <tuple>
 
+#include "ispace_mapshare/core/names.h"
 #include "ispace_mapshare/slam/distance_field.h"
 #include "ispace_mapshare/slam/mrpt_map_registry.h"
 #include "ispace_mapshare/plugin/CDistributedSensorsMap.h"
@@ -47,6 +49,30 @@ struct SlamEngine::Impl {
 
 namespace {
 Pose2 toPose2(const mrpt::math::TPose3D& p) { return {p.x, p.y, p.yaw}; }
+
+/** The sections the package owns take only their known keys: a typo is an error naming the key
+ * and the closest known one (MRPT would read the default silently). */
+void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::string& file) {
+  const std::vector<std::pair<std::string, std::vector<std::string>>> owned = {
+      {"ImprovedProposal",
+       {"enabled", "step_xy", "step_yaw_deg", "refinements", "hessian_xy", "hessian_yaw_deg",
+        "min_match_fraction", "reference_scans", "field_resolution", "tangent_reach",
+        "max_tangent_reach", "match_sigma", "match_max_distance", "match_range", "stride",
+        "edge_margin", "gauss_newton", "gauss_newton_iterations", "information_divisor"}},
+      {"MotionModel", {"a1", "a2", "a3", "a4", "minStdXY", "minStdPHI_deg"}},
+      {"MappingApplication_distributedSensorsMap_00_likelihoodOpts",
+       {"slope_sigma_deg", "match_weight", "slope_miss_loglik", "decimation", "scale",
+        "field_weight", "field_sigma"}}};
+  for (const auto& [section, known] : owned) {
+    if (!ini.sectionExists(section)) continue;
+    std::vector<std::string> keys;
+    ini.getAllKeys(section, keys);
+    for (const auto& k : keys)
+      if (std::find(known.begin(), known.end(), k) == known.end())
+        throw std::invalid_argument("ini '" + file + "' [" + section + "] has the unknown key '" +
+                                    k + "' (did you mean '" + closestName(k, known) + "'?)");
+  }
+}
 
 ProposalParams loadProposalParams(const mrpt::config::CConfigFileBase& ini) {
   const std::string sec = "ImprovedProposal";
@@ -183,6 +209,7 @@ SlamEngine::SlamEngine(const SlamEngineParams& p) : impl_(new Impl), p_(p) {
                       name == "ispace_mapshare::mrpt_plugin::CDistributedSensorsMap";
 
   mrpt::config::CConfigFile ini(p_.ini_file);
+  checkOwnSections(ini, p_.ini_file);
   CMetricMapBuilderRBPF::TConstructionOptions opts;
   opts.loadFromConfigFile(ini, "MappingApplication");
   if (p_.particles > 0) opts.PF_options.sampleSize = static_cast<unsigned int>(p_.particles);

@@ -180,6 +180,14 @@ TEST(SlamEngine, MisspeltMapCountAndZeroParticlesAreNamedErrors) {
               std::string::npos)
         << e.what();
   }
+  // A typo in a section the package owns ([ImprovedProposal], [MotionModel], the plugin's).
+  try {
+    SlamEngine s(withReplaced("match_sigma = ", "match_sigam = "));
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("did you mean 'match_sigma'"), std::string::npos)
+        << e.what();
+  }
   for (const char* bad : {"sampleSize         = 0", "sampleSize         = lots"}) {
     try {
       SlamEngine s(withReplaced("sampleSize         = 30", bad));
