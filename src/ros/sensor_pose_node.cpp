@@ -196,9 +196,10 @@ void SensorPoseNode::onRobotScan(const sensor_msgs::LaserScan& msg, const Pose2*
   if (r.compared.empty()) return;
   transformPoints(robot, scan.points_in_base, last_scan_world_);
   std::vector<Point2> local;
+  const Calibration cal = sharing_->calibration(map_frame_);
   for (size_t i : r.compared) {
     const auto lm = sharing_->localMap(i);
-    const Pose2 est = sharing_->calibration(map_frame_).sensors[i].pose;
+    const Pose2 est = cal.sensors[i].pose;
     transformPoints(est.inverse(), last_scan_world_, local);
     CorrespondenceParams cp = mp_.filter.comparison.correspondence;
     cp.collect_cells = true;

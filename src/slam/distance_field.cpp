@@ -78,11 +78,15 @@ double DistanceField::elementDistance(int e, double x, double y) const {
   return std::sqrt(vx * vx + vy * vy);
 }
 
-double DistanceField::distance(double x, double y) const {
+int DistanceField::elementAt(double x, double y) const {
   const int a = static_cast<int>(std::floor((x - ox_) / res_));
   const int b = static_cast<int>(std::floor((y - oy_) / res_));
-  if (a < 0 || b < 0 || a >= w_ || b >= h_) return p_.max_distance;
-  const int e = nearest_[static_cast<size_t>(b) * w_ + a];
+  if (a < 0 || b < 0 || a >= w_ || b >= h_) return -1;
+  return nearest_[static_cast<size_t>(b) * w_ + a];
+}
+
+double DistanceField::distance(double x, double y) const {
+  const int e = elementAt(x, y);
   return e < 0 ? p_.max_distance : std::min(p_.max_distance, elementDistance(e, x, y));
 }
 
@@ -114,10 +118,7 @@ int DistanceField::gaussNewton(const std::vector<Point2>& pts, const Pose2& pose
   for (size_t i = 0; i < pts.size(); i += std::max(1, stride)) {
     const double rx = c * pts[i].x - s * pts[i].y, ry = s * pts[i].x + c * pts[i].y;
     const double x = pose.x + rx, y = pose.y + ry;
-    const int a = static_cast<int>(std::floor((x - ox_) / res_));
-    const int b = static_cast<int>(std::floor((y - oy_) / res_));
-    if (a < 0 || b < 0 || a >= w_ || b >= h_) continue;
-    const int e = nearest_[static_cast<size_t>(b) * w_ + a];
+    const int e = elementAt(x, y);
     if (e < 0 || elementDistance(e, x, y) > inlier_distance) continue;
     const SurfaceElement& el = elements_[e];
     const double vx = x - el.point.x, vy = y - el.point.y;

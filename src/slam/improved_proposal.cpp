@@ -65,7 +65,7 @@ namespace {
 void refineGaussNewton(const GaussNewtonTerms& gn, const Pose2& predicted,
                        const Eigen::Matrix3d& prior_info, const ProposalParams& p, Pose2& x,
                        Eigen::Matrix3d& cov) {
-  Eigen::Matrix3d H, Ht;
+  Eigen::Matrix3d H, Ht = prior_info;
   Eigen::Vector3d g;
   for (int it = 0; it <= p.gauss_newton_iterations; ++it) {
     gn(x, H, g);
@@ -82,6 +82,13 @@ void refineGaussNewton(const GaussNewtonTerms& gn, const Pose2& predicted,
   }
   cov = Ht.inverse();
 }
+/** The proposal's standard-deviation floors (min_std_xy, min_std_yaw) added to \a cov. */
+Eigen::Matrix3d withFloors(Eigen::Matrix3d cov, const ProposalParams& p) {
+  cov(0, 0) += p.min_std_xy * p.min_std_xy;
+  cov(1, 1) += p.min_std_xy * p.min_std_xy;
+  cov(2, 2) += p.min_std_yaw * p.min_std_yaw;
+  return cov;
+}
 }  // namespace
 
 ProposalGaussian fitProposal(const std::function<double(const Pose2&)>& loglik,
@@ -96,11 +103,7 @@ ProposalGaussian fitProposal(const std::function<double(const Pose2&)>& loglik,
     Eigen::Matrix3d cov;
     refineGaussNewton(gauss_newton, predicted, prior_info, p, x, cov);
     g.mean = x;
-    for (int i = 0; i < 2; ++i) cov(i, i) += p.min_std_xy * p.min_std_xy;
-    cov(2, 2) += p.min_std_yaw * p.min_std_yaw;
-    g.covariance = cov;
-    g.log_marginal = f(x) + 0.5 * std::log(std::max(1e-300, std::pow(2.0 * kPi, 3) * cov.determinant()));
-    g.evaluations += 1;
+    g.covariance = withFloors(cov, p);
     return g;
   }
   // Hessian of f at x by central differences (1 + 6 + 12 evaluations).
@@ -127,8 +130,8 @@ ProposalGaussian fitProposal(const std::function<double(const Pose2&)>& loglik,
     }
   }
   g.evaluations += 18;
-  // Information = -H, never less than the motion prior's (the scan cannot remove knowledge) and
-  // with the floors; the eigen-decomposition keeps it positive definite.
+  // Information = -H, never less than the motion prior's (the scan cannot remove knowledge); the
+  // eigen-decomposition keeps it positive definite.
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(-H);
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> prior_es(prior_info);
   const double min_info = prior_es.eigenvalues().minCoeff();
@@ -139,12 +142,7 @@ ProposalGaussian fitProposal(const std::function<double(const Pose2&)>& loglik,
   Eigen::Vector3d step = cov * grad;
   for (int i = 0; i < 3; ++i) step[i] = std::max(-h[i], std::min(h[i], step[i]));
   g.mean = offset(x, step);
-  const double fl[3] = {p.min_std_xy * p.min_std_xy, p.min_std_xy * p.min_std_xy,
-                        p.min_std_yaw * p.min_std_yaw};
-  for (int i = 0; i < 3; ++i) cov(i, i) += fl[i];
-  g.covariance = cov;
-  g.log_marginal = fx + 0.5 * std::log(std::max(1e-300, (2.0 * kPi * 2.0 * kPi * 2.0 * kPi) *
-                                                            cov.determinant()));
+  g.covariance = withFloors(cov, p);
   return g;
 }
 

@@ -280,18 +280,21 @@ bool SlamEngine::processScan(const LaserScan2D& scan, const Pose2& odom, const P
   }
   CSensoryFrame sf;
   sf.insert(obs);
-  if (has_plugin_map_ && p_.distributed_sensor_term && !sensors.empty()) {
+  const bool term = has_plugin_map_ && p_.distributed_sensor_term && !sensors.empty();
+  std::vector<Point2> pts;  // the scan in base_link, for the term and the proposal alike
+  if (term || impl_->proposal.enabled) pts = scanToPoints(scan, laser_on_base, p_.robot_max_range);
+  if (term) {
     auto d = mrpt_plugin::CObservationDistributedSensors::Create();
     d->timestamp = act.timestamp;
     d->sensorLabel = "DISTRIBUTED_SENSORS";
     d->sensorPose = obs->sensorPose;
     d->sensors = sensors;
-    d->scan_in_base = scanToPoints(scan, laser_on_base, p_.robot_max_range);
+    d->scan_in_base = pts;
     sf.insert(d);
   }
   const size_t before = impl_->pathSize();
   if (impl_->proposal.enabled)
-    improvedStep(sf, scanToPoints(scan, laser_on_base, p_.robot_max_range), odom);
+    improvedStep(sf, pts, odom);
   else
     impl_->rbpf->processActionObservation(acts, sf);
   const size_t after = impl_->pathSize();

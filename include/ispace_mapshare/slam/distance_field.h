@@ -91,6 +91,8 @@ class DistanceField {
   std::vector<int> nearest_;
   std::vector<SurfaceElement> elements_;
   double elementDistance(int e, double x, double y) const;
+  /** The element owning the cell of (x, y), -1 outside the window or for an empty cell. */
+  int elementAt(double x, double y) const;
 };
 
 }  // namespace ispace_mapshare

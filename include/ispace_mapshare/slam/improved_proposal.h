@@ -2,14 +2,13 @@
  * \brief The improved proposal of grid-based FastSLAM (Grisetti et al., IEEE T-RO 2007), for one
  * particle: the scan is matched against that particle's own map starting from the odometry
  * prediction, the match is fused with the motion model, and the particle is drawn from the
- * result and weighted by the marginal likelihood of the scan.
+ * result (SlamEngine then weighs it as MRPT does, by the multi-map likelihood at the draw).
  *
  * Here the match maximises the log-posterior f(x) = log p(z | x, map) + log p(x | x', u) by hill
  * climbing from the prediction, and the Gaussian around the optimum comes from the Hessian of f
  * (central differences): along a corridor, where the scan says nothing, the Hessian is the
  * motion prior's and the particle keeps the odometry along it, instead of sliding as a match
- * without the odometry does (MRPT's ICP "optimal" proposal). The marginal is the Laplace
- * approximation exp(f(x*)) sqrt(det(2 pi Sigma)).
+ * without the odometry does (MRPT's ICP "optimal" proposal).
  */
 #pragma once
 
@@ -63,7 +62,6 @@ struct ProposalParams {
 struct ProposalGaussian {
   Pose2 mean;                                     ///< the fused optimum x*
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Identity();
-  double log_marginal = 0.0;                      ///< Laplace approximation of log p(z | x', u)
   int evaluations = 0;                            ///< log-likelihood calls used
 };
 
