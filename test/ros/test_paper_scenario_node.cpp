@@ -134,9 +134,10 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
     ok += e.xy < xy_tol && e.yaw < yaw_tol;
     log += s.frame_id + ": " + std::to_string(e.xy) + " m, " + std::to_string(rad2deg(e.yaw)) +
            " deg, state " + std::to_string(s.state) + "\n";
-    if (s.state == SensorEstimate::CONVERGED)
+    if (s.state == SensorEstimate::CONVERGED) {
       EXPECT_TRUE(f.static_children.count(s.frame_id))
           << s.frame_id << " converged but is not on /tf_static";
+    }
   }
   std::cout << log;
   EXPECT_GE(ok, min_ok) << log;
