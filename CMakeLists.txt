@@ -20,6 +20,7 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(mrpt-maps REQUIRED)
 find_package(mrpt-slam REQUIRED)
 find_package(mrpt-ros1bridge REQUIRED)
+find_package(Ceres 2 REQUIRED)
 
 add_message_files(FILES LocalMapData.msg SensorEstimate.msg SensorEstimateArray.msg)
 add_service_files(FILES ResetSensor.srv)
@@ -28,12 +29,14 @@ generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 catkin_package(
   INCLUDE_DIRS include plugins/include
   LIBRARIES ispace_mapshare_core ispace_mapshare_io ispace_mapshare_mrpt_plugin ispace_mapshare_slam
+            ispace_mapshare_refine
             ispace_mapshare_ros
   CATKIN_DEPENDS roscpp std_msgs geometry_msgs sensor_msgs nav_msgs message_runtime
   DEPENDS EIGEN3)
 
 # One folder = one library. Dependencies point downwards only:
-#   core <- io <- {sim, eval} ;  core <- plugin <- slam ;  {core, io, slam} <- ros <- ros/tools
+#   core <- io <- {sim, eval} ;  core <- plugin <- slam ;  core <- refine ;
+#   {core, io, slam, refine} <- ros <- ros/tools
 # ---------------------------------------------------------------------------------------------
 # src/core: the paper's algorithms. Eigen only: no ROS, no OpenCV, no YAML, no simulator.
 add_library(ispace_mapshare_core
@@ -85,6 +88,10 @@ target_link_libraries(ispace_mapshare_slam PUBLIC ispace_mapshare_core ispace_ma
   mrpt::slam mrpt::maps mrpt::obs mrpt::system mrpt::config)
 target_compile_definitions(ispace_mapshare_slam PRIVATE ISPACE_MAPSHARE_PLUGIN_PATH="${ISPACE_MAPSHARE_PLUGIN_SO}")
 
+# src/refine: the final joint least-squares refinement (robot keyframes + fixed sensors), Ceres.
+add_library(ispace_mapshare_refine src/refine/joint_refinement.cpp src/refine/sharing_refinement.cpp)
+target_link_libraries(ispace_mapshare_refine PUBLIC ispace_mapshare_core PRIVATE Ceres::ceres)
+
 # src/ros: conversions, node classes (thin shells around the core).
 add_library(ispace_mapshare_ros
   src/ros/conversions.cpp
@@ -95,7 +102,8 @@ add_library(ispace_mapshare_ros
   src/ros/slam_node.cpp
   src/ros/visualization.cpp)
 target_include_directories(ispace_mapshare_ros PUBLIC ${catkin_INCLUDE_DIRS})
-target_link_libraries(ispace_mapshare_ros PUBLIC ispace_mapshare_slam ispace_mapshare_io ${catkin_LIBRARIES})
+target_link_libraries(ispace_mapshare_ros PUBLIC ispace_mapshare_slam ispace_mapshare_refine ispace_mapshare_io
+  ${catkin_LIBRARIES})
 target_compile_definitions(ispace_mapshare_ros PRIVATE ISPACE_MAPSHARE_SHARE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(ispace_mapshare_ros ${PROJECT_NAME}_generate_messages_cpp)
 
@@ -168,6 +176,9 @@ if(CATKIN_ENABLE_TESTING)
   catkin_add_gtest(test_plugin test/plugin/test_plugin.cpp)
   target_link_libraries(test_plugin ispace_mapshare_slam ispace_mapshare_test_fixtures gtest_main)
   target_compile_definitions(test_plugin PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+  catkin_add_gtest(test_refine test/refine/test_joint_refinement.cpp)
+  target_link_libraries(test_refine ispace_mapshare_refine ispace_mapshare_test_fixtures gtest_main)
 
   catkin_add_gtest(test_slam test/slam/test_slam_engine.cpp test/slam/test_improved_proposal.cpp)
   target_link_libraries(test_slam ispace_mapshare_slam ispace_mapshare_test_fixtures gtest_main)

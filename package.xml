@@ -33,6 +33,7 @@
   <depend>eigen</depend>
   <depend>libopencv-dev</depend>
   <depend>yaml-cpp</depend>
+  <depend>libceres-dev</depend>
 
   <exec_depend>rviz</exec_depend>
 

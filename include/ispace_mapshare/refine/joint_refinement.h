@@ -1,0 +1,121 @@
+/** \file
+ * \brief The final joint refinement: the robot's keyframe poses and every visited fixed sensor's
+ * pose in one robust least-squares problem (Ceres), after the particle filters gave the initial
+ * values and the data association.
+ *
+ * Residuals, each divided by its standard deviation:
+ *  - odometry between consecutive keyframes (the motion model's noise, as in MRPT's ini);
+ *  - robot scan <-> robot scan, point-to-line, between keyframes that overlap, incl. loop
+ *    closures (a non-consecutive pair is kept only while enough of its points correspond);
+ *  - robot scan <-> fixed sensor's static local map, point-to-line against the sub-cell
+ *    centroids and normals of the static cells (point-to-point where a cell has no normal), for
+ *    every keyframe inside the sensor's monitoring area.
+ * Correspondences are found again in a few rounds with a shrinking gate (ICP-style); each round
+ * is one Ceres solve with a Cauchy loss. Gauge: the first keyframe is held fixed.
+ *
+ * Observability: per sensor, the information of its own residuals about its pose (3x3, at the
+ * solution, robust weights included). A sensor whose weakest direction is known worse than
+ * `unobservable_std_xy` (or its yaw worse than `unobservable_std_yaw`) is reported unobservable,
+ * with that direction: e.g. a sensor that sees two parallel walls only.
+ */
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "ispace_mapshare/core/geometry.h"
+#include "ispace_mapshare/core/local_map.h"
+
+namespace ispace_mapshare {
+
+/** \brief One robot keyframe: where the RBPF put it, the odometry there, its scan. */
+struct RefineKeyframe {
+  double stamp = 0.0;
+  Pose2 pose;                 ///< initial value, map frame
+  Pose2 odom;                 ///< odom -> base_link at the stamp
+  std::vector<Point2> scan;   ///< robot scan in base_link, in beam order
+};
+
+/** \brief One fixed sensor to refine. */
+struct RefineSensor {
+  int id = 0;
+  Pose2 pose;  ///< initial value (the filters' final estimate), map frame
+  LocalMap::ConstPtr map;
+  double range = 5.0;  ///< monitoring range (m): keyframes within it are compared
+};
+
+struct JointRefineParams {
+  bool use_sensors = true;  ///< false: the same problem without the sensors' residuals
+  /** Odometry noise (MRPT's Thrun motion model, [MotionModel] a1..a4 and floors). */
+  double odom_a1 = 0.05, odom_a2 = 0.001, odom_a3 = 0.05, odom_a4 = 0.05;
+  double odom_min_std_xy = 0.01, odom_min_std_yaw = deg2rad(0.5);
+  int points_per_scan = 90;          ///< robot scan points matched with other keyframes
+  int sensor_points_per_scan = 360;  ///< ... with a sensor's local map (evenly by beam)
+  double point_sigma = 0.03;     ///< std-dev of one point-to-line residual (m)
+  /** ... of a robot point against a sensor's local map (0 = point_sigma). */
+  double sensor_point_sigma = 0.0;
+  double normal_radius = 0.15;   ///< neighbourhood (m) of a scan point's line fit
+  double max_line_rms = 0.02;    ///< a neighbourhood with more scatter is not a line (m)
+  /** Corresponding points whose surfaces' normals differ more than this are not paired (the
+   * two sides of a corner, a surface one keyframe does not see). */
+  double max_normal_angle = deg2rad(30.0);
+  double pair_distance = 3.0;    ///< keyframes this close (m) are matched with each other
+  int max_pairs = 6;             ///< per keyframe, besides the two previous ones
+  int min_loop_index_gap = 15;   ///< non-consecutive pairs are apart by this many keyframes
+  double min_pair_overlap = 0.4; ///< a loop pair needs this fraction of its points matched
+  std::vector<double> gates = {0.3, 0.15, 0.08, 0.05};  ///< correspondence gates (m), per round
+  int solver_iterations = 20;    ///< Ceres iterations per round
+  /** Rounds of the last stage, everything free at the finest gate (0: the sensors are fitted
+   * to the refined robot path and do not correct it). Default 0: on the paper scenario (seeds
+   * 1-6) 2 rounds left the sensors worse (worst sensor 0.015-0.042 m vs 0.010-0.025 m) and the
+   * path no better (ATE lower than without the sensors in 1 of 6 seeds). */
+  int joint_rounds = 0;
+  int threads = 2;
+  int min_sensor_points = 30;    ///< a sensor with fewer corresponding points keeps its pose
+  double unobservable_std_xy = 0.05;           ///< (m) see the file comment
+  double unobservable_std_yaw = deg2rad(1.0);  ///< (rad)
+};
+
+/** \brief What the refinement says about one sensor. */
+struct RefinedSensor {
+  int id = 0;
+  Pose2 before, pose;
+  bool refined = false;  ///< false: too few correspondences, pose = before
+  /** Covariance of the pose from its residuals' information (conditional on the robot path),
+   * x, y, yaw in m and rad; scaled by the residuals' unit variance. */
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
+  bool observable = true;
+  double weak_std_xy = 0.0;      ///< std-dev (m) along the weakest horizontal direction
+  double weak_direction = 0.0;   ///< that direction in the map frame (rad, in [0, pi))
+  double yaw_std = 0.0;          ///< (rad)
+  size_t residuals = 0;          ///< corresponding robot scan points
+  size_t keyframes = 0;          ///< keyframes that saw the sensor's local map
+  double rms = 0.0;              ///< point-to-line RMS at the solution (m)
+};
+
+struct JointRefineResult {
+  bool ok = false;
+  std::string message;                 ///< why not ok, or Ceres' brief report
+  std::vector<Pose2> keyframes;        ///< refined, same order as the input
+  std::vector<RefinedSensor> sensors;  ///< same order as the input
+  size_t scan_pairs = 0;               ///< keyframe pairs matched in the last round
+  size_t loop_pairs = 0;               ///< of which non-consecutive (loop closures)
+  size_t rejected_pairs = 0;           ///< loop candidates rejected for too little overlap
+  double initial_cost = 0.0, final_cost = 0.0;  ///< of the last round's problem
+  double seconds = 0.0;
+};
+
+/** \brief Refines \a keyframes (first one fixed) and \a sensors jointly. Never throws on data:
+ * fewer than two keyframes gives ok = false with the reason and the input unchanged. */
+JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
+                                const std::vector<RefineSensor>& sensors,
+                                const JointRefineParams& p = {});
+
+/** \brief Moves each pose of a trajectory rigidly with the keyframe at or before its stamp
+ * (before: \a kf_before, after: \a kf_after, stamps \a kf_stamps ascending). */
+std::vector<std::pair<double, Pose2>> correctTrajectory(
+    const std::vector<std::pair<double, Pose2>>& traj, const std::vector<double>& kf_stamps,
+    const std::vector<Pose2>& kf_before, const std::vector<Pose2>& kf_after);
+
+}  // namespace ispace_mapshare

@@ -1,0 +1,479 @@
+#include "ispace_mapshare/refine/joint_refinement.h"
+
+#include <ceres/ceres.h>
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <unordered_map>
+
+namespace ispace_mapshare {
+
+namespace {
+
+using Block = std::array<double, 3>;
+
+Block toBlock(const Pose2& p) { return {p.x, p.y, p.yaw}; }
+Pose2 toPose(const Block& b) { return {b[0], b[1], wrapAngle(b[2])}; }
+
+/** A point p of frame B, seen in frame A: point-to-line (n . (q - m)) or point-to-point. Used
+ * for robot scan <-> robot scan (A = keyframe i, B = keyframe j) and for robot scan <-> sensor
+ * map (A = the sensor, B = the keyframe). */
+struct PointResidual {
+  PointResidual(const Point2& p, const Point2& m, const Point2& n, double inv_sigma)
+      : p_(p), m_(m), n_(n), w_(inv_sigma) {}
+  template <typename T>
+  bool operator()(const T* a, const T* b, T* r) const {
+    using std::cos;
+    using std::sin;
+    const T cb = cos(b[2]), sb = sin(b[2]);
+    const T dx = cb * p_.x - sb * p_.y + b[0] - a[0];
+    const T dy = sb * p_.x + cb * p_.y + b[1] - a[1];
+    const T ca = cos(a[2]), sa = sin(a[2]);
+    const T qx = ca * dx + sa * dy - m_.x, qy = -sa * dx + ca * dy - m_.y;
+    if (n_.x == 0.0 && n_.y == 0.0) {
+      r[0] = qx * w_;
+      r[1] = qy * w_;
+    } else {
+      r[0] = (n_.x * qx + n_.y * qy) * w_;
+    }
+    return true;
+  }
+  Point2 p_, m_, n_;
+  double w_;
+};
+
+/** Odometry between keyframes i and j: the relative pose in i's frame against the measured one. */
+struct OdometryResidual {
+  OdometryResidual(const Pose2& z, double inv_xy, double inv_yaw) : z_(z), wxy_(inv_xy), wy_(inv_yaw) {}
+  template <typename T>
+  bool operator()(const T* a, const T* b, T* r) const {
+    using std::atan2;
+    using std::cos;
+    using std::sin;
+    const T ca = cos(a[2]), sa = sin(a[2]);
+    const T dx = b[0] - a[0], dy = b[1] - a[1];
+    r[0] = (ca * dx + sa * dy - z_.x) * wxy_;
+    r[1] = (-sa * dx + ca * dy - z_.y) * wxy_;
+    const T e = b[2] - a[2] - z_.yaw;
+    r[2] = atan2(sin(e), cos(e)) * wy_;
+    return true;
+  }
+  Pose2 z_;
+  double wxy_, wy_;
+};
+
+/** Up to \a n indices of [0, size), evenly spread. */
+std::vector<size_t> evenly(size_t size, int n) {
+  std::vector<size_t> out;
+  const double step =
+      std::max(1.0, static_cast<double>(size) / static_cast<double>(std::max(1, n)));
+  for (double f = 0; f < static_cast<double>(size); f += step) out.push_back(static_cast<size_t>(f));
+  return out;
+}
+
+/** A keyframe scan as a matching target: every point with the normal of its line (or none). */
+struct ScanTarget {
+  std::vector<Point2> points, normals;
+  std::vector<size_t> sources;         ///< indices used as sources against other keyframes
+  std::vector<size_t> sensor_sources;  ///< ... against the sensors' local maps
+  double cell = 0.3;
+  std::unordered_map<int64_t, std::vector<int>> grid;
+
+  static int64_t key(int i, int j) { return (static_cast<int64_t>(i) << 32) ^ (j & 0xffffffff); }
+
+  void build(const std::vector<Point2>& pts, const JointRefineParams& p) {
+    points = pts;
+    normals.assign(pts.size(), Point2{0, 0});
+    const double r2 = p.normal_radius * p.normal_radius;
+    for (size_t k = 0; k < pts.size(); ++k) {
+      size_t lo = k, hi = k;
+      while (lo > 0 && dist2(pts[lo - 1], pts[k]) < r2) --lo;
+      while (hi + 1 < pts.size() && dist2(pts[hi + 1], pts[k]) < r2) ++hi;
+      if (hi - lo < 2) continue;
+      Eigen::Vector2d mean(0, 0);
+      for (size_t q = lo; q <= hi; ++q) mean += Eigen::Vector2d(pts[q].x, pts[q].y);
+      mean /= static_cast<double>(hi - lo + 1);
+      Eigen::Matrix2d c = Eigen::Matrix2d::Zero();
+      for (size_t q = lo; q <= hi; ++q) {
+        const Eigen::Vector2d d = Eigen::Vector2d(pts[q].x, pts[q].y) - mean;
+        c += d * d.transpose();
+      }
+      c /= static_cast<double>(hi - lo + 1);
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(c);
+      if (std::sqrt(std::max(0.0, es.eigenvalues()(0))) > p.max_line_rms) continue;
+      normals[k] = {es.eigenvectors()(0, 0), es.eigenvectors()(1, 0)};
+    }
+    sources = evenly(pts.size(), p.points_per_scan);
+    sensor_sources = evenly(pts.size(), p.sensor_points_per_scan);
+    cell = p.gates.empty() ? 0.3 : *std::max_element(p.gates.begin(), p.gates.end());
+    for (size_t k = 0; k < pts.size(); ++k)
+      if (normals[k].x != 0.0 || normals[k].y != 0.0)
+        grid[key(static_cast<int>(std::floor(pts[k].x / cell)),
+                 static_cast<int>(std::floor(pts[k].y / cell)))]
+            .push_back(static_cast<int>(k));
+  }
+
+  /** Nearest point with a normal within \a gate of q, or -1. */
+  int nearest(const Point2& q, double gate) const {
+    const int ci = static_cast<int>(std::floor(q.x / cell)), cj = static_cast<int>(std::floor(q.y / cell));
+    int best = -1;
+    double bd = gate * gate;
+    for (int di = -1; di <= 1; ++di)
+      for (int dj = -1; dj <= 1; ++dj) {
+        const auto it = grid.find(key(ci + di, cj + dj));
+        if (it == grid.end()) continue;
+        for (int k : it->second) {
+          const double d = dist2(points[k], q);
+          if (d < bd) bd = d, best = k;
+        }
+      }
+    return best;
+  }
+};
+
+struct Pair {
+  size_t i, j;
+  bool loop;
+};
+
+/** Keyframe pairs to match, from the initial poses: the two previous keyframes, and up to
+ * max_pairs earlier ones nearby, from different passes (loop closures). */
+std::vector<Pair> selectPairs(const std::vector<RefineKeyframe>& kfs, const JointRefineParams& p) {
+  std::vector<Pair> pairs;
+  const double d2max = p.pair_distance * p.pair_distance;
+  for (size_t j = 1; j < kfs.size(); ++j) {
+    for (size_t i = j >= 2 ? j - 2 : 0; i < j; ++i) pairs.push_back({i, j, false});
+    std::vector<std::pair<double, size_t>> cand;
+    for (size_t i = 0; i + static_cast<size_t>(p.min_loop_index_gap) <= j; ++i) {
+      const double d = dist2({kfs[i].pose.x, kfs[i].pose.y}, {kfs[j].pose.x, kfs[j].pose.y});
+      if (d < d2max) cand.push_back({d, i});
+    }
+    std::sort(cand.begin(), cand.end());
+    std::vector<size_t> chosen;
+    for (const auto& [d, i] : cand) {
+      if (static_cast<int>(chosen.size()) >= p.max_pairs) break;
+      const bool near_chosen = std::any_of(chosen.begin(), chosen.end(), [&](size_t c) {
+        return (c > i ? c - i : i - c) < static_cast<size_t>(p.min_loop_index_gap);
+      });
+      if (near_chosen) continue;
+      chosen.push_back(i);
+      pairs.push_back({i, j, true});
+    }
+  }
+  return pairs;
+}
+
+/** Per static cell of \a map: whether a robot point may correspond with it. A cell without a
+ * normal is used (point-to-point) only where the structure is dense around it (a pillar, a
+ * corner); an isolated one, e.g. the sparse returns of a wall seen at a grazing angle, would
+ * pin the sensor along that wall. */
+std::vector<char> usableStaticCells(const LocalMap& map, double radius) {
+  const auto& cells = map.staticCells();
+  std::vector<char> ok(cells.size(), 0);
+  const int rn = std::max(1, static_cast<int>(std::ceil(radius / map.resolution())));
+  for (size_t k = 0; k < cells.size(); ++k) {
+    if (cells[k].normal.x != 0.0 || cells[k].normal.y != 0.0) {
+      ok[k] = 1;
+      continue;
+    }
+    const int ci = cells[k].index % map.width(), cj = cells[k].index / map.width();
+    int near = 0;
+    for (int j = std::max(0, cj - rn); j <= std::min(map.height() - 1, cj + rn); ++j)
+      for (int i = std::max(0, ci - rn); i <= std::min(map.width() - 1, ci + rn); ++i) {
+        const int q = map.staticSlot(j * map.width() + i);
+        near += q >= 0 && q != static_cast<int>(k) &&
+                dist2(cells[q].centroid, cells[k].centroid) <= radius * radius;
+      }
+    ok[k] = near >= 3;
+  }
+  return ok;
+}
+
+Point2 rotate(double yaw, const Point2& v) {
+  const double c = std::cos(yaw), s = std::sin(yaw);
+  return {c * v.x - s * v.y, s * v.x + c * v.y};
+}
+
+/** Whether two normals (either may be (0,0) = none) can belong to the same surface. */
+bool sameSurface(const Point2& a, const Point2& b, const JointRefineParams& p) {
+  if ((a.x == 0.0 && a.y == 0.0) || (b.x == 0.0 && b.y == 0.0)) return true;
+  return std::abs(a.x * b.x + a.y * b.y) >= std::cos(p.max_normal_angle);
+}
+
+double odomStd(double a_lin, double a_ang, double lin, double ang, double floor_std) {
+  return std::max(floor_std, a_lin * lin + a_ang * std::abs(ang));
+}
+
+class Refiner {
+ public:
+  Refiner(const std::vector<RefineKeyframe>& kfs, const std::vector<RefineSensor>& sensors,
+          const JointRefineParams& p)
+      : kfs_(kfs), sensors_(sensors), p_(p), targets_(kfs.size()) {
+    for (size_t k = 0; k < kfs.size(); ++k) {
+      targets_[k].build(kfs[k].scan, p);
+      x_.push_back(toBlock(kfs[k].pose));
+    }
+    for (const auto& s : sensors) {
+      s_.push_back(toBlock(s.pose));
+      usable_.push_back(s.map ? usableStaticCells(*s.map, s.map->featureParams().normal_radius)
+                              : std::vector<char>{});
+    }
+    pairs_ = selectPairs(kfs, p);
+  }
+
+  /** Coarse to fine, one subsystem at a time, then together: a wide gate admits wrong
+   * correspondences, and with every pose free they drag the robot path and the sensors along
+   * together (measured on the paper scenario: from the true poses to 3.4 cm / 0.8 deg off).
+   * (1) the robot path alone (odometry + scan pairs), every gate; (2) each sensor against that
+   * path held fixed, every gate; (3) everything jointly at the finest gate, twice (new
+   * correspondences), where the sensors also correct the path. */
+  void run(JointRefineResult& res) {
+    const double fine = p_.gates.back();
+    for (double g : p_.gates) solve(g, true, false, false, res);
+    const bool sensors = p_.use_sensors && !sensors_.empty();
+    if (sensors) {
+      for (double g : p_.gates) solve(g, false, true, true, res);
+      for (int k = 0; k < p_.joint_rounds; ++k) solve(fine, true, true, false, res);
+    }
+    // The sensors' covariance and observability at the solution, finest gate.
+    solve(fine, true, sensors, false, res, /*evaluate_only=*/true);
+    for (const auto& b : x_) res.keyframes.push_back(toPose(b));
+  }
+
+ private:
+  /** One round: correspondences at \a gate, then a Ceres solve (or only the observability). */
+  void solve(double gate, bool pairs, bool sensors, bool path_fixed, JointRefineResult& res,
+             bool evaluate_only = false) {
+    ceres::Problem::Options po;
+    po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    ceres::Problem problem(po);
+    // Cauchy at the gate's scale early (wide basin), at 2 sigma at the end.
+    ceres::CauchyLoss loss(std::max(2.0, gate / (2.0 * p_.point_sigma)));
+    std::vector<std::vector<ceres::ResidualBlockId>> sensor_blocks(sensors_.size());
+    if (pairs) {
+      addOdometry(problem);
+      res.scan_pairs = addScanPairs(problem, loss, gate, res);
+    }
+    if (sensors) addSensors(problem, loss, gate, sensor_blocks, res);
+    for (auto& b : x_)
+      if (problem.HasParameterBlock(b.data()) && (path_fixed || &b == &x_[0]))
+        problem.SetParameterBlockConstant(b.data());
+    if (evaluate_only) {
+      observability(problem, sensor_blocks, res);
+      return;
+    }
+    if (problem.NumResidualBlocks() == 0) return;
+    ceres::Solver::Options so;
+    so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+    so.max_num_iterations = p_.solver_iterations;
+    so.num_threads = std::max(1, p_.threads);
+    so.logging_type = ceres::SILENT;
+    ceres::Solver::Summary sum;
+    ceres::Solve(so, &problem, &sum);
+    res.initial_cost = sum.initial_cost;
+    res.final_cost = sum.final_cost;
+    res.message = sum.BriefReport();
+  }
+
+  void addOdometry(ceres::Problem& problem) {
+    for (size_t k = 1; k < kfs_.size(); ++k) {
+      const Pose2 z = kfs_[k - 1].odom.inverse().compose(kfs_[k].odom);
+      const double lin = std::hypot(z.x, z.y);
+      const double sxy = odomStd(p_.odom_a1, p_.odom_a2, lin, z.yaw, p_.odom_min_std_xy);
+      const double syaw = odomStd(p_.odom_a3, p_.odom_a4, lin, z.yaw, p_.odom_min_std_yaw);
+      problem.AddResidualBlock(
+          new ceres::AutoDiffCostFunction<OdometryResidual, 3, 3, 3>(
+              new OdometryResidual(z, 1.0 / sxy, 1.0 / syaw)),
+          nullptr, x_[k - 1].data(), x_[k].data());
+    }
+  }
+
+  size_t addScanPairs(ceres::Problem& problem, ceres::LossFunction& loss, double gate,
+                      JointRefineResult& res) {
+    size_t used = 0;
+    res.rejected_pairs = 0;
+    res.loop_pairs = 0;
+    std::vector<std::array<Point2, 3>> corr;
+    for (const Pair& pr : pairs_) {
+      const Pose2 tij = toPose(x_[pr.i]).inverse().compose(toPose(x_[pr.j]));
+      const ScanTarget& ti = targets_[pr.i];
+      const ScanTarget& tj = targets_[pr.j];
+      corr.clear();
+      for (size_t s : tj.sources) {
+        const Point2 q = tij.transform(tj.points[s]);
+        const int m = ti.nearest(q, gate);
+        if (m >= 0 && sameSurface(rotate(tij.yaw, tj.normals[s]), ti.normals[m], p_))
+          corr.push_back({tj.points[s], ti.points[m], ti.normals[m]});
+      }
+      if (pr.loop && corr.size() < p_.min_pair_overlap * static_cast<double>(tj.sources.size())) {
+        ++res.rejected_pairs;
+        continue;
+      }
+      for (const auto& c : corr)
+        problem.AddResidualBlock(
+            new ceres::AutoDiffCostFunction<PointResidual, 1, 3, 3>(
+                new PointResidual(c[0], c[1], c[2], 1.0 / p_.point_sigma)),
+            &loss, x_[pr.i].data(), x_[pr.j].data());
+      ++used;
+      res.loop_pairs += pr.loop;
+    }
+    return used;
+  }
+
+  void addSensors(ceres::Problem& problem, ceres::LossFunction& loss, double gate,
+                  std::vector<std::vector<ceres::ResidualBlockId>>& blocks, JointRefineResult& res) {
+    for (size_t si = 0; si < sensors_.size(); ++si) {
+      const RefineSensor& sen = sensors_[si];
+      RefinedSensor& out = res.sensors[si];
+      if (!sen.map) continue;
+      const Pose2 sp = toPose(s_[si]);
+      const Pose2 sinv = sp.inverse();
+      struct C {
+        size_t k;
+        Point2 p, m, n;
+      };
+      std::vector<C> corr;
+      std::vector<char> seen(kfs_.size(), 0);
+      for (size_t k = 0; k < kfs_.size(); ++k) {
+        const Pose2 xk = toPose(x_[k]);
+        if (std::hypot(xk.x - sp.x, xk.y - sp.y) > sen.range) continue;
+        const Pose2 t = sinv.compose(xk);
+        for (size_t s : targets_[k].sensor_sources) {
+          const Point2& p = kfs_[k].scan[s];
+          const Point2 q = t.transform(p);
+          const StaticCell* c = sen.map->nearestStatic(q);
+          if (!c || dist2(c->centroid, q) > gate * gate) continue;
+          if (!usable_[si][sen.map->staticSlot(c->index)]) continue;
+          if (!sameSurface(rotate(t.yaw, targets_[k].normals[s]), c->normal, p_)) continue;
+          corr.push_back({k, p, c->centroid, c->normal});
+          seen[k] = 1;
+        }
+      }
+      out.keyframes = static_cast<size_t>(std::count(seen.begin(), seen.end(), 1));
+      out.residuals = corr.size();
+      if (static_cast<int>(corr.size()) < p_.min_sensor_points) continue;
+      // A centroid is where the sensor's hits fell in its cell, not where the robot's point
+      // fell: point-to-point residuals carry the cell's own spread.
+      const double sigma = p_.sensor_point_sigma > 0 ? p_.sensor_point_sigma : p_.point_sigma;
+      const double pp_sigma = std::max(sigma, 0.5 * sen.map->resolution());
+      for (const C& c : corr) {
+        const bool line = c.n.x != 0.0 || c.n.y != 0.0;
+        ceres::CostFunction* f =
+            line ? static_cast<ceres::CostFunction*>(
+                       new ceres::AutoDiffCostFunction<PointResidual, 1, 3, 3>(
+                           new PointResidual(c.p, c.m, c.n, 1.0 / sigma)))
+                 : new ceres::AutoDiffCostFunction<PointResidual, 2, 3, 3>(
+                       new PointResidual(c.p, c.m, c.n, 1.0 / pp_sigma));
+        blocks[si].push_back(problem.AddResidualBlock(f, &loss, s_[si].data(), x_[c.k].data()));
+      }
+    }
+  }
+
+  /** Per sensor: the information of its own residuals about its pose, the covariance and the
+   * weakest direction. */
+  void observability(ceres::Problem& problem,
+                     const std::vector<std::vector<ceres::ResidualBlockId>>& blocks,
+                     JointRefineResult& res) {
+    for (size_t si = 0; si < sensors_.size(); ++si) {
+      RefinedSensor& out = res.sensors[si];
+      out.pose = toPose(s_[si]);
+      if (blocks[si].empty()) continue;
+      out.refined = true;
+      ceres::Problem::EvaluateOptions eo;
+      eo.parameter_blocks = {s_[si].data()};
+      eo.residual_blocks = blocks[si];
+      double cost = 0;
+      std::vector<double> r;
+      ceres::CRSMatrix jac;
+      problem.Evaluate(eo, &cost, &r, nullptr, &jac);
+      Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
+      for (int row = 0; row < jac.num_rows; ++row) {
+        Eigen::Vector3d g = Eigen::Vector3d::Zero();
+        for (int q = jac.rows[row]; q < jac.rows[row + 1]; ++q) g(jac.cols[q]) = jac.values[q];
+        h += g * g.transpose();
+      }
+      double ss = 0;
+      for (double v : r) ss += v * v;
+      const double dof = std::max(1.0, static_cast<double>(r.size()) - 3.0);
+      const double unit_var = std::max(1e-4, ss / dof);
+      out.rms = std::sqrt(ss / std::max<size_t>(1, r.size())) * p_.point_sigma;
+      // Pseudo-inverse: a direction without information gets a huge variance.
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(h);
+      Eigen::Vector3d inv = Eigen::Vector3d::Zero();
+      for (int q = 0; q < 3; ++q)
+        inv(q) = es.eigenvalues()(q) > 1e-9 * std::max(1.0, es.eigenvalues()(2))
+                     ? 1.0 / es.eigenvalues()(q)
+                     : 1e6;
+      out.covariance = unit_var * es.eigenvectors() * inv.asDiagonal() * es.eigenvectors().transpose();
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> ex(out.covariance.topLeftCorner<2, 2>());
+      out.weak_std_xy = std::sqrt(std::max(0.0, ex.eigenvalues()(1)));
+      double dir = std::atan2(ex.eigenvectors()(1, 1), ex.eigenvectors()(0, 1));
+      if (dir < 0) dir += kPi;
+      if (dir >= kPi) dir -= kPi;
+      out.weak_direction = dir;
+      out.yaw_std = std::sqrt(std::max(0.0, out.covariance(2, 2)));
+      out.observable =
+          out.weak_std_xy <= p_.unobservable_std_xy && out.yaw_std <= p_.unobservable_std_yaw;
+    }
+  }
+
+  const std::vector<RefineKeyframe>& kfs_;
+  const std::vector<RefineSensor>& sensors_;
+  const JointRefineParams& p_;
+  std::vector<ScanTarget> targets_;
+  std::vector<Block> x_, s_;
+  std::vector<Pair> pairs_;
+  std::vector<std::vector<char>> usable_;  ///< per sensor, per static cell
+};
+
+}  // namespace
+
+JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
+                                const std::vector<RefineSensor>& sensors,
+                                const JointRefineParams& p) {
+  const auto t0 = std::chrono::steady_clock::now();
+  JointRefineResult res;
+  for (const auto& s : sensors) {
+    RefinedSensor r;
+    r.id = s.id;
+    r.before = r.pose = s.pose;
+    res.sensors.push_back(r);
+  }
+  for (const auto& k : keyframes) res.keyframes.push_back(k.pose);
+  if (keyframes.size() < 2) {
+    res.message = "fewer than two keyframes: nothing to refine";
+    return res;
+  }
+  if (p.gates.empty() || p.point_sigma <= 0.0) {
+    res.message = "no correspondence gates or a non-positive point_sigma";
+    return res;
+  }
+  res.keyframes.clear();
+  Refiner r(keyframes, sensors, p);
+  r.run(res);
+  res.ok = true;
+  res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return res;
+}
+
+std::vector<std::pair<double, Pose2>> correctTrajectory(
+    const std::vector<std::pair<double, Pose2>>& traj, const std::vector<double>& kf_stamps,
+    const std::vector<Pose2>& kf_before, const std::vector<Pose2>& kf_after) {
+  std::vector<std::pair<double, Pose2>> out;
+  out.reserve(traj.size());
+  for (const auto& [t, pose] : traj) {
+    auto it = std::upper_bound(kf_stamps.begin(), kf_stamps.end(), t);
+    if (it == kf_stamps.begin()) {
+      out.push_back({t, pose});
+      continue;
+    }
+    const size_t k = static_cast<size_t>(it - kf_stamps.begin()) - 1;
+    out.push_back({t, kf_after[k].compose(kf_before[k].inverse().compose(pose))});
+  }
+  return out;
+}
+
+}  // namespace ispace_mapshare

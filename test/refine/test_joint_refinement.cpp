@@ -1,0 +1,143 @@
+// The joint refinement on hand-built problems with known answers.
+#include <gtest/gtest.h>
+
+#include "fixtures/synthetic_scene.h"
+#include "ispace_mapshare/refine/joint_refinement.h"
+
+namespace ispace_mapshare {
+namespace {
+
+LaserSpec noiseless(LaserSpec s) {
+  s.noise_sigma = 0.0;
+  return s;
+}
+
+/** A keyframe at its true pose: noiseless scan in base_link, odometry = truth. */
+RefineKeyframe keyframe(const World2D& w, const Pose2& truth, double stamp) {
+  RefineKeyframe k;
+  k.stamp = stamp;
+  k.pose = truth;
+  k.odom = truth;
+  k.scan = scanToPoints(simulateScan(w, truth, noiseless(synthetic::robotLaserSpec()), nullptr));
+  return k;
+}
+
+LocalMap::ConstPtr noiselessLocalMap(const World2D& w, const Pose2& sensor) {
+  LocalMapBuilder b{LocalMapBuilderParams{}};
+  for (int k = 0; k < 20; ++k)
+    b.insertScan(simulateScan(w, sensor, noiseless(synthetic::fixedSensorSpec()), nullptr, 0.1 * k));
+  return b.build();
+}
+
+TEST(JointRefinement, TwoKeyframesAndOneSensorRecovered) {
+  World2D w;  // walls only, none parallel to another: every pose is observable
+  w.addPolyline({{0, 0}, {9, 0.5}, {8, 4}, {4, 5}, {0.5, 4.5}}, true);
+  const Pose2 kf0{3.0, 2.0, 0.1}, kf1{3.8, 2.6, 0.45};
+  const Pose2 sensor{7.0, 2.0, 3.0};
+  std::vector<RefineKeyframe> kfs{keyframe(w, kf0, 0.0), keyframe(w, kf1, 1.0)};
+  kfs[1].pose = {kf1.x + 0.08, kf1.y - 0.06, kf1.yaw + deg2rad(2.0)};  // the RBPF's error
+  RefineSensor s;
+  s.id = 3;
+  s.map = noiselessLocalMap(w, sensor);
+  s.pose = {sensor.x - 0.12, sensor.y + 0.1, sensor.yaw - deg2rad(3.0)};  // the filter's error
+  s.range = 8.0;
+  // The default (sensors fitted to the refined path) and the joint last stage.
+  for (int joint_rounds : {0, 2}) {
+    SCOPED_TRACE(joint_rounds);
+    JointRefineParams p;
+    p.joint_rounds = joint_rounds;
+    const JointRefineResult r = refineJointly(kfs, {s}, p);
+    ASSERT_TRUE(r.ok) << r.message;
+    ASSERT_EQ(r.keyframes.size(), 2u);
+    EXPECT_DOUBLE_EQ(r.keyframes[0].x, kf0.x);  // the gauge
+    // Noiseless scans: what remains is the corners (measured 0.7 mm / 0.005 deg).
+    const PoseError ek = poseError(r.keyframes[1], kf1);
+    EXPECT_LT(ek.xy, 1.5e-3);
+    EXPECT_LT(rad2deg(ek.yaw), 0.02);
+    ASSERT_EQ(r.sensors.size(), 1u);
+    EXPECT_TRUE(r.sensors[0].refined);
+    EXPECT_TRUE(r.sensors[0].observable);
+    // From 0.16 m / 3 deg off (measured 0.5-1.1 mm / 0.002-0.01 deg).
+    const PoseError es = poseError(r.sensors[0].pose, sensor);
+    EXPECT_LT(es.xy, 2e-3) << r.message;
+    EXPECT_LT(rad2deg(es.yaw), 0.02);
+    EXPECT_GT(r.sensors[0].residuals, 100u);
+    EXPECT_LT(r.sensors[0].weak_std_xy, 0.01);
+  }
+}
+
+TEST(JointRefinement, CorridorSensorIsUnobservableAlongTheCorridor) {
+  World2D w;  // 40 m of plain corridor, 2 m wide, along x
+  w.addSegment({-20, 0}, {20, 0});
+  w.addSegment({-20, 2}, {20, 2});
+  const Pose2 sensor{0.0, 0.3, kPi / 2};
+  std::vector<RefineKeyframe> kfs;
+  for (int k = 0; k < 8; ++k) kfs.push_back(keyframe(w, {-2.0 + 0.5 * k, 1.0, 0.0}, k));
+  RefineSensor s;
+  s.map = noiselessLocalMap(w, sensor);
+  s.pose = {sensor.x + 0.3, sensor.y + 0.03, sensor.yaw};
+  s.range = 5.0;
+  const JointRefineResult r = refineJointly(kfs, {s});
+  ASSERT_TRUE(r.ok) << r.message;
+  const RefinedSensor& o = r.sensors[0];
+  ASSERT_TRUE(o.refined);
+  EXPECT_FALSE(o.observable);
+  // The weak direction is the corridor's axis (x, 0 deg); across it the sensor is pulled back.
+  EXPECT_LT(std::min(o.weak_direction, kPi - o.weak_direction), deg2rad(5.0));
+  EXPECT_NEAR(o.pose.y, sensor.y, 5e-3);
+  EXPECT_GT(o.weak_std_xy, 0.05);
+}
+
+TEST(JointRefinement, WrongLoopClosureIsRejected) {
+  // Two rooms 20 m apart. The robot drives in room A, then in room B; the RBPF's path (initial
+  // values) wrongly puts room B's keyframes on top of room A's. Their scans do not overlap, so the
+  // loop candidates must be rejected and the odometry must keep B where it is.
+  World2D w;
+  w.addPolyline({{0, 0}, {6, 0}, {6, 4}, {0, 4}}, true);
+  w.addBox(2.0, 2.5, 0.6, 0.6, 0.4);
+  w.addPolyline({{19.5, -0.5}, {24, 0.8}, {23, 6.5}, {20.3, 5.5}}, true);  // no wall as in A
+  std::vector<RefineKeyframe> kfs;
+  for (int k = 0; k < 20; ++k) kfs.push_back(keyframe(w, {1.0 + 0.2 * k, 1.0, 0.0}, k));
+  std::vector<Pose2> truth;
+  for (int k = 0; k < 20; ++k) {
+    const Pose2 t{21.0 + 0.05 * k, 1.0 + 0.2 * k, kPi / 2};
+    kfs.push_back(keyframe(w, t, 20 + k));
+    truth.push_back(t);
+  }
+  // The "wrong" initial values of room B: shifted onto room A, keeping the true odometry.
+  for (int k = 20; k < 40; ++k) kfs[k].pose = {kfs[k].pose.x - 19.0, kfs[k].pose.y, kfs[k].pose.yaw};
+  const JointRefineResult r = refineJointly(kfs, {});
+  ASSERT_TRUE(r.ok) << r.message;
+  EXPECT_GT(r.rejected_pairs, 0u);  // room B's candidates, in every round
+  EXPECT_GE(r.loop_pairs, 1u);      // room A's own loop (keyframes 15 apart) is kept
+  // Nothing holds room B on top of room A: the odometry brings it back where it truly is.
+  for (int k = 20; k < 40; ++k) EXPECT_LT(poseError(r.keyframes[k], truth[k - 20]).xy, 0.01) << k;
+  // Without the overlap check the wrong pairs are kept and pull room B off (measured 0.037 m;
+  // the robust loss and the gates keep it from worse).
+  JointRefineParams no_check;
+  no_check.min_pair_overlap = 0.0;
+  const JointRefineResult bad = refineJointly(kfs, {}, no_check);
+  EXPECT_GT(poseError(bad.keyframes[30], truth[10]).xy, 0.02);
+}
+
+TEST(JointRefinement, TooFewKeyframesIsANamedNoOp) {
+  const JointRefineResult r = refineJointly({RefineKeyframe{}}, {});
+  EXPECT_FALSE(r.ok);
+  EXPECT_NE(r.message.find("fewer than two"), std::string::npos);
+  EXPECT_EQ(r.keyframes.size(), 1u);
+}
+
+TEST(JointRefinement, TrajectoryCorrectionMovesEachSegmentWithItsKeyframe) {
+  const std::vector<std::pair<double, Pose2>> traj{
+      {0.0, {0, 0, 0}}, {0.5, {0.5, 0, 0}}, {1.0, {1, 0, 0}}, {1.5, {1.5, 0, 0}}};
+  const std::vector<Pose2> before{{0, 0, 0}, {1, 0, 0}}, after{{0, 0, 0}, {1, 0.1, kPi / 2}};
+  const auto out = correctTrajectory(traj, {0.0, 1.0}, before, after);
+  ASSERT_EQ(out.size(), 4u);
+  EXPECT_NEAR(out[1].second.x, 0.5, 1e-12);
+  EXPECT_NEAR(out[2].second.y, 0.1, 1e-12);
+  EXPECT_NEAR(out[3].second.x, 1.0, 1e-12);  // 0.5 ahead of keyframe 1, now along +y
+  EXPECT_NEAR(out[3].second.y, 0.6, 1e-12);
+}
+
+}  // namespace
+}  // namespace ispace_mapshare
