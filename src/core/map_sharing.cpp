@@ -159,6 +159,7 @@ std::vector<size_t> MapSharing::onRobotScan(double stamp, const Pose2& robot,
       int matched = 0;
       s.status.live_pose = bestJointPose(s, *map, all, matched);
       s.status.has_live_pose = true;
+      s.status.refined = false;  // a new estimate: the refinement's verdict is stale
     }
     compared.push_back(i);
   }
@@ -217,6 +218,7 @@ void MapSharing::reevaluate(const std::function<bool(double, Pose2&)>& pose_at) 
     if (world.empty()) continue;
     int matched = 0;
     s.status.live_pose = bestJointPose(s, *s.map, world, matched);
+    s.status.refined = false;
     s.status.has_live_pose = true;
     s.status.estimate.matched_cells = matched;
   }
@@ -256,9 +258,23 @@ Calibration MapSharing::calibration(const std::string& frame_id) const {
                            ? rad2deg(s.status.estimate.slope_diff)
                            : std::numeric_limits<double>::quiet_NaN();
     e.state = seen ? s.status.estimate.state : SensorState::kUnseen;
+    if (seen && s.status.refined) {
+      e.covariance = s.status.refined_covariance;
+      e.state = s.status.observable ? SensorState::kConverged : SensorState::kUnobservable;
+    }
     c.sensors.push_back(e);
   }
   return c;
+}
+
+void MapSharing::applyRefinement(size_t i, const Pose2& pose, const Eigen::Matrix3d& covariance,
+                                 bool observable) {
+  SensorStatus& st = sensors_.at(i).status;
+  st.final_pose = st.live_pose = pose;
+  st.has_live_pose = true;
+  st.refined = true;
+  st.refined_covariance = covariance;
+  st.observable = observable;
 }
 
 void MapSharing::resetSensor(size_t i) {
@@ -268,6 +284,7 @@ void MapSharing::resetSensor(size_t i) {
   s.stored.clear();
   s.status.comparisons.clear();
   s.status.finalized = false;
+  s.status.refined = false;
   s.status.has_live_pose = false;
   s.status.most_matched_cells = -1;
   s.status.estimate = SensorPoseEstimate{};

@@ -10,12 +10,15 @@ const char* toString(SensorState s) {
       return "tracking";
     case SensorState::kConverged:
       return "converged";
+    case SensorState::kUnobservable:
+      return "unobservable";
   }
   return "unknown";
 }
 
 bool parseSensorState(const std::string& s, SensorState& out) {
-  for (SensorState st : {SensorState::kUnseen, SensorState::kTracking, SensorState::kConverged}) {
+  for (SensorState st : {SensorState::kUnseen, SensorState::kTracking, SensorState::kConverged,
+                         SensorState::kUnobservable}) {
     if (s == toString(st)) {
       out = st;
       return true;

@@ -63,6 +63,53 @@ std::string quoted(const std::string& s) {
 }
 }  // namespace
 
+namespace {
+std::string trajectoryJson(const TrajectoryError& e) {
+  std::ostringstream o;
+  o << "{\"ate_rmse_m\": " << num(e.ate_rmse) << ", \"final_xy_m\": " << num(e.final_xy)
+    << ", \"max_xy_m\": " << num(e.max_xy) << "}";
+  return o.str();
+}
+
+std::string refinementJson(const ReplayReport& r) {
+  const RefinementSummary& f = r.refinement;
+  std::ostringstream o;
+  o << "{\"ran\": " << (f.ran ? "true" : "false");
+  if (!f.ran) {
+    o << ", \"skipped\": " << quoted(f.skipped) << "}";
+    return o.str();
+  }
+  o << ", \"seconds\": " << num(f.seconds) << ", \"keyframes\": " << f.keyframes
+    << ", \"scan_pairs\": " << f.scan_pairs << ", \"loop_pairs\": " << f.loop_pairs
+    << ", \"rejected_loop_pairs\": " << f.rejected_pairs;
+  if (r.has_truth_trajectory) {
+    o << ", \"slam_before\": " << trajectoryJson(f.slam_before);
+    if (f.has_without) o << ", \"slam_without_sensors\": " << trajectoryJson(f.slam_without);
+  }
+  o << ", \"sensors\": [";
+  for (size_t i = 0; i < f.sensors.size(); ++i) {
+    const auto& s = f.sensors[i];
+    o << (i ? ", " : "") << "{\"id\": " << s.id << ", \"refined\": " << (s.refined ? "true" : "false")
+      << ", \"observable\": " << (s.observable ? "true" : "false")
+      << ", \"residuals\": " << s.residuals << ", \"keyframes\": " << s.keyframes
+      << ", \"rms_m\": " << num(s.rms) << ", \"weak_std_xy_m\": " << num(s.weak_std_xy)
+      << ", \"weak_direction_deg\": " << num(rad2deg(s.weak_direction))
+      << ", \"yaw_std_deg\": " << num(rad2deg(s.yaw_std))
+      << ", \"before\": {\"x\": " << num(s.before.x, 9) << ", \"y\": " << num(s.before.y, 9)
+      << ", \"yaw_deg\": " << num(rad2deg(s.before.yaw), 9) << "}";
+    const auto t = r.truth.find(s.id);
+    if (t != r.truth.end()) {
+      const PoseError pe = poseError(s.before, t->second);
+      o << ", \"error_before\": {\"xy_m\": " << num(pe.xy) << ", \"yaw_deg\": " << num(rad2deg(pe.yaw))
+        << "}";
+    }
+    o << "}";
+  }
+  o << "]}";
+  return o.str();
+}
+}  // namespace
+
 std::string reportJson(const ReplayReport& r) {
   std::ostringstream o;
   o << "{\n  \"mode\": " << quoted(r.mode) << ",\n  \"seed\": " << r.seed
@@ -109,7 +156,8 @@ std::string reportJson(const ReplayReport& r) {
     o << "\"ate_rmse_m\": " << num(r.slam.ate_rmse) << ", \"final_xy_m\": " << num(r.slam.final_xy)
       << ", \"final_yaw_deg\": " << num(rad2deg(r.slam.final_yaw))
       << ", \"max_xy_m\": " << num(r.slam.max_xy) << ", \"matched_poses\": " << r.slam.matched;
-  o << "},\n  \"timing\": {\"wall_s\": " << num(r.timing.wall_s)
+  o << "},\n  \"refinement\": " << refinementJson(r);
+  o << ",\n  \"timing\": {\"wall_s\": " << num(r.timing.wall_s)
     << ", \"bag_s\": " << num(r.timing.bag_s) << ", \"realtime_factor\": "
     << num(r.timing.wall_s > 0 ? r.timing.bag_s / r.timing.wall_s : 0.0)
     << ", \"scan_ms_p50\": " << num(percentile(r.timing.scan_ms, 50))
@@ -289,6 +337,48 @@ void drawSensorFigure(const std::string& png, const LocalMap& m, const std::vect
   writePng(png, img);
 }
 
+namespace {
+std::string refinementMarkdown(const ReplayReport& r) {
+  const RefinementSummary& f = r.refinement;
+  std::ostringstream o;
+  o << std::fixed;
+  if (!f.ran) {
+    if (!f.skipped.empty()) o << "Joint refinement not run: " << f.skipped << "\n\n";
+    return o.str();
+  }
+  o << "## Joint refinement\n\n" << std::setprecision(2) << f.seconds << " s; " << f.keyframes
+    << " keyframes, " << f.scan_pairs << " scan pairs (" << f.loop_pairs << " loop closures, "
+    << f.rejected_pairs << " loop candidates rejected).\n\n";
+  if (r.has_truth_trajectory) {
+    o << std::setprecision(3) << "| robot trajectory | ATE RMSE (m) | final error (m) |\n|---|---|---|\n"
+      << "| RBPF (before) | " << f.slam_before.ate_rmse << " | " << f.slam_before.final_xy << " |\n";
+    if (f.has_without)
+      o << "| refined without the sensors | " << f.slam_without.ate_rmse << " | "
+        << f.slam_without.final_xy << " |\n";
+    o << "| refined with the sensors | " << r.slam.ate_rmse << " | " << r.slam.final_xy << " |\n\n";
+  }
+  o << "| sensor | error before xy (m) / yaw (deg) | error after | residuals | RMS (m) | weakest "
+       "std (m) along (deg) | yaw std (deg) | observable |\n|---|---|---|---|---|---|---|---|\n";
+  for (const auto& s : f.sensors) {
+    o << "| " << s.id << " | ";
+    const auto t = r.truth.find(s.id);
+    if (t != r.truth.end()) {
+      const PoseError b = poseError(s.before, t->second), a = poseError(s.after, t->second);
+      o << std::setprecision(4) << b.xy << " / " << std::setprecision(3) << rad2deg(b.yaw) << " | "
+        << std::setprecision(4) << a.xy << " / " << std::setprecision(3) << rad2deg(a.yaw);
+    } else {
+      o << "- | -";
+    }
+    o << " | " << s.residuals << " | " << std::setprecision(4) << s.rms << " | " << s.weak_std_xy
+      << " along " << std::setprecision(0) << rad2deg(s.weak_direction) << " | "
+      << std::setprecision(3) << rad2deg(s.yaw_std) << " | "
+      << (!s.refined ? "not refined" : s.observable ? "yes" : "**no**") << " |\n";
+  }
+  o << "\n";
+  return o.str();
+}
+}  // namespace
+
 std::string reportMarkdown(const ReplayReport& r, const std::vector<std::string>& figures) {
   std::ostringstream o;
   o << std::fixed;
@@ -322,7 +412,7 @@ std::string reportMarkdown(const ReplayReport& r, const std::vector<std::string>
     }
     o << " | " << e.matched_cells << " |\n";
   }
-  o << "\n";
+  o << "\n" << refinementMarkdown(r);
   for (const auto& f : figures) o << "![" << f << "](" << f << ")\n\n";
   return o.str();
 }

@@ -23,6 +23,7 @@ SensorPoseNode::SensorPoseNode(ros::NodeHandle nh, ros::NodeHandle pnh) : nh_(nh
 SensorPoseNode::~SensorPoseNode() {
   if (!sharing_ || !save_on_shutdown_) return;
   std::string msg;
+  if (refine_on_save_ && refine(msg)) ROS_INFO("sensor_pose_node: at shutdown %s", msg.c_str());
   if (saveCalibration(output_dir_, msg))
     ROS_INFO("sensor_pose_node: at shutdown %s", msg.c_str());
   else
@@ -81,6 +82,11 @@ bool SensorPoseNode::setParams() {
     output_dir_ = param<std::string>(pnh_, "output_dir",
                                      std::string(home ? home : "/tmp") + "/ispace_mapshare");
     save_on_shutdown_ = param<bool>(pnh_, "save_on_shutdown", true);
+    refine_on_save_ = param<bool>(pnh_, "refine_on_save", true);
+    odom_frame_ = frameParam(pnh_, "odom_frame", "odom");
+    max_keyframes_ = param<int>(pnh_, "max_keyframes", max_keyframes_);
+    if (max_keyframes_ < 2)
+      throw ParamError("parameter '" + pnh_.resolveName("max_keyframes") + "' must be >= 2");
     for (const auto& s : sensors_)
       if (s.frame == map_frame_ || s.frame == base_frame_)
         throw ParamError("sensor " + std::to_string(s.id) + " frame '" + s.frame +
@@ -130,6 +136,7 @@ void SensorPoseNode::setRosInterfaces() {
   markers_pub_ = pnh_.advertise<visualization_msgs::MarkerArray>("markers", 1);
   save_srv_ = pnh_.advertiseService("save_calibration", &SensorPoseNode::onSave, this);
   reset_srv_ = pnh_.advertiseService("reset_sensor", &SensorPoseNode::onReset, this);
+  refine_srv_ = pnh_.advertiseService("refine", &SensorPoseNode::onRefine, this);
   state_timer_ = nh_.createTimer(ros::Duration(1.0 / state_rate_),
                                  &SensorPoseNode::publishVisualisation, this);
   tf_timer_ = nh_.createTimer(ros::Duration(1.0 / tf_rate_), &SensorPoseNode::publishTf, this);
@@ -193,6 +200,7 @@ void SensorPoseNode::onRobotScan(const sensor_msgs::LaserScan& msg, const Pose2*
   }
   const Pose2 robot = robot_in_map ? *robot_in_map : scan.base_in_fixed;
   const RobotStepResult r = robotStep(scan, nullptr, {}, sharing_.get(), robot);
+  recordKeyframe(scan, robot);
   if (r.compared.empty()) return;
   transformPoints(robot, scan.points_in_base, last_scan_world_);
   std::vector<Point2> local;
@@ -216,6 +224,10 @@ void SensorPoseNode::onTrajectory(const nav_msgs::Path::ConstPtr& msg) {
   for (const auto& ps : msg->poses) {
     Pose2 p;
     if (ros_conv::fromPoseMsg(ps.pose, p)) by_stamp[ps.header.stamp.toSec()] = p;
+  }
+  for (auto& [stamp, pose] : keyframe_poses_) {  // the keyframes follow the SLAM's best path
+    const auto it = by_stamp.find(stamp);
+    if (it != by_stamp.end()) pose = it->second;
   }
   sharing_->reevaluate([&by_stamp](double t, Pose2& p) {
     const auto it = by_stamp.find(t);
@@ -288,6 +300,8 @@ void SensorPoseNode::publishVisualisation(const ros::TimerEvent&) {
     const double range = sensors_[i].monitoring_range > 0 ? sensors_[i].monitoring_range
                                                           : mp_.default_monitoring_range;
     markers.markers.push_back(viz::monitoringRange(h, e.id, e.pose, range));
+    markers.markers.push_back(viz::covarianceEllipse(h, e.id, e.pose, e.covariance,
+                                                     e.state == SensorState::kUnobservable));
     markers.markers.push_back(viz::label(h, e.id, e.pose, e.frame + " (" + toString(e.state) + ")"));
     const auto lm = sharing_->localMap(i);
     if (lm && !matched_cells_[i].empty())  // rviz flags empty lists
@@ -302,7 +316,8 @@ void SensorPoseNode::publishTf(const ros::TimerEvent&) {
   const ros::Time now = ros::Time::now();
   const Calibration cal = sharing_->calibration(map_frame_);
   std::vector<geometry_msgs::TransformStamped> dynamic, statics;
-  bool resend = false;
+  bool resend = resend_static_;
+  resend_static_ = false;
   for (size_t i = 0; i < cal.sensors.size(); ++i) {
     const auto& e = cal.sensors[i];
     if (e.state == SensorState::kUnseen) continue;
@@ -313,7 +328,8 @@ void SensorPoseNode::publishTf(const ros::TimerEvent&) {
     t.transform = ros_conv::toTransformMsg(e.pose);
     // Once converged a sensor lives on /tf_static (a frame must not be on both); its entry is
     // refreshed whenever its estimate moves by more than 5 mm or 0.05 deg.
-    if (e.state == SensorState::kConverged || static_sent_[i]) {
+    if (e.state == SensorState::kConverged || e.state == SensorState::kUnobservable ||
+        static_sent_[i]) {
       const PoseError d = poseError(e.pose, static_pose_[i]);
       if (!static_sent_[i] || d.xy > 0.005 || d.yaw > deg2rad(0.05)) resend = true;
       static_sent_[i] = true;
@@ -347,7 +363,71 @@ bool SensorPoseNode::saveCalibration(const std::string& dir, std::string& messag
   }
 }
 
+void SensorPoseNode::recordKeyframe(const RobotScan& scan, const Pose2& robot) {
+  // As the RBPF's keyframes: 0.25 m or 10 deg of travel (config/slam_pioneer_hokuyo.ini).
+  if (has_keyframe_) {
+    const Pose2 d = last_keyframe_.inverse().compose(robot);
+    if (std::hypot(d.x, d.y) < 0.25 && std::fabs(d.yaw) < deg2rad(10.0)) return;
+  }
+  if (static_cast<int>(keyframes_.size()) >= max_keyframes_) {
+    ROS_WARN_THROTTLE(60.0, "sensor_pose_node: %d keyframes kept (max_keyframes): later robot "
+                      "scans are not used by ~refine", max_keyframes_);
+    return;
+  }
+  // The odometry between keyframes from TF when there is an odom frame; else the SLAM's path.
+  Pose2 odom = robot;
+  try {
+    const auto t = tf_->lookupTransform(odom_frame_, base_frame_, ros::Time(scan.scan.stamp));
+    Pose2 o;
+    if (ros_conv::fromTransformMsg(t.transform, o)) odom = o;
+  } catch (const tf2::TransformException&) {
+    ROS_DEBUG_THROTTLE(10.0, "sensor_pose_node: no %s -> %s at a keyframe: its odometry is the "
+                       "SLAM's pose", odom_frame_.c_str(), base_frame_.c_str());
+  }
+  has_keyframe_ = true;
+  last_keyframe_ = robot;
+  keyframes_.add(scan.scan.stamp, odom, scan.points_in_base);
+  keyframe_poses_[scan.scan.stamp] = robot;
+}
+
+bool SensorPoseNode::refine(std::string& message) {
+  if (mp_.mode == MapSharingMode::kNone) {
+    message = "mode none: nothing is refined (the plain FastSLAM baseline)";
+    return false;
+  }
+  const std::vector<std::pair<double, Pose2>> traj(keyframe_poses_.begin(), keyframe_poses_.end());
+  const SharingRefinement r = refineSharing(*sharing_, keyframes_.keyframes(), traj, {}, false);
+  if (!r.ran) {
+    message = "joint refinement not run: " + r.skipped;
+    return false;
+  }
+  int refined = 0, unobservable = 0;
+  for (const RefinedSensor& s : r.result.sensors) {
+    refined += s.refined;
+    unobservable += s.refined && !s.observable;
+  }
+  resend_static_ = true;  // the refined sensors go out on /tf_static now, not at the next tick
+  publishEstimates();    // (the timers stop with a bag's /clock)
+  publishTf(ros::TimerEvent{});
+  char buf[200];
+  std::snprintf(buf, sizeof(buf),
+                "joint refinement: %zu keyframes, %zu scan pairs (%zu loop closures), %d sensors "
+                "refined (%d unobservable) in %.2f s",
+                r.result.keyframes.size(), r.result.scan_pairs, r.result.loop_pairs, refined,
+                unobservable, r.result.seconds);
+  message = buf;
+  return true;
+}
+
+bool SensorPoseNode::onRefine(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
+  res.success = refine(res.message);
+  ROS_INFO("sensor_pose_node: %s", res.message.c_str());
+  return true;
+}
+
 bool SensorPoseNode::onSave(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {
+  std::string refined;
+  if (refine_on_save_ && refine(refined)) ROS_INFO("sensor_pose_node: %s", refined.c_str());
   res.success = saveCalibration(output_dir_, res.message);
   if (res.success) {
     ROS_INFO("sensor_pose_node: %s", res.message.c_str());

@@ -1,5 +1,7 @@
 #include "ispace_mapshare/ros/visualization.h"
 
+#include <Eigen/Eigenvalues>
+#include <algorithm>
 #include <cmath>
 
 #include "ispace_mapshare/ros/conversions.h"
@@ -35,6 +37,27 @@ visualization_msgs::Marker monitoringRange(const std_msgs::Header& h, int id, co
   for (int k = 0; k <= 72; ++k)
     m.points.push_back(
         point({pose.x + range * std::cos(k * kPi / 36), pose.y + range * std::sin(k * kPi / 36)}));
+  return m;
+}
+
+visualization_msgs::Marker covarianceEllipse(const std_msgs::Header& h, int id, const Pose2& pose,
+                                             const Eigen::Matrix3d& cov, bool unobservable,
+                                             double max_axis) {
+  auto m = base(h, "covariance", id, visualization_msgs::Marker::LINE_STRIP);
+  m.scale.x = 0.02;
+  m.color.r = 1.0;
+  m.color.g = unobservable ? 0.0 : 0.5;
+  m.color.a = 0.9;
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(cov.topLeftCorner<2, 2>());
+  const Eigen::Vector2d ev = es.eigenvalues().cwiseMax(0.0);
+  if (!std::isfinite(ev(0)) || !std::isfinite(ev(1))) return m;
+  const double a = std::min(max_axis, 3.0 * std::sqrt(ev(1))), b = std::min(max_axis, 3.0 * std::sqrt(ev(0)));
+  const Eigen::Vector2d u = es.eigenvectors().col(1), v = es.eigenvectors().col(0);
+  for (int k = 0; k <= 72; ++k) {
+    const double t = k * kPi / 36;
+    const Eigen::Vector2d q = a * std::cos(t) * u + b * std::sin(t) * v;
+    m.points.push_back(point({pose.x + q.x(), pose.y + q.y()}));
+  }
   return m;
 }
 

@@ -48,6 +48,33 @@ struct SlamEngine::Impl {
 };
 
 namespace {
+
+/** The scan as MRPT's observation, re-centred: MRPT spreads beams symmetrically over the
+ * aperture around the sensor's x axis, so an asymmetric scan's centre goes into the sensor
+ * pose. Returns beyond \a max_range are invalid. */
+mrpt::obs::CObservation2DRangeScan::Ptr makeScanObservation(const LaserScan2D& scan,
+                                                            const Pose2& laser_on_base,
+                                                 double max_range) {
+  auto obs = mrpt::obs::CObservation2DRangeScan::Create();
+  const double centre = 0.5 * (scan.angle_min + scan.angle_max);
+  const size_t n = scan.ranges.size();
+  obs->aperture = static_cast<float>(std::fabs(scan.angle_increment) * (n - 1));
+  obs->rightToLeft = scan.angle_increment > 0;
+  obs->maxRange = static_cast<float>(std::min(scan.range_max, max_range));
+  obs->sensorPose =
+      mrpt::poses::CPose3D(laser_on_base.x, laser_on_base.y, 0.0, laser_on_base.yaw + centre, 0, 0);
+  obs->timestamp = mrpt::Clock::fromDouble(scan.stamp);
+  obs->sensorLabel = "LASER";
+  obs->resizeScan(n);
+  for (size_t i = 0; i < n; ++i) {
+    const float r = scan.ranges[i];
+    const bool ok = std::isfinite(r) && r >= scan.range_min && r <= obs->maxRange;
+    obs->setScanRange(i, ok ? r : obs->maxRange);
+    obs->setScanRangeValidity(i, ok);
+  }
+  return obs;
+}
+
 Pose2 toPose2(const mrpt::math::TPose3D& p) { return {p.x, p.y, p.yaw}; }
 
 /** The sections the package owns take only their known keys: a typo is an error naming the key
@@ -60,6 +87,11 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
         "max_tangent_reach", "match_sigma", "match_max_distance", "match_range", "stride",
         "edge_margin", "gauss_newton", "gauss_newton_iterations", "information_divisor"}},
       {"MotionModel", {"a1", "a2", "a3", "a4", "minStdXY", "minStdPHI_deg"}},
+      {"JointRefinement",
+       {"point_sigma", "sensor_point_sigma", "points_per_scan", "sensor_points_per_scan", "pair_distance", "max_pairs",
+        "min_loop_index_gap", "min_pair_overlap", "solver_iterations", "joint_rounds",
+        "max_normal_angle_deg",
+        "unobservable_std_xy", "unobservable_std_yaw_deg"}},
       {"MappingApplication_distributedSensorsMap_00_likelihoodOpts",
        {"slope_sigma_deg", "match_weight", "slope_miss_loglik", "decimation", "scale",
         "field_weight", "field_sigma"}}};
@@ -72,6 +104,37 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
         throw std::invalid_argument("ini '" + file + "' [" + section + "] has the unknown key '" +
                                     k + "' (did you mean '" + closestName(k, known) + "'?)");
   }
+}
+
+/** [JointRefinement], with the odometry noise of [MotionModel]. */
+JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
+                                   const mrpt::obs::CActionRobotMovement2D::TMotionModelOptions& m) {
+  const std::string sec = "JointRefinement";
+  JointRefineParams p;
+  const auto& g = m.gaussianModel;
+  p.odom_a1 = g.a1, p.odom_a2 = g.a2, p.odom_a3 = g.a3, p.odom_a4 = g.a4;
+  p.odom_min_std_xy = g.minStdXY, p.odom_min_std_yaw = g.minStdPHI;
+  p.point_sigma = ini.read_double(sec, "point_sigma", p.point_sigma);
+  p.sensor_point_sigma = ini.read_double(sec, "sensor_point_sigma", p.sensor_point_sigma);
+  p.points_per_scan = ini.read_int(sec, "points_per_scan", p.points_per_scan);
+  p.sensor_points_per_scan = ini.read_int(sec, "sensor_points_per_scan", p.sensor_points_per_scan);
+  p.pair_distance = ini.read_double(sec, "pair_distance", p.pair_distance);
+  p.max_pairs = ini.read_int(sec, "max_pairs", p.max_pairs);
+  p.min_loop_index_gap = ini.read_int(sec, "min_loop_index_gap", p.min_loop_index_gap);
+  p.min_pair_overlap = ini.read_double(sec, "min_pair_overlap", p.min_pair_overlap);
+  p.solver_iterations = ini.read_int(sec, "solver_iterations", p.solver_iterations);
+  p.joint_rounds = ini.read_int(sec, "joint_rounds", p.joint_rounds);
+  p.max_normal_angle =
+      deg2rad(ini.read_double(sec, "max_normal_angle_deg", rad2deg(p.max_normal_angle)));
+  p.unobservable_std_xy = ini.read_double(sec, "unobservable_std_xy", p.unobservable_std_xy);
+  p.unobservable_std_yaw =
+      deg2rad(ini.read_double(sec, "unobservable_std_yaw_deg", rad2deg(p.unobservable_std_yaw)));
+  if (!(p.point_sigma > 0) || p.points_per_scan < 1 || p.sensor_points_per_scan < 1 ||
+      p.solver_iterations < 1 || p.max_pairs < 0 || p.joint_rounds < 0)
+    throw std::invalid_argument(
+        "[JointRefinement]: point_sigma must be > 0, points_per_scan, sensor_points_per_scan "
+        "and solver_iterations >= 1, max_pairs and joint_rounds >= 0");
+  return p;
 }
 
 ProposalParams loadProposalParams(const mrpt::config::CConfigFileBase& ini) {
@@ -120,6 +183,23 @@ void placeReferences(const std::deque<SlamEngine::RefScanView>& refs,
     for (const SurfaceElement& e : *r.elements) out.push_back(transformElement(T, e));
   }
 }
+GridMap toGridMap(const mrpt::maps::COccupancyGridMap2D& grid) {
+  GridMap out;
+  out.resolution = grid.getResolution();
+  out.origin_x = grid.getXMin();
+  out.origin_y = grid.getYMin();
+  out.width = static_cast<int>(grid.getSizeX());
+  out.height = static_cast<int>(grid.getSizeY());
+  out.occupancy.resize(static_cast<size_t>(out.width) * out.height);
+  for (int j = 0; j < out.height; ++j)
+    for (int i = 0; i < out.width; ++i) {
+      const float pr = 1.0f - grid.getCell(i, j);  // MRPT stores p(free)
+      out.occupancy[static_cast<size_t>(j) * out.width + i] =
+          std::fabs(pr - 0.5f) < 1e-3f ? -1.0f : pr;
+    }
+  return out;
+}
+
 }  // namespace
 
 Pose2 SlamEngine::drawParticle(const Pose2& pred, const Eigen::Matrix3d& cov,
@@ -234,6 +314,7 @@ SlamEngine::SlamEngine(const SlamEngineParams& p) : impl_(new Impl), p_(p) {
   impl_->keyframe_lin = std::min(opts.insertionLinDistance, opts.localizeLinDistance);
   impl_->keyframe_ang = std::min(opts.insertionAngDistance, opts.localizeAngDistance);
   impl_->proposal = loadProposalParams(ini);
+  refine_ = loadRefineParams(ini, impl_->motion);
   impl_->rng.seed(p_.seed * 2654435761ULL + 17);
   mrpt::random::getRandomGenerator().randomize(static_cast<uint32_t>(p_.seed));
   impl_->rbpf = std::make_unique<CMetricMapBuilderRBPF>(opts);
@@ -259,25 +340,8 @@ bool SlamEngine::processScan(const LaserScan2D& scan, const Pose2& odom, const P
   act.timestamp = mrpt::Clock::fromDouble(scan.stamp);
   acts.insert(act);
 
-  // The scan, re-centred: MRPT spreads beams symmetrically over the aperture around the
-  // sensor's x axis, so an asymmetric scan's centre goes into the sensor pose.
-  auto obs = CObservation2DRangeScan::Create();
-  const double centre = 0.5 * (scan.angle_min + scan.angle_max);
-  const size_t n = scan.ranges.size();
-  obs->aperture = static_cast<float>(std::fabs(scan.angle_increment) * (n - 1));
-  obs->rightToLeft = scan.angle_increment > 0;
-  obs->maxRange = static_cast<float>(std::min(scan.range_max, p_.robot_max_range));
-  obs->sensorPose =
-      mrpt::poses::CPose3D(laser_on_base.x, laser_on_base.y, 0.0, laser_on_base.yaw + centre, 0, 0);
+  auto obs = makeScanObservation(scan, laser_on_base, p_.robot_max_range);
   obs->timestamp = act.timestamp;
-  obs->sensorLabel = "LASER";
-  obs->resizeScan(n);
-  for (size_t i = 0; i < n; ++i) {
-    const float r = scan.ranges[i];
-    const bool ok = std::isfinite(r) && r >= scan.range_min && r <= obs->maxRange;
-    obs->setScanRange(i, ok ? r : obs->maxRange);
-    obs->setScanRangeValidity(i, ok);
-  }
   CSensoryFrame sf;
   sf.insert(obs);
   const bool term = has_plugin_map_ && p_.distributed_sensor_term && !sensors.empty();
@@ -346,25 +410,28 @@ Eigen::Matrix3d SlamEngine::poseCovariance() const {
 }
 
 GridMap SlamEngine::map() const {
-  GridMap out;
   const auto* mm = impl_->rbpf->getCurrentlyBuiltMetricMap();
-  if (!mm) return out;
+  if (!mm) return {};
   const auto grid = mm->mapByClass<mrpt::maps::COccupancyGridMap2D>();
-  if (!grid) return out;
-  out.resolution = grid->getResolution();
-  out.origin_x = grid->getXMin();
-  out.origin_y = grid->getYMin();
-  out.width = static_cast<int>(grid->getSizeX());
-  out.height = static_cast<int>(grid->getSizeY());
-  out.occupancy.resize(static_cast<size_t>(out.width) * out.height);
-  for (int j = 0; j < out.height; ++j)
-    for (int i = 0; i < out.width; ++i) {
-      const float pr = 1.0f - grid->getCell(i, j);  // MRPT stores p(free)
-      out.occupancy[static_cast<size_t>(j) * out.width + i] =
-          std::fabs(pr - 0.5f) < 1e-3f ? -1.0f : pr;
-    }
-  return out;
+  if (!grid) return {};
+  return toGridMap(*grid);
 }
+
+GridMap SlamEngine::renderMap(const std::vector<RenderScan>& scans) const {
+  const auto* mm = impl_->rbpf->getCurrentlyBuiltMetricMap();
+  const auto best = mm ? mm->mapByClass<mrpt::maps::COccupancyGridMap2D>() : nullptr;
+  if (!best) return {};
+  mrpt::maps::COccupancyGridMap2D grid(-10, 10, -10, 10, best->getResolution());
+  grid.insertionOptions = best->insertionOptions;
+  for (const RenderScan& r : scans) {
+    if (!r.scan) continue;
+    const auto obs = makeScanObservation(*r.scan, r.laser_on_base, p_.robot_max_range);
+    const mrpt::poses::CPose3D pose(r.pose.x, r.pose.y, 0.0, r.pose.yaw, 0, 0);
+    grid.insertObservation(*obs, pose);
+  }
+  return toGridMap(grid);
+}
+
 
 std::vector<std::pair<double, Pose2>> SlamEngine::trajectory() const {
   std::vector<std::pair<double, Pose2>> out;

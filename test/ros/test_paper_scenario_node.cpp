@@ -160,7 +160,30 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
     std::cout << diff;
   }
 
-  // save_calibration writes a YAML that loads back to the poses on TF.
+  // ~refine: the joint refinement in the node (keyframes + sensors); the refined sensors come
+  // back on ~sensors and /tf_static, closer to the truth than the filters.
+  std_srvs::Trigger refine;
+  ASSERT_TRUE(ros::service::call("/sensor_pose_node/refine", refine));
+  EXPECT_TRUE(refine.response.success) << refine.response.message;
+  std::cout << refine.response.message << "\n";
+  for (int k = 0; k < 15; ++k) {  // TF ticks (wall time: the bag's clock has stopped)
+    ros::spinOnce();
+    ros::WallDuration(0.1).sleep();
+  }
+  const double refined_xy = pnh.param("refined_xy_tolerance", 0.05),
+               refined_yaw = deg2rad(pnh.param("refined_yaw_tolerance_deg", 0.5));
+  for (auto& [id, pose] : from_tf) {
+    const std::string frame = "sensor_" + std::to_string(id);
+    ASSERT_TRUE(ros_conv::fromTransformMsg(
+        tf.lookupTransform("map", frame, ros::Time(0)).transform, pose));
+    const PoseError e = poseError(pose, truth.at(id));
+    std::cout << frame << " refined: " << e.xy << " m, " << rad2deg(e.yaw) << " deg\n";
+    EXPECT_LT(e.xy, refined_xy) << frame;
+    EXPECT_LT(e.yaw, refined_yaw) << frame;
+    EXPECT_TRUE(f.static_children.count(frame)) << frame << " refined but not on /tf_static";
+  }
+
+  // save_calibration (which refines again) writes a YAML that loads back to the poses on TF.
   std_srvs::Trigger srv;
   ASSERT_TRUE(ros::service::call("/sensor_pose_node/save_calibration", srv));
   EXPECT_TRUE(srv.response.success) << srv.response.message;

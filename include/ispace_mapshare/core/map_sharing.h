@@ -56,6 +56,10 @@ struct SensorStatus {
    * mean and the most-matched estimate; equals final_pose once finalized. */
   Pose2 live_pose;
   bool has_live_pose = false;
+  /** After the joint refinement (applyRefinement()): its covariance and verdict. */
+  bool refined = false;
+  Eigen::Matrix3d refined_covariance = Eigen::Matrix3d::Zero();
+  bool observable = true;
   /** The paper's estimator: the filter estimate at the comparison with most matched cells. */
   Pose2 most_matched_pose;
   int most_matched_cells = -1;
@@ -95,6 +99,14 @@ class MapSharing {
   /** \brief reevaluate() against the final trajectory, then no more comparisons: the estimates
    * hold in the saved map. */
   void finalize(const std::function<bool(double, Pose2&)>& pose_at);
+
+  /** \brief The result of the joint refinement for sensor \a i (after finalize()): the pose
+   * saved and published, its covariance, and whether its view constrains every direction
+   * (state unobservable otherwise). */
+  void applyRefinement(size_t i, const Pose2& pose, const Eigen::Matrix3d& covariance,
+                       bool observable);
+  /** \brief Monitoring range of sensor \a i (m): configured, or the default. */
+  double monitoringRange(size_t i) const { return sensors_.at(i).range; }
 
   /** \brief The robot scans kept for sensor \a i (stamp, points in base_link). */
   std::vector<std::pair<double, const std::vector<Point2>*>> storedScans(size_t i) const;

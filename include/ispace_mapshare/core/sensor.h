@@ -20,8 +20,10 @@
 
 namespace ispace_mapshare {
 
-/** \brief Where a sensor's estimate stands (numbering as in SensorEstimate.msg). */
-enum class SensorState : uint8_t { kUnseen = 0, kTracking = 1, kConverged = 2 };
+/** \brief Where a sensor's estimate stands (numbering as in SensorEstimate.msg). kUnobservable:
+ * the joint refinement found a direction its view does not constrain (two parallel walls only);
+ * the pose along it is not to be trusted. */
+enum class SensorState : uint8_t { kUnseen = 0, kTracking = 1, kConverged = 2, kUnobservable = 3 };
 const char* toString(SensorState s);
 /** \brief Parses a state name ("unseen", "tracking", "converged"). */
 bool parseSensorState(const std::string& s, SensorState& out);

@@ -34,6 +34,25 @@ struct ReplayTiming {
   std::vector<double> scan_ms;
 };
 
+/** \brief What the final joint refinement did (filled by the replay from SharingRefinement). */
+struct RefinementSummary {
+  bool ran = false;
+  std::string skipped;  ///< why not, when it did not run
+  double seconds = 0.0;
+  size_t keyframes = 0, scan_pairs = 0, loop_pairs = 0, rejected_pairs = 0;
+  TrajectoryError slam_before;  ///< the RBPF's trajectory (ReplayReport::slam is the refined one)
+  bool has_without = false;
+  TrajectoryError slam_without;  ///< refined without the sensors' residuals (claim B)
+  struct Sensor {
+    int id = 0;
+    Pose2 before, after;
+    bool refined = false, observable = true;
+    size_t residuals = 0, keyframes = 0;
+    double rms = 0.0, weak_std_xy = 0.0, weak_direction = 0.0, yaw_std = 0.0;
+  };
+  std::vector<Sensor> sensors;
+};
+
 struct ReplayReport {
   std::string mode;
   uint64_t seed = 0;
@@ -47,6 +66,7 @@ struct ReplayReport {
   int particles = 0;
   int keyframes = 0;
   bool interrupted = false;  ///< the run was stopped (SIGINT / SIGTERM) before the bag's end
+  RefinementSummary refinement;
 };
 
 std::string reportJson(const ReplayReport& r);

@@ -24,6 +24,7 @@
 #include <tf2_ros/transform_broadcaster.h>
 #include <tf2_ros/transform_listener.h>
 
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -31,6 +32,8 @@
 #include "ispace_mapshare/LocalMapData.h"
 #include "ispace_mapshare/ResetSensor.h"
 #include "ispace_mapshare/core/map_sharing.h"
+#include "ispace_mapshare/refine/sharing_refinement.h"
+#include "ispace_mapshare/ros/robot_step.h"
 
 namespace ispace_mapshare {
 
@@ -59,6 +62,11 @@ class SensorPoseNode {
   void publishTf(const ros::TimerEvent&);
   bool onSave(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
   bool onReset(ResetSensor::Request& req, ResetSensor::Response& res);
+  bool onRefine(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
+  /** Keeps the robot scan as a keyframe of the joint refinement when the robot moved enough. */
+  void recordKeyframe(const RobotScan& scan, const Pose2& robot);
+  /** The joint refinement over the keyframes so far; re-broadcasts the sensors on success. */
+  bool refine(std::string& message);
 
   ros::NodeHandle nh_, pnh_;
   std::unique_ptr<tf2_ros::Buffer> tf_;
@@ -76,7 +84,7 @@ class SensorPoseNode {
   std::vector<ros::Publisher> local_map_pubs_, local_map_data_pubs_;
   std::vector<LocalMap::ConstPtr> published_maps_;
   ros::Publisher sensors_pub_, particles_pub_, markers_pub_;
-  ros::ServiceServer save_srv_, reset_srv_;
+  ros::ServiceServer save_srv_, reset_srv_, refine_srv_;
   ros::Timer state_timer_, tf_timer_;
   MapSharingParams mp_;
   std::vector<SensorConfig> sensors_;
@@ -85,6 +93,14 @@ class SensorPoseNode {
   std::string robot_pose_topic_, trajectory_topic_;
   double robot_max_range_ = 5.0, tf_rate_ = 10.0, state_rate_ = 2.0;
   bool save_on_shutdown_ = true;
+  bool refine_on_save_ = true;
+  bool resend_static_ = false;
+  std::string odom_frame_;
+  int max_keyframes_ = 20000;
+  KeyframeRecorder keyframes_;
+  std::map<double, Pose2> keyframe_poses_;  ///< robot in the map per keyframe (SLAM's latest)
+  bool has_keyframe_ = false;
+  Pose2 last_keyframe_;
   std::vector<bool> static_sent_;
   std::vector<Pose2> static_pose_;
   std::vector<ros::Time> last_sensor_scan_;

@@ -6,6 +6,7 @@
 #include <std_msgs/Header.h>
 #include <visualization_msgs/Marker.h>
 
+#include <Eigen/Core>
 #include <string>
 #include <vector>
 
@@ -18,6 +19,12 @@ namespace viz {
 /** \brief A circle of \a range around \a pose (the sensor's monitoring area), blue. */
 visualization_msgs::Marker monitoringRange(const std_msgs::Header& h, int id, const Pose2& pose,
                                            double range);
+/** \brief The 3-sigma ellipse of a pose covariance's x-y block (LINE_STRIP), orange; red when
+ * \a unobservable. A degenerate covariance (a direction the view does not constrain) is drawn
+ * capped at \a max_axis metres. */
+visualization_msgs::Marker covarianceEllipse(const std_msgs::Header& h, int id, const Pose2& pose,
+                                             const Eigen::Matrix3d& cov, bool unobservable,
+                                             double max_axis = 3.0);
 /** \brief The sensor's frame name and state above it. */
 visualization_msgs::Marker label(const std_msgs::Header& h, int id, const Pose2& pose,
                                  const std::string& text);

@@ -15,6 +15,7 @@
 #include "ispace_mapshare/core/grid_map.h"
 #include "ispace_mapshare/core/laser_scan.h"
 #include "ispace_mapshare/slam/distance_field.h"
+#include "ispace_mapshare/refine/joint_refinement.h"
 #include "ispace_mapshare/slam/improved_proposal.h"
 
 namespace mrpt::obs {
@@ -68,6 +69,15 @@ class SlamEngine {
   size_t bestParticle() const;
   /** \brief The best particle's occupancy grid. */
   GridMap map() const;
+  /** \brief One scan to draw into a map (renderMap()). */
+  struct RenderScan {
+    Pose2 pose;                          ///< base_link in the map
+    Pose2 laser_on_base;
+    const LaserScan2D* scan = nullptr;
+  };
+  /** \brief An occupancy grid drawn from \a scans at their poses, with the ini's grid options
+   * (resolution, insertion): the map of a refined trajectory. */
+  GridMap renderMap(const std::vector<RenderScan>& scans) const;
   /** \brief Pose of base_link for every processed scan, along the *current* best particle's
    * path (call at the end for the trajectory that matches the final map). */
   std::vector<std::pair<double, Pose2>> trajectory() const;
@@ -77,6 +87,9 @@ class SlamEngine {
   /** \brief Whether the ini contains the plugin map (the term is live). */
   bool hasDistributedSensorsMap() const { return has_plugin_map_; }
   const SlamEngineParams& params() const { return p_; }
+  /** \brief The final joint refinement's parameters: the ini's [JointRefinement], with the
+   * odometry noise of its [MotionModel]. */
+  const JointRefineParams& refineParams() const { return refine_; }
 
  private:
   /** One RBPF step with the improved proposal (ini section [ImprovedProposal]) when the robot
@@ -101,6 +114,7 @@ class SlamEngine {
   struct Impl;
   std::unique_ptr<Impl> impl_;
   SlamEngineParams p_;
+  JointRefineParams refine_;
   std::vector<ScanRecord> scans_;
   std::vector<Pose2> kf_odom_;  ///< odometry at each RBPF step
   int keyframes_ = 0;

@@ -8,6 +8,7 @@
 #include <tf2_msgs/TFMessage.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
@@ -20,6 +21,7 @@
 #include "ispace_mapshare/eval/evaluation.h"
 #include "ispace_mapshare/io/calibration.h"
 #include "ispace_mapshare/io/map_io.h"
+#include "ispace_mapshare/refine/sharing_refinement.h"
 #include "ispace_mapshare/slam/mrpt_map_registry.h"
 #include "ispace_mapshare/slam/slam_engine.h"
 #include "ispace_mapshare/ros/conversions.h"
@@ -40,6 +42,7 @@ const char* kUsage =
     "  --scan-topic T                   robot LaserScan topic (default /scan)\n"
     "  --odom-frame F --base-frame F    TF frames (default odom, base_link)\n"
     "  --max-range M                    robot laser range used (default 5.0 m)\n"
+    "  --no-refine                      skip the final joint refinement (keyframes + sensors)\n"
     "  --no-figures                     skip the PNG figures\n"
     "  --quiet                          no progress output\n"
     "A bag without sensors (or --sensors with an empty list) just runs SLAM.\n";
@@ -99,6 +102,8 @@ bool parseReplayArgs(int argc, char** argv, ReplayOptions& o) {
         o.seed = static_cast<uint64_t>(r.integer(0, std::numeric_limits<int32_t>::max()));
       } else if (a == "--max-range") {
         o.robot_max_range = r.real(0.05, 1000.0);
+      } else if (a == "--no-refine") {
+        o.refine = false;
       } else if (a == "--no-figures") {
         o.figures = false;
       } else if (a == "--quiet") {
@@ -174,6 +179,9 @@ class Replay {
   size_t withReturns() const { return with_returns_; }
   const ReplayTiming& timing() const { return timing_; }
   ReplayTiming& timing() { return timing_; }
+  const KeyframeRecorder& keyframes() const { return recorder_; }
+  /** \brief The robot scan of every keyframe, in order (to draw the refined map). */
+  const std::vector<RobotScan>& keyframeScans() const { return keyframe_scans_; }
   /** \brief Dropped robot scans by reason, for the summary. */
   const std::map<std::string, size_t>& drops() const { return drops_; }
 
@@ -222,7 +230,11 @@ class Replay {
         last_stamp_ = stamp;
         with_returns_ += !rs.points_in_base.empty();
         const auto t0 = std::chrono::steady_clock::now();
-        robotStep(rs, &slam_, sharing_.termSensors(), &sharing_);
+        const RobotStepResult step = robotStep(rs, &slam_, sharing_.termSensors(), &sharing_);
+        if (step.slam_ran) {  // an RBPF step: a keyframe of the final refinement
+          recorder_.add(stamp, rs.base_in_fixed, rs.points_in_base);
+          keyframe_scans_.push_back(std::move(rs));
+        }
         timing_.scan_ms.push_back(std::chrono::duration<double, std::milli>(
                                       std::chrono::steady_clock::now() - t0)
                                       .count());
@@ -243,14 +255,15 @@ class Replay {
   static constexpr double kGapWarning = 5.0;  ///< s between robot scans that is worth a word
   std::map<std::string, size_t> drops_;
   ReplayTiming timing_;
+  KeyframeRecorder recorder_;
+  std::vector<RobotScan> keyframe_scans_;
 };
 
 /** \brief Writes calibration, trajectory, map, report.json, figures and report.md. */
-void writeOutputs(const ReplayOptions& o, const SlamEngine& slam, const MapSharing& sharing,
+void writeOutputs(const ReplayOptions& o, const GridMap& map, const MapSharing& sharing,
                   const ReplayReport& rep, const std::vector<TimedPose>& traj,
                   const std::vector<TimedPose>& truth_traj) {
   std::map<double, Pose2> by_stamp(traj.begin(), traj.end());
-  const GridMap map = slam.map();
   saveCalibrationYaml(o.out_dir + "/calibration.yaml", rep.calibration);
   writeFileAtomic(o.out_dir + "/trajectory.tum", toTum(traj));
   if (!map.empty()) saveMapServerMap(map, o.out_dir + "/map");
@@ -280,6 +293,52 @@ void writeOutputs(const ReplayOptions& o, const SlamEngine& slam, const MapShari
     }
   }
   writeFileAtomic(o.out_dir + "/report.md", reportMarkdown(rep, figs));
+}
+
+RefinementSummary summarise(const SharingRefinement& ref, const std::vector<TimedPose>& traj,
+                            const std::vector<TimedPose>& truth_traj) {
+  RefinementSummary f;
+  f.ran = ref.ran;
+  f.skipped = ref.skipped;
+  if (!ref.ran) return f;
+  const JointRefineResult& r = ref.result;
+  f.seconds = r.seconds + (ref.has_without ? ref.without_sensors.seconds : 0.0);
+  f.keyframes = r.keyframes.size();
+  f.scan_pairs = r.scan_pairs;
+  f.loop_pairs = r.loop_pairs;
+  f.rejected_pairs = r.rejected_pairs;
+  f.slam_before = trajectoryError(traj, truth_traj);
+  f.has_without = ref.has_without;
+  if (ref.has_without) f.slam_without = trajectoryError(ref.trajectory_without, truth_traj);
+  for (const RefinedSensor& s : r.sensors) {
+    RefinementSummary::Sensor o;
+    o.id = s.id;
+    o.before = s.before;
+    o.after = s.pose;
+    o.refined = s.refined;
+    o.observable = s.observable;
+    o.residuals = s.residuals;
+    o.keyframes = s.keyframes;
+    o.rms = s.rms;
+    o.weak_std_xy = s.weak_std_xy;
+    o.weak_direction = s.weak_direction;
+    o.yaw_std = s.yaw_std;
+    f.sensors.push_back(o);
+  }
+  return f;
+}
+
+/** The global map drawn again from the keyframe scans at their refined poses. */
+GridMap renderRefinedMap(const SlamEngine& slam, const std::vector<RobotScan>& scans,
+                         const SharingRefinement& ref) {
+  std::vector<SlamEngine::RenderScan> rs;
+  for (const RobotScan& s : scans) {
+    const auto it = std::lower_bound(ref.kf_stamps.begin(), ref.kf_stamps.end(), s.scan.stamp);
+    if (it == ref.kf_stamps.end() || *it != s.scan.stamp) continue;
+    rs.push_back({ref.result.keyframes[static_cast<size_t>(it - ref.kf_stamps.begin())],
+                  s.laser_on_base, &s.scan});
+  }
+  return slam.renderMap(rs);
 }
 
 ReplayReport makeReport(const ReplayOptions& o, const SlamEngine& slam, const MapSharing& sharing,
@@ -399,7 +458,26 @@ int runReplay(const ReplayOptions& o) {
     return true;
   });
 
-  ReplayReport rep = makeReport(o, *slam, sharing, traj, truth, truth_traj);
+  // The joint refinement (keyframes + sensors), then the map of the refined trajectory.
+  RefinementSummary refinement;
+  std::vector<std::pair<double, Pose2>> final_traj = traj;
+  GridMap map = slam->map();
+  if (o.refine && o.mode != MapSharingMode::kNone) {
+    const SharingRefinement ref = refineSharing(sharing, replay.keyframes().keyframes(), traj,
+                                                slam->refineParams(), !truth_traj.empty());
+    refinement = summarise(ref, traj, truth_traj);
+    if (ref.ran) {
+      final_traj = ref.trajectory;
+      map = renderRefinedMap(*slam, replay.keyframeScans(), ref);
+    } else {
+      std::cerr << "mapshare_replay: joint refinement not run: " << ref.skipped << "\n";
+    }
+  } else {
+    refinement.skipped = o.refine ? "mode none (the plain FastSLAM baseline)" : "--no-refine";
+  }
+
+  ReplayReport rep = makeReport(o, *slam, sharing, final_traj, truth, truth_traj);
+  rep.refinement = refinement;
   rep.interrupted = g_interrupted != 0;
   if (rep.interrupted)
     std::cerr << "mapshare_replay: interrupted: writing the results of what was read so far\n";
@@ -409,7 +487,7 @@ int runReplay(const ReplayOptions& o) {
   rep.timing.bag_s = std::max(0.0, bag_end - bag_begin);
   warnUnusedSensors(sharing);
   try {
-    writeOutputs(o, *slam, sharing, rep, traj, truth_traj);
+    writeOutputs(o, map, sharing, rep, final_traj, truth_traj);
   } catch (const std::exception& e) {
     std::cerr << "mapshare_replay: cannot write results to '" << o.out_dir << "': " << e.what()
               << "\n";

@@ -20,6 +20,7 @@ struct ReplayOptions {
   std::string tf_topic = "/tf", tf_static_topic = "/tf_static";
   std::string odom_frame = "odom", base_frame = "base_link", laser_frame = "laser";
   double robot_max_range = 5.0;
+  bool refine = true;  ///< the joint refinement at the end (modes proposed and count_only)
   bool figures = true;
   bool quiet = false;
 };
