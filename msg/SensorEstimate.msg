@@ -3,6 +3,7 @@ uint8 UNSEEN=0      # the robot has not been in this sensor's monitoring area ye
 uint8 TRACKING=1    # comparisons are running, the estimate is still moving
 uint8 CONVERGED=2   # the particle spread is below the convergence thresholds
 uint8 UNOBSERVABLE=3  # the joint refinement found a direction the sensor's view does not constrain
+uint8 INCONSISTENT=4  # the robot's scans fall where the sensor saw free space: a wrong estimate
 
 int32 id
 string frame_id                             # the sensor's own frame (e.g. sensor_0)

@@ -260,7 +260,7 @@ Calibration MapSharing::calibration(const std::string& frame_id) const {
     e.state = seen ? s.status.estimate.state : SensorState::kUnseen;
     if (seen && s.status.refined) {
       e.covariance = s.status.refined_covariance;
-      e.state = s.status.observable ? SensorState::kConverged : SensorState::kUnobservable;
+      e.state = s.status.refined_state;
     }
     c.sensors.push_back(e);
   }
@@ -268,13 +268,13 @@ Calibration MapSharing::calibration(const std::string& frame_id) const {
 }
 
 void MapSharing::applyRefinement(size_t i, const Pose2& pose, const Eigen::Matrix3d& covariance,
-                                 bool observable) {
+                                 SensorState state) {
   SensorStatus& st = sensors_.at(i).status;
   st.final_pose = st.live_pose = pose;
   st.has_live_pose = true;
   st.refined = true;
   st.refined_covariance = covariance;
-  st.observable = observable;
+  st.refined_state = state;
 }
 
 void MapSharing::resetSensor(size_t i) {

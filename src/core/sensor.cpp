@@ -12,13 +12,15 @@ const char* toString(SensorState s) {
       return "converged";
     case SensorState::kUnobservable:
       return "unobservable";
+    case SensorState::kInconsistent:
+      return "inconsistent";
   }
   return "unknown";
 }
 
 bool parseSensorState(const std::string& s, SensorState& out) {
   for (SensorState st : {SensorState::kUnseen, SensorState::kTracking, SensorState::kConverged,
-                         SensorState::kUnobservable}) {
+                         SensorState::kUnobservable, SensorState::kInconsistent}) {
     if (s == toString(st)) {
       out = st;
       return true;

@@ -91,6 +91,7 @@ std::string refinementJson(const ReplayReport& r) {
     const auto& s = f.sensors[i];
     o << (i ? ", " : "") << "{\"id\": " << s.id << ", \"refined\": " << (s.refined ? "true" : "false")
       << ", \"observable\": " << (s.observable ? "true" : "false")
+      << ", \"consistent\": " << (s.consistent ? "true" : "false") << ", \"conflicts\": " << s.conflicts
       << ", \"residuals\": " << s.residuals << ", \"keyframes\": " << s.keyframes
       << ", \"rms_m\": " << num(s.rms) << ", \"weak_std_xy_m\": " << num(s.weak_std_xy)
       << ", \"weak_direction_deg\": " << num(rad2deg(s.weak_direction))
@@ -358,7 +359,7 @@ std::string refinementMarkdown(const ReplayReport& r) {
     o << "| refined with the sensors | " << r.slam.ate_rmse << " | " << r.slam.final_xy << " |\n\n";
   }
   o << "| sensor | error before xy (m) / yaw (deg) | error after | residuals | RMS (m) | weakest "
-       "std (m) along (deg) | yaw std (deg) | observable |\n|---|---|---|---|---|---|---|---|\n";
+       "std (m) along (deg) | yaw std (deg) | conflicts | verdict |\n|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& s : f.sensors) {
     o << "| " << s.id << " | ";
     const auto t = r.truth.find(s.id);
@@ -371,8 +372,12 @@ std::string refinementMarkdown(const ReplayReport& r) {
     }
     o << " | " << s.residuals << " | " << std::setprecision(4) << s.rms << " | " << s.weak_std_xy
       << " along " << std::setprecision(0) << rad2deg(s.weak_direction) << " | "
-      << std::setprecision(3) << rad2deg(s.yaw_std) << " | "
-      << (!s.refined ? "not refined" : s.observable ? "yes" : "**no**") << " |\n";
+      << std::setprecision(3) << rad2deg(s.yaw_std) << " | " << s.conflicts << " | "
+      << (!s.refined        ? "not refined"
+          : !s.consistent   ? "**inconsistent** (robot points in its free space)"
+          : !s.observable   ? "**unobservable**"
+                            : "converged")
+      << " |\n";
   }
   o << "\n";
   return o.str();

@@ -337,6 +337,7 @@ class Refiner {
       };
       std::vector<C> corr;
       std::vector<char> seen(kfs_.size(), 0);
+      size_t conflicts = 0;
       for (size_t k = 0; k < kfs_.size(); ++k) {
         const Pose2 xk = toPose(x_[k]);
         if (std::hypot(xk.x - sp.x, xk.y - sp.y) > sen.range) continue;
@@ -345,7 +346,13 @@ class Refiner {
           const Point2& p = kfs_[k].scan[s];
           const Point2 q = t.transform(p);
           const StaticCell* c = sen.map->nearestStatic(q);
-          if (!c || dist2(c->centroid, q) > gate * gate) continue;
+          if (!c || dist2(c->centroid, q) > gate * gate) {
+            // A robot return where the sensor saw through: free space contradicts the pose.
+            const int cell = sen.map->cellIndex(q);
+            conflicts += cell >= 0 && sen.map->observed(cell) &&
+                         sen.map->logOdds(cell) < p_.free_log_odds && !c;
+            continue;
+          }
           if (!usable_[si][sen.map->staticSlot(c->index)]) continue;
           if (!sameSurface(rotate(t.yaw, targets_[k].normals[s]), c->normal, p_)) continue;
           corr.push_back({k, p, c->centroid, c->normal});
@@ -354,6 +361,8 @@ class Refiner {
       }
       out.keyframes = static_cast<size_t>(std::count(seen.begin(), seen.end(), 1));
       out.residuals = corr.size();
+      out.conflicts = conflicts;
+      out.consistent = out.conflictRatio() <= p_.max_conflict_ratio;
       if (static_cast<int>(corr.size()) < p_.min_sensor_points) continue;
       // A centroid is where the sensor's hits fell in its cell, not where the robot's point
       // fell: point-to-point residuals carry the cell's own spread.

@@ -56,7 +56,16 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   out.trajectory = correctTrajectory(traj, out.kf_stamps, out.kf_before, out.result.keyframes);
   for (size_t k = 0; k < sensors.size(); ++k) {
     const RefinedSensor& r = out.result.sensors[k];
-    if (r.refined) sharing.applyRefinement(out.sensor_index[k], r.pose, r.covariance, r.observable);
+    if (!r.refined) {  // nothing corresponds; the sensor's free space says it is wrong
+      if (!r.consistent && static_cast<int>(r.conflicts) >= p.min_sensor_points)
+        sharing.applyRefinement(out.sensor_index[k], r.before, cal.sensors[out.sensor_index[k]].covariance,
+                                SensorState::kInconsistent);
+      continue;
+    }
+    const SensorState st = !r.consistent   ? SensorState::kInconsistent
+                           : !r.observable ? SensorState::kUnobservable
+                                           : SensorState::kConverged;
+    sharing.applyRefinement(out.sensor_index[k], r.pose, r.covariance, st);
   }
   // With joint_rounds = 0 the sensors do not move the path: "without" is the same solution.
   if (also_without_sensors && !sensors.empty() && p.joint_rounds > 0) {

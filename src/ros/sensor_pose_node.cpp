@@ -301,7 +301,8 @@ void SensorPoseNode::publishVisualisation(const ros::TimerEvent&) {
                                                           : mp_.default_monitoring_range;
     markers.markers.push_back(viz::monitoringRange(h, e.id, e.pose, range));
     markers.markers.push_back(viz::covarianceEllipse(h, e.id, e.pose, e.covariance,
-                                                     e.state == SensorState::kUnobservable));
+                                                     e.state == SensorState::kUnobservable ||
+                                                         e.state == SensorState::kInconsistent));
     markers.markers.push_back(viz::label(h, e.id, e.pose, e.frame + " (" + toString(e.state) + ")"));
     const auto lm = sharing_->localMap(i);
     if (lm && !matched_cells_[i].empty())  // rviz flags empty lists
@@ -401,20 +402,21 @@ bool SensorPoseNode::refine(std::string& message) {
     message = "joint refinement not run: " + r.skipped;
     return false;
   }
-  int refined = 0, unobservable = 0;
+  int refined = 0, unobservable = 0, inconsistent = 0;
   for (const RefinedSensor& s : r.result.sensors) {
     refined += s.refined;
     unobservable += s.refined && !s.observable;
+    inconsistent += s.refined && !s.consistent;
   }
   resend_static_ = true;  // the refined sensors go out on /tf_static now, not at the next tick
   publishEstimates();    // (the timers stop with a bag's /clock)
   publishTf(ros::TimerEvent{});
-  char buf[200];
+  char buf[240];
   std::snprintf(buf, sizeof(buf),
                 "joint refinement: %zu keyframes, %zu scan pairs (%zu loop closures), %d sensors "
-                "refined (%d unobservable) in %.2f s",
+                "refined (%d unobservable, %d inconsistent) in %.2f s",
                 r.result.keyframes.size(), r.result.scan_pairs, r.result.loop_pairs, refined,
-                unobservable, r.result.seconds);
+                unobservable, inconsistent, r.result.seconds);
   message = buf;
   return true;
 }

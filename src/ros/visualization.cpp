@@ -41,12 +41,12 @@ visualization_msgs::Marker monitoringRange(const std_msgs::Header& h, int id, co
 }
 
 visualization_msgs::Marker covarianceEllipse(const std_msgs::Header& h, int id, const Pose2& pose,
-                                             const Eigen::Matrix3d& cov, bool unobservable,
+                                             const Eigen::Matrix3d& cov, bool untrusted,
                                              double max_axis) {
   auto m = base(h, "covariance", id, visualization_msgs::Marker::LINE_STRIP);
   m.scale.x = 0.02;
   m.color.r = 1.0;
-  m.color.g = unobservable ? 0.0 : 0.5;
+  m.color.g = untrusted ? 0.0 : 0.5;
   m.color.a = 0.9;
   const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(cov.topLeftCorner<2, 2>());
   const Eigen::Vector2d ev = es.eigenvalues().cwiseMax(0.0);

@@ -91,7 +91,7 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
        {"point_sigma", "sensor_point_sigma", "points_per_scan", "sensor_points_per_scan", "pair_distance", "max_pairs",
         "min_loop_index_gap", "min_pair_overlap", "solver_iterations", "joint_rounds",
         "max_normal_angle_deg",
-        "unobservable_std_xy", "unobservable_std_yaw_deg"}},
+        "unobservable_std_xy", "unobservable_std_yaw_deg", "free_log_odds", "max_conflict_ratio"}},
       {"MappingApplication_distributedSensorsMap_00_likelihoodOpts",
        {"slope_sigma_deg", "match_weight", "slope_miss_loglik", "decimation", "scale",
         "field_weight", "field_sigma"}}};
@@ -127,6 +127,8 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
   p.max_normal_angle =
       deg2rad(ini.read_double(sec, "max_normal_angle_deg", rad2deg(p.max_normal_angle)));
   p.unobservable_std_xy = ini.read_double(sec, "unobservable_std_xy", p.unobservable_std_xy);
+  p.free_log_odds = ini.read_double(sec, "free_log_odds", p.free_log_odds);
+  p.max_conflict_ratio = ini.read_double(sec, "max_conflict_ratio", p.max_conflict_ratio);
   p.unobservable_std_yaw =
       deg2rad(ini.read_double(sec, "unobservable_std_yaw_deg", rad2deg(p.unobservable_std_yaw)));
   if (!(p.point_sigma > 0) || p.points_per_scan < 1 || p.sensor_points_per_scan < 1 ||

@@ -66,6 +66,28 @@ TEST(JointRefinement, TwoKeyframesAndOneSensorRecovered) {
   }
 }
 
+TEST(JointRefinement, AWrongModeIsInconsistentNotConverged) {
+  // The sensor's filter settled 2 m and 90 deg off (a wrong mode): the refinement can only move
+  // it locally, and the robot's returns then fall where the sensor saw free space.
+  World2D w;
+  w.addPolyline({{0, 0}, {9, 0.5}, {8, 4}, {4, 5}, {0.5, 4.5}}, true);
+  const Pose2 sensor{7.0, 2.0, 3.0};
+  std::vector<RefineKeyframe> kfs;
+  for (int k = 0; k < 6; ++k) kfs.push_back(keyframe(w, {2.5 + 0.4 * k, 2.0 + 0.1 * k, 0.1 * k}, k));
+  RefineSensor s;
+  s.map = noiselessLocalMap(w, sensor);
+  s.range = 8.0;
+  s.pose = sensor;
+  const JointRefineResult good = refineJointly(kfs, {s});
+  ASSERT_TRUE(good.sensors[0].refined);
+  EXPECT_TRUE(good.sensors[0].consistent) << good.sensors[0].conflictRatio();
+  EXPECT_LT(good.sensors[0].conflictRatio(), 0.05);
+  s.pose = {sensor.x - 2.0, sensor.y + 0.5, sensor.yaw + kPi / 2};
+  const JointRefineResult bad = refineJointly(kfs, {s});
+  EXPECT_GT(poseError(bad.sensors[0].pose, sensor).xy, 0.5);  // still wrong
+  EXPECT_FALSE(bad.sensors[0].consistent) << bad.sensors[0].conflictRatio();
+}
+
 TEST(JointRefinement, CorridorSensorIsUnobservableAlongTheCorridor) {
   World2D w;  // 40 m of plain corridor, 2 m wide, along x
   w.addSegment({-20, 0}, {20, 0});

@@ -59,7 +59,7 @@ struct SensorStatus {
   /** After the joint refinement (applyRefinement()): its covariance and verdict. */
   bool refined = false;
   Eigen::Matrix3d refined_covariance = Eigen::Matrix3d::Zero();
-  bool observable = true;
+  SensorState refined_state = SensorState::kConverged;
   /** The paper's estimator: the filter estimate at the comparison with most matched cells. */
   Pose2 most_matched_pose;
   int most_matched_cells = -1;
@@ -100,11 +100,10 @@ class MapSharing {
    * hold in the saved map. */
   void finalize(const std::function<bool(double, Pose2&)>& pose_at);
 
-  /** \brief The result of the joint refinement for sensor \a i (after finalize()): the pose
-   * saved and published, its covariance, and whether its view constrains every direction
-   * (state unobservable otherwise). */
+  /** \brief The result of the joint refinement for sensor \a i: the pose saved and published,
+   * its covariance and its state (converged, unobservable or inconsistent). */
   void applyRefinement(size_t i, const Pose2& pose, const Eigen::Matrix3d& covariance,
-                       bool observable);
+                       SensorState state);
   /** \brief Monitoring range of sensor \a i (m): configured, or the default. */
   double monitoringRange(size_t i) const { return sensors_.at(i).range; }
 

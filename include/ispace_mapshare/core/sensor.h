@@ -20,10 +20,17 @@
 
 namespace ispace_mapshare {
 
-/** \brief Where a sensor's estimate stands (numbering as in SensorEstimate.msg). kUnobservable:
- * the joint refinement found a direction its view does not constrain (two parallel walls only);
- * the pose along it is not to be trusted. */
-enum class SensorState : uint8_t { kUnseen = 0, kTracking = 1, kConverged = 2, kUnobservable = 3 };
+/** \brief Where a sensor's estimate stands (numbering as in SensorEstimate.msg). After the joint
+ * refinement: kUnobservable, a direction its view does not constrain (two parallel walls only),
+ * the pose along it is not to be trusted; kInconsistent, the robot's scans fall in space the
+ * sensor saw as free (a wrong mode of its filter): the pose is not to be trusted at all. */
+enum class SensorState : uint8_t {
+  kUnseen = 0,
+  kTracking = 1,
+  kConverged = 2,
+  kUnobservable = 3,
+  kInconsistent = 4
+};
 const char* toString(SensorState s);
 /** \brief Parses a state name ("unseen", "tracking", "converged"). */
 bool parseSensorState(const std::string& s, SensorState& out);

@@ -47,7 +47,8 @@ struct RefinementSummary {
     int id = 0;
     Pose2 before, after;
     bool refined = false, observable = true;
-    size_t residuals = 0, keyframes = 0;
+    size_t residuals = 0, keyframes = 0, conflicts = 0;
+    bool consistent = true;
     double rms = 0.0, weak_std_xy = 0.0, weak_direction = 0.0, yaw_std = 0.0;
   };
   std::vector<Sensor> sensors;

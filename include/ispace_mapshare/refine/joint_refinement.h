@@ -73,6 +73,11 @@ struct JointRefineParams {
   int joint_rounds = 0;
   int threads = 2;
   int min_sensor_points = 30;    ///< a sensor with fewer corresponding points keeps its pose
+  /** A robot point that falls on a cell the sensor saw as free (log-odds below this, no static
+   * cell in reach) conflicts with the sensor's pose; above `max_conflict_ratio` of conflicts
+   * among conflicts + correspondences the pose is inconsistent (a wrong mode of its filter). */
+  double free_log_odds = -1.0;
+  double max_conflict_ratio = 0.25;
   double unobservable_std_xy = 0.05;           ///< (m) see the file comment
   double unobservable_std_yaw = deg2rad(1.0);  ///< (rad)
 };
@@ -90,6 +95,11 @@ struct RefinedSensor {
   double weak_direction = 0.0;   ///< that direction in the map frame (rad, in [0, pi))
   double yaw_std = 0.0;          ///< (rad)
   size_t residuals = 0;          ///< corresponding robot scan points
+  size_t conflicts = 0;          ///< robot points in the sensor's free space (see params)
+  bool consistent = true;        ///< conflictRatio() <= max_conflict_ratio
+  double conflictRatio() const {
+    return residuals + conflicts ? static_cast<double>(conflicts) / (residuals + conflicts) : 0.0;
+  }
   size_t keyframes = 0;          ///< keyframes that saw the sensor's local map
   double rms = 0.0;              ///< point-to-line RMS at the solution (m)
 };

@@ -20,10 +20,10 @@ namespace viz {
 visualization_msgs::Marker monitoringRange(const std_msgs::Header& h, int id, const Pose2& pose,
                                            double range);
 /** \brief The 3-sigma ellipse of a pose covariance's x-y block (LINE_STRIP), orange; red when
- * \a unobservable. A degenerate covariance (a direction the view does not constrain) is drawn
- * capped at \a max_axis metres. */
+ * \a untrusted (unobservable or inconsistent). A degenerate covariance (a direction the view does
+ * not constrain) is drawn capped at \a max_axis metres. */
 visualization_msgs::Marker covarianceEllipse(const std_msgs::Header& h, int id, const Pose2& pose,
-                                             const Eigen::Matrix3d& cov, bool unobservable,
+                                             const Eigen::Matrix3d& cov, bool untrusted,
                                              double max_axis = 3.0);
 /** \brief The sensor's frame name and state above it. */
 visualization_msgs::Marker label(const std_msgs::Header& h, int id, const Pose2& pose,

@@ -318,6 +318,8 @@ RefinementSummary summarise(const SharingRefinement& ref, const std::vector<Time
     o.refined = s.refined;
     o.observable = s.observable;
     o.residuals = s.residuals;
+    o.conflicts = s.conflicts;
+    o.consistent = s.consistent;
     o.keyframes = s.keyframes;
     o.rms = s.rms;
     o.weak_std_xy = s.weak_std_xy;
