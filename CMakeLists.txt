@@ -21,6 +21,7 @@ find_package(mrpt-maps REQUIRED)
 find_package(mrpt-slam REQUIRED)
 find_package(mrpt-ros1bridge REQUIRED)
 find_package(Ceres 2 REQUIRED)
+find_package(ZLIB REQUIRED)
 
 add_message_files(FILES LocalMapData.msg SensorEstimate.msg SensorEstimateArray.msg)
 add_service_files(FILES ResetSensor.srv)
@@ -54,13 +55,14 @@ add_library(ispace_mapshare_core
   src/core/slope_comparison.cpp)
 target_include_directories(ispace_mapshare_core PUBLIC include ${EIGEN3_INCLUDE_DIR})
 
-# src/io: YAML (sensors, calibration), grids and trajectories on disk.
+# src/io: YAML (sensors, calibration), grids, trajectories and CARMEN logs on disk.
 add_library(ispace_mapshare_io
   src/io/calibration.cpp
+  src/io/carmen_log.cpp
   src/io/map_io.cpp
   src/io/trajectory_io.cpp
   src/io/yaml_util.cpp)
-target_link_libraries(ispace_mapshare_io PUBLIC ispace_mapshare_core yaml-cpp)
+target_link_libraries(ispace_mapshare_io PUBLIC ispace_mapshare_core yaml-cpp PRIVATE ZLIB::ZLIB)
 
 # src/sim: worlds, scenarios, ray casting (tests, benchmarks, mapshare_simulate; not the nodes).
 add_library(ispace_mapshare_sim src/sim/scenario.cpp src/sim/world.cpp)
@@ -68,7 +70,7 @@ target_link_libraries(ispace_mapshare_sim PUBLIC ispace_mapshare_io PRIVATE open
 target_include_directories(ispace_mapshare_sim SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 # src/eval: errors against ground truth, reports and figures (OpenCV).
-add_library(ispace_mapshare_eval src/eval/evaluation.cpp)
+add_library(ispace_mapshare_eval src/eval/evaluation.cpp src/eval/trajectory_metrics.cpp)
 target_link_libraries(ispace_mapshare_eval PUBLIC ispace_mapshare_io
   PRIVATE opencv_core opencv_imgproc opencv_imgcodecs)
 target_include_directories(ispace_mapshare_eval SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
@@ -108,7 +110,8 @@ target_compile_definitions(ispace_mapshare_ros PRIVATE ISPACE_MAPSHARE_SHARE_DIR
 add_dependencies(ispace_mapshare_ros ${PROJECT_NAME}_generate_messages_cpp)
 
 # src/ros/tools: the offline tools (replay, simulate).
-add_library(ispace_mapshare_tools src/ros/tools/args.cpp src/ros/tools/replay_tool.cpp
+add_library(ispace_mapshare_tools src/ros/tools/args.cpp src/ros/tools/bag_writer.cpp
+  src/ros/tools/eval_tool.cpp src/ros/tools/import_tool.cpp src/ros/tools/replay_tool.cpp
   src/ros/tools/simulate_tool.cpp)
 target_link_libraries(ispace_mapshare_tools PUBLIC ispace_mapshare_ros ispace_mapshare_sim ispace_mapshare_eval)
 target_compile_definitions(ispace_mapshare_tools PRIVATE ISPACE_MAPSHARE_SHARE_DIR="${PROJECT_SOURCE_DIR}")
@@ -121,14 +124,14 @@ endforeach()
 set_target_properties(local_map_node_exe PROPERTIES OUTPUT_NAME local_map_node)
 set_target_properties(sensor_pose_node_exe PROPERTIES OUTPUT_NAME sensor_pose_node)
 set_target_properties(slam_node_exe PROPERTIES OUTPUT_NAME mapshare_slam_node)
-foreach(tool replay simulate)
+foreach(tool eval import replay simulate)
   add_executable(mapshare_${tool} src/nodes/${tool}_main.cpp)
   target_link_libraries(mapshare_${tool} ispace_mapshare_tools)
 endforeach()
 
 install(TARGETS ispace_mapshare_core ispace_mapshare_io ispace_mapshare_sim ispace_mapshare_eval
-  ispace_mapshare_mrpt_plugin ispace_mapshare_slam ispace_mapshare_ros ispace_mapshare_tools
-  mapshare_simulate mapshare_replay
+  ispace_mapshare_mrpt_plugin ispace_mapshare_slam ispace_mapshare_refine ispace_mapshare_ros
+  ispace_mapshare_tools mapshare_simulate mapshare_replay mapshare_import mapshare_eval
   local_map_node_exe sensor_pose_node_exe slam_node_exe
   ARCHIVE DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
   LIBRARY DESTINATION ${CATKIN_PACKAGE_LIB_DESTINATION}
@@ -155,11 +158,11 @@ if(CATKIN_ENABLE_TESTING)
     test/core/test_slope_comparison.cpp)
   target_link_libraries(test_core ispace_mapshare_core ispace_mapshare_test_fixtures gtest_main)
 
-  catkin_add_gtest(test_io test/io/test_calibration.cpp test/io/test_map_io.cpp)
+  catkin_add_gtest(test_io test/io/test_calibration.cpp test/io/test_carmen_log.cpp test/io/test_map_io.cpp)
   target_compile_definitions(test_io PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   target_link_libraries(test_io ispace_mapshare_io gtest_main)
 
-  catkin_add_gtest(test_eval test/eval/test_evaluation.cpp)
+  catkin_add_gtest(test_eval test/eval/test_evaluation.cpp test/eval/test_trajectory_metrics.cpp)
   target_link_libraries(test_eval ispace_mapshare_eval gtest_main)
 
   catkin_add_gtest(test_sim test/sim/test_scenario.cpp)

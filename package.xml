@@ -34,6 +34,7 @@
   <depend>libopencv-dev</depend>
   <depend>yaml-cpp</depend>
   <depend>libceres-dev</depend>
+  <depend>zlib</depend>
 
   <exec_depend>rviz</exec_depend>
 

@@ -20,6 +20,9 @@
 #include "ispace_mapshare/io/calibration.h"
 #include "ispace_mapshare/ros/tools/args.h"
 #include "ispace_mapshare/ros/tools/replay_tool.h"
+#include "ispace_mapshare/io/trajectory_io.h"
+#include "ispace_mapshare/ros/tools/eval_tool.h"
+#include "ispace_mapshare/ros/tools/import_tool.h"
 #include "ispace_mapshare/ros/tools/simulate_tool.h"
 
 using namespace ispace_mapshare;
@@ -174,7 +177,9 @@ TEST_F(Replay, BadScansAreDroppedAloneAndLateStaticsUsedFromTheStart) {
   EXPECT_EQ(scansUsed(rep), clean) << rep;
   const Calibration c = loadCalibrationYaml(kDir + "/bad/calibration.yaml");
   for (const auto& e : c.sensors)
-    if (e.id == 1) EXPECT_EQ(e.state, SensorState::kUnseen) << "scans in a wrong frame were used";
+    if (e.id == 1) {
+      EXPECT_EQ(e.state, SensorState::kUnseen) << "scans in a wrong frame were used";
+    }
 }
 
 TEST_F(Replay, ARunThatUsesNoScanFails) {
@@ -226,4 +231,60 @@ TEST_F(Replay, TheTermWithoutItsMapTypeInTheIniIsAnError) {
   EXPECT_NE(run(kDir + "/sim/scenario.bag", "no_term", {"--config", ini}), EXIT_SUCCESS);
   EXPECT_EQ(run(kDir + "/sim/scenario.bag", "no_term_none", {"--config", ini, "--mode", "none"}),
             EXIT_SUCCESS);
+}
+
+namespace {
+int tool(int (*fn)(int, char**), std::vector<std::string> words) {
+  words.insert(words.begin(), "tool");
+  std::vector<char*> argv;
+  for (auto& w : words) argv.push_back(&w[0]);
+  return fn(static_cast<int>(argv.size()), argv.data());
+}
+}  // namespace
+
+// A real recording end to end: 40 scans of the Intel lab (SICK LMS, 180 deg) imported from the
+// CARMEN log, replayed at 20 m range, scored against the log's corrected trajectory.
+TEST(RealLog, ImportReplayEvaluate) {
+  const std::string dir = kDir + "_intel";
+  ASSERT_EQ(std::system(("rm -rf " + dir).c_str()), 0);
+  const std::string log =
+      std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/test/fixtures/carmen/intel_excerpt.log.gz";
+  ASSERT_EQ(tool(runImportTool, {"--carmen", log, "--out", dir + "/bag", "--seed", "3",
+                                 "--corrected", "yes"}),
+            EXIT_SUCCESS);
+  const auto gt = loadTum(dir + "/bag/ground_truth.tum");
+  EXPECT_EQ(loadTum(dir + "/bag/odometry.tum").size(), 40u);
+  ASSERT_EQ(gt.size(), 40u);
+  EXPECT_NEAR(gt.front().second.x, 0.0, 1e-9);  // in the frame of the first pose
+  // The synthesised odometry drifts; the bag has the package's layout.
+  rosbag::Bag bag(dir + "/bag/log.bag", rosbag::bagmode::Read);
+  rosbag::View scans(bag, rosbag::TopicQuery("/scan"));
+  EXPECT_EQ(scans.size(), 40u);
+  bag.close();
+  ReplayOptions o;
+  ASSERT_TRUE(parse({"--bag", dir + "/bag/log.bag", "--out", dir + "/rep", "--max-range", "20",
+                     "--ground-truth-trajectory", dir + "/bag/ground_truth.tum", "--no-figures",
+                     "--quiet"},
+                    o));
+  ASSERT_EQ(runReplay(o), EXIT_SUCCESS);
+  ASSERT_EQ(tool(runEvalTool, {"--trajectory", dir + "/rep/trajectory.tum", "--ground-truth",
+                               dir + "/bag/ground_truth.tum", "--json", dir + "/eval.json"}),
+            EXIT_SUCCESS);
+  const std::string j = readFile(dir + "/eval.json");
+  const auto num = [&j](const std::string& key) {
+    const auto k = j.find("\"" + key + "\": ");
+    return k == std::string::npos ? -1.0 : std::stod(j.substr(k + key.size() + 4));
+  };
+  // 40 scans, 27 m of the lab: the SLAM stays within decimetres of the corrected trajectory.
+  EXPECT_GE(num("matched"), 39.0);
+  EXPECT_LT(num("ate_rmse_m"), 0.15) << j;
+  EXPECT_LT(num("relations_rot_deg"), 2.0) << j;
+  // Bad input: a malformed log is an error naming its line; a missing one fails.
+  const std::string bad = dir + "/bad.log";
+  writeFileAtomic(bad, "FLASER 3 1 2 3\n");
+  EXPECT_EQ(tool(runImportTool, {"--carmen", bad, "--out", dir + "/bad"}), EXIT_FAILURE);
+  EXPECT_EQ(tool(runEvalTool, {"--trajectory", dir + "/rep/trajectory.tum", "--ground-truth",
+                               bad}),
+            EXIT_FAILURE);
+  std::system(("rm -rf " + dir).c_str());
 }

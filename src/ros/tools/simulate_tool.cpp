@@ -22,6 +22,7 @@
 #include "ispace_mapshare/ros/conversions.h"
 #include "ispace_mapshare/ros/robot_step.h"
 #include "ispace_mapshare/ros/tools/args.h"
+#include "ispace_mapshare/ros/tools/bag_writer.h"
 
 namespace ispace_mapshare {
 
@@ -144,17 +145,6 @@ ScenarioConfig buildScenario(const SimulateOptions& o) {
   return cfg;
 }
 
-void writeTf(rosbag::Bag& bag, const std::string& topic, const ros::Time& stamp,
-             const std::string& parent, const std::string& child, const Pose2& pose) {
-  tf2_msgs::TFMessage m;
-  geometry_msgs::TransformStamped t;
-  t.header.stamp = stamp;
-  t.header.frame_id = parent;
-  t.child_frame_id = child;
-  t.transform = ros_conv::toTransformMsg(pose);
-  m.transforms.push_back(t);
-  bag.write(topic, stamp, m);
-}
 
 /** Simulates into \a bag (the layout of a real Pioneer + Hokuyo recording); returns the
  * ground-truth trajectory. */

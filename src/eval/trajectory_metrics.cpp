@@ -1,0 +1,143 @@
+#include "ispace_mapshare/eval/trajectory_metrics.h"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include "ispace_mapshare/io/calibration.h"
+
+namespace ispace_mapshare {
+
+std::vector<Relation> loadRelations(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw ConfigError(path, "file", "cannot open");
+  std::vector<Relation> out;
+  std::string line;
+  for (int n = 1; std::getline(in, line); ++n) {
+    const auto hash = line.find('#');
+    if (hash != std::string::npos) line.resize(hash);
+    std::istringstream ss(line);
+    std::string first;
+    if (!(ss >> first)) continue;  // blank
+    std::istringstream all(line);
+    double v[8];
+    int k = 0;
+    while (k < 8 && all >> v[k]) ++k;
+    std::string rest;
+    if (k != 8 || (all >> rest) || !std::all_of(v, v + 8, [](double x) { return std::isfinite(x); }))
+      throw ConfigError(path, "line " + std::to_string(n),
+                        "expected 't1 t2 x y z roll pitch yaw' (8 finite numbers), got '" + line + "'");
+    out.push_back({v[0], v[1], {v[2], v[3], wrapAngle(v[7])}});
+  }
+  return out;
+}
+
+namespace {
+/** The truth pose nearest to \a t within \a tol (truth sorted by stamp), or nullptr. */
+const TimedPose* nearest(const std::vector<TimedPose>& truth, double t, double tol) {
+  auto it = std::lower_bound(truth.begin(), truth.end(), t,
+                             [](const TimedPose& a, double v) { return a.first < v; });
+  const TimedPose* best = nullptr;
+  if (it != truth.end() && std::fabs(it->first - t) <= tol) best = &*it;
+  if (it != truth.begin() && std::fabs(std::prev(it)->first - t) <= tol &&
+      (!best || std::fabs(std::prev(it)->first - t) < std::fabs(best->first - t)))
+    best = &*std::prev(it);
+  return best;
+}
+
+std::vector<TimedPose> sorted(std::vector<TimedPose> v) {
+  std::sort(v.begin(), v.end(), [](const TimedPose& a, const TimedPose& b) { return a.first < b.first; });
+  return v;
+}
+}  // namespace
+
+AteResult absoluteTrajectoryError(const std::vector<TimedPose>& est,
+                                  const std::vector<TimedPose>& truth_in, double tol) {
+  const std::vector<TimedPose> truth = sorted(truth_in);
+  std::vector<std::pair<Point2, Point2>> pairs;  // (estimate, truth)
+  AteResult r;
+  double se = 0.0;
+  for (const auto& [t, p] : est) {
+    const TimedPose* g = nearest(truth, t, tol);
+    if (!g) continue;
+    pairs.push_back({{p.x, p.y}, {g->second.x, g->second.y}});
+    const double d2 = dist2(pairs.back().first, pairs.back().second);
+    se += d2;
+    r.max = std::max(r.max, std::sqrt(d2));
+  }
+  r.matched = pairs.size();
+  if (pairs.empty()) return r;
+  r.rmse = std::sqrt(se / pairs.size());
+  // Closed-form SE(2) alignment (Umeyama without scale): rotation from the cross-covariance.
+  Point2 me{0, 0}, mg{0, 0};
+  for (const auto& [e, g] : pairs) me.x += e.x, me.y += e.y, mg.x += g.x, mg.y += g.y;
+  me.x /= pairs.size(), me.y /= pairs.size(), mg.x /= pairs.size(), mg.y /= pairs.size();
+  double sxx = 0, sxy = 0;  // sum of dot and cross products of centred pairs
+  for (const auto& [e, g] : pairs) {
+    const double ex = e.x - me.x, ey = e.y - me.y, gx = g.x - mg.x, gy = g.y - mg.y;
+    sxx += ex * gx + ey * gy;
+    sxy += ex * gy - ey * gx;
+  }
+  const double th = std::atan2(sxy, sxx), c = std::cos(th), s = std::sin(th);
+  double sa = 0.0;
+  for (const auto& [e, g] : pairs) {
+    const double ex = e.x - me.x, ey = e.y - me.y;
+    const Point2 a{mg.x + c * ex - s * ey, mg.y + s * ex + c * ey};
+    sa += dist2(a, g);
+  }
+  r.aligned_rmse = std::sqrt(sa / pairs.size());
+  return r;
+}
+
+RelationsResult relationsError(const std::vector<TimedPose>& est_in, const std::vector<Relation>& rel,
+                               double tol) {
+  const std::vector<TimedPose> est = sorted(est_in);
+  RelationsResult r;
+  r.total = rel.size();
+  std::vector<double> te, re;
+  for (const Relation& x : rel) {
+    const TimedPose* a = nearest(est, x.t1, tol);
+    const TimedPose* b = nearest(est, x.t2, tol);
+    if (!a || !b) continue;
+    const Pose2 d = a->second.inverse().compose(b->second);
+    const Pose2 e = x.delta.inverse().compose(d);
+    te.push_back(std::hypot(e.x, e.y));
+    re.push_back(rad2deg(std::fabs(wrapAngle(e.yaw))));
+  }
+  r.used = te.size();
+  if (te.empty()) return r;
+  auto stats = [](const std::vector<double>& v, double& mean, double& sd, double& sq) {
+    double s = 0, s2 = 0;
+    for (double x : v) s += x, s2 += x * x;
+    mean = s / v.size();
+    sq = s2 / v.size();
+    sd = std::sqrt(std::max(0.0, sq - mean * mean));
+  };
+  stats(te, r.trans_mean, r.trans_std, r.trans_sq_mean);
+  stats(re, r.rot_mean, r.rot_std, r.rot_sq_mean);
+  return r;
+}
+
+std::vector<Relation> relationsFromTrajectory(const std::vector<TimedPose>& truth_in, size_t step,
+                                              size_t random_pairs, uint64_t seed) {
+  const std::vector<TimedPose> truth = sorted(truth_in);
+  std::vector<Relation> out;
+  if (truth.size() < 2) return out;
+  auto add = [&](size_t i, size_t j) {
+    out.push_back({truth[i].first, truth[j].first, truth[i].second.inverse().compose(truth[j].second)});
+  };
+  for (size_t i = 0; step > 0 && i + step < truth.size(); i += step) add(i, i + step);
+  std::mt19937_64 rng(seed);
+  std::uniform_int_distribution<size_t> u(0, truth.size() - 1);
+  for (size_t k = 0; k < random_pairs; ++k) {
+    size_t i = u(rng), j = u(rng);
+    if (i == j) continue;
+    if (i > j) std::swap(i, j);
+    add(i, j);
+  }
+  return out;
+}
+
+}  // namespace ispace_mapshare

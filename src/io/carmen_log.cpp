@@ -1,0 +1,143 @@
+#include "ispace_mapshare/io/carmen_log.h"
+
+#include <zlib.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <sstream>
+
+#include "ispace_mapshare/io/calibration.h"
+
+namespace ispace_mapshare {
+
+bool CarmenLog::odometryEqualsLaserPose() const {
+  if (scans.empty()) return false;
+  for (const auto& s : scans)
+    if (s.has_laser_offset || s.robot_pose.x != s.laser_pose.x || s.robot_pose.y != s.laser_pose.y ||
+        s.robot_pose.yaw != s.laser_pose.yaw)
+      return false;
+  return true;
+}
+
+namespace {
+
+/** Whitespace-separated words of one line, read as numbers on demand with the line's context. */
+class Fields {
+ public:
+  Fields(const std::string& line, const std::string& where) : where_(where) {
+    std::istringstream ss(line);
+    for (std::string w; ss >> w;) w_.push_back(w);
+  }
+  size_t size() const { return w_.size(); }
+  const std::string& word(size_t i) const { return w_.at(i); }
+  double number(size_t i) const {
+    if (i >= w_.size()) throw ConfigError(where_, w_[0], "too few fields (" + std::to_string(w_.size()) + ")");
+    char* end = nullptr;
+    const double v = std::strtod(w_[i].c_str(), &end);
+    if (end == w_[i].c_str() || *end != '\0' || !std::isfinite(v))
+      throw ConfigError(where_, w_[0], "field " + std::to_string(i) + " '" + w_[i] + "' is not a finite number");
+    return v;
+  }
+  size_t count(size_t i, size_t max) const {
+    const double v = number(i);
+    if (v < 0 || v > static_cast<double>(max) || v != std::floor(v))
+      throw ConfigError(where_, w_[0], "field " + std::to_string(i) + " '" + w_[i] + "' is not a count in 0.." + std::to_string(max));
+    return static_cast<size_t>(v);
+  }
+  const std::string& where() const { return where_; }
+
+ private:
+  std::string where_;
+  std::vector<std::string> w_;
+};
+
+Pose2 pose(const Fields& f, size_t i) { return {f.number(i), f.number(i + 1), wrapAngle(f.number(i + 2))}; }
+
+void parseFlaser(const Fields& f, CarmenLog& log, std::vector<size_t>& pending_angles) {
+  const size_t n = f.count(1, 100000);
+  if (f.size() < 2 + n + 7) throw ConfigError(f.where(), "FLASER", "expected " + std::to_string(2 + n + 7) + " fields, got " + std::to_string(f.size()));
+  CarmenScan s;
+  for (size_t k = 0; k < n; ++k) s.ranges.push_back(static_cast<float>(f.number(2 + k)));
+  s.laser_pose = pose(f, 2 + n);
+  s.robot_pose = pose(f, 5 + n);
+  s.stamp = f.number(8 + n);
+  pending_angles.push_back(log.scans.size());  // angles once every PARAM is known
+  log.scans.push_back(std::move(s));
+}
+
+void parseRobotLaser(const Fields& f, CarmenLog& log) {
+  // ROBOTLASER1 type start_angle fov resolution max_range accuracy remission_mode n r... m rem...
+  //   laser_pose(3) robot_pose(3) tv rv forward_safety side_safety turn_axis ts host logger_ts
+  const size_t n = f.count(8, 100000);
+  const size_t m = f.count(9 + n, 100000);
+  const size_t p = 10 + n + m;
+  if (f.size() < p + 12) throw ConfigError(f.where(), "ROBOTLASER1", "expected " + std::to_string(p + 12) + " fields, got " + std::to_string(f.size()));
+  CarmenScan s;
+  s.angle_min = f.number(2);
+  s.angle_increment = f.number(4);
+  s.max_range = f.number(5);
+  for (size_t k = 0; k < n; ++k) s.ranges.push_back(static_cast<float>(f.number(9 + k)));
+  s.laser_pose = pose(f, p);
+  s.robot_pose = pose(f, p + 3);
+  s.stamp = f.number(p + 11);
+  s.has_laser_offset = true;
+  log.scans.push_back(std::move(s));
+}
+
+}  // namespace
+
+CarmenLog parseCarmenLog(const std::string& text, const std::string& name) {
+  CarmenLog log;
+  std::vector<size_t> flaser;
+  std::istringstream in(text);
+  std::string line;
+  for (size_t no = 1; std::getline(in, line); ++no) {
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line.empty() || line[0] == '#') continue;
+    const Fields f(line, name + ":" + std::to_string(no));
+    if (f.size() == 0) continue;
+    const std::string& type = f.word(0);
+    if (type == "FLASER") {
+      parseFlaser(f, log, flaser);
+    } else if (type == "ROBOTLASER1") {
+      parseRobotLaser(f, log);
+    } else if (type == "ODOM") {
+      if (f.size() < 8) throw ConfigError(f.where(), "ODOM", "expected 'x y theta tv rv accel timestamp', got " + std::to_string(f.size()) + " fields");
+      log.odometry.push_back({f.number(7), pose(f, 1)});
+    } else if (type == "PARAM") {
+      if (f.size() < 3) throw ConfigError(f.where(), "PARAM", "expected 'PARAM name value'");
+      const std::string& key = f.word(1);
+      if (key == "robot_frontlaser_offset") log.frontlaser_offset = f.number(2);
+      if (key == "laser_front_laser_fov") log.fov = deg2rad(f.number(2));
+      if (key == "laser_front_laser_resolution" || key == "laser_frontlaser_resolution")
+        log.resolution = deg2rad(f.number(2));
+    } else {
+      ++log.skipped_lines;
+    }
+  }
+  for (size_t i : flaser) {
+    CarmenScan& s = log.scans[i];
+    const size_t n = s.ranges.size();
+    const double fov = log.fov > 0 ? log.fov
+                       : log.resolution > 0 ? log.resolution * static_cast<double>(n % 2 ? n - 1 : n)
+                                            : kPi;
+    s.angle_increment = n > 1 ? fov / static_cast<double>(n % 2 ? n - 1 : n) : 0.0;
+    s.angle_min = -0.5 * fov;
+  }
+  return log;
+}
+
+CarmenLog readCarmenLog(const std::string& path) {
+  gzFile gz = gzopen(path.c_str(), "rb");  // reads plain files as they are, too
+  if (!gz) throw ConfigError(path, "file", "cannot open");
+  std::string text;
+  char buf[1 << 16];
+  int got;
+  while ((got = gzread(gz, buf, sizeof(buf))) > 0) text.append(buf, static_cast<size_t>(got));
+  const bool bad = got < 0;
+  gzclose(gz);
+  if (bad) throw ConfigError(path, "file", "read error (a truncated gzip file?)");
+  return parseCarmenLog(text, path);
+}
+
+}  // namespace ispace_mapshare

@@ -1,0 +1,97 @@
+#include "ispace_mapshare/ros/tools/eval_tool.h"
+
+#include <cstdio>
+#include <iostream>
+#include <limits>
+
+#include "ispace_mapshare/eval/trajectory_metrics.h"
+#include "ispace_mapshare/io/calibration.h"
+#include "ispace_mapshare/ros/tools/args.h"
+
+namespace ispace_mapshare {
+
+namespace {
+const char* kUsage =
+    "usage: mapshare_eval --trajectory T.tum (--ground-truth G.tum | --relations R) [options]\n"
+    "  --tolerance S       stamps match within S seconds (default 0.05)\n"
+    "  --json FILE         also write the figures as JSON\n"
+    "With --ground-truth: ATE (unaligned: both start at the map origin; and after the best SE(2)\n"
+    "alignment) and the relations metric on relations drawn from the truth (every pose with the\n"
+    "next 10, plus 2000 random pairs, seed 1). With --relations: the metric on that file's\n"
+    "relations ('t1 t2 x y z roll pitch yaw' per line). Exit 1 when nothing could be matched.\n";
+}  // namespace
+
+int runEvalTool(int argc, char** argv) {
+  std::string traj_file, gt_file, rel_file, json_file;
+  double tol = 0.05;
+  args::ArgReader r(argc, argv);
+  try {
+    while (r.next()) {
+      const std::string a = r.option();
+      if (a == "-h" || a == "--help") {
+        std::cout << kUsage;
+        return EXIT_SUCCESS;
+      }
+      if (a == "--trajectory") traj_file = r.value();
+      else if (a == "--ground-truth") gt_file = r.value();
+      else if (a == "--relations") rel_file = r.value();
+      else if (a == "--json") json_file = r.value();
+      else if (a == "--tolerance") tol = r.real(1e-6, 10.0);
+      else throw args::ArgError("unknown argument '" + a + "'");
+    }
+    if (traj_file.empty() || (gt_file.empty() == rel_file.empty()))
+      throw args::ArgError("--trajectory and one of --ground-truth / --relations are required");
+  } catch (const args::ArgError& e) {
+    std::cerr << "mapshare_eval: " << e.what() << "\n" << kUsage;
+    return EXIT_FAILURE;
+  }
+  try {
+    const std::vector<TimedPose> est = loadTum(traj_file);
+    std::string json = "{";
+    std::vector<Relation> rel;
+    if (!gt_file.empty()) {
+      const std::vector<TimedPose> gt = loadTum(gt_file);
+      const AteResult a = absoluteTrajectoryError(est, gt, tol);
+      if (a.matched == 0)
+        throw ConfigError(traj_file, "stamps", "no pose within " + std::to_string(tol) +
+                                                   " s of a ground-truth pose in " + gt_file);
+      std::printf("ATE RMSE %.4f m (SE(2)-aligned %.4f m), max %.4f m, %zu poses\n", a.rmse,
+                  a.aligned_rmse, a.max, a.matched);
+      char b[200];
+      std::snprintf(b, sizeof(b), "\"ate_rmse_m\": %.6f, \"ate_aligned_rmse_m\": %.6f, \"ate_max_m\": %.6f, \"matched\": %zu, ",
+                    a.rmse, a.aligned_rmse, a.max, a.matched);
+      json += b;
+      std::vector<Relation> near;
+      for (size_t step = 1; step <= 10; ++step) {
+        const auto s = relationsFromTrajectory(gt, step, 0);
+        near.insert(near.end(), s.begin(), s.end());
+      }
+      rel = relationsFromTrajectory(gt, 0, 2000, 1);
+      rel.insert(rel.end(), near.begin(), near.end());
+    } else {
+      rel = loadRelations(rel_file);
+    }
+    const RelationsResult m = relationsError(est, rel, tol);
+    if (m.used == 0)
+      throw ConfigError(traj_file, "stamps", "no relation has both its stamps on the trajectory");
+    std::printf("relations: %.4f +- %.4f m, %.3f +- %.3f deg (%zu of %zu relations, %.0f %%)\n",
+                m.trans_mean, m.trans_std, m.rot_mean, m.rot_std, m.used, m.total,
+                100 * m.coverage());
+    char b[400];
+    std::snprintf(b, sizeof(b),
+                  "\"relations_trans_m\": %.6f, \"relations_trans_std_m\": %.6f, "
+                  "\"relations_rot_deg\": %.6f, \"relations_rot_std_deg\": %.6f, "
+                  "\"relations_trans_sq_m2\": %.8f, \"relations_rot_sq_deg2\": %.6f, "
+                  "\"relations_used\": %zu, \"relations_total\": %zu}\n",
+                  m.trans_mean, m.trans_std, m.rot_mean, m.rot_std, m.trans_sq_mean, m.rot_sq_mean,
+                  m.used, m.total);
+    json += b;
+    if (!json_file.empty()) writeFileAtomic(json_file, json);
+  } catch (const std::exception& e) {
+    std::cerr << "mapshare_eval: " << e.what() << "\n";
+    return EXIT_FAILURE;
+  }
+  return EXIT_SUCCESS;
+}
+
+}  // namespace ispace_mapshare
