@@ -3,6 +3,7 @@
 
   scripts/bench        -> bench/results.json + BENCHMARKS.md (with bench/slam.md when present)
   scripts/bench slam   -> bench/slam.md + .json: the robot SLAM, improved proposal vs MRPT's step
+  scripts/bench refine -> bench/refine.md + .json: the joint refinement, before / after, 50 seeds
   scripts/experiments  -> bench/experiments.md (+ .json)
 
 Every figure comes from the replay's own report.json (wall time measured inside the process,
@@ -158,9 +159,10 @@ def write_benchmarks_md(r):
           "## Scaling with particles (paper scenario, seed 1)", "", "| particles | real-time factor | wall s | scan p99 ms | ATE m |", "|---|---|---|---|---|"]
     for x in r["scaling_particles"]:
         L.append("| %d | %.1fx | %.1f | %.1f | %.3f |" % (x["particles"], x["realtime_factor"], x["wall_s"], x["scan_ms_p99"], x["ate_rmse_m"]))
-    slam_md = os.path.join(HERE, "bench", "slam.md")
-    if os.path.exists(slam_md):  # written by `scripts/bench slam`
-        L += [""] + open(slam_md).read().rstrip().split("\n")
+    for extra in ("refine.md", "slam.md", "reallogs.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
+        path = os.path.join(HERE, "bench", extra)
+        if os.path.exists(path):
+            L += [""] + open(path).read().rstrip().split("\n")
     with open(os.path.join(HERE, "BENCHMARKS.md"), "w") as f:
         f.write("\n".join(L) + "\n")
 
@@ -217,6 +219,140 @@ def slam(args):
     print("\n".join(L))
 
 
+def refine(args):
+    """The joint refinement on the paper scenario: the same bags as the accuracy benchmark (guesses
+    up to 1.5 m / 15 deg), defaults, two replays at a time (the machine has 2 cores)."""
+    from concurrent.futures import ThreadPoolExecutor
+    tmp = os.path.join(HERE, "bench", "tmp")
+    os.makedirs(tmp, exist_ok=True)
+
+    def one(seed):
+        sim = simulate(os.path.join(tmp, "acc_%d" % seed), seed, ["--scenario", SCENARIO, "--guess-error", "1.5,15"])
+        rep = replay(sim, os.path.join(tmp, "ref_%d_rep" % seed), "proposed", seed)
+        f = rep["refinement"]
+        after = sensor_errors(rep)
+        before = [(x["error_before"]["xy_m"], x["error_before"]["yaw_deg"]) for x in f.get("sensors", []) if "error_before" in x]
+        row = {"seed": seed, "ran": f["ran"], "before": before, "after": after,
+               "ate_before": f["slam_before"]["ate_rmse_m"] if f["ran"] else rep["slam"]["ate_rmse_m"],
+               "ate_after": rep["slam"]["ate_rmse_m"], "seconds": f.get("seconds", 0.0),
+               "wall_s": rep["timing"]["wall_s"], "bag_s": rep["timing"]["bag_s"],
+               "unobservable": sum(1 for x in f.get("sensors", []) if x["refined"] and not x["observable"]),
+               "states": [x["state"] for x in rep["sensors"]]}
+        print("refine seed %d: sensors %s -> %s, ATE %.3f -> %.3f, %.2f s" % (
+            seed, " ".join("%.3f" % e[0] for e in before), " ".join("%.3f" % e[0] for e in after),
+            row["ate_before"], row["ate_after"], row["seconds"]), flush=True)
+        return row
+
+    with ThreadPoolExecutor(max_workers=2) as ex:
+        rows = list(ex.map(one, range(1, args.seeds + 1)))
+
+    def pct(v, q):
+        v = sorted(v)
+        return v[int(q * (len(v) - 1))] if v else float("nan")
+    b = [e for r in rows for e in r["before"]]
+    a = [e for r in rows for e in r["after"]]
+    within = lambda es, xy, yaw: sum(1 for r in rows if r["after"] and all(e[0] < xy and e[1] < yaw for e in es(r)))
+    runs_02 = within(lambda r: r["after"], 0.02, 0.3)
+    runs_03 = within(lambda r: r["after"], 0.03, 0.5)
+    runs_05 = within(lambda r: r["after"], 0.05, 0.5)
+    gross = sum(1 for e in a if e[0] > 0.2)
+    pairs = [(e, st) for r in rows for e, st in zip(r["after"], r["states"])]
+    wrong_conv = sum(1 for e, st in pairs if e[0] > 0.2 and st == "converged")
+    incons = sum(1 for e, st in pairs if st == "inconsistent")
+    incons_bad = sum(1 for e, st in pairs if st == "inconsistent" and e[0] > 0.2)
+    frac = [r["seconds"] / r["wall_s"] for r in rows if r["wall_s"] > 0]
+    n = len(rows)
+    L = ["## Joint refinement (`scripts/bench refine`, %s)" % time.strftime("%Y-%m-%d %H:%M"), "",
+         "Paper scenario, %d seeds, initial guesses up to 1.5 m / 15 deg, defaults (`mapshare_replay` refines at the end)." % n,
+         "Before = the filters' final estimates (what the tables above measure); after = the refined poses.", "",
+         "| figure | before | after | target |", "|---|---|---|---|",
+         "| sensor position error, median / p90 / max | %.3f / %.3f / %.3f m | %.3f / %.3f / %.3f m | - |" % (
+             med([e[0] for e in b]), pct([e[0] for e in b], 0.9), max(e[0] for e in b), med([e[0] for e in a]), pct([e[0] for e in a], 0.9), max(e[0] for e in a)),
+         "| sensor yaw error, median / p90 / max | %.2f / %.2f / %.2f deg | %.2f / %.2f / %.2f deg | - |" % (
+             med([e[1] for e in b]), pct([e[1] for e in b], 0.9), max(e[1] for e in b), med([e[1] for e in a]), pct([e[1] for e in a], 0.9), max(e[1] for e in a)),
+         "| runs with every sensor within 0.02 m and 0.3 deg | - | %.0f %% | >= 95 %% |" % (100.0 * runs_02 / n),
+         "| runs with every sensor within 0.03 m and 0.5 deg | - | %.0f %% | - |" % (100.0 * runs_03 / n),
+         "| runs with every sensor within 0.05 m and 0.5 deg | - | %.0f %% | - |" % (100.0 * runs_05 / n),
+         "| gross failures (a sensor > 0.2 m off) | %d | %d | 0 |" % (sum(1 for e in b if e[0] > 0.2), gross),
+         "| ... of which reported converged (a wrong converged) | - | %d | 0 |" % wrong_conv,
+         "| sensors flagged inconsistent (robot points in their free space) / of them truly > 0.2 m off | - | %d / %d | - |" % (incons, incons_bad),
+         "| robot ATE RMSE, median / max | %.3f / %.3f m | %.3f / %.3f m | median <= 0.02 m |" % (
+             med([r["ate_before"] for r in rows]), max(r["ate_before"] for r in rows), med([r["ate_after"] for r in rows]), max(r["ate_after"] for r in rows)),
+         "| sensors flagged unobservable | - | %d of %d | - |" % (sum(r["unobservable"] for r in rows), len(a)),
+         "| refinement time, median / max (share of the replay's wall time, median) | - | %.2f / %.2f s (%.0f %%) | <= 10 %% |" % (
+             med([r["seconds"] for r in rows]), max(r["seconds"] for r in rows), 100 * med(frac)),
+         "",
+         "Claim B (the sensors improve the robot's path) is not measured here: by default (`joint_rounds = 0`) the sensors",
+         "are fitted to the refined path and do not move it; with `joint_rounds = 2` they did, and made it no better",
+         "(seeds 1-6: ATE lower than without the sensors in 1 of 6, worst sensor 0.015-0.042 m instead of 0.010-0.025 m)."]
+    with open(os.path.join(HERE, "bench", "refine.md"), "w") as f:
+        f.write("\n".join(L) + "\n")
+    with open(os.path.join(HERE, "bench", "refine.json"), "w") as f:
+        json.dump(rows, f, indent=1)
+    res_json = os.path.join(HERE, "bench", "results.json")
+    if os.path.exists(res_json):  # BENCHMARKS.md again, with this section
+        write_benchmarks_md(json.load(open(res_json)))
+    print("\n".join(L))
+
+
+def reallogs(args):
+    """Real recordings: every CARMEN log in --logs (e.g. acschaefer/ple data/carmen/*-corrected.log.gz),
+    imported with a synthesised drifting odometry (seed 1), replayed with the defaults and --max-range 30,
+    scored with mapshare_eval against the corrected trajectory (ATE and relations drawn from it).
+    MIT CSAIL logs are skipped: they are kept for an independent check."""
+    tmp = os.path.join(HERE, "bench", "tmp", "logs")
+    os.makedirs(tmp, exist_ok=True)
+    rows = []
+    for f in sorted(os.listdir(args.logs)):
+        if not (f.endswith(".log") or f.endswith(".log.gz") or f.endswith(".clf")):
+            continue
+        if "csail" in f.lower() or "mit" in f.lower():
+            print("skipping %s (kept for an independent check)" % f)
+            continue
+        name = f.split(".")[0]
+        d = os.path.join(tmp, name)
+        run([os.path.join(BIN, "mapshare_import"), "--carmen", os.path.join(args.logs, f), "--out", d, "--seed", "1"])
+        rep_dir = d + "/rep"
+        rss = run([os.path.join(BIN, "mapshare_replay"), "--bag", d + "/log.bag", "--out", rep_dir, "--quiet", "--no-figures",
+                   "--max-range", str(args.max_range), "--ground-truth-trajectory", d + "/ground_truth.tum"])
+        rep = json.load(open(rep_dir + "/report.json"))
+        ev = {}
+        for what, traj in (("slam", rep_dir + "/trajectory.tum"), ("odometry", d + "/odometry.tum")):
+            run([os.path.join(BIN, "mapshare_eval"), "--trajectory", traj, "--ground-truth", d + "/ground_truth.tum",
+                 "--tolerance", "0.001", "--json", d + "/eval_%s.json" % what])
+            ev[what] = json.load(open(d + "/eval_%s.json" % what))
+        f_ = rep["refinement"]
+        rows.append({"log": name, "scans": rep["timing"]["scans"], "bag_s": rep["timing"]["bag_s"],
+                     "rt": rep["timing"]["realtime_factor"], "rss_mib": rss / 1024.0, "eval": ev,
+                     "ate_before_refine": f_["slam_before"]["ate_rmse_m"] if f_.get("ran") else None})
+        print("%s: ATE %.3f m (odometry %.3f), relations %.3f m / %.2f deg, %.1fx real time" % (
+            name, ev["slam"]["ate_rmse_m"], ev["odometry"]["ate_rmse_m"], ev["slam"]["relations_trans_m"],
+            ev["slam"]["relations_rot_deg"], rows[-1]["rt"]), flush=True)
+    L = ["## Real recordings (`scripts/bench reallogs --logs DIR`, %s)" % time.strftime("%Y-%m-%d %H:%M"), "",
+         "CARMEN logs of the SLAM benchmarks (github.com/acschaefer/ple, data/carmen/*-corrected.log.gz), imported by",
+         "`mapshare_import` with a synthesised drifting odometry (1.5 % scale, 0.8 deg/m, seed 1: their own odometry is",
+         "not in these files), replayed with the defaults and `--max-range %g`, scored by `mapshare_eval` against the" % args.max_range,
+         "corrected trajectory. The relations are drawn from that trajectory (each pose with the next 10 + 2000 random",
+         "pairs), not the published relations files, so the figures are not comparable with published tables.", "",
+         "| log | scans | ATE m (aligned) | relations m | relations deg | odometry alone: ATE m / relations m, deg | ATE before refinement m | real-time | peak MiB |",
+         "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        s_, o_ = r["eval"]["slam"], r["eval"]["odometry"]
+        L.append("| %s | %d | %.3f (%.3f) | %.3f +- %.3f | %.2f +- %.2f | %.3f / %.3f, %.2f | %s | %.1fx | %.0f |" % (
+            r["log"], r["scans"], s_["ate_rmse_m"], s_["ate_aligned_rmse_m"], s_["relations_trans_m"], s_["relations_trans_std_m"],
+            s_["relations_rot_deg"], s_["relations_rot_std_deg"], o_["ate_rmse_m"], o_["relations_trans_m"], o_["relations_rot_deg"],
+            "%.3f" % r["ate_before_refine"] if r["ate_before_refine"] is not None else "-", r["rt"], r["rss_mib"]))
+    L += ["", "Target (SLAM issue): relations <= 0.05 m and <= 1.0 deg on each log."]
+    with open(os.path.join(HERE, "bench", "reallogs.md"), "w") as f:
+        f.write("\n".join(L) + "\n")
+    with open(os.path.join(HERE, "bench", "reallogs.json"), "w") as f:
+        json.dump(rows, f, indent=1)
+    res_json = os.path.join(HERE, "bench", "results.json")
+    if os.path.exists(res_json):
+        write_benchmarks_md(json.load(open(res_json)))
+    print("\n".join(L))
+
+
 def experiments(args):
     tmp = os.path.join(HERE, "bench", "tmp")
     os.makedirs(tmp, exist_ok=True)
@@ -255,7 +391,9 @@ def experiments(args):
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("what", choices=["bench", "slam", "experiments"])
+    ap.add_argument("what", choices=["bench", "slam", "refine", "reallogs", "experiments"])
+    ap.add_argument("--logs", default=os.path.join(HERE, "bench", "logs"), help="folder of CARMEN logs (reallogs)")
+    ap.add_argument("--max-range", type=float, default=30.0, help="robot laser range used on real logs")
     ap.add_argument("--building-seeds", type=int, default=5)
     ap.add_argument("--seeds", type=int, default=None)
     ap.add_argument("--overhead-seeds", type=int, default=10)
@@ -263,5 +401,5 @@ if __name__ == "__main__":
     ap.add_argument("--particle-counts", type=int, nargs="+", default=[30, 100, 300])
     a = ap.parse_args()
     if a.seeds is None:
-        a.seeds = {"bench": 50, "slam": 10, "experiments": 20}[a.what]
-    {"bench": bench, "slam": slam, "experiments": experiments}[a.what](a)
+        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 0, "experiments": 20}[a.what]
+    {"bench": bench, "slam": slam, "refine": refine, "reallogs": reallogs, "experiments": experiments}[a.what](a)
