@@ -130,6 +130,7 @@ def write_benchmarks_md(r):
          "Written by `scripts/bench` on %s (%s); raw figures in `bench/results.json`. Targets from the" % (r["date"], r["machine"]),
          "replay issue; every number below is measured, met or not.", "",
          "## Accuracy on the paper scenario (%d seeds, initial guesses %s)" % (a["seeds"], a["guess_error"]), "",
+         "The sensor filters' estimates, before the final joint refinement (its before / after is the section below).", "",
          "| figure | measured | target |", "|---|---|---|",
          "| sensor runs within 0.1 m and 1 deg | %.0f %% of %d | - |" % (100 * a["success_rate_0.1m_1deg"], a["sensor_runs"]),
          "| runs with every sensor within 0.03 m and 0.5 deg | %.0f %% | >= 95 %% |" % (100 * a["runs_all_sensors_within_0.03m_0.5deg"]),

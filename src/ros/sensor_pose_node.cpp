@@ -140,6 +140,12 @@ void SensorPoseNode::setRosInterfaces() {
   state_timer_ = nh_.createTimer(ros::Duration(1.0 / state_rate_),
                                  &SensorPoseNode::publishVisualisation, this);
   tf_timer_ = nh_.createTimer(ros::Duration(1.0 / tf_rate_), &SensorPoseNode::publishTf, this);
+  diag_ = std::make_unique<diagnostic_updater::Updater>(nh_, pnh_);
+  diag_->setHardwareID("ispace_mapshare");
+  diag_->add("fixed sensors", this, &SensorPoseNode::diagnose);
+  // Wall time: the diagnostics go on when a bag's /clock stops.
+  diag_timer_ = nh_.createWallTimer(ros::WallDuration(1.0),
+                                    [this](const ros::WallTimerEvent&) { diag_->update(); });
   ROS_INFO(
       "sensor_pose_node: %zu sensors from '%s', mode %s, comparison every %.2f m, local maps from "
       "%s, robot pose from %s, frames %s/%s, calibration to '%s'",
@@ -196,8 +202,10 @@ void SensorPoseNode::onRobotScan(const sensor_msgs::LaserScan& msg, const Pose2*
   if (prepareRobotScan(msg, *tf_, robot_in_map ? base_frame_ : map_frame_, base_frame_,
                        robot_max_range_, scan, why) != PrepareStatus::kOk) {
     ROS_WARN_THROTTLE(10.0, "sensor_pose_node: robot scan dropped: %s", why.c_str());
+    ++robot_scans_dropped_;
     return;
   }
+  ++robot_scans_used_;
   const Pose2 robot = robot_in_map ? *robot_in_map : scan.base_in_fixed;
   const RobotStepResult r = robotStep(scan, nullptr, {}, sharing_.get(), robot);
   recordKeyframe(scan, robot);
@@ -419,6 +427,31 @@ bool SensorPoseNode::refine(std::string& message) {
                 unobservable, inconsistent, r.result.seconds);
   message = buf;
   return true;
+}
+
+void SensorPoseNode::diagnose(diagnostic_updater::DiagnosticStatusWrapper& st) {
+  const ros::Time now = ros::Time::now();
+  const Calibration cal = sharing_->calibration(map_frame_);
+  int silent = 0, untrusted = 0;
+  for (size_t i = 0; i < cal.sensors.size(); ++i) {
+    const auto& e = cal.sensors[i];
+    const SensorStatus& s = sharing_->status(i);
+    const double age = last_sensor_scan_[i].isZero() ? -1.0 : (now - last_sensor_scan_[i]).toSec();
+    silent += age < 0.0 || age > 10.0;
+    untrusted += e.state == SensorState::kUnobservable || e.state == SensorState::kInconsistent;
+    st.addf(e.frame, "%s, %zu scans (%zu rejected), %zu comparisons, last scan %.1f s ago",
+            toString(e.state), s.scans, s.rejected_scans, s.comparisons.size(), age);
+  }
+  st.add("robot scans used", robot_scans_used_);
+  st.add("robot scans dropped", robot_scans_dropped_);
+  st.add("keyframes for ~refine", keyframes_.size());
+  if (untrusted > 0)
+    st.summaryf(diagnostic_msgs::DiagnosticStatus::WARN, "%d sensor(s) unobservable or inconsistent",
+                untrusted);
+  else if (silent > 0)
+    st.summaryf(diagnostic_msgs::DiagnosticStatus::WARN, "%d sensor(s) silent for 10 s", silent);
+  else
+    st.summary(diagnostic_msgs::DiagnosticStatus::OK, "calibrating");
 }
 
 bool SensorPoseNode::onRefine(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {

@@ -95,6 +95,7 @@ void SlamNode::setRosInterfaces() {
         10.0,
         "mapshare_slam_node: no transform %s <- %s at the scan's stamp (odometry?); scan dropped",
         odom_frame_.c_str(), m->header.frame_id.c_str());
+    ++drops_["no transform at the stamp"];
   });
   for (const auto& [id_, sh] : shared_) {
     const int id = id_;
@@ -119,6 +120,34 @@ void SlamNode::setRosInterfaces() {
                         scan_sub_->getTopic().c_str());
   });
   path_.header.frame_id = map_frame_;
+  diag_ = std::make_unique<diagnostic_updater::Updater>(nh_, pnh_);
+  diag_->setHardwareID("ispace_mapshare");
+  diag_->add("robot SLAM", this, &SlamNode::diagnose);
+  // Wall time: the diagnostics go on when a bag's /clock stops.
+  diag_timer_ = nh_.createWallTimer(ros::WallDuration(1.0),
+                                    [this](const ros::WallTimerEvent&) { diag_->update(); });
+}
+
+void SlamNode::diagnose(diagnostic_updater::DiagnosticStatusWrapper& st) {
+  const double since = last_scan_.isZero() ? -1.0 : (ros::Time::now() - last_scan_).toSec();
+  size_t dropped = 0;
+  for (const auto& [reason, n] : drops_) {
+    st.add("dropped: " + reason, n);
+    dropped += n;
+  }
+  st.add("scans used", used_);
+  st.add("scans dropped", dropped);
+  st.add("RBPF steps", slam_ ? slam_->keyframes() : 0);
+  st.add("seconds since the last scan", since);
+  st.add("scan topic", scan_sub_ ? scan_sub_->getTopic() : std::string());
+  if (used_ == 0)
+    st.summary(diagnostic_msgs::DiagnosticStatus::WARN, "no robot scan used yet");
+  else if (since > 5.0)
+    st.summary(diagnostic_msgs::DiagnosticStatus::WARN, "no usable robot scan for 5 s");
+  else if (dropped > used_ / 10)
+    st.summary(diagnostic_msgs::DiagnosticStatus::WARN, "more than 10 % of the robot scans dropped");
+  else
+    st.summary(diagnostic_msgs::DiagnosticStatus::OK, "mapping");
 }
 
 void SlamNode::onSensors(const SensorEstimateArray::ConstPtr& msg) {
@@ -163,15 +192,18 @@ void SlamNode::onScan(const sensor_msgs::LaserScan::ConstPtr& msg) {
   if (prepareRobotScan(*msg, *tf_, odom_frame_, base_frame_, max_range_, scan, why) !=
       PrepareStatus::kOk) {
     ROS_WARN_THROTTLE(10.0, "mapshare_slam_node: scan dropped: %s", why.c_str());
+    ++drops_[why.substr(0, why.find(':'))];
     return;
   }
   if (msg->header.stamp <= last_stamp_) {
     ROS_WARN_THROTTLE(10.0, "mapshare_slam_node: scan dropped: out of order (not after the "
                             "previous one)");
+    ++drops_["out of order"];
     return;
   }
   last_stamp_ = msg->header.stamp;
   last_scan_ = ros::Time::now();
+  ++used_;
   const RobotStepResult r = robotStep(scan, slam_.get(), termSensors(), nullptr);
   {
     std::lock_guard<std::mutex> lk(mutex_);

@@ -1,6 +1,7 @@
 // rostest: the nodes on the simulated paper bag. Asserts map -> sensor_i from TF near the ground
 // truth, /tf_static carrying every converged sensor, /map and map -> odom published, and
 // save_calibration writing a YAML that loads back to the same poses.
+#include <diagnostic_msgs/DiagnosticArray.h>
 #include <gtest/gtest.h>
 #include <nav_msgs/OccupancyGrid.h>
 #include <ros/ros.h>
@@ -66,6 +67,16 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
           if (m->header.frame_id == ns.substr(1) && !m->data.empty()) ++unit_maps[ns];
         }));
   }
+  // /diagnostics (diagnostic_updater, as amcl and urg_node): the last level of each node's status.
+  std::map<std::string, int> diag_level;
+  std::map<std::string, std::string> diag_message;
+  auto s4 = nh.subscribe<diagnostic_msgs::DiagnosticArray>(
+      "/diagnostics", 20, [&](const diagnostic_msgs::DiagnosticArray::ConstPtr& m) {
+        for (const auto& st : m->status) {
+          diag_level[st.name] = st.level;
+          diag_message[st.name] = st.message;
+        }
+      });
   auto s3 = nh.subscribe<nav_msgs::OccupancyGrid>(
       "/map", 1, [&](const nav_msgs::OccupancyGrid::ConstPtr& m) {
         f.have_map = m->info.width > 0 && !m->data.empty();
@@ -182,6 +193,18 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
     EXPECT_LT(e.yaw, refined_yaw) << frame;
     EXPECT_TRUE(f.static_children.count(frame)) << frame << " refined but not on /tf_static";
   }
+
+  // Both nodes report on /diagnostics: the SLAM node mapping (OK), the companion its sensors.
+  bool slam_diag = false, sensors_diag = false;
+  for (const auto& [name, level] : diag_level) {
+    if (name.find("robot SLAM") != std::string::npos) {
+      slam_diag = true;
+      EXPECT_EQ(level, diagnostic_msgs::DiagnosticStatus::OK) << name << ": " << diag_message[name];
+    }
+    sensors_diag |= name.find("fixed sensors") != std::string::npos;
+  }
+  EXPECT_TRUE(slam_diag) << "no 'robot SLAM' status on /diagnostics";
+  EXPECT_TRUE(sensors_diag) << "no 'fixed sensors' status on /diagnostics";
 
   // save_calibration (which refines again) writes a YAML that loads back to the poses on TF.
   std_srvs::Trigger srv;

@@ -202,6 +202,10 @@ TEST_F(Replay, ARunThatUsesNoScanFails) {
 TEST_F(Replay, AnInterruptedRunWritesWhatItProcessedAndSaysSo) {
   const std::string out = kDir + "/interrupted";
   const std::string bag = kDir + "/sim/scenario.bag", sensors = kDir + "/sim/sensors.yaml";
+  // What a run killed between files left there: a stale temporary file and an old manifest.
+  ASSERT_EQ(std::system(("mkdir -p " + out).c_str()), 0);
+  writeFileAtomic(out + "/calibration.yaml.tmp.AbC123", "half a file");
+  writeFileAtomic(out + "/manifest.json", "{\"complete\": true, \"files\": [{\"name\": \"old.png\"}]}");
   const pid_t pid = fork();
   ASSERT_GE(pid, 0);
   if (pid == 0) {
@@ -220,6 +224,12 @@ TEST_F(Replay, AnInterruptedRunWritesWhatItProcessedAndSaysSo) {
   EXPECT_GT(scansUsed(rep), 0u);
   EXPECT_NO_THROW(loadCalibrationYaml(out + "/calibration.yaml"));
   EXPECT_NE(readFile(out + "/trajectory.tum").find(" "), std::string::npos);
+  // A new manifest, written last, lists this run's files; the stale temporary file is gone.
+  const std::string manifest = readFile(out + "/manifest.json");
+  EXPECT_NE(manifest.find("\"interrupted\": true"), std::string::npos) << manifest;
+  EXPECT_NE(manifest.find("\"calibration.yaml\""), std::string::npos) << manifest;
+  EXPECT_EQ(manifest.find("old.png"), std::string::npos) << manifest;
+  EXPECT_NE(::access((out + "/calibration.yaml.tmp.AbC123").c_str(), F_OK), 0);
 }
 
 TEST_F(Replay, TheTermWithoutItsMapTypeInTheIniIsAnError) {

@@ -10,6 +10,7 @@
  */
 #pragma once
 
+#include <diagnostic_updater/diagnostic_updater.h>
 #include <geometry_msgs/PoseWithCovarianceStamped.h>
 #include <message_filters/subscriber.h>
 #include <message_filters/time_synchronizer.h>
@@ -63,6 +64,9 @@ class SensorPoseNode {
   bool onSave(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
   bool onReset(ResetSensor::Request& req, ResetSensor::Response& res);
   bool onRefine(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
+  /** /diagnostics: per sensor its state, scans used and rejected, seconds since its last scan;
+   * robot scans used and dropped. */
+  void diagnose(diagnostic_updater::DiagnosticStatusWrapper& st);
   /** Keeps the robot scan as a keyframe of the joint refinement when the robot moved enough. */
   void recordKeyframe(const RobotScan& scan, const Pose2& robot);
   /** The joint refinement over the keyframes so far; re-broadcasts the sensors on success. */
@@ -86,6 +90,9 @@ class SensorPoseNode {
   ros::Publisher sensors_pub_, particles_pub_, markers_pub_;
   ros::ServiceServer save_srv_, reset_srv_, refine_srv_;
   ros::Timer state_timer_, tf_timer_;
+  ros::WallTimer diag_timer_;
+  std::unique_ptr<diagnostic_updater::Updater> diag_;
+  size_t robot_scans_used_ = 0, robot_scans_dropped_ = 0;
   MapSharingParams mp_;
   std::vector<SensorConfig> sensors_;
   std::unique_ptr<MapSharing> sharing_;

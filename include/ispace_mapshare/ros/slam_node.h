@@ -8,6 +8,7 @@
 #include <message_filters/subscriber.h>
 #include <nav_msgs/OccupancyGrid.h>
 #include <nav_msgs/Path.h>
+#include <diagnostic_updater/diagnostic_updater.h>
 #include <ros/ros.h>
 #include <sensor_msgs/LaserScan.h>
 #include <std_srvs/Trigger.h>
@@ -50,6 +51,8 @@ class SlamNode {
   void publishMap(const ros::TimerEvent&);
   void publishTf(const ros::TimerEvent&);
   bool onSaveMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
+  /** /diagnostics: scans used and dropped (by reason), RBPF steps, time since the last scan. */
+  void diagnose(diagnostic_updater::DiagnosticStatusWrapper& st);
 
   ros::NodeHandle nh_, pnh_;
   std::unique_ptr<tf2_ros::Buffer> tf_;
@@ -62,6 +65,10 @@ class SlamNode {
   ros::Publisher map_pub_, meta_pub_, pose_pub_, cloud_pub_, path_pub_, trajectory_pub_;
   ros::ServiceServer save_srv_;
   ros::Timer map_timer_, tf_timer_, watchdog_;
+  ros::WallTimer diag_timer_;
+  std::unique_ptr<diagnostic_updater::Updater> diag_;
+  std::map<std::string, size_t> drops_;  ///< robot scans dropped, by reason (diagnostics)
+  size_t used_ = 0;
   std::unique_ptr<SlamEngine> slam_;
   std::string map_frame_, odom_frame_, base_frame_, map_prefix_, companion_;
   double map_period_ = 2.0, tf_period_ = 0.05;

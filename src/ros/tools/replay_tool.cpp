@@ -3,6 +3,7 @@
 #include <rosbag/bag.h>
 #include <rosbag/view.h>
 #include <sensor_msgs/LaserScan.h>
+#include <dirent.h>
 #include <sys/stat.h>
 #include <tf2/buffer_core.h>
 #include <tf2_msgs/TFMessage.h>
@@ -259,10 +260,39 @@ class Replay {
   std::vector<RobotScan> keyframe_scans_;
 };
 
-/** \brief Writes calibration, trajectory, map, report.json, figures and report.md. */
+/** Removes what an interrupted earlier run left in \a dir: its manifest (the folder is complete
+ * only once this run writes a new one) and stale temporary files of atomic writes. */
+void clearIncomplete(const std::string& dir) {
+  std::remove((dir + "/manifest.json").c_str());
+  if (DIR* d = ::opendir(dir.c_str())) {
+    while (const dirent* e = ::readdir(d)) {
+      const std::string n = e->d_name;
+      if (n.find(".tmp.") != std::string::npos) std::remove((dir + "/" + n).c_str());
+    }
+    ::closedir(d);
+  }
+}
+
+/** manifest.json, written last: every output of this run with its size. A folder without it (or
+ * with files it does not list) holds an incomplete or mixed run. */
+void writeManifest(const std::string& dir, const ReplayReport& rep, const std::vector<std::string>& files) {
+  std::string j = "{\"complete\": true, \"mode\": \"" + rep.mode + "\", \"seed\": " +
+                  std::to_string(rep.seed) + ", \"interrupted\": " + (rep.interrupted ? "true" : "false") +
+                  ", \"files\": [";
+  for (size_t k = 0; k < files.size(); ++k) {
+    struct stat st {};
+    const long long bytes = ::stat((dir + "/" + files[k]).c_str(), &st) == 0 ? st.st_size : -1;
+    j += std::string(k ? ", " : "") + "{\"name\": \"" + files[k] + "\", \"bytes\": " + std::to_string(bytes) + "}";
+  }
+  writeFileAtomic(dir + "/manifest.json", j + "]}\n");
+}
+
+/** \brief Writes calibration, trajectory, map, report.json, figures and report.md, then the
+ * manifest. */
 void writeOutputs(const ReplayOptions& o, const GridMap& map, const MapSharing& sharing,
                   const ReplayReport& rep, const std::vector<TimedPose>& traj,
                   const std::vector<TimedPose>& truth_traj) {
+  clearIncomplete(o.out_dir);
   std::map<double, Pose2> by_stamp(traj.begin(), traj.end());
   saveCalibrationYaml(o.out_dir + "/calibration.yaml", rep.calibration);
   writeFileAtomic(o.out_dir + "/trajectory.tum", toTum(traj));
@@ -293,6 +323,10 @@ void writeOutputs(const ReplayOptions& o, const GridMap& map, const MapSharing& 
     }
   }
   writeFileAtomic(o.out_dir + "/report.md", reportMarkdown(rep, figs));
+  std::vector<std::string> files{"calibration.yaml", "trajectory.tum", "report.json", "report.md"};
+  if (!map.empty()) files.insert(files.end(), {"map.pgm", "map.yaml"});
+  files.insert(files.end(), figs.begin(), figs.end());
+  writeManifest(o.out_dir, rep, files);
 }
 
 RefinementSummary summarise(const SharingRefinement& ref, const std::vector<TimedPose>& traj,
