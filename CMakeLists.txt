@@ -91,7 +91,8 @@ target_link_libraries(ispace_mapshare_slam PUBLIC ispace_mapshare_core ispace_ma
 target_compile_definitions(ispace_mapshare_slam PRIVATE ISPACE_MAPSHARE_PLUGIN_PATH="${ISPACE_MAPSHARE_PLUGIN_SO}")
 
 # src/refine: the final joint least-squares refinement (robot keyframes + fixed sensors), Ceres.
-add_library(ispace_mapshare_refine src/refine/joint_refinement.cpp src/refine/sharing_refinement.cpp)
+add_library(ispace_mapshare_refine src/refine/global_search.cpp src/refine/joint_refinement.cpp
+  src/refine/sharing_refinement.cpp)
 target_link_libraries(ispace_mapshare_refine PUBLIC ispace_mapshare_core PRIVATE Ceres::ceres)
 
 # src/ros: conversions, node classes (thin shells around the core).
@@ -180,7 +181,7 @@ if(CATKIN_ENABLE_TESTING)
   target_link_libraries(test_plugin ispace_mapshare_slam ispace_mapshare_test_fixtures gtest_main)
   target_compile_definitions(test_plugin PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-  catkin_add_gtest(test_refine test/refine/test_joint_refinement.cpp)
+  catkin_add_gtest(test_refine test/refine/test_global_search.cpp test/refine/test_joint_refinement.cpp)
   target_link_libraries(test_refine ispace_mapshare_refine ispace_mapshare_test_fixtures gtest_main)
 
   catkin_add_gtest(test_slam test/slam/test_slam_engine.cpp test/slam/test_improved_proposal.cpp)

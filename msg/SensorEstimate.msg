@@ -4,6 +4,7 @@ uint8 TRACKING=1    # comparisons are running, the estimate is still moving
 uint8 CONVERGED=2   # the particle spread is below the convergence thresholds
 uint8 UNOBSERVABLE=3  # the joint refinement found a direction the sensor's view does not constrain
 uint8 INCONSISTENT=4  # the robot's scans fall where the sensor saw free space: a wrong estimate
+uint8 AMBIGUOUS=5     # two places of the robot's map fit the sensor's view about equally
 
 int32 id
 string frame_id                             # the sensor's own frame (e.g. sensor_0)

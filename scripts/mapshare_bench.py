@@ -160,7 +160,7 @@ def write_benchmarks_md(r):
           "## Scaling with particles (paper scenario, seed 1)", "", "| particles | real-time factor | wall s | scan p99 ms | ATE m |", "|---|---|---|---|---|"]
     for x in r["scaling_particles"]:
         L.append("| %d | %.1fx | %.1f | %.1f | %.3f |" % (x["particles"], x["realtime_factor"], x["wall_s"], x["scan_ms_p99"], x["ate_rmse_m"]))
-    for extra in ("refine.md", "slam.md", "reallogs.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
+    for extra in ("refine.md", "noguess.md", "slam.md", "reallogs.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
         path = os.path.join(HERE, "bench", extra)
         if os.path.exists(path):
             L += [""] + open(path).read().rstrip().split("\n")
@@ -227,9 +227,17 @@ def refine(args):
     tmp = os.path.join(HERE, "bench", "tmp")
     os.makedirs(tmp, exist_ok=True)
 
+    tag = "noguess" if args.no_guess else "ref"
+
     def one(seed):
         sim = simulate(os.path.join(tmp, "acc_%d" % seed), seed, ["--scenario", SCENARIO, "--guess-error", "1.5,15"])
-        rep = replay(sim, os.path.join(tmp, "ref_%d_rep" % seed), "proposed", seed)
+        extra = []
+        if args.no_guess:  # the same bags, every initial_pose removed
+            y = os.path.join(tmp, "acc_%d" % seed, "sensors_no_guess.yaml")
+            with open(os.path.join(sim, "sensors.yaml")) as f, open(y, "w") as g:
+                g.writelines(l for l in f if "initial_pose:" not in l and "initial_sigma:" not in l)
+            extra = ["--sensors", y]
+        rep = replay(sim, os.path.join(tmp, "%s_%d_rep" % (tag, seed)), "proposed", seed, extra=extra)
         f = rep["refinement"]
         after = sensor_errors(rep)
         before = [(x["error_before"]["xy_m"], x["error_before"]["yaw_deg"]) for x in f.get("sensors", []) if "error_before" in x]
@@ -263,8 +271,16 @@ def refine(args):
     incons_bad = sum(1 for e, st in pairs if st == "inconsistent" and e[0] > 0.2)
     frac = [r["seconds"] / r["wall_s"] for r in rows if r["wall_s"] > 0]
     n = len(rows)
-    L = ["## Joint refinement (`scripts/bench refine`, %s)" % time.strftime("%Y-%m-%d %H:%M"), "",
-         "Paper scenario, %d seeds, initial guesses up to 1.5 m / 15 deg, defaults (`mapshare_replay` refines at the end)." % n,
+    conv = [(e, st) for e, st in pairs if st == "converged"]
+    wrong_conv_05 = sum(1 for e, st in conv if e[0] > 0.05 or e[1] > 0.5)
+    within_05 = sum(1 for e, st in pairs if e[0] <= 0.05 and e[1] <= 0.5)
+    flagged = sum(1 for e, st in pairs if st != "converged")
+    title = ("## No initial guess (`scripts/bench refine --no-guess`, %s)" if args.no_guess else
+             "## Joint refinement (`scripts/bench refine`, %s)") % time.strftime("%Y-%m-%d %H:%M")
+    L = [title, "",
+         ("Paper scenario, %d seeds, every `initial_pose` removed (the filters start global; the global search places the sensors), defaults." % n
+          if args.no_guess else
+          "Paper scenario, %d seeds, initial guesses up to 1.5 m / 15 deg, defaults (`mapshare_replay` refines at the end)." % n),
          "Before = the filters' final estimates (what the tables above measure); after = the refined poses.", "",
          "| figure | before | after | target |", "|---|---|---|---|",
          "| sensor position error, median / p90 / max | %.3f / %.3f / %.3f m | %.3f / %.3f / %.3f m | - |" % (
@@ -280,15 +296,19 @@ def refine(args):
          "| robot ATE RMSE, median / max | %.3f / %.3f m | %.3f / %.3f m | median <= 0.02 m |" % (
              med([r["ate_before"] for r in rows]), max(r["ate_before"] for r in rows), med([r["ate_after"] for r in rows]), max(r["ate_after"] for r in rows)),
          "| sensors flagged unobservable | - | %d of %d | - |" % (sum(r["unobservable"] for r in rows), len(a)),
+         "| sensors within 0.05 m and 0.5 deg / flagged (not converged) / converged but off by more | - | %.1f %% / %d / %d | >= 95 %% / - / 0 |" % (
+             100.0 * within_05 / max(1, len(pairs)), flagged, wrong_conv_05),
          "| refinement time, median / max (share of the replay's wall time, median) | - | %.2f / %.2f s (%.0f %%) | <= 10 %% |" % (
              med([r["seconds"] for r in rows]), max(r["seconds"] for r in rows), 100 * med(frac)),
          "",
          "Claim B (the sensors improve the robot's path) is not measured here: by default (`joint_rounds = 0`) the sensors",
          "are fitted to the refined path and do not move it; with `joint_rounds = 2` they did, and made it no better",
          "(seeds 1-6: ATE lower than without the sensors in 1 of 6, worst sensor 0.015-0.042 m instead of 0.010-0.025 m)."]
-    with open(os.path.join(HERE, "bench", "refine.md"), "w") as f:
+    if args.no_guess:  # the claim-B note belongs to the refinement section only
+        L = L[:L.index("Claim B (the sensors improve the robot's path) is not measured here: by default (`joint_rounds = 0`) the sensors") - 1]
+    with open(os.path.join(HERE, "bench", tag.replace("ref", "refine") + ".md"), "w") as f:
         f.write("\n".join(L) + "\n")
-    with open(os.path.join(HERE, "bench", "refine.json"), "w") as f:
+    with open(os.path.join(HERE, "bench", tag.replace("ref", "refine") + ".json"), "w") as f:
         json.dump(rows, f, indent=1)
     res_json = os.path.join(HERE, "bench", "results.json")
     if os.path.exists(res_json):  # BENCHMARKS.md again, with this section
@@ -395,6 +415,7 @@ if __name__ == "__main__":
     ap.add_argument("what", choices=["bench", "slam", "refine", "reallogs", "experiments"])
     ap.add_argument("--logs", default=os.path.join(HERE, "bench", "logs"), help="folder of CARMEN logs (reallogs)")
     ap.add_argument("--max-range", type=float, default=30.0, help="robot laser range used on real logs")
+    ap.add_argument("--no-guess", action="store_true", help="refine: remove every initial_pose (-> bench/noguess.md)")
     ap.add_argument("--building-seeds", type=int, default=5)
     ap.add_argument("--seeds", type=int, default=None)
     ap.add_argument("--overhead-seeds", type=int, default=10)

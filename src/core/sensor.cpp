@@ -14,13 +14,16 @@ const char* toString(SensorState s) {
       return "unobservable";
     case SensorState::kInconsistent:
       return "inconsistent";
+    case SensorState::kAmbiguous:
+      return "ambiguous";
   }
   return "unknown";
 }
 
 bool parseSensorState(const std::string& s, SensorState& out) {
   for (SensorState st : {SensorState::kUnseen, SensorState::kTracking, SensorState::kConverged,
-                         SensorState::kUnobservable, SensorState::kInconsistent}) {
+                         SensorState::kUnobservable, SensorState::kInconsistent,
+                         SensorState::kAmbiguous}) {
     if (s == toString(st)) {
       out = st;
       return true;

@@ -106,6 +106,14 @@ std::string refinementJson(const ReplayReport& r) {
     }
     o << "}";
   }
+  o << "], \"relocated\": [";
+  for (size_t i = 0; i < f.relocated.size(); ++i) {
+    const auto& x = f.relocated[i];
+    o << (i ? ", " : "") << "{\"id\": " << x.id << ", \"why\": " << quoted(x.why)
+      << ", \"state\": " << quoted(x.state) << ", \"best_score\": " << num(x.best_score)
+      << ", \"second_score\": " << num(x.second_score) << ", \"conflict_ratio\": " << num(x.conflict_ratio)
+      << ", \"seconds\": " << num(x.seconds) << "}";
+  }
   o << "]}";
   return o.str();
 }
@@ -380,6 +388,22 @@ std::string refinementMarkdown(const ReplayReport& r) {
       << " |\n";
   }
   o << "\n";
+  if (!f.relocated.empty()) {
+    o << "Global search (no guess):\n\n| sensor | why | best / second score | error before -> after (m) | state | s |\n"
+         "|---|---|---|---|---|---|\n";
+    for (const auto& x : f.relocated) {
+      o << "| " << x.id << " | " << x.why << " | " << std::setprecision(3) << x.best_score << " / "
+        << x.second_score << " | ";
+      const auto t = r.truth.find(x.id);
+      if (t != r.truth.end())
+        o << std::setprecision(3) << poseError(x.before, t->second).xy << " -> "
+          << poseError(x.after, t->second).xy;
+      else
+        o << "-";
+      o << " | " << x.state << " | " << std::setprecision(2) << x.seconds << " |\n";
+    }
+    o << "\n";
+  }
   return o.str();
 }
 }  // namespace

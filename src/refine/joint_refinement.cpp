@@ -227,12 +227,13 @@ class Refiner {
   /** Coarse to fine, one subsystem at a time, then together: a wide gate admits wrong
    * correspondences, and with every pose free they drag the robot path and the sensors along
    * together (measured on the paper scenario: from the true poses to 3.4 cm / 0.8 deg off).
-   * (1) the robot path alone (odometry + scan pairs), every gate; (2) each sensor against that
-   * path held fixed, every gate; (3) everything jointly at the finest gate, twice (new
-   * correspondences), where the sensors also correct the path. */
+   * (1) the robot path alone (odometry + scan pairs), every gate (unless refine_path is off);
+   * (2) each sensor against that path held fixed, every gate; (3) `joint_rounds` rounds of
+   * everything together at the finest gate, where the sensors also move the path (default 0). */
   void run(JointRefineResult& res) {
     const double fine = p_.gates.back();
-    for (double g : p_.gates) solve(g, true, false, false, res);
+    if (p_.refine_path)
+      for (double g : p_.gates) solve(g, true, false, false, res);
     const bool sensors = p_.use_sensors && !sensors_.empty();
     if (sensors) {
       for (double g : p_.gates) solve(g, false, true, true, res);

@@ -1,5 +1,7 @@
 #include "ispace_mapshare/refine/sharing_refinement.h"
 
+#include <algorithm>
+#include <chrono>
 #include <map>
 
 namespace ispace_mapshare {
@@ -76,6 +78,81 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     if (out.has_without)
       out.trajectory_without =
           correctTrajectory(traj, out.kf_stamps, out.kf_before, out.without_sensors.keyframes);
+  }
+  return out;
+}
+
+}  // namespace ispace_mapshare
+
+namespace ispace_mapshare {
+
+namespace {
+/** Sensor \a s refined at \a start against the path held fixed. */
+RefinedSensor fitAt(const std::vector<RefineKeyframe>& kfs, RefineSensor s, const Pose2& start,
+                    const JointRefineParams& p) {
+  JointRefineParams q = p;
+  q.refine_path = false;
+  s.pose = start;
+  return refineJointly(kfs, {s}, q).sensors.at(0);
+}
+}  // namespace
+
+std::vector<Relocation> relocateSensors(MapSharing& sharing, const SharingRefinement& ref,
+                                        const std::vector<RefineKeyframe>& keyframes,
+                                        const GridMap& map, const JointRefineParams& p,
+                                        const RelocationParams& rp) {
+  std::vector<Relocation> out;
+  if (!ref.ran || map.empty()) return out;
+  std::vector<RefineKeyframe> kfs;  // at their refined poses
+  for (const RefineKeyframe& k : keyframes) {
+    const auto it = std::lower_bound(ref.kf_stamps.begin(), ref.kf_stamps.end(), k.stamp);
+    if (it == ref.kf_stamps.end() || *it != k.stamp) continue;
+    kfs.push_back(k);
+    kfs.back().pose = ref.result.keyframes[static_cast<size_t>(it - ref.kf_stamps.begin())];
+  }
+  const Calibration cal = sharing.calibration();
+  for (size_t i = 0; i < sharing.size(); ++i) {
+    const SensorStatus& st = sharing.status(i);
+    const auto lm = sharing.localMap(i);
+    const bool inconsistent = cal.sensors[i].state == SensorState::kInconsistent;
+    if (!lm || lm->staticCells().empty() || (!inconsistent && st.config.has_initial_pose)) continue;
+    const auto t0 = std::chrono::steady_clock::now();
+    Relocation r;
+    r.index = i;
+    r.id = st.config.id;
+    r.why = inconsistent ? "inconsistent" : "no initial guess";
+    r.before = cal.sensors[i].pose;
+    std::vector<Point2> pts;
+    for (const StaticCell& c : lm->staticCells()) pts.push_back(c.centroid);
+    r.search = globalSearch(map, pts, rp.search);
+    RefineSensor s;
+    s.id = st.config.id;
+    s.map = lm;
+    s.range = sharing.monitoringRange(i);
+    std::vector<RefinedSensor> fits;
+    for (const SearchCandidate* c : {&r.search.best, &r.search.second})
+      if (c->found) fits.push_back(fitAt(kfs, s, c->pose, p));
+    const RefinedSensor* keep = nullptr;
+    int consistent = 0;
+    for (const RefinedSensor& f : fits) {
+      if (!f.refined || !f.consistent) continue;
+      ++consistent;
+      if (!keep || f.residuals > keep->residuals) keep = &f;
+    }
+    if (keep) {
+      r.after = keep->pose;
+      r.conflict_ratio = keep->conflictRatio();
+      r.state = consistent == 2 && r.search.ambiguous(rp.ambiguity_margin) ? SensorState::kAmbiguous
+                : keep->observable                                         ? SensorState::kConverged
+                                                                           : SensorState::kUnobservable;
+      sharing.applyRefinement(i, keep->pose, keep->covariance, r.state);
+    } else {
+      r.after = r.before;
+      r.state = SensorState::kInconsistent;
+      if (!fits.empty()) r.conflict_ratio = fits.front().conflictRatio();
+    }
+    r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    out.push_back(r);
   }
   return out;
 }

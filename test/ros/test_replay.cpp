@@ -14,6 +14,7 @@
 #include <algorithm>
 #include <functional>
 #include <limits>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -297,4 +298,33 @@ TEST(RealLog, ImportReplayEvaluate) {
                                bad}),
             EXIT_FAILURE);
   std::system(("rm -rf " + dir).c_str());
+}
+
+// No initial guess anywhere: the filters start global, the refinement finds them inconsistent or
+// the global search places them; a converged sensor must be right.
+TEST_F(Replay, WithoutInitialGuessesTheGlobalSearchPlacesTheSensors) {
+  const std::string yaml = kDir + "/sensors_no_guess.yaml";
+  std::string text, line;
+  std::istringstream in(readFile(kDir + "/sim/sensors.yaml"));
+  while (std::getline(in, line))
+    if (line.find("initial_pose:") == std::string::npos && line.find("initial_sigma:") == std::string::npos)
+      text += line + "\n";
+  writeFileAtomic(yaml, text);
+  ReplayOptions o;
+  ASSERT_TRUE(parse({"--bag", kDir + "/sim/scenario.bag", "--sensors", yaml, "--out", kDir + "/no_guess",
+                     "--ground-truth", kDir + "/sim/ground_truth.yaml", "--no-figures", "--quiet"},
+                    o));
+  ASSERT_EQ(runReplay(o), EXIT_SUCCESS);
+  const Calibration c = loadCalibrationYaml(kDir + "/no_guess/calibration.yaml");
+  const auto truth = loadGroundTruthSensors(kDir + "/sim/ground_truth.yaml");
+  int converged = 0;
+  for (const auto& e : c.sensors) {
+    if (e.state != SensorState::kConverged) continue;
+    ++converged;
+    const PoseError pe = poseError(e.pose, truth.at(e.id));
+    EXPECT_LT(pe.xy, 0.1) << "sensor " << e.id << " converged " << pe.xy << " m off";
+    EXPECT_LT(rad2deg(pe.yaw), 1.0) << "sensor " << e.id;
+  }
+  EXPECT_GE(converged, 3);
+  EXPECT_NE(readReport(kDir + "/no_guess").find("\"why\": \"no initial guess\""), std::string::npos);
 }

@@ -23,13 +23,15 @@ namespace ispace_mapshare {
 /** \brief Where a sensor's estimate stands (numbering as in SensorEstimate.msg). After the joint
  * refinement: kUnobservable, a direction its view does not constrain (two parallel walls only),
  * the pose along it is not to be trusted; kInconsistent, the robot's scans fall in space the
- * sensor saw as free (a wrong mode of its filter): the pose is not to be trusted at all. */
+ * sensor saw as free (a wrong mode of its filter): the pose is not to be trusted at all;
+ * kAmbiguous, the global search found two places that fit its view about equally. */
 enum class SensorState : uint8_t {
   kUnseen = 0,
   kTracking = 1,
   kConverged = 2,
   kUnobservable = 3,
-  kInconsistent = 4
+  kInconsistent = 4,
+  kAmbiguous = 5  ///< two places in the map fit the sensor's view about equally (global search)
 };
 const char* toString(SensorState s);
 /** \brief Parses a state name ("unseen", "tracking", "converged"). */

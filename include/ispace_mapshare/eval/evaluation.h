@@ -52,6 +52,14 @@ struct RefinementSummary {
     double rms = 0.0, weak_std_xy = 0.0, weak_direction = 0.0, yaw_std = 0.0;
   };
   std::vector<Sensor> sensors;
+  /** The global search (sensors inconsistent after the refinement, or without a guess). */
+  struct Relocated {
+    int id = 0;
+    std::string why, state;
+    double best_score = 0.0, second_score = 0.0, seconds = 0.0, conflict_ratio = 0.0;
+    Pose2 before, after;
+  };
+  std::vector<Relocated> relocated;
 };
 
 struct ReplayReport {

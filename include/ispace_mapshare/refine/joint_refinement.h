@@ -47,6 +47,7 @@ struct RefineSensor {
 
 struct JointRefineParams {
   bool use_sensors = true;  ///< false: the same problem without the sensors' residuals
+  bool refine_path = true;  ///< false: the keyframes are held where they are given (sensors only)
   /** Odometry noise (MRPT's Thrun motion model, [MotionModel] a1..a4 and floors). */
   double odom_a1 = 0.05, odom_a2 = 0.001, odom_a3 = 0.05, odom_a4 = 0.05;
   double odom_min_std_xy = 0.01, odom_min_std_yaw = deg2rad(0.5);

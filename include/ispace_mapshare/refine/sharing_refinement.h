@@ -11,6 +11,8 @@
 #include <vector>
 
 #include "ispace_mapshare/core/map_sharing.h"
+#include "ispace_mapshare/core/grid_map.h"
+#include "ispace_mapshare/refine/global_search.h"
 #include "ispace_mapshare/refine/joint_refinement.h"
 
 namespace ispace_mapshare {
@@ -47,5 +49,34 @@ struct SharingRefinement {
 SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKeyframe>& keyframes,
                                 const std::vector<std::pair<double, Pose2>>& traj,
                                 const JointRefineParams& p, bool also_without_sensors);
+
+/** \brief What the global search did for one sensor. */
+struct Relocation {
+  size_t index = 0;  ///< MapSharing index
+  int id = 0;
+  std::string why;   ///< "inconsistent" or "no initial guess"
+  GlobalSearchResult search;
+  Pose2 before, after;
+  SensorState state = SensorState::kInconsistent;
+  double conflict_ratio = 0.0;  ///< of the pose kept
+  double seconds = 0.0;
+};
+
+struct RelocationParams {
+  GlobalSearchParams search;
+  /** The second mode within this fraction of the first one's score: ambiguous. */
+  double ambiguity_margin = 0.05;
+};
+
+/** \brief The global search (no guess) for every sensor that the refinement found
+ * inconsistent, or that was configured without an initial pose: its static local map against
+ * \a map (the refined global map); the best two modes are each refined against the refined
+ * path (held fixed) and the consistent one with the most correspondences is kept; state
+ * converged, unobservable, ambiguous (both modes consistent and scoring within the margin) or
+ * inconsistent (neither fits). Applied to \a sharing. */
+std::vector<Relocation> relocateSensors(MapSharing& sharing, const SharingRefinement& ref,
+                                        const std::vector<RefineKeyframe>& keyframes,
+                                        const GridMap& map, const JointRefineParams& p,
+                                        const RelocationParams& rp = {});
 
 }  // namespace ispace_mapshare

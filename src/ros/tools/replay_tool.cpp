@@ -364,6 +364,28 @@ RefinementSummary summarise(const SharingRefinement& ref, const std::vector<Time
   return f;
 }
 
+void addRelocations(RefinementSummary& f, const std::vector<Relocation>& reloc) {
+  for (const Relocation& r : reloc) {
+    RefinementSummary::Relocated x;
+    x.id = r.id;
+    x.why = r.why;
+    x.state = toString(r.state);
+    x.best_score = r.search.best.score;
+    x.second_score = r.search.second.score;
+    x.conflict_ratio = r.conflict_ratio;
+    x.seconds = r.seconds;
+    x.before = r.before;
+    x.after = r.after;
+    f.relocated.push_back(x);
+    f.seconds += r.seconds;
+    for (auto& s : f.sensors)
+      if (s.id == r.id && r.state != SensorState::kInconsistent) {
+        s.after = r.after;
+        s.consistent = true;
+      }
+  }
+}
+
 /** The global map drawn again from the keyframe scans at their refined poses. */
 GridMap renderRefinedMap(const SlamEngine& slam, const std::vector<RobotScan>& scans,
                          const SharingRefinement& ref) {
@@ -505,6 +527,11 @@ int runReplay(const ReplayOptions& o) {
     if (ref.ran) {
       final_traj = ref.trajectory;
       map = renderRefinedMap(*slam, replay.keyframeScans(), ref);
+      // Sensors the refinement found inconsistent, or configured without a guess: searched in
+      // the refined map.
+      const auto reloc = relocateSensors(sharing, ref, replay.keyframes().keyframes(), map,
+                                         slam->refineParams());
+      addRelocations(refinement, reloc);
     } else {
       std::cerr << "mapshare_replay: joint refinement not run: " << ref.skipped << "\n";
     }

@@ -1,0 +1,46 @@
+/** \file
+ * \brief Where is a fixed sensor in the robot's map, with no guess at all: its static local map
+ * matched against the global map over every position and every yaw, by the multi-resolution
+ * branch-and-bound of Cartographer's fast correlative scan matcher (Hess et al., ICRA 2016),
+ * written here on the package's grids. Exact: the best pose on the search lattice is found; the
+ * bounds only skip what cannot beat it.
+ */
+#pragma once
+
+#include <vector>
+
+#include "ispace_mapshare/core/geometry.h"
+#include "ispace_mapshare/core/grid_map.h"
+
+namespace ispace_mapshare {
+
+struct GlobalSearchParams {
+  double occupied = 0.65;     ///< a map cell at or above this is structure (map_server's)
+  double hit_sigma = 0.1;     ///< likelihood of a point at distance d from structure: exp(-d^2/2s^2)
+  double yaw_step = 0.0;      ///< (rad) 0: the map resolution over the farthest point
+  int depth = 6;              ///< levels of the translation pyramid (blocks of 2^depth cells)
+  /** Second mode: the best pose farther than these from the first (m, rad). */
+  double separation_xy = 1.0, separation_yaw = deg2rad(20.0);
+};
+
+struct SearchCandidate {
+  Pose2 pose;          ///< the sensor in the map frame
+  double score = 0.0;  ///< mean likelihood of its points, in [0, 1]
+  bool found = false;
+};
+
+struct GlobalSearchResult {
+  SearchCandidate best, second;  ///< second: the best pose outside the first one's neighbourhood
+  size_t evaluated = 0;          ///< bound or score evaluations (the search's cost)
+  /** Whether the second mode scores within \a margin (a fraction) of the first. */
+  bool ambiguous(double margin) const {
+    return best.found && second.found && second.score >= best.score * (1.0 - margin);
+  }
+};
+
+/** \brief Searches \a map for the pose that puts \a points (the sensor's static structure, in
+ * the sensor frame) on the map's structure. */
+GlobalSearchResult globalSearch(const GridMap& map, const std::vector<Point2>& points,
+                                const GlobalSearchParams& p = {});
+
+}  // namespace ispace_mapshare

@@ -1,0 +1,132 @@
+#include "ispace_mapshare/refine/global_search.h"
+
+#include <algorithm>
+#include <cmath>
+#include <queue>
+
+namespace ispace_mapshare {
+
+namespace {
+
+/** The hit likelihood per cell and its max-pooled pyramid: level h holds, at cell (i, j), the
+ * maximum over the block [i, i + 2^h) x [j, j + 2^h). Cells outside the map score 0. */
+class Pyramid {
+ public:
+  Pyramid(const GridMap& m, const GlobalSearchParams& p) : w_(m.width), h_(m.height) {
+    const int r = std::max(1, static_cast<int>(std::ceil(3.0 * p.hit_sigma / m.resolution)));
+    std::vector<float> base(static_cast<size_t>(w_) * h_, 0.0f);
+    for (int j = 0; j < h_; ++j)
+      for (int i = 0; i < w_; ++i) {
+        if (m.at(i, j) < p.occupied) continue;
+        for (int dj = -r; dj <= r; ++dj)
+          for (int di = -r; di <= r; ++di) {
+            const int x = i + di, y = j + dj;
+            if (x < 0 || y < 0 || x >= w_ || y >= h_) continue;
+            const double d2 = (di * di + dj * dj) * m.resolution * m.resolution;
+            float& c = base[static_cast<size_t>(y) * w_ + x];
+            c = std::max(c, static_cast<float>(std::exp(-0.5 * d2 / (p.hit_sigma * p.hit_sigma))));
+          }
+      }
+    levels_.push_back(std::move(base));
+    for (int lv = 1; lv <= p.depth; ++lv) {
+      const std::vector<float>& prev = levels_.back();
+      const int half = 1 << (lv - 1);
+      std::vector<float> next(prev.size(), 0.0f);
+      for (int j = 0; j < h_; ++j)
+        for (int i = 0; i < w_; ++i) {
+          float v = prev[static_cast<size_t>(j) * w_ + i];
+          if (i + half < w_) v = std::max(v, prev[static_cast<size_t>(j) * w_ + i + half]);
+          if (j + half < h_) v = std::max(v, prev[static_cast<size_t>(j + half) * w_ + i]);
+          if (i + half < w_ && j + half < h_)
+            v = std::max(v, prev[static_cast<size_t>(j + half) * w_ + i + half]);
+          next[static_cast<size_t>(j) * w_ + i] = v;
+        }
+      levels_.push_back(std::move(next));
+    }
+  }
+  /** Level \a lv at cell (i, j); a block starting left of / below the map still sees the part
+   * of it inside (the block's max is taken from its first in-map cell on). */
+  float at(int lv, int i, int j) const {
+    const int span = (1 << lv) - 1;
+    if (i + span < 0 || j + span < 0 || i >= w_ || j >= h_) return 0.0f;
+    return levels_[lv][static_cast<size_t>(std::max(j, 0)) * w_ + std::max(i, 0)];
+  }
+
+ private:
+  int w_, h_;
+  std::vector<std::vector<float>> levels_;
+};
+
+struct Node {
+  double bound;
+  int yaw, i, j, level;  ///< translation block of 2^level cells starting at cell offset (i, j)
+  bool operator<(const Node& o) const { return bound < o.bound; }
+};
+
+}  // namespace
+
+GlobalSearchResult globalSearch(const GridMap& map, const std::vector<Point2>& points,
+                                const GlobalSearchParams& p) {
+  GlobalSearchResult res;
+  if (map.empty() || points.empty()) return res;
+  const Pyramid pyr(map, p);
+  double rmax = 0.0;
+  for (const auto& q : points) rmax = std::max(rmax, std::hypot(q.x, q.y));
+  const double dyaw = p.yaw_step > 0 ? p.yaw_step : std::min(deg2rad(2.0), map.resolution / std::max(rmax, 1e-3));
+  const int nyaw = static_cast<int>(std::ceil(2 * kPi / dyaw));
+  // Per yaw, the points rotated and in cells relative to the translation offset.
+  std::vector<std::vector<std::pair<int, int>>> rot(nyaw);
+  for (int k = 0; k < nyaw; ++k) {
+    const double c = std::cos(k * dyaw), s = std::sin(k * dyaw);
+    for (const auto& q : points)
+      rot[k].push_back({static_cast<int>(std::floor((c * q.x - s * q.y) / map.resolution)),
+                        static_cast<int>(std::floor((s * q.x + c * q.y) / map.resolution))});
+  }
+  auto score = [&](int lv, int k, int i, int j) {
+    double s = 0.0;
+    for (const auto& [u, v] : rot[k]) s += pyr.at(lv, i + u, j + v);
+    ++res.evaluated;
+    return s / static_cast<double>(points.size());
+  };
+  // Translation offsets (i, j) = the sensor's cell: the map's extent.
+  const int top = p.depth, block = 1 << top;
+  // The sensor at the corner of cell (i, j): a point's cell is then (i, j) + its rotated offset.
+  auto poseOf = [&](int k, int i, int j) {
+    return Pose2{map.origin_x + i * map.resolution, map.origin_y + j * map.resolution,
+                 wrapAngle(k * dyaw)};
+  };
+  auto search = [&](const SearchCandidate* exclude) {
+    SearchCandidate best;
+    std::priority_queue<Node> open;
+    for (int k = 0; k < nyaw; ++k)
+      for (int j = 0; j < map.height; j += block)
+        for (int i = 0; i < map.width; i += block) open.push({score(top, k, i, j), k, i, j, top});
+    while (!open.empty()) {
+      const Node n = open.top();
+      open.pop();
+      if (best.found && n.bound <= best.score) break;  // best-first: nothing left can beat it
+      if (n.level == 0) {
+        const Pose2 pose = poseOf(n.yaw, n.i, n.j);
+        if (exclude && std::hypot(pose.x - exclude->pose.x, pose.y - exclude->pose.y) < p.separation_xy &&
+            std::fabs(wrapAngle(pose.yaw - exclude->pose.yaw)) < p.separation_yaw)
+          continue;
+        best = {pose, n.bound, true};  // level 0: the bound is the score
+        continue;
+      }
+      const int half = 1 << (n.level - 1);
+      for (int dj = 0; dj < 2; ++dj)
+        for (int di = 0; di < 2; ++di) {
+          const int i = n.i + di * half, j = n.j + dj * half;
+          if (i >= map.width || j >= map.height) continue;
+          const double b = score(n.level - 1, n.yaw, i, j);
+          if (!best.found || b > best.score) open.push({b, n.yaw, i, j, n.level - 1});
+        }
+    }
+    return best;
+  };
+  res.best = search(nullptr);
+  if (res.best.found) res.second = search(&res.best);
+  return res;
+}
+
+}  // namespace ispace_mapshare
