@@ -112,8 +112,10 @@ nav_msgs::OccupancyGrid toOccupancyGrid(const LocalMap& m, const std::string& fr
   return g;
 }
 
-LocalMap::ConstPtr fromOccupancyGrid(const nav_msgs::OccupancyGrid& g,
-                                     const LocalMapFeatureParams& p) {
+namespace {
+/** What both grid conversions need of an OccupancyGrid: an axis-aligned origin, a positive
+ * resolution, width * height cells. */
+void checkGrid(const nav_msgs::OccupancyGrid& g) {
   const auto& q = g.info.origin.orientation;
   if (std::fabs(q.x) > 1e-6 || std::fabs(q.y) > 1e-6 || std::fabs(q.z) > 1e-6)
     throw std::invalid_argument("OccupancyGrid with a rotated origin is not supported");
@@ -123,6 +125,25 @@ LocalMap::ConstPtr fromOccupancyGrid(const nav_msgs::OccupancyGrid& g,
     throw std::invalid_argument("OccupancyGrid data size " + std::to_string(g.data.size()) +
                                 " != width*height " +
                                 std::to_string(static_cast<size_t>(g.info.width) * g.info.height));
+}
+}  // namespace
+
+GridMap toGridMap(const nav_msgs::OccupancyGrid& g) {
+  checkGrid(g);
+  GridMap m;
+  m.resolution = g.info.resolution;
+  m.origin_x = g.info.origin.position.x;
+  m.origin_y = g.info.origin.position.y;
+  m.width = static_cast<int>(g.info.width);
+  m.height = static_cast<int>(g.info.height);
+  m.occupancy.reserve(g.data.size());
+  for (int8_t v : g.data) m.occupancy.push_back(v < 0 || v > 100 ? -1.0f : v / 100.0f);
+  return m;
+}
+
+LocalMap::ConstPtr fromOccupancyGrid(const nav_msgs::OccupancyGrid& g,
+                                     const LocalMapFeatureParams& p) {
+  checkGrid(g);
   LocalMap::Geometry geom;
   geom.resolution = g.info.resolution;
   geom.width = static_cast<int>(g.info.width);

@@ -134,6 +134,15 @@ void SensorPoseNode::setRosInterfaces() {
   sensors_pub_ = pnh_.advertise<SensorEstimateArray>("sensors", 1, true);
   particles_pub_ = pnh_.advertise<geometry_msgs::PoseArray>("sensor_particles", 1);
   markers_pub_ = pnh_.advertise<visualization_msgs::MarkerArray>("markers", 1);
+  map_sub_ = nh_.subscribe<nav_msgs::OccupancyGrid>(
+      param<std::string>(pnh_, "map_topic", "map"), 1,
+      [this](const nav_msgs::OccupancyGrid::ConstPtr& m) {
+        try {
+          global_map_ = ros_conv::toGridMap(*m);
+        } catch (const std::exception& e) {
+          ROS_WARN_THROTTLE(30.0, "sensor_pose_node: map ignored: %s", e.what());
+        }
+      });
   save_srv_ = pnh_.advertiseService("save_calibration", &SensorPoseNode::onSave, this);
   reset_srv_ = pnh_.advertiseService("reset_sensor", &SensorPoseNode::onReset, this);
   refine_srv_ = pnh_.advertiseService("refine", &SensorPoseNode::onRefine, this);
@@ -410,21 +419,28 @@ bool SensorPoseNode::refine(std::string& message) {
     message = "joint refinement not run: " + r.skipped;
     return false;
   }
+  // Sensors inconsistent or without a guess: searched in the SLAM node's map.
+  const std::vector<Relocation> reloc =
+      relocateSensors(*sharing_, r, keyframes_.keyframes(), global_map_, JointRefineParams{});
   int refined = 0, unobservable = 0, inconsistent = 0;
   for (const RefinedSensor& s : r.result.sensors) {
     refined += s.refined;
     unobservable += s.refined && !s.observable;
     inconsistent += s.refined && !s.consistent;
   }
+  int placed = 0;
+  for (const Relocation& x : reloc) placed += x.state != SensorState::kInconsistent;
   resend_static_ = true;  // the refined sensors go out on /tf_static now, not at the next tick
   publishEstimates();    // (the timers stop with a bag's /clock)
   publishTf(ros::TimerEvent{});
-  char buf[240];
+  char buf[320];
   std::snprintf(buf, sizeof(buf),
                 "joint refinement: %zu keyframes, %zu scan pairs (%zu loop closures), %d sensors "
-                "refined (%d unobservable, %d inconsistent) in %.2f s",
+                "refined (%d unobservable, %d inconsistent), %d of %zu placed by the global search%s, "
+                "in %.2f s",
                 r.result.keyframes.size(), r.result.scan_pairs, r.result.loop_pairs, refined,
-                unobservable, inconsistent, r.result.seconds);
+                unobservable, inconsistent, placed, reloc.size(),
+                global_map_.empty() ? " (no map received yet)" : "", r.result.seconds);
   message = buf;
   return true;
 }

@@ -18,6 +18,7 @@
 #include "ispace_mapshare/LocalMapData.h"
 #include "ispace_mapshare/SensorEstimate.h"
 #include "ispace_mapshare/core/distributed_sensor_term.h"
+#include "ispace_mapshare/core/grid_map.h"
 #include "ispace_mapshare/core/local_map.h"
 
 namespace ispace_mapshare {
@@ -49,6 +50,9 @@ Eigen::Matrix3d fromCovariance6(const boost::array<double, 36>& in);
  * never observed (map_server's "trinary" is applied by the global map publisher instead). */
 nav_msgs::OccupancyGrid toOccupancyGrid(const LocalMap& m, const std::string& frame,
                                         const ros::Time& stamp);
+/** \brief A global map (e.g. the SLAM node's /map) as a GridMap: 0..100 -> 0..1, -1 unknown.
+ * Throws std::invalid_argument on a rotated origin or a wrong data size. */
+GridMap toGridMap(const nav_msgs::OccupancyGrid& g);
 /** \brief Rebuilds a local map from an OccupancyGrid (static cells at cell centres; any cell
  * with occupancy > 0 counts as hit, so pass the thresholds the sensor unit used). Throws
  * std::invalid_argument for a rotated origin, a zero resolution or a size mismatch. */

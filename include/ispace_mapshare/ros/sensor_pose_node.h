@@ -83,7 +83,8 @@ class SensorPoseNode {
                                                     geometry_msgs::PoseWithCovarianceStamped>>
       sync_;
   std::unique_ptr<tf2_ros::MessageFilter<sensor_msgs::LaserScan>> scan_filter_;
-  ros::Subscriber trajectory_sub_;
+  ros::Subscriber trajectory_sub_, map_sub_;
+  GridMap global_map_;  ///< the SLAM node's latest /map (for the global search on ~refine)
   std::vector<ros::Subscriber> sensor_subs_;
   std::vector<ros::Publisher> local_map_pubs_, local_map_data_pubs_;
   std::vector<LocalMap::ConstPtr> published_maps_;
