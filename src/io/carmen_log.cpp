@@ -53,8 +53,15 @@ class Fields {
 
 Pose2 pose(const Fields& f, size_t i) { return {f.number(i), f.number(i + 1), wrapAngle(f.number(i + 2))}; }
 
+/** A laser line needs at least two readings (an angle increment, a LaserScan). */
+size_t readings(const Fields& f, size_t i) {
+  const size_t n = f.count(i, 100000);
+  if (n < 2) throw ConfigError(f.where(), f.word(0), "needs at least 2 readings, got " + std::to_string(n));
+  return n;
+}
+
 void parseFlaser(const Fields& f, CarmenLog& log, std::vector<size_t>& pending_angles) {
-  const size_t n = f.count(1, 100000);
+  const size_t n = readings(f, 1);
   if (f.size() < 2 + n + 7) throw ConfigError(f.where(), "FLASER", "expected " + std::to_string(2 + n + 7) + " fields, got " + std::to_string(f.size()));
   CarmenScan s;
   for (size_t k = 0; k < n; ++k) s.ranges.push_back(static_cast<float>(f.number(2 + k)));
@@ -68,7 +75,7 @@ void parseFlaser(const Fields& f, CarmenLog& log, std::vector<size_t>& pending_a
 void parseRobotLaser(const Fields& f, CarmenLog& log) {
   // ROBOTLASER1 type start_angle fov resolution max_range accuracy remission_mode n r... m rem...
   //   laser_pose(3) robot_pose(3) tv rv forward_safety side_safety turn_axis ts host logger_ts
-  const size_t n = f.count(8, 100000);
+  const size_t n = readings(f, 8);
   const size_t m = f.count(9 + n, 100000);
   const size_t p = 10 + n + m;
   if (f.size() < p + 12) throw ConfigError(f.where(), "ROBOTLASER1", "expected " + std::to_string(p + 12) + " fields, got " + std::to_string(f.size()));

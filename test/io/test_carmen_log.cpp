@@ -67,6 +67,7 @@ TEST(CarmenLog, MalformedLinesNameFileAndLine) {
       {"FLASER 5 1 2 3\n", "mem:2: FLASER"},                     // too few fields
       {"FLASER 3 1 2 x 0 0 0 0 0 0 1 h 1\n", "'x' is not a finite number"},
       {"FLASER -3 1 2 3\n", "not a count"},
+      {"FLASER 1 1 0 0 0 0 0 0 1 h 1\n", "at least 2 readings"},
       {"FLASER 3 1 2 nan 0 0 0 0 0 0 1 h 1\n", "not a finite number"},
       {"ODOM 1 2\n", "mem:2: ODOM"},
       {"PARAM lonely\n", "PARAM"},
