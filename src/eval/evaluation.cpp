@@ -1,4 +1,5 @@
 #include "ispace_mapshare/eval/evaluation.h"
+#include "ispace_mapshare/eval/trajectory_metrics.h"
 
 #include "ispace_mapshare/io/trajectory_io.h"
 
@@ -19,13 +20,7 @@ TrajectoryError trajectoryError(const std::vector<TimedPose>& est,
   if (truth.empty()) return e;
   double se = 0.0;
   for (const auto& [t, p] : est) {
-    auto it = std::lower_bound(truth.begin(), truth.end(), t,
-                               [](const TimedPose& a, double v) { return a.first < v; });
-    const TimedPose* best = nullptr;
-    if (it != truth.end() && std::fabs(it->first - t) <= tol) best = &*it;
-    if (it != truth.begin() && std::fabs(std::prev(it)->first - t) <= tol &&
-        (!best || std::fabs(std::prev(it)->first - t) < std::fabs(best->first - t)))
-      best = &*std::prev(it);
+    const TimedPose* best = nearestPose(truth, t, tol);
     if (!best) continue;
     const PoseError pe = poseError(p, best->second);
     se += pe.xy * pe.xy;

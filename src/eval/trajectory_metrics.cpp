@@ -34,9 +34,7 @@ std::vector<Relation> loadRelations(const std::string& path) {
   return out;
 }
 
-namespace {
-/** The truth pose nearest to \a t within \a tol (truth sorted by stamp), or nullptr. */
-const TimedPose* nearest(const std::vector<TimedPose>& truth, double t, double tol) {
+const TimedPose* nearestPose(const std::vector<TimedPose>& truth, double t, double tol) {
   auto it = std::lower_bound(truth.begin(), truth.end(), t,
                              [](const TimedPose& a, double v) { return a.first < v; });
   const TimedPose* best = nullptr;
@@ -47,6 +45,7 @@ const TimedPose* nearest(const std::vector<TimedPose>& truth, double t, double t
   return best;
 }
 
+namespace {
 std::vector<TimedPose> sorted(std::vector<TimedPose> v) {
   std::sort(v.begin(), v.end(), [](const TimedPose& a, const TimedPose& b) { return a.first < b.first; });
   return v;
@@ -60,7 +59,7 @@ AteResult absoluteTrajectoryError(const std::vector<TimedPose>& est,
   AteResult r;
   double se = 0.0;
   for (const auto& [t, p] : est) {
-    const TimedPose* g = nearest(truth, t, tol);
+    const TimedPose* g = nearestPose(truth, t, tol);
     if (!g) continue;
     pairs.push_back({{p.x, p.y}, {g->second.x, g->second.y}});
     const double d2 = dist2(pairs.back().first, pairs.back().second);
@@ -98,8 +97,8 @@ RelationsResult relationsError(const std::vector<TimedPose>& est_in, const std::
   r.total = rel.size();
   std::vector<double> te, re;
   for (const Relation& x : rel) {
-    const TimedPose* a = nearest(est, x.t1, tol);
-    const TimedPose* b = nearest(est, x.t2, tol);
+    const TimedPose* a = nearestPose(est, x.t1, tol);
+    const TimedPose* b = nearestPose(est, x.t2, tol);
     if (!a || !b) continue;
     const Pose2 d = a->second.inverse().compose(b->second);
     const Pose2 e = x.delta.inverse().compose(d);

@@ -23,6 +23,9 @@ struct Relation {
  * ignored; '#' comments). Throws ConfigError naming file and line on a malformed line. */
 std::vector<Relation> loadRelations(const std::string& path);
 
+/** \brief The pose of \a traj (sorted by stamp) nearest to \a t within \a tol s, or nullptr. */
+const TimedPose* nearestPose(const std::vector<TimedPose>& traj, double t, double tol);
+
 struct AteResult {
   size_t matched = 0;       ///< estimated poses with a ground truth within the tolerance
   double rmse = 0.0;        ///< unaligned (both in the map frame = the robot's start)
