@@ -399,6 +399,31 @@ GridMap renderRefinedMap(const SlamEngine& slam, const std::vector<RobotScan>& s
   return slam.renderMap(rs);
 }
 
+/** The joint refinement (keyframes + sensors), the map of the refined trajectory, then the global
+ * search for the sensors found inconsistent or configured without a guess. \a traj and \a map
+ * come in as the RBPF's and go out refined. */
+RefinementSummary refineAtTheEnd(const ReplayOptions& o, const SlamEngine& slam, MapSharing& sharing,
+                                 const Replay& replay, const std::vector<TimedPose>& truth_traj,
+                                 std::vector<TimedPose>& traj, GridMap& map) {
+  RefinementSummary refinement;
+  if (!o.refine || o.mode == MapSharingMode::kNone) {
+    refinement.skipped = o.refine ? "mode none (the plain FastSLAM baseline)" : "--no-refine";
+    return refinement;
+  }
+  const SharingRefinement ref = refineSharing(sharing, replay.keyframes().keyframes(), traj,
+                                              slam.refineParams(), !truth_traj.empty());
+  refinement = summarise(ref, traj, truth_traj);
+  if (!ref.ran) {
+    std::cerr << "mapshare_replay: joint refinement not run: " << ref.skipped << "\n";
+    return refinement;
+  }
+  traj = ref.trajectory;
+  map = renderRefinedMap(slam, replay.keyframeScans(), ref);
+  addRelocations(refinement, relocateSensors(sharing, ref, replay.keyframes().keyframes(), map,
+                                             slam.refineParams()));
+  return refinement;
+}
+
 ReplayReport makeReport(const ReplayOptions& o, const SlamEngine& slam, const MapSharing& sharing,
                         const std::vector<TimedPose>& traj, const std::map<int, Pose2>& truth,
                         const std::vector<TimedPose>& truth_traj) {
@@ -516,28 +541,10 @@ int runReplay(const ReplayOptions& o) {
     return true;
   });
 
-  // The joint refinement (keyframes + sensors), then the map of the refined trajectory.
-  RefinementSummary refinement;
-  std::vector<std::pair<double, Pose2>> final_traj = traj;
+  std::vector<TimedPose> final_traj = traj;
   GridMap map = slam->map();
-  if (o.refine && o.mode != MapSharingMode::kNone) {
-    const SharingRefinement ref = refineSharing(sharing, replay.keyframes().keyframes(), traj,
-                                                slam->refineParams(), !truth_traj.empty());
-    refinement = summarise(ref, traj, truth_traj);
-    if (ref.ran) {
-      final_traj = ref.trajectory;
-      map = renderRefinedMap(*slam, replay.keyframeScans(), ref);
-      // Sensors the refinement found inconsistent, or configured without a guess: searched in
-      // the refined map.
-      const auto reloc = relocateSensors(sharing, ref, replay.keyframes().keyframes(), map,
-                                         slam->refineParams());
-      addRelocations(refinement, reloc);
-    } else {
-      std::cerr << "mapshare_replay: joint refinement not run: " << ref.skipped << "\n";
-    }
-  } else {
-    refinement.skipped = o.refine ? "mode none (the plain FastSLAM baseline)" : "--no-refine";
-  }
+  const RefinementSummary refinement =
+      refineAtTheEnd(o, *slam, sharing, replay, truth_traj, final_traj, map);
 
   ReplayReport rep = makeReport(o, *slam, sharing, final_traj, truth, truth_traj);
   rep.refinement = refinement;
