@@ -211,7 +211,7 @@ if(CATKIN_ENABLE_TESTING)
   # The nodes pass estimates to each other by messages: played faster than they compute (an
   # instrumented build is several times slower), they would use older estimates than the replay.
   if(CMAKE_CXX_FLAGS MATCHES "sanitize")
-    set(ROSTEST_RATE 0.4)
+    set(ROSTEST_RATE 0.25)
   else()
     set(ROSTEST_RATE 1.0)
   endif()

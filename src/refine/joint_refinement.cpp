@@ -80,9 +80,12 @@ struct ScanTarget {
   std::vector<size_t> sources;         ///< indices used as sources against other keyframes
   std::vector<size_t> sensor_sources;  ///< ... against the sensors' local maps
   double cell = 0.3;
-  std::unordered_map<int64_t, std::vector<int>> grid;
+  std::unordered_map<uint64_t, std::vector<int>> grid;
 
-  static int64_t key(int i, int j) { return (static_cast<int64_t>(i) << 32) ^ (j & 0xffffffff); }
+  /** Cell (i, j) as one key; the unsigned casts keep negative cells well defined. */
+  static uint64_t key(int i, int j) {
+    return (static_cast<uint64_t>(static_cast<uint32_t>(i)) << 32) | static_cast<uint32_t>(j);
+  }
 
   void build(const std::vector<Point2>& pts, const JointRefineParams& p) {
     points = pts;
