@@ -26,9 +26,11 @@ std::vector<Relation> loadRelations(const std::string& path) {
     int k = 0;
     while (k < 8 && all >> v[k]) ++k;
     std::string rest;
-    if (k != 8 || (all >> rest) || !std::all_of(v, v + 8, [](double x) { return std::isfinite(x); }))
-      throw ConfigError(path, "line " + std::to_string(n),
-                        "expected 't1 t2 x y z roll pitch yaw' (8 finite numbers), got '" + line + "'");
+    if (k != 8 || (all >> rest) ||
+        !std::all_of(v, v + 8, [](double x) { return std::isfinite(x); }))
+      throw ConfigError(
+          path, "line " + std::to_string(n),
+          "expected 't1 t2 x y z roll pitch yaw' (8 finite numbers), got '" + line + "'");
     out.push_back({v[0], v[1], {v[2], v[3], wrapAngle(v[7])}});
   }
   return out;
@@ -47,7 +49,8 @@ const TimedPose* nearestPose(const std::vector<TimedPose>& truth, double t, doub
 
 namespace {
 std::vector<TimedPose> sorted(std::vector<TimedPose> v) {
-  std::sort(v.begin(), v.end(), [](const TimedPose& a, const TimedPose& b) { return a.first < b.first; });
+  std::sort(v.begin(), v.end(),
+            [](const TimedPose& a, const TimedPose& b) { return a.first < b.first; });
   return v;
 }
 }  // namespace
@@ -90,8 +93,8 @@ AteResult absoluteTrajectoryError(const std::vector<TimedPose>& est,
   return r;
 }
 
-RelationsResult relationsError(const std::vector<TimedPose>& est_in, const std::vector<Relation>& rel,
-                               double tol) {
+RelationsResult relationsError(const std::vector<TimedPose>& est_in,
+                               const std::vector<Relation>& rel, double tol) {
   const std::vector<TimedPose> est = sorted(est_in);
   RelationsResult r;
   r.total = rel.size();
@@ -125,7 +128,8 @@ std::vector<Relation> relationsFromTrajectory(const std::vector<TimedPose>& trut
   std::vector<Relation> out;
   if (truth.size() < 2) return out;
   auto add = [&](size_t i, size_t j) {
-    out.push_back({truth[i].first, truth[j].first, truth[i].second.inverse().compose(truth[j].second)});
+    out.push_back(
+        {truth[i].first, truth[j].first, truth[i].second.inverse().compose(truth[j].second)});
   };
   for (size_t i = 0; step > 0 && i + step < truth.size(); i += step) add(i, i + step);
   std::mt19937_64 rng(seed);

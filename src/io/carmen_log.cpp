@@ -13,8 +13,8 @@ namespace ispace_mapshare {
 bool CarmenLog::odometryEqualsLaserPose() const {
   if (scans.empty()) return false;
   for (const auto& s : scans)
-    if (s.has_laser_offset || s.robot_pose.x != s.laser_pose.x || s.robot_pose.y != s.laser_pose.y ||
-        s.robot_pose.yaw != s.laser_pose.yaw)
+    if (s.has_laser_offset || s.robot_pose.x != s.laser_pose.x ||
+        s.robot_pose.y != s.laser_pose.y || s.robot_pose.yaw != s.laser_pose.yaw)
       return false;
   return true;
 }
@@ -31,17 +31,21 @@ class Fields {
   size_t size() const { return w_.size(); }
   const std::string& word(size_t i) const { return w_.at(i); }
   double number(size_t i) const {
-    if (i >= w_.size()) throw ConfigError(where_, w_[0], "too few fields (" + std::to_string(w_.size()) + ")");
+    if (i >= w_.size())
+      throw ConfigError(where_, w_[0], "too few fields (" + std::to_string(w_.size()) + ")");
     char* end = nullptr;
     const double v = std::strtod(w_[i].c_str(), &end);
     if (end == w_[i].c_str() || *end != '\0' || !std::isfinite(v))
-      throw ConfigError(where_, w_[0], "field " + std::to_string(i) + " '" + w_[i] + "' is not a finite number");
+      throw ConfigError(where_, w_[0],
+                        "field " + std::to_string(i) + " '" + w_[i] + "' is not a finite number");
     return v;
   }
   size_t count(size_t i, size_t max) const {
     const double v = number(i);
     if (v < 0 || v > static_cast<double>(max) || v != std::floor(v))
-      throw ConfigError(where_, w_[0], "field " + std::to_string(i) + " '" + w_[i] + "' is not a count in 0.." + std::to_string(max));
+      throw ConfigError(where_, w_[0],
+                        "field " + std::to_string(i) + " '" + w_[i] + "' is not a count in 0.." +
+                            std::to_string(max));
     return static_cast<size_t>(v);
   }
   const std::string& where() const { return where_; }
@@ -51,18 +55,24 @@ class Fields {
   std::vector<std::string> w_;
 };
 
-Pose2 pose(const Fields& f, size_t i) { return {f.number(i), f.number(i + 1), wrapAngle(f.number(i + 2))}; }
+Pose2 pose(const Fields& f, size_t i) {
+  return {f.number(i), f.number(i + 1), wrapAngle(f.number(i + 2))};
+}
 
 /** A laser line needs at least two readings (an angle increment, a LaserScan). */
 size_t readings(const Fields& f, size_t i) {
   const size_t n = f.count(i, 100000);
-  if (n < 2) throw ConfigError(f.where(), f.word(0), "needs at least 2 readings, got " + std::to_string(n));
+  if (n < 2)
+    throw ConfigError(f.where(), f.word(0), "needs at least 2 readings, got " + std::to_string(n));
   return n;
 }
 
 void parseFlaser(const Fields& f, CarmenLog& log, std::vector<size_t>& pending_angles) {
   const size_t n = readings(f, 1);
-  if (f.size() < 2 + n + 7) throw ConfigError(f.where(), "FLASER", "expected " + std::to_string(2 + n + 7) + " fields, got " + std::to_string(f.size()));
+  if (f.size() < 2 + n + 7)
+    throw ConfigError(
+        f.where(), "FLASER",
+        "expected " + std::to_string(2 + n + 7) + " fields, got " + std::to_string(f.size()));
   CarmenScan s;
   for (size_t k = 0; k < n; ++k) s.ranges.push_back(static_cast<float>(f.number(2 + k)));
   s.laser_pose = pose(f, 2 + n);
@@ -78,7 +88,10 @@ void parseRobotLaser(const Fields& f, CarmenLog& log) {
   const size_t n = readings(f, 8);
   const size_t m = f.count(9 + n, 100000);
   const size_t p = 10 + n + m;
-  if (f.size() < p + 12) throw ConfigError(f.where(), "ROBOTLASER1", "expected " + std::to_string(p + 12) + " fields, got " + std::to_string(f.size()));
+  if (f.size() < p + 12)
+    throw ConfigError(
+        f.where(), "ROBOTLASER1",
+        "expected " + std::to_string(p + 12) + " fields, got " + std::to_string(f.size()));
   CarmenScan s;
   s.angle_min = f.number(2);
   s.angle_increment = f.number(4);
@@ -109,7 +122,10 @@ CarmenLog parseCarmenLog(const std::string& text, const std::string& name) {
     } else if (type == "ROBOTLASER1") {
       parseRobotLaser(f, log);
     } else if (type == "ODOM") {
-      if (f.size() < 8) throw ConfigError(f.where(), "ODOM", "expected 'x y theta tv rv accel timestamp', got " + std::to_string(f.size()) + " fields");
+      if (f.size() < 8)
+        throw ConfigError(f.where(), "ODOM",
+                          "expected 'x y theta tv rv accel timestamp', got " +
+                              std::to_string(f.size()) + " fields");
       log.odometry.push_back({f.number(7), pose(f, 1)});
     } else if (type == "PARAM") {
       if (f.size() < 3) throw ConfigError(f.where(), "PARAM", "expected 'PARAM name value'");
@@ -126,8 +142,9 @@ CarmenLog parseCarmenLog(const std::string& text, const std::string& name) {
     CarmenScan& s = log.scans[i];
     const size_t n = s.ranges.size();
     const double fov = log.fov > 0 ? log.fov
-                       : log.resolution > 0 ? log.resolution * static_cast<double>(n % 2 ? n - 1 : n)
-                                            : kPi;
+                       : log.resolution > 0
+                           ? log.resolution * static_cast<double>(n % 2 ? n - 1 : n)
+                           : kPi;
     s.angle_increment = n > 1 ? fov / static_cast<double>(n % 2 ? n - 1 : n) : 0.0;
     s.angle_min = -0.5 * fov;
   }

@@ -72,7 +72,8 @@ GlobalSearchResult globalSearch(const GridMap& map, const std::vector<Point2>& p
   const Pyramid pyr(map, p);
   double rmax = 0.0;
   for (const auto& q : points) rmax = std::max(rmax, std::hypot(q.x, q.y));
-  const double dyaw = p.yaw_step > 0 ? p.yaw_step : std::min(deg2rad(2.0), map.resolution / std::max(rmax, 1e-3));
+  const double dyaw =
+      p.yaw_step > 0 ? p.yaw_step : std::min(deg2rad(2.0), map.resolution / std::max(rmax, 1e-3));
   const int nyaw = static_cast<int>(std::ceil(2 * kPi / dyaw));
   // Per yaw, the points rotated and in cells relative to the translation offset.
   std::vector<std::vector<std::pair<int, int>>> rot(nyaw);
@@ -107,7 +108,8 @@ GlobalSearchResult globalSearch(const GridMap& map, const std::vector<Point2>& p
       if (best.found && n.bound <= best.score) break;  // best-first: nothing left can beat it
       if (n.level == 0) {
         const Pose2 pose = poseOf(n.yaw, n.i, n.j);
-        if (exclude && std::hypot(pose.x - exclude->pose.x, pose.y - exclude->pose.y) < p.separation_xy &&
+        if (exclude &&
+            std::hypot(pose.x - exclude->pose.x, pose.y - exclude->pose.y) < p.separation_xy &&
             std::fabs(wrapAngle(pose.yaw - exclude->pose.yaw)) < p.separation_yaw)
           continue;
         best = {pose, n.bound, true};  // level 0: the bound is the score

@@ -47,7 +47,8 @@ struct PointResidual {
 
 /** Odometry between keyframes i and j: the relative pose in i's frame against the measured one. */
 struct OdometryResidual {
-  OdometryResidual(const Pose2& z, double inv_xy, double inv_yaw) : z_(z), wxy_(inv_xy), wy_(inv_yaw) {}
+  OdometryResidual(const Pose2& z, double inv_xy, double inv_yaw)
+      : z_(z), wxy_(inv_xy), wy_(inv_yaw) {}
   template <typename T>
   bool operator()(const T* a, const T* b, T* r) const {
     using std::atan2;
@@ -70,7 +71,8 @@ std::vector<size_t> evenly(size_t size, int n) {
   std::vector<size_t> out;
   const double step =
       std::max(1.0, static_cast<double>(size) / static_cast<double>(std::max(1, n)));
-  for (double f = 0; f < static_cast<double>(size); f += step) out.push_back(static_cast<size_t>(f));
+  for (double f = 0; f < static_cast<double>(size); f += step)
+    out.push_back(static_cast<size_t>(f));
   return out;
 }
 
@@ -121,7 +123,8 @@ struct ScanTarget {
 
   /** Nearest point with a normal within \a gate of q, or -1. */
   int nearest(const Point2& q, double gate) const {
-    const int ci = static_cast<int>(std::floor(q.x / cell)), cj = static_cast<int>(std::floor(q.y / cell));
+    const int ci = static_cast<int>(std::floor(q.x / cell)),
+              cj = static_cast<int>(std::floor(q.y / cell));
     int best = -1;
     double bd = gate * gate;
     for (int di = -1; di <= 1; ++di)
@@ -288,10 +291,9 @@ class Refiner {
       const double lin = std::hypot(z.x, z.y);
       const double sxy = odomStd(p_.odom_a1, p_.odom_a2, lin, z.yaw, p_.odom_min_std_xy);
       const double syaw = odomStd(p_.odom_a3, p_.odom_a4, lin, z.yaw, p_.odom_min_std_yaw);
-      problem.AddResidualBlock(
-          new ceres::AutoDiffCostFunction<OdometryResidual, 3, 3, 3>(
-              new OdometryResidual(z, 1.0 / sxy, 1.0 / syaw)),
-          nullptr, x_[k - 1].data(), x_[k].data());
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<OdometryResidual, 3, 3, 3>(
+                                   new OdometryResidual(z, 1.0 / sxy, 1.0 / syaw)),
+                               nullptr, x_[k - 1].data(), x_[k].data());
     }
   }
 
@@ -317,10 +319,9 @@ class Refiner {
         continue;
       }
       for (const auto& c : corr)
-        problem.AddResidualBlock(
-            new ceres::AutoDiffCostFunction<PointResidual, 1, 3, 3>(
-                new PointResidual(c[0], c[1], c[2], 1.0 / p_.point_sigma)),
-            &loss, x_[pr.i].data(), x_[pr.j].data());
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PointResidual, 1, 3, 3>(
+                                     new PointResidual(c[0], c[1], c[2], 1.0 / p_.point_sigma)),
+                                 &loss, x_[pr.i].data(), x_[pr.j].data());
       ++used;
       res.loop_pairs += pr.loop;
     }
@@ -328,7 +329,8 @@ class Refiner {
   }
 
   void addSensors(ceres::Problem& problem, ceres::LossFunction& loss, double gate,
-                  std::vector<std::vector<ceres::ResidualBlockId>>& blocks, JointRefineResult& res) {
+                  std::vector<std::vector<ceres::ResidualBlockId>>& blocks,
+                  JointRefineResult& res) {
     for (size_t si = 0; si < sensors_.size(); ++si) {
       const RefineSensor& sen = sensors_[si];
       RefinedSensor& out = res.sensors[si];
@@ -374,12 +376,11 @@ class Refiner {
       const double pp_sigma = std::max(sigma, 0.5 * sen.map->resolution());
       for (const C& c : corr) {
         const bool line = c.n.x != 0.0 || c.n.y != 0.0;
-        ceres::CostFunction* f =
-            line ? static_cast<ceres::CostFunction*>(
-                       new ceres::AutoDiffCostFunction<PointResidual, 1, 3, 3>(
-                           new PointResidual(c.p, c.m, c.n, 1.0 / sigma)))
-                 : new ceres::AutoDiffCostFunction<PointResidual, 2, 3, 3>(
-                       new PointResidual(c.p, c.m, c.n, 1.0 / pp_sigma));
+        ceres::CostFunction* f = line ? static_cast<ceres::CostFunction*>(
+                                            new ceres::AutoDiffCostFunction<PointResidual, 1, 3, 3>(
+                                                new PointResidual(c.p, c.m, c.n, 1.0 / sigma)))
+                                      : new ceres::AutoDiffCostFunction<PointResidual, 2, 3, 3>(
+                                            new PointResidual(c.p, c.m, c.n, 1.0 / pp_sigma));
         blocks[si].push_back(problem.AddResidualBlock(f, &loss, s_[si].data(), x_[c.k].data()));
       }
     }
@@ -420,7 +421,8 @@ class Refiner {
         inv(q) = es.eigenvalues()(q) > 1e-9 * std::max(1.0, es.eigenvalues()(2))
                      ? 1.0 / es.eigenvalues()(q)
                      : 1e6;
-      out.covariance = unit_var * es.eigenvectors() * inv.asDiagonal() * es.eigenvectors().transpose();
+      out.covariance =
+          unit_var * es.eigenvectors() * inv.asDiagonal() * es.eigenvectors().transpose();
       const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> ex(out.covariance.topLeftCorner<2, 2>());
       out.weak_std_xy = std::sqrt(std::max(0.0, ex.eigenvalues()(1)));
       double dir = std::atan2(ex.eigenvectors()(1, 1), ex.eigenvectors()(0, 1));

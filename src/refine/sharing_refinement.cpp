@@ -6,7 +6,8 @@
 
 namespace ispace_mapshare {
 
-void KeyframeRecorder::add(double stamp, const Pose2& odom, const std::vector<Point2>& scan_in_base) {
+void KeyframeRecorder::add(double stamp, const Pose2& odom,
+                           const std::vector<Point2>& scan_in_base) {
   RefineKeyframe k;
   k.stamp = stamp;
   k.odom = odom;
@@ -60,7 +61,8 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     const RefinedSensor& r = out.result.sensors[k];
     if (!r.refined) {  // nothing corresponds; the sensor's free space says it is wrong
       if (!r.consistent && static_cast<int>(r.conflicts) >= p.min_sensor_points)
-        sharing.applyRefinement(out.sensor_index[k], r.before, cal.sensors[out.sensor_index[k]].covariance,
+        sharing.applyRefinement(out.sensor_index[k], r.before,
+                                cal.sensors[out.sensor_index[k]].covariance,
                                 SensorState::kInconsistent);
       continue;
     }
@@ -144,7 +146,7 @@ std::vector<Relocation> relocateSensors(MapSharing& sharing, const SharingRefine
       r.conflict_ratio = keep->conflictRatio();
       r.state = consistent == 2 && r.search.ambiguous(rp.ambiguity_margin) ? SensorState::kAmbiguous
                 : keep->observable                                         ? SensorState::kConverged
-                                                                           : SensorState::kUnobservable;
+                                   : SensorState::kUnobservable;
       sharing.applyRefinement(i, keep->pose, keep->covariance, r.state);
     } else {
       r.after = r.before;

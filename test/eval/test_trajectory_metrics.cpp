@@ -15,8 +15,10 @@ std::vector<TimedPose> square() {
   for (int k = 0; k < 40; ++k) {
     const int side = k / 10, s = k % 10;
     const double u = 0.1 * s;
-    const Pose2 p = side == 0 ? Pose2{u, 0, 0} : side == 1 ? Pose2{1, u, kPi / 2}
-                  : side == 2 ? Pose2{1 - u, 1, kPi} : Pose2{0, 1 - u, -kPi / 2};
+    const Pose2 p = side == 0   ? Pose2{u, 0, 0}
+                    : side == 1 ? Pose2{1, u, kPi / 2}
+                    : side == 2 ? Pose2{1 - u, 1, kPi}
+                                : Pose2{0, 1 - u, -kPi / 2};
     t.push_back({0.1 * k, p});
   }
   return t;

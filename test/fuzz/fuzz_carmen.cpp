@@ -15,8 +15,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   try {
     const CarmenLog log = parseCarmenLog(text, "fuzz");
     for (const CarmenScan& s : log.scans)
-      if (!std::isfinite(s.angle_min) || !std::isfinite(s.angle_increment) || !s.laser_pose.isFinite() ||
-          !s.robot_pose.isFinite())
+      if (!std::isfinite(s.angle_min) || !std::isfinite(s.angle_increment) ||
+          !s.laser_pose.isFinite() || !s.robot_pose.isFinite())
         std::abort();
   } catch (const ConfigError&) {
   }

@@ -7,7 +7,8 @@
 using namespace ispace_mapshare;
 
 namespace {
-std::string flaser(int n, double x, double y, double th, double ox, double oy, double oth, double t) {
+std::string flaser(int n, double x, double y, double th, double ox, double oy, double oth,
+                   double t) {
   std::string s = "FLASER " + std::to_string(n);
   for (int k = 0; k < n; ++k) s += " " + std::to_string(1.0 + 0.01 * k);
   char tail[200];
@@ -19,7 +20,8 @@ std::string flaser(int n, double x, double y, double th, double ox, double oy, d
 TEST(CarmenLog, ReadsFlaserOdomParamAndSkipsOtherTypes) {
   const std::string text = "# a comment\nPARAM robot_frontlaser_offset 0.1 nohost 0\n" +
                            flaser(180, 1, 2, 0.5, 3, 4, 0.25, 10.0) + "NEFF 14.8\n" +
-                           "ODOM 3 4 0.25 0 0 0 10.01 host 10.01\n" + flaser(181, 0, 0, 0, 0, 0, 0, 10.2);
+                           "ODOM 3 4 0.25 0 0 0 10.01 host 10.01\n" +
+                           flaser(181, 0, 0, 0, 0, 0, 0, 10.2);
   const CarmenLog log = parseCarmenLog(text, "mem");
   ASSERT_EQ(log.scans.size(), 2u);
   EXPECT_EQ(log.odometry.size(), 1u);
@@ -39,7 +41,8 @@ TEST(CarmenLog, ReadsFlaserOdomParamAndSkipsOtherTypes) {
 }
 
 TEST(CarmenLog, ResolutionParamSetsTheFieldOfView) {
-  const std::string text = "PARAM laser_front_laser_resolution 0.5 x 0\n" + flaser(360, 0, 0, 0, 0, 0, 0, 1);
+  const std::string text =
+      "PARAM laser_front_laser_resolution 0.5 x 0\n" + flaser(360, 0, 0, 0, 0, 0, 0, 1);
   const CarmenLog log = parseCarmenLog(text, "mem");
   EXPECT_NEAR(rad2deg(log.scans[0].angle_increment), 0.5, 1e-9);
   EXPECT_NEAR(rad2deg(log.scans[0].angle_min), -90.0, 1e-9);
@@ -48,7 +51,8 @@ TEST(CarmenLog, ResolutionParamSetsTheFieldOfView) {
 TEST(CarmenLog, ReadsRobotLaser1WithItsOwnGeometryAndMount) {
   // type start fov res max acc mode n=3 r r r m=0 laser(3) robot(3) tv rv fsd ssd axis ts host lts
   const std::string text =
-      "ROBOTLASER1 0 -1.5 3.0 1.5 30.0 0.01 0 3 1.0 2.0 3.0 0 1.2 0 0 1 0 0 0 0 0 0 0 5.5 host 5.5\n";
+      "ROBOTLASER1 0 -1.5 3.0 1.5 30.0 0.01 0 3 1.0 2.0 3.0 0 1.2 0 0 1 0 0 0 0 0 0 0 5.5 host "
+      "5.5\n";
   const CarmenLog log = parseCarmenLog(text, "mem");
   ASSERT_EQ(log.scans.size(), 1u);
   const CarmenScan& s = log.scans[0];
@@ -64,7 +68,7 @@ TEST(CarmenLog, ReadsRobotLaser1WithItsOwnGeometryAndMount) {
 TEST(CarmenLog, MalformedLinesNameFileAndLine) {
   const std::string good = flaser(3, 0, 0, 0, 0, 0, 0, 1);
   const std::vector<std::pair<std::string, std::string>> bad = {
-      {"FLASER 5 1 2 3\n", "mem:2: FLASER"},                     // too few fields
+      {"FLASER 5 1 2 3\n", "mem:2: FLASER"},  // too few fields
       {"FLASER 3 1 2 x 0 0 0 0 0 0 1 h 1\n", "'x' is not a finite number"},
       {"FLASER -3 1 2 3\n", "not a count"},
       {"FLASER 1 1 0 0 0 0 0 0 1 h 1\n", "at least 2 readings"},
@@ -83,12 +87,13 @@ TEST(CarmenLog, MalformedLinesNameFileAndLine) {
 }
 
 TEST(CarmenLog, CorrectedExcerptFromGzip) {
-  const CarmenLog log =
-      readCarmenLog(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/test/fixtures/carmen/intel_excerpt.log.gz");
+  const CarmenLog log = readCarmenLog(std::string(ISPACE_MAPSHARE_SOURCE_DIR) +
+                                      "/test/fixtures/carmen/intel_excerpt.log.gz");
   EXPECT_EQ(log.scans.size(), 40u);
   EXPECT_GT(log.odometry.size(), 0u);
   EXPECT_TRUE(log.odometryEqualsLaserPose());  // the corrected trajectory in both
   EXPECT_EQ(log.scans[0].ranges.size(), 180u);
-  for (size_t k = 1; k < log.scans.size(); ++k) EXPECT_GT(log.scans[k].stamp, log.scans[k - 1].stamp);
+  for (size_t k = 1; k < log.scans.size(); ++k)
+    EXPECT_GT(log.scans[k].stamp, log.scans[k - 1].stamp);
   EXPECT_THROW(readCarmenLog("/nonexistent/log.gz"), ConfigError);
 }

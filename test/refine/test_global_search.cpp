@@ -21,7 +21,8 @@ GridMap rasterise(const World2D& w, double res) {
   auto mark = [&](const Point2& p) {
     const int i = static_cast<int>(std::floor((p.x - g.origin_x) / res));
     const int j = static_cast<int>(std::floor((p.y - g.origin_y) / res));
-    if (i >= 0 && j >= 0 && i < g.width && j < g.height) g.occupancy[static_cast<size_t>(j) * g.width + i] = 0.9f;
+    if (i >= 0 && j >= 0 && i < g.width && j < g.height)
+      g.occupancy[static_cast<size_t>(j) * g.width + i] = 0.9f;
   };
   for (const Segment& s : w.segments()) {
     const double len = std::hypot(s.b.x - s.a.x, s.b.y - s.a.y);
@@ -29,7 +30,8 @@ GridMap rasterise(const World2D& w, double res) {
       mark({s.a.x + (s.b.x - s.a.x) * t / len, s.a.y + (s.b.y - s.a.y) * t / len});
   }
   for (const Circle& c : w.circles())
-    for (double a = 0; a < 2 * kPi; a += 0.02) mark({c.c.x + c.r * std::cos(a), c.c.y + c.r * std::sin(a)});
+    for (double a = 0; a < 2 * kPi; a += 0.02)
+      mark({c.c.x + c.r * std::cos(a), c.c.y + c.r * std::sin(a)});
   return g;
 }
 
@@ -66,7 +68,8 @@ TEST(GlobalSearch, ASymmetricRoomIsAmbiguous) {
   // The two modes: the truth and its image through the room's centre.
   const Pose2 image{6.0 - truth.x, 4.0 - truth.y, wrapAngle(truth.yaw + kPi)};
   const double d1 = std::min(poseError(r.best.pose, truth).xy, poseError(r.best.pose, image).xy);
-  const double d2 = std::min(poseError(r.second.pose, truth).xy, poseError(r.second.pose, image).xy);
+  const double d2 =
+      std::min(poseError(r.second.pose, truth).xy, poseError(r.second.pose, image).xy);
   EXPECT_LT(d1, 0.1);
   EXPECT_LT(d2, 0.1);
 }

@@ -25,7 +25,8 @@ RefineKeyframe keyframe(const World2D& w, const Pose2& truth, double stamp) {
 LocalMap::ConstPtr noiselessLocalMap(const World2D& w, const Pose2& sensor) {
   LocalMapBuilder b{LocalMapBuilderParams{}};
   for (int k = 0; k < 20; ++k)
-    b.insertScan(simulateScan(w, sensor, noiseless(synthetic::fixedSensorSpec()), nullptr, 0.1 * k));
+    b.insertScan(
+        simulateScan(w, sensor, noiseless(synthetic::fixedSensorSpec()), nullptr, 0.1 * k));
   return b.build();
 }
 
@@ -73,7 +74,8 @@ TEST(JointRefinement, AWrongModeIsInconsistentNotConverged) {
   w.addPolyline({{0, 0}, {9, 0.5}, {8, 4}, {4, 5}, {0.5, 4.5}}, true);
   const Pose2 sensor{7.0, 2.0, 3.0};
   std::vector<RefineKeyframe> kfs;
-  for (int k = 0; k < 6; ++k) kfs.push_back(keyframe(w, {2.5 + 0.4 * k, 2.0 + 0.1 * k, 0.1 * k}, k));
+  for (int k = 0; k < 6; ++k)
+    kfs.push_back(keyframe(w, {2.5 + 0.4 * k, 2.0 + 0.1 * k, 0.1 * k}, k));
   RefineSensor s;
   s.map = noiselessLocalMap(w, sensor);
   s.range = 8.0;
@@ -127,7 +129,8 @@ TEST(JointRefinement, WrongLoopClosureIsRejected) {
     truth.push_back(t);
   }
   // The "wrong" initial values of room B: shifted onto room A, keeping the true odometry.
-  for (int k = 20; k < 40; ++k) kfs[k].pose = {kfs[k].pose.x - 19.0, kfs[k].pose.y, kfs[k].pose.yaw};
+  for (int k = 20; k < 40; ++k)
+    kfs[k].pose = {kfs[k].pose.x - 19.0, kfs[k].pose.y, kfs[k].pose.yaw};
   const JointRefineResult r = refineJointly(kfs, {});
   ASSERT_TRUE(r.ok) << r.message;
   EXPECT_GT(r.rejected_pairs, 0u);  // room B's candidates, in every round

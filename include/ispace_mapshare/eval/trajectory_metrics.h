@@ -27,10 +27,10 @@ std::vector<Relation> loadRelations(const std::string& path);
 const TimedPose* nearestPose(const std::vector<TimedPose>& traj, double t, double tol);
 
 struct AteResult {
-  size_t matched = 0;       ///< estimated poses with a ground truth within the tolerance
-  double rmse = 0.0;        ///< unaligned (both in the map frame = the robot's start)
+  size_t matched = 0;         ///< estimated poses with a ground truth within the tolerance
+  double rmse = 0.0;          ///< unaligned (both in the map frame = the robot's start)
   double aligned_rmse = 0.0;  ///< after the SE(2) transform that minimises it (Umeyama, no scale)
-  double max = 0.0;         ///< unaligned
+  double max = 0.0;           ///< unaligned
 };
 
 /** \brief ATE of \a est against \a truth (nearest stamp within \a tol s). */
@@ -39,8 +39,8 @@ AteResult absoluteTrajectoryError(const std::vector<TimedPose>& est,
 
 struct RelationsResult {
   size_t used = 0, total = 0;  ///< relations whose both stamps are on the trajectory / all
-  double trans_mean = 0.0, trans_std = 0.0;  ///< |translation error| (m)
-  double rot_mean = 0.0, rot_std = 0.0;      ///< |rotation error| (deg)
+  double trans_mean = 0.0, trans_std = 0.0;       ///< |translation error| (m)
+  double rot_mean = 0.0, rot_std = 0.0;           ///< |rotation error| (deg)
   double trans_sq_mean = 0.0, rot_sq_mean = 0.0;  ///< squared errors (m^2, deg^2), also published
   double coverage() const { return total ? static_cast<double>(used) / total : 0.0; }
 };

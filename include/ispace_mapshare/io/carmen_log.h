@@ -14,13 +14,13 @@ namespace ispace_mapshare {
 
 /** \brief One laser reading of the front laser. */
 struct CarmenScan {
-  double stamp = 0.0;         ///< ipc timestamp (s)
-  double angle_min = 0.0;     ///< rad, in the laser frame
+  double stamp = 0.0;      ///< ipc timestamp (s)
+  double angle_min = 0.0;  ///< rad, in the laser frame
   double angle_increment = 0.0;
-  double max_range = 0.0;     ///< readings at or beyond it are "no return" (0: unknown)
-  std::vector<float> ranges;  ///< m
-  Pose2 laser_pose;           ///< in the log's world frame (corrected logs: the corrected pose)
-  Pose2 robot_pose;           ///< odometry of the robot (base) at the reading
+  double max_range = 0.0;         ///< readings at or beyond it are "no return" (0: unknown)
+  std::vector<float> ranges;      ///< m
+  Pose2 laser_pose;               ///< in the log's world frame (corrected logs: the corrected pose)
+  Pose2 robot_pose;               ///< odometry of the robot (base) at the reading
   bool has_laser_offset = false;  ///< ROBOTLASER1: laser_pose is the robot pose + the mount
 };
 

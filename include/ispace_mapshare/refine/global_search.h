@@ -15,10 +15,10 @@
 namespace ispace_mapshare {
 
 struct GlobalSearchParams {
-  double occupied = 0.65;     ///< a map cell at or above this is structure (map_server's)
-  double hit_sigma = 0.1;     ///< likelihood of a point at distance d from structure: exp(-d^2/2s^2)
-  double yaw_step = 0.0;      ///< (rad) 0: the map resolution over the farthest point
-  int depth = 6;              ///< levels of the translation pyramid (blocks of 2^depth cells)
+  double occupied = 0.65;  ///< a map cell at or above this is structure (map_server's)
+  double hit_sigma = 0.1;  ///< likelihood of a point at distance d from structure: exp(-d^2/2s^2)
+  double yaw_step = 0.0;   ///< (rad) 0: the map resolution over the farthest point
+  int depth = 6;           ///< levels of the translation pyramid (blocks of 2^depth cells)
   /** Second mode: the best pose farther than these from the first (m, rad). */
   double separation_xy = 1.0, separation_yaw = deg2rad(20.0);
 };

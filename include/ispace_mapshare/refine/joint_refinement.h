@@ -32,9 +32,9 @@ namespace ispace_mapshare {
 /** \brief One robot keyframe: where the RBPF put it, the odometry there, its scan. */
 struct RefineKeyframe {
   double stamp = 0.0;
-  Pose2 pose;                 ///< initial value, map frame
-  Pose2 odom;                 ///< odom -> base_link at the stamp
-  std::vector<Point2> scan;   ///< robot scan in base_link, in beam order
+  Pose2 pose;                ///< initial value, map frame
+  Pose2 odom;                ///< odom -> base_link at the stamp
+  std::vector<Point2> scan;  ///< robot scan in base_link, in beam order
 };
 
 /** \brief One fixed sensor to refine. */
@@ -53,27 +53,27 @@ struct JointRefineParams {
   double odom_min_std_xy = 0.01, odom_min_std_yaw = deg2rad(0.5);
   int points_per_scan = 90;          ///< robot scan points matched with other keyframes
   int sensor_points_per_scan = 360;  ///< ... with a sensor's local map (evenly by beam)
-  double point_sigma = 0.03;     ///< std-dev of one point-to-line residual (m)
+  double point_sigma = 0.03;         ///< std-dev of one point-to-line residual (m)
   /** ... of a robot point against a sensor's local map (0 = point_sigma). */
   double sensor_point_sigma = 0.0;
-  double normal_radius = 0.15;   ///< neighbourhood (m) of a scan point's line fit
-  double max_line_rms = 0.02;    ///< a neighbourhood with more scatter is not a line (m)
+  double normal_radius = 0.15;  ///< neighbourhood (m) of a scan point's line fit
+  double max_line_rms = 0.02;   ///< a neighbourhood with more scatter is not a line (m)
   /** Corresponding points whose surfaces' normals differ more than this are not paired (the
    * two sides of a corner, a surface one keyframe does not see). */
   double max_normal_angle = deg2rad(30.0);
-  double pair_distance = 3.0;    ///< keyframes this close (m) are matched with each other
-  int max_pairs = 6;             ///< per keyframe, besides the two previous ones
-  int min_loop_index_gap = 15;   ///< non-consecutive pairs are apart by this many keyframes
-  double min_pair_overlap = 0.4; ///< a loop pair needs this fraction of its points matched
+  double pair_distance = 3.0;     ///< keyframes this close (m) are matched with each other
+  int max_pairs = 6;              ///< per keyframe, besides the two previous ones
+  int min_loop_index_gap = 15;    ///< non-consecutive pairs are apart by this many keyframes
+  double min_pair_overlap = 0.4;  ///< a loop pair needs this fraction of its points matched
   std::vector<double> gates = {0.3, 0.15, 0.08, 0.05};  ///< correspondence gates (m), per round
-  int solver_iterations = 20;    ///< Ceres iterations per round
+  int solver_iterations = 20;                           ///< Ceres iterations per round
   /** Rounds of the last stage, everything free at the finest gate (0: the sensors are fitted
    * to the refined robot path and do not correct it). Default 0: on the paper scenario (seeds
    * 1-6) 2 rounds left the sensors worse (worst sensor 0.015-0.042 m vs 0.010-0.025 m) and the
    * path no better (ATE lower than without the sensors in 1 of 6 seeds). */
   int joint_rounds = 0;
   int threads = 2;
-  int min_sensor_points = 30;    ///< a sensor with fewer corresponding points keeps its pose
+  int min_sensor_points = 30;  ///< a sensor with fewer corresponding points keeps its pose
   /** A robot point that falls on a cell the sensor saw as free (log-odds below this, no static
    * cell in reach) conflicts with the sensor's pose; above `max_conflict_ratio` of conflicts
    * among conflicts + correspondences the pose is inconsistent (a wrong mode of its filter). */
@@ -92,27 +92,27 @@ struct RefinedSensor {
    * x, y, yaw in m and rad; scaled by the residuals' unit variance. */
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
   bool observable = true;
-  double weak_std_xy = 0.0;      ///< std-dev (m) along the weakest horizontal direction
-  double weak_direction = 0.0;   ///< that direction in the map frame (rad, in [0, pi))
-  double yaw_std = 0.0;          ///< (rad)
-  size_t residuals = 0;          ///< corresponding robot scan points
-  size_t conflicts = 0;          ///< robot points in the sensor's free space (see params)
-  bool consistent = true;        ///< conflictRatio() <= max_conflict_ratio
+  double weak_std_xy = 0.0;     ///< std-dev (m) along the weakest horizontal direction
+  double weak_direction = 0.0;  ///< that direction in the map frame (rad, in [0, pi))
+  double yaw_std = 0.0;         ///< (rad)
+  size_t residuals = 0;         ///< corresponding robot scan points
+  size_t conflicts = 0;         ///< robot points in the sensor's free space (see params)
+  bool consistent = true;       ///< conflictRatio() <= max_conflict_ratio
   double conflictRatio() const {
     return residuals + conflicts ? static_cast<double>(conflicts) / (residuals + conflicts) : 0.0;
   }
-  size_t keyframes = 0;          ///< keyframes that saw the sensor's local map
-  double rms = 0.0;              ///< point-to-line RMS at the solution (m)
+  size_t keyframes = 0;  ///< keyframes that saw the sensor's local map
+  double rms = 0.0;      ///< point-to-line RMS at the solution (m)
 };
 
 struct JointRefineResult {
   bool ok = false;
-  std::string message;                 ///< why not ok, or Ceres' brief report
-  std::vector<Pose2> keyframes;        ///< refined, same order as the input
-  std::vector<RefinedSensor> sensors;  ///< same order as the input
-  size_t scan_pairs = 0;               ///< keyframe pairs matched in the last round
-  size_t loop_pairs = 0;               ///< of which non-consecutive (loop closures)
-  size_t rejected_pairs = 0;           ///< loop candidates rejected for too little overlap
+  std::string message;                          ///< why not ok, or Ceres' brief report
+  std::vector<Pose2> keyframes;                 ///< refined, same order as the input
+  std::vector<RefinedSensor> sensors;           ///< same order as the input
+  size_t scan_pairs = 0;                        ///< keyframe pairs matched in the last round
+  size_t loop_pairs = 0;                        ///< of which non-consecutive (loop closures)
+  size_t rejected_pairs = 0;                    ///< loop candidates rejected for too little overlap
   double initial_cost = 0.0, final_cost = 0.0;  ///< of the last round's problem
   double seconds = 0.0;
 };

@@ -10,8 +10,8 @@
 #include <utility>
 #include <vector>
 
-#include "ispace_mapshare/core/map_sharing.h"
 #include "ispace_mapshare/core/grid_map.h"
+#include "ispace_mapshare/core/map_sharing.h"
 #include "ispace_mapshare/refine/global_search.h"
 #include "ispace_mapshare/refine/joint_refinement.h"
 
@@ -31,14 +31,14 @@ class KeyframeRecorder {
 
 struct SharingRefinement {
   bool ran = false;
-  std::string skipped;                ///< why it did not run (ran false)
-  std::vector<size_t> sensor_index;   ///< MapSharing index of each refined sensor
-  JointRefineResult result;           ///< with the sensors' residuals
+  std::string skipped;               ///< why it did not run (ran false)
+  std::vector<size_t> sensor_index;  ///< MapSharing index of each refined sensor
+  JointRefineResult result;          ///< with the sensors' residuals
   bool has_without = false;
   JointRefineResult without_sensors;  ///< the same problem without them (claim B), if asked
   std::vector<double> kf_stamps;
   std::vector<Pose2> kf_before;
-  std::vector<std::pair<double, Pose2>> trajectory;  ///< corrected (base_link in the map)
+  std::vector<std::pair<double, Pose2>> trajectory;          ///< corrected (base_link in the map)
   std::vector<std::pair<double, Pose2>> trajectory_without;  ///< ... by the run without sensors
 };
 
@@ -54,7 +54,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
 struct Relocation {
   size_t index = 0;  ///< MapSharing index
   int id = 0;
-  std::string why;   ///< "inconsistent" or "no initial guess"
+  std::string why;  ///< "inconsistent" or "no initial guess"
   GlobalSearchResult search;
   Pose2 before, after;
   SensorState state = SensorState::kInconsistent;

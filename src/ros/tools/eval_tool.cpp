@@ -32,12 +32,18 @@ int runEvalTool(int argc, char** argv) {
         std::cout << kUsage;
         return EXIT_SUCCESS;
       }
-      if (a == "--trajectory") traj_file = r.value();
-      else if (a == "--ground-truth") gt_file = r.value();
-      else if (a == "--relations") rel_file = r.value();
-      else if (a == "--json") json_file = r.value();
-      else if (a == "--tolerance") tol = r.real(1e-6, 10.0);
-      else throw args::ArgError("unknown argument '" + a + "'");
+      if (a == "--trajectory")
+        traj_file = r.value();
+      else if (a == "--ground-truth")
+        gt_file = r.value();
+      else if (a == "--relations")
+        rel_file = r.value();
+      else if (a == "--json")
+        json_file = r.value();
+      else if (a == "--tolerance")
+        tol = r.real(1e-6, 10.0);
+      else
+        throw args::ArgError("unknown argument '" + a + "'");
     }
     if (traj_file.empty() || (gt_file.empty() == rel_file.empty()))
       throw args::ArgError("--trajectory and one of --ground-truth / --relations are required");
@@ -53,12 +59,15 @@ int runEvalTool(int argc, char** argv) {
       const std::vector<TimedPose> gt = loadTum(gt_file);
       const AteResult a = absoluteTrajectoryError(est, gt, tol);
       if (a.matched == 0)
-        throw ConfigError(traj_file, "stamps", "no pose within " + std::to_string(tol) +
-                                                   " s of a ground-truth pose in " + gt_file);
+        throw ConfigError(
+            traj_file, "stamps",
+            "no pose within " + std::to_string(tol) + " s of a ground-truth pose in " + gt_file);
       std::printf("ATE RMSE %.4f m (SE(2)-aligned %.4f m), max %.4f m, %zu poses\n", a.rmse,
                   a.aligned_rmse, a.max, a.matched);
       char b[200];
-      std::snprintf(b, sizeof(b), "\"ate_rmse_m\": %.6f, \"ate_aligned_rmse_m\": %.6f, \"ate_max_m\": %.6f, \"matched\": %zu, ",
+      std::snprintf(b, sizeof(b),
+                    "\"ate_rmse_m\": %.6f, \"ate_aligned_rmse_m\": %.6f, \"ate_max_m\": %.6f, "
+                    "\"matched\": %zu, ",
                     a.rmse, a.aligned_rmse, a.max, a.matched);
       json += b;
       std::vector<Relation> near;

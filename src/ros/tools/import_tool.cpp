@@ -115,7 +115,7 @@ LaserScan2D toScan(const CarmenScan& c, double stamp, double max_range) {
   s.range_min = 0.01;
   s.range_max = max_range;
   for (float r : c.ranges)
-    s.ranges.push_back(!(r > 0.0f) ? std::numeric_limits<float>::quiet_NaN()
+    s.ranges.push_back(!(r > 0.0f)      ? std::numeric_limits<float>::quiet_NaN()
                        : r >= max_range ? std::numeric_limits<float>::infinity()
                                         : r);
   return s;
@@ -161,8 +161,8 @@ int runImportTool(int argc, char** argv) {
   }
   const bool corrected =
       o.corrected == "yes" ||
-      (o.corrected == "auto" && o.log.substr(o.log.find_last_of('/') + 1).find("corrected") !=
-                                    std::string::npos);
+      (o.corrected == "auto" &&
+       o.log.substr(o.log.find_last_of('/') + 1).find("corrected") != std::string::npos);
   if (corrected && !log.odometryEqualsLaserPose())
     std::cerr << "mapshare_import: warning: a corrected log whose odometry differs from its laser "
                  "poses: the laser poses are taken as the truth\n";
@@ -172,7 +172,8 @@ int runImportTool(int argc, char** argv) {
   const Pose2 mount_flaser{log.frontlaser_offset, 0.0, 0.0};
   std::vector<Pose2> truth, odom;
   for (const CarmenScan& s : log.scans) {
-    const Pose2 mount = s.has_laser_offset ? s.robot_pose.inverse().compose(s.laser_pose) : mount_flaser;
+    const Pose2 mount =
+        s.has_laser_offset ? s.robot_pose.inverse().compose(s.laser_pose) : mount_flaser;
     truth.push_back(s.laser_pose.compose(mount.inverse()));
     odom.push_back(s.robot_pose);
   }
@@ -186,15 +187,19 @@ int runImportTool(int argc, char** argv) {
     rosbag::Bag bag(tmp, rosbag::bagmode::Write);
     bag.setCompression(rosbag::compression::LZ4);
     const CarmenScan& first = log.scans.front();
-    const Pose2 mount = first.has_laser_offset ? first.robot_pose.inverse().compose(first.laser_pose) : mount_flaser;
+    const Pose2 mount = first.has_laser_offset
+                            ? first.robot_pose.inverse().compose(first.laser_pose)
+                            : mount_flaser;
     writeTf(bag, bag_layout::kTfStaticTopic, ros::Time(stamps.front()), bag_layout::kBaseFrame,
             bag_layout::kLaserFrame, mount);
     for (size_t k = 0; k < log.scans.size(); ++k) {
       const ros::Time t(stamps[k]);
       // The odometry first: a scan is used once /tf covers its stamp.
-      writeTf(bag, bag_layout::kTfTopic, t, bag_layout::kOdomFrame, bag_layout::kBaseFrame, odom[k]);
-      bag.write(bag_layout::kScanTopic, t,
-                ros_conv::toROS(toScan(log.scans[k], stamps[k], max_range), bag_layout::kLaserFrame, t));
+      writeTf(bag, bag_layout::kTfTopic, t, bag_layout::kOdomFrame, bag_layout::kBaseFrame,
+              odom[k]);
+      bag.write(
+          bag_layout::kScanTopic, t,
+          ros_conv::toROS(toScan(log.scans[k], stamps[k], max_range), bag_layout::kLaserFrame, t));
     }
     bag.close();
     if (std::rename(tmp.c_str(), bag_path.c_str()) != 0)
@@ -215,10 +220,11 @@ int runImportTool(int argc, char** argv) {
   double path = 0.0;
   for (size_t k = 1; k < truth.size(); ++k)
     path += std::hypot(truth[k].x - truth[k - 1].x, truth[k].y - truth[k - 1].y);
-  std::printf("%s: %zu scans (%zu beams), %.0f s, path %.1f m, %s -> %s%s\n", o.log.c_str(),
-              log.scans.size(), log.scans.front().ranges.size(), stamps.back() - stamps.front(), path,
-              corrected ? "corrected log: ground truth + synthesised odometry" : "odometry from the log",
-              bag_path.c_str(), corrected ? " + ground_truth.tum" : "");
+  std::printf(
+      "%s: %zu scans (%zu beams), %.0f s, path %.1f m, %s -> %s%s\n", o.log.c_str(),
+      log.scans.size(), log.scans.front().ranges.size(), stamps.back() - stamps.front(), path,
+      corrected ? "corrected log: ground truth + synthesised odometry" : "odometry from the log",
+      bag_path.c_str(), corrected ? " + ground_truth.tum" : "");
   return EXIT_SUCCESS;
 }
 
