@@ -160,7 +160,7 @@ def write_benchmarks_md(r):
           "## Scaling with particles (paper scenario, seed 1)", "", "| particles | real-time factor | wall s | scan p99 ms | ATE m |", "|---|---|---|---|---|"]
     for x in r["scaling_particles"]:
         L.append("| %d | %.1fx | %.1f | %.1f | %.3f |" % (x["particles"], x["realtime_factor"], x["wall_s"], x["scan_ms_p99"], x["ate_rmse_m"]))
-    for extra in ("refine.md", "noguess.md", "slam.md", "reallogs.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
+    for extra in ("refine.md", "noguess.md", "slam.md", "reallogs.md", "soak.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
         path = os.path.join(HERE, "bench", extra)
         if os.path.exists(path):
             L += [""] + open(path).read().rstrip().split("\n")
