@@ -154,7 +154,7 @@ void SensorPoseNode::setRosInterfaces() {
   diag_->add("fixed sensors", this, &SensorPoseNode::diagnose);
   // Wall time: the diagnostics go on when a bag's /clock stops.
   diag_timer_ = nh_.createWallTimer(ros::WallDuration(1.0),
-                                    [this](const ros::WallTimerEvent&) { diag_->update(); });
+                                    [this](const ros::WallTimerEvent&) { diag_->force_update(); });
   ROS_INFO(
       "sensor_pose_node: %zu sensors from '%s', mode %s, comparison every %.2f m, local maps from "
       "%s, robot pose from %s, frames %s/%s, calibration to '%s'",

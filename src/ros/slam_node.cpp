@@ -125,7 +125,7 @@ void SlamNode::setRosInterfaces() {
   diag_->add("robot SLAM", this, &SlamNode::diagnose);
   // Wall time: the diagnostics go on when a bag's /clock stops.
   diag_timer_ = nh_.createWallTimer(ros::WallDuration(1.0),
-                                    [this](const ros::WallTimerEvent&) { diag_->update(); });
+                                    [this](const ros::WallTimerEvent&) { diag_->force_update(); });
 }
 
 void SlamNode::diagnose(diagnostic_updater::DiagnosticStatusWrapper& st) {
