@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <iostream>
 
 namespace ispace_mapshare {
 namespace args {
@@ -41,6 +42,40 @@ double parseReal(const std::string& option, const std::string& v, double min, do
     throw ArgError(option + " '" + v + "' must be in [" + std::to_string(min) + ", " +
                    std::to_string(max) + "]");
   return d;
+}
+
+std::pair<double, double> parsePair(const std::string& option, const std::string& v,
+                                    const std::string& format, double min_a, double max_a,
+                                    double min_b, double max_b) {
+  const auto comma = v.find(',');
+  if (comma == std::string::npos) throw ArgError(option + " '" + v + "' must be " + format);
+  return {parseReal(option, v.substr(0, comma), min_a, max_a),
+          parseReal(option, v.substr(comma + 1), min_b, max_b)};
+}
+
+Parsed parseCommandLine(int argc, char** argv, const std::string& tool, const char* usage,
+                        const std::function<void(const std::string&, ArgReader&)>& option,
+                        const std::function<void()>& check) {
+  ArgReader r(argc, argv);
+  try {
+    while (r.next()) {
+      const std::string a = r.option();
+      if (a == "-h" || a == "--help") {
+        std::cout << usage;
+        return Parsed::kHelp;
+      }
+      option(a, r);
+    }
+    check();
+  } catch (const ArgError& e) {
+    std::cerr << tool << ": " << e.what() << "\n" << usage;
+    return Parsed::kError;
+  }
+  return Parsed::kOk;
+}
+
+void unknownOption(const std::string& option) {
+  throw ArgError("unknown argument '" + option + "'");
 }
 
 int64_t parseInteger(const std::string& option, const std::string& v, int64_t min, int64_t max) {

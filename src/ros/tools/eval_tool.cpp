@@ -24,32 +24,32 @@ const char* kUsage =
 int runEvalTool(int argc, char** argv) {
   std::string traj_file, gt_file, rel_file, json_file;
   double tol = 0.05;
-  args::ArgReader r(argc, argv);
-  try {
-    while (r.next()) {
-      const std::string a = r.option();
-      if (a == "-h" || a == "--help") {
-        std::cout << kUsage;
-        return EXIT_SUCCESS;
-      }
-      if (a == "--trajectory")
-        traj_file = r.value();
-      else if (a == "--ground-truth")
-        gt_file = r.value();
-      else if (a == "--relations")
-        rel_file = r.value();
-      else if (a == "--json")
-        json_file = r.value();
-      else if (a == "--tolerance")
-        tol = r.real(1e-6, 10.0);
-      else
-        throw args::ArgError("unknown argument '" + a + "'");
+  const auto option = [&](const std::string& a, args::ArgReader& r) {
+    if (a == "--trajectory") {
+      traj_file = r.value();
+    } else if (a == "--ground-truth") {
+      gt_file = r.value();
+    } else if (a == "--relations") {
+      rel_file = r.value();
+    } else if (a == "--json") {
+      json_file = r.value();
+    } else if (a == "--tolerance") {
+      tol = r.real(1e-6, 10.0);
+    } else {
+      args::unknownOption(a);
     }
+  };
+  const auto check = [&] {
     if (traj_file.empty() || (gt_file.empty() == rel_file.empty()))
       throw args::ArgError("--trajectory and one of --ground-truth / --relations are required");
-  } catch (const args::ArgError& e) {
-    std::cerr << "mapshare_eval: " << e.what() << "\n" << kUsage;
-    return EXIT_FAILURE;
+  };
+  switch (args::parseCommandLine(argc, argv, "mapshare_eval", kUsage, option, check)) {
+    case args::Parsed::kHelp:
+      return EXIT_SUCCESS;
+    case args::Parsed::kError:
+      return EXIT_FAILURE;
+    case args::Parsed::kOk:
+      break;
   }
   try {
     const std::vector<TimedPose> est = loadTum(traj_file);

@@ -10,6 +10,7 @@
 #include <iostream>
 #include <limits>
 #include <random>
+#include <tuple>
 
 #include "ispace_mapshare/io/calibration.h"
 #include "ispace_mapshare/ros/bag_layout.h"
@@ -46,43 +47,34 @@ struct ImportOptions {
 };
 
 bool parseImportArgs(int argc, char** argv, ImportOptions& o) {
-  args::ArgReader r(argc, argv);
-  try {
-    while (r.next()) {
-      const std::string a = r.option();
-      if (a == "-h" || a == "--help") {
-        std::cout << kUsage;
-        std::exit(EXIT_SUCCESS);
-      } else if (a == "--carmen") {
-        o.log = r.value();
-      } else if (a == "--out") {
-        o.out_dir = r.value();
-      } else if (a == "--seed") {
-        o.seed = static_cast<uint64_t>(r.integer(0, std::numeric_limits<int32_t>::max()));
-      } else if (a == "--odometry-noise") {
-        const std::string v = r.value();
-        const auto comma = v.find(',');
-        if (comma == std::string::npos)
-          throw args::ArgError("--odometry-noise '" + v + "' must be PCT,DEG_PER_M");
-        o.noise.trans_pct = args::parseReal("--odometry-noise", v.substr(0, comma), 0.0, 50.0);
-        o.noise.rot_deg_per_m = args::parseReal("--odometry-noise", v.substr(comma + 1), 0.0, 90.0);
-      } else if (a == "--max-range") {
-        o.max_range = r.real(0.1, 1000.0);
-      } else if (a == "--corrected") {
-        o.corrected = r.value();
-        if (o.corrected != "yes" && o.corrected != "no" && o.corrected != "auto")
-          throw args::ArgError("--corrected '" + o.corrected + "' must be yes, no or auto");
-      } else if (a == "--scan-period") {
-        o.scan_period = r.real(1e-3, 60.0);
-      } else {
-        throw args::ArgError("unknown argument '" + a + "'");
-      }
+  const auto option = [&o](const std::string& a, args::ArgReader& r) {
+    if (a == "--carmen") {
+      o.log = r.value();
+    } else if (a == "--out") {
+      o.out_dir = r.value();
+    } else if (a == "--seed") {
+      o.seed = static_cast<uint64_t>(r.integer(0, std::numeric_limits<int32_t>::max()));
+    } else if (a == "--odometry-noise") {
+      std::tie(o.noise.trans_pct, o.noise.rot_deg_per_m) =
+          args::parsePair(a, r.value(), "PCT,DEG_PER_M", 0.0, 50.0, 0.0, 90.0);
+    } else if (a == "--max-range") {
+      o.max_range = r.real(0.1, 1000.0);
+    } else if (a == "--corrected") {
+      o.corrected = r.value();
+      if (o.corrected != "yes" && o.corrected != "no" && o.corrected != "auto")
+        throw args::ArgError("--corrected '" + o.corrected + "' must be yes, no or auto");
+    } else if (a == "--scan-period") {
+      o.scan_period = r.real(1e-3, 60.0);
+    } else {
+      args::unknownOption(a);
     }
+  };
+  const auto check = [&o] {
     if (o.log.empty() || o.out_dir.empty()) throw args::ArgError("--carmen and --out are required");
-  } catch (const args::ArgError& e) {
-    std::cerr << "mapshare_import: " << e.what() << "\n" << kUsage;
-    return false;
-  }
+  };
+  const args::Parsed p = args::parseCommandLine(argc, argv, "mapshare_import", kUsage, option, check);
+  if (p == args::Parsed::kHelp) std::exit(EXIT_SUCCESS);
+  if (p == args::Parsed::kError) return false;
   return true;
 }
 

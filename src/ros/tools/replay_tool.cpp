@@ -73,51 +73,45 @@ struct Progress {
 
 bool parseReplayArgs(int argc, char** argv, ReplayOptions& o) {
   o.ini = std::string(ISPACE_MAPSHARE_SHARE_DIR) + "/config/slam_pioneer_hokuyo.ini";
-  args::ArgReader r(argc, argv);
-  try {
-    while (r.next()) {
-      const std::string a = r.option();
-      if (a == "-h" || a == "--help") {
-        std::cout << kUsage;
-        std::exit(EXIT_SUCCESS);
-      }
-      std::string* text = a == "--bag"                       ? &o.bag
-                          : a == "--sensors"                 ? &o.sensors_yaml
-                          : a == "--ground-truth"            ? &o.ground_truth
-                          : a == "--ground-truth-trajectory" ? &o.ground_truth_tum
-                          : a == "--config"                  ? &o.ini
-                          : a == "--out"                     ? &o.out_dir
-                          : a == "--scan-topic"              ? &o.scan_topic
-                          : a == "--odom-frame"              ? &o.odom_frame
-                          : a == "--base-frame"              ? &o.base_frame
-                                                             : nullptr;
-      if (text) {
-        *text = r.value();
-      } else if (a == "--mode") {
-        const std::string v = r.value();
-        if (!parseMapSharingMode(v, o.mode))
-          throw args::ArgError("--mode '" + v + "' must be proposed, count_only or none");
-      } else if (a == "--particles") {
-        o.particles = static_cast<int>(r.integer(1, 10000));
-      } else if (a == "--seed") {
-        o.seed = static_cast<uint64_t>(r.integer(0, std::numeric_limits<int32_t>::max()));
-      } else if (a == "--max-range") {
-        o.robot_max_range = r.real(0.05, 1000.0);
-      } else if (a == "--no-refine") {
-        o.refine = false;
-      } else if (a == "--no-figures") {
-        o.figures = false;
-      } else if (a == "--quiet") {
-        o.quiet = true;
-      } else {
-        throw args::ArgError("unknown argument '" + a + "'");
-      }
+  const auto option = [&o](const std::string& a, args::ArgReader& r) {
+    std::string* text = a == "--bag"                       ? &o.bag
+                        : a == "--sensors"                 ? &o.sensors_yaml
+                        : a == "--ground-truth"            ? &o.ground_truth
+                        : a == "--ground-truth-trajectory" ? &o.ground_truth_tum
+                        : a == "--config"                  ? &o.ini
+                        : a == "--out"                     ? &o.out_dir
+                        : a == "--scan-topic"              ? &o.scan_topic
+                        : a == "--odom-frame"              ? &o.odom_frame
+                        : a == "--base-frame"              ? &o.base_frame
+                                                           : nullptr;
+    if (text) {
+      *text = r.value();
+    } else if (a == "--mode") {
+      const std::string v = r.value();
+      if (!parseMapSharingMode(v, o.mode))
+        throw args::ArgError("--mode '" + v + "' must be proposed, count_only or none");
+    } else if (a == "--particles") {
+      o.particles = static_cast<int>(r.integer(1, 10000));
+    } else if (a == "--seed") {
+      o.seed = static_cast<uint64_t>(r.integer(0, std::numeric_limits<int32_t>::max()));
+    } else if (a == "--max-range") {
+      o.robot_max_range = r.real(0.05, 1000.0);
+    } else if (a == "--no-refine") {
+      o.refine = false;
+    } else if (a == "--no-figures") {
+      o.figures = false;
+    } else if (a == "--quiet") {
+      o.quiet = true;
+    } else {
+      args::unknownOption(a);
     }
+  };
+  const auto check = [&o] {
     if (o.bag.empty() || o.out_dir.empty()) throw args::ArgError("--bag and --out are required");
-  } catch (const args::ArgError& e) {
-    std::cerr << "mapshare_replay: " << e.what() << "\n" << kUsage;
-    return false;
-  }
+  };
+  const args::Parsed p = args::parseCommandLine(argc, argv, "mapshare_replay", kUsage, option, check);
+  if (p == args::Parsed::kHelp) std::exit(EXIT_SUCCESS);
+  if (p == args::Parsed::kError) return false;
   o.scan_topic = "/" + stripLeadingSlash(o.scan_topic);
   o.odom_frame = stripLeadingSlash(o.odom_frame);
   o.base_frame = stripLeadingSlash(o.base_frame);

@@ -10,6 +10,7 @@
 #include <cstring>
 #include <iomanip>
 #include <iostream>
+#include <tuple>
 #include <limits>
 #include <random>
 #include <sstream>
@@ -53,54 +54,43 @@ struct SimulateOptions {
 
 /** Returns false after printing why (or the usage for --help, with \a exit_code 0). */
 bool parseSimulateArgs(int argc, char** argv, SimulateOptions& o, int& exit_code) {
-  args::ArgReader r(argc, argv);
-  exit_code = EXIT_FAILURE;
-  try {
-    while (r.next()) {
-      const std::string a = r.option();
-      if (a == "-h" || a == "--help") {
-        std::cout << kUsage;
-        exit_code = EXIT_SUCCESS;
-        return false;
-      } else if (a == "--scenario") {
-        o.scenario_file = r.value();
-      } else if (a == "--out") {
-        o.out_dir = r.value();
-      } else if (a == "--seed") {
-        o.seed = static_cast<uint64_t>(r.integer(0, std::numeric_limits<int32_t>::max()));
-      } else if (a == "--random-building") {
-        o.random_sensors = static_cast<int>(r.integer(1, 1000));
-      } else if (a == "--people") {
-        o.people = static_cast<int>(r.integer(0, 1000));
-      } else if (a == "--robot-rate") {
-        o.robot_rate = r.real(0.1, 1000.0);
-      } else if (a == "--sensor-rate") {
-        o.sensor_rate = r.real(0.1, 1000.0);
-      } else if (a == "--dropout") {
-        o.dropout = r.real(0.0, 1.0);
-      } else if (a == "--perfect") {
-        o.perfect = true;
-      } else if (a == "--no-people") {
-        o.no_people = true;
-      } else if (a == "--guess-error") {
-        const std::string v = r.value();
-        const auto comma = v.find(',');
-        if (comma == std::string::npos)
-          throw args::ArgError("--guess-error wants M,DEG, got '" + v + "'");
-        o.guess_xy = args::parseReal("--guess-error", v.substr(0, comma), 1e-6, 100.0);
-        o.guess_yaw = args::parseReal("--guess-error", v.substr(comma + 1), 1e-6, 180.0);
-        o.redraw_guesses = true;
-      } else {
-        throw args::ArgError("unknown argument '" + a + "'");
-      }
+  const auto option = [&o](const std::string& a, args::ArgReader& r) {
+    if (a == "--scenario") {
+      o.scenario_file = r.value();
+    } else if (a == "--out") {
+      o.out_dir = r.value();
+    } else if (a == "--seed") {
+      o.seed = static_cast<uint64_t>(r.integer(0, std::numeric_limits<int32_t>::max()));
+    } else if (a == "--random-building") {
+      o.random_sensors = static_cast<int>(r.integer(1, 1000));
+    } else if (a == "--people") {
+      o.people = static_cast<int>(r.integer(0, 1000));
+    } else if (a == "--robot-rate") {
+      o.robot_rate = r.real(0.1, 1000.0);
+    } else if (a == "--sensor-rate") {
+      o.sensor_rate = r.real(0.1, 1000.0);
+    } else if (a == "--dropout") {
+      o.dropout = r.real(0.0, 1.0);
+    } else if (a == "--perfect") {
+      o.perfect = true;
+    } else if (a == "--no-people") {
+      o.no_people = true;
+    } else if (a == "--guess-error") {
+      std::tie(o.guess_xy, o.guess_yaw) =
+          args::parsePair(a, r.value(), "M,DEG", 1e-6, 100.0, 1e-6, 180.0);
+      o.redraw_guesses = true;
+    } else {
+      args::unknownOption(a);
     }
+  };
+  const auto check = [&o] {
     if (o.out_dir.empty() || (o.scenario_file.empty() == (o.random_sensors <= 0)))
       throw args::ArgError("--out and one of --scenario or --random-building are required");
-  } catch (const args::ArgError& e) {
-    std::cerr << "mapshare_simulate: " << e.what() << "\n" << kUsage;
-    return false;
-  }
-  return true;
+  };
+  const args::Parsed p =
+      args::parseCommandLine(argc, argv, "mapshare_simulate", kUsage, option, check);
+  exit_code = p == args::Parsed::kHelp ? EXIT_SUCCESS : EXIT_FAILURE;
+  return p == args::Parsed::kOk;
 }
 
 /** The scenario with the command line's overrides. Throws on a bad scenario file. */
