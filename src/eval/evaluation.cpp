@@ -76,7 +76,10 @@ std::string refinementJson(const ReplayReport& r) {
   }
   o << ", \"seconds\": " << num(f.seconds) << ", \"keyframes\": " << f.keyframes
     << ", \"scan_pairs\": " << f.scan_pairs << ", \"loop_pairs\": " << f.loop_pairs
-    << ", \"rejected_loop_pairs\": " << f.rejected_pairs;
+    << ", \"rejected_loop_pairs\": " << f.rejected_pairs
+    << ", \"map_spread_before\": " << num(f.spread_before)
+    << ", \"map_spread_after\": " << num(f.spread_after)
+    << ", \"path_rejected\": " << (f.path_rejected ? "true" : "false");
   if (r.has_truth_trajectory) {
     o << ", \"slam_before\": " << trajectoryJson(f.slam_before);
     if (f.has_without) o << ", \"slam_without_sensors\": " << trajectoryJson(f.slam_without);
@@ -116,7 +119,8 @@ std::string refinementJson(const ReplayReport& r) {
 
 std::string reportJson(const ReplayReport& r) {
   std::ostringstream o;
-  o << "{\n  \"mode\": " << quoted(r.mode) << ",\n  \"seed\": " << r.seed
+  o << "{\n  \"mode\": " << quoted(r.mode) << ",\n  \"profile\": " << quoted(r.profile)
+    << ",\n  \"seed\": " << r.seed
     << ",\n  \"bag\": " << quoted(r.bag) << ",\n  \"particles\": " << r.particles
     << ",\n  \"keyframes\": " << r.keyframes
     << ",\n  \"interrupted\": " << (r.interrupted ? "true" : "false") << ",\n  \"sensors\": [";
@@ -352,7 +356,12 @@ std::string refinementMarkdown(const ReplayReport& r) {
   }
   o << "## Joint refinement\n\n" << std::setprecision(2) << f.seconds << " s; " << f.keyframes
     << " keyframes, " << f.scan_pairs << " scan pairs (" << f.loop_pairs << " loop closures, "
-    << f.rejected_pairs << " loop candidates rejected).\n\n";
+    << f.rejected_pairs << " loop candidates rejected). Map spread (cells per scan point) "
+    << std::setprecision(4) << f.spread_before << " with the SLAM's path, " << f.spread_after
+    << (f.path_rejected ? ": the refined path spread the map more and was rejected (the sensors "
+                          "are fitted to the SLAM's path)"
+                        : " refined")
+    << ".\n\n";
   if (r.has_truth_trajectory) {
     o << std::setprecision(3) << "| robot trajectory | ATE RMSE (m) | final error (m) |\n|---|---|---|\n"
       << "| RBPF (before) | " << f.slam_before.ate_rmse << " | " << f.slam_before.final_xy << " |\n";
@@ -408,7 +417,8 @@ std::string reportMarkdown(const ReplayReport& r, const std::vector<std::string>
   o << std::fixed;
   o << "# ispace_mapshare replay report\n\n";
   if (r.interrupted) o << "**Interrupted**: the results cover the part of the bag read before it.\n\n";
-  o << "- bag: `" << r.bag << "`\n- mode: `" << r.mode << "`, seed " << r.seed << ", "
+  o << "- bag: `" << r.bag << "`\n- mode: `" << r.mode << "`"
+    << (r.profile.empty() ? std::string() : ", profile `" + r.profile + "`") << ", seed " << r.seed << ", "
     << r.particles << " particles, " << r.keyframes << " RBPF steps\n";
   o << std::setprecision(2) << "- timing: " << r.timing.wall_s << " s wall for " << r.timing.bag_s
     << " s of data (" << (r.timing.wall_s > 0 ? r.timing.bag_s / r.timing.wall_s : 0.0)

@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <unordered_map>
+#include <unordered_set>
 
 namespace ispace_mapshare {
 
@@ -288,9 +289,10 @@ class Refiner {
   void addOdometry(ceres::Problem& problem) {
     for (size_t k = 1; k < kfs_.size(); ++k) {
       const Pose2 z = kfs_[k - 1].odom.inverse().compose(kfs_[k].odom);
-      const double lin = std::hypot(z.x, z.y);
-      const double sxy = odomStd(p_.odom_a1, p_.odom_a2, lin, z.yaw, p_.odom_min_std_xy);
-      const double syaw = odomStd(p_.odom_a3, p_.odom_a4, lin, z.yaw, p_.odom_min_std_yaw);
+      const double lin = std::max(std::hypot(z.x, z.y), kfs_[k].travelled);
+      const double ang = std::max(std::abs(z.yaw), kfs_[k].turned);
+      const double sxy = odomStd(p_.odom_a1, p_.odom_a2, lin, ang, p_.odom_min_std_xy);
+      const double syaw = odomStd(p_.odom_a3, p_.odom_a4, lin, ang, p_.odom_min_std_yaw);
       problem.AddResidualBlock(new ceres::AutoDiffCostFunction<OdometryResidual, 3, 3, 3>(
                                    new OdometryResidual(z, 1.0 / sxy, 1.0 / syaw)),
                                nullptr, x_[k - 1].data(), x_[k].data());
@@ -489,6 +491,24 @@ std::vector<std::pair<double, Pose2>> correctTrajectory(
     out.push_back({t, kf_after[k].compose(kf_before[k].inverse().compose(pose))});
   }
   return out;
+}
+
+double mapSpread(const std::vector<RefineKeyframe>& keyframes, const std::vector<Pose2>& poses,
+                 double cell, double max_range) {
+  std::unordered_set<uint64_t> cells;
+  size_t points = 0;
+  for (size_t k = 0; k < keyframes.size() && k < poses.size(); ++k) {
+    const Pose2& T = poses[k];
+    const double c = std::cos(T.yaw), s = std::sin(T.yaw);
+    for (const Point2& q : keyframes[k].scan) {
+      if (!(std::hypot(q.x, q.y) <= max_range)) continue;
+      const auto ix = static_cast<int64_t>(std::floor((T.x + c * q.x - s * q.y) / cell));
+      const auto iy = static_cast<int64_t>(std::floor((T.y + s * q.x + c * q.y) / cell));
+      cells.insert((static_cast<uint64_t>(ix) << 32) ^ (static_cast<uint64_t>(iy) & 0xffffffffu));
+      ++points;
+    }
+  }
+  return points ? static_cast<double>(cells.size()) / static_cast<double>(points) : 0.0;
 }
 
 }  // namespace ispace_mapshare

@@ -7,11 +7,14 @@
 namespace ispace_mapshare {
 
 void KeyframeRecorder::add(double stamp, const Pose2& odom,
-                           const std::vector<Point2>& scan_in_base) {
+                           const std::vector<Point2>& scan_in_base, double travelled,
+                           double turned) {
   RefineKeyframe k;
   k.stamp = stamp;
   k.odom = odom;
   k.scan = scan_in_base;
+  k.travelled = travelled;
+  k.turned = turned;
   kfs_.push_back(std::move(k));
 }
 
@@ -54,6 +57,20 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     out.skipped = out.result.message;
     out.trajectory = traj;
     return out;
+  }
+  out.spread_before = mapSpread(kfs, out.kf_before);
+  out.spread_after = mapSpread(kfs, out.result.keyframes);
+  if (p.refine_path && out.spread_after > out.spread_before * (1.0 + p.max_spread_increase)) {
+    out.path_rejected = true;
+    JointRefineParams q = p;
+    q.refine_path = false;
+    const JointRefineResult fitted = refineJointly(kfs, sensors, q);
+    if (fitted.ok) {
+      const double seconds = out.result.seconds;
+      out.result = fitted;
+      out.result.seconds += seconds;
+      out.spread_after = out.spread_before;
+    }
   }
   out.ran = true;
   out.trajectory = correctTrajectory(traj, out.kf_stamps, out.kf_before, out.result.keyframes);

@@ -68,7 +68,7 @@ bool SensorPoseNode::setParams() {
     const int seed = param<int>(pnh_, "seed", 1);
     if (seed < 0) throw ParamError("parameter '" + pnh_.resolveName("seed") + "' must be >= 0");
     mp_.filter.seed = static_cast<uint64_t>(seed);
-    robot_max_range_ = positiveParam(pnh_, "robot_max_range", 5.0);
+    robot_max_range_ = positiveParam(pnh_, "robot_max_range", 30.0);
     tf_rate_ = positiveParam(pnh_, "tf_rate", 10.0);
     state_rate_ = positiveParam(pnh_, "publish_rate", 2.0);
     robot_pose_topic_ = param<std::string>(pnh_, "robot_pose_topic", "mapshare_slam_node/pose");
@@ -87,6 +87,10 @@ bool SensorPoseNode::setParams() {
     max_keyframes_ = param<int>(pnh_, "max_keyframes", max_keyframes_);
     if (max_keyframes_ < 2)
       throw ParamError("parameter '" + pnh_.resolveName("max_keyframes") + "' must be >= 2");
+    keyframes_per_place_ = param<int>(pnh_, "keyframes_per_place", keyframes_per_place_);
+    if (keyframes_per_place_ < 0)
+      throw ParamError("parameter '" + pnh_.resolveName("keyframes_per_place") +
+                       "' must be >= 0 (0 = keep every keyframe)");
     for (const auto& s : sensors_)
       if (s.frame == map_frame_ || s.frame == base_frame_)
         throw ParamError("sensor " + std::to_string(s.id) + " frame '" + s.frame +
@@ -382,10 +386,36 @@ bool SensorPoseNode::saveCalibration(const std::string& dir, std::string& messag
 }
 
 void SensorPoseNode::recordKeyframe(const RobotScan& scan, const Pose2& robot) {
-  // As the RBPF's keyframes: 0.25 m or 10 deg of travel (config/slam_pioneer_hokuyo.ini).
+  constexpr double kLin = 0.25;  // as the RBPF's keyframes (config/*.ini)
+  const double kAng = deg2rad(10.0);
+  if (has_last_robot_) {
+    const Pose2 d = last_robot_.inverse().compose(robot);
+    travelled_ += std::hypot(d.x, d.y);
+    turned_ += std::fabs(d.yaw);
+  }
+  has_last_robot_ = true;
+  last_robot_ = robot;
   if (has_keyframe_) {
     const Pose2 d = last_keyframe_.inverse().compose(robot);
-    if (std::hypot(d.x, d.y) < 0.25 && std::fabs(d.yaw) < deg2rad(10.0)) return;
+    if (std::hypot(d.x, d.y) < kLin && std::fabs(d.yaw) < kAng) return;
+  }
+  // A place the robot drives through again and again keeps keyframes_per_place keyframes (the
+  // second pass gives the loop closures); later passes add nothing, so memory follows the
+  // building and not the time driven. The odometry factor then spans the travel left out.
+  if (keyframes_per_place_ > 0) {
+    int here = 0;
+    for (const auto& kv : keyframe_poses_) {
+      const Pose2 d = kv.second.inverse().compose(robot);
+      if (std::hypot(d.x, d.y) < kLin && std::fabs(d.yaw) < kAng && ++here >= keyframes_per_place_)
+        break;
+    }
+    if (here >= keyframes_per_place_) {
+      has_keyframe_ = true;
+      last_keyframe_ = robot;  // the next candidate is one keyframe spacing further
+      skipped_since_keyframe_ = true;
+      ++keyframes_thinned_;
+      return;
+    }
   }
   if (static_cast<int>(keyframes_.size()) >= max_keyframes_) {
     ROS_WARN_THROTTLE(60.0, "sensor_pose_node: %d keyframes kept (max_keyframes): later robot "
@@ -404,8 +434,13 @@ void SensorPoseNode::recordKeyframe(const RobotScan& scan, const Pose2& robot) {
   }
   has_keyframe_ = true;
   last_keyframe_ = robot;
-  keyframes_.add(scan.scan.stamp, odom, scan.points_in_base);
+  if (skipped_since_keyframe_)
+    keyframes_.add(scan.scan.stamp, odom, scan.points_in_base, travelled_, turned_);
+  else
+    keyframes_.add(scan.scan.stamp, odom, scan.points_in_base);
   keyframe_poses_[scan.scan.stamp] = robot;
+  skipped_since_keyframe_ = false;
+  travelled_ = turned_ = 0.0;
 }
 
 bool SensorPoseNode::refine(std::string& message) {
@@ -461,6 +496,7 @@ void SensorPoseNode::diagnose(diagnostic_updater::DiagnosticStatusWrapper& st) {
   st.add("robot scans used", robot_scans_used_);
   st.add("robot scans dropped", robot_scans_dropped_);
   st.add("keyframes for ~refine", keyframes_.size());
+  st.add("keyframes left out (revisited places)", keyframes_thinned_);
   if (untrusted > 0)
     st.summaryf(diagnostic_msgs::DiagnosticStatus::WARN, "%d sensor(s) unobservable or inconsistent",
                 untrusted);

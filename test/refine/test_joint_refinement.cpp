@@ -145,6 +145,51 @@ TEST(JointRefinement, WrongLoopClosureIsRejected) {
   EXPECT_GT(poseError(bad.keyframes[30], truth[10]).xy, 0.02);
 }
 
+TEST(JointRefinement, KeyframeAfterALeftOutLapHasLooseOdometry) {
+  // The companion keeps two keyframes per place: a third pass adds none, and the next keyframe
+  // it keeps is joined to the previous one by the odometry of the whole lap in between (here
+  // 0.3 m and 4 deg of drift). With that travel its odometry factor is loose and the scans place
+  // it; taken as a 0.6 m step it would be pulled towards the drifted odometry.
+  World2D w;
+  w.addPolyline({{0, 0}, {6, 0}, {6, 4}, {0, 4}}, true);
+  w.addBox(2.0, 2.5, 0.6, 0.6, 0.4);
+  std::vector<RefineKeyframe> kfs;
+  for (int k = 0; k < 10; ++k) kfs.push_back(keyframe(w, {1.0 + 0.3 * k, 1.2, 0.05 * k}, k));
+  const Pose2 truth{2.5, 1.6, 0.3};
+  RefineKeyframe back = keyframe(w, truth, 100.0);
+  back.odom = kfs.back().odom.compose(kfs.back().pose.inverse().compose(truth))
+                  .compose({0.3, 0.0, deg2rad(4.0)});  // the lap's drift
+  kfs.push_back(back);
+  double err[2];
+  for (int travel = 0; travel < 2; ++travel) {
+    kfs.back().travelled = travel ? 30.0 : 0.0;
+    kfs.back().turned = travel ? 2.0 * kPi : 0.0;
+    const JointRefineResult r = refineJointly(kfs, {});
+    ASSERT_TRUE(r.ok) << r.message;
+    err[travel] = poseError(r.keyframes.back(), truth).xy;
+  }
+  // Measured 0.1 mm with the travel, 2.1 mm without (the scans' robust loss holds the rest).
+  EXPECT_LT(err[1], 5e-4);
+  EXPECT_GT(err[0], 1e-3);
+}
+
+TEST(JointRefinement, MapSpreadGrowsWhenAKeyframeIsMisplaced) {
+  World2D w;
+  w.addPolyline({{0, 0}, {6, 0}, {6, 4}, {0, 4}}, true);
+  std::vector<RefineKeyframe> kfs;
+  std::vector<Pose2> poses;
+  for (int k = 0; k < 8; ++k) {
+    kfs.push_back(keyframe(w, {1.0 + 0.5 * k, 2.0, 0.2 * k}, k));
+    poses.push_back(kfs.back().pose);
+  }
+  const double right = mapSpread(kfs, poses);
+  EXPECT_GT(right, 0.0);
+  EXPECT_LT(right, 0.5);  // eight views of the same four walls
+  poses[4] = {poses[4].x + 0.3, poses[4].y - 0.2, poses[4].yaw + 0.05};
+  EXPECT_GT(mapSpread(kfs, poses), right * 1.05);  // its walls drawn a second time
+  EXPECT_EQ(mapSpread({}, {}), 0.0);
+}
+
 TEST(JointRefinement, TooFewKeyframesIsANamedNoOp) {
   const JointRefineResult r = refineJointly({RefineKeyframe{}}, {});
   EXPECT_FALSE(r.ok);

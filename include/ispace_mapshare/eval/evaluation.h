@@ -40,6 +40,8 @@ struct RefinementSummary {
   std::string skipped;  ///< why not, when it did not run
   double seconds = 0.0;
   size_t keyframes = 0, scan_pairs = 0, loop_pairs = 0, rejected_pairs = 0;
+  double spread_before = 0.0, spread_after = 0.0;  ///< SharingRefinement's map spread
+  bool path_rejected = false;
   TrajectoryError slam_before;  ///< the RBPF's trajectory (ReplayReport::slam is the refined one)
   bool has_without = false;
   TrajectoryError slam_without;  ///< refined without the sensors' residuals (claim B)
@@ -64,6 +66,7 @@ struct RefinementSummary {
 
 struct ReplayReport {
   std::string mode;
+  std::string profile;  ///< mapshare_replay --profile (empty: options set directly)
   uint64_t seed = 0;
   std::string bag;
   Calibration calibration;

@@ -35,6 +35,11 @@ struct RefineKeyframe {
   Pose2 pose;                ///< initial value, map frame
   Pose2 odom;                ///< odom -> base_link at the stamp
   std::vector<Point2> scan;  ///< robot scan in base_link, in beam order
+  /** Robot travel (m, rad) since the previous keyframe when keyframes were left out in between
+   * (revisits thinned by the companion node); 0 = none left out. The odometry factor's noise
+   * grows with it instead of the straight-line odometry delta. */
+  double travelled = 0.0;
+  double turned = 0.0;
 };
 
 /** \brief One fixed sensor to refine. */
@@ -72,6 +77,10 @@ struct JointRefineParams {
    * 1-6) 2 rounds left the sensors worse (worst sensor 0.015-0.042 m vs 0.010-0.025 m) and the
    * path no better (ATE lower than without the sensors in 1 of 6 seeds). */
   int joint_rounds = 0;
+  /** The refined path is kept only if it does not spread the robot's map (mapSpread) by more
+   * than this fraction over the SLAM's path; otherwise the sensors are fitted to the SLAM's path
+   * (a refinement that accepted wrong loop closures on a sparse recording draws walls twice). */
+  double max_spread_increase = 0.0;
   int threads = 2;
   int min_sensor_points = 30;  ///< a sensor with fewer corresponding points keeps its pose
   /** A robot point that falls on a cell the sensor saw as free (log-odds below this, no static
@@ -122,6 +131,13 @@ struct JointRefineResult {
 JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
                                 const std::vector<RefineSensor>& sensors,
                                 const JointRefineParams& p = {});
+
+/** \brief How spread the robot's map is when each keyframe's scan is placed at \a poses: the
+ * number of distinct \a cell x \a cell cells hit by the scan points within \a max_range of
+ * their keyframe, per point. A consistent path draws every wall once (low); a torn one or a
+ * wrong loop closure draws walls twice (higher). No ground truth needed. */
+double mapSpread(const std::vector<RefineKeyframe>& keyframes, const std::vector<Pose2>& poses,
+                 double cell = 0.05, double max_range = 10.0);
 
 /** \brief Moves each pose of a trajectory rigidly with the keyframe at or before its stamp
  * (before: \a kf_before, after: \a kf_after, stamps \a kf_stamps ascending). */

@@ -20,8 +20,11 @@ namespace ispace_mapshare {
 /** \brief The robot keyframes of a run: one per RBPF step. */
 class KeyframeRecorder {
  public:
-  /** \brief A robot scan that made an RBPF step: its stamp, odometry and points in base_link. */
-  void add(double stamp, const Pose2& odom, const std::vector<Point2>& scan_in_base);
+  /** \brief A robot scan that made an RBPF step: its stamp, odometry and points in base_link;
+   * \a travelled / \a turned: the robot's travel since the previous keyframe when scans that
+   * qualified were left out in between (RefineKeyframe::travelled), else 0. */
+  void add(double stamp, const Pose2& odom, const std::vector<Point2>& scan_in_base,
+           double travelled = 0.0, double turned = 0.0);
   const std::vector<RefineKeyframe>& keyframes() const { return kfs_; }
   size_t size() const { return kfs_.size(); }
 
@@ -34,6 +37,11 @@ struct SharingRefinement {
   std::string skipped;               ///< why it did not run (ran false)
   std::vector<size_t> sensor_index;  ///< MapSharing index of each refined sensor
   JointRefineResult result;          ///< with the sensors' residuals
+  /** The robot map's spread (mapSpread) at the SLAM's keyframe poses and at the refined ones;
+   * path_rejected: the refined path spread it more (max_spread_increase), so result holds the
+   * sensors fitted to the SLAM's path and the trajectory is the SLAM's. */
+  double spread_before = 0.0, spread_after = 0.0;
+  bool path_rejected = false;
   bool has_without = false;
   JointRefineResult without_sensors;  ///< the same problem without them (claim B), if asked
   std::vector<double> kf_stamps;

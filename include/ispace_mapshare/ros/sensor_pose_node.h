@@ -105,10 +105,16 @@ class SensorPoseNode {
   bool resend_static_ = false;
   std::string odom_frame_;
   int max_keyframes_ = 20000;
+  int keyframes_per_place_ = 2;  ///< revisits: a place keeps this many keyframes (0 = all)
   KeyframeRecorder keyframes_;
   std::map<double, Pose2> keyframe_poses_;  ///< robot in the map per keyframe (SLAM's latest)
   bool has_keyframe_ = false;
   Pose2 last_keyframe_;
+  bool has_last_robot_ = false;
+  Pose2 last_robot_;
+  bool skipped_since_keyframe_ = false;           ///< a revisit left out since the last keyframe
+  double travelled_ = 0.0, turned_ = 0.0;        ///< robot travel since the last keyframe
+  size_t keyframes_thinned_ = 0;
   std::vector<bool> static_sent_;
   std::vector<Pose2> static_pose_;
   std::vector<ros::Time> last_sensor_scan_;
