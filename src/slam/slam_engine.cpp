@@ -44,10 +44,31 @@ struct SlamEngine::Impl {
     std::vector<SurfaceElement> elements;
   };
   std::deque<RefScan> refs;
+  bool inserted = false;  ///< the improved proposal inserted a first scan
   size_t pathSize() const { return rbpf->mapPDF.m_particles.front().d->robotPath.size(); }
 };
 
 namespace {
+
+/** With MRPT's own step (ImprovedProposal enabled = 0) the map PDF keeps a copy of every sensory
+ * frame it inserted (its CSimpleMap, private; this package never reads it) and the copy shares
+ * the observations. What they point to is released after the step: the points the grid's
+ * likelihood cached in the scan (~13 kB a keyframe; MRPT 2.5 has no public reset of that cache,
+ * hence the accessor) and the distributed-sensor observation's sensors (which would hold every
+ * past version of the local maps alive) and points. The ranges' capacity stays (~10 kB). */
+struct ScanPointsCache : mrpt::obs::CObservation2DRangeScan {
+  static void release(mrpt::obs::CObservation2DRangeScan& o) {
+    (o.*&ScanPointsCache::m_cachedMap).reset();
+  }
+};
+
+void releaseStoredFrame(mrpt::obs::CObservation2DRangeScan& scan,
+                        mrpt_plugin::CObservationDistributedSensors* sensors) {
+  ScanPointsCache::release(scan);
+  if (!sensors) return;
+  std::vector<SharedSensor>().swap(sensors->sensors);
+  std::vector<Point2>().swap(sensors->scan_in_base);
+}
 
 /** The scan as MRPT's observation, re-centred: MRPT spreads beams symmetrically over the
  * aperture around the sensor's x axis, so an asymmetric scan's centre goes into the sensor
@@ -90,7 +111,7 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
       {"JointRefinement",
        {"point_sigma", "sensor_point_sigma", "points_per_scan", "sensor_points_per_scan", "pair_distance", "max_pairs",
         "min_loop_index_gap", "min_pair_overlap", "solver_iterations", "joint_rounds",
-        "max_normal_angle_deg",
+        "max_normal_angle_deg", "max_spread_increase",
         "unobservable_std_xy", "unobservable_std_yaw_deg", "free_log_odds", "max_conflict_ratio"}},
       {"MappingApplication_distributedSensorsMap_00_likelihoodOpts",
        {"slope_sigma_deg", "match_weight", "slope_miss_loglik", "decimation", "scale",
@@ -124,6 +145,7 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
   p.min_pair_overlap = ini.read_double(sec, "min_pair_overlap", p.min_pair_overlap);
   p.solver_iterations = ini.read_int(sec, "solver_iterations", p.solver_iterations);
   p.joint_rounds = ini.read_int(sec, "joint_rounds", p.joint_rounds);
+  p.max_spread_increase = ini.read_double(sec, "max_spread_increase", p.max_spread_increase);
   p.max_normal_angle =
       deg2rad(ini.read_double(sec, "max_normal_angle_deg", rad2deg(p.max_normal_angle)));
   p.unobservable_std_xy = ini.read_double(sec, "unobservable_std_xy", p.unobservable_std_xy);
@@ -230,7 +252,7 @@ Pose2 SlamEngine::drawParticle(const Pose2& pred, const Eigen::Matrix3d& cov,
 bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Point2>& scan_in_base,
                               const Pose2& odom) {
   auto& pdf = impl_->rbpf->mapPDF;
-  const bool first = pdf.getNumberOfObservationsInSimplemap() == 0;
+  const bool first = !impl_->inserted;
   const Pose2 delta = kf_odom_.back().inverse().compose(odom);
   if (!first && std::hypot(delta.x, delta.y) <= impl_->keyframe_lin &&
       std::fabs(delta.yaw) <= impl_->keyframe_ang)
@@ -271,7 +293,14 @@ bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Po
   }
   pdf.normalizeWeights();
   if (pdf.ESS() < impl_->pf.BETA) pdf.performResampling(impl_->pf);
-  pdf.insertObservation(sf);
+  // Into every particle's maps, as CMultiMetricMapPDF::insertObservation does, without the copy
+  // of the frame that it keeps in its CSimpleMap (never read here): memory follows the map, not
+  // the distance driven (bench/soak.md).
+  for (auto& part : pdf.m_particles) {
+    const mrpt::math::TPose3D& at = part.d->robotPath.back();
+    sf.insertObservationsInto(part.d->mapTillNow, mrpt::poses::CPose3D(at));
+  }
+  impl_->inserted = true;
   // This scan is a reference for the next ones.
   Impl::RefScan r;
   r.path_index = impl_->pathSize() - 1;
@@ -349,8 +378,9 @@ bool SlamEngine::processScan(const LaserScan2D& scan, const Pose2& odom, const P
   const bool term = has_plugin_map_ && p_.distributed_sensor_term && !sensors.empty();
   std::vector<Point2> pts;  // the scan in base_link, for the term and the proposal alike
   if (term || impl_->proposal.enabled) pts = scanToPoints(scan, laser_on_base, p_.robot_max_range);
+  mrpt_plugin::CObservationDistributedSensors::Ptr d;
   if (term) {
-    auto d = mrpt_plugin::CObservationDistributedSensors::Create();
+    d = mrpt_plugin::CObservationDistributedSensors::Create();
     d->timestamp = act.timestamp;
     d->sensorLabel = "DISTRIBUTED_SENSORS";
     d->sensorPose = obs->sensorPose;
@@ -363,6 +393,7 @@ bool SlamEngine::processScan(const LaserScan2D& scan, const Pose2& odom, const P
     improvedStep(sf, pts, odom);
   else
     impl_->rbpf->processActionObservation(acts, sf);
+  releaseStoredFrame(*obs, d.get());
   const size_t after = impl_->pathSize();
   const bool ran = after > before;
   if (ran) {
