@@ -200,7 +200,7 @@ if(CATKIN_ENABLE_TESTING)
   add_custom_command(OUTPUT ${TEST_SIM_DIR}/replay/calibration.yaml
     COMMAND $<TARGET_FILE:mapshare_replay> --bag ${TEST_SIM_DIR}/scenario.bag
             --sensors ${PROJECT_SOURCE_DIR}/test/fixtures/paper_sensors_with_phantoms.yaml
-            --seed 1 --no-figures --quiet --no-refine --out ${TEST_SIM_DIR}/replay
+            --seed 1 --profile paper --no-figures --quiet --no-refine --out ${TEST_SIM_DIR}/replay
     DEPENDS mapshare_replay ${TEST_SIM_DIR}/scenario.bag
     COMMENT "Replaying the rostest bag with mapshare_replay (the nodes must agree with it)")
   add_custom_target(ispace_mapshare_test_bag DEPENDS ${TEST_SIM_DIR}/scenario.bag

@@ -11,5 +11,6 @@
     <arg name="sensors" value="$(arg dir)/sensors.yaml"/>
     <arg name="rviz" value="$(arg rviz)"/>
     <arg name="rate" value="$(arg rate)"/>
+    <arg name="profile" value="paper"/>
   </include>
 </launch>

@@ -6,8 +6,9 @@
        rosrun tf2_ros static_transform_publisher 0.15 0 0.2 0 0 0 1 base_link laser -->
 <launch>
   <arg name="sensors" doc="sensors YAML (ids, frames, scan topics, initial guesses)"/>
-  <arg name="config" default="$(find ispace_mapshare)/config/slam_pioneer_hokuyo.ini" doc="MRPT RBPF ini"/>
-  <arg name="params" default="$(find ispace_mapshare)/config/mapshare.yaml" doc="node parameters"/>
+  <arg name="profile" default="real" doc="real (full laser range) | paper (the paper's 5 m, 100 mm cells): config/PROFILE.ini + config/PROFILE.yaml"/>
+  <arg name="config" default="$(find ispace_mapshare)/config/$(arg profile).ini" doc="MRPT RBPF ini (overrides the profile's)"/>
+  <arg name="params" default="$(find ispace_mapshare)/config/$(arg profile).yaml" doc="node parameters (override the profile's)"/>
   <arg name="scan_topic" default="scan"/>
   <arg name="map_frame" default="map"/>
   <arg name="odom_frame" default="odom"/>

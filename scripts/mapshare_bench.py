@@ -34,10 +34,11 @@ def simulate(out, seed, extra=()):
     return out
 
 
-def replay(sim, out, mode="proposed", seed=1, particles=None, figures=False, extra=()):
+def replay(sim, out, mode="proposed", seed=1, particles=None, figures=False, extra=(), profile="paper"):
+    """mapshare_replay on a simulated run; the paper benchmarks use the paper profile."""
     cmd = [os.path.join(BIN, "mapshare_replay"), "--bag", sim + "/scenario.bag", "--sensors", sim + "/sensors.yaml",
            "--ground-truth", sim + "/ground_truth.yaml", "--ground-truth-trajectory", sim + "/ground_truth.tum",
-           "--mode", mode, "--seed", str(seed), "--out", out, "--quiet"] + list(extra)
+           "--mode", mode, "--seed", str(seed), "--out", out, "--quiet", "--profile", profile] + list(extra)
     if particles:
         cmd += ["--particles", str(particles)]
     if not figures:
@@ -168,13 +169,10 @@ def write_benchmarks_md(r):
         f.write("\n".join(L) + "\n")
 
 
-INI = os.path.join(HERE, "config", "slam_pioneer_hokuyo.ini")
-
-
-def mrpt_step_ini(tmp):
-    """The package ini with the improved proposal off: MRPT's own RBPF step (the old proposal)."""
-    path = os.path.join(tmp, "mrpt_step.ini")
-    with open(INI) as f:
+def mrpt_step_ini(tmp, profile):
+    """The profile's ini with the improved proposal off: MRPT's own RBPF step (the old proposal)."""
+    path = os.path.join(tmp, "mrpt_step_%s.ini" % profile)
+    with open(os.path.join(HERE, "config", profile + ".ini")) as f:
         text = f.read()
     with open(path, "w") as f:
         f.write(text.replace("[ImprovedProposal]\nenabled = 1", "[ImprovedProposal]\nenabled = 0"))
@@ -185,19 +183,22 @@ def slam(args):
     """Robot SLAM alone: the improved proposal against MRPT's own step, same bags and seeds."""
     tmp = os.path.join(HERE, "bench", "tmp")
     os.makedirs(tmp, exist_ok=True)
-    configs = [("improved proposal (default)", []), ("MRPT's step (enabled = 0)", ["--config", mrpt_step_ini(tmp)])]
-    cases = [("paper scenario", ["--scenario", SCENARIO], [], args.seeds),
-             ("paper scenario, perfect odometry, noiseless, no people", ["--scenario", SCENARIO, "--perfect", "--no-people"], [], args.seeds),
-             ("random buildings (4 sensors), 30 m range", ["--random-building", "4"], ["--max-range", "30"], args.building_seeds)]
+    cases = [("paper scenario (profile paper)", ["--scenario", SCENARIO], "paper", args.seeds),
+             ("paper scenario, perfect odometry, noiseless, no people (profile paper)",
+              ["--scenario", SCENARIO, "--perfect", "--no-people"], "paper", args.seeds),
+             ("random buildings (4 sensors), 30 m range (profile real)", ["--random-building", "4"], "real",
+              args.building_seeds)]
     rows = []
-    for name, sim_flags, rep_flags, seeds in cases:
+    for name, sim_flags, profile, seeds in cases:
+        configs = [("improved proposal (default)", []),
+                   ("MRPT's step (enabled = 0)", ["--config", mrpt_step_ini(tmp, profile)])]
         for cname, cflags in configs:
             ates, rts, rss = [], [], []
             for seed in range(1, seeds + 1):
                 tag = "slam_%s_%d" % ("".join(c for c in name if c.isalnum())[:24], seed)
                 sim = simulate(os.path.join(tmp, tag), seed, sim_flags)
                 rep = replay(sim, os.path.join(tmp, tag + ("_mrpt" if cflags else "_new")), "proposed", seed,
-                             extra=rep_flags + cflags)
+                             extra=cflags, profile=profile)
                 ates.append(rep["slam"]["ate_rmse_m"])
                 rts.append(rep["timing"]["realtime_factor"])
                 rss.append(rep["_peak_rss_mib"])
@@ -318,7 +319,7 @@ def refine(args):
 
 def reallogs(args):
     """Real recordings: every CARMEN log in --logs (e.g. acschaefer/ple data/carmen/*-corrected.log.gz),
-    imported with a synthesised drifting odometry (seed 1), replayed with the defaults and --max-range 30,
+    imported with a synthesised drifting odometry (seed 1), replayed with the defaults (profile real),
     scored with mapshare_eval against the corrected trajectory (ATE and relations drawn from it).
     MIT CSAIL logs are skipped: they are kept for an independent check."""
     tmp = os.path.join(HERE, "bench", "tmp", "logs")
@@ -335,7 +336,8 @@ def reallogs(args):
         run([os.path.join(BIN, "mapshare_import"), "--carmen", os.path.join(args.logs, f), "--out", d, "--seed", "1"])
         rep_dir = d + "/rep"
         rss = run([os.path.join(BIN, "mapshare_replay"), "--bag", d + "/log.bag", "--out", rep_dir, "--quiet", "--no-figures",
-                   "--max-range", str(args.max_range), "--ground-truth-trajectory", d + "/ground_truth.tum"])
+                   "--ground-truth-trajectory", d + "/ground_truth.tum"]
+                  + (["--max-range", str(args.max_range)] if args.max_range else []))
         rep = json.load(open(rep_dir + "/report.json"))
         ev = {}
         for what, traj in (("slam", rep_dir + "/trajectory.tum"), ("odometry", d + "/odometry.tum")):
@@ -352,7 +354,8 @@ def reallogs(args):
     L = ["## Real recordings (`scripts/bench reallogs --logs DIR`, %s)" % time.strftime("%Y-%m-%d %H:%M"), "",
          "CARMEN logs of the SLAM benchmarks (github.com/acschaefer/ple, data/carmen/*-corrected.log.gz), imported by",
          "`mapshare_import` with a synthesised drifting odometry (1.5 % scale, 0.8 deg/m, seed 1: their own odometry is",
-         "not in these files), replayed with the defaults and `--max-range %g`, scored by `mapshare_eval` against the" % args.max_range,
+         "not in these files), replayed with the defaults (profile real: each scan's range_max capped at %s), scored by `mapshare_eval` against the" % (
+             "%g m" % args.max_range if args.max_range else "30 m"),
          "corrected trajectory. The relations are drawn from that trajectory (each pose with the next 10 + 2000 random",
          "pairs), not the published relations files, so the figures are not comparable with published tables.", "",
          "| log | scans | ATE m (aligned) | relations m | relations deg | odometry alone: ATE m / relations m, deg | ATE before refinement m | real-time | peak MiB |",
@@ -414,7 +417,7 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("what", choices=["bench", "slam", "refine", "reallogs", "experiments"])
     ap.add_argument("--logs", default=os.path.join(HERE, "bench", "logs"), help="folder of CARMEN logs (reallogs)")
-    ap.add_argument("--max-range", type=float, default=30.0, help="robot laser range used on real logs")
+    ap.add_argument("--max-range", type=float, default=None, help="real logs: override the profile's robot range cap")
     ap.add_argument("--no-guess", action="store_true", help="refine: remove every initial_pose (-> bench/noguess.md)")
     ap.add_argument("--building-seeds", type=int, default=5)
     ap.add_argument("--seeds", type=int, default=None)

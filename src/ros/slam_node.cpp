@@ -38,7 +38,7 @@ bool SlamNode::setParams() {
   SlamEngineParams p;
   try {
     p.ini_file = param<std::string>(
-        pnh_, "config", std::string(ISPACE_MAPSHARE_SHARE_DIR) + "/config/slam_pioneer_hokuyo.ini");
+        pnh_, "config", std::string(ISPACE_MAPSHARE_SHARE_DIR) + "/config/real.ini");
     p.particles = param<int>(pnh_, "particles", 0);
     if (p.particles < 0)
       throw ParamError("parameter '" + pnh_.resolveName("particles") +
@@ -46,7 +46,7 @@ bool SlamNode::setParams() {
     const int seed = param<int>(pnh_, "seed", 1);
     if (seed < 0) throw ParamError("parameter '" + pnh_.resolveName("seed") + "' must be >= 0");
     p.seed = static_cast<uint64_t>(seed);
-    max_range_ = p.robot_max_range = positiveParam(pnh_, "max_range", 5.0);
+    max_range_ = p.robot_max_range = positiveParam(pnh_, "max_range", 30.0);
     p.distributed_sensor_term = param<bool>(pnh_, "distributed_sensor_term", true);
     map_frame_ = frameParam(pnh_, "map_frame", "map");
     odom_frame_ = frameParam(pnh_, "odom_frame", "odom");

@@ -12,7 +12,7 @@ using namespace ispace_mapshare;
 
 namespace {
 const std::string kIni =
-    std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/slam_pioneer_hokuyo.ini";
+    std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/paper.ini";
 }
 
 TEST(PluginLoading, MissingPluginGivesTheNamedError) {

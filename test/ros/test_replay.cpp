@@ -25,6 +25,7 @@
 #include "ispace_mapshare/ros/tools/eval_tool.h"
 #include "ispace_mapshare/ros/tools/import_tool.h"
 #include "ispace_mapshare/ros/tools/simulate_tool.h"
+#include "ispace_mapshare/slam/slam_engine.h"
 
 using namespace ispace_mapshare;
 
@@ -116,6 +117,35 @@ TEST(ReplayArgs, StrictValuesNameTheOption) {
     FAIL();
   } catch (const args::ArgError& e) {
     EXPECT_NE(std::string(e.what()).find("--particles '12abc'"), std::string::npos) << e.what();
+  }
+}
+
+TEST(ReplayArgs, ProfilesFillWhatTheCommandLineDoesNotGive) {
+  ReplayOptions real, paper, over;
+  ASSERT_TRUE(parse({"--bag", "b", "--out", "o"}, real));  // the default: real
+  EXPECT_EQ(real.profile, "real");
+  EXPECT_NE(real.ini.find("/config/real.ini"), std::string::npos) << real.ini;
+  EXPECT_DOUBLE_EQ(real.robot_max_range, 30.0);
+  ASSERT_TRUE(parse({"--bag", "b", "--out", "o", "--profile", "paper"}, paper));
+  EXPECT_NE(paper.ini.find("/config/paper.ini"), std::string::npos) << paper.ini;
+  EXPECT_DOUBLE_EQ(paper.robot_max_range, 5.0);
+  EXPECT_EQ(paper.particles, 0);  // the ini's sampleSize (30)
+  // --config, --max-range and --particles override it, before or after --profile.
+  ASSERT_TRUE(parse({"--max-range", "12", "--config", "my.ini", "--bag", "b", "--out", "o",
+                     "--profile", "paper", "--particles", "40"},
+                    over));
+  EXPECT_EQ(over.ini, "my.ini");
+  EXPECT_DOUBLE_EQ(over.robot_max_range, 12.0);
+  EXPECT_EQ(over.particles, 40);
+  ReplayOptions bad;
+  EXPECT_FALSE(parse({"--bag", "b", "--out", "o", "--profile", "fast"}, bad));
+  // Both profiles' inis load with the strict key checks of SlamEngine.
+  for (const char* name : {"real", "paper"}) {
+    const Profile pr = loadProfile(name);
+    SlamEngineParams sp;
+    sp.ini_file = pr.ini;
+    sp.robot_max_range = pr.max_range;
+    EXPECT_NO_THROW(SlamEngine{sp}) << name;
   }
 }
 
@@ -235,7 +265,7 @@ TEST_F(Replay, AnInterruptedRunWritesWhatItProcessedAndSaysSo) {
 
 TEST_F(Replay, TheTermWithoutItsMapTypeInTheIniIsAnError) {
   const std::string ini = kDir + "/no_term.ini";
-  std::string text = readFile(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/slam_pioneer_hokuyo.ini");
+  std::string text = readFile(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/paper.ini");
   const std::string key = "distributedSensorsMap_count = 1";
   ASSERT_NE(text.find(key), std::string::npos);
   writeFileAtomic(ini, text.replace(text.find(key), key.size(), "distributedSensorsMap_count = 0"));

@@ -25,7 +25,7 @@ std::string readFileOrEmpty(const std::string& path) {
 
 namespace {
 const std::string kIni =
-    std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/slam_pioneer_hokuyo.ini";
+    std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/paper.ini";
 // The pose of a grid around \a c (+-xy_half in steps, +-yaw_half deg in steps) where f peaks.
 Pose2 argmaxAround(const Pose2& c, double xy_half, double xy_step, double yaw_half_deg,
                    double yaw_step_deg, const std::function<double(const Pose2&)>& f) {
@@ -157,7 +157,7 @@ TEST(SlamEngine, ProducesMapTrajectoryAndCovariance) {
 // Regressions: "distributedSensorsMap_cuont" turned the term off silently; sampleSize = 0 aborted.
 TEST(SlamEngine, MisspeltMapCountAndZeroParticlesAreNamedErrors) {
   const std::string good =
-      readFileOrEmpty(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/slam_pioneer_hokuyo.ini");
+      readFileOrEmpty(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/paper.ini");
   ASSERT_FALSE(good.empty());
   auto withReplaced = [&](const std::string& from, const std::string& to) {
     std::string t = good;

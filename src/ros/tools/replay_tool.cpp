@@ -22,6 +22,7 @@
 #include "ispace_mapshare/eval/evaluation.h"
 #include "ispace_mapshare/io/calibration.h"
 #include "ispace_mapshare/io/map_io.h"
+#include "ispace_mapshare/io/yaml_util.h"
 #include "ispace_mapshare/refine/sharing_refinement.h"
 #include "ispace_mapshare/slam/mrpt_map_registry.h"
 #include "ispace_mapshare/slam/slam_engine.h"
@@ -39,10 +40,12 @@ const char* kUsage =
     "  --mode proposed|count_only|none  the paper's three systems (default proposed)\n"
     "  --particles N                    RBPF particles (default: the ini's sampleSize)\n"
     "  --seed K                         random seed (default 1): same seed, same result\n"
-    "  --config slam.ini                MRPT RBPF ini (default: the package's)\n"
+    "  --profile real|paper             config/PROFILE.ini + .yaml (default real: each scan's\n"
+    "                                   range_max capped at 30 m; paper: the paper's 5 m, 100 mm)\n"
+    "  --config slam.ini                MRPT RBPF ini (overrides the profile's)\n"
     "  --scan-topic T                   robot LaserScan topic (default /scan)\n"
     "  --odom-frame F --base-frame F    TF frames (default odom, base_link)\n"
-    "  --max-range M                    robot laser range used (default 5.0 m)\n"
+    "  --max-range M                    robot laser range cap (overrides the profile's max_range)\n"
     "  --no-refine                      skip the final joint refinement (keyframes + sensors)\n"
     "  --no-figures                     skip the PNG figures\n"
     "  --quiet                          no progress output\n"
@@ -71,9 +74,26 @@ struct Progress {
 };
 }  // namespace
 
+Profile loadProfile(const std::string& name) {
+  if (name != "real" && name != "paper")
+    throw args::ArgError("--profile '" + name + "' must be real or paper");
+  Profile p;
+  const std::string base = std::string(ISPACE_MAPSHARE_SHARE_DIR) + "/config/" + name;
+  p.ini = base + ".ini";
+  p.yaml = base + ".yaml";
+  const YAML::Node root = yaml_util::load(yaml_util::readConfigFile(p.yaml), p.yaml);
+  p.max_range = yaml_util::getDouble(root, "max_range", "max_range", p.yaml, true, 0.0);
+  if (!(p.max_range > 0.0)) throw ConfigError(p.yaml, "max_range", "must be > 0");
+  p.particles = yaml_util::getInt(root, "particles", "particles", p.yaml, false, 0);
+  if (p.particles < 0 || p.particles > 10000)
+    throw ConfigError(p.yaml, "particles", "must be from 0 (the ini's) to 10000");
+  return p;
+}
+
 bool parseReplayArgs(int argc, char** argv, ReplayOptions& o) {
-  o.ini = std::string(ISPACE_MAPSHARE_SHARE_DIR) + "/config/slam_pioneer_hokuyo.ini";
-  const auto option = [&o](const std::string& a, args::ArgReader& r) {
+  std::string profile = "real";
+  bool ini_given = false, range_given = false, particles_given = false;
+  const auto option = [&](const std::string& a, args::ArgReader& r) {
     std::string* text = a == "--bag"                       ? &o.bag
                         : a == "--sensors"                 ? &o.sensors_yaml
                         : a == "--ground-truth"            ? &o.ground_truth
@@ -86,16 +106,21 @@ bool parseReplayArgs(int argc, char** argv, ReplayOptions& o) {
                                                            : nullptr;
     if (text) {
       *text = r.value();
+      ini_given = ini_given || text == &o.ini;
+    } else if (a == "--profile") {
+      profile = r.value();
     } else if (a == "--mode") {
       const std::string v = r.value();
       if (!parseMapSharingMode(v, o.mode))
         throw args::ArgError("--mode '" + v + "' must be proposed, count_only or none");
     } else if (a == "--particles") {
       o.particles = static_cast<int>(r.integer(1, 10000));
+      particles_given = true;
     } else if (a == "--seed") {
       o.seed = static_cast<uint64_t>(r.integer(0, std::numeric_limits<int32_t>::max()));
     } else if (a == "--max-range") {
       o.robot_max_range = r.real(0.05, 1000.0);
+      range_given = true;
     } else if (a == "--no-refine") {
       o.refine = false;
     } else if (a == "--no-figures") {
@@ -106,8 +131,19 @@ bool parseReplayArgs(int argc, char** argv, ReplayOptions& o) {
       args::unknownOption(a);
     }
   };
-  const auto check = [&o] {
+  const auto check = [&] {
     if (o.bag.empty() || o.out_dir.empty()) throw args::ArgError("--bag and --out are required");
+    // The profile fills what the command line did not give, whatever the order of the options.
+    Profile pr;
+    try {
+      pr = loadProfile(profile);
+    } catch (const ConfigError& e) {  // an installed profile that does not load
+      throw args::ArgError(std::string("--profile ") + profile + ": " + e.what());
+    }
+    o.profile = profile;
+    if (!ini_given) o.ini = pr.ini;
+    if (!range_given) o.robot_max_range = pr.max_range;
+    if (!particles_given) o.particles = pr.particles;
   };
   const args::Parsed p = args::parseCommandLine(argc, argv, "mapshare_replay", kUsage, option, check);
   if (p == args::Parsed::kHelp) std::exit(EXIT_SUCCESS);
@@ -335,6 +371,9 @@ RefinementSummary summarise(const SharingRefinement& ref, const std::vector<Time
   f.scan_pairs = r.scan_pairs;
   f.loop_pairs = r.loop_pairs;
   f.rejected_pairs = r.rejected_pairs;
+  f.spread_before = ref.spread_before;
+  f.spread_after = ref.spread_after;
+  f.path_rejected = ref.path_rejected;
   f.slam_before = trajectoryError(traj, truth_traj);
   f.has_without = ref.has_without;
   if (ref.has_without) f.slam_without = trajectoryError(ref.trajectory_without, truth_traj);
@@ -423,6 +462,7 @@ ReplayReport makeReport(const ReplayOptions& o, const SlamEngine& slam, const Ma
                         const std::vector<TimedPose>& truth_traj) {
   ReplayReport rep;
   rep.mode = toString(o.mode);
+  rep.profile = o.profile;
   rep.seed = o.seed;
   rep.bag = o.bag;
   rep.calibration = sharing.calibration();

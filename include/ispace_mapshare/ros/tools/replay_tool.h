@@ -11,8 +11,20 @@
 
 namespace ispace_mapshare {
 
+/** \brief A configuration profile: config/NAME.ini (the RBPF) + config/NAME.yaml (the nodes'
+ * parameters, of which the replay reads max_range and particles). */
+struct Profile {
+  std::string ini, yaml;
+  double max_range = 0.0;  ///< robot laser range cap (m): each scan's range_max, capped here
+  int particles = 0;       ///< 0 = the ini's sampleSize
+};
+/** \brief "real" or "paper"; anything else is an ArgError naming both, a broken file a
+ * ConfigError naming it. */
+Profile loadProfile(const std::string& name);
+
 struct ReplayOptions {
   std::string bag, sensors_yaml, ground_truth, ground_truth_tum, ini, out_dir;
+  std::string profile;  ///< as given to parseReplayArgs (report.json); empty when set directly
   MapSharingMode mode = MapSharingMode::kProposed;
   int particles = 0;  ///< 0 = the ini's
   uint64_t seed = 1;

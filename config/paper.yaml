@@ -1,5 +1,7 @@
-# Parameters of mapshare_slam_node and sensor_pose_node (loaded into each node's private
-# namespace by mapshare.launch; a key one node does not know is ignored by it). Frames, the
+# Profile "paper" (config/paper.yaml + config/paper.ini): the paper's 5 m robot range. Parameters of
+# mapshare_slam_node and sensor_pose_node (loaded into each node's private namespace by
+# mapshare.launch profile:=paper; a key one node does not know is ignored by it; mapshare_replay
+# --profile paper reads max_range and particles). Frames, the
 # sensors file, the ini and the mode are launch arguments. Reload: restart the node (there is no
 # dynamic_reconfigure on Debian): `rosnode kill /sensor_pose_node` and relaunch, or change a
 # value with `rosparam set` before the launch.
