@@ -358,8 +358,8 @@ std::string refinementMarkdown(const ReplayReport& r) {
     << " keyframes, " << f.scan_pairs << " scan pairs (" << f.loop_pairs << " loop closures, "
     << f.rejected_pairs << " loop candidates rejected). Map spread (cells per scan point) "
     << std::setprecision(4) << f.spread_before << " with the SLAM's path, " << f.spread_after
-    << (f.path_rejected ? ": the refined path spread the map more and was rejected (the sensors "
-                          "are fitted to the SLAM's path)"
+    << (f.path_rejected ? " with the refined one, which was rejected (the sensors are fitted to "
+                          "the SLAM's path)"
                         : " refined")
     << ".\n\n";
   if (r.has_truth_trajectory) {

@@ -69,7 +69,6 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
       const double seconds = out.result.seconds;
       out.result = fitted;
       out.result.seconds += seconds;
-      out.spread_after = out.spread_before;
     }
   }
   out.ran = true;

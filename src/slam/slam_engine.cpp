@@ -16,8 +16,10 @@
 #include <algorithm>
 #include <cmath>
 #include <deque>
+#include <exception>
 #include <random>
 #include <stdexcept>
+#include <thread>
 #include <tuple>
 
 #include "ispace_mapshare/core/names.h"
@@ -106,7 +108,8 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
        {"enabled", "step_xy", "step_yaw_deg", "refinements", "hessian_xy", "hessian_yaw_deg",
         "min_match_fraction", "reference_scans", "field_resolution", "tangent_reach",
         "max_tangent_reach", "match_sigma", "match_max_distance", "match_range", "stride",
-        "edge_margin", "gauss_newton", "gauss_newton_iterations", "information_divisor"}},
+        "edge_margin", "gauss_newton", "gauss_newton_iterations", "information_divisor",
+        "threads"}},
       {"MotionModel", {"a1", "a2", "a3", "a4", "minStdXY", "minStdPHI_deg"}},
       {"JointRefinement",
        {"point_sigma", "sensor_point_sigma", "points_per_scan", "sensor_points_per_scan", "pair_distance", "max_pairs",
@@ -183,6 +186,10 @@ ProposalParams loadProposalParams(const mrpt::config::CConfigFileBase& ini) {
   p.gauss_newton = ini.read_bool(sec, "gauss_newton", p.gauss_newton);
   p.gauss_newton_iterations = ini.read_int(sec, "gauss_newton_iterations", p.gauss_newton_iterations);
   p.information_divisor = ini.read_double(sec, "information_divisor", p.information_divisor);
+  p.threads = ini.read_int(sec, "threads", p.threads);
+  if (p.threads < 0 || p.threads > 256)
+    throw std::invalid_argument("[ImprovedProposal] threads = " + std::to_string(p.threads) +
+                                ": must be from 0 (one per core) to 256");
   if (!(p.step_xy > 0) || !(p.step_yaw > 0) || p.refinements < 0 || !(p.hessian_xy > 0) ||
       !(p.hessian_yaw > 0) || p.min_match_fraction < 0 || p.min_match_fraction > 1 ||
       p.reference_scans < 1 || !(p.field_resolution > 0) || !(p.tangent_reach >= 0) ||
@@ -226,9 +233,9 @@ GridMap toGridMap(const mrpt::maps::COccupancyGridMap2D& grid) {
 
 }  // namespace
 
-Pose2 SlamEngine::drawParticle(const Pose2& pred, const Eigen::Matrix3d& cov,
-                               const std::vector<Point2>& scan,
-                               const std::vector<SurfaceElement>& refs) {
+SlamEngine::Proposal SlamEngine::proposeParticle(const Pose2& pred, const Eigen::Matrix3d& cov,
+                                                 const std::vector<Point2>& scan,
+                                                 const std::vector<SurfaceElement>& refs) const {
   const ProposalParams& pp = impl_->proposal;
   double reach = 0.5;
   for (const Point2& q : scan) reach = std::max(reach, std::hypot(q.x, q.y) + 0.5);
@@ -245,8 +252,8 @@ Pose2 SlamEngine::drawParticle(const Pose2& pred, const Eigen::Matrix3d& cov,
   };
   const ProposalGaussian g = fitProposal(loglik, pred, cov, pp, pp.gauss_newton ? gn : GaussNewtonTerms{});
   if (field.matchedFraction(scan, g.mean, 2.0 * pp.field_resolution) >= pp.min_match_fraction)
-    return samplePose(g.mean, g.covariance, impl_->rng);
-  return samplePose(pred, cov, impl_->rng);  // nothing to match: the motion model alone
+    return {g.mean, g.covariance};
+  return {pred, cov};  // nothing to match: the motion model alone
 }
 
 bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Point2>& scan_in_base,
@@ -273,15 +280,44 @@ bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Po
   std::vector<Point2> match_pts;
   for (const Point2& q : scan_in_base)
     if (std::hypot(q.x, q.y) <= limit) match_pts.push_back(q);
-  std::vector<SurfaceElement> ref_elements;
-  for (auto& part : pdf.m_particles) {
+  // The matches, in parallel (each particle against its own references, nothing shared but
+  // read-only inputs); then the draws and weights in particle order on this thread.
+  const size_t n = pdf.m_particles.size();
+  std::vector<Proposal> proposals(n);
+  if (!first) {
+    std::vector<std::exception_ptr> errors(n);
+    const auto match = [&](size_t begin, size_t step) {
+      std::vector<SurfaceElement> ref_elements;
+      for (size_t i = begin; i < n; i += step) {
+        try {
+          const auto& d = *pdf.m_particles[i].d;
+          const Pose2 prev = toPose2(d.robotPath.back());
+          placeReferences(refs, d.robotPath, ref_elements);
+          proposals[i] = proposeParticle(prev.compose(delta), rotateCovariance(local_cov, prev.yaw),
+                                         match_pts, ref_elements);
+        } catch (...) {
+          errors[i] = std::current_exception();
+        }
+      }
+    };
+    int threads = impl_->proposal.threads > 0
+                      ? impl_->proposal.threads
+                      : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    threads = static_cast<int>(std::min<size_t>(static_cast<size_t>(threads), n));
+    std::vector<std::thread> pool;
+    for (int t = 1; t < threads; ++t) pool.emplace_back(match, static_cast<size_t>(t), threads);
+    match(0, static_cast<size_t>(threads));
+    for (auto& th : pool) th.join();
+    for (const auto& e : errors)
+      if (e) std::rethrow_exception(e);
+  }
+  for (size_t i = 0; i < n; ++i) {
+    auto& part = pdf.m_particles[i];
     auto& d = *part.d;
     const Pose2 prev = toPose2(d.robotPath.back());
     Pose2 next = prev;
     if (!first) {
-      placeReferences(refs, d.robotPath, ref_elements);
-      next = drawParticle(prev.compose(delta), rotateCovariance(local_cov, prev.yaw), match_pts,
-                          ref_elements);
+      next = samplePose(proposals[i].mean, proposals[i].covariance, impl_->rng);
       // The weight as MRPT's standard proposal gives it: the multi-map likelihood (grid + the
       // distributed-sensor term) at the drawn pose.
       const mrpt::poses::CPose3D q(next.x, next.y, 0.0, next.yaw, 0.0, 0.0);

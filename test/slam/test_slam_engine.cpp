@@ -7,6 +7,8 @@
 #include <functional>
 #include <limits>
 
+#include <unistd.h>
+
 #include "ispace_mapshare/core/local_map_builder.h"
 #include "ispace_mapshare/slam/mrpt_map_registry.h"
 #include "ispace_mapshare/sim/scenario.h"
@@ -152,6 +154,45 @@ TEST(SlamEngine, ProducesMapTrajectoryAndCovariance) {
   LaserScan2D bad;
   EXPECT_FALSE(slam.processScan(bad, odom, cfg.robot.laser_pose, {}));
   EXPECT_FALSE(slam.processScan(LaserScan2D{}, {std::nan(""), 0, 0}, cfg.robot.laser_pose, {}));
+}
+
+// The particles are matched on several threads ([ImprovedProposal] threads); the draws and the
+// weights stay in particle order, so the trajectory is the same, bit for bit, with 1 or 3.
+TEST(SlamEngine, SameResultWithAnyNumberOfThreads) {
+  ScenarioConfig cfg = loadScenarioYaml(std::string(ISPACE_MAPSHARE_SOURCE_DIR) +
+                                        "/config/scenarios/paper_corridor.yaml");
+  cfg.robot.waypoints.resize(2);
+  const std::string text = readFileOrEmpty(kIni);
+  const std::string key = "threads = 0";
+  ASSERT_NE(text.find(key), std::string::npos);
+  std::vector<std::vector<std::pair<double, Pose2>>> runs;
+  for (const char* threads : {"threads = 1", "threads = 3"}) {
+    std::string t = text;
+    t.replace(t.find(key), key.size(), threads);
+    const std::string path = "/tmp/ispace_mapshare_threads_" + std::to_string(getpid()) + ".ini";
+    {
+      std::ofstream f(path);
+      f << t;
+    }
+    SlamEngineParams p;
+    p.ini_file = path;
+    p.particles = 8;
+    SlamEngine slam(p);
+    Pose2 odom;
+    simulate(cfg, 3, [&](const ScenarioEvent& ev) {
+      if (ev.type == ScenarioEvent::kOdometry) odom = ev.pose;
+      if (ev.type == ScenarioEvent::kRobotScan)
+        slam.processScan(*ev.scan, odom, cfg.robot.laser_pose, {});
+    });
+    std::remove(path.c_str());
+    runs.push_back(slam.trajectory());
+    EXPECT_GT(slam.keyframes(), 5);
+  }
+  ASSERT_EQ(runs[0].size(), runs[1].size());
+  for (size_t k = 0; k < runs[0].size(); ++k) {
+    EXPECT_EQ(runs[0][k].second.x, runs[1][k].second.x) << k;
+    EXPECT_EQ(runs[0][k].second.yaw, runs[1][k].second.yaw) << k;
+  }
 }
 
 // Regressions: "distributedSensorsMap_cuont" turned the term off silently; sampleSize = 0 aborted.

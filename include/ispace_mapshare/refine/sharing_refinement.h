@@ -39,7 +39,8 @@ struct SharingRefinement {
   JointRefineResult result;          ///< with the sensors' residuals
   /** The robot map's spread (mapSpread) at the SLAM's keyframe poses and at the refined ones;
    * path_rejected: the refined path spread it more (max_spread_increase), so result holds the
-   * sensors fitted to the SLAM's path and the trajectory is the SLAM's. */
+   * sensors fitted to the SLAM's path and the trajectory is the SLAM's (spread_after is still
+   * the rejected path's). */
   double spread_before = 0.0, spread_after = 0.0;
   bool path_rejected = false;
   bool has_without = false;

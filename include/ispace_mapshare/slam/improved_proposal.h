@@ -56,6 +56,9 @@ struct ProposalParams {
   /** The scan's information is divided by this: neighbouring returns are not independent (the
    * same wall, the same map error), so the plain sum would be overconfident. */
   double information_divisor = 10.0;
+  /** Threads matching the particles (0 = one per core). The draws and weights stay in particle
+   * order on one thread: same seed, same result whatever the count. */
+  int threads = 0;
 };
 
 /** \brief The Gaussian proposal of one particle. */

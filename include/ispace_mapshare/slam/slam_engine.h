@@ -97,10 +97,16 @@ class SlamEngine {
    * (Laplace marginal + the plugin term) and the path; resampling on low ESS; map insertion. */
   bool improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Point2>& scan_in_base,
                     const Pose2& odom);
-  /** One particle's new pose: the proposal fitted on its reference scans, or the motion model
-   * when the scan matches too little of them. */
-  Pose2 drawParticle(const Pose2& pred, const Eigen::Matrix3d& cov, const std::vector<Point2>& scan,
-                     const std::vector<SurfaceElement>& refs);
+  /** One particle's proposal: the Gaussian fitted on its reference scans, or the motion model
+   * (\a pred, \a cov) when the scan matches too little of them. No shared state: the
+   * particles are matched in parallel (ProposalParams::threads). */
+  struct Proposal {
+    Pose2 mean;
+    Eigen::Matrix3d covariance;
+  };
+  Proposal proposeParticle(const Pose2& pred, const Eigen::Matrix3d& cov,
+                           const std::vector<Point2>& scan,
+                           const std::vector<SurfaceElement>& refs) const;
 
  public:
   /** A reference scan as the step reads it (internal). */
