@@ -123,7 +123,9 @@ std::string reportJson(const ReplayReport& r) {
     << ",\n  \"seed\": " << r.seed
     << ",\n  \"bag\": " << quoted(r.bag) << ",\n  \"particles\": " << r.particles
     << ",\n  \"keyframes\": " << r.keyframes
-    << ",\n  \"interrupted\": " << (r.interrupted ? "true" : "false") << ",\n  \"sensors\": [";
+    << ",\n  \"interrupted\": " << (r.interrupted ? "true" : "false");
+  if (!r.read_error.empty()) o << ",\n  \"read_error\": " << quoted(r.read_error);
+  o << ",\n  \"sensors\": [";
   for (size_t i = 0; i < r.calibration.sensors.size(); ++i) {
     const auto& e = r.calibration.sensors[i];
     o << (i ? ",\n" : "\n") << "    {\"id\": " << e.id << ", \"frame\": " << quoted(e.frame)
@@ -417,6 +419,9 @@ std::string reportMarkdown(const ReplayReport& r, const std::vector<std::string>
   o << std::fixed;
   o << "# ispace_mapshare replay report\n\n";
   if (r.interrupted) o << "**Interrupted**: the results cover the part of the bag read before it.\n\n";
+  if (!r.read_error.empty())
+    o << "**The bag could not be read to its end** (" << r.read_error
+      << "): the results cover the part read before it.\n\n";
   o << "- bag: `" << r.bag << "`\n- mode: `" << r.mode << "`"
     << (r.profile.empty() ? std::string() : ", profile `" + r.profile + "`") << ", seed " << r.seed << ", "
     << r.particles << " particles, " << r.keyframes << " RBPF steps\n";

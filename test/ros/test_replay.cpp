@@ -263,6 +263,26 @@ TEST_F(Replay, AnInterruptedRunWritesWhatItProcessedAndSaysSo) {
   EXPECT_NE(::access((out + "/calibration.yaml.tmp.AbC123").c_str(), F_OK), 0);
 }
 
+// Regression: a bag damaged inside (here 64 kB of its middle overwritten, the index intact: a
+// bad disk or a copy that went wrong) aborted the replay on an uncaught rosbag::BagException.
+TEST_F(Replay, ADamagedBagFailsNamingItAndKeepsWhatWasRead) {
+  std::string bytes = readFile(kDir + "/sim/scenario.bag");
+  ASSERT_GT(bytes.size(), 1000000u);
+  bytes.replace(bytes.size() / 2, 65536, std::string(65536, '\xff'));
+  const std::string bag = kDir + "/damaged.bag";
+  writeFileAtomic(bag, bytes);
+  testing::internal::CaptureStderr();
+  const int rc = run(bag, "damaged");
+  const std::string err = testing::internal::GetCapturedStderr();
+  EXPECT_EQ(rc, EXIT_FAILURE);
+  EXPECT_NE(err.find("cannot be read to its end"), std::string::npos) << err;
+  EXPECT_NE(err.find(bag), std::string::npos) << err;
+  const std::string rep = readReport(kDir + "/damaged");
+  EXPECT_NE(rep.find("\"read_error\""), std::string::npos) << rep;
+  EXPECT_GT(scansUsed(rep), 0u);  // the first half was used
+  EXPECT_NO_THROW(loadCalibrationYaml(kDir + "/damaged/calibration.yaml"));
+}
+
 TEST_F(Replay, TheTermWithoutItsMapTypeInTheIniIsAnError) {
   const std::string ini = kDir + "/no_term.ini";
   std::string text = readFile(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/paper.ini");

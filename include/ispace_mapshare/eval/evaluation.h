@@ -78,6 +78,7 @@ struct ReplayReport {
   int particles = 0;
   int keyframes = 0;
   bool interrupted = false;  ///< the run was stopped (SIGINT / SIGTERM) before the bag's end
+  std::string read_error;    ///< the bag could not be read to its end (why); empty = it was
   RefinementSummary refinement;
 };
 

@@ -1,6 +1,7 @@
 #include "ispace_mapshare/ros/tools/replay_tool.h"
 
 #include <rosbag/bag.h>
+#include <ros/exception.h>
 #include <rosbag/view.h>
 #include <sensor_msgs/LaserScan.h>
 #include <dirent.h>
@@ -543,25 +544,42 @@ int runReplay(const ReplayOptions& o) {
   mp.filter.seed = o.seed;
   MapSharing sharing(sensors, mp);
   Replay replay(o, *slam, sharing, sensors);
-  replay.loadStatic(bag);
-  rosbag::View view(bag);
-  const double bag_begin = view.getBeginTime().toSec(), bag_end = view.getEndTime().toSec();
   Progress progress;
   progress.quiet = o.quiet;
   const auto t_loop = std::chrono::steady_clock::now();
   // SIGINT / SIGTERM stop the reading; what was processed is finalised and written, flagged.
   std::signal(SIGINT, onInterrupt);
   std::signal(SIGTERM, onInterrupt);
-  for (const rosbag::MessageInstance& msg : view) {
-    if (g_interrupted) break;
-    replay.onMessage(msg);
-    const double frac =
-        bag_end > bag_begin ? (msg.getTime().toSec() - bag_begin) / (bag_end - bag_begin) : 1.0;
-    const double el =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - t_loop).count();
-    progress.update(frac, el > 0 ? replay.processed() / el : 0.0,
-                    frac > 0 ? el * (1 - frac) / frac : 0.0);
+  // A bag damaged after its index (a copy cut short, a bad chunk) throws while it is read: the
+  // reading stops there and what was read is finalised and written, as after SIGINT, and the run
+  // fails naming the bag.
+  std::string read_error;
+  std::unique_ptr<rosbag::View> view;
+  double bag_begin = 0.0, bag_end = 0.0;
+  try {
+    replay.loadStatic(bag);
+    view = std::make_unique<rosbag::View>(bag);
+    bag_begin = view->getBeginTime().toSec();
+    bag_end = view->getEndTime().toSec();
+    for (const rosbag::MessageInstance& msg : *view) {
+      if (g_interrupted) break;
+      replay.onMessage(msg);
+      const double frac =
+          bag_end > bag_begin ? (msg.getTime().toSec() - bag_begin) / (bag_end - bag_begin) : 1.0;
+      const double el =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t_loop).count();
+      progress.update(frac, el > 0 ? replay.processed() / el : 0.0,
+                      frac > 0 ? el * (1 - frac) / frac : 0.0);
+    }
+  } catch (const rosbag::BagException& e) {
+    read_error = e.what();
+  } catch (const ros::Exception& e) {  // a message that does not deserialise
+    read_error = e.what();
   }
+  if (!read_error.empty())
+    std::cerr << "mapshare_replay: the bag '" << o.bag << "' cannot be read to its end ("
+              << read_error << "): the results cover the " << replay.processed()
+              << " robot scans read before it\n";
   replay.flush();
   progress.update(1.0, 0, 0, true);
 
@@ -583,6 +601,7 @@ int runReplay(const ReplayOptions& o) {
   ReplayReport rep = makeReport(o, *slam, sharing, final_traj, truth, truth_traj);
   rep.refinement = refinement;
   rep.interrupted = g_interrupted != 0;
+  rep.read_error = read_error;
   if (rep.interrupted)
     std::cerr << "mapshare_replay: interrupted: writing the results of what was read so far\n";
   rep.timing = replay.timing();
@@ -599,6 +618,7 @@ int runReplay(const ReplayOptions& o) {
   }
   if (!o.quiet) printSummary(replay, rep);
   if (rep.interrupted) return 130;  // the shell's code for SIGINT: outputs written, run not complete
+  if (!read_error.empty()) return EXIT_FAILURE;
   if (replay.processed() > 0 && replay.withReturns() == 0) {
     std::cerr << "mapshare_replay: none of the " << replay.processed() << " robot scans on '"
               << o.scan_topic << "' had a valid return within " << o.robot_max_range
@@ -608,7 +628,8 @@ int runReplay(const ReplayOptions& o) {
   if (replay.processed() == 0) {
     std::cerr << "mapshare_replay: no robot scan on '" << o.scan_topic
               << "' could be used: nothing was mapped (the bag's LaserScan topics: "
-              << laserScanTopics(view) << "; check --scan-topic and the frames " << o.odom_frame
+              << (view ? laserScanTopics(*view) : std::string("unknown"))
+              << "; check --scan-topic and the frames " << o.odom_frame
               << " -> " << o.base_frame << " -> laser in /tf and /tf_static)\n";
     return EXIT_FAILURE;
   }
