@@ -193,27 +193,34 @@ def slam(args):
         configs = [("improved proposal (default)", []),
                    ("MRPT's step (enabled = 0)", ["--config", mrpt_step_ini(tmp, profile)])]
         for cname, cflags in configs:
-            ates, rts, rss = [], [], []
+            ates, rbpf, rts, rss = [], [], [], []
             for seed in range(1, seeds + 1):
                 tag = "slam_%s_%d" % ("".join(c for c in name if c.isalnum())[:24], seed)
                 sim = simulate(os.path.join(tmp, tag), seed, sim_flags)
                 rep = replay(sim, os.path.join(tmp, tag + ("_mrpt" if cflags else "_new")), "proposed", seed,
                              extra=cflags, profile=profile)
                 ates.append(rep["slam"]["ate_rmse_m"])
+                f_ = rep.get("refinement", {})
+                rbpf.append(f_["slam_before"]["ate_rmse_m"] if f_.get("ran") else rep["slam"]["ate_rmse_m"])
                 rts.append(rep["timing"]["realtime_factor"])
                 rss.append(rep["_peak_rss_mib"])
             rows.append({"case": name, "config": cname, "seeds": seeds, "ate_median": med(ates), "ate_max": max(ates),
-                         "ate": ates, "realtime_factor_median": med(rts), "peak_rss_mib": max(rss)})
-            print("slam: %s / %s: ATE median %.3f max %.3f, %.1fx real time" % (name, cname, med(ates), max(ates), med(rts)), flush=True)
+                         "ate": ates, "rbpf_ate_median": med(rbpf), "rbpf_ate_max": max(rbpf), "rbpf_ate": rbpf,
+                         "realtime_factor_median": med(rts), "peak_rss_mib": max(rss)})
+            print("slam: %s / %s: RBPF ATE median %.3f max %.3f, refined %.3f / %.3f, %.1fx real time" % (
+                name, cname, med(rbpf), max(rbpf), med(ates), max(ates), med(rts)), flush=True)
     L = ["## Robot SLAM (`scripts/bench slam`, %s)" % time.strftime("%Y-%m-%d %H:%M"), "",
-         "ATE RMSE of the best particle's trajectory against the simulator's ground truth, in the same run for both",
-         "proposals (same bags, same seeds, defaults otherwise). Targets of the SLAM issue: paper scenario median <= 0.03 m",
-         "and worst <= 0.08 m; perfect odometry <= 0.02 m; random buildings median <= 0.04 m, none above 0.10 m;",
-         ">= 20x real time.", "",
-         "| case | proposal | seeds | ATE median m | ATE worst m | real-time factor | peak MiB |", "|---|---|---|---|---|---|---|"]
+         "ATE RMSE against the simulator's ground truth, in the same run for both proposals (same bags, same seeds,",
+         "defaults otherwise): the RBPF's own trajectory (the best particle's) and, as `mapshare_replay` writes it, after",
+         "the joint refinement at the end of the run. Targets of the SLAM issue: paper scenario median <= 0.03 m and",
+         "worst <= 0.08 m; perfect odometry <= 0.02 m; random buildings median <= 0.04 m, none above 0.10 m; >= 20x real time.",
+         "The real-time factor includes the refinement.", "",
+         "| case | proposal | seeds | RBPF ATE median / worst m | refined ATE median / worst m | real-time factor | peak MiB |",
+         "|---|---|---|---|---|---|---|"]
     for r in rows:
-        L.append("| %s | %s | %d | %.3f | %.3f | %.1fx | %.0f |" % (r["case"], r["config"], r["seeds"], r["ate_median"], r["ate_max"],
-                                                              r["realtime_factor_median"], r["peak_rss_mib"]))
+        L.append("| %s | %s | %d | %.3f / %.3f | %.3f / %.3f | %.1fx | %.0f |" % (
+            r["case"], r["config"], r["seeds"], r["rbpf_ate_median"], r["rbpf_ate_max"], r["ate_median"], r["ate_max"],
+            r["realtime_factor_median"], r["peak_rss_mib"]))
     with open(os.path.join(HERE, "bench", "slam.md"), "w") as f:
         f.write("\n".join(L) + "\n")
     with open(os.path.join(HERE, "bench", "slam.json"), "w") as f:
