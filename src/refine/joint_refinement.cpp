@@ -495,20 +495,33 @@ std::vector<std::pair<double, Pose2>> correctTrajectory(
 
 double mapSpread(const std::vector<RefineKeyframe>& keyframes, const std::vector<Pose2>& poses,
                  double cell, double max_range) {
-  std::unordered_set<uint64_t> cells;
+  // Nine grids shifted by thirds of a cell: a wall that lies on a cell boundary of one grid
+  // (walls at round coordinates, noiseless scans) would count twice there and make an exact
+  // path look spread (measured: the perfect-odometry scenario, refined to 1 mm, +6 %).
+  constexpr int kShifts = 3;
+  std::vector<std::unordered_set<uint64_t>> cells(kShifts * kShifts);
   size_t points = 0;
   for (size_t k = 0; k < keyframes.size() && k < poses.size(); ++k) {
     const Pose2& T = poses[k];
     const double c = std::cos(T.yaw), s = std::sin(T.yaw);
-    for (const Point2& q : keyframes[k].scan) {
+    const auto& scan = keyframes[k].scan;
+    for (size_t n = 0; n < scan.size(); n += 2) {
+      const Point2& q = scan[n];
       if (!(std::hypot(q.x, q.y) <= max_range)) continue;
-      const auto ix = static_cast<int64_t>(std::floor((T.x + c * q.x - s * q.y) / cell));
-      const auto iy = static_cast<int64_t>(std::floor((T.y + s * q.x + c * q.y) / cell));
-      cells.insert((static_cast<uint64_t>(ix) << 32) ^ (static_cast<uint64_t>(iy) & 0xffffffffu));
+      const double x = (T.x + c * q.x - s * q.y) / cell, y = (T.y + s * q.x + c * q.y) / cell;
+      for (int a = 0; a < kShifts; ++a)
+        for (int b = 0; b < kShifts; ++b) {
+          const auto ix = static_cast<int64_t>(std::floor(x + a / double(kShifts)));
+          const auto iy = static_cast<int64_t>(std::floor(y + b / double(kShifts)));
+          cells[a * kShifts + b].insert((static_cast<uint64_t>(ix) << 32) ^
+                                        (static_cast<uint64_t>(iy) & 0xffffffffu));
+        }
       ++points;
     }
   }
-  return points ? static_cast<double>(cells.size()) / static_cast<double>(points) : 0.0;
+  size_t total = 0;
+  for (const auto& g : cells) total += g.size();
+  return points ? static_cast<double>(total) / (static_cast<double>(points) * cells.size()) : 0.0;
 }
 
 }  // namespace ispace_mapshare

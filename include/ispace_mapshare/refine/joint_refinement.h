@@ -80,10 +80,10 @@ struct JointRefineParams {
   /** The refined path is kept only if it does not spread the robot's map (mapSpread) by more
    * than this fraction over the SLAM's path; otherwise the sensors are fitted to the SLAM's path
    * (a refinement that accepted wrong loop closures on a sparse recording draws walls twice).
-   * Measured: good refinements on the paper scenario -29 % .. +1.6 % (50 seeds; the one above 0,
-   * seed 18, cut the ATE from 0.056 m), wrong ones on real logs +3.0 % .. +5.1 % (aces, fhw,
-   * orebro): a thin margin, set between them. */
-  double max_spread_increase = 0.025;
+   * Measured (bench/refine.md, bench/reallogs.md): the wrong refinements of aces, fhw and orebro
+   * +2.0 .. +3.7 %; good ones fall (intel -29 %, the paper scenario and its perfect-odometry
+   * variant -6 .. -17 %). */
+  double max_spread_increase = 0.01;
   int threads = 2;
   int min_sensor_points = 30;  ///< a sensor with fewer corresponding points keeps its pose
   /** A robot point that falls on a cell the sensor saw as free (log-odds below this, no static
