@@ -425,11 +425,12 @@ bool SlamEngine::processScan(const LaserScan2D& scan, const Pose2& odom, const P
     sf.insert(d);
   }
   const size_t before = impl_->pathSize();
-  if (impl_->proposal.enabled)
-    improvedStep(sf, pts, odom);
-  else
+  if (impl_->proposal.enabled) {
+    improvedStep(sf, pts, odom);  // keeps no copy of the frame
+  } else {
     impl_->rbpf->processActionObservation(acts, sf);
-  releaseStoredFrame(*obs, d.get());
+    releaseStoredFrame(*obs, d.get());  // MRPT's map PDF keeps the frame
+  }
   const size_t after = impl_->pathSize();
   const bool ran = after > before;
   if (ran) {
