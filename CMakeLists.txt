@@ -24,7 +24,7 @@ find_package(Ceres 2 REQUIRED)
 find_package(ZLIB REQUIRED)
 
 add_message_files(FILES LocalMapData.msg SensorEstimate.msg SensorEstimateArray.msg)
-add_service_files(FILES ResetSensor.srv)
+add_service_files(FILES ResetSensor.srv PosesAt.srv)
 generate_messages(DEPENDENCIES std_msgs geometry_msgs)
 
 catkin_package(

@@ -28,3 +28,5 @@ publish_rate: 2.0             # Hz of ~sensor_particles and ~markers (~sensors i
 robot_pose_topic: mapshare_slam_node/pose  # the SLAM node's pose of each scan, paired with the
                               # scan by stamp; "" = use TF map -> base_link (another SLAM)
 trajectory_topic: mapshare_slam_node/trajectory  # re-evaluate the sensors on it; "" = never
+poses_service: mapshare_slam_node/poses_at  # asked on each trajectory for the poses at
+                              # this node's stamps; "" = the trajectory's own poses

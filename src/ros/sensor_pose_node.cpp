@@ -74,6 +74,7 @@ bool SensorPoseNode::setParams() {
     robot_pose_topic_ = param<std::string>(pnh_, "robot_pose_topic", "mapshare_slam_node/pose");
     trajectory_topic_ =
         param<std::string>(pnh_, "trajectory_topic", "mapshare_slam_node/trajectory");
+    poses_service_ = param<std::string>(pnh_, "poses_service", "mapshare_slam_node/poses_at");
     local_maps_source_ = param<std::string>(pnh_, "local_maps", "scans");
     if (local_maps_source_ != "scans" && local_maps_source_ != "topics")
       throw ParamError("parameter '" + pnh_.resolveName("local_maps") + "' = '" +
@@ -121,6 +122,8 @@ void SensorPoseNode::setRosInterfaces() {
   }
   if (!trajectory_topic_.empty())
     trajectory_sub_ = nh_.subscribe(trajectory_topic_, 1, &SensorPoseNode::onTrajectory, this);
+  if (!trajectory_topic_.empty() && !poses_service_.empty())
+    poses_client_ = nh_.serviceClient<PosesAt>(poses_service_);
   for (size_t i = 0; i < sensors_.size(); ++i) {
     if (local_maps_source_ == "scans") {
       sensor_subs_.push_back(nh_.subscribe<sensor_msgs::LaserScan>(
@@ -240,12 +243,52 @@ void SensorPoseNode::onRobotScan(const sensor_msgs::LaserScan& msg, const Pose2*
   publishEstimates();
 }
 
-void SensorPoseNode::onTrajectory(const nav_msgs::Path::ConstPtr& msg) {
+std::map<double, Pose2> SensorPoseNode::trajectoryPoses(const nav_msgs::Path& path) {
+  // The stamps this node holds: its keyframes and every sensor's stored robot scans.
+  std::vector<double> stamps;
+  for (const auto& kv : keyframe_poses_) stamps.push_back(kv.first);
+  for (size_t i = 0; i < sensors_.size(); ++i)
+    for (const auto& st : sharing_->storedScans(i)) stamps.push_back(st.first);
   std::map<double, Pose2> by_stamp;
-  for (const auto& ps : msg->poses) {
+  if (poses_client_) {
+    PosesAt srv;
+    for (double t : stamps) srv.request.stamps.push_back(ros::Time(t));
+    if (poses_client_.call(srv) && srv.response.found.size() == stamps.size() &&
+        srv.response.poses.size() == stamps.size()) {
+      if (stripLeadingSlash(srv.response.frame_id) != map_frame_) {
+        ROS_WARN_THROTTLE(30.0, "sensor_pose_node: '%s' answers in frame '%s', not '%s'; the "
+                          "trajectory is not used", poses_client_.getService().c_str(),
+                          srv.response.frame_id.c_str(), map_frame_.c_str());
+        return {};
+      }
+      Pose2 p;
+      for (size_t k = 0; k < stamps.size(); ++k)
+        if (srv.response.found[k] && ros_conv::fromPoseMsg(srv.response.poses[k], p))
+          by_stamp[stamps[k]] = p;
+      ++trajectories_from_service_;
+      return by_stamp;
+    }
+    ROS_WARN_THROTTLE(60.0, "sensor_pose_node: service '%s' did not answer; the poses of '%s' "
+                      "at matching stamps are used", poses_client_.getService().c_str(),
+                      trajectory_sub_.getTopic().c_str());
+  }
+  // Another path source (or none of the service): its own poses, at exactly our stamps.
+  if (!path.header.frame_id.empty() && stripLeadingSlash(path.header.frame_id) != map_frame_) {
+    ROS_WARN_THROTTLE(30.0, "sensor_pose_node: trajectory in frame '%s', not '%s'; not used",
+                      path.header.frame_id.c_str(), map_frame_.c_str());
+    return {};
+  }
+  for (const auto& ps : path.poses) {
     Pose2 p;
     if (ros_conv::fromPoseMsg(ps.pose, p)) by_stamp[ps.header.stamp.toSec()] = p;
   }
+  ++trajectories_from_path_;
+  return by_stamp;
+}
+
+void SensorPoseNode::onTrajectory(const nav_msgs::Path::ConstPtr& msg) {
+  const std::map<double, Pose2> by_stamp = trajectoryPoses(*msg);
+  if (by_stamp.empty()) return;
   for (auto& [stamp, pose] : keyframe_poses_) {  // the keyframes follow the SLAM's best path
     const auto it = by_stamp.find(stamp);
     if (it != by_stamp.end()) pose = it->second;
@@ -497,6 +540,8 @@ void SensorPoseNode::diagnose(diagnostic_updater::DiagnosticStatusWrapper& st) {
   st.add("robot scans dropped", robot_scans_dropped_);
   st.add("keyframes for ~refine", keyframes_.size());
   st.add("keyframes left out (revisited places)", keyframes_thinned_);
+  st.add("trajectories (poses from ~poses_at)", trajectories_from_service_);
+  st.add("trajectories (poses of the path)", trajectories_from_path_);
   if (untrusted > 0)
     st.summaryf(diagnostic_msgs::DiagnosticStatus::WARN, "%d sensor(s) unobservable or inconsistent",
                 untrusted);

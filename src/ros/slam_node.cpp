@@ -112,6 +112,7 @@ void SlamNode::setRosInterfaces() {
   path_pub_ = pnh_.advertise<nav_msgs::Path>("path", 1, true);
   trajectory_pub_ = pnh_.advertise<nav_msgs::Path>("trajectory", 1, true);
   save_srv_ = pnh_.advertiseService("save_map", &SlamNode::onSaveMap, this);
+  poses_srv_ = pnh_.advertiseService("poses_at", &SlamNode::onPosesAt, this);
   map_timer_ = nh_.createTimer(ros::Duration(map_period_), &SlamNode::publishMap, this);
   tf_timer_ = nh_.createTimer(ros::Duration(tf_period_), &SlamNode::publishTf, this);
   watchdog_ = nh_.createTimer(ros::Duration(5.0), [this](const ros::TimerEvent&) {
@@ -235,7 +236,7 @@ void SlamNode::publishTrajectory() {
   nav_msgs::Path t;
   t.header.frame_id = map_frame_;
   t.header.stamp = last_stamp_;
-  for (const auto& [stamp, pose] : slam_->trajectory()) {
+  for (const auto& [stamp, pose] : slam_->keyframeTrajectory()) {
     geometry_msgs::PoseStamped ps;
     ps.header.frame_id = map_frame_;
     ps.header.stamp = ros::Time(stamp);
@@ -281,6 +282,19 @@ void SlamNode::publishMap(const ros::TimerEvent&) {
     m.data[i] = static_cast<int8_t>(trinary(g.occupancy[i]));
   map_pub_.publish(m);
   meta_pub_.publish(m.info);
+}
+
+bool SlamNode::onPosesAt(PosesAt::Request& req, PosesAt::Response& res) {
+  std::vector<double> stamps;
+  stamps.reserve(req.stamps.size());
+  for (const ros::Time& t : req.stamps) stamps.push_back(t.toSec());
+  std::vector<Pose2> poses;
+  const std::vector<bool> found = slam_->posesAt(stamps, poses);
+  res.frame_id = map_frame_;
+  res.found.assign(found.begin(), found.end());
+  res.poses.resize(poses.size());
+  for (size_t i = 0; i < poses.size(); ++i) res.poses[i] = ros_conv::toPoseMsg(poses[i]);
+  return true;
 }
 
 bool SlamNode::onSaveMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res) {

@@ -437,6 +437,7 @@ bool SlamEngine::processScan(const LaserScan2D& scan, const Pose2& odom, const P
     for (size_t k = before; k < after; ++k) kf_odom_.push_back(odom);
     ++keyframes_;
   }
+  if (!scans_.empty() && !(scan.stamp > scans_.back().stamp)) scans_sorted_ = false;
   scans_.push_back({scan.stamp, odom, static_cast<int>(after) - 1});
   return ran;
 }
@@ -503,15 +504,60 @@ GridMap SlamEngine::renderMap(const std::vector<RenderScan>& scans) const {
 }
 
 
+namespace {
+/** The pose of the scan \a r along \a path: its step's pose moved by the odometry since. */
+bool poseOnPath(const ScanRecord& r, const std::deque<mrpt::math::TPose3D>& path,
+                const std::vector<Pose2>& kf_odom, Pose2& out) {
+  if (r.keyframe < 0 || static_cast<size_t>(r.keyframe) >= path.size()) return false;
+  const Pose2 kf = toPose2(path[r.keyframe]);
+  out = kf.compose(kf_odom[r.keyframe].inverse().compose(r.odom));
+  return true;
+}
+}  // namespace
+
 std::vector<std::pair<double, Pose2>> SlamEngine::trajectory() const {
   std::vector<std::pair<double, Pose2>> out;
   const auto& path = impl_->rbpf->mapPDF.m_particles[bestParticle()].d->robotPath;
+  Pose2 p;
+  for (const auto& r : scans_)
+    if (poseOnPath(r, path, kf_odom_, p)) out.emplace_back(r.stamp, p);
+  return out;
+}
+
+std::vector<std::pair<double, Pose2>> SlamEngine::keyframeTrajectory() const {
+  std::vector<std::pair<double, Pose2>> out;
+  const auto& path = impl_->rbpf->mapPDF.m_particles[bestParticle()].d->robotPath;
+  Pose2 p;
+  int last = -1;
   for (const auto& r : scans_) {
-    if (r.keyframe < 0 || static_cast<size_t>(r.keyframe) >= path.size()) continue;
-    const Pose2 kf = toPose2(path[r.keyframe]);
-    out.emplace_back(r.stamp, kf.compose(kf_odom_[r.keyframe].inverse().compose(r.odom)));
+    if (r.keyframe == last) continue;  // the first scan of each step is the step's own
+    last = r.keyframe;
+    if (poseOnPath(r, path, kf_odom_, p)) out.emplace_back(r.stamp, p);
   }
   return out;
+}
+
+std::vector<bool> SlamEngine::posesAt(const std::vector<double>& stamps,
+                                      std::vector<Pose2>& poses) const {
+  constexpr double kTol = 1e-6;
+  const auto& path = impl_->rbpf->mapPDF.m_particles[bestParticle()].d->robotPath;
+  std::vector<bool> found(stamps.size(), false);
+  poses.assign(stamps.size(), Pose2{});
+  const auto less = [](const ScanRecord& r, double t) { return r.stamp < t; };
+  for (size_t i = 0; i < stamps.size(); ++i) {
+    const double t = stamps[i];
+    if (!std::isfinite(t)) continue;
+    const ScanRecord* hit = nullptr;
+    if (scans_sorted_) {
+      auto it = std::lower_bound(scans_.begin(), scans_.end(), t - kTol, less);
+      if (it != scans_.end() && it->stamp <= t + kTol) hit = &*it;
+    } else {
+      for (const auto& r : scans_)
+        if (std::fabs(r.stamp - t) <= kTol) hit = &r;
+    }
+    if (hit) found[i] = poseOnPath(*hit, path, kf_odom_, poses[i]);
+  }
+  return found;
 }
 
 }  // namespace ispace_mapshare

@@ -4,6 +4,7 @@
 #include <diagnostic_msgs/DiagnosticArray.h>
 #include <gtest/gtest.h>
 #include <nav_msgs/OccupancyGrid.h>
+#include <nav_msgs/Path.h>
 #include <ros/ros.h>
 #include <std_srvs/Trigger.h>
 #include <tf2_msgs/TFMessage.h>
@@ -11,9 +12,12 @@
 #include <tf2_ros/transform_listener.h>
 
 #include <algorithm>
+#include <cmath>
+#include <cstdlib>
 #include <map>
 #include <set>
 
+#include "ispace_mapshare/PosesAt.h"
 #include "ispace_mapshare/SensorEstimateArray.h"
 #include "ispace_mapshare/io/calibration.h"
 #include "ispace_mapshare/eval/evaluation.h"
@@ -70,13 +74,19 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
   // /diagnostics (diagnostic_updater, as amcl and urg_node): the last level of each node's status.
   std::map<std::string, int> diag_level;
   std::map<std::string, std::string> diag_message;
+  std::map<std::string, std::string> diag_values;  // "status name/key" -> value
   auto s4 = nh.subscribe<diagnostic_msgs::DiagnosticArray>(
       "/diagnostics", 20, [&](const diagnostic_msgs::DiagnosticArray::ConstPtr& m) {
         for (const auto& st : m->status) {
           diag_level[st.name] = st.level;
           diag_message[st.name] = st.message;
+          for (const auto& kv : st.values) diag_values[st.name + "/" + kv.key] = kv.value;
         }
       });
+  nav_msgs::Path::ConstPtr steps;
+  auto s5 = nh.subscribe<nav_msgs::Path>(
+      "/mapshare_slam_node/trajectory", 1,
+      [&steps](const nav_msgs::Path::ConstPtr& m) { steps = m; });
   auto s3 = nh.subscribe<nav_msgs::OccupancyGrid>(
       "/map", 1, [&](const nav_msgs::OccupancyGrid::ConstPtr& m) {
         f.have_map = m->info.width > 0 && !m->data.empty();
@@ -205,6 +215,32 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
   }
   EXPECT_TRUE(slam_diag) << "no 'robot SLAM' status on /diagnostics";
   EXPECT_TRUE(sensors_diag) << "no 'fixed sensors' status on /diagnostics";
+  // The companion took the poses at its own stamps from ~poses_at, never the steps-only path.
+  std::string from_service, from_path;
+  for (const auto& [key, value] : diag_values) {
+    if (key.find("trajectories (poses from ~poses_at)") != std::string::npos) from_service = value;
+    if (key.find("trajectories (poses of the path)") != std::string::npos) from_path = value;
+  }
+  EXPECT_GT(std::atoi(from_service.c_str()), 0) << "'" << from_service << "'";
+  EXPECT_EQ(from_path, "0");
+
+  // ~trajectory holds the RBPF steps; ~poses_at gives the same poses at their stamps, and says
+  // "not found" for a stamp no scan had.
+  ASSERT_TRUE(steps);
+  ASSERT_GT(steps->poses.size(), 10u);
+  ispace_mapshare::PosesAt at;
+  for (const auto& ps : steps->poses) at.request.stamps.push_back(ps.header.stamp);
+  at.request.stamps.push_back(ros::Time(1.0e6));
+  ASSERT_TRUE(ros::service::call("/mapshare_slam_node/poses_at", at));
+  ASSERT_EQ(at.response.found.size(), steps->poses.size() + 1);
+  EXPECT_EQ(at.response.frame_id, "map");
+  EXPECT_FALSE(at.response.found.back());
+  int same = 0;
+  for (size_t k = 0; k < steps->poses.size(); ++k)
+    same += at.response.found[k] &&
+            std::hypot(at.response.poses[k].position.x - steps->poses[k].pose.position.x,
+                       at.response.poses[k].position.y - steps->poses[k].pose.position.y) < 1e-9;
+  EXPECT_EQ(same, static_cast<int>(steps->poses.size()));
 
   // save_calibration (which refines again) writes a YAML that loads back to the poses on TF.
   std_srvs::Trigger srv;

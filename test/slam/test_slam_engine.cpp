@@ -6,6 +6,7 @@
 #include <cmath>
 #include <functional>
 #include <limits>
+#include <map>
 
 #include <unistd.h>
 
@@ -138,6 +139,31 @@ TEST(SlamEngine, ProducesMapTrajectoryAndCovariance) {
   const auto traj = slam.trajectory();
   ASSERT_EQ(traj.size(), truth.size());
   EXPECT_LT(poseError(traj.back().second, truth.back()).xy, 0.3);
+  // The RBPF steps alone (what ~trajectory carries): fewer poses, each one of trajectory()'s.
+  const auto steps = slam.keyframeTrajectory();
+  EXPECT_EQ(static_cast<int>(steps.size()), slam.keyframes());
+  EXPECT_LT(steps.size(), traj.size() / 2);
+  std::map<double, Pose2> by_stamp(traj.begin(), traj.end());
+  for (const auto& [t, q] : steps) {
+    ASSERT_TRUE(by_stamp.count(t)) << t;
+    EXPECT_EQ(by_stamp[t].x, q.x);
+    EXPECT_EQ(by_stamp[t].yaw, q.yaw);
+  }
+  // posesAt (what ~poses_at answers): trajectory() at the stamps asked for, none elsewhere.
+  const double mid = traj[traj.size() / 2].first, last = traj.back().first;
+  std::vector<Pose2> at;
+  const std::vector<bool> found =
+      slam.posesAt({mid, last + 1e-7, mid + 0.001, -5.0, std::nan("")}, at);
+  ASSERT_EQ(found.size(), 5u);
+  ASSERT_EQ(at.size(), 5u);
+  EXPECT_TRUE(found[0]);
+  EXPECT_TRUE(found[1]);  // within 1 us
+  EXPECT_FALSE(found[2]);
+  EXPECT_FALSE(found[3]);
+  EXPECT_FALSE(found[4]);
+  EXPECT_EQ(at[0].x, by_stamp[mid].x);
+  EXPECT_EQ(at[0].y, by_stamp[mid].y);
+  EXPECT_EQ(at[1].yaw, traj.back().second.yaw);
   const GridMap m = slam.map();
   ASSERT_FALSE(m.empty());
   EXPECT_NEAR(m.resolution, 0.1, 1e-6);

@@ -31,6 +31,7 @@
 #include <vector>
 
 #include "ispace_mapshare/LocalMapData.h"
+#include "ispace_mapshare/PosesAt.h"
 #include "ispace_mapshare/ResetSensor.h"
 #include "ispace_mapshare/core/map_sharing.h"
 #include "ispace_mapshare/refine/sharing_refinement.h"
@@ -56,7 +57,12 @@ class SensorPoseNode {
   void onRobotScan(const sensor_msgs::LaserScan& msg, const Pose2* robot_in_map);
   void onSensorScan(size_t i, const sensor_msgs::LaserScan::ConstPtr& msg);
   void onLocalMap(size_t i, const LocalMapData::ConstPtr& msg);
+  /** A new SLAM trajectory: the keyframes take its poses and the sensors are re-evaluated. */
   void onTrajectory(const nav_msgs::Path::ConstPtr& msg);
+  /** The trajectory's poses at the stamps this node holds (keyframes, stored robot scans): from
+   * the SLAM node's poses_service when it answers (the trajectory topic carries only its RBPF
+   * steps), else \a path's own poses at equal stamps (another SLAM). Empty when in another frame. */
+  std::map<double, Pose2> trajectoryPoses(const nav_msgs::Path& path);
   /** Local maps that changed (data + grid), then ~sensors with the term inputs. */
   void publishEstimates();
   void publishVisualisation(const ros::TimerEvent&);
@@ -84,6 +90,8 @@ class SensorPoseNode {
       sync_;
   std::unique_ptr<tf2_ros::MessageFilter<sensor_msgs::LaserScan>> scan_filter_;
   ros::Subscriber trajectory_sub_, map_sub_;
+  ros::ServiceClient poses_client_;  ///< the SLAM node's ~poses_at (poses_service)
+  size_t trajectories_from_service_ = 0, trajectories_from_path_ = 0;
   GridMap global_map_;  ///< the SLAM node's latest /map (for the global search on ~refine)
   std::vector<ros::Subscriber> sensor_subs_;
   std::vector<ros::Publisher> local_map_pubs_, local_map_data_pubs_;
@@ -98,7 +106,7 @@ class SensorPoseNode {
   std::vector<SensorConfig> sensors_;
   std::unique_ptr<MapSharing> sharing_;
   std::string sensors_file_, map_frame_, base_frame_, output_dir_, local_maps_source_;
-  std::string robot_pose_topic_, trajectory_topic_;
+  std::string robot_pose_topic_, trajectory_topic_, poses_service_;
   double robot_max_range_ = 5.0, tf_rate_ = 10.0, state_rate_ = 2.0;
   bool save_on_shutdown_ = true;
   bool refine_on_save_ = true;

@@ -23,6 +23,7 @@
 #include <string>
 
 #include "ispace_mapshare/LocalMapData.h"
+#include "ispace_mapshare/PosesAt.h"
 #include "ispace_mapshare/SensorEstimateArray.h"
 #include "ispace_mapshare/core/distributed_sensor_term.h"
 #include "ispace_mapshare/slam/slam_engine.h"
@@ -45,9 +46,11 @@ class SlamNode {
   void onLocalMap(int id, const LocalMapData::ConstPtr& msg);
   /** The companion's term inputs of every sensor (SensorEstimate.term_*), with its local map. */
   std::vector<SharedSensor> termSensors() const;
-  /** ~trajectory: the best particle's pose at every processed scan (the companion re-evaluates
-   * the sensors against it; latched, with the map). */
+  /** ~trajectory: the best particle's pose at every RBPF step (latched, with the map). On each
+   * one the companion asks ~poses_at for the stamps it holds and re-evaluates the sensors. */
   void publishTrajectory();
+  /** ~poses_at: the best particle's pose at processed scans' stamps (SlamEngine::posesAt). */
+  bool onPosesAt(PosesAt::Request& req, PosesAt::Response& res);
   void publishMap(const ros::TimerEvent&);
   void publishTf(const ros::TimerEvent&);
   bool onSaveMap(std_srvs::Trigger::Request&, std_srvs::Trigger::Response& res);
@@ -63,7 +66,7 @@ class SlamNode {
   ros::Subscriber sensors_sub_;
   std::vector<ros::Subscriber> local_map_subs_;
   ros::Publisher map_pub_, meta_pub_, pose_pub_, cloud_pub_, path_pub_, trajectory_pub_;
-  ros::ServiceServer save_srv_;
+  ros::ServiceServer save_srv_, poses_srv_;
   ros::Timer map_timer_, tf_timer_, watchdog_;
   ros::WallTimer diag_timer_;
   std::unique_ptr<diagnostic_updater::Updater> diag_;

@@ -81,6 +81,13 @@ class SlamEngine {
   /** \brief Pose of base_link for every processed scan, along the *current* best particle's
    * path (call at the end for the trajectory that matches the final map). */
   std::vector<std::pair<double, Pose2>> trajectory() const;
+  /** \brief The best particle's pose at each RBPF step, stamped with the step's scan: the
+   * trajectory() of the steps alone (the poses the filter estimated; between them trajectory()
+   * moves by the odometry). */
+  std::vector<std::pair<double, Pose2>> keyframeTrajectory() const;
+  /** \brief trajectory() at the processed scans stamped \a stamps (within 1 us); false where no
+   * processed scan has that stamp. O(log n) per stamp. */
+  std::vector<bool> posesAt(const std::vector<double>& stamps, std::vector<Pose2>& poses) const;
   const std::vector<ScanRecord>& scans() const { return scans_; }
   /** \brief Number of RBPF steps so far. */
   int keyframes() const { return keyframes_; }
@@ -122,6 +129,7 @@ class SlamEngine {
   SlamEngineParams p_;
   JointRefineParams refine_;
   std::vector<ScanRecord> scans_;
+  bool scans_sorted_ = true;    ///< scans_ in increasing stamps (posesAt() bisects)
   std::vector<Pose2> kf_odom_;  ///< odometry at each RBPF step
   int keyframes_ = 0;
   bool has_plugin_map_ = false;
