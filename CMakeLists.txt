@@ -10,6 +10,9 @@ set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 # No -march=native: Debian's MRPT is built without SSE/AVX and Eigen's alignment must agree.
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+# Calls inside the package's shared libraries go direct (and inline), not through the PLT: nothing
+# interposes them (measured: ~5 % of the replay went to PLT stubs and un-inlined field lookups).
+add_compile_options(-fno-semantic-interposition)
 
 find_package(catkin REQUIRED COMPONENTS
   roscpp rosbag std_msgs std_srvs geometry_msgs sensor_msgs nav_msgs visualization_msgs

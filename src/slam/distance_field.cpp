@@ -47,21 +47,29 @@ DistanceField DistanceField::fromElements(double res, const Point2& center, doub
   f.nearest_.assign(f.d_.size(), -1);
   f.elements_ = elements;
   const int k = static_cast<int>(std::ceil(dmax / res));
+  std::vector<double> dx2(2 * k + 1);  // squared offsets of the columns from the element
   for (size_t n = 0; n < elements.size(); ++n) {
     const Point2& q = elements[n].point;
     const int ci = static_cast<int>(std::floor((q.x - f.ox_) / res));
     const int cj = static_cast<int>(std::floor((q.y - f.oy_) / res));
-    for (int b = std::max(0, cj - k); b <= std::min(f.h_ - 1, cj + k); ++b)
-      for (int a = std::max(0, ci - k); a <= std::min(f.w_ - 1, ci + k); ++a) {
+    const int a0 = std::max(0, ci - k), a1 = std::min(f.w_ - 1, ci + k);
+    for (int a = a0; a <= a1; ++a) {
+      const double vx = f.ox_ + (a + 0.5) * res - q.x;
+      dx2[a - a0] = vx * vx;
+    }
+    for (int b = std::max(0, cj - k); b <= std::min(f.h_ - 1, cj + k); ++b) {
+      const double vy = f.oy_ + (b + 0.5) * res - q.y, vy2 = vy * vy;
+      float* d = f.d_.data() + static_cast<size_t>(b) * f.w_;
+      int* owner = f.nearest_.data() + static_cast<size_t>(b) * f.w_;
+      for (int a = a0; a <= a1; ++a) {
         // The nearest point (Euclidean) owns the cell; queries then measure point-to-line to it.
-        const double vx = f.ox_ + (a + 0.5) * res - q.x, vy = f.oy_ + (b + 0.5) * res - q.y;
-        const double e2 = vx * vx + vy * vy;
-        const size_t cell = static_cast<size_t>(b) * f.w_ + a;
-        if (e2 < f.d_[cell]) {
-          f.d_[cell] = static_cast<float>(e2);
-          f.nearest_[cell] = static_cast<int>(n);
+        const double e2 = dx2[a - a0] + vy2;
+        if (e2 < d[a]) {
+          d[a] = static_cast<float>(e2);
+          owner[a] = static_cast<int>(n);
         }
       }
+    }
   }
   return f;
 }
