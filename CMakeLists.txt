@@ -88,6 +88,7 @@ target_link_libraries(ispace_mapshare_mrpt_plugin PUBLIC ispace_mapshare_core mr
 set(ISPACE_MAPSHARE_PLUGIN_SO
   "${CATKIN_DEVEL_PREFIX}/${CATKIN_PACKAGE_LIB_DESTINATION}/libispace_mapshare_mrpt_plugin.so")
 add_library(ispace_mapshare_slam src/slam/distance_field.cpp src/slam/improved_proposal.cpp src/slam/mrpt_map_registry.cpp
+  src/slam/rbpf_resampling.cpp
   src/slam/slam_engine.cpp)
 target_link_libraries(ispace_mapshare_slam PUBLIC ispace_mapshare_core ispace_mapshare_mrpt_plugin
   mrpt::slam mrpt::maps mrpt::obs mrpt::system mrpt::config)
@@ -187,7 +188,8 @@ if(CATKIN_ENABLE_TESTING)
   catkin_add_gtest(test_refine test/refine/test_global_search.cpp test/refine/test_joint_refinement.cpp)
   target_link_libraries(test_refine ispace_mapshare_refine ispace_mapshare_test_fixtures gtest_main)
 
-  catkin_add_gtest(test_slam test/slam/test_slam_engine.cpp test/slam/test_improved_proposal.cpp)
+  catkin_add_gtest(test_slam test/slam/test_slam_engine.cpp test/slam/test_improved_proposal.cpp
+    test/slam/test_rbpf_resampling.cpp)
   target_link_libraries(test_slam ispace_mapshare_slam ispace_mapshare_test_fixtures gtest_main)
   target_compile_definitions(test_slam PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 

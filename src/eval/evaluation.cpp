@@ -122,7 +122,8 @@ std::string reportJson(const ReplayReport& r) {
   o << "{\n  \"mode\": " << quoted(r.mode) << ",\n  \"profile\": " << quoted(r.profile)
     << ",\n  \"seed\": " << r.seed
     << ",\n  \"bag\": " << quoted(r.bag) << ",\n  \"particles\": " << r.particles
-    << ",\n  \"keyframes\": " << r.keyframes
+    << ",\n  \"keyframes\": " << r.keyframes << ",\n  \"proposals_fitted\": " << r.proposals_fitted
+    << ",\n  \"proposals_needed\": " << r.proposals_needed
     << ",\n  \"interrupted\": " << (r.interrupted ? "true" : "false");
   if (!r.read_error.empty()) o << ",\n  \"read_error\": " << quoted(r.read_error);
   o << ",\n  \"sensors\": [";
@@ -424,7 +425,11 @@ std::string reportMarkdown(const ReplayReport& r, const std::vector<std::string>
       << "): the results cover the part read before it.\n\n";
   o << "- bag: `" << r.bag << "`\n- mode: `" << r.mode << "`"
     << (r.profile.empty() ? std::string() : ", profile `" + r.profile + "`") << ", seed " << r.seed << ", "
-    << r.particles << " particles, " << r.keyframes << " RBPF steps\n";
+    << r.particles << " particles, " << r.keyframes << " RBPF steps";
+  if (r.proposals_needed > 0)
+    o << ", " << r.proposals_fitted << " proposals fitted for " << r.proposals_needed
+      << " particle draws (resampled copies share theirs)";
+  o << "\n";
   o << std::setprecision(2) << "- timing: " << r.timing.wall_s << " s wall for " << r.timing.bag_s
     << " s of data (" << (r.timing.wall_s > 0 ? r.timing.bag_s / r.timing.wall_s : 0.0)
     << "x real time), per scan p50 " << percentile(r.timing.scan_ms, 50) << " ms, p99 "

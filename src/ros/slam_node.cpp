@@ -139,6 +139,9 @@ void SlamNode::diagnose(diagnostic_updater::DiagnosticStatusWrapper& st) {
   st.add("scans used", used_);
   st.add("scans dropped", dropped);
   st.add("RBPF steps", slam_ ? slam_->keyframes() : 0);
+  if (slam_)
+    st.addf("proposals fitted", "%zu for %zu particle draws", slam_->proposalFits().first,
+            slam_->proposalFits().second);
   st.add("seconds since the last scan", since);
   st.add("scan topic", scan_sub_ ? scan_sub_->getTopic() : std::string());
   if (used_ == 0)

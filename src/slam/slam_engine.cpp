@@ -25,6 +25,7 @@
 #include "ispace_mapshare/core/names.h"
 #include "ispace_mapshare/slam/distance_field.h"
 #include "ispace_mapshare/slam/mrpt_map_registry.h"
+#include "ispace_mapshare/slam/rbpf_resampling.h"
 #include "ispace_mapshare/plugin/CDistributedSensorsMap.h"
 #include "ispace_mapshare/plugin/CObservationDistributedSensors.h"
 
@@ -285,10 +286,31 @@ bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Po
   const size_t n = pdf.m_particles.size();
   std::vector<Proposal> proposals(n);
   if (!first) {
+    // Copies of one particle (the resampling's) have the same poses where their references and
+    // prediction come from, so the same proposal: it is fitted once (the draws still differ).
+    const auto same_inputs = [&](size_t i, size_t j) {
+      const auto& a = pdf.m_particles[i].d->robotPath;
+      const auto& b = pdf.m_particles[j].d->robotPath;
+      if (!(a.back() == b.back())) return false;
+      for (const auto& r : refs)
+        if (!(a[r.path_index] == b[r.path_index])) return false;
+      return true;
+    };
+    std::vector<size_t> source(n), fitted;
+    for (size_t i = 0; i < n; ++i) {
+      source[i] = i;
+      for (size_t j : fitted)
+        if (same_inputs(i, j)) {
+          source[i] = j;
+          break;
+        }
+      if (source[i] == i) fitted.push_back(i);
+    }
     std::vector<std::exception_ptr> errors(n);
     const auto match = [&](size_t begin, size_t step) {
       std::vector<SurfaceElement> ref_elements;
-      for (size_t i = begin; i < n; i += step) {
+      for (size_t k = begin; k < fitted.size(); k += step) {
+        const size_t i = fitted[k];
         try {
           const auto& d = *pdf.m_particles[i].d;
           const Pose2 prev = toPose2(d.robotPath.back());
@@ -303,13 +325,16 @@ bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Po
     int threads = impl_->proposal.threads > 0
                       ? impl_->proposal.threads
                       : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-    threads = static_cast<int>(std::min<size_t>(static_cast<size_t>(threads), n));
+    threads = static_cast<int>(std::min<size_t>(static_cast<size_t>(threads), fitted.size()));
     std::vector<std::thread> pool;
     for (int t = 1; t < threads; ++t) pool.emplace_back(match, static_cast<size_t>(t), threads);
     match(0, static_cast<size_t>(threads));
     for (auto& th : pool) th.join();
     for (const auto& e : errors)
       if (e) std::rethrow_exception(e);
+    for (size_t i = 0; i < n; ++i) proposals[i] = proposals[source[i]];
+    proposals_fitted_ += fitted.size();
+    proposals_needed_ += n;
   }
   for (size_t i = 0; i < n; ++i) {
     auto& part = pdf.m_particles[i];
@@ -328,7 +353,7 @@ bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Po
     d.robotPath.push_back(mrpt::math::TPose3D(next.x, next.y, 0.0, next.yaw, 0.0, 0.0));
   }
   pdf.normalizeWeights();
-  if (pdf.ESS() < impl_->pf.BETA) pdf.performResampling(impl_->pf);
+  if (pdf.ESS() < impl_->pf.BETA) resampleParticles(pdf, impl_->pf);
   // Into every particle's maps, as CMultiMetricMapPDF::insertObservation does, without the copy
   // of the frame that it keeps in its CSimpleMap (never read here): memory follows the map, not
   // the distance driven (bench/soak.md).

@@ -77,6 +77,8 @@ struct ReplayReport {
   ReplayTiming timing;
   int particles = 0;
   int keyframes = 0;
+  /** Improved proposal: proposals fitted / particles that needed one (resampled copies share). */
+  size_t proposals_fitted = 0, proposals_needed = 0;
   bool interrupted = false;  ///< the run was stopped (SIGINT / SIGTERM) before the bag's end
   std::string read_error;    ///< the bag could not be read to its end (why); empty = it was
   RefinementSummary refinement;

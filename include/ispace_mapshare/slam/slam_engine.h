@@ -89,6 +89,9 @@ class SlamEngine {
    * processed scan has that stamp. O(log n) per stamp. */
   std::vector<bool> posesAt(const std::vector<double>& stamps, std::vector<Pose2>& poses) const;
   const std::vector<ScanRecord>& scans() const { return scans_; }
+  /** \brief Improved proposal: the proposals fitted so far, and the particles that needed one
+   * (copies of one particle by the resampling share theirs). */
+  std::pair<size_t, size_t> proposalFits() const { return {proposals_fitted_, proposals_needed_}; }
   /** \brief Number of RBPF steps so far. */
   int keyframes() const { return keyframes_; }
   /** \brief Whether the ini contains the plugin map (the term is live). */
@@ -130,6 +133,7 @@ class SlamEngine {
   JointRefineParams refine_;
   std::vector<ScanRecord> scans_;
   bool scans_sorted_ = true;    ///< scans_ in increasing stamps (posesAt() bisects)
+  size_t proposals_fitted_ = 0, proposals_needed_ = 0;  ///< improved proposal: fits / particles
   std::vector<Pose2> kf_odom_;  ///< odometry at each RBPF step
   int keyframes_ = 0;
   bool has_plugin_map_ = false;

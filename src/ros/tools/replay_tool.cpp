@@ -19,6 +19,7 @@
 #include <limits>
 #include <map>
 #include <set>
+#include <tuple>
 
 #include "ispace_mapshare/eval/evaluation.h"
 #include "ispace_mapshare/io/calibration.h"
@@ -473,6 +474,7 @@ ReplayReport makeReport(const ReplayOptions& o, const SlamEngine& slam, const Ma
   rep.slam = trajectoryError(traj, truth_traj);
   rep.particles = static_cast<int>(slam.particlePoses().size());
   rep.keyframes = slam.keyframes();
+  std::tie(rep.proposals_fitted, rep.proposals_needed) = slam.proposalFits();
   return rep;
 }
 
