@@ -342,36 +342,53 @@ def reallogs(args):
         name = f.split(".")[0]
         d = os.path.join(tmp, name)
         run([os.path.join(BIN, "mapshare_import"), "--carmen", os.path.join(args.logs, f), "--out", d, "--seed", "1"])
-        rep_dir = d + "/rep"
-        rss = run([os.path.join(BIN, "mapshare_replay"), "--bag", d + "/log.bag", "--out", rep_dir, "--quiet", "--no-figures",
-                   "--ground-truth-trajectory", d + "/ground_truth.tum"]
-                  + (["--max-range", str(args.max_range)] if args.max_range else []))
-        rep = json.load(open(rep_dir + "/report.json"))
-        ev = {}
-        for what, traj in (("slam", rep_dir + "/trajectory.tum"), ("odometry", d + "/odometry.tum")):
-            run([os.path.join(BIN, "mapshare_eval"), "--trajectory", traj, "--ground-truth", d + "/ground_truth.tum",
-                 "--tolerance", "0.001", "--json", d + "/eval_%s.json" % what])
-            ev[what] = json.load(open(d + "/eval_%s.json" % what))
-        f_ = rep["refinement"]
-        rows.append({"log": name, "scans": rep["timing"]["scans"], "bag_s": rep["timing"]["bag_s"],
-                     "rt": rep["timing"]["realtime_factor"], "rss_mib": rss / 1024.0, "eval": ev,
-                     "ate_before_refine": f_["slam_before"]["ate_rmse_m"] if f_.get("ran") else None})
-        print("%s: ATE %.3f m (odometry %.3f), relations %.3f m / %.2f deg, %.1fx real time" % (
-            name, ev["slam"]["ate_rmse_m"], ev["odometry"]["ate_rmse_m"], ev["slam"]["relations_trans_m"],
-            ev["slam"]["relations_rot_deg"], rows[-1]["rt"]), flush=True)
+        # Several replay seeds: one run of an RBPF on a real log can be lucky or not (a loop closed
+        # or missed); the table gives the median run and the range.
+        runs = []
+        for seed in range(1, args.seeds + 1):
+            rep_dir = d + "/rep" + ("" if seed == 1 else "_%d" % seed)
+            rss = run([os.path.join(BIN, "mapshare_replay"), "--bag", d + "/log.bag", "--out", rep_dir, "--quiet",
+                       "--no-figures", "--seed", str(seed), "--ground-truth-trajectory", d + "/ground_truth.tum"]
+                      + (["--max-range", str(args.max_range)] if args.max_range else []))
+            rep = json.load(open(rep_dir + "/report.json"))
+            ev = {}
+            for what, traj in (("slam", rep_dir + "/trajectory.tum"), ("odometry", d + "/odometry.tum")):
+                out_json = d + "/eval_%s%s.json" % (what, "" if seed == 1 else "_%d" % seed)
+                run([os.path.join(BIN, "mapshare_eval"), "--trajectory", traj, "--ground-truth", d + "/ground_truth.tum",
+                     "--tolerance", "0.001", "--json", out_json])
+                ev[what] = json.load(open(out_json))
+            f_ = rep["refinement"]
+            runs.append({"seed": seed, "scans": rep["timing"]["scans"], "bag_s": rep["timing"]["bag_s"],
+                         "rt": rep["timing"]["realtime_factor"], "rss_mib": rss / 1024.0, "eval": ev,
+                         "ate_before_refine": f_["slam_before"]["ate_rmse_m"] if f_.get("ran") else None})
+            print("%s seed %d: ATE %.3f m (odometry %.3f), relations %.3f m / %.2f deg, %.1fx real time" % (
+                name, seed, ev["slam"]["ate_rmse_m"], ev["odometry"]["ate_rmse_m"], ev["slam"]["relations_trans_m"],
+                ev["slam"]["relations_rot_deg"], runs[-1]["rt"]), flush=True)
+        order = sorted(runs, key=lambda r: r["eval"]["slam"]["relations_trans_m"])
+        row = dict(order[len(order) // 2])  # the median run (by relations)
+        row["log"] = name
+        row["relations_range_m"] = [order[0]["eval"]["slam"]["relations_trans_m"], order[-1]["eval"]["slam"]["relations_trans_m"]]
+        row["seeds"] = [r["seed"] for r in runs]
+        row["runs"] = [{"seed": r["seed"], "relations_m": r["eval"]["slam"]["relations_trans_m"],
+                        "relations_deg": r["eval"]["slam"]["relations_rot_deg"], "ate_m": r["eval"]["slam"]["ate_rmse_m"],
+                        "rt": r["rt"]} for r in runs]
+        rows.append(row)
     L = ["## Real recordings (`scripts/bench reallogs --logs DIR`, %s)" % time.strftime("%Y-%m-%d %H:%M"), "",
          "CARMEN logs of the SLAM benchmarks (github.com/acschaefer/ple, data/carmen/*-corrected.log.gz), imported by",
          "`mapshare_import` with a synthesised drifting odometry (1.5 % scale, 0.8 deg/m, seed 1: their own odometry is",
          "not in these files), replayed with the defaults (profile real: each scan's range_max capped at %s), scored by `mapshare_eval` against the" % (
              "%g m" % args.max_range if args.max_range else "30 m"),
          "corrected trajectory. The relations are drawn from that trajectory (each pose with the next 10 + 2000 random",
-         "pairs), not the published relations files, so the figures are not comparable with published tables.", "",
-         "| log | scans | ATE m (aligned) | relations m | relations deg | odometry alone: ATE m / relations m, deg | ATE before refinement m | real-time | peak MiB |",
+         "pairs), not the published relations files, so the figures are not comparable with published tables.",
+         "Each log is replayed with seeds 1..%d (`--seeds`); a row is the median run by relations, with the range over" % args.seeds,
+         "the seeds.", "",
+         "| log | scans | ATE m (aligned) | relations m (range over seeds) | relations deg | odometry alone: ATE m / relations m, deg | ATE before refinement m | real-time | peak MiB |",
          "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         s_, o_ = r["eval"]["slam"], r["eval"]["odometry"]
-        L.append("| %s | %d | %.3f (%.3f) | %.3f +- %.3f | %.2f +- %.2f | %.3f / %.3f, %.2f | %s | %.1fx | %.0f |" % (
+        L.append("| %s | %d | %.3f (%.3f) | %.3f +- %.3f (%.3f .. %.3f) | %.2f +- %.2f | %.3f / %.3f, %.2f | %s | %.1fx | %.0f |" % (
             r["log"], r["scans"], s_["ate_rmse_m"], s_["ate_aligned_rmse_m"], s_["relations_trans_m"], s_["relations_trans_std_m"],
+            r["relations_range_m"][0], r["relations_range_m"][1],
             s_["relations_rot_deg"], s_["relations_rot_std_deg"], o_["ate_rmse_m"], o_["relations_trans_m"], o_["relations_rot_deg"],
             "%.3f" % r["ate_before_refine"] if r["ate_before_refine"] is not None else "-", r["rt"], r["rss_mib"]))
     L += ["", "Target (SLAM issue): relations <= 0.05 m and <= 1.0 deg on each log."]
@@ -434,5 +451,5 @@ if __name__ == "__main__":
     ap.add_argument("--particle-counts", type=int, nargs="+", default=[30, 100, 300])
     a = ap.parse_args()
     if a.seeds is None:
-        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 0, "experiments": 20}[a.what]
+        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 3, "experiments": 20}[a.what]
     {"bench": bench, "slam": slam, "refine": refine, "reallogs": reallogs, "experiments": experiments}[a.what](a)
