@@ -255,7 +255,10 @@ def refine(args):
                "ate_after": rep["slam"]["ate_rmse_m"], "seconds": f.get("seconds", 0.0),
                "wall_s": rep["timing"]["wall_s"], "bag_s": rep["timing"]["bag_s"],
                "unobservable": sum(1 for x in f.get("sensors", []) if x["refined"] and not x["observable"]),
-               "states": [x["state"] for x in rep["sensors"]]}
+               "states": [x["state"] for x in rep["sensors"]],
+               # each sensor placed by the global search: search + its fits (s), and the map searched
+               "relocations_s": [x["seconds"] for x in f.get("relocated", [])],
+               "map": map_size(os.path.join(tmp, "%s_%d_rep" % (tag, seed)))}
         print("refine seed %d: sensors %s -> %s, ATE %.3f -> %.3f, %.2f s" % (
             seed, " ".join("%.3f" % e[0] for e in before), " ".join("%.3f" % e[0] for e in after),
             row["ate_before"], row["ate_after"], row["seconds"]), flush=True)
@@ -309,7 +312,13 @@ def refine(args):
              100.0 * within_05 / max(1, len(pairs)), flagged, wrong_conv_05),
          "| refinement time, median / max (share of the replay's wall time, median) | - | %.2f / %.2f s (%.0f %%) | <= 10 %% |" % (
              med([r["seconds"] for r in rows]), max(r["seconds"] for r in rows), 100 * med(frac)),
-         "",
+         ]
+    reloc = [t for r in rows for t in r.get("relocations_s", [])]
+    maps = [r["map"] for r in rows if r.get("map")]
+    if reloc and maps:
+        L.append("| global search + fits per sensor placed, median / max (%d sensors; map %.0f x %.0f m at %.2f m cells) | - | %.2f / %.2f s | <= 1 s (30 x 20 m at 0.05 m) |" % (
+            len(reloc), med([m[0] for m in maps]), med([m[1] for m in maps]), maps[0][2], med(reloc), max(reloc)))
+    L += ["",
          "Claim B (the sensors improve the robot's path) is not measured here: by default (`joint_rounds = 0`) the sensors",
          "are fitted to the refined path and do not move it; with `joint_rounds = 2` they did, and made it no better",
          "(seeds 1-6: ATE lower than without the sensors in 1 of 6, worst sensor 0.015-0.042 m instead of 0.010-0.025 m)."]
@@ -323,6 +332,24 @@ def refine(args):
     if os.path.exists(res_json):  # BENCHMARKS.md again, with this section
         write_benchmarks_md(json.load(open(res_json)))
     print("\n".join(L))
+
+
+def map_size(rep_dir):
+    """(width m, height m, resolution m) of the map.pgm + map.yaml a replay wrote, or None."""
+    try:
+        with open(os.path.join(rep_dir, "map.pgm"), "rb") as f:
+            words = []
+            while len(words) < 3:  # P5, width, height; comment lines skipped
+                line = f.readline()
+                if not line:
+                    raise ValueError("short header")
+                if not line.startswith(b"#"):
+                    words += line.split()
+        w, h = int(words[1]), int(words[2])
+        res = float([l.split(":")[1] for l in open(os.path.join(rep_dir, "map.yaml")) if l.startswith("resolution")][0])
+        return (w * res, h * res, res)
+    except (OSError, ValueError, IndexError):
+        return None
 
 
 def reallogs(args):
