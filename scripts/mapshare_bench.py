@@ -91,14 +91,19 @@ def bench(args):
         "particles": reps[0]["particles"],
     }
     # 2. Plugin overhead: proposed vs none on the same bags, paired per seed.
-    ratios = []
+    # Mode none refines nothing at the end, so the proposed run is timed with and without its final
+    # joint refinement (the online cost of the term and the filters; the refinement's own cost).
+    ratios, online = [], []
     for seed in range(1, args.overhead_seeds + 1):
         sim = os.path.join(tmp, "acc_%d" % seed)
         a = replay(sim, os.path.join(tmp, "ovh_p_%d" % seed), "proposed", seed)["timing"]["wall_s"]
         b = replay(sim, os.path.join(tmp, "ovh_n_%d" % seed), "none", seed)["timing"]["wall_s"]
+        c = replay(sim, os.path.join(tmp, "ovh_o_%d" % seed), "proposed", seed, extra=["--no-refine"])["timing"]["wall_s"]
         ratios.append(a / b)
+        online.append(c / b)
     res["plugin_overhead"] = {"pairs": len(ratios), "time_proposed_over_none_median": med(ratios),
-                              "min": min(ratios), "max": max(ratios)}
+                              "min": min(ratios), "max": max(ratios),
+                              "online_median": med(online), "online_min": min(online), "online_max": max(online)}
     # 3. Scaling with sensors (random buildings) and particles.
     scal = []
     for n in args.sensor_counts:
@@ -145,7 +150,11 @@ def write_benchmarks_md(r):
          "| real-time factor, median | %.1fx | >= 20x |" % s["realtime_factor_median"],
          "| per-scan latency p50 / p99 (median over seeds) | %.2f / %.2f ms | - |" % (s["scan_ms_p50_median"], s["scan_ms_p99_median"]),
          "| peak memory of a replay | %.0f MiB | - |" % s["peak_rss_mib"],
-         "| plugin overhead: time(proposed) / time(none), median of %d pairs | %.2f (min %.2f, max %.2f) | <= 1.15 |" % (o["pairs"], o["time_proposed_over_none_median"], o["min"], o["max"]), "",
+         "| plugin overhead: time(proposed) / time(none), median of %d pairs | %.2f (min %.2f, max %.2f) | <= 1.15 |" % (o["pairs"], o["time_proposed_over_none_median"], o["min"], o["max"])]
+    if "online_median" in o:
+        L.append("| ... the same without the final joint refinement (`--no-refine`: the online term and filters) | %.2f (min %.2f, max %.2f) | <= 1.15 |" % (
+            o["online_median"], o["online_min"], o["online_max"]))
+    L += ["",
          "## Scaling with the number of sensors (random buildings, robot laser 10 Hz, sensors 2 Hz)", "",
          "| sensors | bag s | wall s | ms per bag second | scan p50 / p99 ms | comparisons | peak MiB |", "|---|---|---|---|---|---|---|"]
     for x in r["scaling_sensors"]:
