@@ -272,7 +272,7 @@ std::map<double, Pose2> SensorPoseNode::trajectoryPoses(const nav_msgs::Path& pa
                       "at matching stamps are used", poses_client_.getService().c_str(),
                       trajectory_sub_.getTopic().c_str());
   }
-  // Another path source (or none of the service): its own poses, at exactly our stamps.
+  // Another path source, or the service did not answer: the path's own poses at our stamps.
   if (!path.header.frame_id.empty() && stripLeadingSlash(path.header.frame_id) != map_frame_) {
     ROS_WARN_THROTTLE(30.0, "sensor_pose_node: trajectory in frame '%s', not '%s'; not used",
                       path.header.frame_id.c_str(), map_frame_.c_str());
