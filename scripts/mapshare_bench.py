@@ -166,7 +166,8 @@ def write_benchmarks_md(r):
               % (a0["sensors"], a1["sensors"], a1["sensors"] / a0["sensors"], a1["ms_per_bag_second"] / a0["ms_per_bag_second"],
                  (a1["comparisons"] / a1["bag_s"]) / (a0["comparisons"] / a0["bag_s"])),
               "the per-scan p50 stays below a tenth of a millisecond. The cost follows the sensors in range and the size",
-              "of the floor (presumably: each RBPF particle copies its grid on resampling), not the total number of sensors."]
+              "of the floor (not measured apart: every particle's grid, inserted into and copied at resampling, grows with it),",
+              "not the total number of sensors."]
     L += ["",
           "## Scaling with particles (paper scenario, seed 1)", "", "| particles | real-time factor | wall s | scan p99 ms | ATE m |", "|---|---|---|---|---|"]
     for x in r["scaling_particles"]:
