@@ -36,8 +36,7 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
   if (err != ScanError::kOk) return err;
   const double res = p_.resolution, inv = 1.0 / res;
   const double rmax = std::min(scan.range_max, p_.max_range);
-  // A multiplication, not a division, per ray step (the ray walk is most of a unit's time); the
-  // grid extends 2 cells past max_range, so the indices are never negative.
+  // A multiplication, not a division, per ray step (the ray walk is most of a unit's time).
   auto cellOf = [&](double x, double y) {
     const int i = static_cast<int>(std::floor((x - geom_.origin_x) * inv));
     const int j = static_cast<int>(std::floor((y - geom_.origin_y) * inv));
