@@ -573,9 +573,7 @@ int runReplay(const ReplayOptions& o) {
       progress.update(frac, el > 0 ? replay.processed() / el : 0.0,
                       frac > 0 ? el * (1 - frac) / frac : 0.0);
     }
-  } catch (const rosbag::BagException& e) {
-    read_error = e.what();
-  } catch (const ros::Exception& e) {  // a message that does not deserialise
+  } catch (const ros::Exception& e) {  // rosbag::BagException is one; so is a bad message
     read_error = e.what();
   }
   if (!read_error.empty())
