@@ -52,6 +52,7 @@ add_library(ispace_mapshare_core
   src/core/local_map.cpp
   src/core/local_map_builder.cpp
   src/core/map_sharing.cpp
+  src/core/robot_detection.cpp
   src/core/scan_alignment.cpp
   src/core/sensor.cpp
   src/core/sensor_pose_filter.cpp
@@ -96,7 +97,7 @@ target_compile_definitions(ispace_mapshare_slam PRIVATE ISPACE_MAPSHARE_PLUGIN_P
 
 # src/refine: the final joint least-squares refinement (robot keyframes + fixed sensors), Ceres.
 add_library(ispace_mapshare_refine src/refine/global_search.cpp src/refine/joint_refinement.cpp
-  src/refine/sharing_refinement.cpp)
+  src/refine/robot_target.cpp src/refine/sharing_refinement.cpp)
 target_link_libraries(ispace_mapshare_refine PUBLIC ispace_mapshare_core PRIVATE Ceres::ceres)
 
 # src/ros: conversions, node classes (thin shells around the core).
@@ -158,6 +159,7 @@ if(CATKIN_ENABLE_TESTING)
     test/core/test_laser_scan.cpp
     test/core/test_local_map.cpp
     test/core/test_map_sharing.cpp
+    test/core/test_robot_detection.cpp
     test/core/test_scan_alignment.cpp
     test/core/test_sensor_pose_filter.cpp
     test/core/test_slope_comparison.cpp)
@@ -185,7 +187,8 @@ if(CATKIN_ENABLE_TESTING)
   target_link_libraries(test_plugin ispace_mapshare_slam ispace_mapshare_test_fixtures gtest_main)
   target_compile_definitions(test_plugin PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-  catkin_add_gtest(test_refine test/refine/test_global_search.cpp test/refine/test_joint_refinement.cpp)
+  catkin_add_gtest(test_refine test/refine/test_global_search.cpp test/refine/test_joint_refinement.cpp
+    test/refine/test_robot_target.cpp)
   target_link_libraries(test_refine ispace_mapshare_refine ispace_mapshare_test_fixtures gtest_main)
 
   catkin_add_gtest(test_slam test/slam/test_slam_engine.cpp test/slam/test_improved_proposal.cpp

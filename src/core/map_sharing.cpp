@@ -41,7 +41,7 @@ MapSharing::MapSharing(const std::vector<SensorConfig>& sensors, const MapSharin
     const double range =
         c.monitoring_range > 0.0 ? c.monitoring_range : p_.default_monitoring_range;
     lp.max_range = range;
-    sensors_.emplace_back(lp);
+    sensors_.emplace_back(lp, p.detection.max_candidates);
     sensors_.back().status.config = c;
     sensors_.back().range = range;
     sensors_.back().status.estimate.mean = sensors_.back().status.estimate.best = c.initial_pose;
@@ -64,6 +64,9 @@ ScanError MapSharing::addSensorScan(size_t i, const LaserScan2D& scan) {
     s.map = s.builder.build();
     s.map_scans = n;
   }
+  // The robot's body in this scan (kept for the final fit; the local map in use now tells the
+  // static structure from what moves).
+  if (p_.detection.enabled && s.map) s.robot.add(extractRobotCandidates(scan, *s.map, p_.detection));
   return e;
 }
 
@@ -246,7 +249,9 @@ Calibration MapSharing::calibration(const std::string& frame_id) const {
     CalibrationEntry e;
     e.id = s.status.config.id;
     e.frame = s.status.config.frame;
-    const bool seen = s.filter && s.status.estimate.accepted > 0;
+    // Seen: compared by its filter, or placed by the refinement (e.g. from its detections of
+    // the robot alone, with no static structure shared with the robot's scans).
+    const bool seen = (s.filter && s.status.estimate.accepted > 0) || s.status.refined;
     e.pose = seen ? currentPose(s) : s.status.config.initial_pose;
     e.covariance = seen ? s.status.estimate.covariance : Eigen::Matrix3d::Zero();
     if (!seen) {
@@ -261,6 +266,7 @@ Calibration MapSharing::calibration(const std::string& frame_id) const {
     if (seen && s.status.refined) {
       e.covariance = s.status.refined_covariance;
       e.state = s.status.refined_state;
+      e.clock_offset = s.status.clock_offset;
     }
     c.sensors.push_back(e);
   }
@@ -268,8 +274,9 @@ Calibration MapSharing::calibration(const std::string& frame_id) const {
 }
 
 void MapSharing::applyRefinement(size_t i, const Pose2& pose, const Eigen::Matrix3d& covariance,
-                                 SensorState state) {
+                                 SensorState state, double clock_offset) {
   SensorStatus& st = sensors_.at(i).status;
+  st.clock_offset = clock_offset;
   st.final_pose = st.live_pose = pose;
   st.has_live_pose = true;
   st.refined = true;

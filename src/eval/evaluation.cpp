@@ -94,6 +94,17 @@ std::string refinementJson(const ReplayReport& r) {
       << ", \"rms_m\": " << num(s.rms) << ", \"weak_std_xy_m\": " << num(s.weak_std_xy)
       << ", \"weak_direction_deg\": " << num(rad2deg(s.weak_direction))
       << ", \"yaw_std_deg\": " << num(rad2deg(s.yaw_std))
+      << ", \"robot\": {\"candidates\": " << s.robot_candidates
+      << ", \"detections\": " << s.robot_detections << ", \"used\": " << s.robot_detections_used
+      << ", \"fit\": " << (s.robot_fit ? "true" : "false")
+      << ", \"from_search\": " << (s.robot_from_search ? "true" : "false")
+      << ", \"message\": " << quoted(s.robot_message)
+      << ", \"clock_offset_s\": " << num(s.clock_offset)
+      << ", \"clock_offset_std_s\": " << num(s.clock_offset_std)
+      << ", \"rms_m\": " << num(s.robot_rms) << ", \"coverage\": " << num(s.robot_coverage);
+    const auto tc = r.truth_clock_offset.find(s.id);
+    if (tc != r.truth_clock_offset.end()) o << ", \"true_clock_offset_s\": " << num(tc->second);
+    o << "}"
       << ", \"before\": {\"x\": " << num(s.before.x, 9) << ", \"y\": " << num(s.before.y, 9)
       << ", \"yaw_deg\": " << num(rad2deg(s.before.yaw), 9) << "}";
     const auto t = r.truth.find(s.id);
@@ -395,6 +406,35 @@ std::string refinementMarkdown(const ReplayReport& r) {
       << " |\n";
   }
   o << "\n";
+  bool any_robot = false;
+  for (const auto& s : f.sensors) any_robot = any_robot || s.robot_candidates > 0;
+  if (any_robot) {
+    o << "The robot seen by the sensors (its footprint as a calibration target):\n\n"
+         "| sensor | candidates | robot detections / used | coverage | RMS to the outline (m) | clock "
+         "offset (s), refined +- the fit's std | true offset (s) | initial pose from |\n|---|---|---|---|---|---|---|---|\n";
+    for (const auto& s : f.sensors) {
+      o << "| " << s.id << " | " << s.robot_candidates << " | " << s.robot_detections << " / "
+        << s.robot_detections_used << " | " << std::setprecision(2) << s.robot_coverage << " | ";
+      if (s.robot_fit)
+        o << std::setprecision(3) << s.robot_rms << " | " << std::showpos << std::fixed
+          << std::setprecision(3) << s.clock_offset << std::noshowpos << " +- "
+          << s.clock_offset_std << std::defaultfloat;
+      else
+        o << "- | no fit: " << s.robot_message;
+      o << " | ";
+      const auto tc = r.truth_clock_offset.find(s.id);
+      if (tc != r.truth_clock_offset.end() || r.truth.count(s.id))
+        o << std::showpos << std::fixed << std::setprecision(3)
+          << (tc != r.truth_clock_offset.end() ? tc->second : 0.0) << std::noshowpos
+          << std::defaultfloat;
+      else
+        o << "-";
+      o << " | "
+        << (!s.robot_fit ? "the filter" : s.robot_from_search ? "the robot's detections" : "the filter")
+        << " |\n";
+    }
+    o << "\n";
+  }
   if (!f.relocated.empty()) {
     o << "Global search (no guess):\n\n| sensor | why | best / second score | error before -> after (m) | state | s |\n"
          "|---|---|---|---|---|---|\n";

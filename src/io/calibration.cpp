@@ -128,6 +128,7 @@ std::string calibrationToYaml(const Calibration& c) {
       << (std::isfinite(e.slope_diff_deg) ? std::to_string(e.slope_diff_deg) : std::string(".nan"))
       << "\n"
       << "    state: " << toString(e.state) << "\n";
+    if (std::isfinite(e.clock_offset)) o << "    clock_offset_s: " << e.clock_offset << "\n";
   }
   return o.str();
 }
@@ -146,7 +147,9 @@ Calibration parseCalibrationYaml(const std::string& text, const std::string& src
     const YAML::Node s = list[i];
     const std::string k = "sensors[" + std::to_string(i) + "]";
     if (!s.IsMap()) throw ConfigError(src, k, "value " + describe(s) + " must be a map");
-    checkKeys(s, {"id", "frame", "pose", "covariance", "matched_cells", "slope_diff_deg", "state"},
+    checkKeys(s,
+              {"id", "frame", "pose", "covariance", "matched_cells", "slope_diff_deg", "state",
+               "clock_offset_s"},
               k + ".", src);
     CalibrationEntry e;
     e.id = getInt(s, "id", k + ".id", src, true, 0);
@@ -186,6 +189,8 @@ Calibration parseCalibrationYaml(const std::string& text, const std::string& src
     if (!parseSensorState(st, e.state))
       throw ConfigError(src, k + ".state",
                         "value '" + st + "' must be unseen, tracking or converged");
+    if (s["clock_offset_s"].IsDefined())
+      e.clock_offset = getDouble(s, "clock_offset_s", k + ".clock_offset_s", src, true, 0.0);
     c.sensors.push_back(e);
   }
   return c;

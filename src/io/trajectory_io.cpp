@@ -10,7 +10,8 @@ namespace ispace_mapshare {
 
 using namespace yaml_util;
 
-std::map<int, Pose2> loadGroundTruthSensors(const std::string& path) {
+std::map<int, Pose2> loadGroundTruthSensors(const std::string& path,
+                                            std::map<int, double>* clock_offsets) {
   const std::string text = readConfigFile(path);
   const YAML::Node root = load(text, path);
   const YAML::Node list = root.IsMap() ? root["sensors"] : YAML::Node();
@@ -19,8 +20,10 @@ std::map<int, Pose2> loadGroundTruthSensors(const std::string& path) {
   std::map<int, Pose2> out;
   for (size_t i = 0; i < list.size(); ++i) {
     const std::string k = "sensors[" + std::to_string(i) + "]";
-    out[getInt(list[i], "id", k + ".id", path, true, 0)] =
-        getPose(list[i]["pose"], k + ".pose", path);
+    const int id = getInt(list[i], "id", k + ".id", path, true, 0);
+    out[id] = getPose(list[i]["pose"], k + ".pose", path);
+    if (clock_offsets && list[i]["clock_offset"].IsDefined())
+      (*clock_offsets)[id] = getDouble(list[i], "clock_offset", k + ".clock_offset", path, true, 0.0);
   }
   return out;
 }

@@ -1,5 +1,7 @@
 #include "ispace_mapshare/refine/joint_refinement.h"
 
+#include "ispace_mapshare/refine/robot_target.h"
+
 #include <ceres/ceres.h>
 
 #include <Eigen/Eigenvalues>
@@ -225,6 +227,7 @@ class Refiner {
     }
     for (const auto& s : sensors) {
       s_.push_back(toBlock(s.pose));
+      ddt_.push_back(0.0);
       usable_.push_back(s.map ? usableStaticCells(*s.map, s.map->featureParams().normal_radius)
                               : std::vector<char>{});
     }
@@ -371,7 +374,13 @@ class Refiner {
       out.residuals = corr.size();
       out.conflicts = conflicts;
       out.consistent = out.conflictRatio() <= p_.max_conflict_ratio;
-      if (static_cast<int>(corr.size()) < p_.min_sensor_points) continue;
+      const size_t det_points = addDetections(problem, loss, gate, si, blocks[si], out);
+      if (static_cast<int>(corr.size() + det_points) < p_.min_sensor_points) {
+        for (ceres::ResidualBlockId b : blocks[si]) problem.RemoveResidualBlock(b);
+        blocks[si].clear();
+        out.detections = 0;
+        continue;
+      }
       // A centroid is where the sensor's hits fell in its cell, not where the robot's point
       // fell: point-to-point residuals carry the cell's own spread.
       const double sigma = p_.sensor_point_sigma > 0 ? p_.sensor_point_sigma : p_.point_sigma;
@@ -388,6 +397,41 @@ class Refiner {
     }
   }
 
+  /** The returns of sensor \a si's robot detections that lie within the gate of the robot's
+   * outline (a detection whose median return is farther is left out): their distance to the
+   * outline, on the sensor's pose and its clock offset. Returns how many were added. */
+  size_t addDetections(ceres::Problem& problem, ceres::LossFunction& loss, double gate, size_t si,
+                       std::vector<ceres::ResidualBlockId>& blocks, RefinedSensor& out) {
+    const RefineSensor& sen = sensors_[si];
+    out.detections = 0;
+    if (sen.detections.empty()) return 0;
+    const Pose2 sp = toPose(s_[si]);
+    const double g = std::max(gate, 2.0 * p_.detection_sigma);
+    size_t added = 0;
+    std::vector<size_t> use;
+    for (const RefineSensor::Detection& d : sen.detections) {
+      if (d.keyframe >= x_.size()) continue;
+      const Pose2 robot = toPose(x_[d.keyframe]).compose(d.delta);
+      const RobotCandidate cand{0.0, d.points, {}};
+      const RobotObservation o{&cand, robot, d.velocity};
+      if (footprintMedianDistance(o, sp, ddt_[si], p_.footprint) > g) continue;
+      use = evenly(d.points.size(), p_.detection_points);
+      for (size_t q : use)
+        blocks.push_back(problem.AddResidualBlock(
+            new ceres::AutoDiffCostFunction<FootprintResidual, 1, 3, 1>(new FootprintResidual(
+                d.points[q], robot, d.velocity, &p_.footprint, 1.0 / p_.detection_sigma)),
+            &loss, s_[si].data(), &ddt_[si]));
+      added += use.size();
+      ++out.detections;
+    }
+    if (added)
+      blocks.push_back(problem.AddResidualBlock(
+          new ceres::AutoDiffCostFunction<ClockPrior, 1, 1>(
+              new ClockPrior(0.0, 1.0 / std::max(1e-4, sen.clock_offset_std))),
+          nullptr, &ddt_[si]));
+    return added;
+  }
+
   /** Per sensor: the information of its own residuals about its pose, the covariance and the
    * weakest direction. */
   void observability(ceres::Problem& problem,
@@ -396,21 +440,30 @@ class Refiner {
     for (size_t si = 0; si < sensors_.size(); ++si) {
       RefinedSensor& out = res.sensors[si];
       out.pose = toPose(s_[si]);
+      // ddt moves the robot forward in time: the sensor's clock is that much less ahead.
+      out.clock_offset = sensors_[si].clock_offset - ddt_[si];
       if (blocks[si].empty()) continue;
       out.refined = true;
+      // The pose's information, with the clock offset (when detections are used) marginalised:
+      // what the residuals say about the pose whatever the offset.
+      const bool clock = problem.HasParameterBlock(&ddt_[si]);
       ceres::Problem::EvaluateOptions eo;
       eo.parameter_blocks = {s_[si].data()};
+      if (clock) eo.parameter_blocks.push_back(&ddt_[si]);
       eo.residual_blocks = blocks[si];
       double cost = 0;
       std::vector<double> r;
       ceres::CRSMatrix jac;
       problem.Evaluate(eo, &cost, &r, nullptr, &jac);
-      Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
+      Eigen::Matrix4d h4 = Eigen::Matrix4d::Zero();
       for (int row = 0; row < jac.num_rows; ++row) {
-        Eigen::Vector3d g = Eigen::Vector3d::Zero();
+        Eigen::Vector4d g = Eigen::Vector4d::Zero();
         for (int q = jac.rows[row]; q < jac.rows[row + 1]; ++q) g(jac.cols[q]) = jac.values[q];
-        h += g * g.transpose();
+        h4 += g * g.transpose();
       }
+      Eigen::Matrix3d h = h4.topLeftCorner<3, 3>();
+      if (clock && h4(3, 3) > 0.0)
+        h -= h4.topRightCorner<3, 1>() * h4.bottomLeftCorner<1, 3>() / h4(3, 3);
       double ss = 0;
       for (double v : r) ss += v * v;
       const double dof = std::max(1.0, static_cast<double>(r.size()) - 3.0);
@@ -432,8 +485,9 @@ class Refiner {
       if (dir >= kPi) dir -= kPi;
       out.weak_direction = dir;
       out.yaw_std = std::sqrt(std::max(0.0, out.covariance(2, 2)));
-      out.observable =
-          out.weak_std_xy <= p_.unobservable_std_xy && out.yaw_std <= p_.unobservable_std_yaw;
+      out.observable = out.weak_std_xy <= p_.unobservable_std_xy &&
+                       out.yaw_std <= p_.unobservable_std_yaw &&
+                       static_cast<int>(r.size()) >= p_.min_observable_residuals;
     }
   }
 
@@ -442,6 +496,7 @@ class Refiner {
   const JointRefineParams& p_;
   std::vector<ScanTarget> targets_;
   std::vector<Block> x_, s_;
+  std::vector<double> ddt_;  ///< per sensor: robot time added to its detections (s)
   std::vector<Pair> pairs_;
   std::vector<std::vector<char>> usable_;  ///< per sensor, per static cell
 };
@@ -457,6 +512,7 @@ JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
     RefinedSensor r;
     r.id = s.id;
     r.before = r.pose = s.pose;
+    r.clock_offset = s.clock_offset;
     res.sensors.push_back(r);
   }
   for (const auto& k : keyframes) res.keyframes.push_back(k.pose);

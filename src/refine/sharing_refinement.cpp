@@ -2,9 +2,40 @@
 
 #include <algorithm>
 #include <chrono>
+#include <limits>
 #include <map>
 
 namespace ispace_mapshare {
+
+namespace {
+/** The fit's robot detections as residuals of \a s: each hung on the keyframe at or before its
+ * stamp + clock offset (up to \a max_detections, evenly over the run). */
+void attachDetections(const RobotTargetFit& fit, const std::vector<RobotCandidate>& cands,
+                      const std::vector<RefineKeyframe>& kfs, const RobotMotionAt& motion,
+                      int max_detections, RefineSensor& s) {
+  s.clock_offset = fit.clock_offset;
+  // The fit ran against the SLAM's path, before the refinement corrects it: its offset carries
+  // that path's error along the way (measured: 0.05-0.09 s on the views scenario), far more
+  // than its own std-dev says. The refinement's prior is kept loose.
+  s.clock_offset_std = std::max(0.05, std::min(fit.clock_offset_std, 0.3));
+  const double step = std::max(1.0, static_cast<double>(fit.inliers.size()) /
+                                        std::max(1.0, static_cast<double>(max_detections)));
+  for (double f = 0; f < static_cast<double>(fit.inliers.size()); f += step) {
+    const RobotCandidate& c = cands[fit.inliers[static_cast<size_t>(f)]];
+    const double t = c.stamp - fit.clock_offset;
+    const auto it = std::upper_bound(kfs.begin(), kfs.end(), t,
+                                     [](double v, const RefineKeyframe& k) { return v < k.stamp; });
+    if (it == kfs.begin()) continue;
+    RefineSensor::Detection d;
+    Pose2 robot;
+    if (!motion(t, robot, d.velocity)) continue;
+    d.keyframe = static_cast<size_t>(it - kfs.begin()) - 1;
+    d.delta = kfs[d.keyframe].pose.inverse().compose(robot);
+    d.points = c.points;
+    s.detections.push_back(std::move(d));
+  }
+}
+}  // namespace
 
 void KeyframeRecorder::add(double stamp, const Pose2& odom,
                            const std::vector<Point2>& scan_in_base, double travelled,
@@ -39,20 +70,42 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     return out;
   }
   const Calibration cal = sharing.calibration();
+  const RobotDetectionParams& dp = sharing.params().detection;
+  const RobotMotionAt motion = [&traj, &dp](double t, Pose2& pose, Pose2& vel) {
+    return trajectoryMotionAt(traj, t, pose, vel, dp.max_trajectory_gap);
+  };
   std::vector<RefineSensor> sensors;
   for (size_t i = 0; i < sharing.size(); ++i) {
     const SensorStatus& st = sharing.status(i);
     const auto map = sharing.localMap(i);
-    if (!map || st.estimate.accepted == 0) continue;
+    if (!map) continue;
+    const bool matched = st.estimate.accepted > 0;
+    RobotTargetFit fit;
+    const auto& cands = sharing.robotCandidates(i).candidates();
+    if (dp.enabled && !cands.empty()) {
+      const Pose2 guess = cal.sensors[i].pose;
+      fit = fitSensorToRobot(cands, motion, dp,
+                             matched || st.config.has_initial_pose ? &guess : nullptr,
+                             lineOfSight(map, dp.footprint.radius()));
+    }
+    if (!matched && !fit.ok) continue;
     RefineSensor s;
     s.id = st.config.id;
-    s.pose = cal.sensors[i].pose;
+    // The robot seen where the filter's pose does not put it: the detections win (a filter
+    // slides along a corridor; the robot's body does not).
+    s.pose = fit.ok && (fit.from_search || !matched) ? fit.pose : cal.sensors[i].pose;
     s.map = map;
     s.range = sharing.monitoringRange(i);
+    if (fit.ok) attachDetections(fit, cands, kfs, motion, dp.max_detections, s);
     sensors.push_back(s);
     out.sensor_index.push_back(i);
+    out.robot_fits.push_back(fit);
   }
-  out.result = refineJointly(kfs, sensors, p);
+  JointRefineParams pd = p;
+  pd.footprint = dp.footprint;
+  pd.detection_sigma = dp.point_sigma;
+  pd.detection_points = dp.max_points_per_detection;
+  out.result = refineJointly(kfs, sensors, pd);
   if (!out.result.ok) {
     out.skipped = out.result.message;
     out.trajectory = traj;
@@ -62,7 +115,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   out.spread_after = mapSpread(kfs, out.result.keyframes);
   if (p.refine_path && out.spread_after > out.spread_before * (1.0 + p.max_spread_increase)) {
     out.path_rejected = true;
-    JointRefineParams q = p;
+    JointRefineParams q = pd;
     q.refine_path = false;
     const JointRefineResult fitted = refineJointly(kfs, sensors, q);
     if (fitted.ok) {
@@ -85,7 +138,9 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     const SensorState st = !r.consistent   ? SensorState::kInconsistent
                            : !r.observable ? SensorState::kUnobservable
                                            : SensorState::kConverged;
-    sharing.applyRefinement(out.sensor_index[k], r.pose, r.covariance, st);
+    sharing.applyRefinement(out.sensor_index[k], r.pose, r.covariance, st,
+                            r.detections ? r.clock_offset
+                                         : std::numeric_limits<double>::quiet_NaN());
   }
   // With joint_rounds = 0 the sensors do not move the path: "without" is the same solution.
   if (also_without_sensors && !sensors.empty() && p.joint_rounds > 0) {
@@ -113,6 +168,18 @@ RefinedSensor fitAt(const std::vector<RefineKeyframe>& kfs, RefineSensor s, cons
   s.pose = start;
   return refineJointly(kfs, {s}, q).sensors.at(0);
 }
+
+/** Whether the refinement placed sensor \a i with enough detections of the robot, consistently
+ * with the sensor's own free space: no global search is needed. */
+bool placedByRobot(const SharingRefinement& ref, size_t i, const RobotDetectionParams& dp) {
+  for (size_t k = 0; k < ref.sensor_index.size(); ++k) {
+    if (ref.sensor_index[k] != i) continue;
+    const RefinedSensor& r = ref.result.sensors.at(k);
+    return r.refined && r.consistent &&
+           static_cast<int>(r.detections) >= dp.min_detections;
+  }
+  return false;
+}
 }  // namespace
 
 std::vector<Relocation> relocateSensors(MapSharing& sharing, const SharingRefinement& ref,
@@ -134,6 +201,7 @@ std::vector<Relocation> relocateSensors(MapSharing& sharing, const SharingRefine
     const auto lm = sharing.localMap(i);
     const bool inconsistent = cal.sensors[i].state == SensorState::kInconsistent;
     if (!lm || lm->staticCells().empty() || (!inconsistent && st.config.has_initial_pose)) continue;
+    if (placedByRobot(ref, i, sharing.params().detection)) continue;
     const auto t0 = std::chrono::steady_clock::now();
     Relocation r;
     r.index = i;
@@ -165,9 +233,14 @@ std::vector<Relocation> relocateSensors(MapSharing& sharing, const SharingRefine
                                    : SensorState::kUnobservable;
       sharing.applyRefinement(i, keep->pose, keep->covariance, r.state);
     } else {
+      // Neither mode fits against the refined path: the pose kept is not confirmed. Two modes
+      // that score alike (a symmetric building) make it ambiguous, else inconsistent; never
+      // the converged the refinement may have given it at a mirrored pose.
       r.after = r.before;
-      r.state = SensorState::kInconsistent;
+      r.state = r.search.ambiguous(rp.ambiguity_margin) ? SensorState::kAmbiguous
+                                                        : SensorState::kInconsistent;
       if (!fits.empty()) r.conflict_ratio = fits.front().conflictRatio();
+      sharing.applyRefinement(i, r.before, cal.sensors[i].covariance, r.state);
     }
     r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     out.push_back(r);

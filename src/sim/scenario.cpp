@@ -169,7 +169,9 @@ void parseRobot(const YAML::Node& root, const std::string& src, ScenarioConfig& 
   const YAML::Node r = root["robot"];
   if (!r.IsDefined() || !r.IsMap())
     throw ConfigError(src, "robot", "value " + describe(r) + " must be a map");
-  checkKeys(r, {"start", "waypoints", "speed", "angular_speed_deg", "laser_pose", "laser", "odometry"},
+  checkKeys(r,
+            {"start", "waypoints", "speed", "angular_speed_deg", "laser_pose", "laser", "odometry",
+             "footprint"},
             "robot.", src);
   RobotConfig& rc = c.robot;
   if (r["start"].IsDefined()) rc.start = getPose(r["start"], "robot.start", src);
@@ -182,6 +184,13 @@ void parseRobot(const YAML::Node& root, const std::string& src, ScenarioConfig& 
   if (r["laser_pose"].IsDefined())
     rc.laser_pose = getPose(r["laser_pose"], "robot.laser_pose", src);
   rc.laser = parseLaser(r["laser"], "robot.laser", src, defaultRobotLaser());
+  if (r["footprint"].IsDefined()) {
+    try {
+      rc.footprint = RobotFootprint(parsePoints(r["footprint"], "robot.footprint", src));
+    } catch (const std::invalid_argument& e) {
+      throw ConfigError(src, "robot.footprint", e.what());
+    }
+  }
   const YAML::Node o = r["odometry"];
   if (o.IsDefined() && !o.IsNull()) {
     if (!o.IsMap())
@@ -205,13 +214,16 @@ void parseRobot(const YAML::Node& root, const std::string& src, ScenarioConfig& 
 
 void parseFixedSensors(const YAML::Node& root, const std::string& src, ScenarioConfig& c) {
   const YAML::Node s = root["sensors"];
-  const std::vector<SensorConfig> cfgs = parseSensorList(s, src, {"actual", "laser"});
+  const std::vector<SensorConfig> cfgs = parseSensorList(s, src, {"actual", "laser", "clock_offset"});
   for (size_t i = 0; i < cfgs.size(); ++i) {
     const std::string k = "sensors[" + std::to_string(i) + "]";
     FixedSensorConfig f;
     f.config = cfgs[i];
     f.actual = getPose(s[i]["actual"], k + ".actual", src);
     f.laser = parseLaser(s[i]["laser"], k + ".laser", src, defaultFixedLaser());
+    f.clock_offset = getDouble(s[i], "clock_offset", k + ".clock_offset", src, false, 0.0);
+    if (std::abs(f.clock_offset) > 10.0)
+      throw ConfigError(src, k + ".clock_offset", "must be within +-10 s");
     c.sensors.push_back(f);
   }
 
@@ -391,6 +403,7 @@ SimulationStats simulate(const ScenarioConfig& cfg, uint64_t seed,
   Pose2 odom;  // odom frame = where the robot started
   Pose2 last_true = traj.at(0.0);
   std::vector<Circle> people;
+  std::vector<Segment> body;
   auto peopleAt = [&](double t) {
     people.clear();
     for (const auto& p : cfg.people) {
@@ -429,11 +442,14 @@ SimulationStats simulate(const ScenarioConfig& cfg, uint64_t seed,
     } else {
       const FixedSensorConfig& s = cfg.sensors[k.idx];
       peopleAt(k.t);
-      // The robot is seen by the fixed sensors too: a 0.25 m disc at its true pose.
+      // The robot is seen by the fixed sensors too: its footprint at its true pose.
       const Pose2 robot = traj.at(k.t);
-      people.push_back({{robot.x, robot.y}, 0.25});
-      const LaserScan2D scan =
-          simulateScan(cfg.world, s.actual, s.laser.spec, &rng_sensor[k.idx], k.t, &people);
+      body.clear();
+      const auto& fp = cfg.robot.footprint.polygon();
+      for (size_t v = 0; v < fp.size(); ++v)
+        body.push_back({robot.transform(fp[v]), robot.transform(fp[(v + 1) % fp.size()])});
+      const LaserScan2D scan = simulateScan(cfg.world, s.actual, s.laser.spec, &rng_sensor[k.idx],
+                                            k.t + s.clock_offset, &people, &body);
       ev.type = ScenarioEvent::kSensorScan;
       ev.sensor_index = k.idx;
       ev.scan = &scan;
@@ -472,7 +488,9 @@ void writeScenarioSidecars(const ScenarioConfig& cfg, const std::string& dir) {
   o << "sensors:" << (cfg.sensors.empty() ? " []" : "") << "\n";
   for (const auto& s : cfg.sensors)
     o << "  - {id: " << s.config.id << ", pose: {x: " << s.actual.x << ", y: " << s.actual.y
-      << ", yaw_deg: " << rad2deg(s.actual.yaw) << "}}\n";
+      << ", yaw_deg: " << rad2deg(s.actual.yaw) << "}"
+      << (s.clock_offset != 0.0 ? ", clock_offset: " + std::to_string(s.clock_offset) : "")
+      << "}\n";
   writeFileAtomic(dir + "/ground_truth.yaml", o.str());
 }
 

@@ -108,12 +108,15 @@ void World2D::ensureIndex() const {
 }
 
 double World2D::raycast(const Point2& o, double angle, double max_range,
-                        const std::vector<Circle>* dynamic) const {
+                        const std::vector<Circle>* dynamic,
+                        const std::vector<Segment>* dynamic_segments) const {
   ensureIndex();
   const double dx = std::cos(angle), dy = std::sin(angle);
   double best = kInf;
   if (dynamic)
     for (const auto& c : *dynamic) best = std::min(best, rayCircle(o, dx, dy, c));
+  if (dynamic_segments)
+    for (const auto& g : *dynamic_segments) best = std::min(best, raySegment(o, dx, dy, g));
   // March the bucket grid along the ray (Amanatides-Woo) and stop at the first bucket that
   // contains a hit closer than the bucket's exit.
   if (++query_ == std::numeric_limits<int>::max()) {
@@ -162,7 +165,8 @@ double World2D::raycast(const Point2& o, double angle, double max_range,
 }
 
 LaserScan2D simulateScan(const World2D& world, const Pose2& pose, const LaserSpec& spec,
-                         std::mt19937_64* rng, double stamp, const std::vector<Circle>* dynamic) {
+                         std::mt19937_64* rng, double stamp, const std::vector<Circle>* dynamic,
+                         const std::vector<Segment>* dynamic_segments) {
   LaserScan2D s;
   s.stamp = stamp;
   s.angle_min = -0.5 * spec.fov;
@@ -175,7 +179,8 @@ LaserScan2D simulateScan(const World2D& world, const Pose2& pose, const LaserSpe
   std::uniform_real_distribution<double> u(0.0, 1.0);
   for (int b = 0; b < spec.beams; ++b) {
     const double a = s.angle_min + b * s.angle_increment;
-    double r = world.raycast({pose.x, pose.y}, pose.yaw + a, spec.range_max, dynamic);
+    double r = world.raycast({pose.x, pose.y}, pose.yaw + a, spec.range_max, dynamic,
+                              dynamic_segments);
     if (std::isfinite(r) && rng && spec.noise_sigma > 0.0) r += noise(*rng);
     if (std::isfinite(r) && r > spec.range_max) r = std::numeric_limits<double>::infinity();
     if (std::isfinite(r) && r < spec.range_min) r = spec.range_min;

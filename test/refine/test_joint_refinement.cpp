@@ -112,6 +112,51 @@ TEST(JointRefinement, CorridorSensorIsUnobservableAlongTheCorridor) {
   EXPECT_GT(o.weak_std_xy, 0.05);
 }
 
+TEST(JointRefinement, TheRobotsBodyMakesTheCorridorSensorObservable) {
+  World2D w;  // the corridor above, and the sensor sees the robot pass at every keyframe
+  w.addSegment({-20, 0}, {20, 0});
+  w.addSegment({-20, 2}, {20, 2});
+  const Pose2 sensor{0.0, 0.3, kPi / 2};
+  const RobotFootprint fp = RobotFootprint::pioneer3dx();
+  std::vector<RefineKeyframe> kfs;
+  RefineSensor s;
+  for (int k = 0; k < 8; ++k) {
+    const Pose2 robot{-2.0 + 0.5 * k, 1.0, 0.0};
+    kfs.push_back(keyframe(w, robot, k));
+    std::vector<Segment> body;
+    for (size_t v = 0; v < fp.polygon().size(); ++v)
+      body.push_back({robot.transform(fp.polygon()[v]),
+                      robot.transform(fp.polygon()[(v + 1) % fp.polygon().size()])});
+    const LaserScan2D scan = simulateScan(w, sensor, noiseless(synthetic::fixedSensorSpec()),
+                                          nullptr, k, nullptr, &body);
+    RefineSensor::Detection d;
+    d.keyframe = static_cast<size_t>(k);
+    d.velocity = {0.5, 0.0, 0.0};
+    for (const Point2& q : scanToPoints(scan)) {  // the returns on the body
+      const Point2 u = robot.inverse().compose(sensor).transform(q);
+      if (std::abs(fp.edgeDistance(u.x, u.y)) < 1e-6) d.points.push_back(q);
+    }
+    ASSERT_GE(d.points.size(), 10u) << "keyframe " << k;
+    s.detections.push_back(d);
+  }
+  s.map = noiselessLocalMap(w, sensor);
+  s.pose = {sensor.x + 0.3, sensor.y + 0.03, sensor.yaw};
+  s.range = 5.0;
+  const JointRefineResult r = refineJointly(kfs, {s});
+  ASSERT_TRUE(r.ok) << r.message;
+  const RefinedSensor& o = r.sensors[0];
+  ASSERT_TRUE(o.refined);
+  EXPECT_TRUE(o.observable) << "weakest std " << o.weak_std_xy;
+  EXPECT_EQ(o.detections, 8u);
+  EXPECT_NEAR(o.pose.x, sensor.x, 5e-3);
+  EXPECT_NEAR(o.pose.y, sensor.y, 5e-3);
+  EXPECT_NEAR(o.pose.yaw, sensor.yaw, deg2rad(0.1));
+  // One pass at one speed cannot tell a clock offset from a shift along the corridor: the
+  // offset stays at its prior (0) and the weakest direction, the corridor's, carries it.
+  EXPECT_NEAR(o.clock_offset, 0.0, 0.01);
+  EXPECT_LT(std::min(o.weak_direction, kPi - o.weak_direction), deg2rad(5.0));
+}
+
 TEST(JointRefinement, WrongLoopClosureIsRejected) {
   // Two rooms 20 m apart. The robot drives in room A, then in room B; the RBPF's path (initial
   // values) wrongly puts room B's keyframes on top of room A's. Their scans do not overlap, so the

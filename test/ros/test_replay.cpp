@@ -10,6 +10,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdlib>
 #include <algorithm>
 #include <functional>
@@ -352,7 +353,8 @@ TEST(RealLog, ImportReplayEvaluate) {
 
 // No initial guess anywhere: the filters start global, the refinement finds them inconsistent or
 // the global search places them; a converged sensor must be right.
-TEST_F(Replay, WithoutInitialGuessesTheGlobalSearchPlacesTheSensors) {
+/** The sensors of the base bag without any initial guess (a sensors YAML next to it). */
+std::string sensorsWithoutGuesses() {
   const std::string yaml = kDir + "/sensors_no_guess.yaml";
   std::string text, line;
   std::istringstream in(readFile(kDir + "/sim/sensors.yaml"));
@@ -360,21 +362,88 @@ TEST_F(Replay, WithoutInitialGuessesTheGlobalSearchPlacesTheSensors) {
     if (line.find("initial_pose:") == std::string::npos && line.find("initial_sigma:") == std::string::npos)
       text += line + "\n";
   writeFileAtomic(yaml, text);
-  ReplayOptions o;
-  ASSERT_TRUE(parse({"--bag", kDir + "/sim/scenario.bag", "--sensors", yaml, "--out", kDir + "/no_guess",
-                     "--ground-truth", kDir + "/sim/ground_truth.yaml", "--no-figures", "--quiet"},
-                    o));
-  ASSERT_EQ(runReplay(o), EXIT_SUCCESS);
-  const Calibration c = loadCalibrationYaml(kDir + "/no_guess/calibration.yaml");
-  const auto truth = loadGroundTruthSensors(kDir + "/sim/ground_truth.yaml");
+  return yaml;
+}
+
+/** Every converged sensor of \a dir's calibration within \a xy / \a yaw_deg of the truth;
+ * returns how many converged. */
+int checkConverged(const std::string& dir, const std::string& truth_yaml, double xy, double yaw_deg) {
+  const Calibration c = loadCalibrationYaml(dir + "/calibration.yaml");
+  const auto truth = loadGroundTruthSensors(truth_yaml);
   int converged = 0;
   for (const auto& e : c.sensors) {
     if (e.state != SensorState::kConverged) continue;
     ++converged;
     const PoseError pe = poseError(e.pose, truth.at(e.id));
-    EXPECT_LT(pe.xy, 0.1) << "sensor " << e.id << " converged " << pe.xy << " m off";
-    EXPECT_LT(rad2deg(pe.yaw), 1.0) << "sensor " << e.id;
+    EXPECT_LT(pe.xy, xy) << dir << ": sensor " << e.id << " converged " << pe.xy << " m off";
+    EXPECT_LT(rad2deg(pe.yaw), yaw_deg) << dir << ": sensor " << e.id;
   }
-  EXPECT_GE(converged, 3);
-  EXPECT_NE(readReport(kDir + "/no_guess").find("\"why\": \"no initial guess\""), std::string::npos);
+  return converged;
+}
+
+TEST_F(Replay, WithoutInitialGuessesTheGlobalSearchPlacesTheSensors) {
+  ReplayOptions o;  // the robot's detections off: the static maps alone
+  ASSERT_TRUE(parse({"--bag", kDir + "/sim/scenario.bag", "--sensors", sensorsWithoutGuesses(),
+                     "--out", kDir + "/no_guess", "--ground-truth", kDir + "/sim/ground_truth.yaml",
+                     "--no-figures", "--quiet", "--no-robot-detection"},
+                    o));
+  ASSERT_EQ(runReplay(o), EXIT_SUCCESS);
+  EXPECT_GE(checkConverged(kDir + "/no_guess", kDir + "/sim/ground_truth.yaml", 0.1, 1.0), 3);
+  const std::string rep = readReport(kDir + "/no_guess");
+  EXPECT_NE(rep.find("\"why\": \"no initial guess\""), std::string::npos);
+  EXPECT_EQ(rep.find("\"fit\": true"), std::string::npos);  // no detection was used
+}
+
+TEST_F(Replay, WithoutInitialGuessesTheRobotsBodyPlacesTheSensors) {
+  ReplayOptions o;
+  ASSERT_TRUE(parse({"--bag", kDir + "/sim/scenario.bag", "--sensors", sensorsWithoutGuesses(),
+                     "--out", kDir + "/no_guess_robot", "--ground-truth",
+                     kDir + "/sim/ground_truth.yaml", "--no-figures", "--quiet"},
+                    o));
+  ASSERT_EQ(runReplay(o), EXIT_SUCCESS);
+  EXPECT_EQ(checkConverged(kDir + "/no_guess_robot", kDir + "/sim/ground_truth.yaml", 0.1, 1.0), 4);
+  const std::string rep = readReport(kDir + "/no_guess_robot");
+  // Placed from the robot's detections: no global search was needed.
+  EXPECT_EQ(rep.find("\"why\": \"no initial guess\""), std::string::npos);
+  EXPECT_NE(rep.find("\"from_search\": true"), std::string::npos);
+  // The clock offsets are estimated and saved (this bag's clocks agree).
+  for (const auto& e : loadCalibrationYaml(kDir + "/no_guess_robot/calibration.yaml").sensors) {
+    if (std::isfinite(e.clock_offset)) {
+      EXPECT_LT(std::abs(e.clock_offset), 0.1) << e.id;
+    }
+  }
+}
+
+/** The views scenario (config/scenarios/views.yaml): a corridor sensor, one behind a door, a
+ * sparse one, a low one and one whose clock is 80 ms ahead, none with a guess. With the
+ * detections of the robot every one is placed within the SLAM's own error (ATE 0.036 m on this
+ * bag) and the clock offset is recovered; without them the corridor sensor cannot be placed
+ * along the corridor and is not reported converged. */
+TEST(Views, TheRobotResolvesDegenerateViewsAndTheClockOffset) {
+  const std::string dir = kDir + "_views";
+  ASSERT_EQ(std::system(("rm -rf " + dir + " && mkdir -p " + dir).c_str()), 0);
+  ASSERT_EQ(simulate({"--scenario", std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/scenarios/views.yaml",
+                      "--seed", "1", "--robot-rate", "10", "--sensor-rate", "5", "--out", dir + "/sim"}),
+            EXIT_SUCCESS);
+  for (const bool robot : {true, false}) {
+    SCOPED_TRACE(robot ? "with the detections of the robot" : "without");
+    const std::string out = dir + (robot ? "/robot" : "/static");
+    std::vector<std::string> w{"--bag", dir + "/sim/scenario.bag", "--sensors", dir + "/sim/sensors.yaml",
+                               "--ground-truth", dir + "/sim/ground_truth.yaml", "--out", out,
+                               "--no-figures", "--quiet"};
+    if (!robot) w.push_back("--no-robot-detection");
+    ReplayOptions o;
+    ASSERT_TRUE(parse(w, o));
+    ASSERT_EQ(runReplay(o), EXIT_SUCCESS);
+    const Calibration c = loadCalibrationYaml(out + "/calibration.yaml");
+    ASSERT_EQ(c.sensors.size(), 5u);
+    if (!robot) {  // the corridor sensor (id 0): two parallel walls, nothing along them
+      EXPECT_NE(c.sensors[0].state, SensorState::kConverged);
+      continue;
+    }
+    EXPECT_EQ(checkConverged(out, dir + "/sim/ground_truth.yaml", 0.1, 0.5), 5);
+    ASSERT_TRUE(std::isfinite(c.sensors[4].clock_offset));
+    EXPECT_NEAR(c.sensors[4].clock_offset, 0.08, 0.03);
+  }
+  std::system(("rm -rf " + dir).c_str());
 }

@@ -91,9 +91,12 @@ TEST(SlamEngine, DistributedSensorTermPeaksAtTheTruePose) {
              std::to_string(cr.conflict_points) + " of " + std::to_string(local.size());
     };
     SCOPED_TRACE("at the truth: " + explain(rt) + "; at the peak: " + explain(arg));
-    // Position is sharp; in yaw the matched-cell count at 100 mm cells is flat over a few
-    // degrees (sensor 1 of the paper scenario peaks 2 deg off): known, see the issue notes.
-    EXPECT_LE(e.xy, 0.075) << "sensor " << i;
+    // Position is sharp (within about a cell); in yaw the matched-cell count at 100 mm cells is
+    // flat over a few degrees (sensor 1 of the paper scenario peaks 2 deg off): known, see the
+    // issue notes. Sensor 0 peaks 0.11 m off since the simulator draws the robot as its
+    // rectangular footprint (it was a disc): the robot stands in its view for the 3 s
+    // lead-in and again at the end, and its flat faces are hit in the same cells every scan.
+    EXPECT_LE(e.xy, 0.12) << "sensor " << i;
     EXPECT_LE(rad2deg(e.yaw), 5.01) << "sensor " << i;
     std::cout << "sensor " << i << ": peak " << e.xy << " m, " << rad2deg(e.yaw)
               << " deg from the truth\n";

@@ -7,6 +7,7 @@
 #pragma once
 
 #include <functional>
+#include <limits>
 #include <map>
 #include <memory>
 #include <string>
@@ -15,6 +16,7 @@
 #include "ispace_mapshare/core/sensor.h"
 #include "ispace_mapshare/core/distributed_sensor_term.h"
 #include "ispace_mapshare/core/local_map_builder.h"
+#include "ispace_mapshare/core/robot_detection.h"
 #include "ispace_mapshare/core/sensor_pose_filter.h"
 
 namespace ispace_mapshare {
@@ -40,6 +42,10 @@ struct MapSharingParams {
   SensorPoseFilterParams filter;
   AlignmentParams final_alignment;
   double confidence_sigma_ref = 0.05;  ///< see sensorConfidence()
+  /** The robot's body in the sensors' own scans (candidates kept per sensor, fitted at the
+   * final refinement: refine/robot_target.h). Needs the sensors' scans (not a local map
+   * received ready-made). */
+  RobotDetectionParams detection;
 };
 
 /** \brief What is known of one sensor. */
@@ -60,6 +66,7 @@ struct SensorStatus {
   bool refined = false;
   Eigen::Matrix3d refined_covariance = Eigen::Matrix3d::Zero();
   SensorState refined_state = SensorState::kConverged;
+  double clock_offset = std::numeric_limits<double>::quiet_NaN();  ///< see applyRefinement()
   /** The paper's estimator: the filter estimate at the comparison with most matched cells. */
   Pose2 most_matched_pose;
   int most_matched_cells = -1;
@@ -101,11 +108,17 @@ class MapSharing {
   void finalize(const std::function<bool(double, Pose2&)>& pose_at);
 
   /** \brief The result of the joint refinement for sensor \a i: the pose saved and published,
-   * its covariance and its state (converged, unobservable or inconsistent). */
+   * its covariance, its state (converged, unobservable or inconsistent) and its clock offset
+   * from the robot's detections (NaN: not estimated). */
   void applyRefinement(size_t i, const Pose2& pose, const Eigen::Matrix3d& covariance,
-                       SensorState state);
+                       SensorState state,
+                       double clock_offset = std::numeric_limits<double>::quiet_NaN());
   /** \brief Monitoring range of sensor \a i (m): configured, or the default. */
   double monitoringRange(size_t i) const { return sensors_.at(i).range; }
+
+  /** \brief The candidates for the robot's body found in sensor \a i's scans (sensor frame,
+   * the sensor's stamps), evenly thinned to detection.max_candidates. */
+  const RobotCandidateStore& robotCandidates(size_t i) const { return sensors_.at(i).robot; }
 
   /** \brief The robot scans kept for sensor \a i (stamp, points in base_link). */
   std::vector<std::pair<double, const std::vector<Point2>*>> storedScans(size_t i) const;
@@ -131,13 +144,15 @@ class MapSharing {
     bool has_last = false;
     Pose2 last_compare_robot;
     double range = 5.0;
+    RobotCandidateStore robot;
     struct Stored {
       double stamp;
       Pose2 robot;
       std::vector<Point2> scan_in_base;
     };
     std::vector<Stored> stored;
-    explicit Sensor(const LocalMapBuilderParams& lp) : builder(lp) {}
+    Sensor(const LocalMapBuilderParams& lp, size_t max_candidates)
+        : builder(lp), robot(max_candidates) {}
   };
   Pose2 currentPose(const Sensor& s) const;
   void initFilter(Sensor& s, size_t index);

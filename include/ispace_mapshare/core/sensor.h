@@ -13,6 +13,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -58,6 +59,9 @@ struct CalibrationEntry {
   int matched_cells = 0;
   double slope_diff_deg = 0.0;  ///< NaN if never measured
   SensorState state = SensorState::kUnseen;
+  /** The sensor's clock minus the robot's (s), estimated from its detections of the robot;
+   * NaN when not estimated. */
+  double clock_offset = std::numeric_limits<double>::quiet_NaN();
 };
 
 struct Calibration {

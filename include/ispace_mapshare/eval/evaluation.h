@@ -52,6 +52,12 @@ struct RefinementSummary {
     size_t residuals = 0, keyframes = 0, conflicts = 0;
     bool consistent = true;
     double rms = 0.0, weak_std_xy = 0.0, weak_direction = 0.0, yaw_std = 0.0;
+    /** The robot as a target (refine/robot_target.h): candidates paired with the trajectory,
+     * detections that fit the footprint, those used by the refinement, the clock offset. */
+    size_t robot_candidates = 0, robot_detections = 0, robot_detections_used = 0;
+    bool robot_fit = false, robot_from_search = false;
+    std::string robot_message;  ///< why there is no fit
+    double clock_offset = 0.0, clock_offset_std = 0.0, robot_rms = 0.0, robot_coverage = 0.0;
   };
   std::vector<Sensor> sensors;
   /** The global search (sensors inconsistent after the refinement, or without a guess). */
@@ -72,6 +78,7 @@ struct ReplayReport {
   Calibration calibration;
   std::vector<SensorStatus> sensors;
   std::map<int, Pose2> truth;  ///< may be empty
+  std::map<int, double> truth_clock_offset;  ///< simulated sensors' clock offsets (s), if given
   bool has_truth_trajectory = false;
   TrajectoryError slam;
   ReplayTiming timing;

@@ -15,7 +15,8 @@ namespace ispace_mapshare {
 using TimedPose = std::pair<double, Pose2>;
 
 /** \brief ground_truth.yaml: {sensors: [{id, pose: {x, y, yaw_deg}}]}. */
-std::map<int, Pose2> loadGroundTruthSensors(const std::string& path);
+std::map<int, Pose2> loadGroundTruthSensors(const std::string& path,
+                                            std::map<int, double>* clock_offsets = nullptr);
 /** \brief TUM trajectory "t x y z qx qy qz qw" (comments with #). Throws ConfigError naming the
  * line. */
 std::vector<TimedPose> loadTum(const std::string& path);

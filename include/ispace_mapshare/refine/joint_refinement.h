@@ -26,6 +26,7 @@
 
 #include "ispace_mapshare/core/geometry.h"
 #include "ispace_mapshare/core/local_map.h"
+#include "ispace_mapshare/core/robot_detection.h"
 
 namespace ispace_mapshare {
 
@@ -48,6 +49,20 @@ struct RefineSensor {
   Pose2 pose;  ///< initial value (the filters' final estimate), map frame
   LocalMap::ConstPtr map;
   double range = 5.0;  ///< monitoring range (m): keyframes within it are compared
+  /** The robot's body seen by this sensor (refine/robot_target.h): returns in the sensor frame,
+   * the robot at the detection's stamp - clock_offset as keyframe (+) delta, and its velocity
+   * (robot frame) there. Residual: each return's distance to the footprint's outline. */
+  struct Detection {
+    size_t keyframe = 0;
+    Pose2 delta, velocity;
+    std::vector<Point2> points;
+  };
+  std::vector<Detection> detections;
+  /** The sensor's clock minus the robot's (s), as in RobotTargetFit; refined too, with a prior
+   * of this std-dev around the given value (one pass at one speed cannot tell an offset from a
+   * shift along the path; the sensor's covariance then carries the offset's uncertainty). */
+  double clock_offset = 0.0;
+  double clock_offset_std = 0.05;
 };
 
 struct JointRefineParams {
@@ -91,6 +106,14 @@ struct JointRefineParams {
    * among conflicts + correspondences the pose is inconsistent (a wrong mode of its filter). */
   double free_log_odds = -1.0;
   double max_conflict_ratio = 0.25;
+  RobotFootprint footprint;      ///< of the robot the sensors detect
+  double detection_sigma = 0.02;  ///< std-dev of a detected return's distance to the outline (m)
+  int detection_points = 12;      ///< returns used per detection (evenly)
+  /** A sensor pinned by fewer residuals (its own scan points + detection returns) is reported
+   * unobservable whatever its covariance says: a few points of a room that the robot saw
+   * through a door fit somewhere, precisely and wrongly (measured on the views scenario: 131
+   * residuals, 11.8 m off; well-placed sensors have thousands). */
+  int min_observable_residuals = 300;
   double unobservable_std_xy = 0.05;           ///< (m) see the file comment
   double unobservable_std_yaw = deg2rad(1.0);  ///< (rad)
 };
@@ -115,6 +138,8 @@ struct RefinedSensor {
   }
   size_t keyframes = 0;  ///< keyframes that saw the sensor's local map
   double rms = 0.0;      ///< point-to-line RMS at the solution (m)
+  size_t detections = 0;      ///< robot detections used (their returns are residuals too)
+  double clock_offset = 0.0;  ///< refined (s); the input's when there are no detections
 };
 
 struct JointRefineResult {

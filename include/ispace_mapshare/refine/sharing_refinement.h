@@ -14,6 +14,7 @@
 #include "ispace_mapshare/core/map_sharing.h"
 #include "ispace_mapshare/refine/global_search.h"
 #include "ispace_mapshare/refine/joint_refinement.h"
+#include "ispace_mapshare/refine/robot_target.h"
 
 namespace ispace_mapshare {
 
@@ -36,6 +37,9 @@ struct SharingRefinement {
   bool ran = false;
   std::string skipped;               ///< why it did not run (ran false)
   std::vector<size_t> sensor_index;  ///< MapSharing index of each refined sensor
+  /** Per refined sensor (same order): its fit to the robot's detections (ok false: none used;
+   * a sensor without accepted comparisons is refined only when this fit is ok). */
+  std::vector<RobotTargetFit> robot_fits;
   JointRefineResult result;          ///< with the sensors' residuals
   /** The robot map's spread (mapSpread) at the SLAM's keyframe poses and at the refined ones;
    * path_rejected: the refined path spread it more (max_spread_increase), so result holds the
@@ -52,7 +56,10 @@ struct SharingRefinement {
 };
 
 /** \brief Refines the run: initial keyframe poses from \a traj (matched by stamp), every sensor
- * with a local map and accepted comparisons at its current estimate; applies the result to
+ * with a local map and accepted comparisons at its current estimate, and every sensor whose
+ * robot candidates fit the robot's trajectory (fitSensorToRobot against \a traj: the fit's
+ * pose is the initial value when the filter's does not explain the detections, and the
+ * detections are residuals with the sensor's clock offset); applies the result to
  * \a sharing (MapSharing::applyRefinement) unless it failed. \a also_without_sensors solves
  * the problem a second time without the sensors' residuals (for the report's claim B). */
 SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKeyframe>& keyframes,

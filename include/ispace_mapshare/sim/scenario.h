@@ -14,6 +14,7 @@
 
 #include "ispace_mapshare/io/calibration.h"
 #include "ispace_mapshare/core/laser_scan.h"
+#include "ispace_mapshare/core/robot_detection.h"
 #include "ispace_mapshare/sim/world.h"
 
 namespace ispace_mapshare {
@@ -39,12 +40,16 @@ struct RobotConfig {
   Pose2 laser_pose{0.15, 0.0, 0.0};      ///< base_link -> laser
   LaserConfig laser;
   OdometryConfig odometry;
+  /** The body the fixed sensors see (base_link); YAML robot.footprint, move_base's format. */
+  RobotFootprint footprint = RobotFootprint::pioneer3dx();
 };
 
 struct FixedSensorConfig {
   SensorConfig config;  ///< id, frame, topic, initial guess (what the user would write)
   Pose2 actual;         ///< ground truth
   LaserConfig laser;
+  /** The sensor's clock is this far ahead (s): a scan taken at time t is stamped t + offset. */
+  double clock_offset = 0.0;
 };
 
 struct PersonConfig {

@@ -40,9 +40,11 @@ class World2D {
   const std::vector<Circle>& circles() const { return circles_; }
 
   /** \brief Distance from \a o along heading \a angle to the first static surface, capped at
-   * \a max_range (returns +Inf when nothing is hit within it). Also tests \a dynamic circles. */
+   * \a max_range (returns +Inf when nothing is hit within it). Also tests \a dynamic circles
+   * (people) and \a dynamic_segments (the robot's footprint). */
   double raycast(const Point2& o, double angle, double max_range,
-                 const std::vector<Circle>* dynamic = nullptr) const;
+                 const std::vector<Circle>* dynamic = nullptr,
+                 const std::vector<Segment>* dynamic_segments = nullptr) const;
 
   /** \brief Bounding box of all geometry. */
   void bounds(double& xmin, double& ymin, double& xmax, double& ymax) const;
@@ -74,6 +76,7 @@ struct LaserSpec {
  * within range_max return +Inf (REP 117). */
 LaserScan2D simulateScan(const World2D& world, const Pose2& sensor_pose, const LaserSpec& spec,
                          std::mt19937_64* rng, double stamp = 0.0,
-                         const std::vector<Circle>* dynamic = nullptr);
+                         const std::vector<Circle>* dynamic = nullptr,
+                         const std::vector<Segment>* dynamic_segments = nullptr);
 
 }  // namespace ispace_mapshare

@@ -49,6 +49,9 @@ const char* kUsage =
     "  --odom-frame F --base-frame F    TF frames (default odom, base_link)\n"
     "  --max-range M                    robot laser range cap (overrides the profile's max_range)\n"
     "  --no-refine                      skip the final joint refinement (keyframes + sensors)\n"
+    "  --footprint \"[[x,y],...]\"        the robot's outline the sensors see (move_base format;\n"
+    "                                   default a Pioneer 3-DX, 0.455 x 0.381 m)\n"
+    "  --no-robot-detection             do not use the sensors' detections of the robot\n"
     "  --no-figures                     skip the PNG figures\n"
     "  --quiet                          no progress output\n"
     "A bag without sensors (or --sensors with an empty list) just runs SLAM.\n";
@@ -125,6 +128,15 @@ bool parseReplayArgs(int argc, char** argv, ReplayOptions& o) {
       range_given = true;
     } else if (a == "--no-refine") {
       o.refine = false;
+    } else if (a == "--no-robot-detection") {
+      o.robot_detection = false;
+    } else if (a == "--footprint") {
+      const std::string v = r.value();
+      try {
+        o.footprint = parseFootprintString(v);
+      } catch (const std::invalid_argument& e) {
+        throw args::ArgError(std::string("--footprint: ") + e.what());
+      }
     } else if (a == "--no-figures") {
       o.figures = false;
     } else if (a == "--quiet") {
@@ -394,7 +406,22 @@ RefinementSummary summarise(const SharingRefinement& ref, const std::vector<Time
     o.weak_std_xy = s.weak_std_xy;
     o.weak_direction = s.weak_direction;
     o.yaw_std = s.yaw_std;
+    o.robot_detections_used = s.detections;
+    o.clock_offset = s.clock_offset;
     f.sensors.push_back(o);
+  }
+  for (size_t k = 0; k < ref.robot_fits.size() && k < f.sensors.size(); ++k) {
+    const RobotTargetFit& fit = ref.robot_fits[k];
+    RefinementSummary::Sensor& o = f.sensors[k];
+    o.robot_candidates = fit.candidates;
+    o.robot_detections = fit.detections;
+    o.robot_fit = fit.ok;
+    o.robot_from_search = fit.from_search;
+    o.robot_message = fit.message;
+    o.clock_offset_std = fit.clock_offset_std;
+    o.robot_rms = fit.rms;
+    o.robot_coverage = fit.coverage;
+    if (!fit.ok) o.clock_offset = 0.0;
   }
   return f;
 }
@@ -516,12 +543,13 @@ int runReplay(const ReplayOptions& o) {
   const auto t_start = std::chrono::steady_clock::now();
   std::vector<SensorConfig> sensors;
   std::map<int, Pose2> truth;
+  std::map<int, double> truth_clock;
   std::vector<TimedPose> truth_traj;
   std::unique_ptr<SlamEngine> slam;
   rosbag::Bag bag;
   try {
     if (!o.sensors_yaml.empty()) sensors = loadSensorsYaml(o.sensors_yaml);
-    if (!o.ground_truth.empty()) truth = loadGroundTruthSensors(o.ground_truth);
+    if (!o.ground_truth.empty()) truth = loadGroundTruthSensors(o.ground_truth, &truth_clock);
     if (!o.ground_truth_tum.empty()) truth_traj = loadTum(o.ground_truth_tum);
     SlamEngineParams sp;
     sp.ini_file = o.ini;
@@ -544,6 +572,8 @@ int runReplay(const ReplayOptions& o) {
   MapSharingParams mp;
   mp.mode = o.mode;
   mp.filter.seed = o.seed;
+  mp.detection.enabled = o.robot_detection;
+  mp.detection.footprint = o.footprint;
   MapSharing sharing(sensors, mp);
   Replay replay(o, *slam, sharing, sensors);
   Progress progress;
@@ -599,6 +629,7 @@ int runReplay(const ReplayOptions& o) {
       refineAtTheEnd(o, *slam, sharing, replay, truth_traj, final_traj, map);
 
   ReplayReport rep = makeReport(o, *slam, sharing, final_traj, truth, truth_traj);
+  rep.truth_clock_offset = truth_clock;
   rep.refinement = refinement;
   rep.interrupted = g_interrupted != 0;
   rep.read_error = read_error;

@@ -157,8 +157,9 @@ std::vector<TimedPose> simulateIntoBag(const ScenarioConfig& cfg, uint64_t seed,
         break;
       case ScenarioEvent::kSensorScan: {
         const SensorConfig& sc = cfg.sensors[ev.sensor_index].config;
+        // Received at ev.t, stamped by the sensor's own clock (clock_offset).
         bag.write("/" + stripLeadingSlash(sc.scan_topic), stamp,
-                  ros_conv::toROS(*ev.scan, sc.frame, stamp));
+                  ros_conv::toROS(*ev.scan, sc.frame, ros::Time(base + ev.scan->stamp)));
         break;
       }
       case ScenarioEvent::kGroundTruth: {

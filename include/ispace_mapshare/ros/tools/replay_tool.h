@@ -33,6 +33,8 @@ struct ReplayOptions {
   std::string odom_frame = "odom", base_frame = "base_link", laser_frame = "laser";
   double robot_max_range = 5.0;
   bool refine = true;  ///< the joint refinement at the end (modes proposed and count_only)
+  bool robot_detection = true;  ///< the sensors' detections of the robot (--no-robot-detection)
+  RobotFootprint footprint;     ///< --footprint
   bool figures = true;
   bool quiet = false;
 };

@@ -1,0 +1,141 @@
+/** \file
+ * \brief The robot as a calibration target (issue: no initial guess): a fixed sensor's scans
+ * contain the robot's body when it passes. This file finds the candidates in one scan: runs of
+ * returns that are not the sensor's static structure and are no larger than the robot's
+ * footprint. Which candidates are the robot (and not a person) is decided later, against the
+ * robot's own trajectory (refine/robot_target.h).
+ */
+#pragma once
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "ispace_mapshare/core/geometry.h"
+#include "ispace_mapshare/core/laser_scan.h"
+#include "ispace_mapshare/core/local_map.h"
+
+namespace ispace_mapshare {
+
+/** \brief The robot's outline at the fixed sensors' height, in base_link: a polygon in
+ * move_base's `footprint` convention (list of [x, y], either orientation, closed implicitly). */
+class RobotFootprint {
+ public:
+  RobotFootprint() : RobotFootprint(pioneer3dx()) {}
+  /** \brief Throws std::invalid_argument for fewer than 3 vertices, non-finite ones, a zero
+   * area or a self-touching outline (two equal consecutive vertices). */
+  explicit RobotFootprint(std::vector<Point2> polygon);
+  /** \brief A Pioneer 3-DX body: 0.455 m long, 0.381 m wide, centred on base_link. */
+  static RobotFootprint pioneer3dx() { return rectangle(0.455, 0.381); }
+  static RobotFootprint rectangle(double length, double width, double center_x = 0.0);
+
+  const std::vector<Point2>& polygon() const { return poly_; }
+  /** \brief Largest distance between two vertices (m). */
+  double diameter() const { return diameter_; }
+  /** \brief Largest distance of a vertex from base_link (m). */
+  double radius() const { return radius_; }
+
+  /** \brief Signed distance (m, > 0 outside) from \a (x, y) in base_link to the outline: to the
+   * nearest edge's line where the point projects onto that edge, else to its nearest vertex.
+   * Templated for Ceres' automatic derivatives: the nearest edge is chosen on the values, the
+   * distance is differentiated along it. */
+  template <typename T>
+  T edgeDistance(const T& x, const T& y) const {
+    using std::sqrt;
+    double best = 1e300, best_u = 0.0;
+    size_t e = 0;
+    const double px = scalar(x), py = scalar(y);
+    for (size_t k = 0; k < poly_.size(); ++k) {
+      const Point2& a = poly_[k];
+      const Point2& b = poly_[(k + 1) % poly_.size()];
+      const double ex = b.x - a.x, ey = b.y - a.y;
+      double u = ((px - a.x) * ex + (py - a.y) * ey) / (ex * ex + ey * ey);
+      u = u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u);
+      const double dx = px - a.x - u * ex, dy = py - a.y - u * ey;
+      const double d = dx * dx + dy * dy;
+      if (d < best) best = d, e = k, best_u = u;
+    }
+    const Point2& a = poly_[e];
+    const T line = normals_[e].x * (x - a.x) + normals_[e].y * (y - a.y);
+    if (best_u > 0.0 && best_u < 1.0) return line;
+    // Beyond the edge's ends: the distance to the vertex, with the side of the edge's line.
+    const Point2& v = best_u <= 0.0 ? a : poly_[(e + 1) % poly_.size()];
+    if (best < 1e-24) return line;
+    const T dist = sqrt((x - v.x) * (x - v.x) + (y - v.y) * (y - v.y));
+    return scalar(line) >= 0.0 ? dist : -dist;
+  }
+
+ private:
+  static double scalar(double v) { return v; }
+  template <typename J>
+  static double scalar(const J& v) {
+    return v.a;
+  }
+  std::vector<Point2> poly_;
+  std::vector<Point2> normals_;  ///< outward unit normal per edge (vertex k to k + 1)
+  double diameter_ = 0.0, radius_ = 0.0;
+};
+
+/** \brief Parses move_base's string form of a footprint, "[[x, y], [x, y], ...]" (costmap_2d's
+ * footprint parameter given as a string). Throws std::invalid_argument saying what is wrong. */
+RobotFootprint parseFootprintString(const std::string& text);
+
+struct RobotDetectionParams {
+  bool enabled = true;
+  RobotFootprint footprint;
+  /** A return this close (m) to a static cell of the local map is structure, not the robot. */
+  double static_clearance = 0.15;
+  /** Consecutive returns farther apart than this (m), or than 3 beam spacings at their range,
+   * split a candidate. */
+  double cluster_gap = 0.12;
+  int min_points = 4;               ///< a candidate has at least this many returns
+  double min_extent = 0.1;          ///< ... spans at least this (m)
+  double extent_slack = 0.08;       ///< ... and at most the footprint's diameter plus this
+  size_t max_candidates = 4000;     ///< per sensor, kept evenly over the run
+  double max_clock_offset = 0.3;    ///< the clock offsets searched (s, both signs)
+  double clock_step = 0.02;         ///< grid of that search (s); then refined
+  double point_sigma = 0.05;        ///< std-dev of a return's distance to the footprint (m)
+  double inlier_distance = 0.35;    ///< candidate vs trajectory gate of the search (m)
+  double inlier_residual = 0.06;    ///< median distance to the outline of a robot detection (m)
+  int min_detections = 15;          ///< fewer robot detections: the sensor is not fitted to them
+  double min_spread = 1.0;          ///< the robot positions detected span at least this (m)
+  /** Where the trajectory puts the robot in view, it is detected in at least this fraction of
+   * the scans (RobotTargetFit::coverage). */
+  double min_coverage = 0.7;
+  int max_points_per_detection = 12;
+  int max_detections = 300;  ///< used per sensor in a fit (evenly over the run)
+  int ransac_iterations = 300;
+  /** The robot's trajectory is interpolated across gaps up to this (s): the replay's has a pose
+   * per scan, the companion's one per keyframe (0.25 m / 10 deg, about 0.6 s at 0.4 m/s). */
+  double max_trajectory_gap = 1.0;
+};
+
+/** \brief One candidate: returns of one scan, in the sensor frame and beam order. */
+struct RobotCandidate {
+  double stamp = 0.0;  ///< the scan's stamp (the sensor's clock)
+  std::vector<Point2> points;
+  Point2 centroid;
+};
+
+/** \brief The candidates of one fixed-sensor scan against its static local map. An invalid
+ * scan gives none. */
+std::vector<RobotCandidate> extractRobotCandidates(const LaserScan2D& scan, const LocalMap& map,
+                                                   const RobotDetectionParams& p);
+
+/** \brief The candidates a sensor keeps over a run: at most max_candidates, evenly spread over
+ * the run (every 2^k-th candidate once the store fills up, k growing). */
+class RobotCandidateStore {
+ public:
+  explicit RobotCandidateStore(size_t capacity = 4000) : capacity_(capacity) {}
+  void add(std::vector<RobotCandidate>&& c);
+  const std::vector<RobotCandidate>& candidates() const { return kept_; }
+  size_t seen() const { return seen_; }
+  void clear() { kept_.clear(), seen_ = 0, stride_ = 1; }
+
+ private:
+  size_t capacity_;
+  std::vector<RobotCandidate> kept_;
+  size_t seen_ = 0, stride_ = 1;
+};
+
+}  // namespace ispace_mapshare

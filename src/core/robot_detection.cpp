@@ -1,0 +1,153 @@
+#include "ispace_mapshare/core/robot_detection.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cstdlib>
+#include <stdexcept>
+
+namespace ispace_mapshare {
+
+RobotFootprint::RobotFootprint(std::vector<Point2> polygon) : poly_(std::move(polygon)) {
+  if (poly_.size() < 3) throw std::invalid_argument("footprint: needs at least 3 vertices");
+  double area = 0.0;
+  for (size_t k = 0; k < poly_.size(); ++k) {
+    const Point2& a = poly_[k];
+    const Point2& b = poly_[(k + 1) % poly_.size()];
+    if (!std::isfinite(a.x) || !std::isfinite(a.y))
+      throw std::invalid_argument("footprint: vertex " + std::to_string(k) + " is not finite");
+    if (dist2(a, b) < 1e-12)
+      throw std::invalid_argument("footprint: vertices " + std::to_string(k) + " and " +
+                                  std::to_string((k + 1) % poly_.size()) + " are equal");
+    area += a.x * b.y - b.x * a.y;
+  }
+  if (std::abs(area) < 1e-6) throw std::invalid_argument("footprint: the polygon has no area");
+  const double orient = area > 0 ? 1.0 : -1.0;  // counter-clockwise: outward = edge turned right
+  for (size_t k = 0; k < poly_.size(); ++k) {
+    const Point2& a = poly_[k];
+    const Point2& b = poly_[(k + 1) % poly_.size()];
+    const double len = std::sqrt(dist2(a, b));
+    normals_.push_back({orient * (b.y - a.y) / len, -orient * (b.x - a.x) / len});
+    radius_ = std::max(radius_, std::hypot(a.x, a.y));
+    for (const Point2& c : poly_) diameter_ = std::max(diameter_, std::sqrt(dist2(a, c)));
+  }
+}
+
+RobotFootprint RobotFootprint::rectangle(double length, double width, double center_x) {
+  const double hl = 0.5 * length, hw = 0.5 * width;
+  return RobotFootprint(std::vector<Point2>{{center_x - hl, -hw},
+                                            {center_x + hl, -hw},
+                                            {center_x + hl, hw},
+                                            {center_x - hl, hw}});
+}
+
+RobotFootprint parseFootprintString(const std::string& text) {
+  // Grammar: '[' point (',' point)* ']' with point = '[' number ',' number ']', spaces anywhere.
+  size_t i = 0;
+  const auto skip = [&] {
+    while (i < text.size() && std::isspace(static_cast<unsigned char>(text[i]))) ++i;
+  };
+  const auto expect = [&](char c) {
+    skip();
+    if (i >= text.size() || text[i] != c)
+      throw std::invalid_argument("footprint '" + text + "': expected '" + std::string(1, c) +
+                                  "' at character " + std::to_string(i + 1) +
+                                  " (format [[x, y], [x, y], ...])");
+    ++i;
+  };
+  const auto number = [&] {
+    skip();
+    const char* start = text.c_str() + i;
+    char* end = nullptr;
+    const double v = std::strtod(start, &end);
+    if (end == start)
+      throw std::invalid_argument("footprint '" + text + "': expected a number at character " +
+                                  std::to_string(i + 1));
+    i += static_cast<size_t>(end - start);
+    return v;
+  };
+  std::vector<Point2> pts;
+  expect('[');
+  do {
+    expect('[');
+    const double x = number();
+    expect(',');
+    const double y = number();
+    expect(']');
+    pts.push_back({x, y});
+    skip();
+  } while (i < text.size() && text[i] == ',' && ++i);
+  expect(']');
+  skip();
+  if (i != text.size())
+    throw std::invalid_argument("footprint '" + text + "': unexpected text after the last ']'");
+  return RobotFootprint(pts);
+}
+
+std::vector<RobotCandidate> extractRobotCandidates(const LaserScan2D& scan, const LocalMap& map,
+                                                   const RobotDetectionParams& p) {
+  std::vector<RobotCandidate> out;
+  if (validateScan(scan) != ScanError::kOk) return out;
+  const double max_extent = p.footprint.diameter() + p.extent_slack;
+  const double clear2 = p.static_clearance * p.static_clearance;
+  RobotCandidate cur;
+  double cur_range = 0.0;
+  auto flush = [&] {
+    if (static_cast<int>(cur.points.size()) >= p.min_points) {
+      double ext = 0.0;
+      for (const Point2& a : cur.points)
+        for (const Point2& b : cur.points) ext = std::max(ext, dist2(a, b));
+      ext = std::sqrt(ext);
+      if (ext >= p.min_extent && ext <= max_extent) {
+        Point2 c{0, 0};
+        for (const Point2& q : cur.points) c.x += q.x, c.y += q.y;
+        c.x /= static_cast<double>(cur.points.size());
+        c.y /= static_cast<double>(cur.points.size());
+        cur.centroid = c;
+        cur.stamp = scan.stamp;
+        out.push_back(std::move(cur));
+      }
+    }
+    cur = RobotCandidate{};
+  };
+  const double inc = std::abs(scan.angle_increment);
+  for (size_t b = 0; b < scan.ranges.size(); ++b) {
+    const double r = scan.ranges[b];
+    if (!std::isfinite(r) || r < scan.range_min || r > scan.range_max) {
+      flush();  // an invalid beam or no return ends a candidate
+      continue;
+    }
+    const double a = scan.angle_min + static_cast<double>(b) * scan.angle_increment;
+    const Point2 q{r * std::cos(a), r * std::sin(a)};
+    const StaticCell* c = map.nearestStatic(q);
+    if (c && dist2(c->centroid, q) <= clear2) {
+      flush();
+      continue;
+    }
+    if (!cur.points.empty()) {
+      const double gap = std::max(p.cluster_gap, 3.0 * inc * std::max(r, cur_range));
+      if (dist2(cur.points.back(), q) > gap * gap) flush();
+    }
+    cur.points.push_back(q);
+    cur_range = r;
+  }
+  flush();
+  return out;
+}
+
+void RobotCandidateStore::add(std::vector<RobotCandidate>&& c) {
+  if (c.empty()) return;
+  if (seen_++ % stride_ != 0) return;
+  for (auto& x : c) kept_.push_back(std::move(x));
+  if (kept_.size() < capacity_ || capacity_ == 0) return;
+  // Full: keep the scans of every second kept stamp, then keep every 2 * stride-th scan.
+  std::vector<RobotCandidate> half;
+  size_t scan_no = 0;
+  for (size_t k = 0; k < kept_.size(); ++k) {
+    if (k > 0 && kept_[k].stamp != kept_[k - 1].stamp) ++scan_no;
+    if (scan_no % 2 == 0) half.push_back(std::move(kept_[k]));
+  }
+  kept_.swap(half);
+  stride_ *= 2;
+}
+
+}  // namespace ispace_mapshare

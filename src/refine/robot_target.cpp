@@ -1,0 +1,381 @@
+#include "ispace_mapshare/refine/robot_target.h"
+
+#include <ceres/ceres.h>
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <array>
+#include <random>
+
+namespace ispace_mapshare {
+
+bool trajectoryMotionAt(const std::vector<std::pair<double, Pose2>>& traj, double t, Pose2& pose,
+                        Pose2& velocity, double max_gap) {
+  if (traj.size() < 2 || !std::isfinite(t)) return false;
+  const auto it = std::lower_bound(traj.begin(), traj.end(), t,
+                                   [](const std::pair<double, Pose2>& a, double v) {
+                                     return a.first < v;
+                                   });
+  if (it == traj.end()) return false;
+  if (it == traj.begin() && it->first > t) return false;
+  const auto& b = it == traj.begin() ? *(it + 1) : *it;
+  const auto& a = it == traj.begin() ? *it : *(it - 1);
+  const double span = b.first - a.first;
+  if (!(span > 0.0) || span > max_gap) return false;
+  const double f = (t - a.first) / span;
+  const Pose2 rel = a.second.inverse().compose(b.second);
+  pose = a.second.compose({f * rel.x, f * rel.y, f * rel.yaw});
+  velocity = {rel.x / span, rel.y / span, rel.yaw / span};
+  return true;
+}
+
+double footprintMedianDistance(const RobotObservation& o, const Pose2& sensor, double dt,
+                               const RobotFootprint& fp) {
+  std::vector<double> d;
+  const double s[3] = {sensor.x, sensor.y, sensor.yaw};
+  for (const Point2& p : o.candidate->points) {
+    FootprintResidual r(p, o.robot, o.velocity, &fp, 1.0);
+    double v = 0.0;
+    r(s, &dt, &v);
+    d.push_back(std::abs(v));
+  }
+  if (d.empty()) return 1e9;
+  std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
+  return d[d.size() / 2];
+}
+
+RobotVisible lineOfSight(const std::shared_ptr<const LocalMap>& map, double body_radius) {
+  if (!map) return {};
+  return [map, body_radius](const Point2& q) {
+    const double r = std::hypot(q.x, q.y);
+    const double step = 0.5 * map->resolution();
+    for (double d = step; d < r - body_radius; d += step) {
+      const int c = map->cellIndex({q.x * d / r, q.y * d / r});
+      if (c >= 0 && map->isStatic(c)) return false;
+    }
+    return true;
+  };
+}
+
+namespace {
+
+/** Up to \a n indices of [0, size), evenly spread. */
+std::vector<size_t> spread(size_t size, size_t n) {
+  std::vector<size_t> out;
+  if (size == 0 || n == 0) return out;
+  const double step = std::max(1.0, static_cast<double>(size) / static_cast<double>(n));
+  for (double f = 0; f < static_cast<double>(size); f += step) out.push_back(static_cast<size_t>(f));
+  return out;
+}
+
+/** The centre a candidate's returns suggest: its centroid pushed away from the sensor (the
+ * sensor sees the robot's near faces only). */
+Point2 candidateCentre(const RobotCandidate& c, double bias) {
+  const double r = std::hypot(c.centroid.x, c.centroid.y);
+  if (r < 1e-9) return c.centroid;
+  return {c.centroid.x * (1.0 + bias / r), c.centroid.y * (1.0 + bias / r)};
+}
+
+/** Least-squares rigid transform mapping \a a onto \a b (2D Kabsch). */
+Pose2 rigidFit(const std::vector<Point2>& a, const std::vector<Point2>& b) {
+  Point2 ma{0, 0}, mb{0, 0};
+  for (size_t k = 0; k < a.size(); ++k) ma.x += a[k].x, ma.y += a[k].y, mb.x += b[k].x, mb.y += b[k].y;
+  const double n = static_cast<double>(std::max<size_t>(1, a.size()));
+  ma.x /= n, ma.y /= n, mb.x /= n, mb.y /= n;
+  double sxx = 0, sxy = 0;
+  for (size_t k = 0; k < a.size(); ++k) {
+    const double ax = a[k].x - ma.x, ay = a[k].y - ma.y, bx = b[k].x - mb.x, by = b[k].y - mb.y;
+    sxx += ax * bx + ay * by;
+    sxy += ax * by - ay * bx;
+  }
+  const double yaw = std::atan2(sxy, sxx);
+  const double c = std::cos(yaw), s = std::sin(yaw);
+  return {mb.x - (c * ma.x - s * ma.y), mb.y - (s * ma.x + c * ma.y), yaw};
+}
+
+struct Hypothesis {
+  Pose2 pose;
+  double dt = 0.0;
+  size_t inliers = 0;
+  double cost = 1e300;
+};
+
+class Fitter {
+ public:
+  Fitter(const std::vector<RobotCandidate>& c, const RobotMotionAt& motion,
+         const RobotDetectionParams& p, const RobotVisible& visible)
+      : cands_(c), motion_(motion), p_(p), visible_(visible) {
+    // From 0 outwards: of offsets that fit equally, the smallest is kept.
+    dts_.push_back(0.0);
+    const double step = std::max(1e-3, p.clock_step);
+    for (double dt = step; dt <= p.max_clock_offset + 1e-9; dt += step) {
+      dts_.push_back(dt);
+      dts_.push_back(-dt);
+    }
+    const double bias = 0.7 * p.footprint.radius();
+    for (const RobotCandidate& k : cands_) centres_.push_back(candidateCentre(k, bias));
+  }
+
+  /** Robot positions at every candidate's stamp + dt (false: not on the trajectory). */
+  void positions(double dt, std::vector<Point2>& r, std::vector<char>& ok) const {
+    r.assign(cands_.size(), Point2{});
+    ok.assign(cands_.size(), 0);
+    for (size_t k = 0; k < cands_.size(); ++k) {
+      Pose2 pose, vel;
+      if (!motion_(cands_[k].stamp + dt, pose, vel)) continue;
+      r[k] = {pose.x, pose.y};
+      ok[k] = 1;
+    }
+  }
+
+  Hypothesis score(const Pose2& s, double dt, const std::vector<size_t>& idx,
+                   const std::vector<Point2>& r, const std::vector<char>& ok) const {
+    Hypothesis h;
+    h.pose = s;
+    h.dt = dt;
+    h.cost = 0.0;
+    const double g2 = p_.inlier_distance * p_.inlier_distance;
+    for (size_t k : idx) {
+      if (!ok[k]) continue;
+      const double d = dist2(s.transform(centres_[k]), r[k]);
+      h.cost += std::min(d, g2);
+      h.inliers += d < g2;
+    }
+    return h;
+  }
+
+  static bool better(const Hypothesis& a, const Hypothesis& b) {
+    return a.inliers != b.inliers ? a.inliers > b.inliers : a.cost < b.cost;
+  }
+
+  /** The clock offset that best fits a known pose. */
+  Hypothesis searchClock(const Pose2& s) const {
+    Hypothesis best;
+    const std::vector<size_t> idx = spread(cands_.size(), 1500);
+    std::vector<Point2> r;
+    std::vector<char> ok;
+    for (double dt : dts_) {
+      positions(dt, r, ok);
+      const Hypothesis h = score(s, dt, idx, r, ok);
+      if (better(h, best)) best = h;
+    }
+    return best;
+  }
+
+  /** RANSAC over centroid <-> robot pairs, for every clock offset of the grid. */
+  Hypothesis search() const {
+    Hypothesis best;
+    const std::vector<size_t> idx = spread(cands_.size(), 600);
+    if (idx.size() < 2) return best;
+    std::mt19937_64 rng(12345);
+    std::uniform_int_distribution<size_t> pick(0, idx.size() - 1);
+    const double min_sep2 = 0.25 * p_.min_spread * p_.min_spread;
+    std::vector<Point2> r;
+    std::vector<char> ok;
+    for (double dt : dts_) {
+      positions(dt, r, ok);
+      for (int it = 0; it < p_.ransac_iterations; ++it) {
+        const size_t i = idx[pick(rng)], j = idx[pick(rng)];
+        if (!ok[i] || !ok[j] || cands_[i].stamp == cands_[j].stamp) continue;
+        const double dr = std::sqrt(dist2(r[i], r[j])), dc = std::sqrt(dist2(centres_[i], centres_[j]));
+        if (dr * dr < min_sep2 || std::abs(dr - dc) > p_.inlier_distance) continue;
+        const Pose2 s = rigidFit({centres_[i], centres_[j]}, {r[i], r[j]});
+        const Hypothesis h = score(s, dt, idx, r, ok);
+        if (better(h, best)) best = h;
+      }
+    }
+    if (best.inliers < 2) return best;
+    // Least squares on the inliers of the best hypothesis.
+    positions(best.dt, r, ok);
+    std::vector<Point2> a, b;
+    const double g2 = p_.inlier_distance * p_.inlier_distance;
+    for (size_t k : idx)
+      if (ok[k] && dist2(best.pose.transform(centres_[k]), r[k]) < g2)
+        a.push_back(centres_[k]), b.push_back(r[k]);
+    if (a.size() >= 2) {
+      const Hypothesis h = score(rigidFit(a, b), best.dt, idx, r, ok);
+      if (!better(best, h)) best = h;
+    }
+    return best;
+  }
+
+  /** Footprint residuals of the candidates near the hypothesis, a few rounds with shrinking
+   * gates; fills the fit. */
+  void refine(Hypothesis h, RobotTargetFit& fit) const {
+    for (double gate : {0.3, 0.15, 0.08, p_.inlier_residual}) {
+      std::vector<RobotObservation> obs = observations(h.dt);
+      std::vector<size_t> near;
+      for (size_t k = 0; k < obs.size(); ++k)
+        if (obs[k].candidate && footprintMedianDistance(obs[k], h.pose, 0.0, p_.footprint) < gate)
+          near.push_back(k);
+      if (near.size() < 3) break;
+      std::array<double, 3> s = {h.pose.x, h.pose.y, h.pose.yaw};
+      double ddt = 0.0;
+      ceres::Problem problem;
+      ceres::CauchyLoss* loss = new ceres::CauchyLoss(2.0);
+      for (size_t k : spread(near.size(), static_cast<size_t>(p_.max_detections))) {
+        const RobotObservation& o = obs[near[k]];
+        const auto& pts = o.candidate->points;
+        for (size_t q : spread(pts.size(), static_cast<size_t>(p_.max_points_per_detection)))
+          problem.AddResidualBlock(
+              new ceres::AutoDiffCostFunction<FootprintResidual, 1, 3, 1>(new FootprintResidual(
+                  pts[q], o.robot, o.velocity, &p_.footprint, 1.0 / p_.point_sigma)),
+              loss, s.data(), &ddt);
+      }
+      // Weak: only where the detections cannot tell an offset from a shift along the path.
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ClockPrior, 1, 1>(new ClockPrior(
+                                   h.dt, 1.0 / std::max(1e-3, p_.max_clock_offset))),
+                               nullptr, &ddt);
+      problem.SetParameterLowerBound(&ddt, 0, -p_.max_clock_offset - h.dt);
+      problem.SetParameterUpperBound(&ddt, 0, p_.max_clock_offset - h.dt);
+      ceres::Solver::Options so;
+      so.max_num_iterations = 30;
+      so.linear_solver_type = ceres::DENSE_QR;
+      so.logging_type = ceres::SILENT;
+      ceres::Solver::Summary sum;
+      ceres::Solve(so, &problem, &sum);
+      h.pose = {s[0], s[1], wrapAngle(s[2])};
+      h.dt += ddt;
+      fit.clock_offset_std = clockStd(problem, s.data(), &ddt);
+    }
+    fit.pose = h.pose;
+    fit.clock_offset = -h.dt;  // the robot was at stamp + dt: the sensor's clock is -dt ahead
+    const std::vector<RobotObservation> obs = observations(h.dt);
+    fit.candidates = 0;
+    double ss = 0.0;
+    size_t n = 0;
+    Point2 lo{1e300, 1e300}, hi{-1e300, -1e300};
+    for (size_t k = 0; k < obs.size(); ++k) {
+      if (!obs[k].candidate) continue;
+      ++fit.candidates;
+      if (footprintMedianDistance(obs[k], h.pose, 0.0, p_.footprint) >= p_.inlier_residual)
+        continue;
+      fit.inliers.push_back(k);
+      for (const Point2& q : obs[k].candidate->points) {
+        const FootprintResidual r(q, obs[k].robot, obs[k].velocity, &p_.footprint, 1.0);
+        const double s[3] = {h.pose.x, h.pose.y, h.pose.yaw}, z = 0.0;
+        double v = 0;
+        r(s, &z, &v);
+        if (std::abs(v) > 2.0 * p_.inlier_residual) continue;  // not the body (a leg, a wall)
+        ss += v * v;
+        ++n;
+      }
+      lo = {std::min(lo.x, obs[k].robot.x), std::min(lo.y, obs[k].robot.y)};
+      hi = {std::max(hi.x, obs[k].robot.x), std::max(hi.y, obs[k].robot.y)};
+    }
+    fit.detections = fit.inliers.size();
+    fit.rms = n ? std::sqrt(ss / static_cast<double>(n)) : 0.0;
+    fit.spread = fit.detections ? std::hypot(hi.x - lo.x, hi.y - lo.y) : 0.0;
+    fit.coverage = coverage(obs, h.pose, fit.inliers);
+  }
+
+  /** Of the scans (with candidates) in which the trajectory puts the robot inside the area
+   * the candidates cover, the fraction in which it was detected. A trajectory that is not the
+   * robot's (a clock seconds off, another robot) agrees on a stretch at most. */
+  double coverage(const std::vector<RobotObservation>& obs, const Pose2& pose,
+                  const std::vector<size_t>& inliers) const {
+    double reach = 0.0, bearing = 0.0;
+    for (const RobotCandidate& c : cands_) {
+      reach = std::max(reach, std::hypot(c.centroid.x, c.centroid.y));
+      bearing = std::max(bearing, std::abs(std::atan2(c.centroid.y, c.centroid.x)));
+    }
+    std::vector<char> detected(cands_.size(), 0);
+    for (size_t k : inliers) detected[k] = 1;
+    const Pose2 inv = pose.inverse();
+    size_t in_view = 0, seen = 0;
+    for (size_t k = 0; k < cands_.size();) {
+      size_t e = k;  // the candidates of one scan
+      bool hit = false;
+      for (; e < cands_.size() && cands_[e].stamp == cands_[k].stamp; ++e) hit = hit || detected[e];
+      if (obs[k].candidate) {
+        const Point2 q = inv.transform({obs[k].robot.x, obs[k].robot.y});
+        if (std::hypot(q.x, q.y) <= reach && std::abs(std::atan2(q.y, q.x)) <= bearing &&
+            (!visible_ || visible_(q))) {
+          ++in_view;
+          seen += hit;
+        }
+      }
+      k = e;
+    }
+    return in_view ? static_cast<double>(seen) / static_cast<double>(in_view) : 0.0;
+  }
+
+  /** Each candidate with the robot's motion at its stamp + dt (candidate null: off the path). */
+  std::vector<RobotObservation> observations(double dt) const {
+    std::vector<RobotObservation> out(cands_.size());
+    for (size_t k = 0; k < cands_.size(); ++k)
+      if (motion_(cands_[k].stamp + dt, out[k].robot, out[k].velocity))
+        out[k].candidate = &cands_[k];
+    return out;
+  }
+
+ private:
+  /** The clock offset's std-dev from the residuals' information (pose and offset jointly). */
+  static double clockStd(ceres::Problem& problem, double* s, double* dt) {
+    ceres::Problem::EvaluateOptions eo;
+    eo.parameter_blocks = {s, dt};
+    double cost = 0;
+    std::vector<double> r;
+    ceres::CRSMatrix jac;
+    problem.Evaluate(eo, &cost, &r, nullptr, &jac);
+    Eigen::Matrix4d h = Eigen::Matrix4d::Zero();
+    for (int row = 0; row < jac.num_rows; ++row) {
+      Eigen::Vector4d g = Eigen::Vector4d::Zero();
+      for (int q = jac.rows[row]; q < jac.rows[row + 1]; ++q) g(jac.cols[q]) = jac.values[q];
+      h += g * g.transpose();
+    }
+    double ss = 0;
+    for (double v : r) ss += v * v;
+    const double unit = std::max(1e-4, ss / std::max(1.0, static_cast<double>(r.size()) - 4.0));
+    const Eigen::FullPivLU<Eigen::Matrix4d> lu(h);
+    if (lu.rank() < 4) return 1e6;
+    return std::sqrt(std::max(0.0, unit * lu.inverse()(3, 3)));
+  }
+
+  const std::vector<RobotCandidate>& cands_;
+  const RobotMotionAt& motion_;
+  const RobotDetectionParams& p_;
+  const RobotVisible& visible_;
+  std::vector<double> dts_;
+  std::vector<Point2> centres_;
+};
+
+}  // namespace
+
+RobotTargetFit fitSensorToRobot(const std::vector<RobotCandidate>& candidates,
+                                const RobotMotionAt& motion, const RobotDetectionParams& p,
+                                const Pose2* guess, const RobotVisible& visible) {
+  RobotTargetFit fit;
+  fit.candidates = candidates.size();
+  if (candidates.size() < static_cast<size_t>(std::max(2, p.min_detections))) {
+    fit.message = "too few robot candidates (" + std::to_string(candidates.size()) + ")";
+    return fit;
+  }
+  const Fitter f(candidates, motion, p, visible);
+  Hypothesis h;
+  if (guess) h = f.searchClock(*guess);
+  if (h.inliers < static_cast<size_t>(p.min_detections)) {
+    h = f.search();
+    fit.from_search = true;
+  }
+  if (h.inliers < static_cast<size_t>(p.min_detections)) {
+    fit.message = "no pose puts " + std::to_string(p.min_detections) +
+                  " robot candidates on the robot's trajectory (best " +
+                  std::to_string(h.inliers) + ")";
+    return fit;
+  }
+  f.refine(h, fit);
+  if (fit.detections < static_cast<size_t>(p.min_detections)) {
+    fit.message = "only " + std::to_string(fit.detections) + " candidates fit the footprint";
+  } else if (fit.spread < p.min_spread) {
+    fit.message = "the robot was detected over " + std::to_string(fit.spread) + " m only";
+  } else if (fit.coverage < p.min_coverage) {
+    fit.message = "the robot was detected in " + std::to_string(static_cast<int>(100 * fit.coverage)) +
+                  " % of the scans it should be in (a trajectory or clock that is not the robot's)";
+  } else {
+    fit.ok = true;
+  }
+  return fit;
+}
+
+}  // namespace ispace_mapshare

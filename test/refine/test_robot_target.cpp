@@ -1,0 +1,149 @@
+// The robot as a calibration target: a sensor placed from its detections of the robot alone,
+// its clock offset recovered, a person walking by rejected.
+#include <gtest/gtest.h>
+
+#include "fixtures/synthetic_scene.h"
+#include "ispace_mapshare/refine/robot_target.h"
+
+namespace ispace_mapshare {
+namespace {
+
+struct SimRun {
+  std::vector<std::pair<double, Pose2>> traj;  ///< the robot, 20 Hz
+  std::vector<RobotCandidate> candidates;      ///< the sensor's, 10 Hz, stamped by its clock
+  std::vector<std::pair<double, Point2>> person;  ///< where the person was (robot time)
+};
+
+/** The robot drives a loop through the L-shaped room (both directions of several lines) while a
+ * person walks back and forth; the sensor's clock is \a offset ahead. */
+SimRun simulateRun(const Pose2& sensor, double offset, bool robot_visible = true) {
+  const World2D w = synthetic::lShapedRoom();
+  const LocalMap::ConstPtr map = synthetic::buildLocalMap(w, sensor, 30, 3, false);
+  const std::vector<Point2> loop{{1.2, 1.2}, {5.5, 1.2}, {5.5, 3.0}, {3.0, 3.0}, {3.0, 6.5},
+                                 {1.2, 6.5}, {1.2, 1.2}};
+  const double v = 0.4;
+  auto robotAt = [&](double t, Pose2& pose) {
+    double s = v * t;
+    for (size_t k = 0; k + 1 < loop.size(); ++k) {
+      const double len = std::sqrt(dist2(loop[k], loop[k + 1]));
+      if (s <= len) {
+        const double f = s / len;
+        pose = {loop[k].x + f * (loop[k + 1].x - loop[k].x), loop[k].y + f * (loop[k + 1].y - loop[k].y),
+                std::atan2(loop[k + 1].y - loop[k].y, loop[k + 1].x - loop[k].x)};
+        return true;
+      }
+      s -= len;
+    }
+    return false;
+  };
+  SimRun run;
+  RobotDetectionParams p;
+  std::mt19937_64 rng(11);
+  Pose2 pose;
+  for (int k = 0; robotAt(0.05 * k, pose); ++k) run.traj.push_back({0.05 * k, pose});
+  const double end = run.traj.back().first;
+  for (double t = 0.0; t < end; t += 0.1) {
+    robotAt(t, pose);
+    std::vector<Segment> body;
+    const auto& fp = p.footprint.polygon();
+    for (size_t q = 0; q < fp.size() && robot_visible; ++q)
+      body.push_back({pose.transform(fp[q]), pose.transform(fp[(q + 1) % fp.size()])});
+    // A person walks back and forth between (6.5, 2.5) and (1.0, 5.0), 1 m/s.
+    const double u = std::fmod(t / 6.0, 2.0), f = u < 1.0 ? u : 2.0 - u;
+    const Point2 person{6.5 - 5.5 * f, 2.5 + 2.5 * f};
+    const std::vector<Circle> people{{person, 0.2}};
+    run.person.push_back({t, person});
+    const LaserScan2D scan = simulateScan(w, sensor, synthetic::fixedSensorSpec(), &rng, t + offset,
+                                          &people, &body);
+    for (auto& c : extractRobotCandidates(scan, *map, p)) run.candidates.push_back(c);
+  }
+  return run;
+}
+
+RobotMotionAt motionOf(const SimRun& run) {
+  return [&run](double t, Pose2& pose, Pose2& vel) {
+    return trajectoryMotionAt(run.traj, t, pose, vel);
+  };
+}
+
+TEST(RobotTarget, TrajectoryMotionInterpolatesAndRefusesGaps) {
+  const std::vector<std::pair<double, Pose2>> traj{{0.0, {0, 0, 0}}, {1.0, {1, 0, 0.2}},
+                                                   {3.0, {2, 0, 0.2}}};
+  Pose2 p, v;
+  ASSERT_TRUE(trajectoryMotionAt(traj, 0.5, p, v, 1.5));
+  EXPECT_NEAR(p.yaw, 0.1, 1e-12);
+  EXPECT_NEAR(v.yaw, 0.2, 1e-12);
+  EXPECT_NEAR(v.x, std::hypot(1.0, 0.0) * std::cos(0.0) * 1.0, 0.02);
+  EXPECT_FALSE(trajectoryMotionAt(traj, 2.0, p, v, 1.5));  // across a 2 s gap
+  EXPECT_FALSE(trajectoryMotionAt(traj, -0.1, p, v, 1.5));
+  EXPECT_FALSE(trajectoryMotionAt(traj, 3.1, p, v, 1.5));
+  EXPECT_FALSE(trajectoryMotionAt(traj, std::nan(""), p, v, 1.5));
+}
+
+TEST(RobotTarget, NoGuessPoseAndClockOffsetFromTheRobotAlone) {
+  const Pose2 sensor{0.3, 0.3, deg2rad(45.0)};
+  for (const double offset : {0.0, 0.08, -0.15}) {
+    SCOPED_TRACE(offset);
+    const SimRun run = simulateRun(sensor, offset);
+    const RobotTargetFit f = fitSensorToRobot(run.candidates, motionOf(run), {});
+    ASSERT_TRUE(f.ok) << f.message;
+    EXPECT_TRUE(f.from_search);
+    const PoseError e = poseError(f.pose, sensor);
+    EXPECT_LT(e.xy, 0.01);
+    EXPECT_LT(rad2deg(e.yaw), 0.3);
+    EXPECT_NEAR(f.clock_offset, offset, 0.01);
+    EXPECT_GE(f.detections, 100u);
+    EXPECT_LT(f.rms, 0.02);
+    EXPECT_GT(f.spread, 4.0);
+    // The person is a candidate too (its size fits) but never a detection of the robot.
+    size_t person_candidates = 0;
+    for (const auto& c : run.candidates) {
+      const Point2 q = sensor.transform(c.centroid);
+      for (const auto& [t, pp] : run.person)
+        if (std::abs(t + offset - c.stamp) < 1e-6 && dist2(q, pp) < 0.3 * 0.3) ++person_candidates;
+    }
+    EXPECT_GT(person_candidates, 20u);
+    for (size_t k : f.inliers) {  // every detection is the robot (a person may touch it)
+      const RobotCandidate& c = run.candidates[k];
+      const Point2 q = sensor.transform(c.centroid);
+      Pose2 robot, vel;
+      ASSERT_TRUE(trajectoryMotionAt(run.traj, c.stamp - offset, robot, vel));
+      EXPECT_LT(std::sqrt(dist2(q, {robot.x, robot.y})), 0.4) << "at " << c.stamp;
+    }
+    EXPECT_GT(f.coverage, 0.8);
+  }
+}
+
+TEST(RobotTarget, AGuessIsKeptWhenTheRobotFitsItAndReplacedWhenNot) {
+  const Pose2 sensor{0.3, 0.3, deg2rad(45.0)};
+  const SimRun run = simulateRun(sensor, 0.08);
+  const Pose2 near{0.35, 0.27, deg2rad(46.0)};
+  const RobotTargetFit a = fitSensorToRobot(run.candidates, motionOf(run), {}, &near);
+  ASSERT_TRUE(a.ok) << a.message;
+  EXPECT_FALSE(a.from_search);
+  EXPECT_LT(poseError(a.pose, sensor).xy, 0.01);
+  EXPECT_NEAR(a.clock_offset, 0.08, 0.01);
+  const Pose2 wrong{4.0, 4.0, 1.0};  // a filter's wrong mode: the search takes over
+  const RobotTargetFit b = fitSensorToRobot(run.candidates, motionOf(run), {}, &wrong);
+  ASSERT_TRUE(b.ok) << b.message;
+  EXPECT_TRUE(b.from_search);
+  EXPECT_LT(poseError(b.pose, sensor).xy, 0.01);
+}
+
+TEST(RobotTarget, OnlyPeopleOrTheWrongTrajectoryGiveNoFit) {
+  const Pose2 sensor{0.3, 0.3, deg2rad(45.0)};
+  const SimRun people_only = simulateRun(sensor, 0.0, /*robot_visible=*/false);
+  const RobotTargetFit a = fitSensorToRobot(people_only.candidates, motionOf(people_only), {});
+  EXPECT_FALSE(a.ok);
+  EXPECT_FALSE(a.message.empty());
+  // The robot's trajectory 5 s late: nothing agrees with it.
+  SimRun run = simulateRun(sensor, 0.0);
+  for (auto& s : run.traj) s.first += 5.0;
+  const RobotTargetFit b = fitSensorToRobot(run.candidates, motionOf(run), {});
+  EXPECT_FALSE(b.ok) << b.detections << " detections, coverage " << b.coverage << ", spread "
+                     << b.spread << ", rms " << b.rms;
+  EXPECT_FALSE(fitSensorToRobot({}, motionOf(run), {}).ok);
+}
+
+}  // namespace
+}  // namespace ispace_mapshare
