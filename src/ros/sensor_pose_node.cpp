@@ -68,6 +68,8 @@ bool SensorPoseNode::setParams() {
     const int seed = param<int>(pnh_, "seed", 1);
     if (seed < 0) throw ParamError("parameter '" + pnh_.resolveName("seed") + "' must be >= 0");
     mp_.filter.seed = static_cast<uint64_t>(seed);
+    mp_.detection.enabled = param<bool>(pnh_, "robot_detection", true);
+    if (pnh_.hasParam("footprint")) mp_.detection.footprint = footprintParam(pnh_, "footprint");
     robot_max_range_ = positiveParam(pnh_, "robot_max_range", 30.0);
     tf_rate_ = positiveParam(pnh_, "tf_rate", 10.0);
     state_rate_ = positiveParam(pnh_, "publish_rate", 2.0);

@@ -8,6 +8,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "ispace_mapshare/core/robot_detection.h"
+
 
 namespace ispace_mapshare {
 namespace ros_util {
@@ -29,6 +31,9 @@ T param(const ros::NodeHandle& nh, const std::string& key, const T& def) {
 }
 
 double positiveParam(const ros::NodeHandle& nh, const std::string& key, double def);
+/** \brief A robot footprint in move_base's forms: a list [[x, y], ...] or that list as a string.
+ * Throws ParamError naming the parameter. */
+RobotFootprint footprintParam(const ros::NodeHandle& nh, const std::string& key);
 /** \brief A frame id parameter: non-empty, no leading '/', no whitespace (tf2). */
 std::string frameParam(const ros::NodeHandle& nh, const std::string& key, const std::string& def);
 /** \brief Checks a frame id from a message or a file; returns the reason it is bad or "". */
