@@ -172,7 +172,7 @@ def write_benchmarks_md(r):
           "## Scaling with particles (paper scenario, seed 1)", "", "| particles | real-time factor | wall s | scan p99 ms | ATE m |", "|---|---|---|---|---|"]
     for x in r["scaling_particles"]:
         L.append("| %d | %.1fx | %.1f | %.1f | %.3f |" % (x["particles"], x["realtime_factor"], x["wall_s"], x["scan_ms_p99"], x["ate_rmse_m"]))
-    for extra in ("refine.md", "noguess.md", "slam.md", "reallogs.md", "soak.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
+    for extra in ("refine.md", "noguess.md", "views.md", "slam.md", "reallogs.md", "soak.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
         path = os.path.join(HERE, "bench", extra)
         if os.path.exists(path):
             L += [""] + open(path).read().rstrip().split("\n")
@@ -300,7 +300,7 @@ def refine(args):
     title = ("## No initial guess (`scripts/bench refine --no-guess`, %s)" if args.no_guess else
              "## Joint refinement (`scripts/bench refine`, %s)") % time.strftime("%Y-%m-%d %H:%M")
     L = [title, "",
-         ("Paper scenario, %d seeds, every `initial_pose` removed (the filters start global; the global search places the sensors), defaults." % n
+         ("Paper scenario, %d seeds, every `initial_pose` removed (the filters start global; the robot's detections, or else the global search, place the sensors), defaults." % n
           if args.no_guess else
           "Paper scenario, %d seeds, initial guesses up to 1.5 m / 15 deg, defaults (`mapshare_replay` refines at the end)." % n),
          "Before = the filters' final estimates (what the tables above measure); after = the refined poses.", "",
@@ -474,10 +474,78 @@ def experiments(args):
         json.dump(rows, f, indent=1)
     print("\n".join(L))
 
+VIEWS = os.path.join(HERE, "config", "scenarios", "views.yaml")
+VIEW_NAMES = {0: "plain corridor", 1: "room, through its door", 2: "sparse (pillar)", 3: "beside the path", 4: "clock 80 ms ahead"}
+
+
+def views(args):
+    """The views scenario (no guesses) over seeds, with and without the robot's detections."""
+    from concurrent.futures import ThreadPoolExecutor
+    tmp = os.path.join(HERE, "bench", "tmp")
+    os.makedirs(tmp, exist_ok=True)
+    truth_clock = {4: 0.08}
+
+    def one(job):
+        seed, robot = job
+        sim = os.path.join(tmp, "views_%d" % seed)
+        out = os.path.join(tmp, "views_%d_%s" % (seed, "robot" if robot else "static"))
+        rep = replay(sim, out, "proposed", seed, profile="real", extra=[] if robot else ["--no-robot-detection"])
+        fits = {x["id"]: x["robot"] for x in rep["refinement"].get("sensors", [])}
+        rows = []
+        for x in rep["sensors"]:
+            f = fits.get(x["id"], {})
+            rows.append({"id": x["id"], "xy": x["error"]["xy_m"], "yaw": x["error"]["yaw_deg"], "state": x["state"],
+                         "clock": f.get("clock_offset_s") if f.get("fit") else None})
+        print("views seed %d %s: %s, ATE %.3f" % (seed, "robot" if robot else "static",
+              " ".join("%.3f/%s" % (r["xy"], r["state"][:4]) for r in rows), rep["slam"]["ate_rmse_m"]), flush=True)
+        return {"seed": seed, "robot": robot, "sensors": rows, "ate": rep["slam"]["ate_rmse_m"],
+                "refine_s": rep["refinement"].get("seconds", 0.0), "wall_s": rep["timing"]["wall_s"]}
+
+    jobs = [(s, r) for s in range(1, args.seeds + 1) for r in (True, False)]
+    with ThreadPoolExecutor(max_workers=2) as ex:  # each bag once, before its two replays
+        list(ex.map(lambda seed: simulate(os.path.join(tmp, "views_%d" % seed), seed, ["--scenario", VIEWS]),
+                    range(1, args.seeds + 1)))
+        res = list(ex.map(one, jobs))
+    L = ["## Hard views, no initial guess (`scripts/bench views`, %d seeds of config/scenarios/views.yaml, profile real)" % args.seeds, "",
+         "Per view: sensors `converged` within 0.05 m / 0.5 deg, `converged` but farther (wrong), and flagged",
+         "(ambiguous / unobservable / inconsistent); median error of the converged ones. The robot's SLAM error bounds",
+         "every sensor: its ATE (refined) is given per mode.", "",
+         "| view | with the robot's detections: right / wrong / flagged | median error (m) | without: right / wrong / flagged | median error (m) |",
+         "|---|---|---|---|---|"]
+    for sid, name in VIEW_NAMES.items():
+        cells = []
+        for robot in (True, False):
+            ss = [x for r in res if r["robot"] == robot for x in r["sensors"] if x["id"] == sid]
+            conv = [x for x in ss if x["state"] == "converged"]
+            right = sum(1 for x in conv if x["xy"] <= 0.05 and x["yaw"] <= 0.5)
+            cells += ["%d / %d / %d" % (right, len(conv) - right, len(ss) - len(conv)),
+                      "%.3f" % med([x["xy"] for x in conv]) if conv else "-"]
+        L.append("| %d: %s | %s |" % (sid, name, " | ".join(cells)))
+    for robot in (True, False):
+        rr = [r for r in res if r["robot"] == robot]
+        conv = [x for r in rr for x in r["sensors"] if x["state"] == "converged"]
+        L += ["", "%s: ATE median %.3f m (max %.3f); sensors converged within 0.05 m / 0.5 deg %d of %d, within 0.10 m %d; "
+              "converged farther than 0.2 m: %d; refinement %.2f s median (%.0f %% of the replay)." % (
+                  "With the detections" if robot else "Without them (`--no-robot-detection`)",
+                  med([r["ate"] for r in rr]), max(r["ate"] for r in rr),
+                  sum(1 for x in conv if x["xy"] <= 0.05 and x["yaw"] <= 0.5), sum(len(r["sensors"]) for r in rr),
+                  sum(1 for x in conv if x["xy"] <= 0.10), sum(1 for x in conv if x["xy"] > 0.2),
+                  med([r["refine_s"] for r in rr]), 100 * med([r["refine_s"] / r["wall_s"] for r in rr]))]
+    clocks = [x["clock"] - truth_clock.get(x["id"], 0.0) for r in res if r["robot"] for x in r["sensors"] if x["clock"] is not None]
+    c4 = [x["clock"] for r in res if r["robot"] for x in r["sensors"] if x["id"] == 4 and x["clock"] is not None]
+    if clocks:
+        L += ["", "Clock offsets (with the detections): sensor 4 (80 ms ahead) estimated %s s; over every fitted sensor the error's median |e| %.3f s, max %.3f s." % (
+            ", ".join("%.3f" % c for c in c4), med([abs(c) for c in clocks]), max(abs(c) for c in clocks))]
+    with open(os.path.join(HERE, "bench", "views.md"), "w") as f:
+        f.write("\n".join(L) + "\n")
+    with open(os.path.join(HERE, "bench", "views.json"), "w") as f:
+        json.dump(res, f, indent=1)
+    print("\n".join(L))
+
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("what", choices=["bench", "slam", "refine", "reallogs", "experiments"])
+    ap.add_argument("what", choices=["bench", "slam", "refine", "reallogs", "experiments", "views"])
     ap.add_argument("--logs", default=os.path.join(HERE, "bench", "logs"), help="folder of CARMEN logs (reallogs)")
     ap.add_argument("--max-range", type=float, default=None, help="real logs: override the profile's robot range cap")
     ap.add_argument("--no-guess", action="store_true", help="refine: remove every initial_pose (-> bench/noguess.md)")
@@ -488,5 +556,6 @@ if __name__ == "__main__":
     ap.add_argument("--particle-counts", type=int, nargs="+", default=[30, 100, 300])
     a = ap.parse_args()
     if a.seeds is None:
-        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 3, "experiments": 20}[a.what]
-    {"bench": bench, "slam": slam, "refine": refine, "reallogs": reallogs, "experiments": experiments}[a.what](a)
+        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 3, "experiments": 20, "views": 8}[a.what]
+    {"bench": bench, "slam": slam, "refine": refine, "reallogs": reallogs, "experiments": experiments,
+     "views": views}[a.what](a)

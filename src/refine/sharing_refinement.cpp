@@ -9,7 +9,8 @@ namespace ispace_mapshare {
 
 namespace {
 /** The fit's robot detections as residuals of \a s: each hung on the keyframe at or before its
- * stamp + clock offset (up to \a max_detections, evenly over the run). */
+ * time on the robot's clock, stamp - clock offset (up to \a max_detections, evenly over the
+ * run). */
 void attachDetections(const RobotTargetFit& fit, const std::vector<RobotCandidate>& cands,
                       const std::vector<RefineKeyframe>& kfs, const RobotMotionAt& motion,
                       int max_detections, RefineSensor& s) {
