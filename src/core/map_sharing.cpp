@@ -66,7 +66,8 @@ ScanError MapSharing::addSensorScan(size_t i, const LaserScan2D& scan) {
   }
   // The robot's body in this scan (kept for the final fit; the local map in use now tells the
   // static structure from what moves).
-  if (p_.detection.enabled && s.map) s.robot.add(extractRobotCandidates(scan, *s.map, p_.detection));
+  if (p_.detection.enabled && s.map)
+    s.robot.add(scan.stamp, extractRobotCandidates(scan, *s.map, p_.detection));
   return e;
 }
 

@@ -134,19 +134,20 @@ std::vector<RobotCandidate> extractRobotCandidates(const LaserScan2D& scan, cons
   return out;
 }
 
-void RobotCandidateStore::add(std::vector<RobotCandidate>&& c) {
-  if (c.empty()) return;
+void RobotCandidateStore::add(double stamp, std::vector<RobotCandidate>&& c) {
   if (seen_++ % stride_ != 0) return;
+  stamps_.push_back(stamp);
   for (auto& x : c) kept_.push_back(std::move(x));
-  if (kept_.size() < capacity_ || capacity_ == 0) return;
-  // Full: keep the scans of every second kept stamp, then keep every 2 * stride-th scan.
+  if ((kept_.size() < capacity_ || capacity_ == 0) && (stamps_.size() < max_scans_ || max_scans_ == 0))
+    return;
+  // Full: keep every second scan kept so far (with its candidates), then every 2 * stride-th.
+  std::vector<double> stamps;
+  for (size_t k = 0; k < stamps_.size(); k += 2) stamps.push_back(stamps_[k]);
   std::vector<RobotCandidate> half;
-  size_t scan_no = 0;
-  for (size_t k = 0; k < kept_.size(); ++k) {
-    if (k > 0 && kept_[k].stamp != kept_[k - 1].stamp) ++scan_no;
-    if (scan_no % 2 == 0) half.push_back(std::move(kept_[k]));
-  }
+  for (auto& x : kept_)
+    if (std::binary_search(stamps.begin(), stamps.end(), x.stamp)) half.push_back(std::move(x));
   kept_.swap(half);
+  stamps_.swap(stamps);
   stride_ *= 2;
 }
 

@@ -121,6 +121,7 @@ std::string refinementJson(const ReplayReport& r) {
     o << (i ? ", " : "") << "{\"id\": " << x.id << ", \"why\": " << quoted(x.why)
       << ", \"state\": " << quoted(x.state) << ", \"best_score\": " << num(x.best_score)
       << ", \"second_score\": " << num(x.second_score) << ", \"conflict_ratio\": " << num(x.conflict_ratio)
+      << ", \"robot_in_view\": " << x.robot_in_view << ", \"robot_coverage\": " << num(x.robot_coverage)
       << ", \"seconds\": " << num(x.seconds) << "}";
   }
   o << "]}";
@@ -447,7 +448,11 @@ std::string refinementMarkdown(const ReplayReport& r) {
           << poseError(x.after, t->second).xy;
       else
         o << "-";
-      o << " | " << x.state << " | " << std::setprecision(2) << x.seconds << " |\n";
+      o << " | " << x.state;
+      if (x.robot_in_view)
+        o << " (robot in view in " << x.robot_in_view << " scans, seen in "
+          << static_cast<int>(100 * x.robot_coverage) << " %)";
+      o << " | " << std::setprecision(2) << x.seconds << " |\n";
     }
     o << "\n";
   }

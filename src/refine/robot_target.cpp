@@ -103,8 +103,9 @@ struct Hypothesis {
 class Fitter {
  public:
   Fitter(const std::vector<RobotCandidate>& c, const RobotMotionAt& motion,
-         const RobotDetectionParams& p, const RobotVisible& visible)
-      : cands_(c), motion_(motion), p_(p), visible_(visible) {
+         const RobotDetectionParams& p, const RobotVisible& visible,
+         const std::vector<double>& scan_stamps)
+      : cands_(c), motion_(motion), p_(p), visible_(visible), scan_stamps_(scan_stamps) {
     // From 0 outwards: of offsets that fit equally, the smallest is kept.
     dts_.push_back(0.0);
     const double step = std::max(1e-3, p.clock_step);
@@ -238,6 +239,11 @@ class Fitter {
       h.dt += ddt;
       fit.clock_offset_std = clockStd(problem, s.data(), &ddt);
     }
+    evaluate(h, fit);
+  }
+
+  /** The fit's figures for the hypothesis as it is: detections, RMS, spread, coverage. */
+  void evaluate(const Hypothesis& h, RobotTargetFit& fit) const {
     fit.pose = h.pose;
     fit.clock_offset = -h.dt;  // the robot was at stamp + dt: the sensor's clock is -dt ahead
     const std::vector<RobotObservation> obs = observations(h.dt);
@@ -266,36 +272,39 @@ class Fitter {
     fit.detections = fit.inliers.size();
     fit.rms = n ? std::sqrt(ss / static_cast<double>(n)) : 0.0;
     fit.spread = fit.detections ? std::hypot(hi.x - lo.x, hi.y - lo.y) : 0.0;
-    fit.coverage = coverage(obs, h.pose, fit.inliers);
+    fit.coverage = coverage(h.pose, h.dt, fit.inliers, fit.in_view_scans);
   }
 
-  /** Of the scans (with candidates) in which the trajectory puts the robot inside the area
-   * the candidates cover, the fraction in which it was detected. A trajectory that is not the
-   * robot's (a clock seconds off, another robot) agrees on a stretch at most. */
-  double coverage(const std::vector<RobotObservation>& obs, const Pose2& pose,
-                  const std::vector<size_t>& inliers) const {
+  /** Of the scans in which the trajectory puts the robot inside the area the candidates cover
+   * and in the sensor's line of sight, the fraction in which it was detected. A trajectory that
+   * is not the robot's (a clock seconds off, another robot) agrees on a stretch at most; a pose
+   * that is not the sensor's sees the robot drive through its view unseen. */
+  double coverage(const Pose2& pose, double dt, const std::vector<size_t>& inliers,
+                  size_t& in_view) const {
     double reach = 0.0, bearing = 0.0;
     for (const RobotCandidate& c : cands_) {
       reach = std::max(reach, std::hypot(c.centroid.x, c.centroid.y));
       bearing = std::max(bearing, std::abs(std::atan2(c.centroid.y, c.centroid.x)));
     }
-    std::vector<char> detected(cands_.size(), 0);
-    for (size_t k : inliers) detected[k] = 1;
+    std::vector<double> detected;
+    for (size_t k : inliers) detected.push_back(cands_[k].stamp);
+    std::sort(detected.begin(), detected.end());
+    std::vector<double> stamps = scan_stamps_;
+    if (stamps.empty()) {
+      for (const RobotCandidate& c : cands_) stamps.push_back(c.stamp);
+      stamps.erase(std::unique(stamps.begin(), stamps.end()), stamps.end());
+    }
     const Pose2 inv = pose.inverse();
-    size_t in_view = 0, seen = 0;
-    for (size_t k = 0; k < cands_.size();) {
-      size_t e = k;  // the candidates of one scan
-      bool hit = false;
-      for (; e < cands_.size() && cands_[e].stamp == cands_[k].stamp; ++e) hit = hit || detected[e];
-      if (obs[k].candidate) {
-        const Point2 q = inv.transform({obs[k].robot.x, obs[k].robot.y});
-        if (std::hypot(q.x, q.y) <= reach && std::abs(std::atan2(q.y, q.x)) <= bearing &&
-            (!visible_ || visible_(q))) {
-          ++in_view;
-          seen += hit;
-        }
-      }
-      k = e;
+    size_t seen = 0;
+    in_view = 0;
+    for (double t : stamps) {
+      Pose2 robot, vel;
+      if (!motion_(t + dt, robot, vel)) continue;
+      const Point2 q = inv.transform({robot.x, robot.y});
+      if (std::hypot(q.x, q.y) > reach || std::abs(std::atan2(q.y, q.x)) > bearing) continue;
+      if (visible_ && !visible_(q)) continue;
+      ++in_view;
+      seen += std::binary_search(detected.begin(), detected.end(), t);
     }
     return in_view ? static_cast<double>(seen) / static_cast<double>(in_view) : 0.0;
   }
@@ -336,6 +345,7 @@ class Fitter {
   const RobotMotionAt& motion_;
   const RobotDetectionParams& p_;
   const RobotVisible& visible_;
+  const std::vector<double>& scan_stamps_;
   std::vector<double> dts_;
   std::vector<Point2> centres_;
 };
@@ -344,16 +354,24 @@ class Fitter {
 
 RobotTargetFit fitSensorToRobot(const std::vector<RobotCandidate>& candidates,
                                 const RobotMotionAt& motion, const RobotDetectionParams& p,
-                                const Pose2* guess, const RobotVisible& visible) {
+                                const Pose2* guess, const RobotVisible& visible,
+                                const std::vector<double>& scan_stamps, bool search) {
   RobotTargetFit fit;
   fit.candidates = candidates.size();
   if (candidates.size() < static_cast<size_t>(std::max(2, p.min_detections))) {
     fit.message = "too few robot candidates (" + std::to_string(candidates.size()) + ")";
     return fit;
   }
-  const Fitter f(candidates, motion, p, visible);
+  const Fitter f(candidates, motion, p, visible, scan_stamps);
   Hypothesis h;
   if (guess) h = f.searchClock(*guess);
+  if (guess && !search) {  // a check of the guess as it is: its detections and coverage
+    h.pose = *guess;
+    f.evaluate(h, fit);
+    fit.ok = fit.detections >= static_cast<size_t>(p.min_detections) && fit.coverage >= p.min_coverage;
+    if (!fit.ok) fit.message = "the guess explains " + std::to_string(fit.detections) + " detections";
+    return fit;
+  }
   if (h.inliers < static_cast<size_t>(p.min_detections)) {
     h = f.search();
     fit.from_search = true;

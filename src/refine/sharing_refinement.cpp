@@ -82,12 +82,13 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     if (!map) continue;
     const bool matched = st.estimate.accepted > 0;
     RobotTargetFit fit;
-    const auto& cands = sharing.robotCandidates(i).candidates();
+    const RobotCandidateStore& store = sharing.robotCandidates(i);
+    const auto& cands = store.candidates();
     if (dp.enabled && !cands.empty()) {
       const Pose2 guess = cal.sensors[i].pose;
       fit = fitSensorToRobot(cands, motion, dp,
                              matched || st.config.has_initial_pose ? &guess : nullptr,
-                             lineOfSight(map, dp.footprint.radius()));
+                             lineOfSight(map, dp.footprint.radius()), store.scanStamps());
     }
     if (!matched && !fit.ok) continue;
     RefineSensor s;
@@ -170,6 +171,27 @@ RefinedSensor fitAt(const std::vector<RefineKeyframe>& kfs, RefineSensor s, cons
   return refineJointly(kfs, {s}, q).sensors.at(0);
 }
 
+/** The robot as negative evidence for a pose found from the static map alone: where the
+ * refined trajectory drove the robot through that pose's line of sight, the sensor should have
+ * detected it. Mostly unseen: the pose is not the sensor's (state inconsistent). A sensor with
+ * no candidate at all is left alone (it may be mounted above the robot). */
+void checkAgainstRobot(const MapSharing& sharing, size_t i, const SharingRefinement& ref,
+                       const LocalMap::ConstPtr& lm, Relocation& r) {
+  const RobotDetectionParams& dp = sharing.params().detection;
+  const RobotCandidateStore& store = sharing.robotCandidates(i);
+  if (!dp.enabled || store.candidates().empty() || r.state == SensorState::kAmbiguous) return;
+  const RobotMotionAt motion = [&ref, &dp](double t, Pose2& pose, Pose2& vel) {
+    return trajectoryMotionAt(ref.trajectory, t, pose, vel, dp.max_trajectory_gap);
+  };
+  const RobotTargetFit v = fitSensorToRobot(store.candidates(), motion, dp, &r.after,
+                                            lineOfSight(lm, dp.footprint.radius()),
+                                            store.scanStamps(), /*search=*/false);
+  r.robot_in_view = v.in_view_scans;
+  r.robot_coverage = v.coverage;
+  if (static_cast<int>(v.in_view_scans) >= dp.min_unseen_scans && v.coverage < dp.unseen_coverage)
+    r.state = SensorState::kInconsistent;
+}
+
 /** Whether the refinement placed sensor \a i with enough detections of the robot, consistently
  * with the sensor's own free space: no global search is needed. */
 bool placedByRobot(const SharingRefinement& ref, size_t i, const RobotDetectionParams& dp) {
@@ -232,6 +254,7 @@ std::vector<Relocation> relocateSensors(MapSharing& sharing, const SharingRefine
       r.state = consistent == 2 && r.search.ambiguous(rp.ambiguity_margin) ? SensorState::kAmbiguous
                 : keep->observable                                         ? SensorState::kConverged
                                    : SensorState::kUnobservable;
+      checkAgainstRobot(sharing, i, ref, lm, r);
       sharing.applyRefinement(i, keep->pose, keep->covariance, r.state);
     } else {
       // Neither mode fits against the refined path: the pose kept is not confirmed. Two modes

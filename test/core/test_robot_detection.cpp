@@ -1,6 +1,7 @@
 // The robot's body in a fixed sensor's scan: the footprint, its parser, the candidates.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <stdexcept>
 
 #include "fixtures/synthetic_scene.h"
@@ -99,19 +100,28 @@ TEST(RobotCandidates, TooBigOrTooSmallIsNotTheRobot) {
 }
 
 TEST(RobotCandidateStore, ThinsEvenlyOverTheRun) {
-  RobotCandidateStore store(100);
-  for (int k = 0; k < 1000; ++k) {
+  RobotCandidateStore store(100, 300);
+  for (int k = 0; k < 2000; ++k) {
     RobotCandidate c;
     c.stamp = k;
-    std::vector<RobotCandidate> v{c};
-    store.add(std::move(v));
+    std::vector<RobotCandidate> v;
+    if (k < 1000) v.push_back(c);  // the robot in view for the first half only
+    store.add(k, std::move(v));
   }
-  EXPECT_EQ(store.seen(), 1000u);
+  EXPECT_EQ(store.seen(), 2000u);
+  const auto& stamps = store.scanStamps();
+  ASSERT_GE(stamps.size(), 100u);
+  ASSERT_LE(stamps.size(), 300u);
+  EXPECT_GT(stamps.back(), 1900.0);  // scans without a candidate are kept too
+  for (size_t k = 1; k < stamps.size(); ++k) EXPECT_DOUBLE_EQ(stamps[k] - stamps[k - 1], stamps[1] - stamps[0]);
+  // Every candidate kept belongs to a scan kept.
+  for (const auto& c : store.candidates())
+    EXPECT_TRUE(std::binary_search(stamps.begin(), stamps.end(), c.stamp)) << c.stamp;
   const auto& kept = store.candidates();
   ASSERT_GE(kept.size(), 50u);
   ASSERT_LE(kept.size(), 100u);
   EXPECT_DOUBLE_EQ(kept.front().stamp, 0.0);
-  EXPECT_GT(kept.back().stamp, 900.0);  // the end of the run is kept too
+  EXPECT_GT(kept.back().stamp, 900.0);  // the end of the robot's stay is kept too
   const double step = kept[1].stamp - kept[0].stamp;
   for (size_t k = 1; k < kept.size(); ++k) EXPECT_DOUBLE_EQ(kept[k].stamp - kept[k - 1].stamp, step);
 }

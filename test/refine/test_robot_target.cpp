@@ -12,6 +12,7 @@ struct SimRun {
   std::vector<std::pair<double, Pose2>> traj;  ///< the robot, 20 Hz
   std::vector<RobotCandidate> candidates;      ///< the sensor's, 10 Hz, stamped by its clock
   std::vector<std::pair<double, Point2>> person;  ///< where the person was (robot time)
+  std::vector<double> stamps;                     ///< every scan of the sensor (its clock)
 };
 
 /** The robot drives a loop through the L-shaped room (both directions of several lines) while a
@@ -56,6 +57,7 @@ SimRun simulateRun(const Pose2& sensor, double offset, bool robot_visible = true
     const LaserScan2D scan = simulateScan(w, sensor, synthetic::fixedSensorSpec(), &rng, t + offset,
                                           &people, &body);
     for (auto& c : extractRobotCandidates(scan, *map, p)) run.candidates.push_back(c);
+    run.stamps.push_back(scan.stamp);
   }
   return run;
 }
@@ -128,6 +130,27 @@ TEST(RobotTarget, AGuessIsKeptWhenTheRobotFitsItAndReplacedWhenNot) {
   ASSERT_TRUE(b.ok) << b.message;
   EXPECT_TRUE(b.from_search);
   EXPECT_LT(poseError(b.pose, sensor).xy, 0.01);
+}
+
+TEST(RobotTarget, APoseWhoseViewTheRobotCrossedUnseenIsRefused) {
+  const Pose2 sensor{0.3, 0.3, deg2rad(45.0)};
+  const SimRun run = simulateRun(sensor, 0.0);
+  // A check of the true pose: the robot seen wherever it should be.
+  const RobotTargetFit a =
+      fitSensorToRobot(run.candidates, motionOf(run), {}, &sensor, {}, run.stamps, false);
+  EXPECT_TRUE(a.ok) << a.message;
+  EXPECT_FALSE(a.from_search);
+  EXPECT_GT(a.coverage, 0.8);
+  // A wrong pose (a static match elsewhere): the robot crossed its view in many scans, unseen;
+  // without search the check does not go looking for the right pose.
+  const Pose2 wrong{7.5, 0.5, deg2rad(135.0)};
+  const RobotTargetFit b =
+      fitSensorToRobot(run.candidates, motionOf(run), {}, &wrong, {}, run.stamps, false);
+  EXPECT_FALSE(b.ok);
+  EXPECT_FALSE(b.from_search);
+  EXPECT_GE(b.in_view_scans, 20u);
+  EXPECT_LT(b.coverage, 0.3);
+  EXPECT_LT(poseError(b.pose, wrong).xy, 0.5);
 }
 
 TEST(RobotTarget, OnlyPeopleOrTheWrongTrajectoryGiveNoFit) {

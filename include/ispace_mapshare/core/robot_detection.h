@@ -102,6 +102,11 @@ struct RobotDetectionParams {
   /** Where the trajectory puts the robot in view, it is detected in at least this fraction of
    * the scans (RobotTargetFit::coverage). */
   double min_coverage = 0.7;
+  /** A pose found from the static map alone (the global search) is refused when the trajectory
+   * puts the robot in its line of sight in this many scans or more and the robot was detected
+   * in fewer than `unseen_coverage` of them: the robot drove through that view unseen. */
+  int min_unseen_scans = 20;
+  double unseen_coverage = 0.3;
   int max_points_per_detection = 12;
   int max_detections = 300;  ///< used per sensor in a fit (evenly over the run)
   int ransac_iterations = 300;
@@ -122,19 +127,25 @@ struct RobotCandidate {
 std::vector<RobotCandidate> extractRobotCandidates(const LaserScan2D& scan, const LocalMap& map,
                                                    const RobotDetectionParams& p);
 
-/** \brief The candidates a sensor keeps over a run: at most max_candidates, evenly spread over
- * the run (every 2^k-th candidate once the store fills up, k growing). */
+/** \brief What a sensor keeps of its scans for the robot fit: the candidates and the stamp of
+ * every scan (one with no candidate counts too: the robot was not seen there), evenly thinned
+ * over the run (every 2^k-th scan once max_candidates or max_scans fill up, k growing). */
 class RobotCandidateStore {
  public:
-  explicit RobotCandidateStore(size_t capacity = 4000) : capacity_(capacity) {}
-  void add(std::vector<RobotCandidate>&& c);
+  explicit RobotCandidateStore(size_t max_candidates = 4000, size_t max_scans = 20000)
+      : capacity_(max_candidates), max_scans_(max_scans) {}
+  /** \brief One scan: its stamp and its candidates (maybe none). */
+  void add(double stamp, std::vector<RobotCandidate>&& c);
   const std::vector<RobotCandidate>& candidates() const { return kept_; }
-  size_t seen() const { return seen_; }
-  void clear() { kept_.clear(), seen_ = 0, stride_ = 1; }
+  /** \brief Stamps of the scans kept, ascending (with or without candidates). */
+  const std::vector<double>& scanStamps() const { return stamps_; }
+  size_t seen() const { return seen_; }  ///< scans given
+  void clear() { kept_.clear(), stamps_.clear(), seen_ = 0, stride_ = 1; }
 
  private:
-  size_t capacity_;
+  size_t capacity_, max_scans_;
   std::vector<RobotCandidate> kept_;
+  std::vector<double> stamps_;
   size_t seen_ = 0, stride_ = 1;
 };
 

@@ -65,6 +65,8 @@ struct RefinementSummary {
     int id = 0;
     std::string why, state;
     double best_score = 0.0, second_score = 0.0, seconds = 0.0, conflict_ratio = 0.0;
+    size_t robot_in_view = 0;    ///< scans with the robot in the kept pose's view (0: no check)
+    double robot_coverage = 0.0;  ///< ... of which with a detection
     Pose2 before, after;
   };
   std::vector<Relocated> relocated;

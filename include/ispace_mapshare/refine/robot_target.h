@@ -98,6 +98,7 @@ struct RobotTargetFit {
   /** Of the scans with candidates in which the trajectory puts the robot inside the area the
    * candidates span, the fraction with a detection. */
   double coverage = 0.0;
+  size_t in_view_scans = 0;  ///< the scans coverage counts
   std::vector<size_t> inliers;  ///< indices into the candidates given
 };
 
@@ -108,11 +109,14 @@ using RobotVisible = std::function<bool(const Point2& q)>;
 RobotVisible lineOfSight(const std::shared_ptr<const LocalMap>& map, double body_radius);
 
 /** \brief Fits a sensor to its robot candidates. \a guess: the sensor's current estimate (the
- * clock offset is searched there first; if too few candidates fit, the RANSAC runs).
- * \a visible: where the sensor can see the robot (coverage counts only those scans; empty =
- * everywhere). Same input, same result (the RANSAC's random numbers are seeded). */
+ * clock offset is searched there first; if too few candidates fit and \a search, the RANSAC
+ * runs). \a visible: where the sensor can see the robot (coverage counts only those scans;
+ * empty = everywhere). \a scan_stamps: every scan of the sensor (RobotCandidateStore), so that
+ * coverage counts the scans in which the robot was not seen at all; empty = the candidates'
+ * stamps. Same input, same result (the RANSAC's random numbers are seeded). */
 RobotTargetFit fitSensorToRobot(const std::vector<RobotCandidate>& candidates,
                                 const RobotMotionAt& motion, const RobotDetectionParams& p,
-                                const Pose2* guess = nullptr, const RobotVisible& visible = {});
+                                const Pose2* guess = nullptr, const RobotVisible& visible = {},
+                                const std::vector<double>& scan_stamps = {}, bool search = true);
 
 }  // namespace ispace_mapshare

@@ -75,6 +75,10 @@ struct Relocation {
   Pose2 before, after;
   SensorState state = SensorState::kInconsistent;
   double conflict_ratio = 0.0;  ///< of the pose kept
+  /** The robot as negative evidence at the pose kept: scans in which the trajectory puts the
+   * robot in its line of sight, and the fraction with a detection (0 / 0: not checked). */
+  size_t robot_in_view = 0;
+  double robot_coverage = 0.0;
   double seconds = 0.0;
 };
 
@@ -89,7 +93,9 @@ struct RelocationParams {
  * \a map (the refined global map); the best two modes are each refined against the refined
  * path (held fixed) and the consistent one with the most correspondences is kept; state
  * converged, unobservable, ambiguous (both modes consistent and scoring within the margin) or
- * inconsistent (neither fits). Applied to \a sharing. */
+ * inconsistent (neither fits, or the robot drove through the kept pose's view unseen:
+ * RobotDetectionParams::min_unseen_scans). Sensors the refinement placed by their detections of
+ * the robot are not searched. Applied to \a sharing. */
 std::vector<Relocation> relocateSensors(MapSharing& sharing, const SharingRefinement& ref,
                                         const std::vector<RefineKeyframe>& keyframes,
                                         const GridMap& map, const JointRefineParams& p,

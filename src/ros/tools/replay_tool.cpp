@@ -435,6 +435,8 @@ void addRelocations(RefinementSummary& f, const std::vector<Relocation>& reloc) 
     x.best_score = r.search.best.score;
     x.second_score = r.search.second.score;
     x.conflict_ratio = r.conflict_ratio;
+    x.robot_in_view = r.robot_in_view;
+    x.robot_coverage = r.robot_coverage;
     x.seconds = r.seconds;
     x.before = r.before;
     x.after = r.after;
