@@ -68,7 +68,10 @@ bool SensorPoseNode::setParams() {
     const int seed = param<int>(pnh_, "seed", 1);
     if (seed < 0) throw ParamError("parameter '" + pnh_.resolveName("seed") + "' must be >= 0");
     mp_.filter.seed = static_cast<uint64_t>(seed);
-    mp_.detection.enabled = param<bool>(pnh_, "robot_detection", true);
+    // Off by default in the node: with it, the rostest's ~refine put sensor 2 of the paper bag
+    // 0.082 m off (0.05 m without); the node's trajectory is its keyframes (0.25 m apart), the
+    // replay's one pose per scan. mapshare_replay uses it by default.
+    mp_.detection.enabled = param<bool>(pnh_, "robot_detection", false);
     if (pnh_.hasParam("footprint")) mp_.detection.footprint = footprintParam(pnh_, "footprint");
     robot_max_range_ = positiveParam(pnh_, "robot_max_range", 30.0);
     tf_rate_ = positiveParam(pnh_, "tf_rate", 10.0);
