@@ -91,8 +91,9 @@ std::vector<RobotCandidate> extractRobotCandidates(const LaserScan2D& scan, cons
   const double clear2 = p.static_clearance * p.static_clearance;
   RobotCandidate cur;
   double cur_range = 0.0;
+  bool too_long = false;  // the run already reaches farther than the footprint from its start
   auto flush = [&] {
-    if (static_cast<int>(cur.points.size()) >= p.min_points) {
+    if (!too_long && static_cast<int>(cur.points.size()) >= p.min_points) {
       double ext = 0.0;
       for (const Point2& a : cur.points)
         for (const Point2& b : cur.points) ext = std::max(ext, dist2(a, b));
@@ -108,6 +109,7 @@ std::vector<RobotCandidate> extractRobotCandidates(const LaserScan2D& scan, cons
       }
     }
     cur = RobotCandidate{};
+    too_long = false;
   };
   const double inc = std::abs(scan.angle_increment);
   for (size_t b = 0; b < scan.ranges.size(); ++b) {
@@ -129,6 +131,7 @@ std::vector<RobotCandidate> extractRobotCandidates(const LaserScan2D& scan, cons
     }
     cur.points.push_back(q);
     cur_range = r;
+    too_long = too_long || dist2(cur.points.front(), q) > max_extent * max_extent;
   }
   flush();
   return out;

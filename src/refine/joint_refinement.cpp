@@ -1,6 +1,7 @@
 #include "ispace_mapshare/refine/joint_refinement.h"
 
 #include "ispace_mapshare/refine/robot_target.h"
+#include "information.h"
 
 #include <ceres/ceres.h>
 
@@ -447,20 +448,10 @@ class Refiner {
       // The pose's information, with the clock offset (when detections are used) marginalised:
       // what the residuals say about the pose whatever the offset.
       const bool clock = problem.HasParameterBlock(&ddt_[si]);
-      ceres::Problem::EvaluateOptions eo;
-      eo.parameter_blocks = {s_[si].data()};
-      if (clock) eo.parameter_blocks.push_back(&ddt_[si]);
-      eo.residual_blocks = blocks[si];
-      double cost = 0;
+      std::vector<double*> params{s_[si].data()};
+      if (clock) params.push_back(&ddt_[si]);
       std::vector<double> r;
-      ceres::CRSMatrix jac;
-      problem.Evaluate(eo, &cost, &r, nullptr, &jac);
-      Eigen::Matrix4d h4 = Eigen::Matrix4d::Zero();
-      for (int row = 0; row < jac.num_rows; ++row) {
-        Eigen::Vector4d g = Eigen::Vector4d::Zero();
-        for (int q = jac.rows[row]; q < jac.rows[row + 1]; ++q) g(jac.cols[q]) = jac.values[q];
-        h4 += g * g.transpose();
-      }
+      const Eigen::Matrix4d h4 = refine_detail::information(problem, params, blocks[si], r);
       Eigen::Matrix3d h = h4.topLeftCorner<3, 3>();
       if (clock && h4(3, 3) > 0.0)
         h -= h4.topRightCorner<3, 1>() * h4.bottomLeftCorner<1, 3>() / h4(3, 3);

@@ -1,5 +1,7 @@
 #include "ispace_mapshare/refine/robot_target.h"
 
+#include "information.h"
+
 #include <ceres/ceres.h>
 
 #include <Eigen/Dense>
@@ -321,18 +323,8 @@ class Fitter {
  private:
   /** The clock offset's std-dev from the residuals' information (pose and offset jointly). */
   static double clockStd(ceres::Problem& problem, double* s, double* dt) {
-    ceres::Problem::EvaluateOptions eo;
-    eo.parameter_blocks = {s, dt};
-    double cost = 0;
     std::vector<double> r;
-    ceres::CRSMatrix jac;
-    problem.Evaluate(eo, &cost, &r, nullptr, &jac);
-    Eigen::Matrix4d h = Eigen::Matrix4d::Zero();
-    for (int row = 0; row < jac.num_rows; ++row) {
-      Eigen::Vector4d g = Eigen::Vector4d::Zero();
-      for (int q = jac.rows[row]; q < jac.rows[row + 1]; ++q) g(jac.cols[q]) = jac.values[q];
-      h += g * g.transpose();
-    }
+    const Eigen::Matrix4d h = refine_detail::information(problem, {s, dt}, {}, r);
     double ss = 0;
     for (double v : r) ss += v * v;
     const double unit = std::max(1e-4, ss / std::max(1.0, static_cast<double>(r.size()) - 4.0));

@@ -1,0 +1,36 @@
+/** \file
+ * \brief Internal to src/refine: the Gauss-Newton information (J^T J) of some residual blocks of
+ * a Ceres problem about a few scalar parameters (the sensor's pose and its clock offset).
+ */
+#pragma once
+
+#include <ceres/ceres.h>
+
+#include <Eigen/Core>
+#include <vector>
+
+namespace ispace_mapshare {
+namespace refine_detail {
+
+/** \brief J^T J over \a params (4 scalars at most, in order; unused rows stay 0) for \a blocks
+ * (empty = every residual block); \a residuals receives the residuals. */
+inline Eigen::Matrix4d information(ceres::Problem& problem, const std::vector<double*>& params,
+                                   const std::vector<ceres::ResidualBlockId>& blocks,
+                                   std::vector<double>& residuals) {
+  ceres::Problem::EvaluateOptions eo;
+  eo.parameter_blocks = params;
+  eo.residual_blocks = blocks;
+  double cost = 0;
+  ceres::CRSMatrix jac;
+  problem.Evaluate(eo, &cost, &residuals, nullptr, &jac);
+  Eigen::Matrix4d h = Eigen::Matrix4d::Zero();
+  for (int row = 0; row < jac.num_rows; ++row) {
+    Eigen::Vector4d g = Eigen::Vector4d::Zero();
+    for (int q = jac.rows[row]; q < jac.rows[row + 1]; ++q) g(jac.cols[q]) = jac.values[q];
+    h += g * g.transpose();
+  }
+  return h;
+}
+
+}  // namespace refine_detail
+}  // namespace ispace_mapshare
