@@ -1,7 +1,7 @@
 #include "ispace_mapshare/refine/joint_refinement.h"
 
 #include "ispace_mapshare/refine/robot_target.h"
-#include "information.h"
+#include "detail.h"
 
 #include <ceres/ceres.h>
 
@@ -70,15 +70,7 @@ struct OdometryResidual {
   double wxy_, wy_;
 };
 
-/** Up to \a n indices of [0, size), evenly spread. */
-std::vector<size_t> evenly(size_t size, int n) {
-  std::vector<size_t> out;
-  const double step =
-      std::max(1.0, static_cast<double>(size) / static_cast<double>(std::max(1, n)));
-  for (double f = 0; f < static_cast<double>(size); f += step)
-    out.push_back(static_cast<size_t>(f));
-  return out;
-}
+using refine_detail::evenly;
 
 /** A keyframe scan as a matching target: every point with the normal of its line (or none). */
 struct ScanTarget {
@@ -413,9 +405,8 @@ class Refiner {
     for (const RefineSensor::Detection& d : sen.detections) {
       if (d.keyframe >= x_.size()) continue;
       const Pose2 robot = toPose(x_[d.keyframe]).compose(d.delta);
-      const RobotCandidate cand{0.0, d.points, {}};
-      const RobotObservation o{&cand, robot, d.velocity};
-      if (footprintMedianDistance(o, sp, ddt_[si], p_.footprint) > g) continue;
+      if (footprintMedianDistance(d.points, robot, d.velocity, sp, ddt_[si], p_.footprint) > g)
+        continue;
       use = evenly(d.points.size(), p_.detection_points);
       for (size_t q : use)
         blocks.push_back(problem.AddResidualBlock(

@@ -1,6 +1,6 @@
 #include "ispace_mapshare/refine/robot_target.h"
 
-#include "information.h"
+#include "detail.h"
 
 #include <ceres/ceres.h>
 
@@ -31,12 +31,13 @@ bool trajectoryMotionAt(const std::vector<std::pair<double, Pose2>>& traj, doubl
   return true;
 }
 
-double footprintMedianDistance(const RobotObservation& o, const Pose2& sensor, double dt,
+double footprintMedianDistance(const std::vector<Point2>& points, const Pose2& robot,
+                               const Pose2& velocity, const Pose2& sensor, double dt,
                                const RobotFootprint& fp) {
   std::vector<double> d;
   const double s[3] = {sensor.x, sensor.y, sensor.yaw};
-  for (const Point2& p : o.candidate->points) {
-    FootprintResidual r(p, o.robot, o.velocity, &fp, 1.0);
+  for (const Point2& p : points) {
+    const FootprintResidual r(p, robot, velocity, &fp, 1.0);
     double v = 0.0;
     r(s, &dt, &v);
     d.push_back(std::abs(v));
@@ -61,14 +62,7 @@ RobotVisible lineOfSight(const std::shared_ptr<const LocalMap>& map, double body
 
 namespace {
 
-/** Up to \a n indices of [0, size), evenly spread. */
-std::vector<size_t> spread(size_t size, size_t n) {
-  std::vector<size_t> out;
-  if (size == 0 || n == 0) return out;
-  const double step = std::max(1.0, static_cast<double>(size) / static_cast<double>(n));
-  for (double f = 0; f < static_cast<double>(size); f += step) out.push_back(static_cast<size_t>(f));
-  return out;
-}
+using refine_detail::evenly;
 
 /** The centre a candidate's returns suggest: its centroid pushed away from the sensor (the
  * sensor sees the robot's near faces only). */
@@ -154,7 +148,7 @@ class Fitter {
   /** The clock offset that best fits a known pose. */
   Hypothesis searchClock(const Pose2& s) const {
     Hypothesis best;
-    const std::vector<size_t> idx = spread(cands_.size(), 1500);
+    const std::vector<size_t> idx = evenly(cands_.size(), 1500);
     std::vector<Point2> r;
     std::vector<char> ok;
     for (double dt : dts_) {
@@ -168,7 +162,7 @@ class Fitter {
   /** RANSAC over centroid <-> robot pairs, for every clock offset of the grid. */
   Hypothesis search() const {
     Hypothesis best;
-    const std::vector<size_t> idx = spread(cands_.size(), 600);
+    const std::vector<size_t> idx = evenly(cands_.size(), 600);
     if (idx.size() < 2) return best;
     std::mt19937_64 rng(12345);
     std::uniform_int_distribution<size_t> pick(0, idx.size() - 1);
@@ -209,17 +203,19 @@ class Fitter {
       std::vector<RobotObservation> obs = observations(h.dt);
       std::vector<size_t> near;
       for (size_t k = 0; k < obs.size(); ++k)
-        if (obs[k].candidate && footprintMedianDistance(obs[k], h.pose, 0.0, p_.footprint) < gate)
+        if (obs[k].candidate &&
+            footprintMedianDistance(obs[k].candidate->points, obs[k].robot, obs[k].velocity,
+                                    h.pose, 0.0, p_.footprint) < gate)
           near.push_back(k);
       if (near.size() < 3) break;
       std::array<double, 3> s = {h.pose.x, h.pose.y, h.pose.yaw};
       double ddt = 0.0;
       ceres::Problem problem;
       ceres::CauchyLoss* loss = new ceres::CauchyLoss(2.0);
-      for (size_t k : spread(near.size(), static_cast<size_t>(p_.max_detections))) {
+      for (size_t k : evenly(near.size(), p_.max_detections)) {
         const RobotObservation& o = obs[near[k]];
         const auto& pts = o.candidate->points;
-        for (size_t q : spread(pts.size(), static_cast<size_t>(p_.max_points_per_detection)))
+        for (size_t q : evenly(pts.size(), p_.max_points_per_detection))
           problem.AddResidualBlock(
               new ceres::AutoDiffCostFunction<FootprintResidual, 1, 3, 1>(new FootprintResidual(
                   pts[q], o.robot, o.velocity, &p_.footprint, 1.0 / p_.point_sigma)),
@@ -256,7 +252,8 @@ class Fitter {
     for (size_t k = 0; k < obs.size(); ++k) {
       if (!obs[k].candidate) continue;
       ++fit.candidates;
-      if (footprintMedianDistance(obs[k], h.pose, 0.0, p_.footprint) >= p_.inlier_residual)
+      if (footprintMedianDistance(obs[k].candidate->points, obs[k].robot, obs[k].velocity,
+                                  h.pose, 0.0, p_.footprint) >= p_.inlier_residual)
         continue;
       fit.inliers.push_back(k);
       for (const Point2& q : obs[k].candidate->points) {

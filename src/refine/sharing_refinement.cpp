@@ -5,6 +5,8 @@
 #include <limits>
 #include <map>
 
+#include "detail.h"
+
 namespace ispace_mapshare {
 
 namespace {
@@ -19,10 +21,8 @@ void attachDetections(const RobotTargetFit& fit, const std::vector<RobotCandidat
   // that path's error along the way (measured: 0.05-0.09 s on the views scenario), far more
   // than its own std-dev says. The refinement's prior is kept loose.
   s.clock_offset_std = std::max(0.05, std::min(fit.clock_offset_std, 0.3));
-  const double step = std::max(1.0, static_cast<double>(fit.inliers.size()) /
-                                        std::max(1.0, static_cast<double>(max_detections)));
-  for (double f = 0; f < static_cast<double>(fit.inliers.size()); f += step) {
-    const RobotCandidate& c = cands[fit.inliers[static_cast<size_t>(f)]];
+  for (size_t k : refine_detail::evenly(fit.inliers.size(), max_detections)) {
+    const RobotCandidate& c = cands[fit.inliers[k]];
     const double t = c.stamp - fit.clock_offset;
     const auto it = std::upper_bound(kfs.begin(), kfs.end(), t,
                                      [](double v, const RefineKeyframe& k) { return v < k.stamp; });

@@ -77,9 +77,10 @@ struct RobotObservation {
   Pose2 robot, velocity;
 };
 
-/** \brief Median distance (m) of a candidate's returns to the footprint outline, sensor at
- * \a sensor, robot at its pose + velocity * dt. */
-double footprintMedianDistance(const RobotObservation& o, const Pose2& sensor, double dt,
+/** \brief Median distance (m) of returns (sensor frame) to the footprint outline, sensor at
+ * \a sensor, robot at \a robot + \a velocity * dt. */
+double footprintMedianDistance(const std::vector<Point2>& points, const Pose2& robot,
+                               const Pose2& velocity, const Pose2& sensor, double dt,
                                const RobotFootprint& fp);
 
 struct RobotTargetFit {

@@ -1,16 +1,28 @@
 /** \file
- * \brief Internal to src/refine: the Gauss-Newton information (J^T J) of some residual blocks of
- * a Ceres problem about a few scalar parameters (the sensor's pose and its clock offset).
+ * \brief Internal to src/refine: evenly spread subsets, and the Gauss-Newton information
+ * (J^T J) of some residual blocks of a Ceres problem about a few scalar parameters (the sensor's
+ * pose and its clock offset).
  */
 #pragma once
 
 #include <ceres/ceres.h>
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <vector>
 
 namespace ispace_mapshare {
 namespace refine_detail {
+
+/** \brief Up to \a n indices of [0, size), evenly spread (n < 1 counts as 1). */
+inline std::vector<size_t> evenly(size_t size, int n) {
+  std::vector<size_t> out;
+  const double step =
+      std::max(1.0, static_cast<double>(size) / static_cast<double>(std::max(1, n)));
+  for (double f = 0; f < static_cast<double>(size); f += step)
+    out.push_back(static_cast<size_t>(f));
+  return out;
+}
 
 /** \brief J^T J over \a params (4 scalars at most, in order; unused rows stay 0) for \a blocks
  * (empty = every residual block); \a residuals receives the residuals. */
