@@ -172,7 +172,7 @@ def write_benchmarks_md(r):
           "## Scaling with particles (paper scenario, seed 1)", "", "| particles | real-time factor | wall s | scan p99 ms | ATE m |", "|---|---|---|---|---|"]
     for x in r["scaling_particles"]:
         L.append("| %d | %.1fx | %.1f | %.1f | %.3f |" % (x["particles"], x["realtime_factor"], x["wall_s"], x["scan_ms_p99"], x["ate_rmse_m"]))
-    for extra in ("refine.md", "noguess.md", "views.md", "slam.md", "reallogs.md", "soak.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
+    for extra in ("refine.md", "noguess.md", "views.md", "search.md", "slam.md", "reallogs.md", "soak.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
         path = os.path.join(HERE, "bench", extra)
         if os.path.exists(path):
             L += [""] + open(path).read().rstrip().split("\n")
@@ -543,9 +543,81 @@ def views(args):
     print("\n".join(L))
 
 
+def search(args):
+    """The global search's speed and answers as a user meets them: the views bags without the
+    robot's detections (every sensor has no guess, so every one is searched), the real profile at
+    its 0.10 m cells and with the map at 0.05 m (the issue's target: <= 1 s on 30 x 20 m)."""
+    from concurrent.futures import ThreadPoolExecutor
+    tmp = os.path.join(HERE, "bench", "tmp")
+    os.makedirs(tmp, exist_ok=True)
+    fine = os.path.join(tmp, "real_0.05.ini")
+    with open(os.path.join(HERE, "config", "real.ini")) as f:
+        text = f.read()
+    old = "[MappingApplication_occupancyGrid_00_creationOpts]\nresolution = 0.10"
+    if old not in text:
+        sys.exit("config/real.ini: no 0.10 m grid resolution to replace")
+    with open(fine, "w") as f:
+        f.write(text.replace(old, old[:-4] + "0.05"))
+
+    def one(job):
+        seed, res = job
+        sim = os.path.join(tmp, "views_%d" % seed)
+        out = os.path.join(tmp, "search_%d_%s" % (seed, res))
+        rep = replay(sim, out, "proposed", seed, profile="real",
+                     extra=["--no-robot-detection"] + (["--config", fine] if res == "0.05" else []))
+        truth = {x["id"]: x for x in rep["sensors"]}
+        rows = [{"id": x["id"], "search_s": x["search_s"], "seconds": x["seconds"], "evaluated": x["evaluated"],
+                 "map": x["map_m"], "state": x["state"], "xy": truth[x["id"]]["error"]["xy_m"],
+                 "yaw": truth[x["id"]]["error"]["yaw_deg"]} for x in rep["refinement"].get("relocated", [])]
+        print("search seed %d at %s m: %s" % (seed, res, " ".join("%.2fs/%.3fm/%s" % (r["search_s"], r["xy"], r["state"][:4])
+                                                                    for r in rows)), flush=True)
+        return {"seed": seed, "resolution": res, "sensors": rows, "ate": rep["slam"]["ate_rmse_m"]}
+
+    with ThreadPoolExecutor(max_workers=2) as ex:
+        list(ex.map(lambda seed: simulate(os.path.join(tmp, "views_%d" % seed), seed, ["--scenario", VIEWS]),
+                    range(1, args.seeds + 1)))
+        res = list(ex.map(one, [(s, r) for s in range(1, args.seeds + 1) for r in ("0.10", "0.05")]))
+    with open(os.path.join(HERE, "bench", "search.json"), "w") as f:
+        json.dump(res, f, indent=1)
+    search_md(res, args.seeds)
+
+
+def search_md(res, seeds):
+    """bench/search.md from the runs of search()."""
+    L = ["## Global search, no guess (`scripts/bench search`, %d seeds of config/scenarios/views.yaml, profile real, no detections)" % seeds, "",
+         "Every sensor of the views scenario is searched (no guess, `--no-robot-detection`), on the refined map of the whole",
+         "floor. Time of the search alone (branch and bound over every position and yaw, two modes) and with the fits of",
+         "its two modes against the refined path; two replays run at a time on the 2 cores.", "",
+         "| map | searches | search s, median / p90 / max | with the fits s, median / max | evaluations, median | converged within 0.05 m / farther / flagged | target |",
+         "|---|---|---|---|---|---|---|"]
+    for r_ in ("0.10", "0.05"):
+        ss = [x for r in res if r["resolution"] == r_ for x in r["sensors"]]
+        if not ss:
+            continue
+        t = sorted(x["search_s"] for x in ss)
+        conv = [x for x in ss if x["state"] == "converged"]
+        right = sum(1 for x in conv if x["xy"] <= 0.05 and x["yaw"] <= 0.5)
+        m = ss[0]["map"]
+        L.append("| %.0f x %.0f m at %.2f m | %d | %.2f / %.2f / %.2f | %.2f / %.2f | %.2g | %d / %d / %d | %s |" % (
+            med([x["map"][0] for x in ss]), med([x["map"][1] for x in ss]), m[2], len(ss), med(t), t[int(0.9 * (len(t) - 1))], t[-1],
+            med([x["seconds"] for x in ss]), max(x["seconds"] for x in ss), med([x["evaluated"] for x in ss]),
+            right, len(conv) - right, len(ss) - len(conv), "<= 1 s (30 x 20 m at 0.05 m)" if r_ == "0.05" else "-"))
+    wrong = {}
+    for r in res:
+        for x in r["sensors"]:
+            if x["state"] == "converged" and x["xy"] > 0.2:
+                wrong.setdefault(VIEW_NAMES.get(x["id"], str(x["id"])), []).append(x["xy"])
+    L += ["", "The floor is larger than the target's 30 x 20 m; the search's cost grows with the map's area.",
+          "Converged farther than 0.2 m (both resolutions; without the detections, see the views table for them): %s." % (
+              "; ".join("%s %d times (%.1f-%.1f m)" % (k, len(v), min(v), max(v)) for k, v in sorted(wrong.items())) or "none")]
+    with open(os.path.join(HERE, "bench", "search.md"), "w") as f:
+        f.write("\n".join(L) + "\n")
+    print("\n".join(L))
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("what", choices=["bench", "slam", "refine", "reallogs", "experiments", "views"])
+    ap.add_argument("what", choices=["bench", "slam", "refine", "reallogs", "experiments", "views", "search"])
     ap.add_argument("--logs", default=os.path.join(HERE, "bench", "logs"), help="folder of CARMEN logs (reallogs)")
     ap.add_argument("--max-range", type=float, default=None, help="real logs: override the profile's robot range cap")
     ap.add_argument("--no-guess", action="store_true", help="refine: remove every initial_pose (-> bench/noguess.md)")
@@ -556,6 +628,6 @@ if __name__ == "__main__":
     ap.add_argument("--particle-counts", type=int, nargs="+", default=[30, 100, 300])
     a = ap.parse_args()
     if a.seeds is None:
-        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 3, "experiments": 20, "views": 8}[a.what]
+        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 3, "experiments": 20, "views": 8, "search": 8}[a.what]
     {"bench": bench, "slam": slam, "refine": refine, "reallogs": reallogs, "experiments": experiments,
-     "views": views}[a.what](a)
+     "views": views, "search": search}[a.what](a)

@@ -122,7 +122,9 @@ std::string refinementJson(const ReplayReport& r) {
       << ", \"state\": " << quoted(x.state) << ", \"best_score\": " << num(x.best_score)
       << ", \"second_score\": " << num(x.second_score) << ", \"conflict_ratio\": " << num(x.conflict_ratio)
       << ", \"robot_in_view\": " << x.robot_in_view << ", \"robot_coverage\": " << num(x.robot_coverage)
-      << ", \"seconds\": " << num(x.seconds) << "}";
+      << ", \"seconds\": " << num(x.seconds) << ", \"search_s\": " << num(x.search_seconds)
+      << ", \"evaluated\": " << x.evaluated << ", \"map_m\": [" << num(x.map_width_m) << ", "
+      << num(x.map_height_m) << ", " << num(x.map_resolution) << "]}";
   }
   o << "]}";
   return o.str();
@@ -437,7 +439,7 @@ std::string refinementMarkdown(const ReplayReport& r) {
     o << "\n";
   }
   if (!f.relocated.empty()) {
-    o << "Global search (no guess):\n\n| sensor | why | best / second score | error before -> after (m) | state | s |\n"
+    o << "Global search (no guess):\n\n| sensor | why | best / second score | error before -> after (m) | state | search / with the fits (s) |\n"
          "|---|---|---|---|---|---|\n";
     for (const auto& x : f.relocated) {
       o << "| " << x.id << " | " << x.why << " | " << std::setprecision(3) << x.best_score << " / "
@@ -452,7 +454,7 @@ std::string refinementMarkdown(const ReplayReport& r) {
       if (x.robot_in_view)
         o << " (robot in view in " << x.robot_in_view << " scans, seen in "
           << static_cast<int>(100 * x.robot_coverage) << " %)";
-      o << " | " << std::setprecision(2) << x.seconds << " |\n";
+      o << " | " << std::setprecision(2) << x.search_seconds << " / " << x.seconds << " |\n";
     }
     o << "\n";
   }

@@ -233,7 +233,12 @@ std::vector<Relocation> relocateSensors(MapSharing& sharing, const SharingRefine
     r.before = cal.sensors[i].pose;
     std::vector<Point2> pts;
     for (const StaticCell& c : lm->staticCells()) pts.push_back(c.centroid);
+    const auto ts = std::chrono::steady_clock::now();
     r.search = globalSearch(map, pts, rp.search);
+    r.search_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
+    r.map_width_m = map.width * map.resolution;
+    r.map_height_m = map.height * map.resolution;
+    r.map_resolution = map.resolution;
     RefineSensor s;
     s.id = st.config.id;
     s.map = lm;

@@ -65,6 +65,9 @@ struct RefinementSummary {
     int id = 0;
     std::string why, state;
     double best_score = 0.0, second_score = 0.0, seconds = 0.0, conflict_ratio = 0.0;
+    double search_seconds = 0.0;  ///< the search alone (seconds: with the fits of its modes)
+    double map_width_m = 0.0, map_height_m = 0.0, map_resolution = 0.0;  ///< the map searched
+    size_t evaluated = 0;         ///< bound and score evaluations
     size_t robot_in_view = 0;    ///< scans with the robot in the kept pose's view (0: no check)
     double robot_coverage = 0.0;  ///< ... of which with a detection
     Pose2 before, after;

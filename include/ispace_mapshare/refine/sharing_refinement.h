@@ -79,7 +79,9 @@ struct Relocation {
    * robot in its line of sight, and the fraction with a detection (0 / 0: not checked). */
   size_t robot_in_view = 0;
   double robot_coverage = 0.0;
-  double seconds = 0.0;
+  double seconds = 0.0;         ///< the search and the fits of its modes
+  double search_seconds = 0.0;  ///< the search alone
+  double map_width_m = 0.0, map_height_m = 0.0, map_resolution = 0.0;  ///< what was searched
 };
 
 struct RelocationParams {

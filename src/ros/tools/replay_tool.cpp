@@ -438,6 +438,11 @@ void addRelocations(RefinementSummary& f, const std::vector<Relocation>& reloc) 
     x.robot_in_view = r.robot_in_view;
     x.robot_coverage = r.robot_coverage;
     x.seconds = r.seconds;
+    x.search_seconds = r.search_seconds;
+    x.map_width_m = r.map_width_m;
+    x.map_height_m = r.map_height_m;
+    x.map_resolution = r.map_resolution;
+    x.evaluated = r.search.evaluated;
     x.before = r.before;
     x.after = r.after;
     f.relocated.push_back(x);
