@@ -1,5 +1,6 @@
 #include "ispace_mapshare/refine/joint_refinement.h"
 
+#include "ispace_mapshare/refine/point_batch.h"
 #include "ispace_mapshare/refine/robot_target.h"
 #include "detail.h"
 
@@ -21,33 +22,6 @@ using Block = std::array<double, 3>;
 
 Block toBlock(const Pose2& p) { return {p.x, p.y, p.yaw}; }
 Pose2 toPose(const Block& b) { return {b[0], b[1], wrapAngle(b[2])}; }
-
-/** A point p of frame B, seen in frame A: point-to-line (n . (q - m)) or point-to-point. Used
- * for robot scan <-> robot scan (A = keyframe i, B = keyframe j) and for robot scan <-> sensor
- * map (A = the sensor, B = the keyframe). */
-struct PointResidual {
-  PointResidual(const Point2& p, const Point2& m, const Point2& n, double inv_sigma)
-      : p_(p), m_(m), n_(n), w_(inv_sigma) {}
-  template <typename T>
-  bool operator()(const T* a, const T* b, T* r) const {
-    using std::cos;
-    using std::sin;
-    const T cb = cos(b[2]), sb = sin(b[2]);
-    const T dx = cb * p_.x - sb * p_.y + b[0] - a[0];
-    const T dy = sb * p_.x + cb * p_.y + b[1] - a[1];
-    const T ca = cos(a[2]), sa = sin(a[2]);
-    const T qx = ca * dx + sa * dy - m_.x, qy = -sa * dx + ca * dy - m_.y;
-    if (n_.x == 0.0 && n_.y == 0.0) {
-      r[0] = qx * w_;
-      r[1] = qy * w_;
-    } else {
-      r[0] = (n_.x * qx + n_.y * qy) * w_;
-    }
-    return true;
-  }
-  Point2 p_, m_, n_;
-  double w_;
-};
 
 /** Odometry between keyframes i and j: the relative pose in i's frame against the measured one. */
 struct OdometryResidual {
@@ -251,17 +225,15 @@ class Refiner {
   /** One round: correspondences at \a gate, then a Ceres solve (or only the observability). */
   void solve(double gate, bool pairs, bool sensors, bool path_fixed, JointRefineResult& res,
              bool evaluate_only = false) {
-    ceres::Problem::Options po;
-    po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-    ceres::Problem problem(po);
+    ceres::Problem problem;
     // Cauchy at the gate's scale early (wide basin), at 2 sigma at the end.
-    ceres::CauchyLoss loss(std::max(2.0, gate / (2.0 * p_.point_sigma)));
+    const double scale = std::max(2.0, gate / (2.0 * p_.point_sigma));
     std::vector<std::vector<ceres::ResidualBlockId>> sensor_blocks(sensors_.size());
     if (pairs) {
       addOdometry(problem);
-      res.scan_pairs = addScanPairs(problem, loss, gate, res);
+      res.scan_pairs = addScanPairs(problem, scale, gate, res);
     }
-    if (sensors) addSensors(problem, loss, gate, sensor_blocks, res);
+    if (sensors) addSensors(problem, scale, gate, sensor_blocks, res);
     for (auto& b : x_)
       if (problem.HasParameterBlock(b.data()) && (path_fixed || &b == &x_[0]))
         problem.SetParameterBlockConstant(b.data());
@@ -295,12 +267,13 @@ class Refiner {
     }
   }
 
-  size_t addScanPairs(ceres::Problem& problem, ceres::LossFunction& loss, double gate,
-                      JointRefineResult& res) {
+  /** Robot scan <-> robot scan, point-to-line: one residual block per keyframe pair, robust
+   * per point (PointBatchCost, the Cauchy loss at \a scale). */
+  size_t addScanPairs(ceres::Problem& problem, double scale, double gate, JointRefineResult& res) {
     size_t used = 0;
     res.rejected_pairs = 0;
     res.loop_pairs = 0;
-    std::vector<std::array<Point2, 3>> corr;
+    std::vector<PointCorrespondence> corr;
     for (const Pair& pr : pairs_) {
       const Pose2 tij = toPose(x_[pr.i]).inverse().compose(toPose(x_[pr.j]));
       const ScanTarget& ti = targets_[pr.i];
@@ -310,23 +283,25 @@ class Refiner {
         const Point2 q = tij.transform(tj.points[s]);
         const int m = ti.nearest(q, gate);
         if (m >= 0 && sameSurface(rotate(tij.yaw, tj.normals[s]), ti.normals[m], p_))
-          corr.push_back({tj.points[s], ti.points[m], ti.normals[m]});
+          corr.push_back({tj.points[s], ti.points[m], ti.normals[m], 1.0 / p_.point_sigma});
       }
       if (pr.loop && corr.size() < p_.min_pair_overlap * static_cast<double>(tj.sources.size())) {
         ++res.rejected_pairs;
         continue;
       }
-      for (const auto& c : corr)
-        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PointResidual, 1, 3, 3>(
-                                     new PointResidual(c[0], c[1], c[2], 1.0 / p_.point_sigma)),
-                                 &loss, x_[pr.i].data(), x_[pr.j].data());
+      if (!corr.empty())
+        problem.AddResidualBlock(new PointBatchCost(corr, scale), nullptr, x_[pr.i].data(),
+                                 x_[pr.j].data());
       ++used;
       res.loop_pairs += pr.loop;
     }
     return used;
   }
 
-  void addSensors(ceres::Problem& problem, ceres::LossFunction& loss, double gate,
+  /** Robot scan <-> each sensor's static local map: one residual block per sensor and keyframe
+   * (PointBatchCost); the detections of the robot (addDetections), one block per detection.
+   * Every correspondence robust on its own: the Cauchy loss at \a scale. */
+  void addSensors(ceres::Problem& problem, double scale, double gate,
                   std::vector<std::vector<ceres::ResidualBlockId>>& blocks,
                   JointRefineResult& res) {
     for (size_t si = 0; si < sensors_.size(); ++si) {
@@ -335,17 +310,17 @@ class Refiner {
       if (!sen.map) continue;
       const Pose2 sp = toPose(s_[si]);
       const Pose2 sinv = sp.inverse();
-      struct C {
-        size_t k;
-        Point2 p, m, n;
-      };
-      std::vector<C> corr;
-      std::vector<char> seen(kfs_.size(), 0);
-      size_t conflicts = 0;
+      // A centroid is where the sensor's hits fell in its cell, not where the robot's point
+      // fell: point-to-point residuals carry the cell's own spread.
+      const double sigma = p_.sensor_point_sigma > 0 ? p_.sensor_point_sigma : p_.point_sigma;
+      const double pp_sigma = std::max(sigma, 0.5 * sen.map->resolution());
+      std::vector<std::pair<size_t, std::vector<PointCorrespondence>>> per_keyframe;
+      size_t corr = 0, conflicts = 0;
       for (size_t k = 0; k < kfs_.size(); ++k) {
         const Pose2 xk = toPose(x_[k]);
         if (std::hypot(xk.x - sp.x, xk.y - sp.y) > sen.range) continue;
         const Pose2 t = sinv.compose(xk);
+        std::vector<PointCorrespondence> batch;
         for (size_t s : targets_[k].sensor_sources) {
           const Point2& p = kfs_[k].scan[s];
           const Point2 q = t.transform(p);
@@ -359,41 +334,33 @@ class Refiner {
           }
           if (!usable_[si][sen.map->staticSlot(c->index)]) continue;
           if (!sameSurface(rotate(t.yaw, targets_[k].normals[s]), c->normal, p_)) continue;
-          corr.push_back({k, p, c->centroid, c->normal});
-          seen[k] = 1;
+          const bool line = c->normal.x != 0.0 || c->normal.y != 0.0;
+          batch.push_back({p, c->centroid, c->normal, 1.0 / (line ? sigma : pp_sigma)});
         }
+        corr += batch.size();
+        if (!batch.empty()) per_keyframe.emplace_back(k, std::move(batch));
       }
-      out.keyframes = static_cast<size_t>(std::count(seen.begin(), seen.end(), 1));
-      out.residuals = corr.size();
+      out.keyframes = per_keyframe.size();
+      out.residuals = corr;
       out.conflicts = conflicts;
       out.consistent = out.conflictRatio() <= p_.max_conflict_ratio;
-      const size_t det_points = addDetections(problem, loss, gate, si, blocks[si], out);
-      if (static_cast<int>(corr.size() + det_points) < p_.min_sensor_points) {
+      const size_t det_points = addDetections(problem, scale, gate, si, blocks[si], out);
+      if (static_cast<int>(corr + det_points) < p_.min_sensor_points) {
         for (ceres::ResidualBlockId b : blocks[si]) problem.RemoveResidualBlock(b);
         blocks[si].clear();
         out.detections = 0;
         continue;
       }
-      // A centroid is where the sensor's hits fell in its cell, not where the robot's point
-      // fell: point-to-point residuals carry the cell's own spread.
-      const double sigma = p_.sensor_point_sigma > 0 ? p_.sensor_point_sigma : p_.point_sigma;
-      const double pp_sigma = std::max(sigma, 0.5 * sen.map->resolution());
-      for (const C& c : corr) {
-        const bool line = c.n.x != 0.0 || c.n.y != 0.0;
-        ceres::CostFunction* f = line ? static_cast<ceres::CostFunction*>(
-                                            new ceres::AutoDiffCostFunction<PointResidual, 1, 3, 3>(
-                                                new PointResidual(c.p, c.m, c.n, 1.0 / sigma)))
-                                      : new ceres::AutoDiffCostFunction<PointResidual, 2, 3, 3>(
-                                            new PointResidual(c.p, c.m, c.n, 1.0 / pp_sigma));
-        blocks[si].push_back(problem.AddResidualBlock(f, &loss, s_[si].data(), x_[c.k].data()));
-      }
+      for (auto& [k, batch] : per_keyframe)
+        blocks[si].push_back(problem.AddResidualBlock(new PointBatchCost(std::move(batch), scale),
+                                                      nullptr, s_[si].data(), x_[k].data()));
     }
   }
 
   /** The returns of sensor \a si's robot detections that lie within the gate of the robot's
    * outline (a detection whose median return is farther is left out): their distance to the
    * outline, on the sensor's pose and its clock offset. Returns how many were added. */
-  size_t addDetections(ceres::Problem& problem, ceres::LossFunction& loss, double gate, size_t si,
+  size_t addDetections(ceres::Problem& problem, double scale, double gate, size_t si,
                        std::vector<ceres::ResidualBlockId>& blocks, RefinedSensor& out) {
     const RefineSensor& sen = sensors_[si];
     out.detections = 0;
@@ -408,11 +375,13 @@ class Refiner {
       if (footprintMedianDistance(d.points, robot, d.velocity, sp, ddt_[si], p_.footprint) > g)
         continue;
       use = evenly(d.points.size(), p_.detection_points);
+      std::vector<std::unique_ptr<ceres::CostFunction>> parts;
       for (size_t q : use)
-        blocks.push_back(problem.AddResidualBlock(
-            new ceres::AutoDiffCostFunction<FootprintResidual, 1, 3, 1>(new FootprintResidual(
-                d.points[q], robot, d.velocity, &p_.footprint, 1.0 / p_.detection_sigma)),
-            &loss, s_[si].data(), &ddt_[si]));
+        parts.emplace_back(new ceres::AutoDiffCostFunction<FootprintResidual, 1, 3, 1>(
+            new FootprintResidual(d.points[q], robot, d.velocity, &p_.footprint,
+                                  1.0 / p_.detection_sigma)));
+      blocks.push_back(problem.AddResidualBlock(new RobustBatchCost(std::move(parts), scale),
+                                                nullptr, s_[si].data(), &ddt_[si]));
       added += use.size();
       ++out.detections;
     }

@@ -1,0 +1,70 @@
+/** \file
+ * \brief The joint refinement's point correspondences between two poses as one Ceres residual
+ * block, each correspondence robust on its own, with analytic Jacobians.
+ *
+ * One block per keyframe pair (or per sensor and keyframe) instead of one per point: Ceres'
+ * cost per residual block (bookkeeping, the robust loss' corrector, evaluation checks, the
+ * problem's construction and destruction) was most of the refinement's time with one block per
+ * point (measured on the paper scenario: 25-45 k blocks per solve). Ceres applies a loss
+ * function to a whole block, so the Cauchy loss is applied here to each correspondence:
+ * its residual r (1 or 2 values, squared norm s) is returned as sqrt(rho(s) / s) r, which makes
+ * the block's cost the sum of rho(s) over its correspondences, the same cost (and gradient) as
+ * one block per point with the loss; only the Gauss-Newton approximation of the Hessian differs.
+ * RobustBatchCost does the same for any small cost functions on the same parameter blocks (the
+ * returns of one detection of the robot).
+ */
+#pragma once
+
+#include <ceres/cost_function.h>
+
+#include <memory>
+#include <vector>
+
+#include "ispace_mapshare/core/geometry.h"
+
+namespace ispace_mapshare {
+
+/** A point \a p of frame B seen from frame A against \a m of A: along the normal \a n
+ * (point-to-line, one residual) or, with n = (0, 0), both coordinates (point-to-point). */
+struct PointCorrespondence {
+  Point2 p, m, n;
+  double inv_sigma = 1.0;
+  bool line() const { return n.x != 0.0 || n.y != 0.0; }
+};
+
+/** \brief Parameters: pose A (x, y, yaw), pose B (x, y, yaw), both in one common frame. */
+class PointBatchCost final : public ceres::CostFunction {
+ public:
+  /** \param cauchy_scale the Cauchy loss' scale on the whitened residual (<= 0: plain least
+   * squares). */
+  PointBatchCost(std::vector<PointCorrespondence> corr, double cauchy_scale);
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override;
+  size_t size() const { return corr_.size(); }
+
+ private:
+  std::vector<PointCorrespondence> corr_;
+  double a2_;  ///< the loss scale squared; 0: no loss
+};
+
+/** \brief Cost functions with the same parameter blocks (at most 4 blocks of at most 6, and at
+ * most 4 residuals each: else std::invalid_argument) as one block, the Cauchy loss applied to
+ * each one's residuals. Owns them. */
+class RobustBatchCost final : public ceres::CostFunction {
+ public:
+  static constexpr int kMaxBlocks = 4, kMaxBlockSize = 6, kMaxResiduals = 4;
+  RobustBatchCost(std::vector<std::unique_ptr<ceres::CostFunction>> parts, double cauchy_scale);
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override;
+
+ private:
+  std::vector<std::unique_ptr<ceres::CostFunction>> parts_;
+  double a2_;
+};
+
+/** \brief The per-correspondence Cauchy loss of PointBatchCost, in place: residuals \a r (\a d
+ * values, whitened) become sqrt(rho(s) / s) r and each Jacobian block \a jac[b] (d x cols[b],
+ * row-major; null: skipped) its derivative. \a a2: the loss scale squared (0: unchanged). */
+void robustify(double a2, int d, double* r, double* const* jac, const int* cols, int blocks);
+
+}  // namespace ispace_mapshare
