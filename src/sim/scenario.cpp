@@ -490,18 +490,168 @@ void writeScenarioSidecars(const ScenarioConfig& cfg, const std::string& dir) {
     o << "  - {id: " << s.config.id << ", pose: {x: " << s.actual.x << ", y: " << s.actual.y
       << ", yaw_deg: " << rad2deg(s.actual.yaw) << "}"
       << (s.clock_offset != 0.0 ? ", clock_offset: " + std::to_string(s.clock_offset) : "")
-      << "}\n";
+      << (s.view.empty() ? "" : ", view: " + s.view) << "}\n";
   writeFileAtomic(dir + "/ground_truth.yaml", o.str());
 }
 
 namespace {
 
-// Sensors along the corridors, against a wall, looking across.
-void placeRandomSensors(const RandomBuildingParams& p, int nx, int ny, std::mt19937_64& rng,
-                        ScenarioConfig& c) {
+/** What the hard views change in a random building: rooms carved into blocks, blocks left out
+ * (halls), places where no niche or clutter may be (the plain corridors' ranges), the sensors
+ * beside the robot's path (people keep away from them). */
+struct BuildingLayout {
+  struct Room {
+    int i, j, side;
+    double pos;  ///< where the door starts along the side (m)
+  };
+  std::vector<Room> rooms;
+  std::vector<std::pair<int, int>> halls;
+  std::vector<std::pair<Point2, double>> quiet;
+  std::vector<Point2> low;
+  bool hall(int i, int j) const {
+    return std::find(halls.begin(), halls.end(), std::make_pair(i, j)) != halls.end();
+  }
+  bool room(int i, int j) const {
+    return std::any_of(rooms.begin(), rooms.end(),
+                       [&](const Room& r) { return r.i == i && r.j == j; });
+  }
+  /** Whether segment a-b keeps clear of every quiet place. */
+  bool clear(const Point2& a, const Point2& b) const {
+    for (const auto& [q, r] : quiet) {
+      const double dx = b.x - a.x, dy = b.y - a.y, l2 = dx * dx + dy * dy;
+      const double t = l2 > 0 ? std::clamp(((q.x - a.x) * dx + (q.y - a.y) * dy) / l2, 0.0, 1.0) : 0.0;
+      if (std::hypot(a.x + t * dx - q.x, a.y + t * dy - q.y) < r) return false;
+    }
+    return true;
+  }
+};
+
+/** Side k (0 bottom, 1 right, 2 top, 3 left, counter-clockwise) of block (i, j): its start,
+ * direction, length and inward normal; the corridor runs along it outside. */
+struct BlockSide {
+  Point2 a, u, n;
+  double len;
+  Point2 at(double t, double depth = 0.0) const {
+    return {a.x + u.x * t + n.x * depth, a.y + u.y * t + n.y * depth};
+  }
+};
+
+BlockSide blockSide(const RandomBuildingParams& p, int i, int j, int k) {
+  const double L = p.cell, hw = 0.5 * p.corridor_width;
+  const double x0 = i * L + hw, x1 = (i + 1) * L - hw, y0 = j * L + hw, y1 = (j + 1) * L - hw;
+  const Point2 corner[4] = {{x0, y0}, {x1, y0}, {x1, y1}, {x0, y1}};
+  const Point2 inward[4] = {{0, 1}, {-1, 0}, {0, -1}, {1, 0}};
+  const Point2 a = corner[k], b = corner[(k + 1) % 4];
+  const double len = std::sqrt(dist2(a, b));
+  return {a, {(b.x - a.x) / len, (b.y - a.y) / len}, inward[k], len};
+}
+
+/** The block across the corridor from side k of block (i, j), or (-1, -1) (the outer wall). */
+std::pair<int, int> blockAcross(int nx, int ny, int i, int j, int k) {
+  const int di = k == 1 ? 1 : k == 3 ? -1 : 0, dj = k == 2 ? 1 : k == 0 ? -1 : 0;
+  const int ai = i + di, aj = j + dj;
+  return ai >= 0 && aj >= 0 && ai < nx && aj < ny ? std::make_pair(ai, aj) : std::make_pair(-1, -1);
+}
+
+constexpr double kRoomDepth = 2.6, kRoomWall = 0.1, kRoomSide = 1.2, kDoor = 0.9;
+
+/** A hard view for sensor \a f (RandomBuildingParams::hard_views): its pose, laser and the
+ * layout's rooms, halls and quiet places. False when the building has no room left for it
+ * (the sensor then keeps the ordinary view it was given). */
+bool placeHardView(const RandomBuildingParams& p, int nx, int ny, const std::string& view,
+                   std::mt19937_64& rng, BuildingLayout& lay, FixedSensorConfig& f) {
   std::uniform_real_distribution<double> u(0.0, 1.0);
   const double L = p.cell, hw = 0.5 * p.corridor_width;
-  for (int s = 0; s < p.sensors; ++s) {
+  const double jitter = deg2rad(30.0) * (u(rng) - 0.5);
+  for (int attempt = 0; attempt < 50; ++attempt) {
+    const int i = static_cast<int>(u(rng) * nx), j = static_cast<int>(u(rng) * ny);
+    const int k = static_cast<int>(u(rng) * 4) % 4;
+    const BlockSide s = blockSide(p, i, j, k);
+    const double out_yaw = std::atan2(-s.n.y, -s.n.x);  // facing the corridor
+    if (view == "plain_corridor") {
+      const auto across = blockAcross(nx, ny, i, j, k);
+      if (lay.hall(i, j) || (across.first >= 0 && lay.hall(across.first, across.second)))
+        continue;
+      const Point2 q = s.at(0.5 * s.len, -0.3);
+      f.laser.spec.range_max = 2.6;
+      const double r = f.laser.spec.range_max + 0.6;
+      // A door already there (a room) would be a feature in view.
+      bool door_near = false;
+      for (const auto& rm : lay.rooms) {
+        const BlockSide rs = blockSide(p, rm.i, rm.j, rm.side);
+        const Point2 d0 = rs.at(rm.pos), d1 = rs.at(rm.pos + kDoor);
+        BuildingLayout one;
+        one.quiet.push_back({q, r});
+        door_near = door_near || !one.clear(d0, d1);
+      }
+      if (door_near) continue;
+      f.actual = {q.x, q.y, wrapAngle(out_yaw + jitter)};
+      lay.quiet.push_back({q, r});
+      return true;
+    }
+    if (view == "room") {
+      if (lay.hall(i, j) || lay.room(i, j)) continue;
+      const double lo = kRoomSide + 0.3, hi = s.len - kDoor - kRoomSide - 0.3;
+      const double pos = lo + u(rng) * (hi - lo);
+      if (!lay.clear(s.at(pos - kRoomSide), s.at(pos + kDoor + kRoomSide))) continue;
+      lay.rooms.push_back({i, j, k, pos});
+      const Point2 q = s.at(pos + 0.5 * kDoor, kRoomDepth - 0.35);
+      f.actual = {q.x, q.y, wrapAngle(out_yaw + 0.5 * jitter)};
+      return true;
+    }
+    if (view == "sparse") {
+      if (lay.hall(i, j) || lay.room(i, j)) continue;
+      // Too near a plain corridor: its wall would go.
+      bool quiet_near = false;
+      for (const auto& [q, r] : lay.quiet)
+        quiet_near = quiet_near || (q.x > i * L - hw - r && q.x < (i + 1) * L + hw + r &&
+                                    q.y > j * L - hw - r && q.y < (j + 1) * L + hw + r);
+      if (quiet_near) continue;
+      lay.halls.push_back({i, j});
+      // In the hall, 2.5 m from the corridor's centre line; nothing but a pillar and a short
+      // wall within its range (the walls across the corridor are 3.6 m away).
+      const Point2 q = s.at(0.5 * s.len, 0.5 * s.len - 1.5);
+      f.laser.spec.range_max = 3.0;
+      f.actual = {q.x, q.y, wrapAngle(out_yaw + jitter)};
+      return true;
+    }
+    if (view == "low_mount") {
+      // Beside the robot's path (the corridor's centre line), mid-way along a block.
+      const Point2 q = s.at(0.5 * s.len + (u(rng) - 0.5) * 2.0, -(hw - 0.45));
+      f.actual = {q.x, q.y, wrapAngle(std::atan2(s.n.y, s.n.x) + jitter)};  // facing the block
+      lay.low.push_back(q);
+      return true;
+    }
+  }
+  return false;
+}
+
+/** The pillar and short wall of each sparse view's hall. */
+void addHallFeatures(ScenarioConfig& c) {
+  for (const auto& f : c.sensors) {
+    if (f.view != "sparse") continue;
+    const double cy = std::cos(f.actual.yaw), sy = std::sin(f.actual.yaw);
+    const Point2 side{-sy, cy};  // left of the sensor's heading
+    c.world.addCircle({f.actual.x + 1.2 * side.x, f.actual.y + 1.2 * side.y}, 0.2);
+    c.world.addSegment({f.actual.x - 1.8 * side.x + 0.7 * cy, f.actual.y - 1.8 * side.y + 0.7 * sy},
+                         {f.actual.x - 0.8 * side.x + 0.7 * cy, f.actual.y - 0.8 * side.y + 0.7 * sy});
+  }
+}
+
+// Sensors along the corridors, against a wall, looking across; with hard views, some of them
+// in the places placeHardView finds.
+void placeRandomSensors(const RandomBuildingParams& p, int nx, int ny, std::mt19937_64& rng,
+                        ScenarioConfig& c, BuildingLayout& lay) {
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const double L = p.cell, hw = 0.5 * p.corridor_width;
+  // The sparse views first: a hall must not take a wall that another view relies on.
+  std::vector<int> order;
+  for (int s = 0; s < p.sensors; ++s)
+    if (p.hard_views && std::string(kHardViews[s % 6]) == "sparse") order.push_back(s);
+  for (int s = 0; s < p.sensors; ++s)
+    if (!p.hard_views || std::string(kHardViews[s % 6]) != "sparse") order.push_back(s);
+  c.sensors.resize(static_cast<size_t>(p.sensors));
+  for (int s : order) {
     FixedSensorConfig f;
     f.laser = defaultFixedLaser();
     f.laser.rate = p.sensor_rate;
@@ -516,6 +666,15 @@ void placeRandomSensors(const RandomBuildingParams& p, int nx, int ny, std::mt19
       f.actual = {i * L + off, j * L + along, off > 0 ? kPi : 0.0};
     }
     f.actual.yaw = wrapAngle(f.actual.yaw + deg2rad(40.0) * (u(rng) - 0.5));
+    if (p.hard_views) {
+      const std::string view = kHardViews[s % 6];
+      if (view == "clock_80ms") {
+        f.clock_offset = 0.08;
+        f.view = view;
+      } else if (!view.empty() && placeHardView(p, nx, ny, view, rng, lay, f)) {
+        f.view = view;
+      }
+    }
     SensorConfig& sc = f.config;
     sc.id = s;
     sc.frame = "sensor_" + std::to_string(s);
@@ -527,12 +686,12 @@ void placeRandomSensors(const RandomBuildingParams& p, int nx, int ny, std::mt19
     sc.sigma_xy = std::max(0.3, p.guess_error_xy);
     sc.sigma_yaw = deg2rad(std::max(5.0, p.guess_error_yaw_deg));
     sc.monitoring_range = 5.0;
-    c.sensors.push_back(f);
+    c.sensors[static_cast<size_t>(s)] = f;
   }
 }
 
 void addRandomBlocks(const RandomBuildingParams& p, int nx, int ny, std::mt19937_64& rng,
-                     ScenarioConfig& c) {
+                     const BuildingLayout& lay, ScenarioConfig& c) {
   std::uniform_real_distribution<double> u(0.0, 1.0);
   const double L = p.cell, hw = 0.5 * p.corridor_width;
   // Corridor centre lines at x = i * L (i = 0..nx), y = j * L (j = 0..ny).
@@ -541,24 +700,32 @@ void addRandomBlocks(const RandomBuildingParams& p, int nx, int ny, std::mt19937
       {{-hw, -hw}, {nx * L + hw, -hw}, {nx * L + hw, ny * L + hw}, {-hw, ny * L + hw}}, true);
   for (int i = 0; i < nx; ++i)
     for (int j = 0; j < ny; ++j) {
+      if (lay.hall(i, j)) continue;  // a hall: no block, no clutter
       const double x0 = i * L + hw, x1 = (i + 1) * L - hw, y0 = j * L + hw, y1 = (j + 1) * L - hw;
-      // A block outline with one door niche per side (0.9 m wide, 0.3 m deep) at random places.
+      // A block outline with one door niche per side (0.9 m wide, 0.3 m deep) at random places
+      // (none where a plain corridor must stay plain), or the door of a room.
       std::vector<Point2> poly;
-      auto side = [&](Point2 a, Point2 b, Point2 inward) {
-        const double len = std::sqrt(dist2(a, b));
-        const double pos = 1.0 + u(rng) * (len - 2.9);
-        const double ux = (b.x - a.x) / len, uy = (b.y - a.y) / len;
-        poly.push_back(a);
-        poly.push_back({a.x + ux * pos, a.y + uy * pos});
-        poly.push_back({a.x + ux * pos + inward.x * 0.3, a.y + uy * pos + inward.y * 0.3});
-        poly.push_back(
-            {a.x + ux * (pos + 0.9) + inward.x * 0.3, a.y + uy * (pos + 0.9) + inward.y * 0.3});
-        poly.push_back({a.x + ux * (pos + 0.9), a.y + uy * (pos + 0.9)});
-      };
-      side({x0, y0}, {x1, y0}, {0, 1});
-      side({x1, y0}, {x1, y1}, {-1, 0});
-      side({x1, y1}, {x0, y1}, {0, -1});
-      side({x0, y1}, {x0, y0}, {1, 0});
+      for (int k = 0; k < 4; ++k) {
+        const BlockSide s = blockSide(p, i, j, k);
+        poly.push_back(s.a);
+        const auto room = std::find_if(lay.rooms.begin(), lay.rooms.end(), [&](const auto& r) {
+          return r.i == i && r.j == j && r.side == k;
+        });
+        if (room != lay.rooms.end()) {
+          const double a = room->pos, b = a + kDoor, w = kRoomWall, d = kRoomDepth;
+          for (const Point2& q : {s.at(a), s.at(a, w), s.at(a - kRoomSide, w), s.at(a - kRoomSide, d),
+                                  s.at(b + kRoomSide, d), s.at(b + kRoomSide, w), s.at(b, w), s.at(b)})
+            poly.push_back(q);
+          continue;
+        }
+        for (int attempt = 0; attempt < 20; ++attempt) {
+          const double pos = 1.0 + u(rng) * (s.len - 2.9);
+          if (!lay.clear(s.at(pos), s.at(pos + kDoor))) continue;
+          for (const Point2& q : {s.at(pos), s.at(pos, 0.3), s.at(pos + kDoor, 0.3), s.at(pos + kDoor)})
+            poly.push_back(q);
+          break;
+        }
+      }
       c.world.addPolyline(poly, true);
       // Clutter against the block walls: cabinets and pillars, leaving the corridor passable.
       for (int k = 0; k < p.clutter_per_block; ++k) {
@@ -576,7 +743,7 @@ void addRandomBlocks(const RandomBuildingParams& p, int nx, int ny, std::mt19937
         bool near_sensor = false;
         for (const auto& f : c.sensors)
           near_sensor = near_sensor || std::hypot(f.actual.x - q.x, f.actual.y - q.y) < 1.5;
-        if (near_sensor) continue;  // keep every sensor's view open
+        if (near_sensor || !lay.clear(q, q)) continue;  // keep every sensor's view open
         if (u(rng) < 0.5)
           c.world.addCircle(q, 0.15 + 0.1 * u(rng));
         else
@@ -627,7 +794,26 @@ void addRandomPeople(const RandomBuildingParams& p, int nx, int ny, std::mt19937
   }
 }
 
+/** A person walking within 0.5 m of a low-mounted sensor would walk through it: moved to the
+ * corridor's other side. */
+void keepPeopleOffLowMounts(const RandomBuildingParams& p, const BuildingLayout& lay,
+                            ScenarioConfig& c) {
+  for (auto& pc : c.people)
+    for (const Point2& q : lay.low) {
+      const bool horizontal = pc.waypoints.front().y == pc.waypoints.back().y;
+      double& v = horizontal ? pc.waypoints[0].y : pc.waypoints[0].x;
+      const double sv = horizontal ? q.y : q.x;
+      if (std::abs(v - sv) >= 0.5) continue;
+      const double centre = std::round(v / p.cell) * p.cell;
+      v = centre - (sv > centre ? 0.4 : -0.4);
+      (horizontal ? pc.waypoints[1].y : pc.waypoints[1].x) = v;
+    }
+}
+
 }  // namespace
+
+const char* const kHardViews[6] = {"", "plain_corridor", "room", "sparse", "low_mount",
+                                   "clock_80ms"};
 
 ScenarioConfig generateRandomBuilding(const RandomBuildingParams& p, uint64_t seed) {
   if (p.sensors < 1 || p.cell <= p.corridor_width + 1.0)
@@ -643,12 +829,15 @@ ScenarioConfig generateRandomBuilding(const RandomBuildingParams& p, uint64_t se
     nx = std::max(1, static_cast<int>(std::ceil(std::sqrt(static_cast<double>(blocks)))));
     ny = std::max(1, (blocks + nx - 1) / nx);
   }
-  placeRandomSensors(p, nx, ny, rng, c);
-  addRandomBlocks(p, nx, ny, rng, c);
+  BuildingLayout lay;
+  placeRandomSensors(p, nx, ny, rng, c, lay);
+  addRandomBlocks(p, nx, ny, rng, lay, c);
+  addHallFeatures(c);
   serpentineTour(p, nx, ny, c);
   c.robot.laser = defaultRobotLaser();
   c.robot.laser.rate = p.robot_laser_rate;
   addRandomPeople(p, nx, ny, rng, c);
+  keepPeopleOffLowMounts(p, lay, c);
   return c;
 }
 

@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <set>
 
 #include "ispace_mapshare/sim/scenario.h"
 
@@ -234,6 +235,75 @@ TEST(Scenario, RandomBuildingScalesAndPassesEverySensor) {
       // The sensor stands in free space: it sees something within range.
       const double r = c.world.raycast({s.actual.x, s.actual.y}, s.actual.yaw, 30.0);
       EXPECT_GT(r, 0.2);
+    }
+  }
+}
+
+/** The returns of a noiseless scan from sensor \a s, in the world frame. */
+std::vector<Point2> worldHits(const ScenarioConfig& c, const FixedSensorConfig& s) {
+  LaserSpec spec = s.laser.spec;
+  spec.noise_sigma = 0.0;
+  const LaserScan2D scan = simulateScan(c.world, s.actual, spec, nullptr);
+  std::vector<Point2> out;
+  for (size_t b = 0; b < scan.ranges.size(); ++b) {
+    if (!std::isfinite(scan.ranges[b])) continue;
+    const double a = scan.angle_min + b * scan.angle_increment;
+    out.push_back(s.actual.transform({scan.ranges[b] * std::cos(a), scan.ranges[b] * std::sin(a)}));
+  }
+  return out;
+}
+
+TEST(Scenario, RandomBuildingHardViews) {
+  RandomBuildingParams p;
+  p.sensors = 6;
+  p.hard_views = true;
+  for (uint64_t seed = 1; seed <= 5; ++seed) {
+    SCOPED_TRACE(seed);
+    const ScenarioConfig c = generateRandomBuilding(p, seed);
+    ASSERT_EQ(c.sensors.size(), 6u);
+    const RobotTrajectory t(c.robot, c.lead_in);
+    for (const auto& s : c.sensors) {
+      EXPECT_EQ(s.view, kHardViews[s.config.id % 6]) << "sensor " << s.config.id;
+      const std::vector<Point2> hits = worldHits(c, s);
+      const double beams = s.laser.spec.beams;
+      double dmin = 1e9;
+      for (double tt = 0; tt < t.duration(); tt += 0.25) {
+        const Pose2 q = t.at(tt);
+        dmin = std::min(dmin, std::hypot(q.x - s.actual.x, q.y - s.actual.y));
+      }
+      if (s.view == "plain_corridor") {
+        // Two parallel walls and nothing else: every return on one of two lines (the lattice's
+        // walls are axis-aligned).
+        std::set<long> xs, ys;
+        for (const Point2& q : hits) {
+          xs.insert(std::lround(q.x * 100));
+          ys.insert(std::lround(q.y * 100));
+        }
+        EXPECT_LE(std::min(xs.size(), ys.size()), 2u) << "sensor " << s.config.id;
+        EXPECT_GT(hits.size(), 0.5 * beams);
+      } else if (s.view == "sparse") {
+        EXPECT_LT(hits.size(), 0.3 * beams);  // a pillar and a short wall
+        EXPECT_GT(hits.size(), 10u);
+        EXPECT_LT(dmin, s.laser.spec.range_max);  // the robot passes within its range
+      } else if (s.view == "room") {
+        // Its own room all round, the corridor through the door only.
+        size_t far = 0;
+        for (const Point2& q : hits) far += std::hypot(q.x - s.actual.x, q.y - s.actual.y) > 2.6;
+        EXPECT_GT(far, 5u);
+        EXPECT_LT(far, 0.15 * beams);
+        EXPECT_GT(dmin, 3.0);
+        EXPECT_LT(dmin, 4.0);
+      } else if (s.view == "low_mount") {
+        EXPECT_NEAR(dmin, 0.45, 0.05);
+        for (const auto& pc : c.people) {  // nobody walks through it
+          const bool horizontal = pc.waypoints[0].y == pc.waypoints[1].y;
+          const double d = horizontal ? std::abs(pc.waypoints[0].y - s.actual.y)
+                                      : std::abs(pc.waypoints[0].x - s.actual.x);
+          EXPECT_GE(d, 0.35);
+        }
+      } else if (s.view == "clock_80ms") {
+        EXPECT_DOUBLE_EQ(s.clock_offset, 0.08);
+      }
     }
   }
 }

@@ -50,6 +50,9 @@ struct FixedSensorConfig {
   LaserConfig laser;
   /** The sensor's clock is this far ahead (s): a scan taken at time t is stamped t + offset. */
   double clock_offset = 0.0;
+  /** What kind of view the generator gave it (RandomBuildingParams::hard_views; "" = an
+   * ordinary one); written to ground_truth.yaml for the benchmarks. */
+  std::string view;
 };
 
 struct PersonConfig {
@@ -135,7 +138,17 @@ struct RandomBuildingParams {
   double guess_error_yaw_deg = 10;  ///< ... and this (deg), uniformly
   double robot_laser_rate = 20.0;
   double sensor_rate = 10.0;
+  /** The no-guess issue's hard views, given to the sensors in turn (sensor k gets
+   * kHardViews[k % 6]): an ordinary view; a plain corridor (mid-way along a block, no door niche
+   * or clutter in range, its range_max 2.6 m so that no crossing is in view); a room inside a
+   * block seen through its 0.9 m door; a sparse view (in a hall where a block would be: a
+   * pillar and a short wall in its 3.0 m range); a low mount (0.45 m beside the robot's path:
+   * the robot's body fills much of its view when it passes); a clock 80 ms ahead. */
+  bool hard_views = false;
 };
+
+/** The view names of RandomBuildingParams::hard_views, in the order they are given. */
+extern const char* const kHardViews[6];
 
 /** \brief A random office floor: a lattice of corridors around blocks with niches, pillars and
  * cabinets, fixed sensors along the corridors, and a robot tour that passes every sensor. */

@@ -42,6 +42,11 @@ const char* kUsage =
     "the\n"
     "                       actual poses (random buildings: default 1.0,10; scenarios: as "
     "written)\n"
+    "  --no-guess           no initial_pose for any sensor (the robot and the global search\n"
+    "                       find them)\n"
+    "  --hard-views         random building: the sensors get, in turn, an ordinary view, a plain\n"
+    "                       corridor, a room seen through its door, a sparse hall, a low mount\n"
+    "                       beside the path and a clock 80 ms ahead (ground_truth.yaml: view)\n"
     "Writes DIR/scenario.bag, DIR/sensors.yaml, DIR/ground_truth.yaml, DIR/ground_truth.tum.\n";
 
 struct SimulateOptions {
@@ -49,7 +54,8 @@ struct SimulateOptions {
   int random_sensors = 0, people = 4;
   uint64_t seed = 1;
   double robot_rate = 0, sensor_rate = 0, guess_xy = 1.0, guess_yaw = 10.0, dropout = -1.0;
-  bool redraw_guesses = false, perfect = false, no_people = false;
+  bool redraw_guesses = false, perfect = false, no_people = false, no_guess = false;
+  bool hard_views = false;
 };
 
 /** Returns false after printing why (or the usage for --help, with \a exit_code 0). */
@@ -75,6 +81,10 @@ bool parseSimulateArgs(int argc, char** argv, SimulateOptions& o, int& exit_code
       o.perfect = true;
     } else if (a == "--no-people") {
       o.no_people = true;
+    } else if (a == "--no-guess") {
+      o.no_guess = true;
+    } else if (a == "--hard-views") {
+      o.hard_views = true;
     } else if (a == "--guess-error") {
       std::tie(o.guess_xy, o.guess_yaw) =
           args::parsePair(a, r.value(), "M,DEG", 1e-6, 100.0, 1e-6, 180.0);
@@ -86,6 +96,10 @@ bool parseSimulateArgs(int argc, char** argv, SimulateOptions& o, int& exit_code
   const auto check = [&o] {
     if (o.out_dir.empty() || (o.scenario_file.empty() == (o.random_sensors <= 0)))
       throw args::ArgError("--out and one of --scenario or --random-building are required");
+    if (o.hard_views && o.random_sensors <= 0)
+      throw args::ArgError("--hard-views is for --random-building (a scenario file sets its views)");
+    if (o.no_guess && o.redraw_guesses)
+      throw args::ArgError("--no-guess and --guess-error contradict each other");
   };
   const args::Parsed p =
       args::parseCommandLine(argc, argv, "mapshare_simulate", kUsage, option, check);
@@ -104,8 +118,11 @@ ScenarioConfig buildScenario(const SimulateOptions& o) {
     p.people = o.people;
     p.guess_error_xy = o.guess_xy;
     p.guess_error_yaw_deg = o.guess_yaw;
+    p.hard_views = o.hard_views;
     cfg = generateRandomBuilding(p, o.seed);
   }
+  if (o.no_guess)
+    for (auto& s : cfg.sensors) s.config.has_initial_pose = false;
   if (o.redraw_guesses && !o.scenario_file.empty()) {
     std::mt19937_64 rng(o.seed * 31337ULL + 7);
     std::uniform_real_distribution<double> u(0.0, 1.0);
