@@ -101,6 +101,7 @@ std::string refinementJson(const ReplayReport& r) {
       << ", \"message\": " << quoted(s.robot_message)
       << ", \"clock_offset_s\": " << num(s.clock_offset)
       << ", \"clock_offset_std_s\": " << num(s.clock_offset_std)
+      << ", \"clock_observable\": " << (s.clock_observable ? "true" : "false")
       << ", \"rms_m\": " << num(s.robot_rms) << ", \"coverage\": " << num(s.robot_coverage);
     const auto tc = r.truth_clock_offset.find(s.id);
     if (tc != r.truth_clock_offset.end()) o << ", \"true_clock_offset_s\": " << num(tc->second);
@@ -418,7 +419,10 @@ std::string refinementMarkdown(const ReplayReport& r) {
     for (const auto& s : f.sensors) {
       o << "| " << s.id << " | " << s.robot_candidates << " | " << s.robot_detections << " / "
         << s.robot_detections_used << " | " << std::setprecision(2) << s.robot_coverage << " | ";
-      if (s.robot_fit)
+      if (s.robot_fit && !s.clock_observable)
+        o << std::setprecision(3) << s.robot_rms << " | held at 0: the robot passed on a straight "
+          << "line at constant speed";
+      else if (s.robot_fit)
         o << std::setprecision(3) << s.robot_rms << " | " << std::showpos << std::fixed
           << std::setprecision(3) << s.clock_offset << std::noshowpos << " +- "
           << s.clock_offset_std << std::defaultfloat;

@@ -46,6 +46,11 @@ struct OdometryResidual {
 
 using refine_detail::evenly;
 
+/** \a n, or -n, whichever points from \a at towards \a viewer: the side a surface was seen from. */
+Point2 facing(const Point2& n, const Point2& at, const Point2& viewer) {
+  return n.x * (viewer.x - at.x) + n.y * (viewer.y - at.y) >= 0.0 ? n : Point2{-n.x, -n.y};
+}
+
 /** A keyframe scan as a matching target: every point with the normal of its line (or none). */
 struct ScanTarget {
   std::vector<Point2> points, normals;
@@ -79,7 +84,8 @@ struct ScanTarget {
       c /= static_cast<double>(hi - lo + 1);
       const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(c);
       if (std::sqrt(std::max(0.0, es.eigenvalues()(0))) > p.max_line_rms) continue;
-      normals[k] = {es.eigenvectors()(0, 0), es.eigenvectors()(1, 0)};
+      // Towards the scan's origin (the robot): the side the surface was seen from.
+      normals[k] = facing({es.eigenvectors()(0, 0), es.eigenvectors()(1, 0)}, pts[k], {0, 0});
     }
     sources = evenly(pts.size(), p.points_per_scan);
     sensor_sources = evenly(pts.size(), p.sensor_points_per_scan);
@@ -173,10 +179,13 @@ Point2 rotate(double yaw, const Point2& v) {
   return {c * v.x - s * v.y, s * v.x + c * v.y};
 }
 
-/** Whether two normals (either may be (0,0) = none) can belong to the same surface. */
+/** Whether two normals (either may be (0,0) = none), each pointing to the side its surface was
+ * seen from, can belong to the same surface seen from the same side. The two faces of a thin
+ * wall are not the same surface: a sensor in a room sees its inside, the robot in the corridor
+ * its outside (measured: a room sensor pulled 0.9 deg by its 0.1 m front wall). */
 bool sameSurface(const Point2& a, const Point2& b, const JointRefineParams& p) {
   if ((a.x == 0.0 && a.y == 0.0) || (b.x == 0.0 && b.y == 0.0)) return true;
-  return std::abs(a.x * b.x + a.y * b.y) >= std::cos(p.max_normal_angle);
+  return a.x * b.x + a.y * b.y >= std::cos(p.max_normal_angle);
 }
 
 double odomStd(double a_lin, double a_ang, double lin, double ang, double floor_std) {
@@ -333,7 +342,9 @@ class Refiner {
             continue;
           }
           if (!usable_[si][sen.map->staticSlot(c->index)]) continue;
-          if (!sameSurface(rotate(t.yaw, targets_[k].normals[s]), c->normal, p_)) continue;
+          if (!sameSurface(rotate(t.yaw, targets_[k].normals[s]),
+                           facing(c->normal, c->centroid, {0, 0}), p_))
+            continue;
           const bool line = c->normal.x != 0.0 || c->normal.y != 0.0;
           batch.push_back({p, c->centroid, c->normal, 1.0 / (line ? sigma : pp_sigma)});
         }
@@ -385,11 +396,14 @@ class Refiner {
       added += use.size();
       ++out.detections;
     }
-    if (added)
+    if (added && sen.clock_fixed) {
+      problem.SetParameterBlockConstant(&ddt_[si]);
+    } else if (added) {
       blocks.push_back(problem.AddResidualBlock(
           new ceres::AutoDiffCostFunction<ClockPrior, 1, 1>(
               new ClockPrior(0.0, 1.0 / std::max(1e-4, sen.clock_offset_std))),
           nullptr, &ddt_[si]));
+    }
     return added;
   }
 
@@ -407,7 +421,8 @@ class Refiner {
       out.refined = true;
       // The pose's information, with the clock offset (when detections are used) marginalised:
       // what the residuals say about the pose whatever the offset.
-      const bool clock = problem.HasParameterBlock(&ddt_[si]);
+      out.clock_fixed = sensors_[si].clock_fixed;
+      const bool clock = problem.HasParameterBlock(&ddt_[si]) && !out.clock_fixed;
       std::vector<double*> params{s_[si].data()};
       if (clock) params.push_back(&ddt_[si]);
       std::vector<double> r;
@@ -429,6 +444,11 @@ class Refiner {
                      : 1e6;
       out.covariance =
           unit_var * es.eigenvectors() * inv.asDiagonal() * es.eigenvectors().transpose();
+      if (out.clock_fixed && problem.HasParameterBlock(&ddt_[si])) {  // the shift it could be
+        const Eigen::Vector2d v(sensors_[si].clock_velocity.x, sensors_[si].clock_velocity.y);
+        out.covariance.topLeftCorner<2, 2>() +=
+            std::pow(sensors_[si].clock_offset_std, 2) * v * v.transpose();
+      }
       const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> ex(out.covariance.topLeftCorner<2, 2>());
       out.weak_std_xy = std::sqrt(std::max(0.0, ex.eigenvalues()(1)));
       double dir = std::atan2(ex.eigenvectors()(1, 1), ex.eigenvectors()(0, 1));

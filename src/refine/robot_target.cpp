@@ -196,9 +196,60 @@ class Fitter {
     return best;
   }
 
-  /** Footprint residuals of the candidates near the hypothesis, a few rounds with shrinking
-   * gates; fills the fit. */
+  /** The hypothesis refined on the footprint residuals (solve), the clock held at 0 when the
+   * motion cannot tell it (clockObservable); fills the fit. */
   void refine(Hypothesis h, RobotTargetFit& fit) const {
+    solve(h, fit, false);
+    fit.clock_observable = clockObservable(h, fit.velocity);
+    if (!fit.clock_observable) {  // the clock held at 0; the pose slides along the pass to it
+      h.dt = 0.0;
+      solve(h, fit, true);
+      fit.clock_offset_std = 0.0;
+    }
+    evaluate(h, fit);
+  }
+
+  /** Whether the robot's motion over the hypothesis' detections tells a clock offset from a
+   * shift along its path: not a straight line at constant speed. \a velocity: its mean. */
+  bool clockObservable(const Hypothesis& h, Point2& velocity) const {
+    const std::vector<RobotObservation> obs = observations(h.dt);
+    std::vector<double> t;
+    std::vector<Pose2> x;
+    for (size_t k = 0; k < obs.size(); ++k)
+      if (obs[k].candidate &&
+          footprintMedianDistance(obs[k].candidate->points, obs[k].robot, obs[k].velocity, h.pose,
+                                  0.0, p_.footprint) < p_.inlier_residual) {
+        t.push_back(cands_[k].stamp);
+        x.push_back(obs[k].robot);
+      }
+    velocity = {0.0, 0.0};
+    if (t.size() < 3) return true;
+    // Least-squares line x(t) = a + b t, per coordinate; the largest departure from it.
+    double mt = 0, mx = 0, my = 0;
+    for (size_t k = 0; k < t.size(); ++k) mt += t[k], mx += x[k].x, my += x[k].y;
+    const double n = static_cast<double>(t.size());
+    mt /= n, mx /= n, my /= n;
+    double stt = 0, stx = 0, sty = 0;
+    for (size_t k = 0; k < t.size(); ++k) {
+      stt += (t[k] - mt) * (t[k] - mt);
+      stx += (t[k] - mt) * (x[k].x - mx);
+      sty += (t[k] - mt) * (x[k].y - my);
+    }
+    if (stt <= 0) return true;
+    velocity = {stx / stt, sty / stt};
+    double dev = 0, ylo = 0, yhi = 0;
+    for (size_t k = 0; k < t.size(); ++k) {
+      dev = std::max(dev, std::hypot(x[k].x - mx - velocity.x * (t[k] - mt),
+                                     x[k].y - my - velocity.y * (t[k] - mt)));
+      const double dy = wrapAngle(x[k].yaw - x[0].yaw);
+      ylo = std::min(ylo, dy), yhi = std::max(yhi, dy);
+    }
+    return dev >= p_.clock_motion || yhi - ylo >= p_.clock_turn;
+  }
+
+  /** Footprint residuals of the candidates near the hypothesis, a few rounds with shrinking
+   * gates (the clock offset held at h.dt when \a fix_clock). */
+  void solve(Hypothesis& h, RobotTargetFit& fit, bool fix_clock) const {
     for (double gate : {0.3, 0.15, 0.08, p_.inlier_residual}) {
       std::vector<RobotObservation> obs = observations(h.dt);
       std::vector<size_t> near;
@@ -227,6 +278,7 @@ class Fitter {
                                nullptr, &ddt);
       problem.SetParameterLowerBound(&ddt, 0, -p_.max_clock_offset - h.dt);
       problem.SetParameterUpperBound(&ddt, 0, p_.max_clock_offset - h.dt);
+      if (fix_clock) problem.SetParameterBlockConstant(&ddt);
       ceres::Solver::Options so;
       so.max_num_iterations = 30;
       so.linear_solver_type = ceres::DENSE_QR;
@@ -235,9 +287,8 @@ class Fitter {
       ceres::Solve(so, &problem, &sum);
       h.pose = {s[0], s[1], wrapAngle(s[2])};
       h.dt += ddt;
-      fit.clock_offset_std = clockStd(problem, s.data(), &ddt);
+      if (!fix_clock) fit.clock_offset_std = clockStd(problem, s.data(), &ddt);
     }
-    evaluate(h, fit);
   }
 
   /** The fit's figures for the hypothesis as it is: detections, RMS, spread, coverage. */
@@ -277,7 +328,9 @@ class Fitter {
   /** Of the scans in which the trajectory puts the robot inside the area the candidates cover
    * and in the sensor's line of sight, the fraction in which it was detected. A trajectory that
    * is not the robot's (a clock seconds off, another robot) agrees on a stretch at most; a pose
-   * that is not the sensor's sees the robot drive through its view unseen. */
+   * that is not the sensor's sees the robot drive through its view unseen. The candidates are
+   * the robot's near faces: its centre is up to the footprint's radius farther (a sensor that
+   * sees the robot at one distance only, through a door, had no scan in view). */
   double coverage(const Pose2& pose, double dt, const std::vector<size_t>& inliers,
                   size_t& in_view) const {
     double reach = 0.0, bearing = 0.0;
@@ -300,7 +353,9 @@ class Fitter {
       Pose2 robot, vel;
       if (!motion_(t + dt, robot, vel)) continue;
       const Point2 q = inv.transform({robot.x, robot.y});
-      if (std::hypot(q.x, q.y) > reach || std::abs(std::atan2(q.y, q.x)) > bearing) continue;
+      if (std::hypot(q.x, q.y) > reach + p_.footprint.radius() ||
+          std::abs(std::atan2(q.y, q.x)) > bearing)
+        continue;
       if (visible_ && !visible_(q)) continue;
       ++in_view;
       seen += std::binary_search(detected.begin(), detected.end(), t);

@@ -15,12 +15,16 @@ namespace {
  * run). */
 void attachDetections(const RobotTargetFit& fit, const std::vector<RobotCandidate>& cands,
                       const std::vector<RefineKeyframe>& kfs, const RobotMotionAt& motion,
-                      int max_detections, RefineSensor& s) {
+                      int max_detections, double assumed_clock_std, RefineSensor& s) {
   s.clock_offset = fit.clock_offset;
-  // The fit ran against the SLAM's path, before the refinement corrects it: its offset carries
-  // that path's error along the way (measured: 0.05-0.09 s on the views scenario), far more
-  // than its own std-dev says. The refinement's prior is kept loose.
+  // The fit's std-dev takes the path as exact; the path's own error along the way is not in it
+  // (measured: 0.05-0.09 s on the views scenario). The refinement's prior is kept loose.
   s.clock_offset_std = std::max(0.05, std::min(fit.clock_offset_std, 0.3));
+  if (!fit.clock_observable) {  // held at 0: its assumed std-dev goes into the covariance
+    s.clock_fixed = true;
+    s.clock_offset_std = assumed_clock_std;
+    s.clock_velocity = fit.velocity;
+  }
   for (size_t k : refine_detail::evenly(fit.inliers.size(), max_detections)) {
     const RobotCandidate& c = cands[fit.inliers[k]];
     const double t = c.stamp - fit.clock_offset;
@@ -70,10 +74,41 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     out.trajectory = traj;
     return out;
   }
-  const Calibration cal = sharing.calibration();
+  JointRefineParams pd = p;
   const RobotDetectionParams& dp = sharing.params().detection;
-  const RobotMotionAt motion = [&traj, &dp](double t, Pose2& pose, Pose2& vel) {
-    return trajectoryMotionAt(traj, t, pose, vel, dp.max_trajectory_gap);
+  pd.footprint = dp.footprint;
+  pd.detection_sigma = dp.point_sigma;
+  pd.detection_points = dp.max_points_per_detection;
+  // The robot's path first, alone: the sensors' detections of the robot are paired with it by
+  // time, and the SLAM's own path can be decimetres off along the way (measured: a random
+  // building whose RBPF path was 0.62 m off; the fits against it put two sensors 0.4 m off
+  // with a clock offset absorbing the rest).
+  double path_seconds = 0.0;
+  if (p.refine_path) {
+    JointRefineParams q = pd;
+    q.use_sensors = false;
+    const JointRefineResult path = refineJointly(kfs, {}, q);
+    if (!path.ok) {
+      out.skipped = path.message;
+      out.trajectory = traj;
+      return out;
+    }
+    path_seconds = path.seconds;
+    out.spread_before = mapSpread(kfs, out.kf_before);
+    out.spread_after = mapSpread(kfs, path.keyframes);
+    if (out.spread_after > out.spread_before * (1.0 + p.max_spread_increase))
+      out.path_rejected = true;  // the sensors are fitted to the SLAM's path
+    else
+      for (size_t k = 0; k < kfs.size(); ++k) kfs[k].pose = path.keyframes[k];
+  }
+  std::vector<Pose2> path_poses;
+  for (const RefineKeyframe& k : kfs) path_poses.push_back(k.pose);
+  const bool moved = p.refine_path && !out.path_rejected;
+  const std::vector<std::pair<double, Pose2>> path_traj =
+      moved ? correctTrajectory(traj, out.kf_stamps, out.kf_before, path_poses) : traj;
+  const Calibration cal = sharing.calibration();
+  const RobotMotionAt motion = [&path_traj, &dp](double t, Pose2& pose, Pose2& vel) {
+    return trajectoryMotionAt(path_traj, t, pose, vel, dp.max_trajectory_gap);
   };
   std::vector<RefineSensor> sensors;
   for (size_t i = 0; i < sharing.size(); ++i) {
@@ -98,33 +133,25 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     s.pose = fit.ok && (fit.from_search || !matched) ? fit.pose : cal.sensors[i].pose;
     s.map = map;
     s.range = sharing.monitoringRange(i);
-    if (fit.ok) attachDetections(fit, cands, kfs, motion, dp.max_detections, s);
+    if (fit.ok)
+      attachDetections(fit, cands, kfs, motion, dp.max_detections, dp.assumed_clock_std, s);
     sensors.push_back(s);
     out.sensor_index.push_back(i);
     out.robot_fits.push_back(fit);
   }
-  JointRefineParams pd = p;
-  pd.footprint = dp.footprint;
-  pd.detection_sigma = dp.point_sigma;
-  pd.detection_points = dp.max_points_per_detection;
-  out.result = refineJointly(kfs, sensors, pd);
+  // The sensors against that path held fixed (and, with joint_rounds, all together).
+  JointRefineParams q = pd;
+  q.refine_path = false;
+  out.result = refineJointly(kfs, sensors, q);
   if (!out.result.ok) {
     out.skipped = out.result.message;
     out.trajectory = traj;
     return out;
   }
-  out.spread_before = mapSpread(kfs, out.kf_before);
-  out.spread_after = mapSpread(kfs, out.result.keyframes);
-  if (p.refine_path && out.spread_after > out.spread_before * (1.0 + p.max_spread_increase)) {
-    out.path_rejected = true;
-    JointRefineParams q = pd;
-    q.refine_path = false;
-    const JointRefineResult fitted = refineJointly(kfs, sensors, q);
-    if (fitted.ok) {
-      const double seconds = out.result.seconds;
-      out.result = fitted;
-      out.result.seconds += seconds;
-    }
+  out.result.seconds += path_seconds;
+  if (!p.refine_path) {
+    out.spread_before = mapSpread(kfs, out.kf_before);
+    out.spread_after = mapSpread(kfs, out.result.keyframes);
   }
   out.ran = true;
   out.trajectory = correctTrajectory(traj, out.kf_stamps, out.kf_before, out.result.keyframes);
@@ -141,8 +168,9 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
                            : !r.observable ? SensorState::kUnobservable
                                            : SensorState::kConverged;
     sharing.applyRefinement(out.sensor_index[k], r.pose, r.covariance, st,
-                            r.detections ? r.clock_offset
-                                         : std::numeric_limits<double>::quiet_NaN());
+                            r.detections && !r.clock_fixed
+                                ? r.clock_offset
+                                : std::numeric_limits<double>::quiet_NaN());
   }
   // With joint_rounds = 0 the sensors do not move the path: "without" is the same solution.
   if (also_without_sensors && !sensors.empty() && p.joint_rounds > 0) {

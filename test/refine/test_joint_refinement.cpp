@@ -157,6 +157,33 @@ TEST(JointRefinement, TheRobotsBodyMakesTheCorridorSensorObservable) {
   EXPECT_LT(std::min(o.weak_direction, kPi - o.weak_direction), deg2rad(5.0));
 }
 
+TEST(JointRefinement, TheTwoFacesOfAThinWallAreNotMatched) {
+  // A sensor inside a room sees the inside of its 0.1 m front wall; the robot in the corridor
+  // sees its outside. Matched together they pull the sensor 0.1 m towards the corridor.
+  World2D w;
+  w.addSegment({-6, 0}, {6, 0});  // the corridor's far wall
+  for (const double s : {-1.0, 1.0}) {
+    w.addSegment({s * 0.45, 2.0}, {s * 6.0, 2.0});  // the front wall's outside, door at |x| < 0.45
+    w.addSegment({s * 0.45, 2.1}, {s * 2.0, 2.1});  // ... its inside
+    w.addSegment({s * 0.45, 2.0}, {s * 0.45, 2.1});  // the door's jambs
+    w.addSegment({s * 2.0, 2.1}, {s * 2.0, 4.7});    // the room's side walls
+  }
+  w.addSegment({-2.0, 4.7}, {2.0, 4.7});
+  const Pose2 sensor{0.3, 4.3, -kPi / 2 + 0.2};
+  std::vector<RefineKeyframe> kfs;
+  for (int k = 0; k < 13; ++k) kfs.push_back(keyframe(w, {-3.0 + 0.5 * k, 1.0, 0.0}, k));
+  RefineSensor s;
+  s.map = noiselessLocalMap(w, sensor);
+  s.pose = {sensor.x + 0.04, sensor.y - 0.05, sensor.yaw + deg2rad(1.0)};
+  s.range = 6.0;
+  const JointRefineResult r = refineJointly(kfs, {s});
+  ASSERT_TRUE(r.ok) << r.message;
+  ASSERT_TRUE(r.sensors[0].refined);
+  const PoseError e = poseError(r.sensors[0].pose, sensor);
+  EXPECT_LT(e.xy, 0.01);
+  EXPECT_LT(rad2deg(e.yaw), 0.2);
+}
+
 TEST(JointRefinement, WrongLoopClosureIsRejected) {
   // Two rooms 20 m apart. The robot drives in room A, then in room B; the RBPF's path (initial
   // values) wrongly puts room B's keyframes on top of room A's. Their scans do not overlap, so the

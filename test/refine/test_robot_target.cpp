@@ -94,6 +94,7 @@ TEST(RobotTarget, NoGuessPoseAndClockOffsetFromTheRobotAlone) {
     EXPECT_LT(e.xy, 0.01);
     EXPECT_LT(rad2deg(e.yaw), 0.3);
     EXPECT_NEAR(f.clock_offset, offset, 0.01);
+    EXPECT_TRUE(f.clock_observable);  // the loop turns in view
     EXPECT_GE(f.detections, 100u);
     EXPECT_LT(f.rms, 0.02);
     EXPECT_GT(f.spread, 4.0);
@@ -130,6 +131,87 @@ TEST(RobotTarget, AGuessIsKeptWhenTheRobotFitsItAndReplacedWhenNot) {
   ASSERT_TRUE(b.ok) << b.message;
   EXPECT_TRUE(b.from_search);
   EXPECT_LT(poseError(b.pose, sensor).xy, 0.01);
+}
+
+TEST(RobotTarget, ASensorThatSeesTheRobotThroughADoorOnly) {
+  // A sensor in a room sees the corridor through a 0.9 m door: the robot at one distance, its
+  // centre always beyond the farthest of its near faces (the coverage once counted no scan in
+  // view, and refused the fit).
+  World2D w;
+  w.addSegment({-6, 0}, {6, 0});
+  for (const double s : {-1.0, 1.0}) {
+    w.addSegment({s * 0.45, 2.0}, {s * 6.0, 2.0});
+    w.addSegment({s * 0.45, 2.1}, {s * 2.0, 2.1});
+    w.addSegment({s * 0.45, 2.0}, {s * 0.45, 2.1});
+    w.addSegment({s * 2.0, 2.1}, {s * 2.0, 4.7});
+  }
+  w.addSegment({-2.0, 4.7}, {2.0, 4.7});
+  const Pose2 sensor{0.0, 4.35, -kPi / 2};
+  const LocalMap::ConstPtr map = synthetic::buildLocalMap(w, sensor, 30, 3, false);
+  RobotDetectionParams p;
+  SimRun run;
+  for (int k = 0; k <= 300; ++k) run.traj.push_back({0.05 * k, {-3.0 + 0.02 * k, 1.0, 0.0}});
+  std::mt19937_64 rng(5);
+  for (double t = 0.0; t <= 15.0; t += 0.1) {
+    const Pose2 robot{-3.0 + 0.4 * t, 1.0, 0.0};
+    std::vector<Segment> body;
+    const auto& fp = p.footprint.polygon();
+    for (size_t q = 0; q < fp.size(); ++q)
+      body.push_back({robot.transform(fp[q]), robot.transform(fp[(q + 1) % fp.size()])});
+    const LaserScan2D scan =
+        simulateScan(w, sensor, synthetic::fixedSensorSpec(), &rng, t, nullptr, &body);
+    for (auto& c : extractRobotCandidates(scan, *map, p)) run.candidates.push_back(c);
+    run.stamps.push_back(scan.stamp);
+  }
+  ASSERT_GE(run.candidates.size(), 15u);
+  const RobotTargetFit f = fitSensorToRobot(run.candidates, motionOf(run), p, nullptr,
+                                            lineOfSight(map, p.footprint.radius()), run.stamps);
+  ASSERT_TRUE(f.ok) << f.message;
+  EXPECT_LT(poseError(f.pose, sensor).xy, 0.03);
+  EXPECT_GT(f.in_view_scans, 10u);
+  EXPECT_GT(f.coverage, 0.7);
+}
+
+TEST(RobotTarget, AStraightPassCannotTellTheClock) {
+  // The robot passes once, straight at 0.4 m/s, in front of a sensor whose clock is 0.1 s
+  // ahead: an offset and a shift along the pass explain the detections alike. The clock is held
+  // at 0 and the pose is off along the pass by what the offset makes (0.04 m), not by whatever
+  // the path's jitter would pick (it picked up to 0.3 s, 0.12 m, in the random buildings).
+  World2D w;
+  w.addSegment({-8, 0}, {8, 0});
+  w.addSegment({-8, 2.2}, {8, 2.2});
+  const Pose2 sensor{0.0, 0.3, kPi / 2};
+  const LocalMap::ConstPtr map = synthetic::buildLocalMap(w, sensor, 30, 3, false);
+  RobotDetectionParams p;
+  SimRun run;
+  std::mt19937_64 rng(9);
+  std::normal_distribution<double> jitter(0.0, 0.003);  // the SLAM path's own noise
+  for (int k = 0; k <= 400; ++k)
+    run.traj.push_back({0.05 * k, {-4.0 + 0.02 * k + jitter(rng), 1.1 + jitter(rng), 0.0}});
+  const double offset = 0.1;
+  for (double t = 0.0; t <= 20.0; t += 0.1) {
+    const Pose2 robot{-4.0 + 0.4 * t, 1.1, 0.0};
+    std::vector<Segment> body;
+    const auto& fp = p.footprint.polygon();
+    for (size_t q = 0; q < fp.size(); ++q)
+      body.push_back({robot.transform(fp[q]), robot.transform(fp[(q + 1) % fp.size()])});
+    const LaserScan2D scan =
+        simulateScan(w, sensor, synthetic::fixedSensorSpec(), &rng, t + offset, nullptr, &body);
+    for (auto& c : extractRobotCandidates(scan, *map, p)) run.candidates.push_back(c);
+    run.stamps.push_back(scan.stamp);
+  }
+  const RobotTargetFit f = fitSensorToRobot(run.candidates, motionOf(run), p, nullptr,
+                                            lineOfSight(map, p.footprint.radius()), run.stamps);
+  ASSERT_TRUE(f.ok) << f.message;
+  EXPECT_FALSE(f.clock_observable);
+  EXPECT_EQ(f.clock_offset, 0.0);
+  EXPECT_NEAR(f.velocity.x, 0.4, 0.02);
+  EXPECT_NEAR(f.velocity.y, 0.0, 0.02);
+  // Held at 0, a scan stamped t is paired with the robot at t, 0.1 s after the scan was taken:
+  // the sensor comes out 0.04 m ahead along the pass.
+  EXPECT_NEAR(f.pose.x - sensor.x, 0.4 * offset, 0.015);
+  EXPECT_NEAR(f.pose.y, sensor.y, 0.01);
+  EXPECT_LT(rad2deg(std::abs(wrapAngle(f.pose.yaw - sensor.yaw))), 0.5);
 }
 
 TEST(RobotTarget, APoseWhoseViewTheRobotCrossedUnseenIsRefused) {

@@ -58,6 +58,7 @@ struct RefinementSummary {
     bool robot_fit = false, robot_from_search = false;
     std::string robot_message;  ///< why there is no fit
     double clock_offset = 0.0, clock_offset_std = 0.0, robot_rms = 0.0, robot_coverage = 0.0;
+    bool clock_observable = true;  ///< false: held at 0 (a straight pass at constant speed)
   };
   std::vector<Sensor> sensors;
   /** The global search (sensors inconsistent after the refinement, or without a guess). */

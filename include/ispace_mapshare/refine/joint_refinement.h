@@ -63,6 +63,11 @@ struct RefineSensor {
    * shift along the path; the sensor's covariance then carries the offset's uncertainty). */
   double clock_offset = 0.0;
   double clock_offset_std = 0.05;
+  /** The clock held at clock_offset (RobotTargetFit::clock_observable false): the pose's
+   * covariance gains (clock_offset_std x clock_velocity)^2 along clock_velocity, the shift an
+   * offset of that std-dev would be. */
+  bool clock_fixed = false;
+  Point2 clock_velocity{0.0, 0.0};  ///< the robot's over the detections (map frame, m/s)
 };
 
 struct JointRefineParams {
@@ -140,6 +145,7 @@ struct RefinedSensor {
   double rms = 0.0;      ///< point-to-line RMS at the solution (m)
   size_t detections = 0;      ///< robot detections used (their returns are residuals too)
   double clock_offset = 0.0;  ///< refined (s); the input's when there are no detections
+  bool clock_fixed = false;   ///< held at the input's (RefineSensor::clock_fixed)
 };
 
 struct JointRefineResult {

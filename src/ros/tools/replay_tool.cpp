@@ -419,6 +419,7 @@ RefinementSummary summarise(const SharingRefinement& ref, const std::vector<Time
     o.robot_from_search = fit.from_search;
     o.robot_message = fit.message;
     o.clock_offset_std = fit.clock_offset_std;
+    o.clock_observable = fit.clock_observable;
     o.robot_rms = fit.rms;
     o.robot_coverage = fit.coverage;
     if (!fit.ok) o.clock_offset = 0.0;
