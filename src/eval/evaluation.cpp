@@ -420,8 +420,8 @@ std::string refinementMarkdown(const ReplayReport& r) {
       o << "| " << s.id << " | " << s.robot_candidates << " | " << s.robot_detections << " / "
         << s.robot_detections_used << " | " << std::setprecision(2) << s.robot_coverage << " | ";
       if (s.robot_fit && !s.clock_observable)
-        o << std::setprecision(3) << s.robot_rms << " | held at 0: the robot passed on a straight "
-          << "line at constant speed";
+        o << std::setprecision(3) << s.robot_rms << " | held at 0: the robot passed in one "
+          << "direction at one speed";
       else if (s.robot_fit)
         o << std::setprecision(3) << s.robot_rms << " | " << std::showpos << std::fixed
           << std::setprecision(3) << s.clock_offset << std::noshowpos << " +- "

@@ -515,7 +515,17 @@ std::vector<std::pair<double, Pose2>> correctTrajectory(
       continue;
     }
     const size_t k = static_cast<size_t>(it - kf_stamps.begin()) - 1;
-    out.push_back({t, kf_after[k].compose(kf_before[k].inverse().compose(pose))});
+    const Pose2 a = kf_after[k].compose(kf_before[k].inverse().compose(pose));
+    if (k + 1 >= kf_stamps.size() || kf_stamps[k + 1] <= kf_stamps[k]) {
+      out.push_back({t, a});
+      continue;
+    }
+    // Between two keyframes: blended from both corrections, so the path does not jump at each
+    // keyframe (the robot's detections are paired with it by time).
+    const Pose2 b = kf_after[k + 1].compose(kf_before[k + 1].inverse().compose(pose));
+    const double f = (t - kf_stamps[k]) / (kf_stamps[k + 1] - kf_stamps[k]);
+    out.push_back({t, {a.x + f * (b.x - a.x), a.y + f * (b.y - a.y),
+                       wrapAngle(a.yaw + f * wrapAngle(b.yaw - a.yaw))}});
   }
   return out;
 }

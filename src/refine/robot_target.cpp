@@ -210,41 +210,35 @@ class Fitter {
   }
 
   /** Whether the robot's motion over the hypothesis' detections tells a clock offset from a
-   * shift along its path: not a straight line at constant speed. \a velocity: its mean. */
+   * shift along its path: an offset d moves each detection by its velocity times d, a shift
+   * moves them all alike, so only the velocities' spread about their mean tells them apart (a
+   * turn counts as its rate times the footprint's radius). The velocities over +-0.5 s: the
+   * path's pose-to-pose jitter is no speed change. \a velocity: the mean. */
   bool clockObservable(const Hypothesis& h, Point2& velocity) const {
     const std::vector<RobotObservation> obs = observations(h.dt);
-    std::vector<double> t;
-    std::vector<Pose2> x;
-    for (size_t k = 0; k < obs.size(); ++k)
-      if (obs[k].candidate &&
+    std::vector<std::array<double, 3>> v;  // world-frame vx, vy and the turn's speed
+    constexpr double kHalf = 0.5;
+    for (size_t k = 0; k < obs.size(); ++k) {
+      if (!obs[k].candidate ||
           footprintMedianDistance(obs[k].candidate->points, obs[k].robot, obs[k].velocity, h.pose,
-                                  0.0, p_.footprint) < p_.inlier_residual) {
-        t.push_back(cands_[k].stamp);
-        x.push_back(obs[k].robot);
-      }
+                                  0.0, p_.footprint) >= p_.inlier_residual)
+        continue;
+      const double t = cands_[k].stamp + h.dt;
+      Pose2 a, b, va, vb;
+      if (!motion_(t - kHalf, a, va) || !motion_(t + kHalf, b, vb)) continue;
+      v.push_back({(b.x - a.x) / (2 * kHalf), (b.y - a.y) / (2 * kHalf),
+                   wrapAngle(b.yaw - a.yaw) / (2 * kHalf) * p_.footprint.radius()});
+    }
     velocity = {0.0, 0.0};
-    if (t.size() < 3) return true;
-    // Least-squares line x(t) = a + b t, per coordinate; the largest departure from it.
-    double mt = 0, mx = 0, my = 0;
-    for (size_t k = 0; k < t.size(); ++k) mt += t[k], mx += x[k].x, my += x[k].y;
-    const double n = static_cast<double>(t.size());
-    mt /= n, mx /= n, my /= n;
-    double stt = 0, stx = 0, sty = 0;
-    for (size_t k = 0; k < t.size(); ++k) {
-      stt += (t[k] - mt) * (t[k] - mt);
-      stx += (t[k] - mt) * (x[k].x - mx);
-      sty += (t[k] - mt) * (x[k].y - my);
-    }
-    if (stt <= 0) return true;
-    velocity = {stx / stt, sty / stt};
-    double dev = 0, ylo = 0, yhi = 0;
-    for (size_t k = 0; k < t.size(); ++k) {
-      dev = std::max(dev, std::hypot(x[k].x - mx - velocity.x * (t[k] - mt),
-                                     x[k].y - my - velocity.y * (t[k] - mt)));
-      const double dy = wrapAngle(x[k].yaw - x[0].yaw);
-      ylo = std::min(ylo, dy), yhi = std::max(yhi, dy);
-    }
-    return dev >= p_.clock_motion || yhi - ylo >= p_.clock_turn;
+    if (v.empty()) return true;
+    std::array<double, 3> m{0, 0, 0};
+    for (const auto& x : v)
+      for (int q = 0; q < 3; ++q) m[q] += x[q] / static_cast<double>(v.size());
+    velocity = {m[0], m[1]};
+    double ss = 0.0;
+    for (const auto& x : v)
+      for (int q = 0; q < 3; ++q) ss += (x[q] - m[q]) * (x[q] - m[q]);
+    return std::sqrt(ss / static_cast<double>(v.size())) >= p_.clock_speed_spread;
   }
 
   /** Footprint residuals of the candidates near the hypothesis, a few rounds with shrinking
@@ -329,8 +323,9 @@ class Fitter {
    * and in the sensor's line of sight, the fraction in which it was detected. A trajectory that
    * is not the robot's (a clock seconds off, another robot) agrees on a stretch at most; a pose
    * that is not the sensor's sees the robot drive through its view unseen. The candidates are
-   * the robot's near faces: its centre is up to the footprint's radius farther (a sensor that
-   * sees the robot at one distance only, through a door, had no scan in view). */
+   * the robot's near faces: its centre is at least the footprint's inscribed radius farther (a
+   * sensor that sees the robot at one distance only, through a door, had no scan in view; the
+   * circumscribed radius counted robots beyond the sensor's range as missed). */
   double coverage(const Pose2& pose, double dt, const std::vector<size_t>& inliers,
                   size_t& in_view) const {
     double reach = 0.0, bearing = 0.0;
@@ -347,13 +342,15 @@ class Fitter {
       stamps.erase(std::unique(stamps.begin(), stamps.end()), stamps.end());
     }
     const Pose2 inv = pose.inverse();
+    // The robot's near face is at least its inscribed radius short of its centre.
+    const double inscribed = std::abs(p_.footprint.edgeDistance(0.0, 0.0));
     size_t seen = 0;
     in_view = 0;
     for (double t : stamps) {
       Pose2 robot, vel;
       if (!motion_(t + dt, robot, vel)) continue;
       const Point2 q = inv.transform({robot.x, robot.y});
-      if (std::hypot(q.x, q.y) > reach + p_.footprint.radius() ||
+      if (std::hypot(q.x, q.y) > reach + inscribed ||
           std::abs(std::atan2(q.y, q.x)) > bearing)
         continue;
       if (visible_ && !visible_(q)) continue;

@@ -93,11 +93,11 @@ struct RobotDetectionParams {
   double extent_slack = 0.08;       ///< ... and at most the footprint's diameter plus this
   size_t max_candidates = 4000;     ///< per sensor, kept evenly over the run
   double max_clock_offset = 0.3;    ///< the clock offsets searched (s, both signs)
-  /** The clock offset is observable only when the robot's positions over its detections depart
-   * from a straight line at constant speed by this much (m) or its heading turns by
-   * `clock_turn` (rad); else it is held at 0 (RobotTargetFit::clock_observable). */
-  double clock_motion = 0.1;
-  double clock_turn = 0.35;
+  /** The clock offset is observable only when the robot's velocities over its detections spread
+   * this much (m/s, RMS about their mean; a turn counts as its rate times the footprint's
+   * radius): passes in one direction at one speed cannot tell it from a shift along them, so it
+   * is held at 0 (RobotTargetFit::clock_observable). */
+  double clock_speed_spread = 0.1;
   double assumed_clock_std = 0.05;  ///< (s) of a clock held at 0: in the sensor's covariance
   double clock_step = 0.02;         ///< grid of that search (s); then refined
   double point_sigma = 0.05;        ///< std-dev of a return's distance to the footprint (m)

@@ -173,8 +173,10 @@ JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
 double mapSpread(const std::vector<RefineKeyframe>& keyframes, const std::vector<Pose2>& poses,
                  double cell = 0.05, double max_range = 10.0);
 
-/** \brief Moves each pose of a trajectory rigidly with the keyframe at or before its stamp
- * (before: \a kf_before, after: \a kf_after, stamps \a kf_stamps ascending). */
+/** \brief Moves each pose of a trajectory with the keyframes around its stamp (before:
+ * \a kf_before, after: \a kf_after, stamps \a kf_stamps ascending): between two keyframes the
+ * two rigid corrections are blended by time, so the path does not jump at a keyframe; after the
+ * last one (and at a keyframe) it moves rigidly with it. */
 std::vector<std::pair<double, Pose2>> correctTrajectory(
     const std::vector<std::pair<double, Pose2>>& traj, const std::vector<double>& kf_stamps,
     const std::vector<Pose2>& kf_before, const std::vector<Pose2>& kf_after);

@@ -92,9 +92,9 @@ struct RobotTargetFit {
    * t - clock_offset. */
   double clock_offset = 0.0;
   double clock_offset_std = 0.0;
-  /** False when the robot crossed the sensor's view on a straight line at constant speed: an
-   * offset is then a shift along that line (the path's own jitter would pick one at random,
-   * with a tiny std-dev), so the clock is held at 0 and the shift's uncertainty is the
+  /** False when the robot crossed the sensor's view in one direction at one speed (once or
+   * more): an offset is then a shift along its path (the path's own jitter would pick one at
+   * random, with a tiny std-dev), so the clock is held at 0 and the shift's uncertainty is the
    * assumed clock's (RobotDetectionParams::assumed_clock_std) times the robot's speed. */
   bool clock_observable = true;
   Point2 velocity{0.0, 0.0};    ///< the robot's mean velocity over the detections (map frame, m/s)
