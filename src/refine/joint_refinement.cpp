@@ -505,7 +505,7 @@ JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
 
 std::vector<std::pair<double, Pose2>> correctTrajectory(
     const std::vector<std::pair<double, Pose2>>& traj, const std::vector<double>& kf_stamps,
-    const std::vector<Pose2>& kf_before, const std::vector<Pose2>& kf_after) {
+    const std::vector<Pose2>& kf_before, const std::vector<Pose2>& kf_after, bool blend) {
   std::vector<std::pair<double, Pose2>> out;
   out.reserve(traj.size());
   for (const auto& [t, pose] : traj) {
@@ -516,12 +516,10 @@ std::vector<std::pair<double, Pose2>> correctTrajectory(
     }
     const size_t k = static_cast<size_t>(it - kf_stamps.begin()) - 1;
     const Pose2 a = kf_after[k].compose(kf_before[k].inverse().compose(pose));
-    if (k + 1 >= kf_stamps.size() || kf_stamps[k + 1] <= kf_stamps[k]) {
+    if (!blend || k + 1 >= kf_stamps.size() || kf_stamps[k + 1] <= kf_stamps[k]) {
       out.push_back({t, a});
       continue;
     }
-    // Between two keyframes: blended from both corrections, so the path does not jump at each
-    // keyframe (the robot's detections are paired with it by time).
     const Pose2 b = kf_after[k + 1].compose(kf_before[k + 1].inverse().compose(pose));
     const double f = (t - kf_stamps[k]) / (kf_stamps[k + 1] - kf_stamps[k]);
     out.push_back({t, {a.x + f * (b.x - a.x), a.y + f * (b.y - a.y),

@@ -11,8 +11,10 @@
 
 namespace ispace_mapshare {
 
-bool trajectoryMotionAt(const std::vector<std::pair<double, Pose2>>& traj, double t, Pose2& pose,
-                        Pose2& velocity, double max_gap) {
+namespace {
+/** The pose at \a t between the two samples around it, and their relative motion per second. */
+bool interpolate(const std::vector<std::pair<double, Pose2>>& traj, double t, Pose2& pose,
+                 Pose2& velocity, double max_gap) {
   if (traj.size() < 2 || !std::isfinite(t)) return false;
   const auto it = std::lower_bound(traj.begin(), traj.end(), t,
                                    [](const std::pair<double, Pose2>& a, double v) {
@@ -28,6 +30,22 @@ bool trajectoryMotionAt(const std::vector<std::pair<double, Pose2>>& traj, doubl
   const Pose2 rel = a.second.inverse().compose(b.second);
   pose = a.second.compose({f * rel.x, f * rel.y, f * rel.yaw});
   velocity = {rel.x / span, rel.y / span, rel.yaw / span};
+  return true;
+}
+}  // namespace
+
+bool trajectoryMotionAt(const std::vector<std::pair<double, Pose2>>& traj, double t, Pose2& pose,
+                        Pose2& velocity, double max_gap) {
+  if (!interpolate(traj, t, pose, velocity, max_gap)) return false;
+  // The velocity over +-0.25 s where the path has it: a refined path moves rigidly with each
+  // keyframe and steps a little at the next one, and a step between two samples 0.05 s apart
+  // is a wrong velocity (measured: a room sensor's fit cut to 57 % coverage, refused).
+  constexpr double kHalf = 0.25;
+  Pose2 a, b, va, vb;
+  if (interpolate(traj, t - kHalf, a, va, max_gap) && interpolate(traj, t + kHalf, b, vb, max_gap)) {
+    const Pose2 rel = a.inverse().compose(b);
+    velocity = {rel.x / (2 * kHalf), rel.y / (2 * kHalf), rel.yaw / (2 * kHalf)};
+  }
   return true;
 }
 

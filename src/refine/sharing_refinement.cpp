@@ -105,7 +105,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   for (const RefineKeyframe& k : kfs) path_poses.push_back(k.pose);
   const bool moved = p.refine_path && !out.path_rejected;
   const std::vector<std::pair<double, Pose2>> path_traj =
-      moved ? correctTrajectory(traj, out.kf_stamps, out.kf_before, path_poses) : traj;
+      moved ? correctTrajectory(traj, out.kf_stamps, out.kf_before, path_poses, true) : traj;
   const Calibration cal = sharing.calibration();
   const RobotMotionAt motion = [&path_traj, &dp](double t, Pose2& pose, Pose2& vel) {
     return trajectoryMotionAt(path_traj, t, pose, vel, dp.max_trajectory_gap);

@@ -269,23 +269,23 @@ TEST(JointRefinement, TooFewKeyframesIsANamedNoOp) {
   EXPECT_EQ(r.keyframes.size(), 1u);
 }
 
-TEST(JointRefinement, TrajectoryCorrectionBlendsTheKeyframesCorrections) {
-  const std::vector<std::pair<double, Pose2>> traj{{0.0, {0, 0, 0}},      {0.5, {0.5, 0, 0}},
-                                                   {0.999, {0.999, 0, 0}}, {1.0, {1, 0, 0}},
-                                                   {1.5, {1.5, 0, 0}}};
+TEST(JointRefinement, TrajectoryCorrectionMovesEachSegmentWithItsKeyframe) {
+  const std::vector<std::pair<double, Pose2>> traj{
+      {0.0, {0, 0, 0}}, {0.5, {0.5, 0, 0}}, {1.0, {1, 0, 0}}, {1.5, {1.5, 0, 0}}};
   const std::vector<Pose2> before{{0, 0, 0}, {1, 0, 0}}, after{{0, 0, 0}, {1, 0.1, kPi / 2}};
   const auto out = correctTrajectory(traj, {0.0, 1.0}, before, after);
-  ASSERT_EQ(out.size(), 5u);
-  EXPECT_NEAR(out[0].second.x, 0.0, 1e-12);  // at keyframe 0: its correction (none)
-  // Half-way: half keyframe 0's (0.5, 0, 0) and half keyframe 1's (1, -0.4, 90 deg).
-  EXPECT_NEAR(out[1].second.x, 0.75, 1e-12);
-  EXPECT_NEAR(out[1].second.y, -0.2, 1e-12);
-  EXPECT_NEAR(out[1].second.yaw, kPi / 4, 1e-12);
-  // No jump at keyframe 1.
-  EXPECT_LT(std::hypot(out[2].second.x - out[3].second.x, out[2].second.y - out[3].second.y), 0.01);
-  EXPECT_NEAR(out[3].second.y, 0.1, 1e-12);
-  EXPECT_NEAR(out[4].second.x, 1.0, 1e-12);  // after the last keyframe: moved with it
-  EXPECT_NEAR(out[4].second.y, 0.6, 1e-12);
+  ASSERT_EQ(out.size(), 4u);
+  EXPECT_NEAR(out[1].second.x, 0.5, 1e-12);
+  EXPECT_NEAR(out[2].second.y, 0.1, 1e-12);
+  EXPECT_NEAR(out[3].second.x, 1.0, 1e-12);  // 0.5 ahead of keyframe 1, now along +y
+  EXPECT_NEAR(out[3].second.y, 0.6, 1e-12);
+  // Blended: half-way, half keyframe 0's (0.5, 0, 0) and half keyframe 1's (1, -0.4, 90 deg);
+  // after the last keyframe, rigid with it.
+  const auto bl = correctTrajectory(traj, {0.0, 1.0}, before, after, true);
+  EXPECT_NEAR(bl[1].second.x, 0.75, 1e-12);
+  EXPECT_NEAR(bl[1].second.y, -0.2, 1e-12);
+  EXPECT_NEAR(bl[1].second.yaw, kPi / 4, 1e-12);
+  EXPECT_NEAR(bl[3].second.y, 0.6, 1e-12);
 }
 
 }  // namespace

@@ -62,6 +62,21 @@ SimRun simulateRun(const Pose2& sensor, double offset, bool robot_visible = true
   return run;
 }
 
+/** One scan of \a sensor with the robot's body at \a robot, stamped \a stamp: its candidates
+ * and its stamp into \a run. */
+void observe(const World2D& w, const Pose2& sensor, const LocalMap& map, const Pose2& robot,
+             double stamp, std::mt19937_64& rng, SimRun& run) {
+  const RobotDetectionParams p;
+  std::vector<Segment> body;
+  const auto& fp = p.footprint.polygon();
+  for (size_t q = 0; q < fp.size(); ++q)
+    body.push_back({robot.transform(fp[q]), robot.transform(fp[(q + 1) % fp.size()])});
+  const LaserScan2D scan =
+      simulateScan(w, sensor, synthetic::fixedSensorSpec(), &rng, stamp, nullptr, &body);
+  for (auto& c : extractRobotCandidates(scan, map, p)) run.candidates.push_back(c);
+  run.stamps.push_back(scan.stamp);
+}
+
 RobotMotionAt motionOf(const SimRun& run) {
   return [&run](double t, Pose2& pose, Pose2& vel) {
     return trajectoryMotionAt(run.traj, t, pose, vel);
@@ -80,6 +95,13 @@ TEST(RobotTarget, TrajectoryMotionInterpolatesAndRefusesGaps) {
   EXPECT_FALSE(trajectoryMotionAt(traj, -0.1, p, v, 1.5));
   EXPECT_FALSE(trajectoryMotionAt(traj, 3.1, p, v, 1.5));
   EXPECT_FALSE(trajectoryMotionAt(traj, std::nan(""), p, v, 1.5));
+  // A refined path steps 1 cm at a keyframe (t = 1.0) between samples 0.05 s apart: the
+  // velocity is the motion's over +-0.25 s, not the step's 0.6 m/s.
+  std::vector<std::pair<double, Pose2>> stepped;
+  for (int k = 0; k <= 40; ++k)
+    stepped.push_back({0.05 * k, {0.4 * 0.05 * k + (k >= 20 ? 0.01 : 0.0), 0.0, 0.0}});
+  ASSERT_TRUE(trajectoryMotionAt(stepped, 0.975, p, v, 1.0));
+  EXPECT_NEAR(v.x, 0.4, 0.05);
 }
 
 TEST(RobotTarget, NoGuessPoseAndClockOffsetFromTheRobotAlone) {
@@ -152,17 +174,8 @@ TEST(RobotTarget, ASensorThatSeesTheRobotThroughADoorOnly) {
   SimRun run;
   for (int k = 0; k <= 300; ++k) run.traj.push_back({0.05 * k, {-3.0 + 0.02 * k, 1.0, 0.0}});
   std::mt19937_64 rng(5);
-  for (double t = 0.0; t <= 15.0; t += 0.1) {
-    const Pose2 robot{-3.0 + 0.4 * t, 1.0, 0.0};
-    std::vector<Segment> body;
-    const auto& fp = p.footprint.polygon();
-    for (size_t q = 0; q < fp.size(); ++q)
-      body.push_back({robot.transform(fp[q]), robot.transform(fp[(q + 1) % fp.size()])});
-    const LaserScan2D scan =
-        simulateScan(w, sensor, synthetic::fixedSensorSpec(), &rng, t, nullptr, &body);
-    for (auto& c : extractRobotCandidates(scan, *map, p)) run.candidates.push_back(c);
-    run.stamps.push_back(scan.stamp);
-  }
+  for (double t = 0.0; t <= 15.0; t += 0.1)
+    observe(w, sensor, *map, {-3.0 + 0.4 * t, 1.0, 0.0}, t, rng, run);
   ASSERT_GE(run.candidates.size(), 15u);
   const RobotTargetFit f = fitSensorToRobot(run.candidates, motionOf(run), p, nullptr,
                                             lineOfSight(map, p.footprint.radius()), run.stamps);
@@ -189,17 +202,8 @@ TEST(RobotTarget, AStraightPassCannotTellTheClock) {
   for (int k = 0; k <= 400; ++k)
     run.traj.push_back({0.05 * k, {-4.0 + 0.02 * k + jitter(rng), 1.1 + jitter(rng), 0.0}});
   const double offset = 0.1;
-  for (double t = 0.0; t <= 20.0; t += 0.1) {
-    const Pose2 robot{-4.0 + 0.4 * t, 1.1, 0.0};
-    std::vector<Segment> body;
-    const auto& fp = p.footprint.polygon();
-    for (size_t q = 0; q < fp.size(); ++q)
-      body.push_back({robot.transform(fp[q]), robot.transform(fp[(q + 1) % fp.size()])});
-    const LaserScan2D scan =
-        simulateScan(w, sensor, synthetic::fixedSensorSpec(), &rng, t + offset, nullptr, &body);
-    for (auto& c : extractRobotCandidates(scan, *map, p)) run.candidates.push_back(c);
-    run.stamps.push_back(scan.stamp);
-  }
+  for (double t = 0.0; t <= 20.0; t += 0.1)
+    observe(w, sensor, *map, {-4.0 + 0.4 * t, 1.1, 0.0}, t + offset, rng, run);
   const RobotTargetFit f = fitSensorToRobot(run.candidates, motionOf(run), p, nullptr,
                                             lineOfSight(map, p.footprint.radius()), run.stamps);
   ASSERT_TRUE(f.ok) << f.message;

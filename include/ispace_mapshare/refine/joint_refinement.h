@@ -59,8 +59,8 @@ struct RefineSensor {
   };
   std::vector<Detection> detections;
   /** The sensor's clock minus the robot's (s), as in RobotTargetFit; refined too, with a prior
-   * of this std-dev around the given value (one pass at one speed cannot tell an offset from a
-   * shift along the path; the sensor's covariance then carries the offset's uncertainty). */
+   * of this std-dev around the given value (the pose's covariance has the offset marginalised),
+   * or held (clock_fixed). */
   double clock_offset = 0.0;
   double clock_offset_std = 0.05;
   /** The clock held at clock_offset (RobotTargetFit::clock_observable false): the pose's
@@ -173,12 +173,14 @@ JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
 double mapSpread(const std::vector<RefineKeyframe>& keyframes, const std::vector<Pose2>& poses,
                  double cell = 0.05, double max_range = 10.0);
 
-/** \brief Moves each pose of a trajectory with the keyframes around its stamp (before:
- * \a kf_before, after: \a kf_after, stamps \a kf_stamps ascending): between two keyframes the
- * two rigid corrections are blended by time, so the path does not jump at a keyframe; after the
- * last one (and at a keyframe) it moves rigidly with it. */
+/** \brief Moves each pose of a trajectory rigidly with the keyframe at or before its stamp
+ * (before: \a kf_before, after: \a kf_after, stamps \a kf_stamps ascending): the SLAM's path
+ * between keyframes is odometry from the last one, so this is the better path (lower ATE),
+ * with a small step at each keyframe. \a blend: between two keyframes the two corrections are
+ * blended by time instead, a path without steps (what the robot's detections are paired with:
+ * the steps cut a room sensor's fit, seen through a door, to 57 % coverage). */
 std::vector<std::pair<double, Pose2>> correctTrajectory(
     const std::vector<std::pair<double, Pose2>>& traj, const std::vector<double>& kf_stamps,
-    const std::vector<Pose2>& kf_before, const std::vector<Pose2>& kf_after);
+    const std::vector<Pose2>& kf_before, const std::vector<Pose2>& kf_after, bool blend = false);
 
 }  // namespace ispace_mapshare

@@ -55,9 +55,10 @@ struct SharingRefinement {
   std::vector<std::pair<double, Pose2>> trajectory_without;  ///< ... by the run without sensors
 };
 
-/** \brief Refines the run: initial keyframe poses from \a traj (matched by stamp), every sensor
- * with a local map and accepted comparisons at its current estimate, and every sensor whose
- * robot candidates fit the robot's trajectory (fitSensorToRobot against \a traj: the fit's
+/** \brief Refines the run: initial keyframe poses from \a traj (matched by stamp), refined alone
+ * first (the path); then every sensor with a local map and accepted comparisons at its current
+ * estimate, and every sensor whose robot candidates fit the robot's trajectory
+ * (fitSensorToRobot against \a traj corrected by that path: the fit's
  * pose is the initial value when the filter's does not explain the detections, and the
  * detections are residuals with the sensor's clock offset); applies the result to
  * \a sharing (MapSharing::applyRefinement) unless it failed. \a also_without_sensors solves
