@@ -172,7 +172,7 @@ def write_benchmarks_md(r):
           "## Scaling with particles (paper scenario, seed 1)", "", "| particles | real-time factor | wall s | scan p99 ms | ATE m |", "|---|---|---|---|---|"]
     for x in r["scaling_particles"]:
         L.append("| %d | %.1fx | %.1f | %.1f | %.3f |" % (x["particles"], x["realtime_factor"], x["wall_s"], x["scan_ms_p99"], x["ate_rmse_m"]))
-    for extra in ("refine.md", "noguess.md", "views.md", "search.md", "slam.md", "reallogs.md", "soak.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
+    for extra in ("refine.md", "noguess.md", "views.md", "buildings.md", "search.md", "slam.md", "reallogs.md", "soak.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
         path = os.path.join(HERE, "bench", extra)
         if os.path.exists(path):
             L += [""] + open(path).read().rstrip().split("\n")
@@ -543,6 +543,110 @@ def views(args):
     print("\n".join(L))
 
 
+HARD_VIEWS = ["ordinary", "plain_corridor", "room", "sparse", "low_mount", "clock_80ms"]
+
+
+def ground_truth_views(path):
+    """{id: (view, (x, y, yaw_deg))} from a simulated ground_truth.yaml (flow-style lines)."""
+    import re
+    out = {}
+    for line in open(path):
+        m = re.search(r"id: (\d+), pose: \{x: ([-\d.e+]+), y: ([-\d.e+]+), yaw_deg: ([-\d.e+]+)\}", line)
+        if m:
+            v = re.search(r"view: (\w+)", line)
+            out[int(m.group(1))] = (v.group(1) if v else "ordinary", tuple(float(m.group(k)) for k in (2, 3, 4)))
+    return out
+
+
+def buildings(args):
+    """Random buildings with the hard views (mapshare_simulate --hard-views --no-guess), defaults."""
+    from concurrent.futures import ThreadPoolExecutor
+    tmp = os.path.join(HERE, "bench", "tmp")
+    os.makedirs(tmp, exist_ok=True)
+    n = args.building_sensors
+
+    def one(seed):
+        sim = simulate(os.path.join(tmp, "hv_%d_%d" % (n, seed)), seed,
+                       ["--random-building", str(n), "--hard-views", "--no-guess"])
+        rep = replay(sim, os.path.join(tmp, "hv_%d_%d_rep" % (n, seed)), "proposed", seed, profile="real")
+        truth = ground_truth_views(os.path.join(sim, "ground_truth.yaml"))
+        fits = {x["id"]: x for x in rep["refinement"].get("sensors", [])}
+        rows = []
+        for x in rep["sensors"]:
+            view, (tx, ty, tyaw) = truth[x["id"]]
+            est = x.get("estimate") or {}
+            # Along the corridor: the wall axis nearest to perpendicular to the facing direction.
+            along = None
+            if "x" in est:
+                ex, ey = est["x"] - tx, est["y"] - ty
+                facing_x = abs(math.cos(math.radians(tyaw))) > abs(math.sin(math.radians(tyaw)))
+                along = abs(ey) if facing_x else abs(ex)
+            f = fits.get(x["id"], {})
+            rows.append({"id": x["id"], "view": view, "xy": x["error"]["xy_m"], "yaw": x["error"]["yaw_deg"],
+                         "along": along, "state": x["state"], "detections": f.get("robot", {}).get("detections", 0),
+                         "robot_fit": bool(f.get("robot", {}).get("fit"))})
+        print("buildings seed %d: %s, ATE %.3f" % (seed, " ".join("%s %.3f/%s" % (r["view"][:5], r["xy"], r["state"][:4])
+                                                             for r in rows), rep["slam"]["ate_rmse_m"]), flush=True)
+        return {"seed": seed, "sensors": rows, "ate": rep["slam"]["ate_rmse_m"],
+                "refine_s": rep["refinement"].get("seconds", 0.0), "wall_s": rep["timing"]["wall_s"],
+                "bag_s": rep["timing"]["bag_s"]}
+
+    with ThreadPoolExecutor(max_workers=2) as ex:
+        res = list(ex.map(one, range(1, args.seeds + 1)))
+    with open(os.path.join(HERE, "bench", "buildings.json"), "w") as f:
+        json.dump(res, f, indent=1)
+    buildings_md(res, args.seeds, n)
+
+
+def buildings_md(res, seeds, n):
+    """bench/buildings.md from the runs of buildings()."""
+    ok = lambda x: x["xy"] <= 0.05 and x["yaw"] <= 0.5
+    L = ["## Random buildings with the hard views, no initial guess (`scripts/bench buildings`, %d seeds, %d sensors each, profile real)" % (seeds, n), "",
+         "`mapshare_simulate --random-building %d --hard-views --no-guess`: the sensors get in turn an ordinary view, a" % n,
+         "plain corridor (2.6 m range, no feature in view), a room seen through its door, a sparse hall (a pillar and a",
+         "short wall in its 3 m range), a low mount 0.45 m beside the robot's path, a clock 80 ms ahead. Replayed with",
+         "the defaults. Right: `converged` within 0.05 m / 0.5 deg; wrong: `converged` farther; flagged: any other state.", "",
+         "| view | sensors | right / wrong / flagged | median error of the converged (m / deg) | placed by the robot's detections |",
+         "|---|---|---|---|---|"]
+    allx = [x for r in res for x in r["sensors"]]
+    for v in HARD_VIEWS:
+        ss = [x for x in allx if x["view"] == v]
+        if not ss:
+            continue
+        conv = [x for x in ss if x["state"] == "converged"]
+        right = sum(1 for x in conv if ok(x))
+        L.append("| %s | %d | %d / %d / %d | %s | %d |" % (
+            v.replace("_", " "), len(ss), right, len(conv) - right, len(ss) - len(conv),
+            "%.3f / %.2f" % (med([x["xy"] for x in conv]), med([x["yaw"] for x in conv])) if conv else "-",
+            sum(1 for x in ss if x["robot_fit"])))
+    observable = [x for x in allx if x["state"] != "unobservable"]
+    conv = [x for x in allx if x["state"] == "converged"]
+    plain = [x for x in allx if x["view"] == "plain_corridor" and x["robot_fit"] and x["along"] is not None]
+    plain_nofit = [x for x in allx if x["view"] == "plain_corridor" and not x["robot_fit"]]
+    wrong = [x for x in conv if not ok(x)]
+    L += ["",
+          "| figure | measured | target |", "|---|---|---|",
+          "| observable sensors (not flagged unobservable) within 0.05 m / 0.5 deg | %d of %d (%.0f %%) | >= 95 %% |" % (
+              sum(1 for x in observable if ok(x)), len(observable), 100.0 * sum(1 for x in observable if ok(x)) / max(1, len(observable))),
+          "| plain-corridor sensors placed by the robot's detections: error along the corridor, median / max | %s | <= 0.05 m |" % (
+              "%.3f / %.3f m (%d sensors)" % (med([x["along"] for x in plain]), max(x["along"] for x in plain), len(plain)) if plain else "-"),
+          "| ... the plain-corridor sensors whose detections gave no fit (too few, or too little coverage): their states | %s | - |" % (
+              ", ".join("%s (%d detections)" % (x["state"], x["detections"]) for x in plain_nofit) or "none"),
+          "| converged but off by more than 0.05 m / 0.5 deg; by more than 0.2 m | %d; %d | 0 |" % (
+              len(wrong), sum(1 for x in wrong if x["xy"] > 0.2)),
+          "| robot ATE RMSE (refined), median / max | %.3f / %.3f m | - |" % (med([r["ate"] for r in res]), max(r["ate"] for r in res)),
+          "| refinement, median (share of the replay's wall time) | %.2f s (%.0f %%) | <= 10 %% |" % (
+              med([r["refine_s"] for r in res]), 100 * med([r["refine_s"] / r["wall_s"] for r in res])),
+          "| real-time factor, median | %.1fx | - |" % med([r["bag_s"] / r["wall_s"] for r in res])]
+    if wrong:
+        L += ["", "Converged but off: %s." % "; ".join("seed %d sensor %d (%s) %.3f m / %.2f deg" % (
+            r["seed"], x["id"], x["view"], x["xy"], x["yaw"]) for r in res for x in r["sensors"]
+            if x["state"] == "converged" and not ok(x))]
+    with open(os.path.join(HERE, "bench", "buildings.md"), "w") as f:
+        f.write("\n".join(L) + "\n")
+    print("\n".join(L))
+
+
 def search(args):
     """The global search's speed and answers as a user meets them: the views bags without the
     robot's detections (every sensor has no guess, so every one is searched), the real profile at
@@ -617,17 +721,18 @@ def search_md(res, seeds):
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("what", choices=["bench", "slam", "refine", "reallogs", "experiments", "views", "search"])
+    ap.add_argument("what", choices=["bench", "slam", "refine", "reallogs", "experiments", "views", "search", "buildings"])
     ap.add_argument("--logs", default=os.path.join(HERE, "bench", "logs"), help="folder of CARMEN logs (reallogs)")
     ap.add_argument("--max-range", type=float, default=None, help="real logs: override the profile's robot range cap")
     ap.add_argument("--no-guess", action="store_true", help="refine: remove every initial_pose (-> bench/noguess.md)")
     ap.add_argument("--building-seeds", type=int, default=5)
+    ap.add_argument("--building-sensors", type=int, default=6, help="buildings: sensors per building")
     ap.add_argument("--seeds", type=int, default=None)
     ap.add_argument("--overhead-seeds", type=int, default=10)
     ap.add_argument("--sensor-counts", type=int, nargs="+", default=[4, 20, 100])
     ap.add_argument("--particle-counts", type=int, nargs="+", default=[30, 100, 300])
     a = ap.parse_args()
     if a.seeds is None:
-        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 3, "experiments": 20, "views": 8, "search": 8}[a.what]
+        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 3, "experiments": 20, "views": 8, "search": 8, "buildings": 20}[a.what]
     {"bench": bench, "slam": slam, "refine": refine, "reallogs": reallogs, "experiments": experiments,
-     "views": views, "search": search}[a.what](a)
+     "views": views, "search": search, "buildings": buildings}[a.what](a)
