@@ -79,11 +79,13 @@ target_link_libraries(ispace_mapshare_eval PUBLIC ispace_mapshare_io
   PRIVATE opencv_core opencv_imgproc opencv_imgcodecs)
 target_include_directories(ispace_mapshare_eval SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
-# plugins: the MRPT plugin (map type + observation type). Links the core only, so MRPT's stock
-# rbpf-slam loads neither OpenCV nor the simulator with it.
+# plugins: the MRPT plugin (map type + observation type). Links the core and mrpt::obs only
+# (CMetricMap and CObservation live there), so MRPT's stock rbpf-slam loads none of our OpenCV,
+# YAML or simulator code with it. OpenCV still comes with libmrpt-obs itself (it needs
+# libmrpt-img and OpenCV), which rbpf-slam has loaded before the plugin.
 add_library(ispace_mapshare_mrpt_plugin SHARED plugins/src/distributed_sensors_plugin.cpp)
 target_include_directories(ispace_mapshare_mrpt_plugin PUBLIC plugins/include)
-target_link_libraries(ispace_mapshare_mrpt_plugin PUBLIC ispace_mapshare_core mrpt::maps mrpt::obs mrpt::opengl)
+target_link_libraries(ispace_mapshare_mrpt_plugin PUBLIC ispace_mapshare_core mrpt::obs)
 
 # src/slam: SlamEngine around CMetricMapBuilderRBPF, guards around MRPT's map registry.
 set(ISPACE_MAPSHARE_PLUGIN_SO
