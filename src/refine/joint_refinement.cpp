@@ -345,8 +345,9 @@ class Refiner {
           if (!sameSurface(rotate(t.yaw, targets_[k].normals[s]),
                            facing(c->normal, c->centroid, {0, 0}), p_))
             continue;
-          const bool line = c->normal.x != 0.0 || c->normal.y != 0.0;
-          batch.push_back({p, c->centroid, c->normal, 1.0 / (line ? sigma : pp_sigma)});
+          PointCorrespondence pc{p, c->centroid, c->normal};
+          pc.inv_sigma = 1.0 / (pc.line() ? sigma : pp_sigma);
+          batch.push_back(pc);
         }
         corr += batch.size();
         if (!batch.empty()) per_keyframe.emplace_back(k, std::move(batch));

@@ -517,12 +517,15 @@ struct BuildingLayout {
   }
   /** Whether segment a-b keeps clear of every quiet place. */
   bool clear(const Point2& a, const Point2& b) const {
-    for (const auto& [q, r] : quiet) {
-      const double dx = b.x - a.x, dy = b.y - a.y, l2 = dx * dx + dy * dy;
-      const double t = l2 > 0 ? std::clamp(((q.x - a.x) * dx + (q.y - a.y) * dy) / l2, 0.0, 1.0) : 0.0;
-      if (std::hypot(a.x + t * dx - q.x, a.y + t * dy - q.y) < r) return false;
-    }
-    return true;
+    return std::none_of(quiet.begin(), quiet.end(), [&](const auto& qr) {
+      return segmentDistance(a, b, qr.first) < qr.second;
+    });
+  }
+  /** The distance from \a q to segment a-b. */
+  static double segmentDistance(const Point2& a, const Point2& b, const Point2& q) {
+    const double dx = b.x - a.x, dy = b.y - a.y, l2 = dx * dx + dy * dy;
+    const double t = l2 > 0 ? std::clamp(((q.x - a.x) * dx + (q.y - a.y) * dy) / l2, 0.0, 1.0) : 0.0;
+    return std::hypot(a.x + t * dx - q.x, a.y + t * dy - q.y);
   }
 };
 
@@ -576,14 +579,10 @@ bool placeHardView(const RandomBuildingParams& p, int nx, int ny, const std::str
       f.laser.spec.range_max = 2.6;
       const double r = f.laser.spec.range_max + 0.6;
       // A door already there (a room) would be a feature in view.
-      bool door_near = false;
-      for (const auto& rm : lay.rooms) {
+      const bool door_near = std::any_of(lay.rooms.begin(), lay.rooms.end(), [&](const auto& rm) {
         const BlockSide rs = blockSide(p, rm.i, rm.j, rm.side);
-        const Point2 d0 = rs.at(rm.pos), d1 = rs.at(rm.pos + kDoor);
-        BuildingLayout one;
-        one.quiet.push_back({q, r});
-        door_near = door_near || !one.clear(d0, d1);
-      }
+        return BuildingLayout::segmentDistance(rs.at(rm.pos), rs.at(rm.pos + kDoor), q) < r;
+      });
       if (door_near) continue;
       f.actual = {q.x, q.y, wrapAngle(out_yaw + jitter)};
       lay.quiet.push_back({q, r});
