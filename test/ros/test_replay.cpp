@@ -163,6 +163,14 @@ TEST(SimulateArgs, BadArgumentsFail) {
   EXPECT_EQ(simulate({"--random-building", "3"}), EXIT_FAILURE);
   EXPECT_EQ(simulate({"--random-building", "3", "--out", kDir + "/s", "--guess-error", "1"}),
             EXIT_FAILURE);
+  // Contradictions: hard views are the random buildings', and no guess cannot have an error.
+  EXPECT_EQ(simulate({"--scenario",
+                      std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/scenarios/views.yaml", "--out",
+                      kDir + "/s", "--hard-views"}),
+            EXIT_FAILURE);
+  EXPECT_EQ(simulate({"--random-building", "3", "--out", kDir + "/s", "--no-guess",
+                      "--guess-error", "1,5"}),
+            EXIT_FAILURE);
   EXPECT_EQ(simulate({"--help"}), EXIT_SUCCESS);
 }
 
