@@ -10,6 +10,16 @@ float LocalMap::probability(int idx) const {
   return static_cast<float>(1.0 / (1.0 + std::exp(-static_cast<double>(log_odds_[idx]))));
 }
 
+bool LocalMap::hitWithin(int idx, double radius) const {
+  if (hits_.empty() || idx < 0) return true;
+  const int r = static_cast<int>(std::ceil(std::max(0.0, radius) / geom_.resolution - 1e-9));
+  const int ci = idx % geom_.width, cj = idx / geom_.width;
+  for (int j = std::max(0, cj - r); j <= std::min(geom_.height - 1, cj + r); ++j)
+    for (int i = std::max(0, ci - r); i <= std::min(geom_.width - 1, ci + r); ++i)
+      if (hits_[static_cast<size_t>(j) * geom_.width + i] > 0) return true;
+  return false;
+}
+
 LocalMap::ConstPtr LocalMap::build(const Geometry& g, std::vector<float> log_odds,
                                    std::vector<uint16_t> hits, std::vector<Point2> centroids,
                                    std::vector<uint8_t> observed, const LocalMapFeatureParams& p) {

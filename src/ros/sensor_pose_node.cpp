@@ -258,7 +258,12 @@ std::map<double, Pose2> SensorPoseNode::trajectoryPoses(const nav_msgs::Path& pa
   if (poses_client_) {
     PosesAt srv;
     for (double t : stamps) srv.request.stamps.push_back(ros::Time(t));
-    if (poses_client_.call(srv) && srv.response.found.size() == stamps.size() &&
+    // One retry: a call can fail while the SLAM node (re)connects (seen once in the rostest
+    // under a loaded machine).
+    const bool answered = poses_client_.call(srv) ||
+                          (poses_client_.waitForExistence(ros::Duration(2.0)) &&
+                           poses_client_.call(srv));
+    if (answered && srv.response.found.size() == stamps.size() &&
         srv.response.poses.size() == stamps.size()) {
       if (stripLeadingSlash(srv.response.frame_id) != map_frame_) {
         ROS_WARN_THROTTLE(30.0, "sensor_pose_node: '%s' answers in frame '%s', not '%s'; the "

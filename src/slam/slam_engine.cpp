@@ -116,7 +116,8 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
        {"point_sigma", "sensor_point_sigma", "points_per_scan", "sensor_points_per_scan", "pair_distance", "max_pairs",
         "min_loop_index_gap", "min_pair_overlap", "solver_iterations", "joint_rounds",
         "max_normal_angle_deg", "max_spread_increase",
-        "unobservable_std_xy", "unobservable_std_yaw_deg", "free_log_odds", "max_conflict_ratio"}},
+        "unobservable_std_xy", "unobservable_std_yaw_deg", "free_log_odds", "conflict_clearance",
+        "max_conflict_ratio"}},
       {"MappingApplication_distributedSensorsMap_00_likelihoodOpts",
        {"slope_sigma_deg", "match_weight", "slope_miss_loglik", "decimation", "scale",
         "field_weight", "field_sigma"}}};
@@ -154,14 +155,17 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
       deg2rad(ini.read_double(sec, "max_normal_angle_deg", rad2deg(p.max_normal_angle)));
   p.unobservable_std_xy = ini.read_double(sec, "unobservable_std_xy", p.unobservable_std_xy);
   p.free_log_odds = ini.read_double(sec, "free_log_odds", p.free_log_odds);
+  p.conflict_clearance = ini.read_double(sec, "conflict_clearance", p.conflict_clearance);
   p.max_conflict_ratio = ini.read_double(sec, "max_conflict_ratio", p.max_conflict_ratio);
   p.unobservable_std_yaw =
       deg2rad(ini.read_double(sec, "unobservable_std_yaw_deg", rad2deg(p.unobservable_std_yaw)));
   if (!(p.point_sigma > 0) || p.points_per_scan < 1 || p.sensor_points_per_scan < 1 ||
-      p.solver_iterations < 1 || p.max_pairs < 0 || p.joint_rounds < 0)
+      p.solver_iterations < 1 || p.max_pairs < 0 || p.joint_rounds < 0 ||
+      !(p.conflict_clearance >= 0 && p.conflict_clearance < 10))
     throw std::invalid_argument(
         "[JointRefinement]: point_sigma must be > 0, points_per_scan, sensor_points_per_scan "
-        "and solver_iterations >= 1, max_pairs and joint_rounds >= 0");
+        "and solver_iterations >= 1, max_pairs and joint_rounds >= 0, conflict_clearance in "
+        "[0, 10) m");
   return p;
 }
 

@@ -82,6 +82,10 @@ class LocalMap {
   float logOdds(int idx) const { return log_odds_[idx]; }
   float probability(int idx) const;
   bool observed(int idx) const { return observed_.empty() || observed_[idx] != 0; }
+  /** \brief Whether the sensor ever had a return within \a radius (m) of cell \a idx (true
+   * without hit counts: nothing can then be said). People walk where the sensor saw the floor
+   * free: a robot return there is a person, not evidence against the sensor's pose. */
+  bool hitWithin(int idx, double radius) const;
   /** \brief Whether a cell belongs to the static structure. */
   bool isStatic(int idx) const { return static_slot_[idx] >= 0; }
   /** \brief Nearest static cell within nearest_radius of a point, or nullptr. */

@@ -110,6 +110,10 @@ struct JointRefineParams {
    * cell in reach) conflicts with the sensor's pose; above `max_conflict_ratio` of conflicts
    * among conflicts + correspondences the pose is inconsistent (a wrong mode of its filter). */
   double free_log_odds = -1.0;
+  /** ... and where the sensor never had a return within this distance (m): people walk where
+   * it saw the floor free, and the robot sees them there too (measured on random buildings:
+   * right sparse and room sensors had 27-40 % "conflicts", all on people). */
+  double conflict_clearance = 0.1;
   double max_conflict_ratio = 0.25;
   RobotFootprint footprint;      ///< of the robot the sensors detect
   double detection_sigma = 0.02;  ///< std-dev of a detected return's distance to the outline (m)
