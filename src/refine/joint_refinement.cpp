@@ -179,24 +179,6 @@ Point2 rotate(double yaw, const Point2& v) {
   return {c * v.x - s * v.y, s * v.x + c * v.y};
 }
 
-/** Whether point \a a seen from \a va (with \a na, the normal of its line pointing to the side
- * it was seen from, or (0,0) = none) and point \a b seen from \a vb (likewise \a nb) can be
- * one surface seen from one side, all in one frame. The two faces of a thin wall are not the
- * same surface: a sensor in a room sees its inside, the robot in the corridor its outside
- * (measured: a room sensor pulled 0.9 deg by its 0.1 m front wall). Where a normal is missing
- * (a wall's end, a corner, a pillar), the other observer must be on the side the normal faces,
- * and with none the two lines of sight must be within 90 deg (measured: the robot's returns
- * on a door's outer jamb matched to the room sensor's inner jamb, 0.1 m apart, pulled it
- * 1.1 deg). */
-bool sameSurface(const Point2& a, const Point2& na, const Point2& va, const Point2& b,
-                 const Point2& nb, const Point2& vb, const JointRefineParams& p) {
-  const bool has_a = na.x != 0.0 || na.y != 0.0, has_b = nb.x != 0.0 || nb.y != 0.0;
-  if (has_a && has_b) return na.x * nb.x + na.y * nb.y >= std::cos(p.max_normal_angle);
-  if (has_a) return na.x * (vb.x - a.x) + na.y * (vb.y - a.y) > 0.0;
-  if (has_b) return nb.x * (va.x - b.x) + nb.y * (va.y - b.y) > 0.0;
-  return (a.x - va.x) * (b.x - vb.x) + (a.y - va.y) * (b.y - vb.y) > 0.0;
-}
-
 double odomStd(double a_lin, double a_ang, double lin, double ang, double floor_std) {
   return std::max(floor_std, a_lin * lin + a_ang * std::abs(ang));
 }
@@ -301,7 +283,7 @@ class Refiner {
         const Point2 q = tij.transform(tj.points[s]);
         const int m = ti.nearest(q, gate);
         if (m >= 0 && sameSurface(q, rotate(tij.yaw, tj.normals[s]), {tij.x, tij.y},
-                                  ti.points[m], ti.normals[m], {0, 0}, p_))
+                                  ti.points[m], ti.normals[m], {0, 0}, p_.max_normal_angle))
           corr.push_back({tj.points[s], ti.points[m], ti.normals[m], 1.0 / p_.point_sigma});
       }
       if (pr.loop && corr.size() < p_.min_pair_overlap * static_cast<double>(tj.sources.size())) {
@@ -355,7 +337,8 @@ class Refiner {
           }
           if (!usable_[si][sen.map->staticSlot(c->index)]) continue;
           if (!sameSurface(q, rotate(t.yaw, targets_[k].normals[s]), {t.x, t.y}, c->centroid,
-                           facing(c->normal, c->centroid, {0, 0}), {0, 0}, p_))
+                           facing(c->normal, c->centroid, {0, 0}), {0, 0},
+                           p_.max_normal_angle))
             continue;
           PointCorrespondence pc{p, c->centroid, c->normal};
           pc.inv_sigma = 1.0 / (pc.line() ? sigma : pp_sigma);

@@ -177,14 +177,28 @@ class Fitter {
     return best;
   }
 
-  /** RANSAC over centroid <-> robot pairs, for every clock offset of the grid. */
-  Hypothesis search() const {
-    Hypothesis best;
+  /** RANSAC over centroid <-> robot pairs, for every clock offset of the grid: the best
+   * hypotheses that differ (a pose more than the inlier distance or 5 deg apart), best first,
+   * at most \a keep, each polished by least squares on its inliers. */
+  std::vector<Hypothesis> search(size_t keep) const {
+    std::vector<Hypothesis> best;
     const std::vector<size_t> idx = evenly(cands_.size(), 600);
     if (idx.size() < 2) return best;
     std::mt19937_64 rng(12345);
     std::uniform_int_distribution<size_t> pick(0, idx.size() - 1);
     const double min_sep2 = 0.25 * p_.min_spread * p_.min_spread;
+    const auto offer = [&](const Hypothesis& h) {
+      for (Hypothesis& b : best)
+        if (std::hypot(h.pose.x - b.pose.x, h.pose.y - b.pose.y) < p_.inlier_distance &&
+            std::abs(wrapAngle(h.pose.yaw - b.pose.yaw)) < deg2rad(5.0)) {
+          if (better(h, b)) b = h;
+          std::sort(best.begin(), best.end(), better);
+          return;
+        }
+      best.push_back(h);
+      std::sort(best.begin(), best.end(), better);
+      if (best.size() > keep) best.pop_back();
+    };
     std::vector<Point2> r;
     std::vector<char> ok;
     for (double dt : dts_) {
@@ -194,23 +208,23 @@ class Fitter {
         if (!ok[i] || !ok[j] || cands_[i].stamp == cands_[j].stamp) continue;
         const double dr = std::sqrt(dist2(r[i], r[j])), dc = std::sqrt(dist2(centres_[i], centres_[j]));
         if (dr * dr < min_sep2 || std::abs(dr - dc) > p_.inlier_distance) continue;
-        const Pose2 s = rigidFit({centres_[i], centres_[j]}, {r[i], r[j]});
-        const Hypothesis h = score(s, dt, idx, r, ok);
-        if (better(h, best)) best = h;
+        const Hypothesis h = score(rigidFit({centres_[i], centres_[j]}, {r[i], r[j]}), dt, idx, r, ok);
+        if (h.inliers >= 2) offer(h);
       }
     }
-    if (best.inliers < 2) return best;
-    // Least squares on the inliers of the best hypothesis.
-    positions(best.dt, r, ok);
-    std::vector<Point2> a, b;
+    // Least squares on the inliers of each.
     const double g2 = p_.inlier_distance * p_.inlier_distance;
-    for (size_t k : idx)
-      if (ok[k] && dist2(best.pose.transform(centres_[k]), r[k]) < g2)
-        a.push_back(centres_[k]), b.push_back(r[k]);
-    if (a.size() >= 2) {
-      const Hypothesis h = score(rigidFit(a, b), best.dt, idx, r, ok);
-      if (!better(best, h)) best = h;
+    for (Hypothesis& b : best) {
+      positions(b.dt, r, ok);
+      std::vector<Point2> a, c;
+      for (size_t k : idx)
+        if (ok[k] && dist2(b.pose.transform(centres_[k]), r[k]) < g2)
+          a.push_back(centres_[k]), c.push_back(r[k]);
+      if (a.size() < 2) continue;
+      const Hypothesis h = score(rigidFit(a, c), b.dt, idx, r, ok);
+      if (!better(b, h)) b = h;
     }
+    std::sort(best.begin(), best.end(), better);
     return best;
   }
 
@@ -431,28 +445,48 @@ RobotTargetFit fitSensorToRobot(const std::vector<RobotCandidate>& candidates,
     if (!fit.ok) fit.message = "the guess explains " + std::to_string(fit.detections) + " detections";
     return fit;
   }
-  if (h.inliers < static_cast<size_t>(p.min_detections)) {
-    h = f.search();
+  // The search's best hypotheses each refined: the best by the centroids may refine into a
+  // wrong basin among many people (measured on a sparse view: 0.3 m / 7 deg off with 95
+  // detections and 43 % coverage, the third best refined to 179 detections and 89 %).
+  constexpr size_t kStarts = 4;
+  std::vector<Hypothesis> starts;
+  if (h.inliers >= static_cast<size_t>(p.min_detections)) {
+    starts.push_back(h);
+  } else {
+    starts = f.search(kStarts);
     fit.from_search = true;
   }
-  if (h.inliers < static_cast<size_t>(p.min_detections)) {
+  const size_t best_inliers = starts.empty() ? 0 : starts.front().inliers;
+  starts.erase(std::remove_if(starts.begin(), starts.end(),
+                              [&p](const Hypothesis& s) {
+                                return s.inliers < static_cast<size_t>(p.min_detections);
+                              }),
+               starts.end());
+  if (starts.empty()) {
     fit.message = "no pose puts " + std::to_string(p.min_detections) +
                   " robot candidates on the robot's trajectory (best " +
-                  std::to_string(h.inliers) + ")";
+                  std::to_string(best_inliers) + ")";
     return fit;
   }
-  f.refine(h, fit);
-  if (fit.detections < static_cast<size_t>(p.min_detections)) {
-    fit.message = "only " + std::to_string(fit.detections) + " candidates fit the footprint";
-  } else if (fit.spread < p.min_spread) {
-    fit.message = "the robot was detected over " + std::to_string(fit.spread) + " m only";
-  } else if (fit.coverage < p.min_coverage) {
-    fit.message = "the robot was detected in " + std::to_string(static_cast<int>(100 * fit.coverage)) +
+  RobotTargetFit best;
+  for (size_t k = 0; k < starts.size(); ++k) {
+    RobotTargetFit t;
+    t.candidates = fit.candidates;
+    t.from_search = fit.from_search;
+    f.refine(starts[k], t);
+    if (t.detections < static_cast<size_t>(p.min_detections)) {
+      t.message = "only " + std::to_string(t.detections) + " candidates fit the footprint";
+    } else if (t.spread < p.min_spread) {
+      t.message = "the robot was detected over " + std::to_string(t.spread) + " m only";
+    } else if (t.coverage < p.min_coverage) {
+      t.message = "the robot was detected in " + std::to_string(static_cast<int>(100 * t.coverage)) +
                   " % of the scans it should be in (a trajectory or clock that is not the robot's)";
-  } else {
-    fit.ok = true;
+    } else {
+      t.ok = true;
+    }
+    if (k == 0 || (t.ok != best.ok ? t.ok : t.detections > best.detections)) best = std::move(t);
   }
-  return fit;
+  return best;
 }
 
 }  // namespace ispace_mapshare

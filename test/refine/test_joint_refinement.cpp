@@ -184,6 +184,44 @@ TEST(JointRefinement, TheTwoFacesOfAThinWallAreNotMatched) {
   EXPECT_LT(rad2deg(e.yaw), 0.2);
 }
 
+TEST(JointRefinement, PeopleTheSensorAlsoSawAreNoConflict) {
+  // People walk where the sensor saw the floor free; the robot sees them there too. Those
+  // returns say nothing against the sensor's pose (measured on random buildings: right room
+  // and sparse sensors with 27-42 % "conflicts", all on people). Free space that the sensor
+  // never saw occupied still counts: a wrong pose stays inconsistent.
+  World2D w;
+  w.addPolyline({{0, 0}, {8, 0}, {8, 5}, {0, 5}}, true);
+  const Pose2 sensor{4.0, 4.7, -kPi / 2};
+  const Point2 a{1.5, 2.5}, b{6.5, 2.5};
+  constexpr int kScans = 60;
+  LocalMapBuilder builder{LocalMapBuilderParams{}};
+  for (int k = 0; k < kScans; ++k) {
+    const std::vector<Circle> person{synthetic::walkingPerson(a, b, k, kScans)};
+    builder.insertScan(simulateScan(w, sensor, noiseless(synthetic::fixedSensorSpec()), nullptr,
+                                    0.1 * k, &person));
+  }
+  std::vector<RefineKeyframe> kfs;
+  for (int k = 0; k < 7; ++k) {
+    const Pose2 robot{1.5 + 0.8 * k, 3.8, 0.0};
+    const std::vector<Circle> person{synthetic::walkingPerson(a, b, 3 * k + 1, 21)};
+    RefineKeyframe f = keyframe(w, robot, k);
+    f.scan = scanToPoints(
+        simulateScan(w, robot, noiseless(synthetic::robotLaserSpec()), nullptr, k, &person));
+    kfs.push_back(f);
+  }
+  RefineSensor s;
+  s.map = builder.build();
+  s.pose = sensor;
+  s.range = 6.0;
+  const JointRefineResult r = refineJointly(kfs, {s});
+  ASSERT_TRUE(r.sensors[0].refined);
+  EXPECT_LE(r.sensors[0].conflicts, 3u) << "of " << r.sensors[0].residuals;
+  EXPECT_TRUE(r.sensors[0].consistent);
+  s.pose = {sensor.x + 1.5, sensor.y - 2.0, sensor.yaw + kPi / 2};
+  const JointRefineResult bad = refineJointly(kfs, {s});
+  EXPECT_FALSE(bad.sensors[0].consistent) << bad.sensors[0].conflictRatio();
+}
+
 TEST(JointRefinement, WrongLoopClosureIsRejected) {
   // Two rooms 20 m apart. The robot drives in room A, then in room B; the RBPF's path (initial
   // values) wrongly puts room B's keyframes on top of room A's. Their scans do not overlap, so the

@@ -16,8 +16,10 @@ struct SimRun {
 };
 
 /** The robot drives a loop through the L-shaped room (both directions of several lines) while a
- * person walks back and forth; the sensor's clock is \a offset ahead. */
-SimRun simulateRun(const Pose2& sensor, double offset, bool robot_visible = true) {
+ * person walks back and forth; the sensor's clock is \a offset ahead. For each \a decoys,
+ * another person walks the robot's path shifted by it, in step with the robot. */
+SimRun simulateRun(const Pose2& sensor, double offset, bool robot_visible = true,
+                   const std::vector<Point2>& decoys = {}) {
   const World2D w = synthetic::lShapedRoom();
   const LocalMap::ConstPtr map = synthetic::buildLocalMap(w, sensor, 30, 3, false);
   const std::vector<Point2> loop{{1.2, 1.2}, {5.5, 1.2}, {5.5, 3.0}, {3.0, 3.0}, {3.0, 6.5},
@@ -52,7 +54,8 @@ SimRun simulateRun(const Pose2& sensor, double offset, bool robot_visible = true
     // A person walks back and forth between (6.5, 2.5) and (1.0, 5.0), 1 m/s.
     const double u = std::fmod(t / 6.0, 2.0), f = u < 1.0 ? u : 2.0 - u;
     const Point2 person{6.5 - 5.5 * f, 2.5 + 2.5 * f};
-    const std::vector<Circle> people{{person, 0.2}};
+    std::vector<Circle> people{{person, 0.2}};
+    for (const Point2& d : decoys) people.push_back({{pose.x + d.x, pose.y + d.y}, 0.2});
     run.person.push_back({t, person});
     const LaserScan2D scan = simulateScan(w, sensor, synthetic::fixedSensorSpec(), &rng, t + offset,
                                           &people, &body);
@@ -237,6 +240,24 @@ TEST(RobotTarget, APoseWhoseViewTheRobotCrossedUnseenIsRefused) {
   EXPECT_GE(b.in_view_scans, 20u);
   EXPECT_LT(b.coverage, 0.3);
   EXPECT_LT(poseError(b.pose, wrong).xy, 0.5);
+}
+
+TEST(RobotTarget, ADecoyThatOutscoresTheRobotInTheSearchIsNotTheFit) {
+  // Two people walk the robot's path 0.7 m aside, side by side and in step: with the sensor
+  // 0.7 m off, both are where the robot is, twice the robot's score, so the search ranks that
+  // pose first. Refined on the footprint it explains fewer detections than the next
+  // hypothesis, the sensor's (with the first hypothesis alone the fit came out 0.75 m off and
+  // ok; on a sparse view among many people, 0.3 m / 7 deg off with 43 % coverage, where the
+  // third hypothesis refined to 1 cm).
+  const Pose2 sensor{0.3, 0.3, deg2rad(45.0)};
+  const SimRun run = simulateRun(sensor, 0.0, true, {{-0.22, 0.7}, {0.22, 0.7}});
+  const RobotTargetFit f = fitSensorToRobot(run.candidates, motionOf(run), {});
+  ASSERT_TRUE(f.ok) << f.message;
+  EXPECT_TRUE(f.from_search);
+  const PoseError e = poseError(f.pose, sensor);
+  EXPECT_LT(e.xy, 0.02);
+  EXPECT_LT(rad2deg(e.yaw), 0.3);
+  EXPECT_GT(f.coverage, 0.7);
 }
 
 TEST(RobotTarget, OnlyPeopleOrTheWrongTrajectoryGiveNoFit) {

@@ -114,7 +114,7 @@ struct JointRefineParams {
    * it saw the floor free, and the robot sees them there too (measured on random buildings:
    * right sparse and room sensors had 27-40 % "conflicts", all on people). */
   double conflict_clearance = 0.1;
-  double max_conflict_ratio = 0.25;
+  double max_conflict_ratio = 0.15;
   RobotFootprint footprint;      ///< of the robot the sensors detect
   double detection_sigma = 0.02;  ///< std-dev of a detected return's distance to the outline (m)
   int detection_points = 12;      ///< returns used per detection (evenly)

@@ -32,6 +32,18 @@ struct PointCorrespondence {
   bool line() const { return n.x != 0.0 || n.y != 0.0; }
 };
 
+/** \brief Whether point \a a seen from \a va (with \a na, the normal of its line pointing to
+ * the side it was seen from, or (0, 0) = none) and point \a b seen from \a vb (likewise \a nb)
+ * can be one surface seen from one side, all in one frame: normals within \a max_normal_angle
+ * (rad). The two faces of a thin wall are not the same surface: a sensor in a room sees its
+ * inside, the robot in the corridor its outside (measured: a room sensor pulled 0.9 deg by its
+ * 0.1 m front wall). Where a normal is missing (a wall's end, a corner, a pillar), the other
+ * observer must be on the side the normal faces, and with neither the two lines of sight must
+ * be within 90 deg (measured: the robot's returns on the outer corners of a room's front wall
+ * matched to the room sensor's inner corners, 0.1 m apart, pulled it 0.8-1.1 deg). */
+bool sameSurface(const Point2& a, const Point2& na, const Point2& va, const Point2& b,
+                 const Point2& nb, const Point2& vb, double max_normal_angle);
+
 /** \brief Parameters: pose A (x, y, yaw), pose B (x, y, yaw), both in one common frame. */
 class PointBatchCost final : public ceres::CostFunction {
  public:
