@@ -445,36 +445,22 @@ RobotTargetFit fitSensorToRobot(const std::vector<RobotCandidate>& candidates,
     if (!fit.ok) fit.message = "the guess explains " + std::to_string(fit.detections) + " detections";
     return fit;
   }
-  // The search's best hypotheses each refined: the best by the centroids may refine into a
-  // wrong basin among many people (measured on a sparse view: 0.3 m / 7 deg off with 95
-  // detections and 43 % coverage, the third best refined to 179 detections and 89 %).
+  // A usable guess is refined first. Without one, or when it gives no fit (a filter that slid
+  // along a corridor still puts 15 of many people's candidates on the trajectory by chance:
+  // measured on plain corridors, 10-62 % coverage), the search's best hypotheses are each
+  // refined: the best by the centres may refine into a wrong basin among many people (measured
+  // on a sparse view: 0.3 m / 7 deg off with 43 % coverage, where the third refined to 1 cm).
+  // An ok fit wins over any other, then the one with the most detections.
   constexpr size_t kStarts = 4;
-  std::vector<Hypothesis> starts;
-  if (h.inliers >= static_cast<size_t>(p.min_detections)) {
-    starts.push_back(h);
-  } else {
-    starts = f.search(kStarts);
-    fit.from_search = true;
-  }
-  const size_t best_inliers = starts.empty() ? 0 : starts.front().inliers;
-  starts.erase(std::remove_if(starts.begin(), starts.end(),
-                              [&p](const Hypothesis& s) {
-                                return s.inliers < static_cast<size_t>(p.min_detections);
-                              }),
-               starts.end());
-  if (starts.empty()) {
-    fit.message = "no pose puts " + std::to_string(p.min_detections) +
-                  " robot candidates on the robot's trajectory (best " +
-                  std::to_string(best_inliers) + ")";
-    return fit;
-  }
+  const size_t min_detections = static_cast<size_t>(p.min_detections);
   RobotTargetFit best;
-  for (size_t k = 0; k < starts.size(); ++k) {
+  bool have = false;
+  const auto refineFrom = [&](Hypothesis start, bool from_search) {
     RobotTargetFit t;
     t.candidates = fit.candidates;
-    t.from_search = fit.from_search;
-    f.refine(starts[k], t);
-    if (t.detections < static_cast<size_t>(p.min_detections)) {
+    t.from_search = from_search;
+    f.refine(start, t);
+    if (t.detections < min_detections) {
       t.message = "only " + std::to_string(t.detections) + " candidates fit the footprint";
     } else if (t.spread < p.min_spread) {
       t.message = "the robot was detected over " + std::to_string(t.spread) + " m only";
@@ -484,7 +470,23 @@ RobotTargetFit fitSensorToRobot(const std::vector<RobotCandidate>& candidates,
     } else {
       t.ok = true;
     }
-    if (k == 0 || (t.ok != best.ok ? t.ok : t.detections > best.detections)) best = std::move(t);
+    if (!have || (t.ok != best.ok ? t.ok : t.detections > best.detections)) {
+      best = std::move(t);
+      have = true;
+    }
+  };
+  if (h.inliers >= min_detections) refineFrom(h, false);
+  if (have && best.ok) return best;
+  size_t most = h.inliers;
+  for (const Hypothesis& s : f.search(kStarts)) {
+    most = std::max(most, s.inliers);
+    if (s.inliers >= min_detections) refineFrom(s, true);
+  }
+  if (!have) {
+    fit.from_search = true;
+    fit.message = "no pose puts " + std::to_string(p.min_detections) +
+                  " robot candidates on the robot's trajectory (best " + std::to_string(most) + ")";
+    return fit;
   }
   return best;
 }

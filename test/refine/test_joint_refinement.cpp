@@ -187,7 +187,7 @@ TEST(JointRefinement, TheTwoFacesOfAThinWallAreNotMatched) {
 TEST(JointRefinement, PeopleTheSensorAlsoSawAreNoConflict) {
   // People walk where the sensor saw the floor free; the robot sees them there too. Those
   // returns say nothing against the sensor's pose (measured on random buildings: right room
-  // and sparse sensors with 27-42 % "conflicts", all on people). Free space that the sensor
+  // and sparse sensors with 27-40 % "conflicts", all on people). Free space that the sensor
   // never saw occupied still counts: a wrong pose stays inconsistent.
   World2D w;
   w.addPolyline({{0, 0}, {8, 0}, {8, 5}, {0, 5}}, true);

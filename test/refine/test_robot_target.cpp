@@ -17,9 +17,10 @@ struct SimRun {
 
 /** The robot drives a loop through the L-shaped room (both directions of several lines) while a
  * person walks back and forth; the sensor's clock is \a offset ahead. For each \a decoys,
- * another person walks the robot's path shifted by it, in step with the robot. */
+ * another person walks the robot's path shifted by it, in step with the robot, until
+ * \a decoys_until (s). */
 SimRun simulateRun(const Pose2& sensor, double offset, bool robot_visible = true,
-                   const std::vector<Point2>& decoys = {}) {
+                   const std::vector<Point2>& decoys = {}, double decoys_until = 1e9) {
   const World2D w = synthetic::lShapedRoom();
   const LocalMap::ConstPtr map = synthetic::buildLocalMap(w, sensor, 30, 3, false);
   const std::vector<Point2> loop{{1.2, 1.2}, {5.5, 1.2}, {5.5, 3.0}, {3.0, 3.0}, {3.0, 6.5},
@@ -55,7 +56,8 @@ SimRun simulateRun(const Pose2& sensor, double offset, bool robot_visible = true
     const double u = std::fmod(t / 6.0, 2.0), f = u < 1.0 ? u : 2.0 - u;
     const Point2 person{6.5 - 5.5 * f, 2.5 + 2.5 * f};
     std::vector<Circle> people{{person, 0.2}};
-    for (const Point2& d : decoys) people.push_back({{pose.x + d.x, pose.y + d.y}, 0.2});
+    for (const Point2& d : decoys)
+      if (t < decoys_until) people.push_back({{pose.x + d.x, pose.y + d.y}, 0.2});
     run.person.push_back({t, person});
     const LaserScan2D scan = simulateScan(w, sensor, synthetic::fixedSensorSpec(), &rng, t + offset,
                                           &people, &body);
@@ -258,6 +260,23 @@ TEST(RobotTarget, ADecoyThatOutscoresTheRobotInTheSearchIsNotTheFit) {
   EXPECT_LT(e.xy, 0.02);
   EXPECT_LT(rad2deg(e.yaw), 0.3);
   EXPECT_GT(f.coverage, 0.7);
+}
+
+TEST(RobotTarget, AGuessThatOnlyAPersonAgreesWithGivesWayToTheSearch) {
+  // For the first 12 s a person walks the robot's path 0.7 m aside, in step; the guess is
+  // 0.7 m off, where that person's centres fall on the robot's trajectory (as a filter slid
+  // along a corridor agrees with a few of many people's candidates by chance: measured on
+  // plain corridors, 10-62 % coverage, no fit). Refined from the guess the robot is then
+  // missed in most of the scans where it should be seen; the search finds the sensor.
+  const Pose2 sensor{0.3, 0.3, deg2rad(45.0)};
+  const Point2 shift{0.0, 0.7};
+  const SimRun run = simulateRun(sensor, 0.0, true, {shift}, 12.0);
+  const Pose2 guess{sensor.x - shift.x, sensor.y - shift.y, sensor.yaw};
+  const RobotTargetFit f = fitSensorToRobot(run.candidates, motionOf(run), {}, &guess);
+  ASSERT_TRUE(f.ok) << f.message;
+  EXPECT_TRUE(f.from_search);
+  EXPECT_LT(poseError(f.pose, sensor).xy, 0.02);
+  EXPECT_LT(rad2deg(poseError(f.pose, sensor).yaw), 0.3);
 }
 
 TEST(RobotTarget, OnlyPeopleOrTheWrongTrajectoryGiveNoFit) {

@@ -86,7 +86,7 @@ double footprintMedianDistance(const std::vector<Point2>& points, const Pose2& r
 struct RobotTargetFit {
   bool ok = false;
   std::string message;          ///< why not ok
-  bool from_search = false;     ///< the pose came from the RANSAC (no usable guess)
+  bool from_search = false;     ///< from the RANSAC (no usable guess, or it gave no fit)
   Pose2 pose;                   ///< the sensor in the map frame
   /** The sensor's clock minus the robot's (s): a scan stamped t was taken at robot time
    * t - clock_offset. */
