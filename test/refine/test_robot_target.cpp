@@ -88,6 +88,15 @@ RobotMotionAt motionOf(const SimRun& run) {
   };
 }
 
+/** \a f is an ok fit from the search, within \a xy (m) and \a yaw_deg of \a sensor. */
+void expectSearchFitAt(const RobotTargetFit& f, const Pose2& sensor, double xy, double yaw_deg) {
+  EXPECT_TRUE(f.ok) << f.message;
+  EXPECT_TRUE(f.from_search);
+  const PoseError e = poseError(f.pose, sensor);
+  EXPECT_LT(e.xy, xy);
+  EXPECT_LT(rad2deg(e.yaw), yaw_deg);
+}
+
 TEST(RobotTarget, TrajectoryMotionInterpolatesAndRefusesGaps) {
   const std::vector<std::pair<double, Pose2>> traj{{0.0, {0, 0, 0}}, {1.0, {1, 0, 0.2}},
                                                    {3.0, {2, 0, 0.2}}};
@@ -116,10 +125,7 @@ TEST(RobotTarget, NoGuessPoseAndClockOffsetFromTheRobotAlone) {
     const SimRun run = simulateRun(sensor, offset);
     const RobotTargetFit f = fitSensorToRobot(run.candidates, motionOf(run), {});
     ASSERT_TRUE(f.ok) << f.message;
-    EXPECT_TRUE(f.from_search);
-    const PoseError e = poseError(f.pose, sensor);
-    EXPECT_LT(e.xy, 0.01);
-    EXPECT_LT(rad2deg(e.yaw), 0.3);
+    expectSearchFitAt(f, sensor, 0.01, 0.3);
     EXPECT_NEAR(f.clock_offset, offset, 0.01);
     EXPECT_TRUE(f.clock_observable);  // the loop turns in view
     EXPECT_GE(f.detections, 100u);
@@ -254,11 +260,7 @@ TEST(RobotTarget, ADecoyThatOutscoresTheRobotInTheSearchIsNotTheFit) {
   const Pose2 sensor{0.3, 0.3, deg2rad(45.0)};
   const SimRun run = simulateRun(sensor, 0.0, true, {{-0.22, 0.7}, {0.22, 0.7}});
   const RobotTargetFit f = fitSensorToRobot(run.candidates, motionOf(run), {});
-  ASSERT_TRUE(f.ok) << f.message;
-  EXPECT_TRUE(f.from_search);
-  const PoseError e = poseError(f.pose, sensor);
-  EXPECT_LT(e.xy, 0.02);
-  EXPECT_LT(rad2deg(e.yaw), 0.3);
+  expectSearchFitAt(f, sensor, 0.02, 0.3);
   EXPECT_GT(f.coverage, 0.7);
 }
 
@@ -272,11 +274,7 @@ TEST(RobotTarget, AGuessThatOnlyAPersonAgreesWithGivesWayToTheSearch) {
   const Point2 shift{0.0, 0.7};
   const SimRun run = simulateRun(sensor, 0.0, true, {shift}, 12.0);
   const Pose2 guess{sensor.x - shift.x, sensor.y - shift.y, sensor.yaw};
-  const RobotTargetFit f = fitSensorToRobot(run.candidates, motionOf(run), {}, &guess);
-  ASSERT_TRUE(f.ok) << f.message;
-  EXPECT_TRUE(f.from_search);
-  EXPECT_LT(poseError(f.pose, sensor).xy, 0.02);
-  EXPECT_LT(rad2deg(poseError(f.pose, sensor).yaw), 0.3);
+  expectSearchFitAt(fitSensorToRobot(run.candidates, motionOf(run), {}, &guess), sensor, 0.02, 0.3);
 }
 
 TEST(RobotTarget, OnlyPeopleOrTheWrongTrajectoryGiveNoFit) {
