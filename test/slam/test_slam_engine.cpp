@@ -268,6 +268,35 @@ TEST(SlamEngine, MisspeltMapCountAndZeroParticlesAreNamedErrors) {
   }
 }
 
+TEST(SlamEngine, JointRefinementConflictClearanceIsReadAndChecked) {
+  const std::string good =
+      readFileOrEmpty(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/paper.ini");
+  ASSERT_FALSE(good.empty());
+  auto withRefinement = [&](const std::string& lines) {
+    const std::string path = "/tmp/ispace_mapshare_refine_variant.ini";
+    FILE* f = std::fopen(path.c_str(), "w");
+    std::fputs((good + "\n[JointRefinement]\n" + lines + "\n").c_str(), f);
+    std::fclose(f);
+    SlamEngineParams p;
+    p.ini_file = path;
+    return p;
+  };
+  {
+    SlamEngine s(withRefinement("conflict_clearance = 0.2\nmax_conflict_ratio = 0.3"));
+    EXPECT_DOUBLE_EQ(s.refineParams().conflict_clearance, 0.2);
+    EXPECT_DOUBLE_EQ(s.refineParams().max_conflict_ratio, 0.3);
+  }
+  EXPECT_DOUBLE_EQ(SlamEngine(withRefinement("")).refineParams().conflict_clearance, 0.1);
+  for (const char* bad : {"conflict_clearance = -1", "conflict_clearance = nan"}) {
+    try {
+      SlamEngine s(withRefinement(bad));
+      FAIL() << bad;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("conflict_clearance"), std::string::npos) << e.what();
+    }
+  }
+}
+
 TEST(SlamEngine, IniAskingForAnUnknownMapTypeFails) {
   const std::string ini = "/tmp/ispace_mapshare_bad.ini";
   FILE* f = std::fopen(ini.c_str(), "w");
