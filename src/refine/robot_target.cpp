@@ -244,22 +244,21 @@ class Fitter {
   /** Whether the robot's motion over the hypothesis' detections tells a clock offset from a
    * shift along its path: an offset d moves each detection by its velocity times d, a shift
    * moves them all alike, so only the velocities' spread about their mean tells them apart (a
-   * turn counts as its rate times the footprint's radius). The velocities over +-0.5 s: the
-   * path's pose-to-pose jitter is no speed change. \a velocity: the mean. */
+   * turn counts as its rate times the footprint's radius). The velocities are the trajectory's
+   * over +-0.25 s (trajectoryMotionAt, in the map frame here): the path's pose-to-pose jitter is
+   * no speed change.
+   * \a velocity: the mean. */
   bool clockObservable(const Hypothesis& h, Point2& velocity) const {
     const std::vector<RobotObservation> obs = observations(h.dt);
     std::vector<std::array<double, 3>> v;  // world-frame vx, vy and the turn's speed
-    constexpr double kHalf = 0.5;
     for (size_t k = 0; k < obs.size(); ++k) {
       if (!obs[k].candidate ||
           footprintMedianDistance(obs[k].candidate->points, obs[k].robot, obs[k].velocity, h.pose,
                                   0.0, p_.footprint) >= p_.inlier_residual)
         continue;
-      const double t = cands_[k].stamp + h.dt;
-      Pose2 a, b, va, vb;
-      if (!motion_(t - kHalf, a, va) || !motion_(t + kHalf, b, vb)) continue;
-      v.push_back({(b.x - a.x) / (2 * kHalf), (b.y - a.y) / (2 * kHalf),
-                   wrapAngle(b.yaw - a.yaw) / (2 * kHalf) * p_.footprint.radius()});
+      const Pose2& w = obs[k].velocity;  // in the robot's frame: turned into the map's
+      const double c = std::cos(obs[k].robot.yaw), sn = std::sin(obs[k].robot.yaw);
+      v.push_back({c * w.x - sn * w.y, sn * w.x + c * w.y, w.yaw * p_.footprint.radius()});
     }
     velocity = {0.0, 0.0};
     if (v.empty()) return true;
