@@ -20,28 +20,39 @@ Pose2 SensorPoseFilter::drawPrior() {
     return {prior_mean_.x + r * std::cos(a), prior_mean_.y + r * std::sin(a),
             wrapAngle(2.0 * kPi * u(rng_))};
   }
+  std::uniform_int_distribution<size_t> pick(0, prior_modes_.size() - 1);
+  const Pose2& m = prior_modes_[prior_modes_.size() > 1 ? pick(rng_) : 0];
   std::normal_distribution<double> nxy(0.0, prior_sxy_), nyaw(0.0, prior_syaw_);
-  return {prior_mean_.x + nxy(rng_), prior_mean_.y + nxy(rng_),
-          wrapAngle(prior_mean_.yaw + nyaw(rng_))};
+  return {m.x + nxy(rng_), m.y + nxy(rng_), wrapAngle(m.yaw + nyaw(rng_))};
 }
 
 void SensorPoseFilter::initAround(const Pose2& guess, double sigma_xy, double sigma_yaw) {
   if (!guess.isFinite() || !(sigma_xy >= 0.0) || !(sigma_yaw >= 0.0))
     throw std::invalid_argument(
         "SensorPoseFilter::initAround: guess and sigmas must be finite, sigmas >= 0");
+  est_ = SensorPoseEstimate{};
+  history_.clear();
+  reseed({guess}, sigma_xy, sigma_yaw);
+  est_.state = SensorState::kUnseen;
+}
+
+void SensorPoseFilter::reseed(const std::vector<Pose2>& modes, double sigma_xy, double sigma_yaw) {
+  if (modes.empty() || !(sigma_xy >= 0.0) || !(sigma_yaw >= 0.0) ||
+      !std::all_of(modes.begin(), modes.end(), [](const Pose2& m) { return m.isFinite(); }))
+    throw std::invalid_argument(
+        "SensorPoseFilter::reseed: at least one mode, all finite, and sigmas >= 0");
   prior_global_ = false;
-  prior_mean_ = guess;
+  prior_modes_ = modes;
   prior_sxy_ = sigma_xy;
   prior_syaw_ = sigma_yaw;
   particles_.assign(p_.num_particles, Particle{});
-  particles_[0].pose = guess;  // the guess itself is always a candidate
-  for (size_t i = 1; i < particles_.size(); ++i) particles_[i].pose = drawPrior();
-  est_ = SensorPoseEstimate{};
-  est_.mean = est_.best = guess;
+  for (size_t i = 0; i < particles_.size(); ++i)  // every mode itself is a candidate
+    particles_[i].pose = i < modes.size() ? modes[i] : drawPrior();
+  est_.mean = est_.best = modes.front();
   est_.covariance =
       Eigen::Vector3d(sigma_xy * sigma_xy, sigma_xy * sigma_xy, sigma_yaw * sigma_yaw).asDiagonal();
   est_.slope_diff = std::numeric_limits<double>::quiet_NaN();
-  history_.clear();
+  est_.state = SensorState::kTracking;
   converged_streak_ = 0;
 }
 
@@ -67,9 +78,17 @@ double SensorPoseFilter::priorLogDensity(const Pose2& x) const {
     return r <= prior_radius_ ? 0.0
                               : -0.5 * std::pow((r - prior_radius_) / (0.1 * prior_radius_), 2);
   }
-  const double dx = (x.x - prior_mean_.x) / prior_sxy_, dy = (x.y - prior_mean_.y) / prior_sxy_;
-  const double dyaw = wrapAngle(x.yaw - prior_mean_.yaw) / prior_syaw_;
-  return -0.5 * (dx * dx + dy * dy + dyaw * dyaw);
+  // The mixture's log density up to a constant (log-sum-exp over the modes).
+  std::vector<double> l;
+  for (const Pose2& m : prior_modes_) {
+    const double dx = (x.x - m.x) / prior_sxy_, dy = (x.y - m.y) / prior_sxy_;
+    const double dyaw = wrapAngle(x.yaw - m.yaw) / prior_syaw_;
+    l.push_back(-0.5 * (dx * dx + dy * dy + dyaw * dyaw));
+  }
+  const double mx = *std::max_element(l.begin(), l.end());
+  double sum = 0.0;
+  for (double v : l) sum += std::exp(v - mx);
+  return mx + std::log(sum);
 }
 
 double SensorPoseFilter::evaluate(const LocalMap& map, const std::vector<Point2>& world,

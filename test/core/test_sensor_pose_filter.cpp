@@ -103,3 +103,36 @@ TEST(SensorPoseFilter, BadInitThrows) {
   p.num_particles = 0;
   EXPECT_THROW(SensorPoseFilter{p}, std::invalid_argument);
 }
+
+TEST(SensorPoseFilter, ReseedFromTwoModesKeepsTheOneTheScansAgreeWith) {
+  Scene sc;
+  SensorPoseFilter f;
+  runFilter(sc, 4, 2, &f);
+  ASSERT_EQ(f.estimate().comparisons, 2);
+  const Pose2 wrong{sc.truth.x + 2.0, sc.truth.y + 1.0, sc.truth.yaw + deg2rad(90)};
+  f.reseed({wrong, sc.truth}, 0.05, deg2rad(1.0));
+  // Each mode is a particle, the counts are kept, and the state starts again.
+  ASSERT_EQ(f.particles().size(), 30u);
+  EXPECT_LT(poseError(f.particles()[0].pose, wrong).xy, 1e-12);
+  EXPECT_LT(poseError(f.particles()[1].pose, sc.truth).xy, 1e-12);
+  EXPECT_EQ(f.estimate().comparisons, 2);
+  EXPECT_EQ(f.state(), SensorState::kTracking);
+  size_t near_wrong = 0, near_truth = 0;
+  for (const Particle& p : f.particles()) {
+    near_wrong += poseError(p.pose, wrong).xy < 0.3;
+    near_truth += poseError(p.pose, sc.truth).xy < 0.3;
+  }
+  EXPECT_EQ(near_wrong + near_truth, 30u);  // drawn from the mixture only
+  EXPECT_GE(near_wrong, 5u);
+  EXPECT_GE(near_truth, 5u);
+  std::mt19937_64 rng(9);
+  const auto path = sc.path();
+  for (int k = 0; k < 6; ++k)
+    f.update(*sc.map, synthetic::robotScanWorld(sc.world, path[k], rng), 10 + k);
+  const PoseError e = poseError(f.estimate().mean, sc.truth);
+  EXPECT_LT(e.xy, 0.1);
+  EXPECT_LT(rad2deg(e.yaw), 1.0);
+  EXPECT_THROW(f.reseed({}, 0.1, 0.1), std::invalid_argument);
+  EXPECT_THROW(f.reseed({Pose2{std::nan(""), 0, 0}}, 0.1, 0.1), std::invalid_argument);
+  EXPECT_THROW(f.reseed({sc.truth}, -1.0, 0.1), std::invalid_argument);
+}

@@ -84,6 +84,12 @@ class SensorPoseFilter {
   void initAround(const Pose2& guess, double sigma_xy, double sigma_yaw);
   /** \brief Draws particles uniformly in a disc and over all headings: no initial guess. */
   void initGlobal(const Point2& center, double radius, int num_particles);
+  /** \brief Starts again from poses found by other evidence (the robot's detections, a global
+   * search): the prior becomes an equal mixture of Gaussians at \a modes (sigmas in m and rad),
+   * each mode is a particle, the rest are drawn from the mixture, and the convergence streak
+   * restarts (state tracking). The counts of comparisons and the history are kept. Throws
+   * std::invalid_argument for no mode, a non-finite one or a negative sigma. */
+  void reseed(const std::vector<Pose2>& modes, double sigma_xy, double sigma_yaw);
 
   /** \brief One comparison: \a map is the sensor's local map (sensor frame), \a world_points the
    * robot scan in the map frame. */
@@ -109,9 +115,10 @@ class SensorPoseFilter {
   std::vector<Particle> particles_;
   SensorPoseEstimate est_;
   std::vector<ComparisonRecord> history_;
-  // The prior (for injection): Gaussian around a guess, or a uniform disc.
+  // The prior (for injection): Gaussians around one guess or several modes, or a uniform disc.
   bool prior_global_ = false;
-  Pose2 prior_mean_;
+  Pose2 prior_mean_;  ///< the disc's centre
+  std::vector<Pose2> prior_modes_;
   double prior_sxy_ = 0.5, prior_syaw_ = 0.2, prior_radius_ = 0.0;
   int converged_streak_ = 0;
 };
