@@ -82,7 +82,8 @@ LocalMap::ConstPtr MapSharing::localMap(size_t i) const { return sensors_.at(i).
 Pose2 MapSharing::currentPose(const Sensor& s) const {
   if (s.status.finalized) return s.status.final_pose;
   if (s.status.has_live_pose) return s.status.live_pose;
-  if (s.filter && s.status.estimate.accepted > 0) return s.status.estimate.mean;
+  if (s.filter && (s.status.estimate.accepted > 0 || s.status.robot_seeds > 0))
+    return s.status.estimate.mean;
   return s.status.config.initial_pose;
 }
 
@@ -123,16 +124,28 @@ std::vector<SharedSensor> MapSharing::sensorsForSlam(const Pose2& robot) const {
 std::vector<size_t> MapSharing::onRobotScan(double stamp, const Pose2& robot,
                                             const std::vector<Point2>& scan_in_base) {
   std::vector<size_t> compared;
-  if (!robot.isFinite() || scan_in_base.empty()) return compared;
+  if (!robot.isFinite()) return compared;
+  if (trajectory_.empty() || stamp > trajectory_.back().first) {
+    trajectory_.push_back({stamp, robot});
+    if (trajectory_.size() > std::max<size_t>(2, p_.max_trajectory_poses)) {
+      size_t k = 0;  // every second pose goes; the newest stays
+      for (size_t j = (trajectory_.size() - 1) % 2; j < trajectory_.size(); j += 2)
+        trajectory_[k++] = trajectory_[j];
+      trajectory_.resize(k);
+    }
+  }
+  if (scan_in_base.empty()) return compared;
   std::vector<Point2> world;
   for (size_t i = 0; i < sensors_.size(); ++i) {
     Sensor& s = sensors_[i];
     if (s.status.finalized) continue;
     // The monitoring area is anchored at the initial guess, as in the paper: anchoring it at
     // the moving estimate is a feedback loop (along a corridor the estimate follows the robot,
-    // the robot stays "in range", the estimate slides further).
-    const Pose2 anchor =
-        s.status.config.has_initial_pose ? s.status.config.initial_pose : currentPose(s);
+    // the robot stays "in range", the estimate slides further). A pose from the robot's
+    // detections anchors it the same way.
+    const Pose2 anchor = s.status.robot_seeds > 0           ? s.status.robot_seed_pose
+                         : s.status.config.has_initial_pose ? s.status.config.initial_pose
+                                                            : currentPose(s);
     const bool in_area = !s.status.config.has_initial_pose && !s.filter
                              ? true
                              : std::hypot(robot.x - anchor.x, robot.y - anchor.y) <= s.range;
@@ -228,10 +241,27 @@ void MapSharing::reevaluate(const std::function<bool(double, Pose2&)>& pose_at) 
   }
 }
 
+void MapSharing::seedFromRobot(size_t i, const Pose2& pose, double sigma_xy, double sigma_yaw,
+                               double stamp) {
+  Sensor& s = sensors_.at(i);
+  if (s.status.finalized) return;
+  if (!s.filter) initFilter(s, i);
+  s.filter->reseed({pose}, sigma_xy, sigma_yaw);
+  s.status.estimate = s.filter->estimate();
+  s.status.has_live_pose = false;
+  s.status.refined = false;
+  s.status.most_matched_cells = -1;
+  ++s.status.robot_seeds;
+  s.status.robot_seed_pose = pose;
+  s.status.robot_seed_stamp = stamp;
+}
+
 void MapSharing::finalize(const std::function<bool(double, Pose2&)>& pose_at) {
   reevaluate(pose_at);
   for (Sensor& s : sensors_) {
-    if (!s.filter || s.status.estimate.accepted == 0 || s.status.finalized) continue;
+    if (!s.filter || (s.status.estimate.accepted == 0 && s.status.robot_seeds == 0) ||
+        s.status.finalized)
+      continue;
     s.status.final_pose = currentPose(s);
     s.status.finalized = true;
   }
@@ -252,7 +282,8 @@ Calibration MapSharing::calibration(const std::string& frame_id) const {
     e.frame = s.status.config.frame;
     // Seen: compared by its filter, or placed by the refinement (e.g. from its detections of
     // the robot alone, with no static structure shared with the robot's scans).
-    const bool seen = (s.filter && s.status.estimate.accepted > 0) || s.status.refined;
+    const bool seen = (s.filter && (s.status.estimate.accepted > 0 || s.status.robot_seeds > 0)) ||
+                      s.status.refined;
     e.pose = seen ? currentPose(s) : s.status.config.initial_pose;
     e.covariance = seen ? s.status.estimate.covariance : Eigen::Matrix3d::Zero();
     if (!seen) {
@@ -295,6 +326,7 @@ void MapSharing::resetSensor(size_t i) {
   s.status.refined = false;
   s.status.has_live_pose = false;
   s.status.most_matched_cells = -1;
+  s.status.robot_seeds = 0;
   s.status.estimate = SensorPoseEstimate{};
   s.status.estimate.mean = s.status.estimate.best = s.status.config.initial_pose;
   s.status.estimate.slope_diff = std::numeric_limits<double>::quiet_NaN();

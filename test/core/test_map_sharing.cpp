@@ -97,3 +97,30 @@ TEST(MapSharing, ModeNoneFeedsNothingToTheSlam) {
   EXPECT_EQ(m, MapSharingMode::kCountOnly);
   EXPECT_FALSE(parseMapSharingMode("best", m));
 }
+
+TEST(MapSharing, KeepsTheRobotsTrajectoryThinnedAndSeedsFromTheRobot) {
+  const Pose2 truth{0.3, 0.3, deg2rad(45)};
+  MapSharingParams p;
+  p.max_trajectory_poses = 10;
+  MapSharing ms(configs(truth), p);
+  for (int k = 0; k < 25; ++k) ms.onRobotScan(0.1 * k, {0.1 * k, 0.0, 0.0}, {});
+  ms.onRobotScan(1.0, {9, 9, 0}, {});  // not after the last: not a trajectory pose
+  ms.onRobotScan(3.0, {std::nan(""), 0, 0}, {});
+  const auto& traj = ms.robotTrajectory();
+  ASSERT_LE(traj.size(), 10u);
+  ASSERT_GE(traj.size(), 5u);
+  EXPECT_DOUBLE_EQ(traj.back().first, 2.4);  // the newest stays
+  for (size_t k = 1; k < traj.size(); ++k) EXPECT_LT(traj[k - 1].first, traj[k].first);
+  // A pose from the robot's detections: the sensor is seen there, its area anchored there.
+  EXPECT_EQ(ms.calibration().sensors[1].state, SensorState::kUnseen);
+  const Pose2 seed{49.0, 51.0, 0.5};
+  ms.seedFromRobot(1, seed, 0.1, 0.03, 2.0);
+  const CalibrationEntry e = ms.calibration().sensors[1];
+  EXPECT_EQ(e.state, SensorState::kTracking);
+  EXPECT_LT(poseError(e.pose, seed).xy, 1e-12);
+  EXPECT_NEAR(e.covariance(0, 0), 0.01, 1e-12);
+  EXPECT_EQ(ms.status(1).robot_seeds, 1);
+  ms.resetSensor(1);
+  EXPECT_EQ(ms.status(1).robot_seeds, 0);
+  EXPECT_EQ(ms.calibration().sensors[1].state, SensorState::kUnseen);
+}

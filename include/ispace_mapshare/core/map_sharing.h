@@ -38,6 +38,7 @@ struct MapSharingParams {
   int min_local_map_scans = 10;           ///< a sensor with fewer scans is not compared yet
   bool final_refinement = true;           ///< joint alignment of all stored scans at finalize()
   size_t max_stored_scans = 60;           ///< per sensor, for the final re-evaluation
+  size_t max_trajectory_poses = 100000;   ///< robotTrajectory() kept (every second one dropped)
   LocalMapBuilderParams local_map;
   SensorPoseFilterParams filter;
   AlignmentParams final_alignment;
@@ -70,6 +71,12 @@ struct SensorStatus {
   /** The paper's estimator: the filter estimate at the comparison with most matched cells. */
   Pose2 most_matched_pose;
   int most_matched_cells = -1;
+  /** Times the filter was started again from the robot's detections while mapping
+   * (seedFromRobot()), and the last such pose. A seeded sensor's monitoring area is anchored at
+   * that pose, as a guessed one is at its guess. */
+  int robot_seeds = 0;
+  Pose2 robot_seed_pose;
+  double robot_seed_stamp = std::numeric_limits<double>::quiet_NaN();
 };
 
 class MapSharing {
@@ -113,6 +120,14 @@ class MapSharing {
   void applyRefinement(size_t i, const Pose2& pose, const Eigen::Matrix3d& covariance,
                        SensorState state,
                        double clock_offset = std::numeric_limits<double>::quiet_NaN());
+  /** \brief Starts sensor \a i's filter again around \a pose (Gaussian prior, sigmas in m and
+   * rad), found by other evidence at robot time \a stamp: its detections of the robot
+   * (refine/live_robot_fit.h). The live estimate and the paper's most-matched estimate are
+   * dropped (they came from the pose being replaced). Ignored once finalized. */
+  void seedFromRobot(size_t i, const Pose2& pose, double sigma_xy, double sigma_yaw, double stamp);
+  /** \brief The robot's poses given to onRobotScan() (stamps ascending; at most
+   * max_trajectory_poses, thinned evenly): the trajectory the live detections are paired with. */
+  const std::vector<std::pair<double, Pose2>>& robotTrajectory() const { return trajectory_; }
   /** \brief Monitoring range of sensor \a i (m): configured, or the default. */
   double monitoringRange(size_t i) const { return sensors_.at(i).range; }
 
@@ -167,6 +182,7 @@ class MapSharing {
 
   MapSharingParams p_;
   std::vector<Sensor> sensors_;
+  std::vector<std::pair<double, Pose2>> trajectory_;
 };
 
 }  // namespace ispace_mapshare
