@@ -444,10 +444,7 @@ SimulationStats simulate(const ScenarioConfig& cfg, uint64_t seed,
       peopleAt(k.t);
       // The robot is seen by the fixed sensors too: its footprint at its true pose.
       const Pose2 robot = traj.at(k.t);
-      body.clear();
-      const auto& fp = cfg.robot.footprint.polygon();
-      for (size_t v = 0; v < fp.size(); ++v)
-        body.push_back({robot.transform(fp[v]), robot.transform(fp[(v + 1) % fp.size()])});
+      body = outlineAt(robot, cfg.robot.footprint.polygon());
       const LaserScan2D scan = simulateScan(cfg.world, s.actual, s.laser.spec, &rng_sensor[k.idx],
                                             k.t + s.clock_offset, &people, &body);
       ev.type = ScenarioEvent::kSensorScan;

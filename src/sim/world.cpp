@@ -191,4 +191,11 @@ LaserScan2D simulateScan(const World2D& world, const Pose2& pose, const LaserSpe
   return s;
 }
 
+std::vector<Segment> outlineAt(const Pose2& pose, const std::vector<Point2>& polygon) {
+  std::vector<Segment> out;
+  for (size_t v = 0; v < polygon.size(); ++v)
+    out.push_back({pose.transform(polygon[v]), pose.transform(polygon[(v + 1) % polygon.size()])});
+  return out;
+}
+
 }  // namespace ispace_mapshare

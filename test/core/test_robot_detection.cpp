@@ -10,14 +10,6 @@
 namespace ispace_mapshare {
 namespace {
 
-std::vector<Segment> bodyAt(const RobotFootprint& fp, const Pose2& robot) {
-  std::vector<Segment> out;
-  const auto& p = fp.polygon();
-  for (size_t k = 0; k < p.size(); ++k)
-    out.push_back({robot.transform(p[k]), robot.transform(p[(k + 1) % p.size()])});
-  return out;
-}
-
 TEST(RobotFootprint, EdgeDistanceIsSignedAndEitherOrientationWorks) {
   const RobotFootprint ccw = RobotFootprint::pioneer3dx();
   std::vector<Point2> cw(ccw.polygon().rbegin(), ccw.polygon().rend());
@@ -63,7 +55,7 @@ TEST(RobotCandidates, TheRobotIsOneCandidateOnItsOutlineAndTheWallsAreNone) {
                                      *map, p)
                   .empty());
   const Pose2 robot{2.8, 1.2, deg2rad(30.0)};
-  const std::vector<Segment> body = bodyAt(p.footprint, robot);
+  const std::vector<Segment> body = synthetic::robotBody(robot, p.footprint);
   const LaserScan2D scan =
       simulateScan(w, sensor, synthetic::fixedSensorSpec(), &rng, 7.0, nullptr, &body);
   const auto c = extractRobotCandidates(scan, *map, p);
@@ -84,7 +76,7 @@ TEST(RobotCandidates, TooBigOrTooSmallIsNotTheRobot) {
   const LocalMap::ConstPtr map = synthetic::buildLocalMap(w, sensor, 30, 3, false);
   RobotDetectionParams p;
   // A 1.5 m long cart: larger than the footprint's diameter.
-  const std::vector<Segment> cart = bodyAt(RobotFootprint::rectangle(1.5, 0.6), {3.0, 1.5, 0.0});
+  const std::vector<Segment> cart = synthetic::robotBody({3.0, 1.5, 0.0}, RobotFootprint::rectangle(1.5, 0.6));
   EXPECT_TRUE(extractRobotCandidates(
                   simulateScan(w, sensor, synthetic::fixedSensorSpec(), nullptr, 0, nullptr, &cart),
                   *map, p)

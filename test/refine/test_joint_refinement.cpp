@@ -123,10 +123,7 @@ TEST(JointRefinement, TheRobotsBodyMakesTheCorridorSensorObservable) {
   for (int k = 0; k < 8; ++k) {
     const Pose2 robot{-2.0 + 0.5 * k, 1.0, 0.0};
     kfs.push_back(keyframe(w, robot, k));
-    std::vector<Segment> body;
-    for (size_t v = 0; v < fp.polygon().size(); ++v)
-      body.push_back({robot.transform(fp.polygon()[v]),
-                      robot.transform(fp.polygon()[(v + 1) % fp.polygon().size()])});
+    const std::vector<Segment> body = synthetic::robotBody(robot, fp);
     const LaserScan2D scan = simulateScan(w, sensor, noiseless(synthetic::fixedSensorSpec()),
                                           nullptr, k, nullptr, &body);
     RefineSensor::Detection d;

@@ -79,4 +79,8 @@ LaserScan2D simulateScan(const World2D& world, const Pose2& sensor_pose, const L
                          const std::vector<Circle>* dynamic = nullptr,
                          const std::vector<Segment>* dynamic_segments = nullptr);
 
+/** \brief The closed outline \a polygon (a robot's footprint, in its own frame) at \a pose
+ * (world frame), as segments for simulateScan()'s dynamic_segments. */
+std::vector<Segment> outlineAt(const Pose2& pose, const std::vector<Point2>& polygon);
+
 }  // namespace ispace_mapshare
