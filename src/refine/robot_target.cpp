@@ -231,8 +231,27 @@ class Fitter {
   /** The hypothesis refined on the footprint residuals (solve), the clock held at 0 when the
    * motion cannot tell it (clockObservable); fills the fit. */
   void refine(Hypothesis h, RobotTargetFit& fit) const {
+    const Hypothesis start = h;
     solve(h, fit, false);
     fit.clock_observable = clockObservable(h, fit.velocity);
+    if (fit.clock_observable) {
+      // A synced clock is the default: the offset found is kept only when it explains the
+      // detections clearly better than 0 does. Mostly one way along a corridor, a shift along it
+      // traded for an offset fits about as well (measured: 0.23 s and 0.09 m along with the same
+      // 255 detections, where the clock held at 0 gives 0.005 m).
+      evaluate(h, fit);
+      Hypothesis z = start;
+      z.dt = 0.0;
+      RobotTargetFit f0;
+      solve(z, f0, true);
+      evaluate(z, f0);
+      if (static_cast<double>(f0.detections) >= kSameDetections * static_cast<double>(fit.detections) &&
+          f0.rms <= kSameRms * fit.rms) {
+        fit.clock_observable = false;
+        fit.velocity = f0.velocity;
+        h = z;
+      }
+    }
     if (!fit.clock_observable) {  // the clock held at 0; the pose slides along the pass to it
       h.dt = 0.0;
       solve(h, fit, true);
@@ -240,6 +259,7 @@ class Fitter {
     }
     evaluate(h, fit);
   }
+  static constexpr double kSameDetections = 0.97, kSameRms = 1.1;
 
   /** Whether the robot's motion over the hypothesis' detections tells a clock offset from a
    * shift along its path: an offset d moves each detection by its velocity times d, a shift
@@ -322,6 +342,7 @@ class Fitter {
     fit.clock_offset = -h.dt;  // the robot was at stamp + dt: the sensor's clock is -dt ahead
     const std::vector<RobotObservation> obs = observations(h.dt);
     fit.candidates = 0;
+    fit.inliers.clear();
     double ss = 0.0;
     size_t n = 0;
     Point2 lo{1e300, 1e300}, hi{-1e300, -1e300};
@@ -449,8 +470,13 @@ RobotTargetFit fitSensorToRobot(const std::vector<RobotCandidate>& candidates,
   // measured on plain corridors, 10-62 % coverage), the search's best hypotheses are each
   // refined: the best by the centres may refine into a wrong basin among many people (measured
   // on a sparse view: 0.3 m / 7 deg off with 43 % coverage, where the third refined to 1 cm).
-  // An ok fit wins over any other, then the one with the most detections.
+  // An ok fit wins over any other, then the one with the most detections. The search runs even
+  // when the guess gives an ok fit: a guess that a person walking the robot's path late agrees
+  // with passes the checks too (measured: a live fit from 44 detections put a sensor 11.8 m off,
+  // where the search's fit has 240); the search's fit replaces the guess's when it has at least
+  // 1.5 times its detections.
   constexpr size_t kStarts = 4;
+  constexpr double kReplaceRatio = 1.5;
   const size_t min_detections = static_cast<size_t>(p.min_detections);
   RobotTargetFit best;
   bool have = false;
@@ -475,12 +501,19 @@ RobotTargetFit fitSensorToRobot(const std::vector<RobotCandidate>& candidates,
     }
   };
   if (h.inliers >= min_detections) refineFrom(h, false);
-  if (have && best.ok) return best;
+  const bool guess_ok = have && best.ok;
+  const RobotTargetFit from_guess = guess_ok ? best : RobotTargetFit{};
   size_t most = h.inliers;
   for (const Hypothesis& s : f.search(kStarts)) {
     most = std::max(most, s.inliers);
     if (s.inliers >= min_detections) refineFrom(s, true);
   }
+  // The guess's fit gives way only to a clearly better one (another mode that explains much more
+  // of the robot): near it, a shift along a corridor traded for a clock offset can explain a few
+  // more detections (measured: 255 at 0.23 s and 0.09 m along, against the right fit's).
+  if (guess_ok && best.from_search &&
+      static_cast<double>(best.detections) < kReplaceRatio * static_cast<double>(from_guess.detections))
+    return from_guess;
   if (!have) {
     fit.from_search = true;
     fit.message = "no pose puts " + std::to_string(p.min_detections) +

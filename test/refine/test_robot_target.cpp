@@ -23,23 +23,7 @@ SimRun simulateRun(const Pose2& sensor, double offset, bool robot_visible = true
                    const std::vector<Point2>& decoys = {}, double decoys_until = 1e9) {
   const World2D w = synthetic::lShapedRoom();
   const LocalMap::ConstPtr map = synthetic::buildLocalMap(w, sensor, 30, 3, false);
-  const std::vector<Point2> loop{{1.2, 1.2}, {5.5, 1.2}, {5.5, 3.0}, {3.0, 3.0}, {3.0, 6.5},
-                                 {1.2, 6.5}, {1.2, 1.2}};
-  const double v = 0.4;
-  auto robotAt = [&](double t, Pose2& pose) {
-    double s = v * t;
-    for (size_t k = 0; k + 1 < loop.size(); ++k) {
-      const double len = std::sqrt(dist2(loop[k], loop[k + 1]));
-      if (s <= len) {
-        const double f = s / len;
-        pose = {loop[k].x + f * (loop[k + 1].x - loop[k].x), loop[k].y + f * (loop[k + 1].y - loop[k].y),
-                std::atan2(loop[k + 1].y - loop[k].y, loop[k + 1].x - loop[k].x)};
-        return true;
-      }
-      s -= len;
-    }
-    return false;
-  };
+  const auto robotAt = synthetic::robotOnLoop;
   SimRun run;
   RobotDetectionParams p;
   std::mt19937_64 rng(11);
@@ -48,10 +32,8 @@ SimRun simulateRun(const Pose2& sensor, double offset, bool robot_visible = true
   const double end = run.traj.back().first;
   for (double t = 0.0; t < end; t += 0.1) {
     robotAt(t, pose);
-    std::vector<Segment> body;
-    const auto& fp = p.footprint.polygon();
-    for (size_t q = 0; q < fp.size() && robot_visible; ++q)
-      body.push_back({pose.transform(fp[q]), pose.transform(fp[(q + 1) % fp.size()])});
+    const std::vector<Segment> body =
+        robot_visible ? synthetic::robotBody(pose) : std::vector<Segment>{};
     // A person walks back and forth between (6.5, 2.5) and (1.0, 5.0), 1 m/s.
     const double u = std::fmod(t / 6.0, 2.0), f = u < 1.0 ? u : 2.0 - u;
     const Point2 person{6.5 - 5.5 * f, 2.5 + 2.5 * f};
@@ -72,10 +54,7 @@ SimRun simulateRun(const Pose2& sensor, double offset, bool robot_visible = true
 void observe(const World2D& w, const Pose2& sensor, const LocalMap& map, const Pose2& robot,
              double stamp, std::mt19937_64& rng, SimRun& run) {
   const RobotDetectionParams p;
-  std::vector<Segment> body;
-  const auto& fp = p.footprint.polygon();
-  for (size_t q = 0; q < fp.size(); ++q)
-    body.push_back({robot.transform(fp[q]), robot.transform(fp[(q + 1) % fp.size()])});
+  const std::vector<Segment> body = synthetic::robotBody(robot, p.footprint);
   const LaserScan2D scan =
       simulateScan(w, sensor, synthetic::fixedSensorSpec(), &rng, stamp, nullptr, &body);
   for (auto& c : extractRobotCandidates(scan, map, p)) run.candidates.push_back(c);
@@ -127,7 +106,9 @@ TEST(RobotTarget, NoGuessPoseAndClockOffsetFromTheRobotAlone) {
     ASSERT_TRUE(f.ok) << f.message;
     expectSearchFitAt(f, sensor, 0.01, 0.3);
     EXPECT_NEAR(f.clock_offset, offset, 0.01);
-    EXPECT_TRUE(f.clock_observable);  // the loop turns in view
+    // The loop turns in view, so an offset shows; a clock that is not off is held at 0 (an offset
+    // explains the detections no better than 0).
+    EXPECT_EQ(f.clock_observable, offset != 0.0);
     EXPECT_GE(f.detections, 100u);
     EXPECT_LT(f.rms, 0.02);
     EXPECT_GT(f.spread, 4.0);

@@ -95,7 +95,9 @@ struct RobotTargetFit {
   /** False when the robot crossed the sensor's view in one direction at one speed (once or
    * more): an offset is then a shift along its path (the path's own jitter would pick one at
    * random, with a tiny std-dev), so the clock is held at 0 and the shift's uncertainty is the
-   * assumed clock's (RobotDetectionParams::assumed_clock_std) times the robot's speed. */
+   * assumed clock's (RobotDetectionParams::assumed_clock_std) times the robot's speed. Also held
+   * at 0 (false) when the offset found explains the detections no better than 0 (as many
+   * detections within 3 %, RMS within 10 %): a synced clock is the default. */
   bool clock_observable = true;
   Point2 velocity{0.0, 0.0};    ///< the robot's mean velocity over the detections (map frame, m/s)
   size_t candidates = 0;        ///< paired with the trajectory
