@@ -162,13 +162,25 @@ std::string reportJson(const ReplayReport& r) {
         o << ", \"most_matched_estimate\": {\"x\": " << num(s.most_matched_pose.x, 9)
           << ", \"y\": " << num(s.most_matched_pose.y, 9)
           << ", \"yaw_deg\": " << num(rad2deg(s.most_matched_pose.yaw), 9) << "}";
-      o << ", \"rejected_scans\": " << s.rejected_scans;
+      o << ", \"rejected_scans\": " << s.rejected_scans << ", \"robot_seeds\": " << s.robot_seeds;
+    }
+    const bool has_mapping = i < r.mapping_calibration.sensors.size();
+    if (has_mapping) {
+      const CalibrationEntry& m = r.mapping_calibration.sensors[i];
+      o << ", \"mapping_estimate\": {\"x\": " << num(m.pose.x, 9) << ", \"y\": " << num(m.pose.y, 9)
+        << ", \"yaw_deg\": " << num(rad2deg(m.pose.yaw), 9) << ", \"state\": "
+        << quoted(toString(m.state)) << "}";
     }
     const auto t = r.truth.find(e.id);
     if (t != r.truth.end()) {
       const PoseError pe = poseError(e.pose, t->second);
       o << ", \"error\": {\"xy_m\": " << num(pe.xy) << ", \"yaw_deg\": " << num(rad2deg(pe.yaw))
         << "}";
+      if (has_mapping) {
+        const PoseError pm = poseError(r.mapping_calibration.sensors[i].pose, t->second);
+        o << ", \"mapping_error\": {\"xy_m\": " << num(pm.xy)
+          << ", \"yaw_deg\": " << num(rad2deg(pm.yaw)) << "}";
+      }
       if (i < r.sensors.size() && r.sensors[i].most_matched_cells >= 0) {
         const PoseError pm = poseError(r.sensors[i].most_matched_pose, t->second);
         o << ", \"most_matched_error\": {\"xy_m\": " << num(pm.xy)
@@ -188,7 +200,9 @@ std::string reportJson(const ReplayReport& r) {
     << num(r.timing.wall_s > 0 ? r.timing.bag_s / r.timing.wall_s : 0.0)
     << ", \"scan_ms_p50\": " << num(percentile(r.timing.scan_ms, 50))
     << ", \"scan_ms_p99\": " << num(percentile(r.timing.scan_ms, 99))
-    << ", \"scans\": " << r.timing.scan_ms.size() << "}\n}\n";
+    << ", \"scans\": " << r.timing.scan_ms.size() << ", \"live_fit_s\": " << num(r.timing.live_fit_s)
+    << ", \"live_fits\": " << r.timing.live_fits << ", \"live_seeds\": " << r.timing.live_seeds
+    << "}\n}\n";
   return o.str();
 }
 

@@ -40,6 +40,7 @@ std::string namespaceOf(const std::string& topic) {
 bool SensorPoseNode::init() {
   if (!setParams()) return false;
   sharing_ = std::make_unique<MapSharing>(sensors_, mp_);
+  if (mp_.detection.enabled && live_robot_fit_) live_ = std::make_unique<LiveRobotFitter>();
   static_sent_.assign(sensors_.size(), false);
   static_pose_.assign(sensors_.size(), Pose2{});
   last_sensor_scan_.assign(sensors_.size(), ros::Time());
@@ -73,6 +74,9 @@ bool SensorPoseNode::setParams() {
     // replay's one pose per scan. mapshare_replay uses it by default.
     mp_.detection.enabled = param<bool>(pnh_, "robot_detection", false);
     if (pnh_.hasParam("footprint")) mp_.detection.footprint = footprintParam(pnh_, "footprint");
+    // With robot_detection: the detections also restart, while the robot maps, the filters of
+    // sensors they place elsewhere (refine/live_robot_fit.h).
+    live_robot_fit_ = param<bool>(pnh_, "live_robot_fit", true);
     robot_max_range_ = positiveParam(pnh_, "robot_max_range", 30.0);
     tf_rate_ = positiveParam(pnh_, "tf_rate", 10.0);
     state_rate_ = positiveParam(pnh_, "publish_rate", 2.0);
@@ -230,6 +234,13 @@ void SensorPoseNode::onRobotScan(const sensor_msgs::LaserScan& msg, const Pose2*
   const Pose2 robot = robot_in_map ? *robot_in_map : scan.base_in_fixed;
   const RobotStepResult r = robotStep(scan, nullptr, {}, sharing_.get(), robot);
   recordKeyframe(scan, robot);
+  if (live_)
+    for (const LiveRobotFitEvent& e : live_->update(*sharing_, scan.scan.stamp))
+      if (e.seeded)
+        ROS_INFO("sensor_pose_node: sensor %d restarted at (%.2f, %.2f, %.1f deg) from %zu "
+                 "detections of the robot (%.2f m from its estimate)", sensors_[e.sensor].id,
+                 e.pose.x, e.pose.y, rad2deg(e.pose.yaw), e.detections,
+                 std::hypot(e.pose.x - e.before.x, e.pose.y - e.before.y));
   if (r.compared.empty()) return;
   transformPoints(robot, scan.points_in_base, last_scan_world_);
   std::vector<Point2> local;

@@ -32,6 +32,9 @@ double percentile(std::vector<double> v, double p);
 struct ReplayTiming {
   double wall_s = 0.0, bag_s = 0.0;
   std::vector<double> scan_ms;
+  /** The live robot fits (refine/live_robot_fit.h): wall time (in scan_ms too), fits, seeds. */
+  double live_fit_s = 0.0;
+  size_t live_fits = 0, live_seeds = 0;
 };
 
 /** \brief What the final joint refinement did (filled by the replay from SharingRefinement). */
@@ -82,6 +85,9 @@ struct ReplayReport {
   uint64_t seed = 0;
   std::string bag;
   Calibration calibration;
+  /** The calibration at the end of the bag, before the final fit and refinement: what the
+   * filters (and the live robot fits) gave while mapping. May be empty. */
+  Calibration mapping_calibration;
   std::vector<SensorStatus> sensors;
   std::map<int, Pose2> truth;  ///< may be empty
   std::map<int, double> truth_clock_offset;  ///< simulated sensors' clock offsets (s), if given

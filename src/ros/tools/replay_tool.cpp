@@ -27,6 +27,7 @@
 #include "ispace_mapshare/io/yaml_util.h"
 #include "ispace_mapshare/refine/sharing_refinement.h"
 #include "ispace_mapshare/slam/mrpt_map_registry.h"
+#include "ispace_mapshare/refine/live_robot_fit.h"
 #include "ispace_mapshare/slam/slam_engine.h"
 #include "ispace_mapshare/ros/conversions.h"
 #include "ispace_mapshare/ros/robot_step.h"
@@ -52,6 +53,8 @@ const char* kUsage =
     "  --footprint \"[[x,y],...]\"        the robot's outline the sensors see (move_base format;\n"
     "                                   default a Pioneer 3-DX, 0.455 x 0.381 m)\n"
     "  --no-robot-detection             do not use the sensors' detections of the robot\n"
+    "  --no-live-robot-fit              use them at the end only, not to restart the filters of\n"
+    "                                   sensors they place far off while the robot maps\n"
     "  --no-figures                     skip the PNG figures\n"
     "  --quiet                          no progress output\n"
     "A bag without sensors (or --sensors with an empty list) just runs SLAM.\n";
@@ -130,6 +133,8 @@ bool parseReplayArgs(int argc, char** argv, ReplayOptions& o) {
       o.refine = false;
     } else if (a == "--no-robot-detection") {
       o.robot_detection = false;
+    } else if (a == "--no-live-robot-fit") {
+      o.live_robot_fit = false;
     } else if (a == "--footprint") {
       const std::string v = r.value();
       try {
@@ -224,6 +229,7 @@ class Replay {
   size_t withReturns() const { return with_returns_; }
   const ReplayTiming& timing() const { return timing_; }
   ReplayTiming& timing() { return timing_; }
+  const LiveRobotFitter& liveFits() const { return live_; }
   const KeyframeRecorder& keyframes() const { return recorder_; }
   /** \brief The robot scan of every keyframe, in order (to draw the refined map). */
   const std::vector<RobotScan>& keyframeScans() const { return keyframe_scans_; }
@@ -272,10 +278,19 @@ class Replay {
         if (last_stamp_ > -1e300 && stamp - last_stamp_ > kGapWarning)
           std::cerr << "mapshare_replay: warning: no robot scan for " << stamp - last_stamp_
                     << " s before " << std::fixed << stamp << " (a gap in the recording?)\n";
+        if (last_stamp_ == -1e300) first_stamp_ = stamp;
         last_stamp_ = stamp;
         with_returns_ += !rs.points_in_base.empty();
         const auto t0 = std::chrono::steady_clock::now();
         const RobotStepResult step = robotStep(rs, &slam_, sharing_.termSensors(), &sharing_);
+        if (o_.live_robot_fit)
+          for (const LiveRobotFitEvent& e : live_.update(sharing_, stamp))
+            if (e.seeded && !o_.quiet)
+              std::fprintf(stderr,
+                           "mapshare_replay: sensor %d restarted from %zu detections of the robot "
+                           "at %.1f s (%.2f m from its estimate)\n",
+                           sensors_[e.sensor].id, e.detections, stamp - first_stamp_,
+                           std::hypot(e.pose.x - e.before.x, e.pose.y - e.before.y));
         if (step.slam_ran) {  // an RBPF step: a keyframe of the final refinement
           recorder_.add(stamp, rs.base_in_fixed, rs.points_in_base);
           keyframe_scans_.push_back(std::move(rs));
@@ -295,13 +310,14 @@ class Replay {
   tf2::BufferCore tf_;
   std::map<std::string, size_t> sensor_by_topic_;
   std::deque<sensor_msgs::LaserScan::ConstPtr> pending_;
-  double latest_odom_ = -1e300, last_stamp_ = -1e300;
+  double latest_odom_ = -1e300, last_stamp_ = -1e300, first_stamp_ = 0.0;
   size_t processed_ = 0, with_returns_ = 0, sensor_drops_ = 0, bad_tf_ = 0;
   static constexpr double kGapWarning = 5.0;  ///< s between robot scans that is worth a word
   std::map<std::string, size_t> drops_;
   ReplayTiming timing_;
   KeyframeRecorder recorder_;
   std::vector<RobotScan> keyframe_scans_;
+  LiveRobotFitter live_;
 };
 
 /** Removes what an interrupted earlier run left in \a dir: its manifest (the folder is complete
@@ -631,6 +647,7 @@ int runReplay(const ReplayOptions& o) {
     return true;
   });
 
+  const Calibration mapping_calibration = sharing.calibration();
   std::vector<TimedPose> final_traj = traj;
   GridMap map = slam->map();
   const RefinementSummary refinement =
@@ -638,12 +655,16 @@ int runReplay(const ReplayOptions& o) {
 
   ReplayReport rep = makeReport(o, *slam, sharing, final_traj, truth, truth_traj);
   rep.truth_clock_offset = truth_clock;
+  rep.mapping_calibration = mapping_calibration;
   rep.refinement = refinement;
   rep.interrupted = g_interrupted != 0;
   rep.read_error = read_error;
   if (rep.interrupted)
     std::cerr << "mapshare_replay: interrupted: writing the results of what was read so far\n";
   rep.timing = replay.timing();
+  rep.timing.live_fit_s = replay.liveFits().seconds();
+  rep.timing.live_fits = replay.liveFits().fits();
+  rep.timing.live_seeds = replay.liveFits().seeds();
   rep.timing.wall_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   rep.timing.bag_s = std::max(0.0, bag_end - bag_begin);

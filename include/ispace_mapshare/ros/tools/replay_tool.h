@@ -34,6 +34,8 @@ struct ReplayOptions {
   double robot_max_range = 5.0;
   bool refine = true;  ///< the joint refinement at the end (modes proposed and count_only)
   bool robot_detection = true;  ///< the sensors' detections of the robot (--no-robot-detection)
+  /** ... also while mapping, to restart filters that are far off (--no-live-robot-fit). */
+  bool live_robot_fit = true;
   RobotFootprint footprint;     ///< --footprint
   bool figures = true;
   bool quiet = false;
