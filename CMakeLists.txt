@@ -212,9 +212,10 @@ if(CATKIN_ENABLE_TESTING)
   add_custom_command(OUTPUT ${TEST_SIM_DIR}/replay/calibration.yaml
     COMMAND $<TARGET_FILE:mapshare_replay> --bag ${TEST_SIM_DIR}/scenario.bag
             --sensors ${PROJECT_SOURCE_DIR}/test/fixtures/paper_sensors_with_phantoms.yaml
-            --seed 1 --profile paper --no-figures --quiet --no-refine --out ${TEST_SIM_DIR}/replay
+            --seed 1 --profile paper --no-figures --quiet --no-refine --no-robot-detection
+            --out ${TEST_SIM_DIR}/replay
     DEPENDS mapshare_replay ${TEST_SIM_DIR}/scenario.bag
-    COMMENT "Replaying the rostest bag with mapshare_replay (the nodes must agree with it)")
+    COMMENT "Replaying the rostest bag with mapshare_replay as the nodes run by default (without the robot's detections): they must agree")
   add_custom_target(ispace_mapshare_test_bag DEPENDS ${TEST_SIM_DIR}/scenario.bag
     ${TEST_SIM_DIR}/replay/calibration.yaml)
   catkin_add_executable_with_gtest(test_paper_scenario_node test/ros/test_paper_scenario_node.cpp)
@@ -222,10 +223,12 @@ if(CATKIN_ENABLE_TESTING)
   add_dependencies(test_paper_scenario_node ispace_mapshare_test_bag local_map_node_exe sensor_pose_node_exe slam_node_exe)
   # The nodes pass estimates to each other by messages: played faster than they compute (an
   # instrumented build is several times slower), they would use older estimates than the replay.
+  # Half speed leaves them room while the rest of the suite loads both cores (at full speed,
+  # ~refine put sensor 2 0.062-0.067 m off in 3 of about 12 runs of the whole suite; 0.005 m alone).
   if(CMAKE_CXX_FLAGS MATCHES "sanitize")
     set(ROSTEST_RATE 0.25)
   else()
-    set(ROSTEST_RATE 1.0)
+    set(ROSTEST_RATE 0.5)
   endif()
   add_rostest(test/ros/paper_scenario.test ARGS dir:=${TEST_SIM_DIR} rate:=${ROSTEST_RATE}
     sensors:=${PROJECT_SOURCE_DIR}/test/fixtures/paper_sensors_with_phantoms.yaml DEPENDENCIES test_paper_scenario_node)

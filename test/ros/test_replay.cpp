@@ -1,6 +1,8 @@
 // mapshare_replay and mapshare_simulate as a user runs them: strict options, and one regression
 // bag per defect of the replay (each a copy of a short simulated bag with one thing wrong).
 #include <gtest/gtest.h>
+
+#include <regex>
 #include <rosbag/bag.h>
 #include <rosbag/view.h>
 #include <sensor_msgs/LaserScan.h>
@@ -411,9 +413,12 @@ TEST_F(Replay, WithoutInitialGuessesTheRobotsBodyPlacesTheSensors) {
   ASSERT_EQ(runReplay(o), EXIT_SUCCESS);
   EXPECT_EQ(checkConverged(kDir + "/no_guess_robot", kDir + "/sim/ground_truth.yaml", 0.1, 1.0), 4);
   const std::string rep = readReport(kDir + "/no_guess_robot");
-  // Placed from the robot's detections: no global search was needed.
+  // Placed from the robot's detections: no global search was needed. They restarted, while the
+  // robot mapped, the filters they placed elsewhere (a filter that starts global mostly does).
   EXPECT_EQ(rep.find("\"why\": \"no initial guess\""), std::string::npos);
-  EXPECT_NE(rep.find("\"from_search\": true"), std::string::npos);
+  const std::regex seeded("\"robot_seeds\": [1-9]");
+  EXPECT_GE(std::distance(std::sregex_iterator(rep.begin(), rep.end(), seeded), std::sregex_iterator()), 2)
+      << "filters restarted from the robot's detections while mapping";
   // The clock offsets are estimated and saved (this bag's clocks agree).
   for (const auto& e : loadCalibrationYaml(kDir + "/no_guess_robot/calibration.yaml").sensors) {
     if (std::isfinite(e.clock_offset)) {
