@@ -111,7 +111,15 @@ std::vector<LiveRobotFitEvent> LiveRobotFitter::update(MapSharing& sharing, doub
     e.ok = fit.ok;
     e.detections = fit.detections;
     e.message = fit.message;
-    if (fit.ok && !agrees) {  // the robot is seen where the sensor's estimate does not put it
+    // A configured guess bounds where a seed may go: 3 of its sigmas (measured in the demo: a
+    // fit from 44 early detections put a sensor guessed 0.5 m off 6.2 m from its guess).
+    const PoseError g = poseError(fit.pose, st.config.initial_pose);
+    const bool beyond_guess =
+        st.config.has_initial_pose &&
+        (g.xy > std::max(3.0 * st.config.sigma_xy, p_.min_correction_xy) ||
+         g.yaw > std::max(3.0 * st.config.sigma_yaw, p_.min_correction_yaw));
+    if (fit.ok && beyond_guess && !agrees) e.message = "beyond 3 sigmas of the initial guess";
+    if (fit.ok && !agrees && !beyond_guess) {  // the robot is seen where the estimate is not
       sharing.seedFromRobot(i, fit.pose, p_.seed_sigma_xy, p_.seed_sigma_yaw, now);
       e.seeded = true;
       ++seeds_;

@@ -89,6 +89,28 @@ TEST(LiveRobotFit, AFilterInAWrongModeIsStartedAgainAtTheRobotsPose) {
   EXPECT_LT(poseError(ms.calibration().sensors.at(0).pose, kSensor).xy, 0.03);
 }
 
+TEST(LiveRobotFit, AGuessBoundsTheSeedToThreeOfItsSigmas) {
+  for (const double off : {0.5, 4.0}) {
+    SCOPED_TRACE(off);
+    SensorConfig c = noGuess();
+    c.has_initial_pose = true;
+    c.initial_pose = {kSensor.x + off, kSensor.y, kSensor.yaw};
+    c.sigma_xy = 0.5;  // 3 sigmas: 1.5 m
+    MapSharing ms({c}, MapSharingParams{});
+    LiveRobotFitter live;
+    const std::vector<LiveRobotFitEvent> events = drive(ms, live, true);
+    bool refused = false;
+    for (const auto& e : events) refused |= e.ok && e.message == "beyond 3 sigmas of the initial guess";
+    if (off < 1.5) {
+      EXPECT_GE(ms.status(0).robot_seeds, 1);
+      EXPECT_LT(poseError(ms.calibration().sensors.at(0).pose, kSensor).xy, 0.03);
+    } else {  // the robot's fit is 4 m from a guess said to be within 0.5 m: not used
+      EXPECT_TRUE(refused);
+      EXPECT_EQ(ms.status(0).robot_seeds, 0);
+    }
+  }
+}
+
 TEST(LiveRobotFit, PeopleAloneSeedNothing) {
   MapSharing ms({noGuess()}, MapSharingParams{});
   LiveRobotFitter live;

@@ -5,7 +5,8 @@
  * footprint, in most of the scans that should see the robot). Otherwise the sensor is fitted to
  * them, and an ok fit starts its filter again around the fit (MapSharing::seedFromRobot), as for a
  * sensor the filter has not placed at all (no guess, or no static structure shared with the
- * robot's scans). So the filters' wrong modes (a slide along a corridor, a mirror pose) are left
+ * robot's scans). A sensor configured with an initial guess is never seeded farther than 3 of its
+ * sigmas from it. So the filters' wrong modes (a slide along a corridor, a mirror pose) are left
  * while mapping, and the SLAM's distributed-sensor term and the broadcast frames use the
  * corrected pose. The final fit and the joint refinement still run at
  * the end (refine/sharing_refinement.h).
