@@ -79,13 +79,19 @@ target_link_libraries(ispace_mapshare_eval PUBLIC ispace_mapshare_io
   PRIVATE opencv_core opencv_imgproc opencv_imgcodecs)
 target_include_directories(ispace_mapshare_eval SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
-# plugins: the MRPT plugin (map type + observation type). Links the core and mrpt::obs only
-# (CMetricMap and CObservation live there), so MRPT's stock rbpf-slam loads none of our OpenCV,
-# YAML or simulator code with it. OpenCV still comes with libmrpt-obs itself (it needs
-# libmrpt-img and OpenCV), which rbpf-slam has loaded before the plugin.
+# plugins: the MRPT plugin (map type + observation type). Compiled against mrpt::obs's headers,
+# linked to the core and MRPT's OpenCV-free libraries only (poses, serialization, config and what
+# they need). mrpt::maps and mrpt::obs (CMetricMap, CObservation; libmrpt-obs needs libmrpt-img
+# and OpenCV) are left to the program that loads it, which has them already: a map plugin is only
+# used by a program with mrpt::maps (rbpf-slam, the package's SLAM library and tests).
 add_library(ispace_mapshare_mrpt_plugin SHARED plugins/src/distributed_sensors_plugin.cpp)
 target_include_directories(ispace_mapshare_mrpt_plugin PUBLIC plugins/include)
-target_link_libraries(ispace_mapshare_mrpt_plugin PUBLIC ispace_mapshare_core mrpt::obs)
+target_include_directories(ispace_mapshare_mrpt_plugin SYSTEM PRIVATE
+  $<TARGET_PROPERTY:mrpt::obs,INTERFACE_INCLUDE_DIRECTORIES>)
+target_compile_definitions(ispace_mapshare_mrpt_plugin PRIVATE
+  $<TARGET_PROPERTY:mrpt::obs,INTERFACE_COMPILE_DEFINITIONS>)
+target_link_libraries(ispace_mapshare_mrpt_plugin PUBLIC ispace_mapshare_core
+  PRIVATE mrpt::poses mrpt::serialization mrpt::config mrpt::system)
 
 # src/slam: SlamEngine around CMetricMapBuilderRBPF, guards around MRPT's map registry.
 set(ISPACE_MAPSHARE_PLUGIN_SO

@@ -44,16 +44,24 @@ TEST(PluginLoading, BadIniIsNamed) {
   EXPECT_THROW(requestedMapTypes("/nonexistent.ini"), MapTypeError);
 }
 
-// The plugin links the core and MRPT only: MRPT's stock rbpf-slam, preloading it, loads no
-// OpenCV, YAML parser or simulator of ours (OpenCV may still come with MRPT's own libraries).
-TEST(PluginLoading, PluginNeedsOnlyTheCoreAndMrpt) {
-  const std::string cmd = "readelf -d '" + std::string(ISPACE_MAPSHARE_PLUGIN_PATH) + "'";
+/** The standard output of \a cmd (which must exit 0). */
+std::string commandOutput(const std::string& cmd) {
   FILE* p = popen(cmd.c_str(), "r");
-  ASSERT_NE(p, nullptr);
+  EXPECT_NE(p, nullptr) << cmd;
+  if (!p) return "";
   std::string out;
   char buf[512];
   while (fgets(buf, sizeof buf, p)) out += buf;
-  ASSERT_EQ(pclose(p), 0) << cmd;
+  EXPECT_EQ(pclose(p), 0) << cmd;
+  return out;
+}
+
+// The plugin links the core and MRPT's OpenCV-free libraries only: MRPT's stock rbpf-slam,
+// preloading it, loads no OpenCV, YAML parser or simulator with it; mrpt::maps and mrpt::obs
+// come from the program that loads it.
+TEST(PluginLoading, PluginNeedsOnlyTheCoreAndMrpt) {
+  const std::string plugin = ISPACE_MAPSHARE_PLUGIN_PATH;
+  const std::string out = commandOutput("readelf -d '" + plugin + "'");
   std::vector<std::string> needed;
   for (size_t k = out.find("Shared library: ["); k != std::string::npos;
        k = out.find("Shared library: [", k + 1))
@@ -64,5 +72,10 @@ TEST(PluginLoading, PluginNeedsOnlyTheCoreAndMrpt) {
     EXPECT_TRUE(!ours || lib == "libispace_mapshare_core.so") << lib;
     EXPECT_EQ(lib.find("opencv"), std::string::npos) << lib;
     EXPECT_EQ(lib.find("yaml"), std::string::npos) << lib;
+    EXPECT_EQ(lib.find("mrpt-obs"), std::string::npos) << lib << " (it brings libmrpt-img and OpenCV)";
   }
+  // Nor through any library it needs, at any depth.
+  const std::string closure = commandOutput("ldd '" + plugin + "'");
+  ASSERT_NE(closure.find("libmrpt-core"), std::string::npos) << closure;
+  EXPECT_EQ(closure.find("opencv"), std::string::npos) << closure;
 }
