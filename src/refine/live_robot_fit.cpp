@@ -65,6 +65,7 @@ std::vector<LiveRobotFitEvent> LiveRobotFitter::update(MapSharing& sharing, doub
   const RobotMotionAt motion = [&traj, &dp](double t, Pose2& pose, Pose2& vel) {
     return trajectoryMotionAt(traj, t, pose, vel, dp.max_trajectory_gap);
   };
+  const Calibration cal = sharing.calibration();  // sensor i's entry is read before its seed
   for (size_t i = 0; i < sharing.size(); ++i) {
     PerSensor& ps = s_[i];
     const SensorStatus& st = sharing.status(i);
@@ -77,7 +78,7 @@ std::vector<LiveRobotFitEvent> LiveRobotFitter::update(MapSharing& sharing, doub
     ps.seen = store.seen();
     const auto t0 = std::chrono::steady_clock::now();
     const bool placed = st.estimate.accepted > 0 || st.robot_seeds > 0;
-    const Pose2 current = sharing.calibration().sensors[i].pose;
+    const Pose2 current = cal.sensors[i].pose;
     const bool guessed = placed || st.config.has_initial_pose;
     const RobotVisible visible = lineOfSight(map, dp.footprint.radius());
     std::vector<RobotCandidate> cands;

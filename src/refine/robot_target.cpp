@@ -245,18 +245,17 @@ class Fitter {
       RobotTargetFit f0;
       solve(z, f0, true);
       evaluate(z, f0);
-      if (static_cast<double>(f0.detections) >= kSameDetections * static_cast<double>(fit.detections) &&
-          f0.rms <= kSameRms * fit.rms) {
-        fit.clock_observable = false;
-        fit.velocity = f0.velocity;
-        h = z;
-      }
+      if (static_cast<double>(f0.detections) < kSameDetections * static_cast<double>(fit.detections) ||
+          f0.rms > kSameRms * fit.rms)
+        return;  // the offset found is kept; the fit holds its figures already
+      fit.clock_observable = false;
+      fit.velocity = f0.velocity;
+      h = z;
     }
-    if (!fit.clock_observable) {  // the clock held at 0; the pose slides along the pass to it
-      h.dt = 0.0;
-      solve(h, fit, true);
-      fit.clock_offset_std = 0.0;
-    }
+    // The clock held at 0; the pose slides along the pass to it.
+    h.dt = 0.0;
+    solve(h, fit, true);
+    fit.clock_offset_std = 0.0;
     evaluate(h, fit);
   }
   static constexpr double kSameDetections = 0.97, kSameRms = 1.1;
