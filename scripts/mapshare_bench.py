@@ -4,7 +4,8 @@
   scripts/bench        -> bench/results.json + BENCHMARKS.md (with bench/slam.md when present)
   scripts/bench slam   -> bench/slam.md + .json: the robot SLAM, improved proposal vs MRPT's step
   scripts/bench refine -> bench/refine.md + .json: the joint refinement, before / after, 50 seeds
-  scripts/bench refine --no-guess [--no-live-robot-fit] -> bench/noguess[_nolive].md: no initial pose
+  scripts/bench refine --no-guess [--no-live-robot-fit] [--no-live-search] [--no-robot-detection]
+      -> bench/noguess[_nolive][_nosearch][_nodet].md: no initial pose
   scripts/experiments  -> bench/experiments.md (+ .json)
 
 Every figure comes from the replay's own report.json (wall time measured inside the process,
@@ -173,7 +174,7 @@ def write_benchmarks_md(r):
           "## Scaling with particles (paper scenario, seed 1)", "", "| particles | real-time factor | wall s | scan p99 ms | ATE m |", "|---|---|---|---|---|"]
     for x in r["scaling_particles"]:
         L.append("| %d | %.1fx | %.1f | %.1f | %.3f |" % (x["particles"], x["realtime_factor"], x["wall_s"], x["scan_ms_p99"], x["ate_rmse_m"]))
-    for extra in ("refine.md", "noguess.md", "noguess_nolive.md", "views.md", "buildings.md", "search.md", "slam.md", "reallogs.md", "soak.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
+    for extra in ("refine.md", "noguess.md", "noguess_nolive.md", "noguess_nodet.md", "noguess_nosearch_nodet.md", "views.md", "buildings.md", "search.md", "slam.md", "reallogs.md", "soak.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
         path = os.path.join(HERE, "bench", extra)
         if os.path.exists(path):
             L += [""] + open(path).read().rstrip().split("\n")
@@ -247,7 +248,12 @@ def refine(args):
     tmp = os.path.join(HERE, "bench", "tmp")
     os.makedirs(tmp, exist_ok=True)
 
-    tag = ("noguess" if args.no_guess else "ref") + ("_nolive" if args.no_live_robot_fit else "")
+    # Options that turn parts off (the baselines); each gets its own output files.
+    off = [(args.no_live_robot_fit, "_nolive", "--no-live-robot-fit", "the robot's detections at the end only"),
+           (args.no_live_search, "_nosearch", "--no-live-search", "the global search at the end only"),
+           (args.no_robot_detection, "_nodet", "--no-robot-detection", "without the robot's detections, as the companion node by default")]
+    off = [o for o in off if o[0]]
+    tag = ("noguess" if args.no_guess else "ref") + "".join(o[1] for o in off)
 
     def one(seed):
         sim = simulate(os.path.join(tmp, "acc_%d" % seed), seed, ["--scenario", SCENARIO, "--guess-error", "1.5,15"])
@@ -257,8 +263,7 @@ def refine(args):
             with open(os.path.join(sim, "sensors.yaml")) as f, open(y, "w") as g:
                 g.writelines(l for l in f if "initial_pose:" not in l and "initial_sigma:" not in l)
             extra = ["--sensors", y]
-        if args.no_live_robot_fit:  # the detections at the end only (the comparison's baseline)
-            extra = extra + ["--no-live-robot-fit"]
+        extra = extra + [o[2] for o in off]
         rep = replay(sim, os.path.join(tmp, "%s_%d_rep" % (tag, seed)), "proposed", seed, extra=extra)
         f = rep["refinement"]
         after = sensor_errors(rep)
@@ -272,7 +277,9 @@ def refine(args):
                # the live estimates at the end of the bag (filters + live robot fits)
                "mapping": sensor_errors(rep, "mapping_error"),
                "seeds": sum(x.get("robot_seeds", 0) for x in rep["sensors"]),
+               "search_seeds": sum(x.get("search_seeds", 0) for x in rep["sensors"]),
                "live_fit_s": rep["timing"].get("live_fit_s", 0.0),
+               "live_search_s": rep["timing"].get("live_search_s", 0.0),
                # each sensor placed by the global search: search + its fits (s), and the map searched
                "relocations_s": [x["seconds"] for x in f.get("relocated", [])],
                "map": map_size(os.path.join(tmp, "%s_%d_rep" % (tag, seed)))}
@@ -306,8 +313,8 @@ def refine(args):
     flagged = sum(1 for e, st in pairs if st != "converged")
     title = ("## No initial guess (`scripts/bench refine --no-guess`, %s)" if args.no_guess else
              "## Joint refinement (`scripts/bench refine`, %s)") % time.strftime("%Y-%m-%d %H:%M")
-    if args.no_live_robot_fit:
-        title = title.replace("`, ", " --no-live-robot-fit`: the robot's detections at the end only, ", 1)
+    if off:
+        title = title.replace("`, ", " %s`: %s, " % (" ".join(o[2] for o in off), "; ".join(o[3] for o in off)), 1)
     L = [title, "",
          ("Paper scenario, %d seeds, every `initial_pose` removed (the filters start global; the robot's detections, or else the global search, place the sensors), defaults." % n
           if args.no_guess else
@@ -334,9 +341,11 @@ def refine(args):
          ]
     live = [e for r in rows for e in r.get("mapping", [])]
     if live:  # what rviz showed and the SLAM's term used at the end of the bag
-        L.append("| while mapping (end of the bag, before the final fit): sensors within 0.1 m and 1 deg / > 1 m off; filters restarted from the robot's detections; live fits' share of the wall time (median) | %d of %d / %d; %d restarts; %.0f %% | - | - |" % (
+        L.append("| while mapping (end of the bag, before the final fit): sensors within 0.1 m and 1 deg / > 1 m off; filters restarted from the robot's detections / from the live global search; live fits' / searches' share of the wall time (median) | %d of %d / %d; %d / %d restarts; %.0f / %.0f %% | - | - |" % (
             sum(1 for e in live if e[0] <= 0.1 and e[1] <= 1.0), len(live), sum(1 for e in live if e[0] > 1.0),
-            sum(r.get("seeds", 0) for r in rows), 100 * med([r["live_fit_s"] / r["wall_s"] for r in rows if r["wall_s"] > 0])))
+            sum(r.get("seeds", 0) for r in rows), sum(r.get("search_seeds", 0) for r in rows),
+            100 * med([r["live_fit_s"] / r["wall_s"] for r in rows if r["wall_s"] > 0]),
+            100 * med([r.get("live_search_s", 0.0) / r["wall_s"] for r in rows if r["wall_s"] > 0])))
     reloc = [t for r in rows for t in r.get("relocations_s", [])]
     maps = [r["map"] for r in rows if r.get("map")]
     if reloc and maps:
@@ -599,13 +608,14 @@ def buildings(args):
             rows.append({"id": x["id"], "view": view, "xy": x["error"]["xy_m"], "yaw": x["error"]["yaw_deg"],
                          "along": along, "state": x["state"], "detections": f.get("robot", {}).get("detections", 0),
                          "mapping_xy": x.get("mapping_error", {}).get("xy_m"), "mapping_yaw": x.get("mapping_error", {}).get("yaw_deg"),
-                         "seeds": x.get("robot_seeds", 0),
+                         "seeds": x.get("robot_seeds", 0), "search_seeds": x.get("search_seeds", 0),
                          "robot_fit": bool(f.get("robot", {}).get("fit"))})
         print("buildings seed %d: %s, ATE %.3f" % (seed, " ".join("%s %.3f/%s" % (r["view"][:5], r["xy"], r["state"][:4])
                                                              for r in rows), rep["slam"]["ate_rmse_m"]), flush=True)
         return {"seed": seed, "sensors": rows, "ate": rep["slam"]["ate_rmse_m"],
                 "refine_s": rep["refinement"].get("seconds", 0.0), "wall_s": rep["timing"]["wall_s"],
-                "bag_s": rep["timing"]["bag_s"], "live_fit_s": rep["timing"].get("live_fit_s", 0.0)}
+                "bag_s": rep["timing"]["bag_s"], "live_fit_s": rep["timing"].get("live_fit_s", 0.0),
+                "live_search_s": rep["timing"].get("live_search_s", 0.0)}
 
     with ThreadPoolExecutor(max_workers=2) as ex:
         res = list(ex.map(one, range(1, args.seeds + 1)))
@@ -656,10 +666,12 @@ def buildings_md(res, seeds, n):
           "| real-time factor, median | %.1fx | - |" % med([r["bag_s"] / r["wall_s"] for r in res])]
     live = [x for x in allx if x.get("mapping_xy") is not None]
     if live:  # what rviz showed and the SLAM's term used at the end of the bag
-        L.append("| while mapping (end of the bag, before the final fit): sensors within 0.1 m / 1 deg; > 1 m off; filters restarted from the robot's detections; live fits' share of the wall time (median) | %d of %d; %d; %d; %.0f %% | - |" % (
+        L.append("| while mapping (end of the bag, before the final fit): sensors within 0.1 m / 1 deg; > 1 m off; filters restarted from the robot's detections / from the live global search; live fits' / searches' share of the wall time (median) | %d of %d; %d; %d / %d; %.0f / %.0f %% | - |" % (
             sum(1 for x in live if x["mapping_xy"] <= 0.1 and x["mapping_yaw"] <= 1.0), len(live),
             sum(1 for x in live if x["mapping_xy"] > 1.0), sum(x.get("seeds", 0) for x in allx),
-            100 * med([r.get("live_fit_s", 0.0) / r["wall_s"] for r in res])))
+            sum(x.get("search_seeds", 0) for x in allx),
+            100 * med([r.get("live_fit_s", 0.0) / r["wall_s"] for r in res]),
+            100 * med([r.get("live_search_s", 0.0) / r["wall_s"] for r in res])))
     if wrong:
         L += ["", "Converged but off: %s." % "; ".join("seed %d sensor %d (%s) %.3f m / %.2f deg" % (
             r["seed"], x["id"], x["view"], x["xy"], x["yaw"]) for r in res for x in r["sensors"]
@@ -749,6 +761,10 @@ if __name__ == "__main__":
     ap.add_argument("--no-guess", action="store_true", help="refine: remove every initial_pose (-> bench/noguess.md)")
     ap.add_argument("--no-live-robot-fit", action="store_true",
                     help="refine: replay with --no-live-robot-fit (-> bench/noguess_nolive.md, refine_nolive.md)")
+    ap.add_argument("--no-live-search", action="store_true",
+                    help="refine: replay with --no-live-search (-> bench/noguess_nosearch.md)")
+    ap.add_argument("--no-robot-detection", action="store_true",
+                    help="refine: replay with --no-robot-detection (-> bench/noguess_nodet.md)")
     ap.add_argument("--building-seeds", type=int, default=5)
     ap.add_argument("--building-sensors", type=int, default=6, help="buildings: sensors per building")
     ap.add_argument("--seeds", type=int, default=None)

@@ -82,7 +82,7 @@ LocalMap::ConstPtr MapSharing::localMap(size_t i) const { return sensors_.at(i).
 Pose2 MapSharing::currentPose(const Sensor& s) const {
   if (s.status.finalized) return s.status.final_pose;
   if (s.status.has_live_pose) return s.status.live_pose;
-  if (s.filter && (s.status.estimate.accepted > 0 || s.status.robot_seeds > 0))
+  if (s.filter && (s.status.estimate.accepted > 0 || s.status.seeded()))
     return s.status.estimate.mean;
   return s.status.config.initial_pose;
 }
@@ -143,12 +143,17 @@ std::vector<size_t> MapSharing::onRobotScan(double stamp, const Pose2& robot,
     // the moving estimate is a feedback loop (along a corridor the estimate follows the robot,
     // the robot stays "in range", the estimate slides further). A pose from the robot's
     // detections anchors it the same way.
-    const Pose2 anchor = s.status.robot_seeds > 0           ? s.status.robot_seed_pose
-                         : s.status.config.has_initial_pose ? s.status.config.initial_pose
-                                                            : currentPose(s);
-    const bool in_area = !s.status.config.has_initial_pose && !s.filter
-                             ? true
-                             : std::hypot(robot.x - anchor.x, robot.y - anchor.y) <= s.range;
+    // The global search's modes anchor it around each of them.
+    const auto near = [&robot, &s](const Pose2& a) {
+      return std::hypot(robot.x - a.x, robot.y - a.y) <= s.range;
+    };
+    const std::vector<Pose2>& modes = s.status.search_modes;
+    const bool in_area =
+        s.status.robot_seeds > 0           ? near(s.status.robot_seed_pose)
+        : s.status.config.has_initial_pose ? near(s.status.config.initial_pose)
+        : !modes.empty()                   ? std::any_of(modes.begin(), modes.end(), near)
+        : !s.filter                        ? true
+                                           : near(currentPose(s));
     if (!in_area) continue;
     if (s.has_last && std::hypot(robot.x - s.last_compare_robot.x,
                                  robot.y - s.last_compare_robot.y) < p_.comparison_distance)
@@ -245,21 +250,46 @@ void MapSharing::seedFromRobot(size_t i, const Pose2& pose, double sigma_xy, dou
                                double stamp) {
   Sensor& s = sensors_.at(i);
   if (s.status.finalized) return;
-  if (!s.filter) initFilter(s, i);
-  s.filter->reseed({pose}, sigma_xy, sigma_yaw);
-  s.status.estimate = s.filter->estimate();
-  s.status.has_live_pose = false;
-  s.status.refined = false;
-  s.status.most_matched_cells = -1;
+  restart(s, i, {pose}, sigma_xy, sigma_yaw);
   ++s.status.robot_seeds;
   s.status.robot_seed_pose = pose;
   s.status.robot_seed_stamp = stamp;
+  s.status.search_modes.clear();  // the detections place it: the search's modes no longer
+}
+
+void MapSharing::seedFromSearch(size_t i, const std::vector<Pose2>& modes, double sigma_xy,
+                                double sigma_yaw) {
+  Sensor& s = sensors_.at(i);
+  if (s.status.finalized) return;
+  restart(s, i, modes, sigma_xy, sigma_yaw);  // throws on no mode or a non-finite one
+  ++s.status.search_seeds;
+  s.status.search_modes = modes;
+}
+
+void MapSharing::restart(Sensor& s, size_t i, const std::vector<Pose2>& modes, double sigma_xy,
+                         double sigma_yaw) {
+  if (!s.filter) initFilter(s, i);
+  s.filter->reseed(modes, sigma_xy, sigma_yaw);
+  s.status.estimate = s.filter->estimate();
+  // The robot scans kept for the live and final alignments were taken where the pose being
+  // replaced put the monitoring area: those out of range of every new mode are not the
+  // sensor's surroundings (measured: a sensor found by the search, 0.07 m off, was pulled 0.27 m
+  // off by them while mapping).
+  const auto out_of_range = [&modes, &s](const Sensor::Stored& st) {
+    return std::none_of(modes.begin(), modes.end(), [&st, &s](const Pose2& m) {
+      return std::hypot(st.robot.x - m.x, st.robot.y - m.y) <= s.range;
+    });
+  };
+  s.stored.erase(std::remove_if(s.stored.begin(), s.stored.end(), out_of_range), s.stored.end());
+  s.status.has_live_pose = false;
+  s.status.refined = false;
+  s.status.most_matched_cells = -1;
 }
 
 void MapSharing::finalize(const std::function<bool(double, Pose2&)>& pose_at) {
   reevaluate(pose_at);
   for (Sensor& s : sensors_) {
-    if (!s.filter || (s.status.estimate.accepted == 0 && s.status.robot_seeds == 0) ||
+    if (!s.filter || (s.status.estimate.accepted == 0 && !s.status.seeded()) ||
         s.status.finalized)
       continue;
     s.status.final_pose = currentPose(s);
@@ -282,7 +312,7 @@ Calibration MapSharing::calibration(const std::string& frame_id) const {
     e.frame = s.status.config.frame;
     // Seen: compared by its filter, or placed by the refinement (e.g. from its detections of
     // the robot alone, with no static structure shared with the robot's scans).
-    const bool seen = (s.filter && (s.status.estimate.accepted > 0 || s.status.robot_seeds > 0)) ||
+    const bool seen = (s.filter && (s.status.estimate.accepted > 0 || s.status.seeded())) ||
                       s.status.refined;
     e.pose = seen ? currentPose(s) : s.status.config.initial_pose;
     e.covariance = seen ? s.status.estimate.covariance : Eigen::Matrix3d::Zero();
@@ -327,6 +357,8 @@ void MapSharing::resetSensor(size_t i) {
   s.status.has_live_pose = false;
   s.status.most_matched_cells = -1;
   s.status.robot_seeds = 0;
+  s.status.search_seeds = 0;
+  s.status.search_modes.clear();
   s.status.estimate = SensorPoseEstimate{};
   s.status.estimate.mean = s.status.estimate.best = s.status.config.initial_pose;
   s.status.estimate.slope_diff = std::numeric_limits<double>::quiet_NaN();

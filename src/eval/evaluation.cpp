@@ -162,7 +162,8 @@ std::string reportJson(const ReplayReport& r) {
         o << ", \"most_matched_estimate\": {\"x\": " << num(s.most_matched_pose.x, 9)
           << ", \"y\": " << num(s.most_matched_pose.y, 9)
           << ", \"yaw_deg\": " << num(rad2deg(s.most_matched_pose.yaw), 9) << "}";
-      o << ", \"rejected_scans\": " << s.rejected_scans << ", \"robot_seeds\": " << s.robot_seeds;
+      o << ", \"rejected_scans\": " << s.rejected_scans << ", \"robot_seeds\": " << s.robot_seeds
+        << ", \"search_seeds\": " << s.search_seeds;
     }
     const bool has_mapping = i < r.mapping_calibration.sensors.size();
     if (has_mapping) {
@@ -202,6 +203,9 @@ std::string reportJson(const ReplayReport& r) {
     << ", \"scan_ms_p99\": " << num(percentile(r.timing.scan_ms, 99))
     << ", \"scans\": " << r.timing.scan_ms.size() << ", \"live_fit_s\": " << num(r.timing.live_fit_s)
     << ", \"live_fits\": " << r.timing.live_fits << ", \"live_seeds\": " << r.timing.live_seeds
+    << ", \"live_search_s\": " << num(r.timing.live_search_s)
+    << ", \"live_searches\": " << r.timing.live_searches
+    << ", \"live_search_seeds\": " << r.timing.live_search_seeds
     << "}\n}\n";
   return o.str();
 }

@@ -6,11 +6,9 @@
 
 namespace ispace_mapshare {
 
-namespace {
-
 /** The hit likelihood per cell and its max-pooled pyramid: level h holds, at cell (i, j), the
  * maximum over the block [i, i + 2^h) x [j, j + 2^h). Cells outside the map score 0. */
-class Pyramid {
+class GlobalSearchMap::Pyramid {
  public:
   Pyramid(const GridMap& m, const GlobalSearchParams& p) : w_(m.width), h_(m.height) {
     const int r = std::max(1, static_cast<int>(std::ceil(3.0 * p.hit_sigma / m.resolution)));
@@ -57,6 +55,7 @@ class Pyramid {
   std::vector<std::vector<float>> levels_;
 };
 
+namespace {
 struct Node {
   double bound;
   int yaw, i, j, level;  ///< translation block of 2^level cells starting at cell offset (i, j)
@@ -65,11 +64,35 @@ struct Node {
 
 }  // namespace
 
+GlobalSearchMap::GlobalSearchMap(const GridMap& map, const GlobalSearchParams& p)
+    : map_(map), p_(p), pyr_(map.empty() ? nullptr : std::make_unique<Pyramid>(map, p)) {}
+
+GlobalSearchMap::~GlobalSearchMap() = default;
+
+double GlobalSearchMap::score(const std::vector<Point2>& points, const Pose2& pose) const {
+  if (!pyr_ || points.empty() || !pose.isFinite()) return 0.0;
+  double s = 0.0;
+  for (const Point2& q : points) {
+    const Point2 w = pose.transform(q);
+    const double u = std::floor((w.x - map_.origin_x) / map_.resolution);
+    const double v = std::floor((w.y - map_.origin_y) / map_.resolution);
+    if (u < 0 || v < 0 || u >= map_.width || v >= map_.height) continue;  // outside: 0
+    s += pyr_->at(0, static_cast<int>(u), static_cast<int>(v));
+  }
+  return s / static_cast<double>(points.size());
+}
+
 GlobalSearchResult globalSearch(const GridMap& map, const std::vector<Point2>& points,
                                 const GlobalSearchParams& p) {
+  return GlobalSearchMap(map, p).search(points);
+}
+
+GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points) const {
   GlobalSearchResult res;
-  if (map.empty() || points.empty()) return res;
-  const Pyramid pyr(map, p);
+  if (!pyr_ || points.empty()) return res;
+  const GridMap& map = map_;
+  const GlobalSearchParams& p = p_;
+  const Pyramid& pyr = *pyr_;
   double rmax = 0.0;
   for (const auto& q : points) rmax = std::max(rmax, std::hypot(q.x, q.y));
   const double dyaw =

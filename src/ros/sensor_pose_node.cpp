@@ -41,6 +41,7 @@ bool SensorPoseNode::init() {
   if (!setParams()) return false;
   sharing_ = std::make_unique<MapSharing>(sensors_, mp_);
   if (mp_.detection.enabled && live_robot_fit_) live_ = std::make_unique<LiveRobotFitter>();
+  if (live_global_search_) search_ = std::make_unique<LiveGlobalSearcher>();
   static_sent_.assign(sensors_.size(), false);
   static_pose_.assign(sensors_.size(), Pose2{});
   last_sensor_scan_.assign(sensors_.size(), ros::Time());
@@ -77,6 +78,9 @@ bool SensorPoseNode::setParams() {
     // With robot_detection: the detections also restart, while the robot maps, the filters of
     // sensors they place elsewhere (refine/live_robot_fit.h).
     live_robot_fit_ = param<bool>(pnh_, "live_robot_fit", true);
+    // Sensors without initial_pose: their static map searched in the robot's map (map_topic)
+    // every few seconds while the robot maps (refine/live_global_search.h).
+    live_global_search_ = param<bool>(pnh_, "live_global_search", true);
     robot_max_range_ = positiveParam(pnh_, "robot_max_range", 30.0);
     tf_rate_ = positiveParam(pnh_, "tf_rate", 10.0);
     state_rate_ = positiveParam(pnh_, "publish_rate", 2.0);
@@ -241,6 +245,14 @@ void SensorPoseNode::onRobotScan(const sensor_msgs::LaserScan& msg, const Pose2*
                  "detections of the robot (%.2f m from its estimate)", sensors_[e.sensor].id,
                  e.pose.x, e.pose.y, rad2deg(e.pose.yaw), e.detections,
                  std::hypot(e.pose.x - e.before.x, e.pose.y - e.before.y));
+  if (search_ && !global_map_.empty())
+    for (const LiveSearchEvent& e :
+         search_->update(*sharing_, scan.scan.stamp, [this] { return global_map_; }))
+      if (e.seeded)
+        ROS_INFO("sensor_pose_node: sensor %d restarted on %zu mode(s) of the global search, "
+                 "the best at (%.2f, %.2f, %.1f deg) (score %.2f; its pose scored %.2f)",
+                 sensors_[e.sensor].id, e.modes.size(), e.modes[0].x, e.modes[0].y,
+                 rad2deg(e.modes[0].yaw), e.best_score, e.current_score);
   if (r.compared.empty()) return;
   transformPoints(robot, scan.points_in_base, last_scan_world_);
   std::vector<Point2> local;

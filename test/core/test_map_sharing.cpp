@@ -124,3 +124,36 @@ TEST(MapSharing, KeepsTheRobotsTrajectoryThinnedAndSeedsFromTheRobot) {
   EXPECT_EQ(ms.status(1).robot_seeds, 0);
   EXPECT_EQ(ms.calibration().sensors[1].state, SensorState::kUnseen);
 }
+
+TEST(MapSharing, ASeedFromTheSearchAnchorsTheAreaAtItsModesAndDropsScansFromElsewhere) {
+  const World2D w = synthetic::lShapedRoom();
+  const Pose2 truth{0.3, 0.3, deg2rad(45)};
+  SensorConfig c = configs(truth)[0];
+  c.has_initial_pose = false;  // no guess: compared wherever the robot is, until placed
+  MapSharing ms({c}, MapSharingParams{});
+  std::mt19937_64 rng(4);
+  for (int k = 0; k < 20; ++k)
+    ms.addSensorScan(0, simulateScan(w, truth, synthetic::fixedSensorSpec(), &rng, 0.1 * k));
+  const auto scanAt = [&](const Pose2& robot) {
+    return scanToPoints(simulateScan(w, robot, synthetic::robotLaserSpec(), &rng), Pose2{}, 5.0);
+  };
+  const Pose2 far{30.0, 30.0, 0.0};  // the robot elsewhere (the room's scan, as a look-alike)
+  EXPECT_EQ(ms.onRobotScan(1.0, far, scanAt({1.5, 1.5, 0.3})).size(), 1u);
+  ASSERT_EQ(ms.storedScans(0).size(), 1u);
+  const Pose2 second{20.0, 0.0, 1.0};
+  ms.seedFromSearch(0, {truth, second}, 0.1, 0.03);
+  EXPECT_EQ(ms.status(0).search_seeds, 1);
+  EXPECT_TRUE(ms.storedScans(0).empty());  // taken 40 m from both modes
+  EXPECT_EQ(ms.calibration().sensors[0].state, SensorState::kTracking);
+  // In the area of either mode, not elsewhere.
+  EXPECT_TRUE(ms.onRobotScan(2.0, {33.0, 30.0, 0.0}, scanAt({1.5, 1.5, 0.3})).empty());
+  EXPECT_EQ(ms.onRobotScan(3.0, {1.5, 1.5, 0.3}, scanAt({1.5, 1.5, 0.3})).size(), 1u);
+  EXPECT_EQ(ms.onRobotScan(4.0, {21.0, 0.5, 0.3}, scanAt({1.5, 1.5, 0.3})).size(), 1u);
+  // The robot's detections win over the search: its modes no longer anchor the area.
+  ms.seedFromRobot(0, truth, 0.1, 0.03, 5.0);
+  EXPECT_TRUE(ms.status(0).search_modes.empty());
+  EXPECT_TRUE(ms.onRobotScan(6.0, {20.0, 1.0, 0.3}, scanAt({1.5, 1.5, 0.3})).empty());
+  EXPECT_THROW(ms.seedFromSearch(0, {}, 0.1, 0.03), std::invalid_argument);
+  ms.resetSensor(0);
+  EXPECT_EQ(ms.status(0).search_seeds, 0);
+}

@@ -7,34 +7,6 @@
 namespace ispace_mapshare {
 namespace {
 
-/** The world's segments and circles rasterised as a map_server-like grid (0.9 on structure). */
-GridMap rasterise(const World2D& w, double res) {
-  double x0, y0, x1, y1;
-  w.bounds(x0, y0, x1, y1);
-  GridMap g;
-  g.resolution = res;
-  g.origin_x = x0 - 1.0;
-  g.origin_y = y0 - 1.0;
-  g.width = static_cast<int>((x1 - x0 + 2.0) / res);
-  g.height = static_cast<int>((y1 - y0 + 2.0) / res);
-  g.occupancy.assign(static_cast<size_t>(g.width) * g.height, 0.1f);
-  auto mark = [&](const Point2& p) {
-    const int i = static_cast<int>(std::floor((p.x - g.origin_x) / res));
-    const int j = static_cast<int>(std::floor((p.y - g.origin_y) / res));
-    if (i >= 0 && j >= 0 && i < g.width && j < g.height)
-      g.occupancy[static_cast<size_t>(j) * g.width + i] = 0.9f;
-  };
-  for (const Segment& s : w.segments()) {
-    const double len = std::hypot(s.b.x - s.a.x, s.b.y - s.a.y);
-    for (double t = 0; t <= len; t += 0.25 * res)
-      mark({s.a.x + (s.b.x - s.a.x) * t / len, s.a.y + (s.b.y - s.a.y) * t / len});
-  }
-  for (const Circle& c : w.circles())
-    for (double a = 0; a < 2 * kPi; a += 0.02)
-      mark({c.c.x + c.r * std::cos(a), c.c.y + c.r * std::sin(a)});
-  return g;
-}
-
 std::vector<Point2> staticPoints(const World2D& w, const Pose2& sensor) {
   const LocalMap::ConstPtr m = synthetic::buildLocalMap(w, sensor, 20, 7, false);
   std::vector<Point2> pts;
@@ -44,7 +16,7 @@ std::vector<Point2> staticPoints(const World2D& w, const Pose2& sensor) {
 
 TEST(GlobalSearch, FindsASensorWithoutAGuess) {
   const World2D w = synthetic::lShapedRoom();
-  const GridMap map = rasterise(w, 0.05);
+  const GridMap map = synthetic::rasterise(w, 0.05);
   for (const Pose2 truth : {Pose2{6.0, 2.2, 2.0}, Pose2{1.5, 6.0, -1.0}, Pose2{3.0, 1.0, 0.3}}) {
     const GlobalSearchResult r = globalSearch(map, staticPoints(w, truth));
     ASSERT_TRUE(r.best.found);
@@ -56,10 +28,29 @@ TEST(GlobalSearch, FindsASensorWithoutAGuess) {
   }
 }
 
+TEST(GlobalSearch, ScoresAnyPoseOnTheSearchsTerms) {
+  const World2D w = synthetic::lShapedRoom();
+  const Pose2 truth{6.0, 2.2, 2.0};
+  const std::vector<Point2> pts = staticPoints(w, truth);
+  const GlobalSearchMap map(synthetic::rasterise(w, 0.05));
+  const GlobalSearchResult r = map.search(pts);
+  ASSERT_TRUE(r.best.found);
+  EXPECT_EQ(r.best.pose.x, globalSearch(map.map(), pts).best.pose.x);  // the same search
+  // The lattice's best and the truth score alike; 0.5 m or 20 deg off, far less; off the map, 0.
+  EXPECT_NEAR(map.score(pts, r.best.pose), r.best.score, 1e-6);
+  EXPECT_GT(map.score(pts, truth), 0.9 * r.best.score);
+  EXPECT_LT(map.score(pts, {truth.x - 0.4, truth.y + 0.4, truth.yaw}), 0.6 * r.best.score);
+  EXPECT_LT(map.score(pts, {truth.x, truth.y, truth.yaw + deg2rad(20)}), 0.6 * r.best.score);
+  EXPECT_EQ(map.score(pts, {1e12, -1e12, 0.0}), 0.0);
+  EXPECT_EQ(map.score(pts, {std::nan(""), 0.0, 0.0}), 0.0);
+  EXPECT_EQ(GlobalSearchMap(GridMap{}).score(pts, truth), 0.0);
+  EXPECT_FALSE(GlobalSearchMap(GridMap{}).search(pts).best.found);
+}
+
 TEST(GlobalSearch, ASymmetricRoomIsAmbiguous) {
   World2D w;  // a plain 6 x 4 m rectangle: a sensor in it fits as well turned by 180 deg
   w.addPolyline({{0, 0}, {6, 0}, {6, 4}, {0, 4}}, true);
-  const GridMap map = rasterise(w, 0.05);
+  const GridMap map = synthetic::rasterise(w, 0.05);
   const Pose2 truth{2.0, 1.5, 0.4};
   const GlobalSearchResult r = globalSearch(map, staticPoints(w, truth));
   ASSERT_TRUE(r.best.found);

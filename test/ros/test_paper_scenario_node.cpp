@@ -44,6 +44,14 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
   const std::string replay_file = pnh.param<std::string>("replay_calibration", "");
   const double parity_xy = pnh.param("parity_xy_tolerance", 0.02),
                parity_yaw = deg2rad(pnh.param("parity_yaw_tolerance_deg", 0.2));
+  const double parity_unguessed_xy = pnh.param("parity_unguessed_xy_tolerance", parity_xy),
+               parity_unguessed_yaw =
+                   deg2rad(pnh.param("parity_unguessed_yaw_tolerance_deg", rad2deg(parity_yaw)));
+  std::set<int> unguessed;
+  const std::string sensors_file = pnh.param<std::string>("sensors", "");
+  if (!sensors_file.empty())
+    for (const SensorConfig& c : loadSensorsYaml(sensors_file))
+      if (!c.has_initial_pose) unguessed.insert(c.id);
   std::vector<int> expect_unseen;
   pnh.param("expect_unseen", expect_unseen, std::vector<int>{});
   const auto truth = loadGroundTruthSensors(gt_file);
@@ -175,8 +183,9 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
       const PoseError d = poseError(from_tf.at(e.id), e.pose);
       diff += "sensor " + std::to_string(e.id) + ": nodes - replay " + std::to_string(d.xy) +
               " m, " + std::to_string(rad2deg(d.yaw)) + " deg\n";
-      EXPECT_LT(d.xy, parity_xy) << "sensor " << e.id;
-      EXPECT_LT(d.yaw, parity_yaw) << "sensor " << e.id;
+      const bool searched = unguessed.count(e.id) > 0;
+      EXPECT_LT(d.xy, searched ? parity_unguessed_xy : parity_xy) << "sensor " << e.id;
+      EXPECT_LT(d.yaw, searched ? parity_unguessed_yaw : parity_yaw) << "sensor " << e.id;
     }
     std::cout << diff;
   }

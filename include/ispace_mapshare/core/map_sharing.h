@@ -77,6 +77,13 @@ struct SensorStatus {
   int robot_seeds = 0;
   Pose2 robot_seed_pose;
   double robot_seed_stamp = std::numeric_limits<double>::quiet_NaN();
+  /** Times the filter was started again from the global search of its static map in the
+   * robot's map (seedFromSearch()), and that search's modes: the monitoring area is then the
+   * range around any of them. Dropped by a later seed from the robot's detections. */
+  int search_seeds = 0;
+  std::vector<Pose2> search_modes;
+  /** Whether other evidence than the filter's own comparisons placed it (a seed). */
+  bool seeded() const { return robot_seeds > 0 || search_seeds > 0; }
 };
 
 class MapSharing {
@@ -125,6 +132,11 @@ class MapSharing {
    * (refine/live_robot_fit.h). The live estimate and the paper's most-matched estimate are
    * dropped (they came from the pose being replaced). Ignored once finalized. */
   void seedFromRobot(size_t i, const Pose2& pose, double sigma_xy, double sigma_yaw, double stamp);
+  /** \brief As seedFromRobot(), from the global search of the sensor's static map in the
+   * robot's map (refine/live_global_search.h): a mixture around each of \a modes (best first),
+   * of which the filter's comparisons keep the one the robot's scans agree with. */
+  void seedFromSearch(size_t i, const std::vector<Pose2>& modes, double sigma_xy,
+                      double sigma_yaw);
   /** \brief The robot's poses given to onRobotScan() (stamps ascending; at most
    * max_trajectory_poses, thinned evenly): the trajectory the live detections are paired with. */
   const std::vector<std::pair<double, Pose2>>& robotTrajectory() const { return trajectory_; }
@@ -171,6 +183,9 @@ class MapSharing {
   };
   Pose2 currentPose(const Sensor& s) const;
   void initFilter(Sensor& s, size_t index);
+  /** The filter started again around \a modes (the live estimates from the old pose dropped). */
+  void restart(Sensor& s, size_t index, const std::vector<Pose2>& modes, double sigma_xy,
+               double sigma_yaw);
   /** All stored robot scans of \a s in the map frame, each placed by \a pose_of (skipped when it
    * returns false). */
   std::vector<Point2> storedScansInMap(

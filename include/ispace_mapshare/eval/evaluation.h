@@ -35,6 +35,10 @@ struct ReplayTiming {
   /** The live robot fits (refine/live_robot_fit.h): wall time (in scan_ms too), fits, seeds. */
   double live_fit_s = 0.0;
   size_t live_fits = 0, live_seeds = 0;
+  /** The live global searches (refine/live_global_search.h): wall time (in scan_ms too),
+   * searches, seeds. */
+  double live_search_s = 0.0;
+  size_t live_searches = 0, live_search_seeds = 0;
 };
 
 /** \brief What the final joint refinement did (filled by the replay from SharingRefinement). */

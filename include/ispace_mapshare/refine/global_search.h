@@ -7,6 +7,7 @@
  */
 #pragma once
 
+#include <memory>
 #include <vector>
 
 #include "ispace_mapshare/core/geometry.h"
@@ -38,8 +39,30 @@ struct GlobalSearchResult {
   }
 };
 
-/** \brief Searches \a map for the pose that puts \a points (the sensor's static structure, in
- * the sensor frame) on the map's structure. */
+/** \brief The search's likelihood of one map, built once (its cost grows with the map's area)
+ * for the searches of several sensors and for scoring given poses on the same terms. */
+class GlobalSearchMap {
+ public:
+  GlobalSearchMap(const GridMap& map, const GlobalSearchParams& p = {});
+  ~GlobalSearchMap();
+  GlobalSearchMap(const GlobalSearchMap&) = delete;
+  GlobalSearchMap& operator=(const GlobalSearchMap&) = delete;
+  /** \brief The pose that puts \a points (the sensor's static structure, in the sensor frame)
+   * on the map's structure, and the best one outside its neighbourhood. */
+  GlobalSearchResult search(const std::vector<Point2>& points) const;
+  /** \brief The score search() gives \a points at \a pose (any pose, not only the lattice's):
+   * the mean likelihood, in [0, 1]. */
+  double score(const std::vector<Point2>& points, const Pose2& pose) const;
+  const GridMap& map() const { return map_; }
+
+ private:
+  class Pyramid;
+  GridMap map_;
+  GlobalSearchParams p_;
+  std::unique_ptr<Pyramid> pyr_;
+};
+
+/** \brief GlobalSearchMap(map, p).search(points). */
 GlobalSearchResult globalSearch(const GridMap& map, const std::vector<Point2>& points,
                                 const GlobalSearchParams& p = {});
 

@@ -34,6 +34,7 @@
 #include "ispace_mapshare/PosesAt.h"
 #include "ispace_mapshare/ResetSensor.h"
 #include "ispace_mapshare/core/map_sharing.h"
+#include "ispace_mapshare/refine/live_global_search.h"
 #include "ispace_mapshare/refine/live_robot_fit.h"
 #include "ispace_mapshare/refine/sharing_refinement.h"
 #include "ispace_mapshare/ros/robot_step.h"
@@ -107,11 +108,13 @@ class SensorPoseNode {
   std::vector<SensorConfig> sensors_;
   std::unique_ptr<MapSharing> sharing_;
   std::unique_ptr<LiveRobotFitter> live_;  ///< with robot_detection and live_robot_fit
+  std::unique_ptr<LiveGlobalSearcher> search_;  ///< with live_global_search
   std::string sensors_file_, map_frame_, base_frame_, output_dir_, local_maps_source_;
   std::string robot_pose_topic_, trajectory_topic_, poses_service_;
   double robot_max_range_ = 5.0, tf_rate_ = 10.0, state_rate_ = 2.0;
   bool save_on_shutdown_ = true;
   bool live_robot_fit_ = true;
+  bool live_global_search_ = true;
   bool refine_on_save_ = true;
   bool resend_static_ = false;
   std::string odom_frame_;

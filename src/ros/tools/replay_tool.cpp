@@ -27,6 +27,7 @@
 #include "ispace_mapshare/io/yaml_util.h"
 #include "ispace_mapshare/refine/sharing_refinement.h"
 #include "ispace_mapshare/slam/mrpt_map_registry.h"
+#include "ispace_mapshare/refine/live_global_search.h"
 #include "ispace_mapshare/refine/live_robot_fit.h"
 #include "ispace_mapshare/slam/slam_engine.h"
 #include "ispace_mapshare/ros/conversions.h"
@@ -55,6 +56,8 @@ const char* kUsage =
     "  --no-robot-detection             do not use the sensors' detections of the robot\n"
     "  --no-live-robot-fit              use them at the end only, not to restart the filters of\n"
     "                                   sensors they place far off while the robot maps\n"
+    "  --no-live-search                 search sensors without a guess in the robot's map at\n"
+    "                                   the end only, not every few seconds while it maps\n"
     "  --no-figures                     skip the PNG figures\n"
     "  --quiet                          no progress output\n"
     "A bag without sensors (or --sensors with an empty list) just runs SLAM.\n";
@@ -135,6 +138,8 @@ bool parseReplayArgs(int argc, char** argv, ReplayOptions& o) {
       o.robot_detection = false;
     } else if (a == "--no-live-robot-fit") {
       o.live_robot_fit = false;
+    } else if (a == "--no-live-search") {
+      o.live_search = false;
     } else if (a == "--footprint") {
       const std::string v = r.value();
       try {
@@ -230,6 +235,7 @@ class Replay {
   const ReplayTiming& timing() const { return timing_; }
   ReplayTiming& timing() { return timing_; }
   const LiveRobotFitter& liveFits() const { return live_; }
+  const LiveGlobalSearcher& liveSearches() const { return search_; }
   const KeyframeRecorder& keyframes() const { return recorder_; }
   /** \brief The robot scan of every keyframe, in order (to draw the refined map). */
   const std::vector<RobotScan>& keyframeScans() const { return keyframe_scans_; }
@@ -291,6 +297,16 @@ class Replay {
                            "at %.1f s (%.2f m from its estimate)\n",
                            sensors_[e.sensor].id, e.detections, stamp - first_stamp_,
                            std::hypot(e.pose.x - e.before.x, e.pose.y - e.before.y));
+        if (o_.live_search)
+          for (const LiveSearchEvent& e :
+               search_.update(sharing_, stamp, [this] { return slam_.map(); })) {
+            if (e.seeded && !o_.quiet)
+              std::fprintf(stderr,
+                           "mapshare_replay: sensor %d restarted on %zu mode(s) of the global "
+                           "search at %.1f s (score %.2f; its pose scored %.2f)\n",
+                           sensors_[e.sensor].id, e.modes.size(), stamp - first_stamp_,
+                           e.best_score, e.current_score);
+          }
         if (step.slam_ran) {  // an RBPF step: a keyframe of the final refinement
           recorder_.add(stamp, rs.base_in_fixed, rs.points_in_base);
           keyframe_scans_.push_back(std::move(rs));
@@ -318,6 +334,7 @@ class Replay {
   KeyframeRecorder recorder_;
   std::vector<RobotScan> keyframe_scans_;
   LiveRobotFitter live_;
+  LiveGlobalSearcher search_;
 };
 
 /** Removes what an interrupted earlier run left in \a dir: its manifest (the folder is complete
@@ -665,6 +682,9 @@ int runReplay(const ReplayOptions& o) {
   rep.timing.live_fit_s = replay.liveFits().seconds();
   rep.timing.live_fits = replay.liveFits().fits();
   rep.timing.live_seeds = replay.liveFits().seeds();
+  rep.timing.live_search_s = replay.liveSearches().seconds();
+  rep.timing.live_searches = replay.liveSearches().searches();
+  rep.timing.live_search_seeds = replay.liveSearches().seeds();
   rep.timing.wall_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   rep.timing.bag_s = std::max(0.0, bag_end - bag_begin);

@@ -1,0 +1,80 @@
+/** \file
+ * \brief The global search (refine/global_search.h) while the robot maps: every few seconds of
+ * robot time, each sensor configured without an initial guess, and not yet placed by the
+ * robot's detections, has its static local map searched in the robot's map as it is then. When
+ * the filter's own pose explains the map (it scores within keep_ratio of the search's best) it is
+ * kept; otherwise the filter starts again on the search's modes (the best, and the second when
+ * it scores nearly as well), and its comparisons with the robot's scans choose between them. So
+ * a sensor without a guess is placed as soon as the robot has mapped its surroundings, not only
+ * at the end, and again when a grown map moves the best mode. Interval doubling while the pose
+ * is kept bounds the cost (one search: 0.04 s median on a 44 x 20 m map at 0.1 m).
+ */
+#pragma once
+
+#include <functional>
+#include <vector>
+
+#include "ispace_mapshare/core/geometry.h"
+#include "ispace_mapshare/core/grid_map.h"
+#include "ispace_mapshare/core/map_sharing.h"
+#include "ispace_mapshare/refine/global_search.h"
+
+namespace ispace_mapshare {
+
+struct LiveGlobalSearchParams {
+  bool enabled = true;
+  /** Robot time (s) between two searches for one sensor; doubles while its pose is kept, up to
+   * max_interval, and starts again after a seed. */
+  double interval = 10.0;
+  double max_interval = 80.0;
+  /** A local map with fewer static cells is not searched yet (too little to tell places). */
+  int min_static_cells = 30;
+  /** The best mode's score (mean likelihood of the static cells, [0, 1]) below which nothing is
+   * seeded: the sensor's surroundings are not in the robot's map yet. */
+  double min_score = 0.7;
+  /** The filter's pose is kept when it scores at least this fraction of the best mode. */
+  double keep_ratio = 0.9;
+  /** The second mode joins the prior when it scores at least this fraction of the best. */
+  double second_mode_ratio = 0.9;
+  /** The filter's prior around each mode (m, rad): the search lattice's step and the live
+   * map's own error. */
+  double seed_sigma_xy = 0.1;
+  double seed_sigma_yaw = deg2rad(2.0);
+  GlobalSearchParams search;
+};
+
+/** \brief Throws std::invalid_argument naming the first parameter out of range. */
+void validate(const LiveGlobalSearchParams& p);
+
+struct LiveSearchEvent {
+  size_t sensor = 0;
+  double stamp = 0.0;      ///< robot time of the search
+  bool seeded = false;     ///< the filter was started again on the modes
+  std::vector<Pose2> modes;  ///< what was seeded (best first)
+  double best_score = 0.0, current_score = 0.0;  ///< the search's best, the filter's pose
+  Pose2 before;            ///< the sensor's estimate before
+};
+
+class LiveGlobalSearcher {
+ public:
+  explicit LiveGlobalSearcher(LiveGlobalSearchParams p = {});
+  /** \brief The searches due at robot time \a now. \a robot_map is called at most once, only
+   * when a search is due (the robot's map as it is now). A no-op when disabled. */
+  std::vector<LiveSearchEvent> update(MapSharing& sharing, double now,
+                                      const std::function<GridMap()>& robot_map);
+  double seconds() const { return seconds_; }  ///< wall time spent (map and searches)
+  size_t searches() const { return searches_; }
+  size_t seeds() const { return seeds_; }
+
+ private:
+  struct PerSensor {
+    double next = -1e300;
+    double interval = 0.0;
+  };
+  LiveGlobalSearchParams p_;
+  std::vector<PerSensor> s_;
+  double seconds_ = 0.0;
+  size_t searches_ = 0, seeds_ = 0;
+};
+
+}  // namespace ispace_mapshare
