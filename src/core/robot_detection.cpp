@@ -145,13 +145,22 @@ void RobotCandidateStore::add(double stamp, std::vector<RobotCandidate>&& c) {
     return;
   // Full: keep every second scan kept so far (with its candidates), then every 2 * stride-th.
   std::vector<double> stamps;
-  for (size_t k = 0; k < stamps_.size(); k += 2) stamps.push_back(stamps_[k]);
   std::vector<RobotCandidate> half;
-  for (auto& x : kept_)
-    if (std::binary_search(stamps.begin(), stamps.end(), x.stamp)) half.push_back(std::move(x));
+  everyKthScan(stamps_, kept_, 2, stamps, half);
   kept_.swap(half);
   stamps_.swap(stamps);
   stride_ *= 2;
+}
+
+void everyKthScan(const std::vector<double>& stamps, const std::vector<RobotCandidate>& candidates,
+                  size_t k, std::vector<double>& kept_stamps, std::vector<RobotCandidate>& kept) {
+  k = std::max<size_t>(1, k);
+  kept_stamps.clear();
+  for (size_t j = 0; j < stamps.size(); j += k) kept_stamps.push_back(stamps[j]);
+  kept.clear();
+  for (const RobotCandidate& c : candidates)
+    if (k == 1 || std::binary_search(kept_stamps.begin(), kept_stamps.end(), c.stamp))
+      kept.push_back(c);
 }
 
 }  // namespace ispace_mapshare

@@ -26,7 +26,7 @@ void validate(const LiveGlobalSearchParams& p) {
   positive(p.seed_sigma_yaw, "seed_sigma_yaw");
   fraction(p.min_score, "min_score");
   fraction(p.keep_ratio, "keep_ratio");
-  fraction(p.second_mode_ratio, "second_mode_ratio");
+  fraction(p.ambiguity_ratio, "ambiguity_ratio");
   if (p.max_interval < p.interval)
     throw std::invalid_argument("live global search: max_interval must be >= interval");
   if (p.min_static_cells < 3)
@@ -69,10 +69,13 @@ std::vector<LiveSearchEvent> LiveGlobalSearcher::update(MapSharing& sharing, dou
     const bool placed = st.estimate.accepted > 0 || st.seeded();
     e.current_score = placed ? gsm->score(pts, e.before) : 0.0;
     const bool keep = placed && e.current_score >= p_.keep_ratio * e.best_score;
-    if (r.best.found && r.best.score >= p_.min_score && !keep) {
+    // Two modes that score alike (a corridor's mirror pose): the search cannot tell, and a
+    // filter started on both picked the wrong one in 2 of 20 random buildings (6.6 and 7.5 m
+    // off while mapping, its pose in the SLAM's term): nothing is seeded, the filter and the
+    // robot's detections decide, and the final search flags the sensor ambiguous if it stays so.
+    e.ambiguous = r.second.found && r.second.score >= p_.ambiguity_ratio * r.best.score;
+    if (r.best.found && r.best.score >= p_.min_score && !keep && !e.ambiguous) {
       e.modes.push_back(r.best.pose);
-      if (r.second.found && r.second.score >= p_.second_mode_ratio * r.best.score)
-        e.modes.push_back(r.second.pose);
       sharing.seedFromSearch(i, e.modes, p_.seed_sigma_xy, p_.seed_sigma_yaw);
       e.seeded = true;
       ++seeds_;

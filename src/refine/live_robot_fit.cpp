@@ -15,11 +15,7 @@ namespace {
 void thinByScans(const RobotCandidateStore& store, size_t max, std::vector<RobotCandidate>& cands,
                  std::vector<double>& stamps) {
   const size_t k = 1 + store.candidates().size() / std::max<size_t>(1, max);
-  stamps.clear();
-  for (size_t j = 0; j < store.scanStamps().size(); j += k) stamps.push_back(store.scanStamps()[j]);
-  cands.clear();
-  for (const RobotCandidate& c : store.candidates())
-    if (k == 1 || std::binary_search(stamps.begin(), stamps.end(), c.stamp)) cands.push_back(c);
+  everyKthScan(store.scanStamps(), store.candidates(), k, stamps, cands);
 }
 }  // namespace
 

@@ -260,6 +260,13 @@ class Fitter {
   }
   static constexpr double kSameDetections = 0.97, kSameRms = 1.1;
 
+  /** Whether observation \a o is a detection for the sensor at \a sensor: a candidate whose
+   * returns lie on the robot's outline within \a gate (their median distance). */
+  bool onFootprint(const RobotObservation& o, const Pose2& sensor, double gate) const {
+    return o.candidate && footprintMedianDistance(o.candidate->points, o.robot, o.velocity, sensor,
+                                                  0.0, p_.footprint) < gate;
+  }
+
   /** Whether the robot's motion over the hypothesis' detections tells a clock offset from a
    * shift along its path: an offset d moves each detection by its velocity times d, a shift
    * moves them all alike, so only the velocities' spread about their mean tells them apart (a
@@ -271,10 +278,7 @@ class Fitter {
     const std::vector<RobotObservation> obs = observations(h.dt);
     std::vector<std::array<double, 3>> v;  // world-frame vx, vy and the turn's speed
     for (size_t k = 0; k < obs.size(); ++k) {
-      if (!obs[k].candidate ||
-          footprintMedianDistance(obs[k].candidate->points, obs[k].robot, obs[k].velocity, h.pose,
-                                  0.0, p_.footprint) >= p_.inlier_residual)
-        continue;
+      if (!onFootprint(obs[k], h.pose, p_.inlier_residual)) continue;
       const Pose2& w = obs[k].velocity;  // in the robot's frame: turned into the map's
       const double c = std::cos(obs[k].robot.yaw), sn = std::sin(obs[k].robot.yaw);
       v.push_back({c * w.x - sn * w.y, sn * w.x + c * w.y, w.yaw * p_.footprint.radius()});
@@ -298,10 +302,7 @@ class Fitter {
       std::vector<RobotObservation> obs = observations(h.dt);
       std::vector<size_t> near;
       for (size_t k = 0; k < obs.size(); ++k)
-        if (obs[k].candidate &&
-            footprintMedianDistance(obs[k].candidate->points, obs[k].robot, obs[k].velocity,
-                                    h.pose, 0.0, p_.footprint) < gate)
-          near.push_back(k);
+        if (onFootprint(obs[k], h.pose, gate)) near.push_back(k);
       if (near.size() < 3) break;
       std::array<double, 3> s = {h.pose.x, h.pose.y, h.pose.yaw};
       double ddt = 0.0;
@@ -348,9 +349,7 @@ class Fitter {
     for (size_t k = 0; k < obs.size(); ++k) {
       if (!obs[k].candidate) continue;
       ++fit.candidates;
-      if (footprintMedianDistance(obs[k].candidate->points, obs[k].robot, obs[k].velocity,
-                                  h.pose, 0.0, p_.footprint) >= p_.inlier_residual)
-        continue;
+      if (!onFootprint(obs[k], h.pose, p_.inlier_residual)) continue;
       fit.inliers.push_back(k);
       for (const Point2& q : obs[k].candidate->points) {
         const FootprintResidual r(q, obs[k].robot, obs[k].velocity, &p_.footprint, 1.0);

@@ -47,6 +47,7 @@ bool SensorPoseNode::init() {
   last_sensor_scan_.assign(sensors_.size(), ros::Time());
   published_maps_.assign(sensors_.size(), nullptr);
   matched_cells_.assign(sensors_.size(), {});
+  ambiguous_.assign(sensors_.size(), {});
   setRosInterfaces();
   return true;
 }
@@ -249,10 +250,10 @@ void SensorPoseNode::onRobotScan(const sensor_msgs::LaserScan& msg, const Pose2*
     for (const LiveSearchEvent& e :
          search_->update(*sharing_, scan.scan.stamp, [this] { return global_map_; }))
       if (e.seeded)
-        ROS_INFO("sensor_pose_node: sensor %d restarted on %zu mode(s) of the global search, "
-                 "the best at (%.2f, %.2f, %.1f deg) (score %.2f; its pose scored %.2f)",
-                 sensors_[e.sensor].id, e.modes.size(), e.modes[0].x, e.modes[0].y,
-                 rad2deg(e.modes[0].yaw), e.best_score, e.current_score);
+        ROS_INFO("sensor_pose_node: sensor %d restarted at (%.2f, %.2f, %.1f deg) from the global "
+                 "search (score %.2f; its pose scored %.2f)",
+                 sensors_[e.sensor].id, e.modes[0].x, e.modes[0].y, rad2deg(e.modes[0].yaw),
+                 e.best_score, e.current_score);
   if (r.compared.empty()) return;
   transformPoints(robot, scan.points_in_base, last_scan_world_);
   std::vector<Point2> local;
@@ -401,6 +402,9 @@ void SensorPoseNode::publishVisualisation(const ros::TimerEvent&) {
                                                      e.state == SensorState::kUnobservable ||
                                                          e.state == SensorState::kInconsistent));
     markers.markers.push_back(viz::label(h, e.id, e.pose, e.frame + " (" + toString(e.state) + ")"));
+    // The search's candidates: the modes restarted on while mapping, or an ambiguous pair.
+    const std::vector<Pose2>& modes = sharing_->status(i).search_modes;
+    markers.markers.push_back(viz::candidatePoses(h, e.id, modes.empty() ? ambiguous_[i] : modes));
     const auto lm = sharing_->localMap(i);
     if (lm && !matched_cells_[i].empty())  // rviz flags empty lists
       markers.markers.push_back(viz::matchedCells(h, e.id, e.pose, *lm, matched_cells_[i]));
@@ -540,7 +544,13 @@ bool SensorPoseNode::refine(std::string& message) {
     inconsistent += s.refined && !s.consistent;
   }
   int placed = 0;
-  for (const Relocation& x : reloc) placed += x.state != SensorState::kInconsistent;
+  for (const Relocation& x : reloc) {
+    placed += x.state != SensorState::kInconsistent;
+    ambiguous_.at(x.index).clear();  // rviz shows both modes of an ambiguous sensor
+    if (x.state == SensorState::kAmbiguous)
+      for (const SearchCandidate* c : {&x.search.best, &x.search.second})
+        if (c->found) ambiguous_[x.index].push_back(c->pose);
+  }
   resend_static_ = true;  // the refined sensors go out on /tf_static now, not at the next tick
   publishEstimates();    // (the timers stop with a bag's /clock)
   publishTf(ros::TimerEvent{});
@@ -608,6 +618,7 @@ bool SensorPoseNode::onReset(ResetSensor::Request& req, ResetSensor::Response& r
     sharing_->resetSensor(i);
     static_sent_[i] = false;
     matched_cells_[i].clear();
+    ambiguous_[i].clear();
     publishEstimates();
     res.success = true;
     res.message = "sensor " + std::to_string(req.id) + " re-initialised around its initial guess";

@@ -83,6 +83,26 @@ visualization_msgs::Marker matchedCells(const std_msgs::Header& h, int id, const
   return m;
 }
 
+visualization_msgs::Marker candidatePoses(const std_msgs::Header& h, int id,
+                                          const std::vector<Pose2>& poses) {
+  auto m = base(h, "search_modes", id, visualization_msgs::Marker::LINE_LIST);
+  if (poses.empty()) {
+    m.action = visualization_msgs::Marker::DELETE;
+    return m;
+  }
+  m.scale.x = 0.04;
+  m.color.r = m.color.b = 1.0;
+  m.color.a = 0.9;
+  for (const Pose2& p : poses) {  // a shaft along the sensor's x axis and a two-line head
+    const Point2 tip = p.transform({0.5, 0.0});
+    for (const Point2& q : {Point2{0.0, 0.0}, Point2{0.35, 0.1}, Point2{0.35, -0.1}}) {
+      m.points.push_back(point(p.transform(q)));
+      m.points.push_back(point(tip));
+    }
+  }
+  return m;
+}
+
 visualization_msgs::Marker robotScan(const std_msgs::Header& h,
                                      const std::vector<Point2>& points_in_map) {
   auto m = base(h, "robot_scan", 0, visualization_msgs::Marker::POINTS);

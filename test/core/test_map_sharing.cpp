@@ -157,3 +157,13 @@ TEST(MapSharing, ASeedFromTheSearchAnchorsTheAreaAtItsModesAndDropsScansFromElse
   ms.resetSensor(0);
   EXPECT_EQ(ms.status(0).search_seeds, 0);
 }
+
+TEST(MapSharing, AGuessLooserThanTheMonitoringRangeIsNoGuess) {
+  const Pose2 truth{0.3, 0.3, deg2rad(45)};
+  std::vector<SensorConfig> c = configs(truth);
+  c[0].sigma_xy = 5.5;  // the monitoring range is 5 m
+  c[1].sigma_xy = 5.0;  // as wide as the range: still a guess
+  const MapSharing ms(c, MapSharingParams{});
+  EXPECT_FALSE(ms.status(0).config.has_initial_pose);
+  EXPECT_TRUE(ms.status(1).config.has_initial_pose);
+}

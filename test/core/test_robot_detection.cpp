@@ -118,5 +118,21 @@ TEST(RobotCandidateStore, ThinsEvenlyOverTheRun) {
   for (size_t k = 1; k < kept.size(); ++k) EXPECT_DOUBLE_EQ(kept[k].stamp - kept[k - 1].stamp, step);
 }
 
+TEST(RobotCandidateStore, EveryKthScanKeepsWholeScans) {
+  const std::vector<double> stamps{0, 1, 2, 3, 4, 5, 6};
+  std::vector<RobotCandidate> cands(5);
+  const double at[5] = {0, 1, 1, 3, 6};  // two candidates in scan 1, none in scans 2, 4, 5
+  for (int k = 0; k < 5; ++k) cands[k].stamp = at[k];
+  std::vector<double> ks;
+  std::vector<RobotCandidate> kc;
+  everyKthScan(stamps, cands, 3, ks, kc);
+  EXPECT_EQ(ks, (std::vector<double>{0, 3, 6}));
+  ASSERT_EQ(kc.size(), 3u);
+  EXPECT_EQ(kc[1].stamp, 3.0);
+  everyKthScan(stamps, cands, 0, ks, kc);  // 0 is 1: everything
+  EXPECT_EQ(ks.size(), 7u);
+  EXPECT_EQ(kc.size(), 5u);
+}
+
 }  // namespace
 }  // namespace ispace_mapshare

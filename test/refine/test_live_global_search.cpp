@@ -52,7 +52,8 @@ TEST(LiveGlobalSearch, ASensorWithoutAGuessIsStartedOnTheBestModeAndThenKept) {
   std::vector<LiveSearchEvent> ev = live.update(ms, 10.0, robot_map);
   ASSERT_EQ(ev.size(), 1u);
   EXPECT_TRUE(ev[0].seeded);
-  ASSERT_FALSE(ev[0].modes.empty());
+  EXPECT_FALSE(ev[0].ambiguous) << ev[0].best_score;
+  ASSERT_EQ(ev[0].modes.size(), 1u);
   EXPECT_GT(ev[0].best_score, 0.7);
   const PoseError e = poseError(ms.calibration().sensors[0].pose, kSensor);
   EXPECT_LT(e.xy, 0.12);
@@ -116,12 +117,32 @@ TEST(LiveGlobalSearch, LeavesGuessedSensorsAndMapsWithoutTheSensorsSurroundings)
     EXPECT_EQ(ms.status(0).search_seeds, 0);
     EXPECT_EQ(ms.calibration().sensors[0].state, SensorState::kUnseen);
   }
+  {  // a symmetric room: its two modes score alike, nothing is seeded
+    World2D box;
+    box.addPolyline({{0, 0}, {6, 0}, {6, 4}, {0, 4}}, true);
+    MapSharing ms({config(false)}, MapSharingParams{});
+    std::mt19937_64 rng(9);
+    const Pose2 inside{2.0, 1.5, 0.4};
+    for (int k = 0; k < 20; ++k)
+      ms.addSensorScan(0, simulateScan(box, inside, synthetic::fixedSensorSpec(), &rng, 0.1 * k));
+    const GridMap map = synthetic::rasterise(box, 0.1);
+    LiveGlobalSearcher fresh;  // `live` has searched sensor 0 of the block above just now
+    const std::vector<LiveSearchEvent> ev = fresh.update(ms, 10.0, [&] { return map; });
+    ASSERT_EQ(ev.size(), 1u);
+    EXPECT_TRUE(ev[0].ambiguous);
+    EXPECT_FALSE(ev[0].seeded);
+    EXPECT_GT(ev[0].best_score, LiveGlobalSearchParams{}.min_score);
+    EXPECT_EQ(ms.status(0).search_seeds, 0);
+  }
   {  // placed by the robot's detections: those win, no search
     MapSharing ms({config(false)}, MapSharingParams{});
     scanRoom(ms, w);
     ms.seedFromRobot(0, kSensor, 0.1, 0.03, 5.0);
     const GridMap map = synthetic::rasterise(w, 0.1);
-    EXPECT_TRUE(live.update(ms, 10.0, [&] { return map; }).empty());
+    LiveGlobalSearcher fresh;  // `live` has searched sensor 0 of a block above just now
+    EXPECT_TRUE(fresh.update(ms, 10.0, [&] { return map; }).empty());
+    ms.resetSensor(0);  // the same sensor unplaced: searched
+    EXPECT_EQ(fresh.update(ms, 10.0, [&] { return map; }).size(), 1u);
   }
   {  // disabled
     LiveGlobalSearchParams p;
@@ -149,7 +170,7 @@ TEST(LiveGlobalSearch, NamesBadParameters) {
   bad([](LiveGlobalSearchParams& p) { p.max_interval = 1.0; }, "max_interval");
   bad([](LiveGlobalSearchParams& p) { p.min_score = 0.0; }, "min_score");
   bad([](LiveGlobalSearchParams& p) { p.keep_ratio = 1.5; }, "keep_ratio");
-  bad([](LiveGlobalSearchParams& p) { p.second_mode_ratio = -1; }, "second_mode_ratio");
+  bad([](LiveGlobalSearchParams& p) { p.ambiguity_ratio = -1; }, "ambiguity_ratio");
   bad([](LiveGlobalSearchParams& p) { p.seed_sigma_xy = 0.0; }, "seed_sigma_xy");
   bad([](LiveGlobalSearchParams& p) { p.min_static_cells = 1; }, "min_static_cells");
   LiveGlobalSearchParams p;

@@ -8,6 +8,7 @@
 #include "ispace_mapshare/core/local_map_builder.h"
 #include "ispace_mapshare/sim/world.h"
 #include "ispace_mapshare/ros/conversions.h"
+#include "ispace_mapshare/ros/visualization.h"
 
 using namespace ispace_mapshare;
 
@@ -134,4 +135,23 @@ TEST(Conversions, TermInputsRoundTripThroughSensorEstimate) {
   EXPECT_DOUBLE_EQ(back.range, 9.0);
   m.term_confidence = std::numeric_limits<double>::quiet_NaN();
   EXPECT_FALSE(ros_conv::termSensorFromMsg(m, nullptr, back));
+}
+
+TEST(Visualization, SearchModesAreArrowsAtEachPoseAndNoPoseDeletes) {
+  std_msgs::Header h;
+  h.frame_id = "map";
+  const std::vector<Pose2> modes{{1.0, 2.0, 0.0}, {-3.0, 0.5, kPi / 2}};
+  const visualization_msgs::Marker m = viz::candidatePoses(h, 7, modes);
+  EXPECT_EQ(m.ns, "search_modes");
+  EXPECT_EQ(m.id, 7);
+  EXPECT_EQ(m.action, visualization_msgs::Marker::ADD);
+  ASSERT_EQ(m.points.size(), 12u);  // 3 lines of 2 points per pose
+  // The first pose's shaft from the pose along its x axis, the second's along +y.
+  EXPECT_DOUBLE_EQ(m.points[0].x, 1.0);
+  EXPECT_DOUBLE_EQ(m.points[1].x, 1.5);
+  EXPECT_NEAR(m.points[7].x, -3.0, 1e-12);
+  EXPECT_NEAR(m.points[7].y, 1.0, 1e-12);
+  const visualization_msgs::Marker none = viz::candidatePoses(h, 7, {});
+  EXPECT_EQ(none.action, visualization_msgs::Marker::DELETE);
+  EXPECT_TRUE(none.points.empty());
 }

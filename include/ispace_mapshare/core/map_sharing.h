@@ -51,6 +51,8 @@ struct MapSharingParams {
 
 /** \brief What is known of one sensor. */
 struct SensorStatus {
+  /** As configured, except that a guess whose sigma_xy exceeds the monitoring range is dropped
+   * (has_initial_pose false): the sensor is searched for as one without a guess. */
   SensorConfig config;
   SensorPoseEstimate estimate;  ///< of the filter (state unseen until the first comparison)
   Pose2 final_pose;             ///< after finalize(): refined against the final trajectory

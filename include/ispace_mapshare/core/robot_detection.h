@@ -133,6 +133,12 @@ struct RobotCandidate {
 std::vector<RobotCandidate> extractRobotCandidates(const LaserScan2D& scan, const LocalMap& map,
                                                    const RobotDetectionParams& p);
 
+/** \brief Every \a k-th of the scans \a stamps (ascending; k >= 1) into \a kept_stamps, and the
+ * candidates of those scans into \a kept: coverage stays right, a scan is kept with all its
+ * candidates or not at all. */
+void everyKthScan(const std::vector<double>& stamps, const std::vector<RobotCandidate>& candidates,
+                  size_t k, std::vector<double>& kept_stamps, std::vector<RobotCandidate>& kept);
+
 /** \brief What a sensor keeps of its scans for the robot fit: the candidates and the stamp of
  * every scan (one with no candidate counts too: the robot was not seen there), evenly thinned
  * over the run (every 2^k-th scan once max_candidates or max_scans fill up, k growing). */

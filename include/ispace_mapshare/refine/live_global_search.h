@@ -3,8 +3,9 @@
  * robot time, each sensor configured without an initial guess, and not yet placed by the
  * robot's detections, has its static local map searched in the robot's map as it is then. When
  * the filter's own pose explains the map (it scores within keep_ratio of the search's best) it is
- * kept; otherwise the filter starts again on the search's modes (the best, and the second when
- * it scores nearly as well), and its comparisons with the robot's scans choose between them. So
+ * kept; otherwise the filter starts again around the search's best mode, unless a second mode
+ * scores nearly as well (ambiguous: nothing is seeded, the filter and the robot's detections
+ * decide). So
  * a sensor without a guess is placed as soon as the robot has mapped its surroundings, not only
  * at the end, and again when a grown map moves the best mode. Interval doubling while the pose
  * is kept bounds the cost (one search: 0.04 s median on a 44 x 20 m map at 0.1 m).
@@ -34,8 +35,11 @@ struct LiveGlobalSearchParams {
   double min_score = 0.7;
   /** The filter's pose is kept when it scores at least this fraction of the best mode. */
   double keep_ratio = 0.9;
-  /** The second mode joins the prior when it scores at least this fraction of the best. */
-  double second_mode_ratio = 0.9;
+  /** A second mode (1 m / 20 deg from the best) scoring at least this fraction of the best
+   * makes the search ambiguous: nothing is seeded (0.95: the final search's 5 % margin,
+   * RelocationParams::ambiguity_margin; at 0.9, a sensor facing the L-shaped room's corner, whose
+   * 90-deg-turned pose scores 0.905 of the right one, would be left unplaced). */
+  double ambiguity_ratio = 0.95;
   /** The filter's prior around each mode (m, rad): the search lattice's step and the live
    * map's own error. */
   double seed_sigma_xy = 0.1;
@@ -50,7 +54,8 @@ struct LiveSearchEvent {
   size_t sensor = 0;
   double stamp = 0.0;      ///< robot time of the search
   bool seeded = false;     ///< the filter was started again on the modes
-  std::vector<Pose2> modes;  ///< what was seeded (best first)
+  bool ambiguous = false;  ///< the second mode scored within ambiguity_ratio of the best
+  std::vector<Pose2> modes;  ///< what was seeded
   double best_score = 0.0, current_score = 0.0;  ///< the search's best, the filter's pose
   Pose2 before;            ///< the sensor's estimate before
 };

@@ -134,6 +134,7 @@ class SensorPoseNode {
   std::vector<ros::Time> last_sensor_scan_;
   std::vector<Point2> last_scan_world_;
   std::vector<std::vector<int>> matched_cells_;  ///< per sensor, at its last comparison
+  std::vector<std::vector<Pose2>> ambiguous_;  ///< per sensor: its two modes after ~refine
 };
 
 }  // namespace ispace_mapshare

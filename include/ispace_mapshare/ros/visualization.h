@@ -31,6 +31,11 @@ visualization_msgs::Marker label(const std_msgs::Header& h, int id, const Pose2&
 /** \brief The local-map cells that the robot scan matched (blue cubes) at the sensor pose. */
 visualization_msgs::Marker matchedCells(const std_msgs::Header& h, int id, const Pose2& pose,
                                         const LocalMap& map, const std::vector<int>& cells);
+/** \brief The global search's candidate poses for one sensor (magenta arrows, 0.5 m): the modes
+ * its filter was restarted on while mapping, or the two modes of an `ambiguous` sensor. No pose:
+ * a DELETE of the sensor's marker (rviz flags empty lists). */
+visualization_msgs::Marker candidatePoses(const std_msgs::Header& h, int id,
+                                          const std::vector<Pose2>& poses);
 /** \brief The robot scan of the last comparison (red points), map frame. */
 visualization_msgs::Marker robotScan(const std_msgs::Header& h,
                                      const std::vector<Point2>& points_in_map);

@@ -299,14 +299,14 @@ class Replay {
                            std::hypot(e.pose.x - e.before.x, e.pose.y - e.before.y));
         if (o_.live_search)
           for (const LiveSearchEvent& e :
-               search_.update(sharing_, stamp, [this] { return slam_.map(); })) {
+               search_.update(sharing_, stamp, [this] { return slam_.map(); }))
             if (e.seeded && !o_.quiet)
               std::fprintf(stderr,
-                           "mapshare_replay: sensor %d restarted on %zu mode(s) of the global "
-                           "search at %.1f s (score %.2f; its pose scored %.2f)\n",
-                           sensors_[e.sensor].id, e.modes.size(), stamp - first_stamp_,
+                           "mapshare_replay: sensor %d restarted from the global search at %.1f s "
+                           "(%.2f m from its estimate; score %.2f, its pose scored %.2f)\n",
+                           sensors_[e.sensor].id, stamp - first_stamp_,
+                           std::hypot(e.modes[0].x - e.before.x, e.modes[0].y - e.before.y),
                            e.best_score, e.current_score);
-          }
         if (step.slam_ran) {  // an RBPF step: a keyframe of the final refinement
           recorder_.add(stamp, rs.base_in_fixed, rs.points_in_base);
           keyframe_scans_.push_back(std::move(rs));
