@@ -45,7 +45,8 @@ MapSharing::MapSharing(const std::vector<SensorConfig>& sensors, const MapSharin
     sensors_.back().status.config = c;
     // A guess looser than the monitoring range does not say where the sensor is: searched for
     // as a sensor without a guess (refine/global_search.h), never bounded by it.
-    if (c.has_initial_pose && c.sigma_xy > range) sensors_.back().status.config.has_initial_pose = false;
+    if (c.has_initial_pose && c.sigma_xy > range)
+      sensors_.back().status.config.has_initial_pose = false;
     sensors_.back().range = range;
     sensors_.back().status.estimate.mean = sensors_.back().status.estimate.best = c.initial_pose;
     sensors_.back().status.estimate.slope_diff = std::numeric_limits<double>::quiet_NaN();

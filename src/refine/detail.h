@@ -1,7 +1,7 @@
 /** \file
- * \brief Internal to src/refine: evenly spread subsets, and the Gauss-Newton information
- * (J^T J) of some residual blocks of a Ceres problem about a few scalar parameters (the sensor's
- * pose and its clock offset).
+ * \brief Internal to src/refine: parameter checks, evenly spread subsets, and the Gauss-Newton
+ * information (J^T J) of some residual blocks of a Ceres problem about a few scalar parameters
+ * (the sensor's pose and its clock offset).
  */
 #pragma once
 
@@ -9,10 +9,19 @@
 
 #include <Eigen/Core>
 #include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 namespace ispace_mapshare {
 namespace refine_detail {
+
+/** \brief Throws std::invalid_argument "<what>: <name> must be finite and > 0" unless \a v is. */
+inline void requirePositive(const char* what, double v, const char* name) {
+  if (!(v > 0.0) || !std::isfinite(v))
+    throw std::invalid_argument(std::string(what) + ": " + name + " must be finite and > 0");
+}
 
 /** \brief Up to \a n indices of [0, size), evenly spread (n < 1 counts as 1). */
 inline std::vector<size_t> evenly(size_t size, int n) {

@@ -7,13 +7,13 @@
 #include <stdexcept>
 #include <string>
 
+#include "detail.h"
+
 namespace ispace_mapshare {
 
 void validate(const LiveGlobalSearchParams& p) {
   const auto positive = [](double v, const char* name) {
-    if (!(v > 0.0) || !std::isfinite(v))
-      throw std::invalid_argument(std::string("live global search: ") + name +
-                                  " must be finite and > 0");
+    refine_detail::requirePositive("live global search", v, name);
   };
   const auto fraction = [](double v, const char* name) {
     if (!(v > 0.0 && v <= 1.0))

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "detail.h"
 #include "ispace_mapshare/refine/robot_target.h"
 
 namespace ispace_mapshare {
@@ -21,9 +22,7 @@ void thinByScans(const RobotCandidateStore& store, size_t max, std::vector<Robot
 
 void validate(const LiveRobotFitParams& p) {
   const auto positive = [](double v, const char* name) {
-    if (!(v > 0.0) || !std::isfinite(v))
-      throw std::invalid_argument(std::string("live robot fit: ") + name +
-                                  " must be finite and > 0");
+    refine_detail::requirePositive("live robot fit", v, name);
   };
   positive(p.interval, "interval");
   positive(p.max_interval, "max_interval");

@@ -5,10 +5,10 @@
  * the filter's own pose explains the map (it scores within keep_ratio of the search's best) it is
  * kept; otherwise the filter starts again around the search's best mode, unless a second mode
  * scores nearly as well (ambiguous: nothing is seeded, the filter and the robot's detections
- * decide). So
- * a sensor without a guess is placed as soon as the robot has mapped its surroundings, not only
- * at the end, and again when a grown map moves the best mode. Interval doubling while the pose
- * is kept bounds the cost (one search: 0.04 s median on a 44 x 20 m map at 0.1 m).
+ * decide). So a sensor without a guess is placed as soon as the robot has mapped its
+ * surroundings, not only at the end, and again when a grown map moves the best mode. Interval
+ * doubling while the pose is kept bounds the cost (one search: 0.04 s median on a 44 x 20 m map
+ * at 0.1 m).
  */
 #pragma once
 
@@ -40,7 +40,7 @@ struct LiveGlobalSearchParams {
    * RelocationParams::ambiguity_margin; at 0.9, a sensor facing the L-shaped room's corner, whose
    * 90-deg-turned pose scores 0.905 of the right one, would be left unplaced). */
   double ambiguity_ratio = 0.95;
-  /** The filter's prior around each mode (m, rad): the search lattice's step and the live
+  /** The filter's prior around the best mode (m, rad): the search lattice's step and the live
    * map's own error. */
   double seed_sigma_xy = 0.1;
   double seed_sigma_yaw = deg2rad(2.0);
@@ -53,9 +53,9 @@ void validate(const LiveGlobalSearchParams& p);
 struct LiveSearchEvent {
   size_t sensor = 0;
   double stamp = 0.0;      ///< robot time of the search
-  bool seeded = false;     ///< the filter was started again on the modes
+  bool seeded = false;     ///< the filter was started again around the best mode
   bool ambiguous = false;  ///< the second mode scored within ambiguity_ratio of the best
-  std::vector<Pose2> modes;  ///< what was seeded
+  std::vector<Pose2> modes;  ///< what was seeded (the best mode; empty if nothing)
   double best_score = 0.0, current_score = 0.0;  ///< the search's best, the filter's pose
   Pose2 before;            ///< the sensor's estimate before
 };
