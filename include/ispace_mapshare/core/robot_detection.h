@@ -38,15 +38,20 @@ class RobotFootprint {
   /** \brief Signed distance (m, > 0 outside) from \a (x, y) in base_link to the outline: to the
    * nearest edge's line where the point projects onto that edge, else to its nearest vertex.
    * Templated for Ceres' automatic derivatives: the nearest edge is chosen on the values, the
-   * distance is differentiated along it. */
+   * distance is differentiated along it. With \a viewer (base_link), only the edges that face it
+   * count (all of them if none does: a viewer inside the outline): a sensor sees the near side of
+   * the body only, and its returns fitted to the far side put the sensor one body width off
+   * along its view (measured: a room sensor 0.39 m off, its 26 detections at 0.016 m RMS). */
   template <typename T>
-  T edgeDistance(const T& x, const T& y) const {
+  T edgeDistance(const T& x, const T& y, const Point2* viewer = nullptr) const {
     using std::sqrt;
     double best = 1e300, best_u = 0.0;
     size_t e = 0;
     const double px = scalar(x), py = scalar(y);
     for (size_t k = 0; k < poly_.size(); ++k) {
       const Point2& a = poly_[k];
+      if (viewer && normals_[k].x * (viewer->x - a.x) + normals_[k].y * (viewer->y - a.y) <= 0.0)
+        continue;  // its back to the viewer
       const Point2& b = poly_[(k + 1) % poly_.size()];
       const double ex = b.x - a.x, ey = b.y - a.y;
       double u = ((px - a.x) * ex + (py - a.y) * ey) / (ex * ex + ey * ey);
@@ -55,6 +60,7 @@ class RobotFootprint {
       const double d = dx * dx + dy * dy;
       if (d < best) best = d, e = k, best_u = u;
     }
+    if (viewer && best == 1e300) return edgeDistance(x, y);
     const Point2& a = poly_[e];
     const T line = normals_[e].x * (x - a.x) + normals_[e].y * (y - a.y);
     if (best_u > 0.0 && best_u < 1.0) return line;
@@ -65,12 +71,14 @@ class RobotFootprint {
     return scalar(line) >= 0.0 ? dist : -dist;
   }
 
- private:
+  /** \brief The value of a number or of a Ceres Jet. */
   static double scalar(double v) { return v; }
   template <typename J>
   static double scalar(const J& v) {
     return v.a;
   }
+
+ private:
   std::vector<Point2> poly_;
   std::vector<Point2> normals_;  ///< outward unit normal per edge (vertex k to k + 1)
   double diameter_ = 0.0, radius_ = 0.0;

@@ -51,7 +51,12 @@ struct FootprintResidual {
     const T ryaw = r_.yaw + v_.yaw * dt[0];
     const T dx = qx - rx, dy = qy - ry;
     const T u = cos(ryaw) * dx + sin(ryaw) * dy, v = -sin(ryaw) * dx + cos(ryaw) * dy;
-    res[0] = fp_->edgeDistance(u, v) * w_;
+    // The sensor in the robot's frame: the body's sides that face it are the ones it sees.
+    const double yaw = RobotFootprint::scalar(ryaw), cy = std::cos(yaw), sy = std::sin(yaw);
+    const double ox = RobotFootprint::scalar(s[0]) - RobotFootprint::scalar(rx),
+                 oy = RobotFootprint::scalar(s[1]) - RobotFootprint::scalar(ry);
+    const Point2 viewer{cy * ox + sy * oy, -sy * ox + cy * oy};
+    res[0] = fp_->edgeDistance(u, v, &viewer) * w_;
     return true;
   }
   Point2 p_;
