@@ -136,3 +136,18 @@ TEST(RobotCandidateStore, EveryKthScanKeepsWholeScans) {
 
 }  // namespace
 }  // namespace ispace_mapshare
+
+namespace ispace_mapshare {
+namespace {
+TEST(RobotFootprint, AViewerSeesOnlyTheSidesThatFaceIt) {
+  const RobotFootprint fp = RobotFootprint::rectangle(0.455, 0.381);
+  const Point2 above{0.0, 3.0}, inside{0.0, 0.0};
+  // A return on the far side (y = -w/2) fits the outline, but not the side the viewer sees.
+  EXPECT_NEAR(fp.edgeDistance(0.0, -0.1905), 0.0, 1e-9);
+  EXPECT_NEAR(fp.edgeDistance(0.0, -0.1905, &above), -0.381, 1e-9);
+  EXPECT_NEAR(fp.edgeDistance(0.05, 0.1905, &above), 0.0, 1e-9);  // the near side: unchanged
+  EXPECT_NEAR(fp.edgeDistance(0.0, 0.3, &above), 0.1095, 1e-9);
+  EXPECT_NEAR(fp.edgeDistance(0.0, -0.1905, &inside), 0.0, 1e-9);  // none faces it: all count
+}
+}  // namespace
+}  // namespace ispace_mapshare
