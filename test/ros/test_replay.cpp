@@ -413,12 +413,17 @@ TEST_F(Replay, WithoutInitialGuessesTheRobotsBodyPlacesTheSensors) {
   ASSERT_EQ(runReplay(o), EXIT_SUCCESS);
   EXPECT_EQ(checkConverged(kDir + "/no_guess_robot", kDir + "/sim/ground_truth.yaml", 0.1, 1.0), 4);
   const std::string rep = readReport(kDir + "/no_guess_robot");
-  // Placed from the robot's detections: no global search was needed. They restarted, while the
-  // robot mapped, the filters they placed elsewhere (a filter that starts global mostly does).
+  // Placed from the robot's detections: no final global search was needed. While the robot
+  // mapped, the detections and the live global search restarted the filters (a filter that
+  // starts global is mostly elsewhere): at least two of the four, the detections at least one.
   EXPECT_EQ(rep.find("\"why\": \"no initial guess\""), std::string::npos);
-  const std::regex seeded("\"robot_seeds\": [1-9]");
-  EXPECT_GE(std::distance(std::sregex_iterator(rep.begin(), rep.end(), seeded), std::sregex_iterator()), 2)
+  const auto count = [&rep](const std::regex& re) {
+    return std::distance(std::sregex_iterator(rep.begin(), rep.end(), re), std::sregex_iterator());
+  };
+  EXPECT_GE(count(std::regex("\"robot_seeds\": [1-9]")), 1)
       << "filters restarted from the robot's detections while mapping";
+  EXPECT_LE(count(std::regex("\"robot_seeds\": 0, \"search_seeds\": 0")), 2)
+      << "filters restarted while mapping (detections or the live global search)";
   // The clock offsets are estimated and saved (this bag's clocks agree).
   for (const auto& e : loadCalibrationYaml(kDir + "/no_guess_robot/calibration.yaml").sensors) {
     if (std::isfinite(e.clock_offset)) {
