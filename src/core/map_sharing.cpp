@@ -86,7 +86,7 @@ LocalMap::ConstPtr MapSharing::localMap(size_t i) const { return sensors_.at(i).
 Pose2 MapSharing::currentPose(const Sensor& s) const {
   if (s.status.finalized) return s.status.final_pose;
   if (s.status.has_live_pose) return s.status.live_pose;
-  if (s.filter && (s.status.estimate.accepted > 0 || s.status.seeded()))
+  if (s.filter && s.status.placed())
     return s.status.estimate.mean;
   return s.status.config.initial_pose;
 }
@@ -293,9 +293,7 @@ void MapSharing::restart(Sensor& s, size_t i, const std::vector<Pose2>& modes, d
 void MapSharing::finalize(const std::function<bool(double, Pose2&)>& pose_at) {
   reevaluate(pose_at);
   for (Sensor& s : sensors_) {
-    if (!s.filter || (s.status.estimate.accepted == 0 && !s.status.seeded()) ||
-        s.status.finalized)
-      continue;
+    if (!s.filter || !s.status.placed() || s.status.finalized) continue;
     s.status.final_pose = currentPose(s);
     s.status.finalized = true;
   }
@@ -316,8 +314,7 @@ Calibration MapSharing::calibration(const std::string& frame_id) const {
     e.frame = s.status.config.frame;
     // Seen: compared by its filter, or placed by the refinement (e.g. from its detections of
     // the robot alone, with no static structure shared with the robot's scans).
-    const bool seen = (s.filter && (s.status.estimate.accepted > 0 || s.status.seeded())) ||
-                      s.status.refined;
+    const bool seen = (s.filter && s.status.placed()) || s.status.refined;
     e.pose = seen ? currentPose(s) : s.status.config.initial_pose;
     e.covariance = seen ? s.status.estimate.covariance : Eigen::Matrix3d::Zero();
     if (!seen) {

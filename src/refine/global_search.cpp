@@ -65,7 +65,9 @@ struct Node {
 }  // namespace
 
 GlobalSearchMap::GlobalSearchMap(const GridMap& map, const GlobalSearchParams& p)
-    : map_(map), p_(p), pyr_(map.empty() ? nullptr : std::make_unique<Pyramid>(map, p)) {}
+    : map_{map.origin_x, map.origin_y, map.resolution, map.width, map.height},
+      p_(p),
+      pyr_(map.empty() ? nullptr : std::make_unique<Pyramid>(map, p)) {}
 
 GlobalSearchMap::~GlobalSearchMap() = default;
 
@@ -90,7 +92,7 @@ GlobalSearchResult globalSearch(const GridMap& map, const std::vector<Point2>& p
 GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points) const {
   GlobalSearchResult res;
   if (!pyr_ || points.empty()) return res;
-  const GridMap& map = map_;
+  const Geometry& map = map_;
   const GlobalSearchParams& p = p_;
   const Pyramid& pyr = *pyr_;
   double rmax = 0.0;

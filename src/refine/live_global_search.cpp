@@ -53,7 +53,7 @@ std::vector<LiveSearchEvent> LiveGlobalSearcher::update(MapSharing& sharing, dou
     if (ps.interval <= 0.0) ps.interval = p_.interval;
     if (!gsm) {
       gsm = std::make_unique<GlobalSearchMap>(robot_map(), p_.search);
-      if (gsm->map().empty()) break;  // no map yet: nothing is due before the next call
+      if (gsm->empty()) break;  // no map yet: nothing is due before the next call
       cal = sharing.calibration();
     }
     std::vector<Point2> pts;
@@ -66,7 +66,7 @@ std::vector<LiveSearchEvent> LiveGlobalSearcher::update(MapSharing& sharing, dou
     e.stamp = now;
     e.before = cal.sensors.at(i).pose;
     e.best_score = r.best.found ? r.best.score : 0.0;
-    const bool placed = st.estimate.accepted > 0 || st.seeded();
+    const bool placed = st.placed();
     e.current_score = placed ? gsm->score(pts, e.before) : 0.0;
     const bool keep = placed && e.current_score >= p_.keep_ratio * e.best_score;
     // Two modes that score alike (a corridor's mirror pose): the search cannot tell, and a

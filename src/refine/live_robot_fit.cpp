@@ -72,7 +72,7 @@ std::vector<LiveRobotFitEvent> LiveRobotFitter::update(MapSharing& sharing, doub
     if (ps.interval <= 0.0) ps.interval = p_.interval, ps.full_interval = p_.full_fit_interval;
     ps.seen = store.seen();
     const auto t0 = std::chrono::steady_clock::now();
-    const bool placed = st.estimate.accepted > 0 || st.seeded();
+    const bool placed = st.placed();
     const Pose2 current = cal.sensors[i].pose;
     const bool guessed = placed || st.config.has_initial_pose;
     const RobotVisible visible = lineOfSight(map, dp.footprint.radius());

@@ -49,17 +49,20 @@ bool trajectoryMotionAt(const std::vector<std::pair<double, Pose2>>& traj, doubl
   return true;
 }
 
+double footprintDistance(const Point2& p, const Pose2& robot, const Pose2& velocity,
+                         const Pose2& sensor, double dt, const RobotFootprint& fp) {
+  const double s[3] = {sensor.x, sensor.y, sensor.yaw};
+  double v = 0.0;
+  FootprintResidual(p, robot, velocity, &fp, 1.0)(s, &dt, &v);
+  return v;
+}
+
 double footprintMedianDistance(const std::vector<Point2>& points, const Pose2& robot,
                                const Pose2& velocity, const Pose2& sensor, double dt,
                                const RobotFootprint& fp) {
   std::vector<double> d;
-  const double s[3] = {sensor.x, sensor.y, sensor.yaw};
-  for (const Point2& p : points) {
-    const FootprintResidual r(p, robot, velocity, &fp, 1.0);
-    double v = 0.0;
-    r(s, &dt, &v);
-    d.push_back(std::abs(v));
-  }
+  for (const Point2& p : points)
+    d.push_back(std::abs(footprintDistance(p, robot, velocity, sensor, dt, fp)));
   if (d.empty()) return 1e9;
   std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
   return d[d.size() / 2];
@@ -352,10 +355,8 @@ class Fitter {
       if (!onFootprint(obs[k], h.pose, p_.inlier_residual)) continue;
       fit.inliers.push_back(k);
       for (const Point2& q : obs[k].candidate->points) {
-        const FootprintResidual r(q, obs[k].robot, obs[k].velocity, &p_.footprint, 1.0);
-        const double s[3] = {h.pose.x, h.pose.y, h.pose.yaw}, z = 0.0;
-        double v = 0;
-        r(s, &z, &v);
+        const double v =
+            footprintDistance(q, obs[k].robot, obs[k].velocity, h.pose, 0.0, p_.footprint);
         if (std::abs(v) > 2.0 * p_.inlier_residual) continue;  // not the body (a leg, a wall)
         ss += v * v;
         ++n;

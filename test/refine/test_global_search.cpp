@@ -32,10 +32,11 @@ TEST(GlobalSearch, ScoresAnyPoseOnTheSearchsTerms) {
   const World2D w = synthetic::lShapedRoom();
   const Pose2 truth{6.0, 2.2, 2.0};
   const std::vector<Point2> pts = staticPoints(w, truth);
-  const GlobalSearchMap map(synthetic::rasterise(w, 0.05));
+  const GridMap grid = synthetic::rasterise(w, 0.05);
+  const GlobalSearchMap map(grid);
   const GlobalSearchResult r = map.search(pts);
   ASSERT_TRUE(r.best.found);
-  EXPECT_EQ(r.best.pose.x, globalSearch(map.map(), pts).best.pose.x);  // the same search
+  EXPECT_EQ(r.best.pose.x, globalSearch(grid, pts).best.pose.x);  // the same search
   // The lattice's best and the truth score alike; 0.5 m or 20 deg off, far less; off the map, 0.
   EXPECT_NEAR(map.score(pts, r.best.pose), r.best.score, 1e-6);
   EXPECT_GT(map.score(pts, truth), 0.9 * r.best.score);
@@ -44,6 +45,8 @@ TEST(GlobalSearch, ScoresAnyPoseOnTheSearchsTerms) {
   EXPECT_EQ(map.score(pts, {1e12, -1e12, 0.0}), 0.0);
   EXPECT_EQ(map.score(pts, {std::nan(""), 0.0, 0.0}), 0.0);
   EXPECT_EQ(GlobalSearchMap(GridMap{}).score(pts, truth), 0.0);
+  EXPECT_TRUE(GlobalSearchMap(GridMap{}).empty());
+  EXPECT_FALSE(map.empty());
   EXPECT_FALSE(GlobalSearchMap(GridMap{}).search(pts).best.found);
 }
 

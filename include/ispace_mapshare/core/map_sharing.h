@@ -86,6 +86,8 @@ struct SensorStatus {
   std::vector<Pose2> search_modes;
   /** Whether other evidence than the filter's own comparisons placed it (a seed). */
   bool seeded() const { return robot_seeds > 0 || search_seeds > 0; }
+  /** Whether its filter's estimate says where it is: an accepted comparison, or a seed. */
+  bool placed() const { return estimate.accepted > 0 || seeded(); }
 };
 
 class MapSharing {

@@ -53,11 +53,17 @@ class GlobalSearchMap {
   /** \brief The score search() gives \a points at \a pose (any pose, not only the lattice's):
    * the mean likelihood, in [0, 1]. */
   double score(const std::vector<Point2>& points, const Pose2& pose) const;
-  const GridMap& map() const { return map_; }
+  /** \brief Whether the map had no cell (nothing is found in it). */
+  bool empty() const { return !pyr_; }
 
  private:
   class Pyramid;
-  GridMap map_;
+  /** The map's lattice (its cells are in the pyramid, not kept twice). */
+  struct Geometry {
+    double origin_x = 0.0, origin_y = 0.0, resolution = 0.1;
+    int width = 0, height = 0;
+  };
+  Geometry map_;
   GlobalSearchParams p_;
   std::unique_ptr<Pyramid> pyr_;
 };

@@ -82,8 +82,13 @@ struct RobotObservation {
   Pose2 robot, velocity;
 };
 
-/** \brief Median distance (m) of returns (sensor frame) to the footprint outline, sensor at
- * \a sensor, robot at \a robot + \a velocity * dt. */
+/** \brief Signed distance (m, > 0 outside) of one return \a p (sensor frame) to the footprint
+ * outline's sides that face the sensor: FootprintResidual evaluated at \a sensor and \a dt. */
+double footprintDistance(const Point2& p, const Pose2& robot, const Pose2& velocity,
+                         const Pose2& sensor, double dt, const RobotFootprint& fp);
+
+/** \brief Median |footprintDistance| (m) of returns (sensor frame), sensor at \a sensor, robot
+ * at \a robot + \a velocity * dt. */
 double footprintMedianDistance(const std::vector<Point2>& points, const Pose2& robot,
                                const Pose2& velocity, const Pose2& sensor, double dt,
                                const RobotFootprint& fp);
