@@ -105,7 +105,7 @@ target_compile_definitions(ispace_mapshare_slam PRIVATE ISPACE_MAPSHARE_PLUGIN_P
 
 # src/refine: the final joint least-squares refinement (robot keyframes + fixed sensors), Ceres.
 add_library(ispace_mapshare_refine src/refine/global_search.cpp src/refine/joint_refinement.cpp
-  src/refine/point_batch.cpp
+  src/refine/loop_closure.cpp src/refine/point_batch.cpp
   src/refine/live_global_search.cpp src/refine/live_robot_fit.cpp src/refine/robot_target.cpp
   src/refine/sharing_refinement.cpp)
 target_link_libraries(ispace_mapshare_refine PUBLIC ispace_mapshare_core PRIVATE Ceres::ceres)
@@ -198,7 +198,7 @@ if(CATKIN_ENABLE_TESTING)
   target_compile_definitions(test_plugin PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
   catkin_add_gtest(test_refine test/refine/test_global_search.cpp test/refine/test_joint_refinement.cpp
-    test/refine/test_live_global_search.cpp
+    test/refine/test_live_global_search.cpp test/refine/test_loop_closure.cpp
     test/refine/test_live_robot_fit.cpp test/refine/test_point_batch.cpp test/refine/test_robot_target.cpp)
   target_link_libraries(test_refine ispace_mapshare_refine ispace_mapshare_test_fixtures Ceres::ceres
     gtest_main)

@@ -389,14 +389,14 @@ def reallogs(args):
     """Real recordings: every CARMEN log in --logs (e.g. acschaefer/ple data/carmen/*-corrected.log.gz),
     imported with a synthesised drifting odometry (seed 1), replayed with the defaults (profile real),
     scored with mapshare_eval against the corrected trajectory (ATE and relations drawn from it).
-    MIT CSAIL logs are skipped: they are kept for an independent check."""
+    MIT logs (CSAIL, the infinite corridor) are skipped: they are kept for an independent check."""
     tmp = os.path.join(HERE, "bench", "tmp", "logs")
     os.makedirs(tmp, exist_ok=True)
     rows = []
     for f in sorted(os.listdir(args.logs)):
         if not (f.endswith(".log") or f.endswith(".log.gz") or f.endswith(".clf")):
             continue
-        if "csail" in f.lower() or "mit" in f.lower():
+        if any(k in f.lower() for k in ("csail", "mit", "infinite-corridor")):  # MIT, any building
             print("skipping %s (kept for an independent check)" % f)
             continue
         name = f.split(".")[0]
@@ -420,7 +420,8 @@ def reallogs(args):
             f_ = rep["refinement"]
             runs.append({"seed": seed, "scans": rep["timing"]["scans"], "bag_s": rep["timing"]["bag_s"],
                          "rt": rep["timing"]["realtime_factor"], "rss_mib": rss / 1024.0, "eval": ev,
-                         "ate_before_refine": f_["slam_before"]["ate_rmse_m"] if f_.get("ran") else None})
+                         "ate_before_refine": f_["slam_before"]["ate_rmse_m"] if f_.get("ran") else None,
+                         "loop_search": f_.get("loop_search"), "path_rejected": f_.get("path_rejected")})
             print("%s seed %d: ATE %.3f m (odometry %.3f), relations %.3f m / %.2f deg, %.1fx real time" % (
                 name, seed, ev["slam"]["ate_rmse_m"], ev["odometry"]["ate_rmse_m"], ev["slam"]["relations_trans_m"],
                 ev["slam"]["relations_rot_deg"], runs[-1]["rt"]), flush=True)
@@ -442,15 +443,20 @@ def reallogs(args):
          "pairs), not the published relations files, so the figures are not comparable with published tables.",
          "Each log is replayed with seeds 1..%d (`--seeds`); a row is the median run by relations, with the range over" % args.seeds,
          "the seeds.", "",
-         "| log | scans | ATE m (aligned) | relations m (range over seeds) | relations deg | odometry alone: ATE m / relations m, deg | ATE before refinement m | real-time | peak MiB |",
-         "|---|---|---|---|---|---|---|---|---|"]
+         "Loop search: keyframe pairs searched / matches / kept by its pose graph / of them loops the SLAM's path missed,",
+         "and its time; `rejected` when the map-spread guard kept the SLAM's path.", "",
+         "| log | scans | ATE m (aligned) | relations m (range over seeds) | relations deg | odometry alone: ATE m / relations m, deg | ATE before refinement m | loop search | real-time | peak MiB |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         s_, o_ = r["eval"]["slam"], r["eval"]["odometry"]
-        L.append("| %s | %d | %.3f (%.3f) | %.3f +- %.3f (%.3f .. %.3f) | %.2f +- %.2f | %.3f / %.3f, %.2f | %s | %.1fx | %.0f |" % (
+        ls = r.get("loop_search")
+        loops = ("%d / %d / %d / %d, %.2f s" % (ls["searched"], ls["matches"], ls["closures"], ls["missed"], ls["seconds"])
+                 if ls else "-") + ("; rejected" if r.get("path_rejected") else "")
+        L.append("| %s | %d | %.3f (%.3f) | %.3f +- %.3f (%.3f .. %.3f) | %.2f +- %.2f | %.3f / %.3f, %.2f | %s | %s | %.1fx | %.0f |" % (
             r["log"], r["scans"], s_["ate_rmse_m"], s_["ate_aligned_rmse_m"], s_["relations_trans_m"], s_["relations_trans_std_m"],
             r["relations_range_m"][0], r["relations_range_m"][1],
             s_["relations_rot_deg"], s_["relations_rot_std_deg"], o_["ate_rmse_m"], o_["relations_trans_m"], o_["relations_rot_deg"],
-            "%.3f" % r["ate_before_refine"] if r["ate_before_refine"] is not None else "-", r["rt"], r["rss_mib"]))
+            "%.3f" % r["ate_before_refine"] if r["ate_before_refine"] is not None else "-", loops, r["rt"], r["rss_mib"]))
     L += ["", "Target (SLAM issue): relations <= 0.05 m and <= 1.0 deg on each log."]
     with open(os.path.join(HERE, "bench", "reallogs.md"), "w") as f:
         f.write("\n".join(L) + "\n")

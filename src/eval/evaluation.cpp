@@ -77,6 +77,9 @@ std::string refinementJson(const ReplayReport& r) {
   o << ", \"seconds\": " << num(f.seconds) << ", \"keyframes\": " << f.keyframes
     << ", \"scan_pairs\": " << f.scan_pairs << ", \"loop_pairs\": " << f.loop_pairs
     << ", \"rejected_loop_pairs\": " << f.rejected_pairs
+    << ", \"loop_search\": {\"searched\": " << f.loop_searched
+    << ", \"matches\": " << f.loop_matches << ", \"closures\": " << f.loop_closures
+    << ", \"missed\": " << f.loop_missed << ", \"seconds\": " << num(f.loop_seconds) << "}"
     << ", \"map_spread_before\": " << num(f.spread_before)
     << ", \"map_spread_after\": " << num(f.spread_after)
     << ", \"path_rejected\": " << (f.path_rejected ? "true" : "false");
@@ -392,7 +395,11 @@ std::string refinementMarkdown(const ReplayReport& r) {
   }
   o << "## Joint refinement\n\n" << std::setprecision(2) << f.seconds << " s; " << f.keyframes
     << " keyframes, " << f.scan_pairs << " scan pairs (" << f.loop_pairs << " loop closures, "
-    << f.rejected_pairs << " loop candidates rejected). Map spread (cells per scan point) "
+    << f.rejected_pairs << " loop candidates rejected). Loop search first: " << f.loop_searched
+    << " keyframe pairs searched, " << f.loop_matches << " matched, " << f.loop_closures
+    << " kept by the pose graph (" << f.loop_missed
+    << " of them loops the SLAM's path missed), in " << std::setprecision(2) << f.loop_seconds
+    << " s. Map spread (cells per scan point) "
     << std::setprecision(4) << f.spread_before << " with the SLAM's path, " << f.spread_after
     << (f.path_rejected ? " with the refined one, which was rejected (the sensors are fitted to "
                           "the SLAM's path)"

@@ -11,8 +11,12 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <cstdint>
 #include <string>
+#include <unordered_map>
 #include <vector>
+
+#include "ispace_mapshare/core/geometry.h"
 
 namespace ispace_mapshare {
 namespace refine_detail {
@@ -52,6 +56,66 @@ inline Eigen::Matrix4d information(ceres::Problem& problem, const std::vector<do
   }
   return h;
 }
+
+/** \brief Points hashed into square cells: the nearest one to a query within a gate no larger
+ * than the cell (the 3 x 3 cells around the query are searched). */
+class PointGrid {
+ public:
+  explicit PointGrid(double cell = 0.3) : cell_(cell) {}
+  /** Point \a q, known to the caller as \a index (into its own array). */
+  void add(const Point2& q, int index) { grid_[key(q)].push_back(index); }
+  /** The index of the nearest of \a points (the caller's array) within \a gate of \a q, or -1. */
+  int nearest(const std::vector<Point2>& points, const Point2& q, double gate) const {
+    const int ci = static_cast<int>(std::floor(q.x / cell_)),
+              cj = static_cast<int>(std::floor(q.y / cell_));
+    int best = -1;
+    double bd = gate * gate;
+    for (int di = -1; di <= 1; ++di)
+      for (int dj = -1; dj <= 1; ++dj) {
+        const auto it = grid_.find(key(ci + di, cj + dj));
+        if (it == grid_.end()) continue;
+        for (int k : it->second) {
+          const double d = dist2(points[k], q);
+          if (d < bd) bd = d, best = k;
+        }
+      }
+    return best;
+  }
+
+ private:
+  /** Cell (i, j) as one key; the unsigned casts keep negative cells well defined. */
+  static uint64_t key(int i, int j) {
+    return (static_cast<uint64_t>(static_cast<uint32_t>(i)) << 32) | static_cast<uint32_t>(j);
+  }
+  uint64_t key(const Point2& q) const {
+    return key(static_cast<int>(std::floor(q.x / cell_)),
+               static_cast<int>(std::floor(q.y / cell_)));
+  }
+  double cell_;
+  std::unordered_map<uint64_t, std::vector<int>> grid_;
+};
+
+/** \brief A relative pose between keyframes i and j (odometry, a loop closure): their relative
+ * pose in i's frame against the measured \a z, in units of its std-devs. */
+struct RelativePoseResidual {
+  RelativePoseResidual(const Pose2& z, double inv_xy, double inv_yaw)
+      : z_(z), wxy_(inv_xy), wy_(inv_yaw) {}
+  template <typename T>
+  bool operator()(const T* a, const T* b, T* r) const {
+    using std::atan2;
+    using std::cos;
+    using std::sin;
+    const T ca = cos(a[2]), sa = sin(a[2]);
+    const T dx = b[0] - a[0], dy = b[1] - a[1];
+    r[0] = (ca * dx + sa * dy - z_.x) * wxy_;
+    r[1] = (-sa * dx + ca * dy - z_.y) * wxy_;
+    const T e = b[2] - a[2] - z_.yaw;
+    r[2] = atan2(sin(e), cos(e)) * wy_;
+    return true;
+  }
+  Pose2 z_;
+  double wxy_, wy_;
+};
 
 }  // namespace refine_detail
 }  // namespace ispace_mapshare

@@ -90,8 +90,22 @@ GlobalSearchResult globalSearch(const GridMap& map, const std::vector<Point2>& p
 }
 
 GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points) const {
+  return search(points, nullptr);
+}
+
+GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points,
+                                           const SearchWindow& window) const {
+  return search(points, &window);
+}
+
+GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points,
+                                           const SearchWindow* window) const {
   GlobalSearchResult res;
   if (!pyr_ || points.empty()) return res;
+  if (window && !(window->center.isFinite() && window->radius_xy >= 0 &&
+                  window->radius_yaw >= 0 && std::isfinite(window->radius_xy) &&
+                  std::isfinite(window->radius_yaw)))
+    return res;
   const Geometry& map = map_;
   const GlobalSearchParams& p = p_;
   const Pyramid& pyr = *pyr_;
@@ -99,11 +113,28 @@ GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points) co
   for (const auto& q : points) rmax = std::max(rmax, std::hypot(q.x, q.y));
   const double dyaw =
       p.yaw_step > 0 ? p.yaw_step : std::min(deg2rad(2.0), map.resolution / std::max(rmax, 1e-3));
-  const int nyaw = static_cast<int>(std::ceil(2 * kPi / dyaw));
+  // The lattice searched: every yaw and every cell of the map, or the window's.
+  int nyaw = static_cast<int>(std::ceil(2 * kPi / dyaw));
+  double yaw0 = 0.0;
+  int i_lo = 0, i_hi = map.width, j_lo = 0, j_hi = map.height;
+  if (window && window->radius_yaw < kPi) {
+    const int half = static_cast<int>(std::ceil(window->radius_yaw / dyaw));
+    nyaw = 2 * half + 1;
+    yaw0 = window->center.yaw - half * dyaw;
+  }
+  if (window) {
+    const Pose2& c = window->center;
+    const double r = window->radius_xy;
+    auto cell = [&](double v, double origin) {
+      return static_cast<int>(std::floor((v - origin) / map.resolution));
+    };
+    i_lo = cell(c.x - r, map.origin_x), i_hi = cell(c.x + r, map.origin_x) + 1;
+    j_lo = cell(c.y - r, map.origin_y), j_hi = cell(c.y + r, map.origin_y) + 1;
+  }
   // Per yaw, the points rotated and in cells relative to the translation offset.
   std::vector<std::vector<std::pair<int, int>>> rot(nyaw);
   for (int k = 0; k < nyaw; ++k) {
-    const double c = std::cos(k * dyaw), s = std::sin(k * dyaw);
+    const double c = std::cos(yaw0 + k * dyaw), s = std::sin(yaw0 + k * dyaw);
     for (const auto& q : points)
       rot[k].push_back({static_cast<int>(std::floor((c * q.x - s * q.y) / map.resolution)),
                         static_cast<int>(std::floor((s * q.x + c * q.y) / map.resolution))});
@@ -114,19 +145,19 @@ GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points) co
     ++res.evaluated;
     return s / static_cast<double>(points.size());
   };
-  // Translation offsets (i, j) = the sensor's cell: the map's extent.
+  // Translation offsets (i, j) = the sensor's cell.
   const int top = p.depth, block = 1 << top;
   // The sensor at the corner of cell (i, j): a point's cell is then (i, j) + its rotated offset.
   auto poseOf = [&](int k, int i, int j) {
     return Pose2{map.origin_x + i * map.resolution, map.origin_y + j * map.resolution,
-                 wrapAngle(k * dyaw)};
+                 wrapAngle(yaw0 + k * dyaw)};
   };
   auto search = [&](const SearchCandidate* exclude) {
     SearchCandidate best;
     std::priority_queue<Node> open;
     for (int k = 0; k < nyaw; ++k)
-      for (int j = 0; j < map.height; j += block)
-        for (int i = 0; i < map.width; i += block) open.push({score(top, k, i, j), k, i, j, top});
+      for (int j = j_lo; j < j_hi; j += block)
+        for (int i = i_lo; i < i_hi; i += block) open.push({score(top, k, i, j), k, i, j, top});
     while (!open.empty()) {
       const Node n = open.top();
       open.pop();
@@ -144,7 +175,7 @@ GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points) co
       for (int dj = 0; dj < 2; ++dj)
         for (int di = 0; di < 2; ++di) {
           const int i = n.i + di * half, j = n.j + dj * half;
-          if (i >= map.width || j >= map.height) continue;
+          if (i >= i_hi || j >= j_hi) continue;
           const double b = score(n.level - 1, n.yaw, i, j);
           if (!best.found || b > best.score) open.push({b, n.yaw, i, j, n.level - 1});
         }

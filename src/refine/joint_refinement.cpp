@@ -23,27 +23,7 @@ using Block = std::array<double, 3>;
 Block toBlock(const Pose2& p) { return {p.x, p.y, p.yaw}; }
 Pose2 toPose(const Block& b) { return {b[0], b[1], wrapAngle(b[2])}; }
 
-/** Odometry between keyframes i and j: the relative pose in i's frame against the measured one. */
-struct OdometryResidual {
-  OdometryResidual(const Pose2& z, double inv_xy, double inv_yaw)
-      : z_(z), wxy_(inv_xy), wy_(inv_yaw) {}
-  template <typename T>
-  bool operator()(const T* a, const T* b, T* r) const {
-    using std::atan2;
-    using std::cos;
-    using std::sin;
-    const T ca = cos(a[2]), sa = sin(a[2]);
-    const T dx = b[0] - a[0], dy = b[1] - a[1];
-    r[0] = (ca * dx + sa * dy - z_.x) * wxy_;
-    r[1] = (-sa * dx + ca * dy - z_.y) * wxy_;
-    const T e = b[2] - a[2] - z_.yaw;
-    r[2] = atan2(sin(e), cos(e)) * wy_;
-    return true;
-  }
-  Pose2 z_;
-  double wxy_, wy_;
-};
-
+using OdometryResidual = refine_detail::RelativePoseResidual;
 using refine_detail::evenly;
 
 /** \a n, or -n, whichever points from \a at towards \a viewer: the side a surface was seen from. */
@@ -56,13 +36,7 @@ struct ScanTarget {
   std::vector<Point2> points, normals;
   std::vector<size_t> sources;         ///< indices used as sources against other keyframes
   std::vector<size_t> sensor_sources;  ///< ... against the sensors' local maps
-  double cell = 0.3;
-  std::unordered_map<uint64_t, std::vector<int>> grid;
-
-  /** Cell (i, j) as one key; the unsigned casts keep negative cells well defined. */
-  static uint64_t key(int i, int j) {
-    return (static_cast<uint64_t>(static_cast<uint32_t>(i)) << 32) | static_cast<uint32_t>(j);
-  }
+  refine_detail::PointGrid grid;  ///< the points with a normal
 
   void build(const std::vector<Point2>& pts, const JointRefineParams& p) {
     points = pts;
@@ -89,31 +63,14 @@ struct ScanTarget {
     }
     sources = evenly(pts.size(), p.points_per_scan);
     sensor_sources = evenly(pts.size(), p.sensor_points_per_scan);
-    cell = p.gates.empty() ? 0.3 : *std::max_element(p.gates.begin(), p.gates.end());
+    grid = refine_detail::PointGrid(
+        p.gates.empty() ? 0.3 : *std::max_element(p.gates.begin(), p.gates.end()));
     for (size_t k = 0; k < pts.size(); ++k)
-      if (normals[k].x != 0.0 || normals[k].y != 0.0)
-        grid[key(static_cast<int>(std::floor(pts[k].x / cell)),
-                 static_cast<int>(std::floor(pts[k].y / cell)))]
-            .push_back(static_cast<int>(k));
+      if (normals[k].x != 0.0 || normals[k].y != 0.0) grid.add(pts[k], static_cast<int>(k));
   }
 
   /** Nearest point with a normal within \a gate of q, or -1. */
-  int nearest(const Point2& q, double gate) const {
-    const int ci = static_cast<int>(std::floor(q.x / cell)),
-              cj = static_cast<int>(std::floor(q.y / cell));
-    int best = -1;
-    double bd = gate * gate;
-    for (int di = -1; di <= 1; ++di)
-      for (int dj = -1; dj <= 1; ++dj) {
-        const auto it = grid.find(key(ci + di, cj + dj));
-        if (it == grid.end()) continue;
-        for (int k : it->second) {
-          const double d = dist2(points[k], q);
-          if (d < bd) bd = d, best = k;
-        }
-      }
-    return best;
-  }
+  int nearest(const Point2& q, double gate) const { return grid.nearest(points, q, gate); }
 };
 
 struct Pair {
@@ -185,8 +142,10 @@ double odomStd(double a_lin, double a_ang, double lin, double ang, double floor_
 
 class Refiner {
  public:
+  /** \a closures: keyframe pairs the loop search matched, matched here too whatever their
+   * distance (as loop pairs: each round checks their overlap). */
   Refiner(const std::vector<RefineKeyframe>& kfs, const std::vector<RefineSensor>& sensors,
-          const JointRefineParams& p)
+          const JointRefineParams& p, const std::vector<LoopClosure>& closures = {})
       : kfs_(kfs), sensors_(sensors), p_(p), targets_(kfs.size()) {
     for (size_t k = 0; k < kfs.size(); ++k) {
       targets_[k].build(kfs[k].scan, p);
@@ -199,6 +158,11 @@ class Refiner {
                               : std::vector<char>{});
     }
     pairs_ = selectPairs(kfs, p);
+    for (const LoopClosure& c : closures)
+      if (c.used && std::none_of(pairs_.begin(), pairs_.end(), [&](const Pair& q) {
+            return q.i == c.i && q.j == c.j;
+          }))
+        pairs_.push_back({c.i, c.j, true});
   }
 
   /** Coarse to fine, one subsystem at a time, then together: a wide gate admits wrong
@@ -492,7 +456,22 @@ JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
     return res;
   }
   res.keyframes.clear();
-  Refiner r(keyframes, sensors, p);
+  std::vector<RefineKeyframe> closed;  // the keyframes, started where the loop closures put them
+  LoopSearchResult loops;
+  if (p.refine_path && p.loop.enabled) {
+    loops = closeLoops(keyframes, p.loop);
+    res.loop_searched = loops.searched;
+    res.loop_matches = loops.closures.size();
+    res.loop_closures = loops.used;
+    res.loop_seconds = loops.seconds;
+    res.loop_missed = loops.missed;
+    if (loops.missed) {
+      closed = keyframes;
+      for (size_t k = 0; k < closed.size(); ++k) closed[k].pose = loops.poses[k];
+    }
+  }
+  Refiner r(closed.empty() ? keyframes : closed, sensors, p,
+            closed.empty() ? std::vector<LoopClosure>{} : loops.closures);
   r.run(res);
   res.ok = true;
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

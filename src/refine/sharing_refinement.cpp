@@ -84,10 +84,11 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   // building whose RBPF path was 0.62 m off; the fits against it put two sensors 0.4 m off
   // with a clock offset absorbing the rest).
   double path_seconds = 0.0;
+  JointRefineResult path;  // the robot's path alone (its loop_* counts are the loop search's)
   if (p.refine_path) {
     JointRefineParams q = pd;
     q.use_sensors = false;
-    const JointRefineResult path = refineJointly(kfs, {}, q);
+    path = refineJointly(kfs, {}, q);
     if (!path.ok) {
       out.skipped = path.message;
       out.trajectory = traj;
@@ -151,6 +152,11 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     return out;
   }
   out.result.seconds += path_seconds;
+  out.result.loop_searched = path.loop_searched;
+  out.result.loop_matches = path.loop_matches;
+  out.result.loop_closures = path.loop_closures;
+  out.result.loop_missed = path.loop_missed;
+  out.result.loop_seconds = path.loop_seconds;
   if (!p.refine_path) {
     out.spread_before = mapSpread(kfs, out.kf_before);
     out.spread_after = mapSpread(kfs, out.result.keyframes);

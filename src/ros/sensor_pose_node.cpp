@@ -554,12 +554,14 @@ bool SensorPoseNode::refine(std::string& message) {
   resend_static_ = true;  // the refined sensors go out on /tf_static now, not at the next tick
   publishEstimates();    // (the timers stop with a bag's /clock)
   publishTf(ros::TimerEvent{});
-  char buf[320];
+  char buf[400];
   std::snprintf(buf, sizeof(buf),
-                "joint refinement: %zu keyframes, %zu scan pairs (%zu loop closures), %d sensors "
+                "joint refinement: %zu keyframes, %zu scan pairs (%zu loop closures; the loop "
+                "search closed %zu of %zu matches), %d sensors "
                 "refined (%d unobservable, %d inconsistent), %d of %zu placed by the global search%s, "
                 "in %.2f s",
-                r.result.keyframes.size(), r.result.scan_pairs, r.result.loop_pairs, refined,
+                r.result.keyframes.size(), r.result.scan_pairs, r.result.loop_pairs,
+                r.result.loop_closures, r.result.loop_matches, refined,
                 unobservable, inconsistent, placed, reloc.size(),
                 global_map_.empty() ? " (no map received yet)" : "", r.result.seconds);
   message = buf;

@@ -117,7 +117,9 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
         "min_loop_index_gap", "min_pair_overlap", "solver_iterations", "joint_rounds",
         "max_normal_angle_deg", "max_spread_increase",
         "unobservable_std_xy", "unobservable_std_yaw_deg", "free_log_odds", "conflict_clearance",
-        "max_conflict_ratio"}},
+        "max_conflict_ratio", "loop_search", "loop_min_score", "loop_radius_max",
+        "loop_yaw_max_deg", "loop_stride", "loop_max_range", "loop_resolution",
+        "loop_candidates"}},
       {"MappingApplication_distributedSensorsMap_00_likelihoodOpts",
        {"slope_sigma_deg", "match_weight", "slope_miss_loglik", "decimation", "scale",
         "field_weight", "field_sigma"}}};
@@ -159,6 +161,18 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
   p.max_conflict_ratio = ini.read_double(sec, "max_conflict_ratio", p.max_conflict_ratio);
   p.unobservable_std_yaw =
       deg2rad(ini.read_double(sec, "unobservable_std_yaw_deg", rad2deg(p.unobservable_std_yaw)));
+  LoopSearchParams& l = p.loop;
+  l.enabled = ini.read_bool(sec, "loop_search", l.enabled);
+  l.min_score = ini.read_double(sec, "loop_min_score", l.min_score);
+  l.radius_max = ini.read_double(sec, "loop_radius_max", l.radius_max);
+  l.yaw_max = deg2rad(ini.read_double(sec, "loop_yaw_max_deg", rad2deg(l.yaw_max)));
+  l.stride = ini.read_int(sec, "loop_stride", l.stride);
+  l.max_range = ini.read_double(sec, "loop_max_range", l.max_range);
+  l.resolution = ini.read_double(sec, "loop_resolution", l.resolution);
+  l.candidates = ini.read_int(sec, "loop_candidates", l.candidates);
+  l.min_index_gap = p.min_loop_index_gap;
+  l.threads = std::max(1, p.threads);
+  validateLoopSearchParams(l);
   if (!(p.point_sigma > 0) || p.points_per_scan < 1 || p.sensor_points_per_scan < 1 ||
       p.solver_iterations < 1 || p.max_pairs < 0 || p.joint_rounds < 0 ||
       !(p.conflict_clearance >= 0 && p.conflict_clearance < 10))

@@ -1,6 +1,8 @@
 // The global search: a known pose on a hand-built map, ambiguous on a symmetric one.
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include "fixtures/synthetic_scene.h"
 #include "ispace_mapshare/refine/global_search.h"
 
@@ -66,6 +68,32 @@ TEST(GlobalSearch, ASymmetricRoomIsAmbiguous) {
       std::min(poseError(r.second.pose, truth).xy, poseError(r.second.pose, image).xy);
   EXPECT_LT(d1, 0.1);
   EXPECT_LT(d2, 0.1);
+}
+
+TEST(GlobalSearch, AWindowSearchesOnlyInsideIt) {
+  const World2D w = synthetic::lShapedRoom();
+  const Pose2 truth{6.0, 2.2, 2.0};
+  const std::vector<Point2> pts = staticPoints(w, truth);
+  const GlobalSearchMap map(synthetic::rasterise(w, 0.05));
+  // Around the truth: found, as the whole search finds it.
+  SearchWindow near{{truth.x + 0.3, truth.y - 0.2, truth.yaw + deg2rad(4.0)}, 0.5, deg2rad(8.0)};
+  const GlobalSearchResult r = map.search(pts, near);
+  ASSERT_TRUE(r.best.found);
+  EXPECT_LT(poseError(r.best.pose, truth).xy, 0.08);
+  EXPECT_LT(rad2deg(poseError(r.best.pose, truth).yaw), 1.5);
+  EXPECT_LT(r.evaluated, map.search(pts).evaluated);
+  // A window 2 m and 30 deg away: its best lies inside it, and scores less.
+  SearchWindow far{{truth.x - 2.0, truth.y, truth.yaw + deg2rad(30.0)}, 0.5, deg2rad(5.0)};
+  const GlobalSearchResult f = map.search(pts, far);
+  ASSERT_TRUE(f.best.found);
+  EXPECT_LE(std::abs(f.best.pose.x - far.center.x), 0.5 + 0.05);
+  EXPECT_LE(std::abs(f.best.pose.y - far.center.y), 0.5 + 0.05);
+  EXPECT_LE(std::abs(wrapAngle(f.best.pose.yaw - far.center.yaw)), deg2rad(5.0) + deg2rad(2.0));
+  EXPECT_LT(f.best.score, r.best.score - 0.2);
+  // A window that is not finite finds nothing.
+  SearchWindow bad = near;
+  bad.radius_xy = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_FALSE(map.search(pts, bad).best.found);
 }
 
 }  // namespace

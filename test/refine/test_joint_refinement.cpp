@@ -242,14 +242,23 @@ TEST(JointRefinement, WrongLoopClosureIsRejected) {
   ASSERT_TRUE(r.ok) << r.message;
   EXPECT_GT(r.rejected_pairs, 0u);  // room B's candidates, in every round
   EXPECT_GE(r.loop_pairs, 1u);      // room A's own loop (keyframes 15 apart) is kept
-  // Nothing holds room B on top of room A: the odometry brings it back where it truly is.
-  for (int k = 20; k < 40; ++k) EXPECT_LT(poseError(r.keyframes[k], truth[k - 20]).xy, 0.01) << k;
-  // Without the overlap check the wrong pairs are kept and pull room B off (measured 0.037 m;
-  // the robust loss and the gates keep it from worse).
+  // Nothing holds room B on top of room A: the odometry brings it back where it truly is. Its
+  // one step from A to B (19 m, so its yaw std-dev is about 60 deg) pins where B is, not how B
+  // is turned; B's own scans fix its shape.
+  EXPECT_LT(poseError(r.keyframes[20], truth[0]).xy, 0.1);
+  for (int k = 21; k < 40; ++k) {
+    const PoseError e = poseError(r.keyframes[20].inverse().compose(r.keyframes[k]),
+                                  truth[0].inverse().compose(truth[k - 20]));
+    EXPECT_LT(e.xy, 0.01) << k;
+    EXPECT_GT(std::hypot(r.keyframes[k].x - 3.0, r.keyframes[k].y - 2.0), 15.0) << k;
+  }
+  // Without the overlap check room B's wrong candidates are kept as loop pairs. (They used to
+  // pull B 0.037 m off; with B's turn this loose, where B ends is no measure of it.)
   JointRefineParams no_check;
   no_check.min_pair_overlap = 0.0;
   const JointRefineResult bad = refineJointly(kfs, {}, no_check);
-  EXPECT_GT(poseError(bad.keyframes[30], truth[10]).xy, 0.02);
+  EXPECT_EQ(bad.rejected_pairs, 0u);
+  EXPECT_GT(bad.loop_pairs, r.loop_pairs);
 }
 
 TEST(JointRefinement, KeyframeAfterALeftOutLapHasLooseOdometry) {

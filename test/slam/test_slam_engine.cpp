@@ -268,18 +268,28 @@ TEST(SlamEngine, MisspeltMapCountAndZeroParticlesAreNamedErrors) {
   }
 }
 
+std::string profileIni(const std::string& profile) {
+  return std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/" + profile + ".ini";
+}
+
+/** Engine parameters for \a profile's ini with \a lines appended under [\a section]. */
+SlamEngineParams withIniSection(const std::string& profile, const std::string& section,
+                                const std::string& lines) {
+  const std::string path = "/tmp/ispace_mapshare_" + profile + "_" + section + "_variant.ini";
+  FILE* f = std::fopen(path.c_str(), "w");
+  const std::string text =
+      readFileOrEmpty(profileIni(profile)) + "\n[" + section + "]\n" + lines + "\n";
+  std::fputs(text.c_str(), f);
+  std::fclose(f);
+  SlamEngineParams p;
+  p.ini_file = path;
+  return p;
+}
+
 TEST(SlamEngine, JointRefinementConflictClearanceIsReadAndChecked) {
-  const std::string good =
-      readFileOrEmpty(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/paper.ini");
-  ASSERT_FALSE(good.empty());
-  auto withRefinement = [&](const std::string& lines) {
-    const std::string path = "/tmp/ispace_mapshare_refine_variant.ini";
-    FILE* f = std::fopen(path.c_str(), "w");
-    std::fputs((good + "\n[JointRefinement]\n" + lines + "\n").c_str(), f);
-    std::fclose(f);
-    SlamEngineParams p;
-    p.ini_file = path;
-    return p;
+  ASSERT_FALSE(readFileOrEmpty(profileIni("paper")).empty());
+  auto withRefinement = [](const std::string& lines) {
+    return withIniSection("paper", "JointRefinement", lines);
   };
   {
     SlamEngine s(withRefinement("conflict_clearance = 0.2\nmax_conflict_ratio = 0.3"));
@@ -293,6 +303,37 @@ TEST(SlamEngine, JointRefinementConflictClearanceIsReadAndChecked) {
       FAIL() << bad;
     } catch (const std::invalid_argument& e) {
       EXPECT_NE(std::string(e.what()).find("conflict_clearance"), std::string::npos) << e.what();
+    }
+  }
+}
+
+TEST(SlamEngine, JointRefinementLoopSearchIsReadAndChecked) {
+  ASSERT_FALSE(readFileOrEmpty(profileIni("real")).empty());
+  auto withRefinement = [](const std::string& lines) {
+    return withIniSection("real", "JointRefinement", lines);
+  };
+  {
+    const SlamEngine s(withRefinement(""));
+    EXPECT_TRUE(s.refineParams().loop.enabled);
+    EXPECT_EQ(s.refineParams().loop.min_index_gap, s.refineParams().min_loop_index_gap);
+  }
+  {
+    const SlamEngine s(
+        withRefinement("loop_search = false\nloop_min_score = 0.7\nloop_stride = 3"));
+    EXPECT_FALSE(s.refineParams().loop.enabled);
+    EXPECT_DOUBLE_EQ(s.refineParams().loop.min_score, 0.7);
+    EXPECT_EQ(s.refineParams().loop.stride, 3);
+  }
+  using Case = std::pair<const char*, const char*>;  // an ini line, what its error names
+  for (const auto& [bad, name] : {Case{"loop_min_score = 1.5", "min_score"},
+                                  Case{"loop_resolution = -1", "resolution"},
+                                  Case{"loop_radius_max = nan", "radius_max"},
+                                  Case{"loop_serach = true", "loop_search"}}) {
+    try {
+      SlamEngine s(withRefinement(bad));
+      FAIL() << bad;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
     }
   }
 }

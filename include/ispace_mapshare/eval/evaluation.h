@@ -47,6 +47,10 @@ struct RefinementSummary {
   std::string skipped;  ///< why not, when it did not run
   double seconds = 0.0;
   size_t keyframes = 0, scan_pairs = 0, loop_pairs = 0, rejected_pairs = 0;
+  /** The loop search before it: pairs searched, matches accepted, kept by the pose graph, of
+   * them loops the SLAM's path missed. */
+  size_t loop_searched = 0, loop_matches = 0, loop_closures = 0, loop_missed = 0;
+  double loop_seconds = 0.0;
   double spread_before = 0.0, spread_after = 0.0;  ///< SharingRefinement's map spread
   bool path_rejected = false;
   TrajectoryError slam_before;  ///< the RBPF's trajectory (ReplayReport::slam is the refined one)

@@ -39,6 +39,13 @@ struct GlobalSearchResult {
   }
 };
 
+/** \brief Where to search when the pose is roughly known: translations within \a radius_xy of
+ * \a center (a square), yaws within \a radius_yaw of its yaw (>= pi: every yaw). */
+struct SearchWindow {
+  Pose2 center;
+  double radius_xy = 1.0, radius_yaw = deg2rad(10.0);
+};
+
 /** \brief The search's likelihood of one map, built once (its cost grows with the map's area)
  * for the searches of several sensors and for scoring given poses on the same terms. */
 class GlobalSearchMap {
@@ -50,6 +57,9 @@ class GlobalSearchMap {
   /** \brief The pose that puts \a points (the sensor's static structure, in the sensor frame)
    * on the map's structure, and the best one outside its neighbourhood. */
   GlobalSearchResult search(const std::vector<Point2>& points) const;
+  /** \brief The same, on the lattice poses inside \a window only (a loop closure's candidates
+   * around where the robot's path puts it). A non-finite window finds nothing. */
+  GlobalSearchResult search(const std::vector<Point2>& points, const SearchWindow& window) const;
   /** \brief The score search() gives \a points at \a pose (any pose, not only the lattice's):
    * the mean likelihood, in [0, 1]. */
   double score(const std::vector<Point2>& points, const Pose2& pose) const;
@@ -58,6 +68,7 @@ class GlobalSearchMap {
 
  private:
   class Pyramid;
+  GlobalSearchResult search(const std::vector<Point2>& points, const SearchWindow* window) const;
   /** The map's lattice (its cells are in the pyramid, not kept twice). */
   struct Geometry {
     double origin_x = 0.0, origin_y = 0.0, resolution = 0.1;

@@ -27,6 +27,7 @@
 #include "ispace_mapshare/core/geometry.h"
 #include "ispace_mapshare/core/local_map.h"
 #include "ispace_mapshare/core/robot_detection.h"
+#include "ispace_mapshare/refine/loop_closure.h"
 
 namespace ispace_mapshare {
 
@@ -105,6 +106,8 @@ struct JointRefineParams {
    * variant -6 .. -17 %). */
   double max_spread_increase = 0.01;
   int threads = 2;
+  /** The loops the SLAM missed, closed first (refine/loop_closure.h) when the path is refined. */
+  LoopSearchParams loop;
   int min_sensor_points = 30;  ///< a sensor with fewer corresponding points keeps its pose
   /** A robot point that falls on a cell the sensor saw as free (log-odds below this, no static
    * cell in reach) conflicts with the sensor's pose; above `max_conflict_ratio` of conflicts
@@ -160,6 +163,11 @@ struct JointRefineResult {
   size_t scan_pairs = 0;                        ///< keyframe pairs matched in the last round
   size_t loop_pairs = 0;                        ///< of which non-consecutive (loop closures)
   size_t rejected_pairs = 0;                    ///< loop candidates rejected for too little overlap
+  /** The loop search before it (refine/loop_closure.h): pairs searched, matches accepted, of
+   * them kept by the pose graph and of those loops the path missed, its time (s, in seconds
+   * too). */
+  size_t loop_searched = 0, loop_matches = 0, loop_closures = 0, loop_missed = 0;
+  double loop_seconds = 0.0;
   double initial_cost = 0.0, final_cost = 0.0;  ///< of the last round's problem
   double seconds = 0.0;
 };

@@ -1,0 +1,303 @@
+#include "ispace_mapshare/refine/loop_closure.h"
+
+#include <ceres/ceres.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <stdexcept>
+#include <thread>
+
+#include "detail.h"
+#include "ispace_mapshare/core/grid_map.h"
+#include "ispace_mapshare/refine/global_search.h"
+#include "ispace_mapshare/refine/joint_refinement.h"
+
+namespace ispace_mapshare {
+
+namespace {
+
+using refine_detail::evenly;
+
+/** Keyframe \a k's points within \a range, evenly up to \a n (n = 0: all). */
+std::vector<Point2> pointsOf(const RefineKeyframe& k, double range, int n) {
+  std::vector<Point2> in;
+  for (const Point2& q : k.scan)
+    if (std::isfinite(q.x) && std::isfinite(q.y) && std::hypot(q.x, q.y) <= range) in.push_back(q);
+  if (n <= 0) return in;
+  std::vector<Point2> out;
+  for (size_t s : evenly(in.size(), n)) out.push_back(in[s]);
+  return out;
+}
+
+/** The scans of keyframes i - w .. i + w placed in i's frame by the path: the points, hashed for
+ * the ICP, and as an occupancy grid (1 where a point fell) for the search. */
+struct Submap {
+  std::vector<Point2> points;
+  refine_detail::PointGrid index{0.3};
+  GridMap grid;
+};
+
+GridMap rasterise(const std::vector<Point2>& pts, double resolution);
+
+Submap submapOf(const std::vector<RefineKeyframe>& kfs, size_t i, const LoopSearchParams& p) {
+  Submap m;
+  std::vector<Point2>& pts = m.points;
+  const size_t lo = i >= static_cast<size_t>(p.submap_keyframes) ? i - p.submap_keyframes : 0;
+  const size_t hi = std::min(kfs.size() - 1, i + p.submap_keyframes);
+  const Pose2 inv = kfs[i].pose.inverse();
+  for (size_t k = lo; k <= hi; ++k) {
+    const Pose2 t = inv.compose(kfs[k].pose);
+    for (const Point2& q : pointsOf(kfs[k], p.max_range, 0)) pts.push_back(t.transform(q));
+  }
+  for (size_t k = 0; k < pts.size(); ++k) m.index.add(pts[k], static_cast<int>(k));
+  m.grid = rasterise(pts, p.resolution);
+  return m;
+}
+
+GridMap rasterise(const std::vector<Point2>& pts, double resolution) {
+  GridMap m;
+  m.resolution = resolution;
+  if (pts.empty()) return m;
+  double x0 = pts[0].x, x1 = x0, y0 = pts[0].y, y1 = y0;
+  for (const Point2& q : pts) {
+    x0 = std::min(x0, q.x), x1 = std::max(x1, q.x);
+    y0 = std::min(y0, q.y), y1 = std::max(y1, q.y);
+  }
+  m.origin_x = x0 - 1.0, m.origin_y = y0 - 1.0;
+  m.width = static_cast<int>(std::ceil((x1 - x0 + 2.0) / resolution)) + 1;
+  m.height = static_cast<int>(std::ceil((y1 - y0 + 2.0) / resolution)) + 1;
+  m.occupancy.assign(static_cast<size_t>(m.width) * m.height, 0.0f);
+  for (const Point2& q : pts) {
+    const int u = static_cast<int>(std::floor((q.x - m.origin_x) / resolution));
+    const int v = static_cast<int>(std::floor((q.y - m.origin_y) / resolution));
+    if (u >= 0 && v >= 0 && u < m.width && v < m.height)
+      m.occupancy[static_cast<size_t>(v) * m.width + u] = 1.0f;
+  }
+  return m;
+}
+
+/** Point-to-point ICP of \a pts onto the submap's points from \a pose (closed-form rigid fits,
+ * the gate shrinking to 5 cm): the search's lattice pose to the centimetre. \a inliers: the
+ * fraction of \a pts within the last gate. */
+Pose2 icp(const Submap& m, const std::vector<Point2>& pts, Pose2 pose, double& inliers) {
+  inliers = 0.0;
+  for (double gate : {0.3, 0.2, 0.1, 0.1, 0.05, 0.05, 0.05, 0.05}) {
+    std::vector<std::pair<Point2, Point2>> pairs;
+    for (const Point2& q : pts) {
+      const int k = m.index.nearest(m.points, pose.transform(q), gate);
+      if (k >= 0) pairs.push_back({q, m.points[k]});
+    }
+    inliers = pts.empty() ? 0.0 : static_cast<double>(pairs.size()) / pts.size();
+    if (pairs.size() < 10) return pose;
+    Point2 ma{0, 0}, mb{0, 0};
+    for (const auto& [a, b] : pairs) ma.x += a.x, ma.y += a.y, mb.x += b.x, mb.y += b.y;
+    ma.x /= pairs.size(), ma.y /= pairs.size(), mb.x /= pairs.size(), mb.y /= pairs.size();
+    double sc = 0.0, ss = 0.0;
+    for (const auto& [a, b] : pairs) {
+      const double ax = a.x - ma.x, ay = a.y - ma.y, bx = b.x - mb.x, by = b.y - mb.y;
+      sc += ax * bx + ay * by;
+      ss += ax * by - ay * bx;
+    }
+    const double yaw = std::atan2(ss, sc), c = std::cos(yaw), s = std::sin(yaw);
+    pose = {mb.x - (c * ma.x - s * ma.y), mb.y - (s * ma.x + c * ma.y), yaw};
+  }
+  return pose;
+}
+
+struct Candidate {
+  size_t i, j;
+};
+
+/** Per searched keyframe j: up to `candidates` earlier keyframes within the window's reach, the
+ * nearest of each pass (passes apart by min_index_gap). */
+std::vector<Candidate> candidatesOf(const std::vector<RefineKeyframe>& kfs,
+                                    const std::vector<double>& along, const LoopSearchParams& p) {
+  std::vector<Candidate> out;
+  const size_t gap = static_cast<size_t>(p.min_index_gap);
+  for (size_t j = gap; j < kfs.size(); j += static_cast<size_t>(p.stride)) {
+    std::vector<std::pair<double, size_t>> near;
+    for (size_t i = 0; i + gap <= j; ++i) {
+      const double reach =
+          std::min(p.radius_max, p.radius_min + p.radius_per_m * (along[j] - along[i])) +
+          p.overlap_distance;
+      const double d = std::hypot(kfs[i].pose.x - kfs[j].pose.x, kfs[i].pose.y - kfs[j].pose.y);
+      if (d <= reach) near.push_back({d, i});
+    }
+    std::sort(near.begin(), near.end());
+    std::vector<size_t> chosen;
+    for (const auto& [d, i] : near) {
+      if (static_cast<int>(chosen.size()) >= p.candidates) break;
+      if (std::any_of(chosen.begin(), chosen.end(),
+                      [&](size_t c) { return (c > i ? c - i : i - c) < gap; }))
+        continue;
+      chosen.push_back(i);
+      out.push_back({i, j});
+    }
+  }
+  return out;
+}
+
+/** The pose graph: the path's relative poses between consecutive keyframes and the closures
+ * (Cauchy), the first keyframe fixed. Drops the closures the solution disagrees with by more
+ * than max_outlier std-devs and solves again, until none is dropped. */
+std::vector<Pose2> solveGraph(const std::vector<RefineKeyframe>& kfs,
+                              std::vector<LoopClosure>& closures, const LoopSearchParams& p) {
+  using Block = std::array<double, 3>;
+  using Residual = refine_detail::RelativePoseResidual;
+  for (auto& c : closures) c.used = true;
+  std::vector<Block> x;
+  for (int round = 0; round < 5; ++round) {
+    x.clear();
+    for (const auto& k : kfs) x.push_back({k.pose.x, k.pose.y, k.pose.yaw});
+    ceres::Problem problem;
+    for (size_t k = 1; k < kfs.size(); ++k) {
+      const Pose2 z = kfs[k - 1].pose.inverse().compose(kfs[k].pose);
+      const double sxy = p.chain_sigma_xy + p.chain_sigma_xy_per_m * std::hypot(z.x, z.y);
+      const double syaw = p.chain_sigma_yaw + p.chain_sigma_yaw_per_rad * std::abs(z.yaw);
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Residual, 3, 3, 3>(
+                                   new Residual(z, 1.0 / sxy, 1.0 / syaw)),
+                               nullptr, x[k - 1].data(), x[k].data());
+    }
+    std::vector<size_t> ids;  // the closures in this round's graph
+    for (size_t c = 0; c < closures.size(); ++c) {
+      if (!closures[c].used) continue;
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Residual, 3, 3, 3>(new Residual(
+                                   closures[c].relative, 1.0 / p.sigma_xy, 1.0 / p.sigma_yaw)),
+                               new ceres::CauchyLoss(1.0), x[closures[c].i].data(),
+                               x[closures[c].j].data());
+      ids.push_back(c);
+    }
+    if (ids.empty()) break;
+    problem.SetParameterBlockConstant(x[0].data());
+    ceres::Solver::Options so;
+    so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+    so.max_num_iterations = 100;
+    so.num_threads = std::max(1, p.threads);
+    so.logging_type = ceres::SILENT;
+    ceres::Solver::Summary sum;
+    ceres::Solve(so, &problem, &sum);
+    bool dropped = false;
+    for (size_t c : ids) {
+      double r[3];
+      const Residual res(closures[c].relative, 1.0 / p.sigma_xy, 1.0 / p.sigma_yaw);
+      res(x[closures[c].i].data(), x[closures[c].j].data(), r);
+      if (std::sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]) > p.max_outlier) {
+        closures[c].used = false;
+        dropped = true;
+      }
+    }
+    if (!dropped) break;
+  }
+  std::vector<Pose2> out;
+  if (std::none_of(closures.begin(), closures.end(), [](const LoopClosure& c) { return c.used; }))
+    for (const auto& k : kfs) out.push_back(k.pose);
+  else
+    for (const auto& b : x) out.push_back({b[0], b[1], wrapAngle(b[2])});
+  return out;
+}
+
+
+/** LoopSearchParams::resolution, 0 resolved from the scans' reach. */
+double searchResolution(const std::vector<RefineKeyframe>& kfs, const LoopSearchParams& p) {
+  if (p.resolution > 0.0) return p.resolution;
+  std::vector<double> r;
+  for (size_t k = 0; k < kfs.size(); k += std::max<size_t>(1, kfs.size() / 50))
+    for (const Point2& q : pointsOf(kfs[k], p.max_range, 100)) r.push_back(std::hypot(q.x, q.y));
+  if (r.empty()) return 0.1;
+  std::nth_element(r.begin(), r.begin() + static_cast<long>(0.9 * (r.size() - 1)), r.end());
+  return std::clamp(r[static_cast<size_t>(0.9 * (r.size() - 1))] / 75.0, 0.1, 0.2);
+}
+
+}  // namespace
+
+LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& kfs,
+                            const LoopSearchParams& params) {
+  validateLoopSearchParams(params);
+  LoopSearchParams p = params;
+  p.resolution = searchResolution(kfs, params);
+  const auto t0 = std::chrono::steady_clock::now();
+  LoopSearchResult res;
+  for (const auto& k : kfs) res.poses.push_back(k.pose);
+  if (!p.enabled || kfs.size() < static_cast<size_t>(p.min_index_gap) + 1) return res;
+  std::vector<double> along(kfs.size(), 0.0);
+  for (size_t k = 1; k < kfs.size(); ++k)
+    along[k] = along[k - 1] + std::hypot(kfs[k].pose.x - kfs[k - 1].pose.x,
+                                         kfs[k].pose.y - kfs[k - 1].pose.y);
+  const std::vector<Candidate> cands = candidatesOf(kfs, along, p);
+  res.searched = cands.size();
+  // Grouped by i: one submap each, built when its group is searched and then freed.
+  std::map<size_t, std::vector<size_t>> by_i;
+  for (size_t c = 0; c < cands.size(); ++c) by_i[cands[c].i].push_back(c);
+  std::vector<std::pair<size_t, std::vector<size_t>>> groups(by_i.begin(), by_i.end());
+  GlobalSearchParams gp;
+  gp.occupied = 0.5;
+  gp.hit_sigma = p.resolution;
+  gp.separation_xy = 1.0;
+  gp.separation_yaw = deg2rad(10.0);
+  std::atomic<size_t> next{0};
+  std::mutex mu;
+  auto work = [&]() {
+    for (size_t g = next++; g < groups.size(); g = next++) {
+      const size_t i = groups[g].first;
+      const Submap sub = submapOf(kfs, i, p);
+      const GlobalSearchMap map(sub.grid, gp);
+      if (map.empty()) continue;
+      for (size_t c : groups[g].second) {
+        const size_t j = cands[c].j;
+        const std::vector<Point2> pts = pointsOf(kfs[j], p.max_range, p.points);
+        if (static_cast<int>(pts.size()) < p.points / 3) continue;
+        const double len = along[j] - along[i];
+        SearchWindow w;
+        w.center = kfs[i].pose.inverse().compose(kfs[j].pose);
+        w.radius_xy = std::min(p.radius_max, p.radius_min + p.radius_per_m * len);
+        w.radius_yaw = std::min(p.yaw_max, p.yaw_min + p.yaw_per_m * len);
+        const GlobalSearchResult r = map.search(pts, w);
+        if (!r.best.found || r.best.score < p.min_score || r.ambiguous(p.ambiguity)) continue;
+        const double score = r.best.score;
+        double inliers = 0.0;
+        const Pose2 match = icp(sub, pts, r.best.pose, inliers);
+        // j's neighbours at the same correction.
+        double sum = 0.0;
+        int n = 0;
+        for (size_t k : {j - 1, j + 1}) {
+          if (k >= kfs.size()) continue;  // j - 1 wraps round when j = 0
+          const Pose2 rel = match.compose(kfs[j].pose.inverse().compose(kfs[k].pose));
+          sum += map.score(pointsOf(kfs[k], p.max_range, p.points), rel);
+          ++n;
+        }
+        const double nb = n ? sum / n : 0.0;
+        if (nb < p.min_score) continue;
+        std::lock_guard<std::mutex> lock(mu);
+        res.closures.push_back({i, j, match, score, nb, false});
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 1; t < p.threads; ++t) pool.emplace_back(work);
+  work();
+  for (auto& t : pool) t.join();
+  // Same input, same graph: the threads found them in any order.
+  std::sort(res.closures.begin(), res.closures.end(),
+            [](const LoopClosure& a, const LoopClosure& b) {
+              return a.j != b.j ? a.j < b.j : a.i < b.i;
+            });
+  if (!res.closures.empty()) res.poses = solveGraph(kfs, res.closures, p);
+  for (LoopClosure& c : res.closures) {
+    if (!c.used) continue;
+    ++res.used;
+    const PoseError e = poseError(c.relative, kfs[c.i].pose.inverse().compose(kfs[c.j].pose));
+    c.missed = e.xy >= p.missed_xy || e.yaw >= p.missed_yaw;
+    res.missed += c.missed;
+  }
+  if (!res.missed)
+    for (size_t k = 0; k < kfs.size(); ++k) res.poses[k] = kfs[k].pose;
+  res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return res;
+}
+
+}  // namespace ispace_mapshare

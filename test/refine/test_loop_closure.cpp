@@ -1,0 +1,155 @@
+// The loop search: a drifted path around a block closed; rooms that do not match left apart.
+#include <gtest/gtest.h>
+
+#include <stdexcept>
+
+#include "fixtures/synthetic_scene.h"
+#include "ispace_mapshare/refine/joint_refinement.h"
+#include "ispace_mapshare/refine/loop_closure.h"
+
+namespace ispace_mapshare {
+namespace {
+
+/** A corridor 3 m wide around a 24 x 10 m block (a 70 m loop), with features so that no
+ * stretch of it looks like another. */
+World2D blockWorld() {
+  World2D w;
+  w.addPolyline({{0, 0}, {30, 0}, {30, 16}, {0, 16}}, true);
+  w.addPolyline({{3, 3}, {27, 3}, {27, 13}, {3, 13}}, true);
+  for (int k = 0; k < 6; ++k) {
+    w.addBox(4.0 + 4.3 * k, 0.4, 0.6 + 0.1 * k, 0.5, 0.1 * k);     // south
+    w.addBox(5.5 + 4.1 * k, 15.6, 0.5, 0.4 + 0.1 * k, -0.1 * k);   // north
+  }
+  for (int k = 0; k < 3; ++k) {
+    w.addCircle({29.5, 3.5 + 4.0 * k}, 0.2 + 0.1 * k);  // east
+    w.addBox(0.4, 4.5 + 3.5 * k, 0.5, 0.7 + 0.2 * k, 0.3 * k);  // west
+  }
+  return w;
+}
+
+/** Truth poses every 0.5 m around the block's corridor and 4 m past the start, turning in place
+ * at the corners. */
+std::vector<Pose2> loopTruth() {
+  const std::vector<Point2> corners{{1.5, 1.5}, {28.5, 1.5}, {28.5, 14.5}, {1.5, 14.5},
+                                    {1.5, 1.5}, {5.5, 1.5}};
+  std::vector<Pose2> out;
+  for (size_t c = 0; c + 1 < corners.size(); ++c) {
+    const Point2 a = corners[c], b = corners[c + 1];
+    const double yaw = std::atan2(b.y - a.y, b.x - a.x);
+    if (!out.empty())
+      for (int t = 1; t <= 3; ++t)  // the turn
+        out.push_back(
+            {a.x, a.y, wrapAngle(out.back().yaw + wrapAngle(yaw - out.back().yaw) / (4 - t))});
+    const int n = static_cast<int>(std::round(std::hypot(b.x - a.x, b.y - a.y) / 0.5));
+    for (int k = out.empty() ? 0 : 1; k <= n; ++k)
+      out.push_back({a.x + (b.x - a.x) * k / n, a.y + (b.y - a.y) * k / n, yaw});
+  }
+  return out;
+}
+
+/** Keyframes with noiseless scans at the truth, placed by a path that drifts as odometry does
+ * (3 % scale, 0.1 deg per metre and 1 % of each turn): the RBPF's path that missed the loop. */
+std::vector<RefineKeyframe> driftedKeyframes(const World2D& w, const std::vector<Pose2>& truth) {
+  LaserSpec spec = synthetic::robotLaserSpec();
+  spec.noise_sigma = 0.0;
+  std::vector<RefineKeyframe> kfs;
+  Pose2 path = truth[0];
+  for (size_t k = 0; k < truth.size(); ++k) {
+    if (k > 0) {
+      const Pose2 z = truth[k - 1].inverse().compose(truth[k]);
+      const double d = std::hypot(z.x, z.y);
+      path = path.compose({z.x * 1.03, z.y * 1.03, z.yaw * 1.01 + deg2rad(0.1) * d});
+    }
+    RefineKeyframe kf;
+    kf.stamp = static_cast<double>(k);
+    kf.pose = kf.odom = path;
+    kf.scan = scanToPoints(simulateScan(w, truth[k], spec, nullptr));
+    kfs.push_back(std::move(kf));
+  }
+  return kfs;
+}
+
+TEST(LoopClosure, ADriftedLoopIsClosed) {
+  const World2D w = blockWorld();
+  const std::vector<Pose2> truth = loopTruth();
+  const std::vector<RefineKeyframe> kfs = driftedKeyframes(w, truth);
+  const size_t last = kfs.size() - 1;
+  ASSERT_GT(poseError(kfs[last].pose, truth[last]).xy, 2.0);  // the drift to undo
+  const LoopSearchResult loops = closeLoops(kfs);
+  EXPECT_GT(loops.searched, 0u);
+  EXPECT_GE(loops.used, 3u);
+  EXPECT_GE(loops.missed, 1u);
+  for (const LoopClosure& c : loops.closures) {
+    if (!c.used) continue;  // every closure kept is right (the search's lattice, then its ICP)
+    const Pose2 z = truth[c.i].inverse().compose(truth[c.j]);
+    EXPECT_LT(poseError(c.relative, z).xy, 0.15) << c.i << "-" << c.j;
+    EXPECT_LT(rad2deg(poseError(c.relative, z).yaw), 1.5) << c.i << "-" << c.j;
+  }
+  EXPECT_LT(poseError(loops.poses[last], truth[last]).xy, 0.2);
+  // The refinement starts from there and its own scan pairs finish the job. (They close this
+  // loop without the search too: this drift is the odometry's, which consecutive scan pairs
+  // undo. The RBPF's drift is its matches' and they do not; measured on real recordings,
+  // BENCHMARKS.md.)
+  const JointRefineResult r = refineJointly(kfs, {});
+  ASSERT_TRUE(r.ok) << r.message;
+  EXPECT_EQ(r.loop_searched, loops.searched);
+  EXPECT_EQ(r.loop_closures, loops.used);
+  for (size_t k : {size_t{5}, last - 5, last}) {  // where the loop closes
+    EXPECT_LT(poseError(r.keyframes[k], truth[k]).xy, 0.03) << k;
+    EXPECT_LT(rad2deg(poseError(r.keyframes[k], truth[k]).yaw), 0.3) << k;
+  }
+  // Far from it, the long plain stretches keep some of the odometry's 3 % scale (measured
+  // 0.083 m at most, with the loop search or without it).
+  for (size_t k = 0; k <= last; ++k) EXPECT_LT(poseError(r.keyframes[k], truth[k]).xy, 0.12) << k;
+  JointRefineParams off;
+  off.loop.enabled = false;
+  EXPECT_EQ(refineJointly(kfs, {}, off).loop_searched, 0u);
+}
+
+TEST(LoopClosure, APathThatClosedItsLoopIsLeftAsItIs) {
+  // The loop matched where the path already has it: nothing missed, nothing moved.
+  const World2D w = blockWorld();
+  const std::vector<Pose2> truth = loopTruth();
+  std::vector<RefineKeyframe> kfs = driftedKeyframes(w, truth);
+  for (size_t k = 0; k < kfs.size(); ++k) kfs[k].pose = kfs[k].odom = truth[k];
+  const LoopSearchResult loops = closeLoops(kfs);
+  EXPECT_GE(loops.used, 3u);
+  EXPECT_EQ(loops.missed, 0u);
+  for (size_t k = 0; k < kfs.size(); ++k) EXPECT_EQ(loops.poses[k].x, truth[k].x) << k;
+}
+
+TEST(LoopClosure, NothingToCloseLeavesThePathAsItIs) {
+  // A straight drive: no keyframe comes back near an earlier one 15 keyframes before.
+  World2D w;
+  w.addPolyline({{-1, -1.5}, {30, -1.5}}, false);
+  w.addPolyline({{-1, 1.5}, {30, 1.5}}, false);
+  for (int k = 0; k < 6; ++k) w.addBox(2.0 + 5.0 * k, 1.2, 0.4, 0.4, 0.1 * k);
+  std::vector<Pose2> truth;
+  for (int k = 0; k < 40; ++k) truth.push_back({0.6 * k, 0.0, 0.0});
+  const std::vector<RefineKeyframe> kfs = driftedKeyframes(w, truth);
+  const LoopSearchResult loops = closeLoops(kfs);
+  EXPECT_EQ(loops.used, 0u);
+  ASSERT_EQ(loops.poses.size(), kfs.size());
+  for (size_t k = 0; k < kfs.size(); ++k) {
+    EXPECT_EQ(loops.poses[k].x, kfs[k].pose.x);
+    EXPECT_EQ(loops.poses[k].yaw, kfs[k].pose.yaw);
+  }
+}
+
+TEST(LoopClosure, ParametersOutOfRangeAreNamedErrors) {
+  LoopSearchParams p;
+  p.min_score = 1.5;
+  EXPECT_THROW(validateLoopSearchParams(p), std::invalid_argument);
+  p = {};
+  p.sigma_xy = 0.0;
+  try {
+    closeLoops({}, p);
+    FAIL() << "no error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("sigma_xy"), std::string::npos) << e.what();
+  }
+  EXPECT_NO_THROW(validateLoopSearchParams(LoopSearchParams{}));
+}
+
+}  // namespace
+}  // namespace ispace_mapshare
