@@ -104,7 +104,8 @@ GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points,
   if (!pyr_ || points.empty()) return res;
   if (window && !(window->center.isFinite() && window->radius_xy >= 0 &&
                   window->radius_yaw >= 0 && std::isfinite(window->radius_xy) &&
-                  std::isfinite(window->radius_yaw)))
+                  std::isfinite(window->radius_yaw) && std::isfinite(window->min_score) &&
+                  std::isfinite(window->second_fraction)))
     return res;
   const Geometry& map = map_;
   const GlobalSearchParams& p = p_;
@@ -152,12 +153,16 @@ GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points,
     return Pose2{map.origin_x + i * map.resolution, map.origin_y + j * map.resolution,
                  wrapAngle(yaw0 + k * dyaw)};
   };
-  auto search = [&](const SearchCandidate* exclude) {
+  const double min_score = window ? window->min_score : 0.0;
+  auto search = [&](const SearchCandidate* exclude, double at_least) {
     SearchCandidate best;
     std::priority_queue<Node> open;
     for (int k = 0; k < nyaw; ++k)
       for (int j = j_lo; j < j_hi; j += block)
-        for (int i = i_lo; i < i_hi; i += block) open.push({score(top, k, i, j), k, i, j, top});
+        for (int i = i_lo; i < i_hi; i += block) {
+          const double b = score(top, k, i, j);
+          if (b >= at_least) open.push({b, k, i, j, top});
+        }
     while (!open.empty()) {
       const Node n = open.top();
       open.pop();
@@ -177,13 +182,15 @@ GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points,
           const int i = n.i + di * half, j = n.j + dj * half;
           if (i >= i_hi || j >= j_hi) continue;
           const double b = score(n.level - 1, n.yaw, i, j);
-          if (!best.found || b > best.score) open.push({b, n.yaw, i, j, n.level - 1});
+          if (b >= at_least && (!best.found || b > best.score))
+            open.push({b, n.yaw, i, j, n.level - 1});
         }
     }
     return best;
   };
-  res.best = search(nullptr);
-  if (res.best.found) res.second = search(&res.best);
+  res.best = search(nullptr, min_score);
+  if (res.best.found)
+    res.second = search(&res.best, window ? window->second_fraction * res.best.score : 0.0);
   return res;
 }
 

@@ -256,6 +256,8 @@ LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& kfs,
         w.center = kfs[i].pose.inverse().compose(kfs[j].pose);
         w.radius_xy = std::min(p.radius_max, p.radius_min + p.radius_per_m * len);
         w.radius_yaw = std::min(p.yaw_max, p.yaw_min + p.yaw_per_m * len);
+        w.min_score = p.min_score;  // a weaker best is rejected anyway: not searched for
+        w.second_fraction = 1.0 - p.ambiguity;  // ... and so is a weaker second mode
         const GlobalSearchResult r = map.search(pts, w);
         if (!r.best.found || r.best.score < p.min_score || r.ambiguous(p.ambiguity)) continue;
         const double score = r.best.score;

@@ -90,6 +90,30 @@ TEST(GlobalSearch, AWindowSearchesOnlyInsideIt) {
   EXPECT_LE(std::abs(f.best.pose.y - far.center.y), 0.5 + 0.05);
   EXPECT_LE(std::abs(wrapAngle(f.best.pose.yaw - far.center.yaw)), deg2rad(5.0) + deg2rad(2.0));
   EXPECT_LT(f.best.score, r.best.score - 0.2);
+  // A floor the window's best does not reach: nothing found, at a fraction of the cost; one it
+  // reaches: the same best.
+  SearchWindow floor_far = far;
+  floor_far.min_score = r.best.score;
+  const GlobalSearchResult none = map.search(pts, floor_far);
+  EXPECT_FALSE(none.best.found);
+  EXPECT_FALSE(none.second.found);
+  EXPECT_LT(none.evaluated, f.evaluated / 2);
+  SearchWindow floor_near = near;
+  floor_near.min_score = 0.5 * r.best.score;
+  const GlobalSearchResult same = map.search(pts, floor_near);
+  ASSERT_TRUE(same.best.found);
+  EXPECT_EQ(same.best.pose.x, r.best.pose.x);
+  EXPECT_EQ(same.best.pose.yaw, r.best.pose.yaw);
+  EXPECT_EQ(same.second.score, r.second.score);
+  // The second mode only as far down as the ambiguity test needs: found when it is as strong as
+  // that, not found (and not searched for) when it is weaker.
+  SearchWindow upto = near;
+  upto.second_fraction = r.second.score / r.best.score - 0.01;
+  EXPECT_EQ(map.search(pts, upto).second.score, r.second.score);
+  upto.second_fraction = r.second.score / r.best.score + 0.01;
+  const GlobalSearchResult cut = map.search(pts, upto);
+  EXPECT_FALSE(cut.second.found);
+  EXPECT_LT(cut.evaluated, r.evaluated);
   // A window that is not finite finds nothing.
   SearchWindow bad = near;
   bad.radius_xy = std::numeric_limits<double>::quiet_NaN();

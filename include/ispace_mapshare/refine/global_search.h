@@ -44,6 +44,13 @@ struct GlobalSearchResult {
 struct SearchWindow {
   Pose2 center;
   double radius_xy = 1.0, radius_yaw = deg2rad(10.0);
+  /** Poses scoring less are of no use to the caller: the search prunes every branch whose bound
+   * is below it and finds nothing (no second mode either) when nothing reaches it. */
+  double min_score = 0.0;
+  /** The second mode is looked for only down to this fraction of the best's score (not found
+   * below it): enough to tell GlobalSearchResult::ambiguous(1 - fraction), at a fraction of
+   * the cost. 0: the best second mode, whatever it scores. */
+  double second_fraction = 0.0;
 };
 
 /** \brief The search's likelihood of one map, built once (its cost grows with the map's area)
