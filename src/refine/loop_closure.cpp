@@ -82,17 +82,14 @@ GridMap rasterise(const std::vector<Point2>& pts, double resolution) {
 }
 
 /** Point-to-point ICP of \a pts onto the submap's points from \a pose (closed-form rigid fits,
- * the gate shrinking to 5 cm): the search's lattice pose to the centimetre. \a inliers: the
- * fraction of \a pts within the last gate. */
-Pose2 icp(const Submap& m, const std::vector<Point2>& pts, Pose2 pose, double& inliers) {
-  inliers = 0.0;
+ * the gate shrinking to 5 cm): the search's lattice pose to the centimetre. */
+Pose2 icp(const Submap& m, const std::vector<Point2>& pts, Pose2 pose) {
   for (double gate : {0.3, 0.2, 0.1, 0.1, 0.05, 0.05, 0.05, 0.05}) {
     std::vector<std::pair<Point2, Point2>> pairs;
     for (const Point2& q : pts) {
       const int k = m.index.nearest(m.points, pose.transform(q), gate);
       if (k >= 0) pairs.push_back({q, m.points[k]});
     }
-    inliers = pts.empty() ? 0.0 : static_cast<double>(pairs.size()) / pts.size();
     if (pairs.size() < 10) return pose;
     Point2 ma{0, 0}, mb{0, 0};
     for (const auto& [a, b] : pairs) ma.x += a.x, ma.y += a.y, mb.x += b.x, mb.y += b.y;
@@ -201,7 +198,6 @@ std::vector<Pose2> solveGraph(const std::vector<RefineKeyframe>& kfs,
   return out;
 }
 
-
 /** LoopSearchParams::resolution, 0 resolved from the scans' reach. */
 double searchResolution(const std::vector<RefineKeyframe>& kfs, const LoopSearchParams& p) {
   if (p.resolution > 0.0) return p.resolution;
@@ -261,8 +257,7 @@ LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& kfs,
         const GlobalSearchResult r = map.search(pts, w);
         if (!r.best.found || r.best.score < p.min_score || r.ambiguous(p.ambiguity)) continue;
         const double score = r.best.score;
-        double inliers = 0.0;
-        const Pose2 match = icp(sub, pts, r.best.pose, inliers);
+        const Pose2 match = icp(sub, pts, r.best.pose);
         // j's neighbours at the same correction.
         double sum = 0.0;
         int n = 0;
