@@ -72,23 +72,12 @@ AteResult absoluteTrajectoryError(const std::vector<TimedPose>& est,
   r.matched = pairs.size();
   if (pairs.empty()) return r;
   r.rmse = std::sqrt(se / pairs.size());
-  // Closed-form SE(2) alignment (Umeyama without scale): rotation from the cross-covariance.
-  Point2 me{0, 0}, mg{0, 0};
-  for (const auto& [e, g] : pairs) me.x += e.x, me.y += e.y, mg.x += g.x, mg.y += g.y;
-  me.x /= pairs.size(), me.y /= pairs.size(), mg.x /= pairs.size(), mg.y /= pairs.size();
-  double sxx = 0, sxy = 0;  // sum of dot and cross products of centred pairs
-  for (const auto& [e, g] : pairs) {
-    const double ex = e.x - me.x, ey = e.y - me.y, gx = g.x - mg.x, gy = g.y - mg.y;
-    sxx += ex * gx + ey * gy;
-    sxy += ex * gy - ey * gx;
-  }
-  const double th = std::atan2(sxy, sxx), c = std::cos(th), s = std::sin(th);
+  // Closed-form SE(2) alignment of the estimate onto the truth.
+  std::vector<Point2> from, to;
+  for (const auto& [e, g] : pairs) from.push_back(e), to.push_back(g);
+  const Pose2 align = rigidFit(from, to);
   double sa = 0.0;
-  for (const auto& [e, g] : pairs) {
-    const double ex = e.x - me.x, ey = e.y - me.y;
-    const Point2 a{mg.x + c * ex - s * ey, mg.y + s * ex + c * ey};
-    sa += dist2(a, g);
-  }
+  for (const auto& [e, g] : pairs) sa += dist2(align.transform(e), g);
   r.aligned_rmse = std::sqrt(sa / pairs.size());
   return r;
 }

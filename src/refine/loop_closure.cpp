@@ -85,23 +85,13 @@ GridMap rasterise(const std::vector<Point2>& pts, double resolution) {
  * the gate shrinking to 5 cm): the search's lattice pose to the centimetre. */
 Pose2 icp(const Submap& m, const std::vector<Point2>& pts, Pose2 pose) {
   for (double gate : {0.3, 0.2, 0.1, 0.1, 0.05, 0.05, 0.05, 0.05}) {
-    std::vector<std::pair<Point2, Point2>> pairs;
+    std::vector<Point2> from, to;
     for (const Point2& q : pts) {
       const int k = m.index.nearest(m.points, pose.transform(q), gate);
-      if (k >= 0) pairs.push_back({q, m.points[k]});
+      if (k >= 0) from.push_back(q), to.push_back(m.points[k]);
     }
-    if (pairs.size() < 10) return pose;
-    Point2 ma{0, 0}, mb{0, 0};
-    for (const auto& [a, b] : pairs) ma.x += a.x, ma.y += a.y, mb.x += b.x, mb.y += b.y;
-    ma.x /= pairs.size(), ma.y /= pairs.size(), mb.x /= pairs.size(), mb.y /= pairs.size();
-    double sc = 0.0, ss = 0.0;
-    for (const auto& [a, b] : pairs) {
-      const double ax = a.x - ma.x, ay = a.y - ma.y, bx = b.x - mb.x, by = b.y - mb.y;
-      sc += ax * bx + ay * by;
-      ss += ax * by - ay * bx;
-    }
-    const double yaw = std::atan2(ss, sc), c = std::cos(yaw), s = std::sin(yaw);
-    pose = {mb.x - (c * ma.x - s * ma.y), mb.y - (s * ma.x + c * ma.y), yaw};
+    if (from.size() < 10) return pose;
+    pose = rigidFit(from, to);
   }
   return pose;
 }

@@ -93,23 +93,6 @@ Point2 candidateCentre(const RobotCandidate& c, double bias) {
   return {c.centroid.x * (1.0 + bias / r), c.centroid.y * (1.0 + bias / r)};
 }
 
-/** Least-squares rigid transform mapping \a a onto \a b (2D Kabsch). */
-Pose2 rigidFit(const std::vector<Point2>& a, const std::vector<Point2>& b) {
-  Point2 ma{0, 0}, mb{0, 0};
-  for (size_t k = 0; k < a.size(); ++k) ma.x += a[k].x, ma.y += a[k].y, mb.x += b[k].x, mb.y += b[k].y;
-  const double n = static_cast<double>(std::max<size_t>(1, a.size()));
-  ma.x /= n, ma.y /= n, mb.x /= n, mb.y /= n;
-  double sxx = 0, sxy = 0;
-  for (size_t k = 0; k < a.size(); ++k) {
-    const double ax = a[k].x - ma.x, ay = a[k].y - ma.y, bx = b[k].x - mb.x, by = b[k].y - mb.y;
-    sxx += ax * bx + ay * by;
-    sxy += ax * by - ay * bx;
-  }
-  const double yaw = std::atan2(sxy, sxx);
-  const double c = std::cos(yaw), s = std::sin(yaw);
-  return {mb.x - (c * ma.x - s * ma.y), mb.y - (s * ma.x + c * ma.y), yaw};
-}
-
 struct Hypothesis {
   Pose2 pose;
   double dt = 0.0;

@@ -95,4 +95,24 @@ inline PoseError poseError(const Pose2& est, const Pose2& truth) {
   return {std::hypot(est.x - truth.x, est.y - truth.y), std::fabs(wrapAngle(est.yaw - truth.yaw))};
 }
 
+/** \brief The least-squares rigid transform mapping \a a[k] onto \a b[k] (2-D Kabsch / Umeyama
+ * without scale: the rotation from the centred cross-covariance). Sizes must match; empty gives
+ * the identity. */
+inline Pose2 rigidFit(const std::vector<Point2>& a, const std::vector<Point2>& b) {
+  Point2 ma{0, 0}, mb{0, 0};
+  for (size_t k = 0; k < a.size(); ++k)
+    ma.x += a[k].x, ma.y += a[k].y, mb.x += b[k].x, mb.y += b[k].y;
+  const double n = static_cast<double>(a.empty() ? 1 : a.size());
+  ma.x /= n, ma.y /= n, mb.x /= n, mb.y /= n;
+  double sxx = 0, sxy = 0;  // sums of the centred pairs' dot and cross products
+  for (size_t k = 0; k < a.size(); ++k) {
+    const double ax = a[k].x - ma.x, ay = a[k].y - ma.y, bx = b[k].x - mb.x, by = b[k].y - mb.y;
+    sxx += ax * bx + ay * by;
+    sxy += ax * by - ay * bx;
+  }
+  const double yaw = std::atan2(sxy, sxx);
+  const double c = std::cos(yaw), s = std::sin(yaw);
+  return {mb.x - (c * ma.x - s * ma.y), mb.y - (s * ma.x + c * ma.y), yaw};
+}
+
 }  // namespace ispace_mapshare
