@@ -164,6 +164,19 @@ double World2D::raycast(const Point2& o, double angle, double max_range,
   return best <= max_range ? best : kInf;
 }
 
+namespace {
+/** One beam's exact range \a r with the noise, limits and dropout of \a spec. */
+float noisyRange(double r, const LaserSpec& spec, std::mt19937_64* rng,
+                 std::normal_distribution<double>& noise, std::uniform_real_distribution<double>& u) {
+  if (std::isfinite(r) && rng && spec.noise_sigma > 0.0) r += noise(*rng);
+  if (std::isfinite(r) && r > spec.range_max) r = kInf;
+  if (std::isfinite(r) && r < spec.range_min) r = spec.range_min;
+  if (rng && spec.dropout > 0.0 && u(*rng) < spec.dropout)
+    r = std::numeric_limits<double>::quiet_NaN();
+  return static_cast<float>(r);
+}
+}  // namespace
+
 LaserScan2D simulateScan(const World2D& world, const Pose2& pose, const LaserSpec& spec,
                          std::mt19937_64* rng, double stamp, const std::vector<Circle>* dynamic,
                          const std::vector<Segment>* dynamic_segments) {
@@ -179,16 +192,34 @@ LaserScan2D simulateScan(const World2D& world, const Pose2& pose, const LaserSpe
   std::uniform_real_distribution<double> u(0.0, 1.0);
   for (int b = 0; b < spec.beams; ++b) {
     const double a = s.angle_min + b * s.angle_increment;
-    double r = world.raycast({pose.x, pose.y}, pose.yaw + a, spec.range_max, dynamic,
-                              dynamic_segments);
-    if (std::isfinite(r) && rng && spec.noise_sigma > 0.0) r += noise(*rng);
-    if (std::isfinite(r) && r > spec.range_max) r = std::numeric_limits<double>::infinity();
-    if (std::isfinite(r) && r < spec.range_min) r = spec.range_min;
-    if (rng && spec.dropout > 0.0 && u(*rng) < spec.dropout)
-      r = std::numeric_limits<double>::quiet_NaN();
-    s.ranges[b] = static_cast<float>(r);
+    s.ranges[b] = noisyRange(world.raycast({pose.x, pose.y}, pose.yaw + a, spec.range_max,
+                                           dynamic, dynamic_segments),
+                             spec, rng, noise, u);
   }
   return s;
+}
+
+void applyLaserNoise(LaserScan2D& s, const LaserSpec& spec, std::mt19937_64* rng) {
+  std::normal_distribution<double> noise(0.0, spec.noise_sigma);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  for (float& r : s.ranges) r = noisyRange(r, spec, rng, noise, u);
+}
+
+void addOccupiedCells(World2D& world, int cols, int rows, double res, const Point2& origin,
+                      const std::function<bool(int col, int row)>& occupied) {
+  for (int r = 0; r < rows; ++r) {
+    int run = -1;  // the first column of the run of occupied cells, -1 outside one
+    for (int c = 0; c <= cols; ++c) {
+      const bool occ = c < cols && occupied(c, r);
+      if (occ && run < 0) run = c;
+      if (!occ && run >= 0) {
+        const double x0 = origin.x + run * res, x1 = origin.x + c * res;
+        const double y0 = origin.y + r * res;
+        world.addBox(0.5 * (x0 + x1), y0 + 0.5 * res, x1 - x0, res);
+        run = -1;
+      }
+    }
+  }
 }
 
 std::vector<Segment> outlineAt(const Pose2& pose, const std::vector<Point2>& polygon) {

@@ -4,6 +4,7 @@
  */
 #pragma once
 
+#include <functional>
 #include <random>
 #include <vector>
 
@@ -78,6 +79,16 @@ LaserScan2D simulateScan(const World2D& world, const Pose2& sensor_pose, const L
                          std::mt19937_64* rng, double stamp = 0.0,
                          const std::vector<Circle>* dynamic = nullptr,
                          const std::vector<Segment>* dynamic_segments = nullptr);
+
+/** \brief The occupied cells of a \a cols x \a rows grid of \a res m cells (lower-left corner
+ * at \a origin; \a occupied(col, row), row 0 at the bottom) as boxes in \a world, a run of
+ * cells along a row as one box. */
+void addOccupiedCells(World2D& world, int cols, int rows, double res, const Point2& origin,
+                      const std::function<bool(int col, int row)>& occupied);
+
+/** \brief The range noise, the limits and the dropout of \a spec applied to the exact ranges of
+ * \a scan (what simulateScan() does after casting; nothing random without \a rng). */
+void applyLaserNoise(LaserScan2D& scan, const LaserSpec& spec, std::mt19937_64* rng);
 
 /** \brief The closed outline \a polygon (a robot's footprint, in its own frame) at \a pose
  * (world frame), as segments for simulateScan()'s dynamic_segments. */
