@@ -69,7 +69,7 @@ add_library(ispace_mapshare_io
 target_link_libraries(ispace_mapshare_io PUBLIC ispace_mapshare_core yaml-cpp PRIVATE ZLIB::ZLIB)
 
 # src/sim: worlds, scenarios, ray casting (tests, benchmarks, mapshare_simulate; not the nodes).
-add_library(ispace_mapshare_sim src/sim/scenario.cpp src/sim/world.cpp)
+add_library(ispace_mapshare_sim src/sim/scenario.cpp src/sim/world.cpp src/sim/log_world.cpp)
 target_link_libraries(ispace_mapshare_sim PUBLIC ispace_mapshare_io PRIVATE opencv_core opencv_imgcodecs)
 target_include_directories(ispace_mapshare_sim SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 
@@ -182,7 +182,7 @@ if(CATKIN_ENABLE_TESTING)
   catkin_add_gtest(test_eval test/eval/test_evaluation.cpp test/eval/test_trajectory_metrics.cpp)
   target_link_libraries(test_eval ispace_mapshare_eval gtest_main)
 
-  catkin_add_gtest(test_sim test/sim/test_scenario.cpp)
+  catkin_add_gtest(test_sim test/sim/test_scenario.cpp test/sim/test_log_world.cpp)
   target_compile_definitions(test_sim PRIVATE ISPACE_MAPSHARE_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   target_link_libraries(test_sim ispace_mapshare_sim gtest_main)
 

@@ -51,16 +51,6 @@ LaserConfig defaultRobotLaser() {
   return l;
 }
 
-LaserConfig defaultFixedLaser() {
-  LaserConfig l;  // Hokuyo URG-04LX
-  l.spec.fov = deg2rad(240.0);
-  l.spec.beams = 683;
-  l.spec.range_min = 0.02;
-  l.spec.range_max = 5.6;
-  l.spec.noise_sigma = 0.01;
-  l.rate = 10.0;
-  return l;
-}
 
 std::vector<Point2> parsePoints(const YAML::Node& n, const std::string& key,
                                 const std::string& src) {
@@ -86,30 +76,26 @@ void forEach(const YAML::Node& root, const char* name, const std::string& prefix
 
 }  // namespace
 
+LaserConfig defaultFixedLaser() {
+  LaserConfig l;  // Hokuyo URG-04LX
+  l.spec.fov = deg2rad(240.0);
+  l.spec.beams = 683;
+  l.spec.range_min = 0.02;
+  l.spec.range_max = 5.6;
+  l.spec.noise_sigma = 0.01;
+  l.rate = 10.0;
+  return l;
+}
+
 void addOccupancyImage(World2D& world, const std::string& path, double res, const Point2& origin,
                        double thresh, bool negate) {
   const cv::Mat img = cv::imread(path, cv::IMREAD_GRAYSCALE);
   if (img.empty()) throw std::runtime_error("cannot read occupancy image '" + path + "'");
   // map_server: occ = (255 - v) / 255 (or v / 255 when negated); row 0 is the top of the map.
-  for (int r = 0; r < img.rows; ++r) {
-    const int row_from_bottom = img.rows - 1 - r;
-    int run = -1;
-    for (int c = 0; c <= img.cols; ++c) {
-      bool occ = false;
-      if (c < img.cols) {
-        const double v = img.at<uint8_t>(r, c);
-        const double p = negate ? v / 255.0 : (255.0 - v) / 255.0;
-        occ = p > thresh;
-      }
-      if (occ && run < 0) run = c;
-      if (!occ && run >= 0) {
-        const double x0 = origin.x + run * res, x1 = origin.x + c * res;
-        const double y0 = origin.y + row_from_bottom * res, y1 = y0 + res;
-        world.addBox(0.5 * (x0 + x1), 0.5 * (y0 + y1), x1 - x0, y1 - y0);
-        run = -1;
-      }
-    }
-  }
+  addOccupiedCells(world, img.cols, img.rows, res, origin, [&](int c, int row_from_bottom) {
+    const double v = img.at<uint8_t>(img.rows - 1 - row_from_bottom, c);
+    return (negate ? v / 255.0 : (255.0 - v) / 255.0) > thresh;
+  });
 }
 
 namespace {

@@ -85,6 +85,9 @@ ScenarioConfig loadScenarioYaml(const std::string& path);
 void addOccupancyImage(World2D& world, const std::string& image_path, double resolution,
                        const Point2& origin, double occupied_thresh = 0.65, bool negate = false);
 
+/** \brief A Hokuyo URG-04LX (240 deg, 683 beams, 5.6 m, 10 Hz): the fixed sensors' default. */
+LaserConfig defaultFixedLaser();
+
 /** \brief What the simulation emits, in time order. */
 struct ScenarioEvent {
   enum Type { kOdometry, kRobotScan, kSensorScan, kGroundTruth } type;
