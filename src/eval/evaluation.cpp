@@ -33,6 +33,22 @@ TrajectoryError trajectoryError(const std::vector<TimedPose>& est,
   return e;
 }
 
+bool localSensorError(const Pose2& est, const Pose2& truth, const std::vector<TimedPose>& traj,
+                      const std::vector<TimedPose>& truth_traj, double radius, PoseError& out) {
+  std::vector<Point2> a, b;
+  for (const auto& [t, p] : traj) {
+    const TimedPose* q = nearestPose(truth_traj, t, 0.01);
+    if (!q || std::hypot(q->second.x - truth.x, q->second.y - truth.y) > radius) continue;
+    a.push_back({p.x, p.y});
+    b.push_back({q->second.x, q->second.y});
+  }
+  double extent = 0.0;
+  for (const Point2& q : b) extent = std::max(extent, std::sqrt(dist2(q, b.front())));
+  if (a.size() < 5 || extent < 0.5) return false;
+  out = poseError(rigidFit(a, b).compose(est), truth);
+  return true;
+}
+
 double percentile(std::vector<double> v, double p) {
   if (v.empty()) return 0.0;
   std::sort(v.begin(), v.end());
@@ -180,6 +196,13 @@ std::string reportJson(const ReplayReport& r) {
       const PoseError pe = poseError(e.pose, t->second);
       o << ", \"error\": {\"xy_m\": " << num(pe.xy) << ", \"yaw_deg\": " << num(rad2deg(pe.yaw))
         << "}";
+      for (const auto& [key, errors] : {std::make_pair("local_error", &r.local_error),
+                                        std::make_pair("aligned_error", &r.aligned_error)}) {
+        const auto it = errors->find(e.id);
+        if (it != errors->end())
+          o << ", \"" << key << "\": {\"xy_m\": " << num(it->second.xy)
+            << ", \"yaw_deg\": " << num(rad2deg(it->second.yaw)) << "}";
+      }
       if (has_mapping) {
         const PoseError pm = poseError(r.mapping_calibration.sensors[i].pose, t->second);
         o << ", \"mapping_error\": {\"xy_m\": " << num(pm.xy)
@@ -515,8 +538,8 @@ std::string reportMarkdown(const ReplayReport& r, const std::vector<std::string>
       << " m, final (loop closure) error " << r.slam.final_xy << " m / "
       << rad2deg(r.slam.final_yaw) << " deg\n";
   o << "\n| sensor | state | comparisons | estimate x, y (m), yaw (deg) | error xy (m) | error yaw "
-       "(deg) | matched cells |\n";
-  o << "|---|---|---|---|---|---|---|\n";
+       "(deg) | in the map around it: xy (m), yaw (deg) | matched cells |\n";
+  o << "|---|---|---|---|---|---|---|---|\n";
   for (size_t i = 0; i < r.calibration.sensors.size(); ++i) {
     const auto& e = r.calibration.sensors[i];
     o << "| " << e.id << " | " << toString(e.state) << " | "
@@ -530,6 +553,12 @@ std::string reportMarkdown(const ReplayReport& r, const std::vector<std::string>
     } else {
       o << "- | -";
     }
+    const auto local = r.local_error.find(e.id);
+    if (local != r.local_error.end())
+      o << " | " << std::setprecision(4) << local->second.xy << ", " << std::setprecision(3)
+        << rad2deg(local->second.yaw);
+    else
+      o << " | -";
     o << " | " << e.matched_cells << " |\n";
   }
   o << "\n" << refinementMarkdown(r);

@@ -19,6 +19,32 @@ TEST(Evaluation, TrajectoryErrorByHand) {
   EXPECT_EQ(trajectoryError(est, {}).matched, 0u);
 }
 
+// A map bent by 2 deg about the robot's start: a sensor estimated right in it is 0.35 m off in the
+// start's frame, right after the whole path's alignment and in the map around it; a sensor 5 cm
+// off in the map around it stays 5 cm off; too few poses nearby give no local figure.
+TEST(Evaluation, SensorErrorInTheMapAroundIt) {
+  const Pose2 bend{0.0, 0.0, deg2rad(2.0)};
+  std::vector<TimedPose> truth, est;
+  for (int k = 0; k <= 100; ++k) {
+    const Pose2 p{0.1 * k, 0.0, 0.0};
+    truth.push_back({static_cast<double>(k), p});
+    est.push_back({static_cast<double>(k), bend.compose(p)});
+  }
+  const Pose2 sensor{10.0, 1.0, 1.0};
+  const Pose2 right = bend.compose(sensor);
+  EXPECT_GT(poseError(right, sensor).xy, 0.3);
+  PoseError local, aligned;
+  ASSERT_TRUE(localSensorError(right, sensor, est, truth, 3.0, local));
+  ASSERT_TRUE(localSensorError(right, sensor, est, truth, 1e9, aligned));
+  EXPECT_LT(local.xy, 1e-9);
+  EXPECT_LT(local.yaw, 1e-9);
+  EXPECT_LT(aligned.xy, 1e-9);
+  const Pose2 off = bend.compose(Pose2{10.0, 1.05, 1.0});
+  ASSERT_TRUE(localSensorError(off, sensor, est, truth, 3.0, local));
+  EXPECT_NEAR(local.xy, 0.05, 1e-9);
+  EXPECT_FALSE(localSensorError(right, {30.0, 30.0, 0.0}, est, truth, 3.0, local));
+}
+
 TEST(Evaluation, Percentiles) {
   EXPECT_DOUBLE_EQ(percentile({3, 1, 2}, 50), 2.0);
   EXPECT_DOUBLE_EQ(percentile({1, 2, 3, 4}, 0), 1.0);

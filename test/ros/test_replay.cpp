@@ -361,6 +361,70 @@ TEST(RealLog, ImportReplayEvaluate) {
   std::system(("rm -rf " + dir).c_str());
 }
 
+// Fixed sensors in a real building: the Intel excerpt's structure, two sensors mounted on its
+// walls, their scans ray-cast along the corrected trajectory; the replay places them.
+TEST(RealLog, FixedSensorsInTheLoggedBuilding) {
+  const std::string dir = kDir + "_intel_fixed";
+  ASSERT_EQ(std::system(("rm -rf " + dir).c_str()), 0);
+  const std::string log =
+      std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/test/fixtures/carmen/intel_excerpt.log.gz";
+  ASSERT_EQ(tool(runImportTool, {"--carmen", log, "--out", dir + "/bag", "--seed", "3",
+                                 "--corrected", "yes"}),
+            EXIT_SUCCESS);
+  ASSERT_EQ(tool(runSimulateTool,
+                 {"--from-log", dir + "/bag", "--out", dir + "/sim", "--sensors", "2"}),
+            EXIT_SUCCESS);
+  const auto truth = loadGroundTruthSensors(dir + "/sim/ground_truth.yaml");
+  ASSERT_EQ(truth.size(), 2u);
+  EXPECT_FALSE(readFile(dir + "/sim/world.yaml").empty());
+  // The log's own messages, plus each sensor at 10 Hz over the log's 131 s.
+  {
+    rosbag::Bag bag(dir + "/sim/scenario.bag", rosbag::bagmode::Read);
+    EXPECT_EQ(rosbag::View(bag, rosbag::TopicQuery("/scan")).size(), 40u);
+    for (const char* topic : {"/sensor_0/scan", "/sensor_1/scan"}) {
+      rosbag::View v(bag, rosbag::TopicQuery(topic));
+      EXPECT_NEAR(static_cast<double>(v.size()), 1306.0, 2.0) << topic;
+    }
+  }
+  ReplayOptions o;
+  ASSERT_TRUE(parse({"--bag", dir + "/sim/scenario.bag", "--sensors", dir + "/sim/sensors.yaml",
+                     "--ground-truth", dir + "/sim/ground_truth.yaml", "--out", dir + "/rep",
+                     "--max-range", "20", "--ground-truth-trajectory",
+                     dir + "/sim/ground_truth.tum", "--no-figures", "--quiet"},
+                    o));
+  ASSERT_EQ(runReplay(o), EXIT_SUCCESS);
+  const Calibration cal = loadCalibrationYaml(dir + "/rep/calibration.yaml");
+  ASSERT_EQ(cal.sensors.size(), 2u);
+  for (const CalibrationEntry& e : cal.sensors) {
+    // 40 scans of the robot, guesses up to 1 m off: decimetres (the benchmark measures more).
+    EXPECT_EQ(e.state, SensorState::kConverged) << e.id;
+    EXPECT_LT(poseError(e.pose, truth.at(e.id)).xy, 0.3) << e.id;
+  }
+  EXPECT_NE(readFile(dir + "/rep/report.json").find("\"local_error\""), std::string::npos);
+  EXPECT_NE(readFile(dir + "/rep/report.json").find("\"aligned_error\""), std::string::npos);
+  // Given poses are used as they are; bad input is a named error.
+  ASSERT_EQ(tool(runSimulateTool, {"--from-log", dir + "/bag", "--out", dir + "/given",
+                                   "--sensor-pose", "3,1.5,90", "--no-guess"}),
+            EXIT_SUCCESS);
+  const auto given = loadGroundTruthSensors(dir + "/given/ground_truth.yaml");
+  ASSERT_EQ(given.size(), 1u);
+  EXPECT_NEAR(given.at(0).x, 3.0, 1e-9);
+  EXPECT_NEAR(rad2deg(given.at(0).yaw), 90.0, 1e-9);
+  EXPECT_EQ(readFile(dir + "/given/sensors.yaml").find("initial_pose"), std::string::npos);
+  EXPECT_EQ(tool(runSimulateTool, {"--from-log", dir + "/bag", "--out", dir + "/x",
+                                   "--sensor-pose", "3,1.5"}),
+            EXIT_FAILURE);
+  EXPECT_EQ(tool(runSimulateTool, {"--from-log", dir + "/bag", "--out", dir + "/x", "--people",
+                                   "3"}),
+            EXIT_FAILURE);
+  EXPECT_EQ(tool(runSimulateTool, {"--random-building", "2", "--out", dir + "/x", "--sensors",
+                                   "3"}),
+            EXIT_FAILURE);
+  EXPECT_EQ(tool(runSimulateTool, {"--from-log", dir + "/nothing", "--out", dir + "/x"}),
+            EXIT_FAILURE);
+  std::system(("rm -rf " + dir).c_str());
+}
+
 // No initial guess anywhere: the filters start global, the refinement finds them inconsistent or
 // the global search places them; a converged sensor must be right.
 /** The sensors of the base bag without any initial guess (a sensors YAML next to it). */

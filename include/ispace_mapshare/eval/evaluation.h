@@ -29,6 +29,15 @@ TrajectoryError trajectoryError(const std::vector<TimedPose>& est,
 /** \brief Percentiles of a sample (copy-sorted); p in [0, 100]. */
 double percentile(std::vector<double> v, double p);
 
+/** \brief A sensor's error in the robot's map around it: the estimated trajectory's poses within
+ * \a radius of the sensor's true position, fitted (SE(2)) onto their truth at the same stamps;
+ * that fit applied to the estimate \a est, compared with \a truth. What the calibration is worth
+ * where it is used (the robot's map there) when the map as a whole is bent; with an infinite
+ * \a radius, the sensor's error after the whole path's alignment. False (nothing set)
+ * with fewer than 5 such poses or all of them within 0.5 m of each other. */
+bool localSensorError(const Pose2& est, const Pose2& truth, const std::vector<TimedPose>& traj,
+                      const std::vector<TimedPose>& truth_traj, double radius, PoseError& out);
+
 struct ReplayTiming {
   double wall_s = 0.0, bag_s = 0.0;
   std::vector<double> scan_ms;
@@ -99,6 +108,10 @@ struct ReplayReport {
   std::vector<SensorStatus> sensors;
   std::map<int, Pose2> truth;  ///< may be empty
   std::map<int, double> truth_clock_offset;  ///< simulated sensors' clock offsets (s), if given
+  /** Each sensor's localSensorError() (with a ground-truth trajectory), by id: within its
+   * monitoring range (local_error) and over the whole path (aligned_error: the gauge removed, as
+   * the aligned ATE). */
+  std::map<int, PoseError> local_error, aligned_error;
   bool has_truth_trajectory = false;
   TrajectoryError slam;
   ReplayTiming timing;

@@ -545,6 +545,19 @@ ReplayReport makeReport(const ReplayOptions& o, const SlamEngine& slam, const Ma
   rep.truth = truth;
   rep.has_truth_trajectory = !truth_traj.empty();
   rep.slam = trajectoryError(traj, truth_traj);
+  for (size_t i = 0; i < rep.calibration.sensors.size(); ++i) {
+    const CalibrationEntry& e = rep.calibration.sensors[i];
+    const auto t = truth.find(e.id);
+    PoseError local;  // in the map around the sensor: its monitoring area (5 m when unset)
+    const double range = i < rep.sensors.size() ? rep.sensors[i].config.monitoring_range : 0.0;
+    const double radius = range > 0 ? range : 5.0;
+    if (t == truth.end()) continue;
+    if (localSensorError(e.pose, t->second, traj, truth_traj, radius, local))
+      rep.local_error[e.id] = local;
+    if (localSensorError(e.pose, t->second, traj, truth_traj,
+                         std::numeric_limits<double>::infinity(), local))
+      rep.aligned_error[e.id] = local;
+  }
   rep.particles = static_cast<int>(slam.particlePoses().size());
   rep.keyframes = slam.keyframes();
   std::tie(rep.proposals_fitted, rep.proposals_needed) = slam.proposalFits();
