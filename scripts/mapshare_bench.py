@@ -174,7 +174,7 @@ def write_benchmarks_md(r):
           "## Scaling with particles (paper scenario, seed 1)", "", "| particles | real-time factor | wall s | scan p99 ms | ATE m |", "|---|---|---|---|---|"]
     for x in r["scaling_particles"]:
         L.append("| %d | %.1fx | %.1f | %.1f | %.3f |" % (x["particles"], x["realtime_factor"], x["wall_s"], x["scan_ms_p99"], x["ate_rmse_m"]))
-    for extra in ("refine.md", "noguess.md", "noguess_nolive.md", "noguess_nodet.md", "noguess_nosearch_nodet.md", "views.md", "buildings.md", "search.md", "slam.md", "reallogs.md", "soak.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
+    for extra in ("refine.md", "noguess.md", "noguess_nolive.md", "noguess_nodet.md", "noguess_nosearch_nodet.md", "views.md", "buildings.md", "search.md", "slam.md", "reallogs.md", "fixedlogs.md", "fixedlogs_noguess.md", "soak.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
         path = os.path.join(HERE, "bench", extra)
         if os.path.exists(path):
             L += [""] + open(path).read().rstrip().split("\n")
@@ -575,6 +575,108 @@ def views(args):
 HARD_VIEWS = ["ordinary", "plain_corridor", "room", "sparse", "low_mount", "clock_80ms"]
 
 
+FIXED_LOGS = ("intel", "freiburg-079", "freiburg-101")  # the relations benchmark's classic three
+
+
+def fixedlogs(args):
+    """Fixed sensors in real buildings: mapshare_simulate --from-log on the imported corrected logs of
+    intel, freiburg-079 and freiburg-101 (6 URG-04LX sensors mounted on their walls, seeds 1..N: the
+    mounts, guesses and noise differ), replayed with the defaults (profile real)."""
+    from concurrent.futures import ThreadPoolExecutor
+    tmp = os.path.join(HERE, "bench", "tmp", "logs")
+    os.makedirs(tmp, exist_ok=True)
+    jobs = []
+    for name in FIXED_LOGS:
+        f = next((x for x in sorted(os.listdir(args.logs)) if x.startswith(name + "-corrected")), None)
+        if f is None:
+            sys.exit("fixedlogs: no %s-corrected log in %s (acschaefer/ple data/carmen)" % (name, args.logs))
+        d = os.path.join(tmp, name + "-corrected")
+        if not os.path.exists(os.path.join(d, "ground_truth.tum")):
+            run([os.path.join(BIN, "mapshare_import"), "--carmen", os.path.join(args.logs, f), "--out", d, "--seed", "1"])
+        jobs += [(name, d, seed) for seed in range(1, args.seeds + 1)]
+
+    def one(job):
+        name, d, seed = job
+        sim = os.path.join(d, "fixed%s_%d" % ("_noguess" if args.no_guess else "", seed))
+        if not os.path.exists(os.path.join(sim, "scenario.bag")):
+            run([os.path.join(BIN, "mapshare_simulate"), "--from-log", d, "--out", sim, "--seed", str(seed)]
+                + (["--no-guess"] if args.no_guess else []))
+        rep = replay(sim, sim + "_rep", "proposed", seed, profile="real")
+        truth = ground_truth_views(os.path.join(sim, "ground_truth.yaml"))
+        fits = {x["id"]: x for x in rep["refinement"].get("sensors", [])}
+        rows = [{"id": x["id"], "view": truth[x["id"]][0], "state": x["state"], "xy": x["error"]["xy_m"],
+                 "yaw": x["error"]["yaw_deg"], "local_xy": x.get("local_error", {}).get("xy_m"),
+                 "local_yaw": x.get("local_error", {}).get("yaw_deg"),
+                 "aligned_xy": x.get("aligned_error", {}).get("xy_m"), "aligned_yaw": x.get("aligned_error", {}).get("yaw_deg"),
+                 "detections": fits.get(x["id"], {}).get("robot", {}).get("detections", 0)} for x in rep["sensors"]]
+        print("%s seed %d: %s, ATE %.3f" % (name, seed, " ".join(
+            "%.3f(%s)/%s" % (r["xy"], "%.3f" % r["local_xy"] if r["local_xy"] is not None else "-", r["state"][:4])
+            for r in rows), rep["slam"]["ate_rmse_m"]), flush=True)
+        ev_json = sim + "_rep/eval.json"
+        run([os.path.join(BIN, "mapshare_eval"), "--trajectory", sim + "_rep/trajectory.tum", "--ground-truth",
+             os.path.join(sim, "ground_truth.tum"), "--tolerance", "0.001", "--json", ev_json])
+        return {"log": name, "seed": seed, "sensors": rows, "ate": rep["slam"]["ate_rmse_m"],
+                "ate_aligned": json.load(open(ev_json))["ate_aligned_rmse_m"],
+                "rt": rep["timing"]["realtime_factor"], "refine_s": rep["refinement"].get("seconds", 0.0),
+                "wall_s": rep["timing"]["wall_s"]}
+
+    with ThreadPoolExecutor(max_workers=2) as ex:
+        res = list(ex.map(one, jobs))
+    suffix = "_noguess" if args.no_guess else ""
+    with open(os.path.join(HERE, "bench", "fixedlogs%s.json" % suffix), "w") as f:
+        json.dump(res, f, indent=1)
+    ok = lambda xy, yaw, tx, tyaw: xy is not None and xy <= tx and yaw <= tyaw
+    L = ["## Fixed sensors in real buildings (`scripts/bench fixedlogs%s`, %s)" % (" --no-guess" if args.no_guess else "", time.strftime("%Y-%m-%d %H:%M")), "",
+         "`mapshare_simulate --from-log` on the corrected CARMEN logs of %s (imported as in the real-log" % ", ".join(FIXED_LOGS),
+         "benchmark): the building's structure from the log's scans at the corrected trajectory, 6 URG-04LX sensors",
+         "mounted on its walls facing open space where the robot's path passes in view, their scans ray-cast at 10 Hz",
+         "with the robot's body in view; the robot keeps its real scans. %s Seeds 1..%d" % (
+             "No initial guess." if args.no_guess else "Initial guesses up to 1 m / 10 deg off.", args.seeds),
+         "(mounts, guesses, noise differ). Replayed with the defaults. Error: against the truth in the corrected",
+         "trajectory's frame (the robot's first pose); aligned: after fitting the whole SLAM path onto the truth (SE(2), the",
+         "gauge removed, as the aligned ATE); in the map around it: after fitting the SLAM path within the sensor's 5 m",
+         "onto the truth (what the calibration is worth where it is used when the robot's map as a whole is bent).", "",
+         "| log | seed | robot ATE m (aligned) | sensors converged | error m, median / max (converged) | aligned | in the map around it | within 0.03 m / 0.5 deg: absolute, aligned, around it | flagged (state) | real-time |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
+    def medmax(xs, key):
+        v = [x[key] for x in xs if x.get(key) is not None]
+        return "%.3f / %.3f" % (med(v), max(v)) if v else "-"
+
+    for r in res:
+        conv = [x for x in r["sensors"] if x["state"] == "converged"]
+        L.append("| %s | %d | %.3f (%s) | %d of %d | %s | %s | %s | %d, %d, %d | %s | %.1fx |" % (
+            r["log"], r["seed"], r["ate"], "%.3f" % r["ate_aligned"] if r.get("ate_aligned") is not None else "-",
+            len(conv), len(r["sensors"]), medmax(conv, "xy"), medmax(conv, "aligned_xy"), medmax(conv, "local_xy"),
+            sum(1 for x in conv if ok(x["xy"], x["yaw"], 0.03, 0.5)),
+            sum(1 for x in conv if ok(x["aligned_xy"], x["aligned_yaw"], 0.03, 0.5)),
+            sum(1 for x in conv if ok(x["local_xy"], x["local_yaw"], 0.03, 0.5)),
+            ", ".join("%d (%s)" % (x["id"], x["state"]) for x in r["sensors"] if x["state"] != "converged") or "none", r["rt"]))
+    allx = [x for r in res for x in r["sensors"]]
+    conv = [x for x in allx if x["state"] == "converged"]
+    observable = [x for x in allx if x["state"] != "unobservable"]
+    L += ["",
+          "| figure | measured | target |", "|---|---|---|",
+          "| observable sensors within 0.03 m / 0.5 deg (absolute) | %d of %d | all |" % (
+              sum(1 for x in observable if x["state"] == "converged" and ok(x["xy"], x["yaw"], 0.03, 0.5)), len(observable)),
+          "| ... aligned (the whole path fitted onto the truth first) | %d of %d | - |" % (
+              sum(1 for x in observable if x["state"] == "converged" and ok(x["aligned_xy"], x["aligned_yaw"], 0.03, 0.5)), len(observable)),
+          "| ... in the map around them | %d of %d | - |" % (
+              sum(1 for x in observable if x["state"] == "converged" and ok(x["local_xy"], x["local_yaw"], 0.03, 0.5)), len(observable)),
+          "| ... within 0.05 m / 1 deg in the map around them | %d of %d | - |" % (
+              sum(1 for x in observable if x["state"] == "converged" and ok(x["local_xy"], x["local_yaw"], 0.05, 1.0)), len(observable)),
+          "| converged but more than 0.2 m off (absolute) | %d | 0 |" % sum(1 for x in conv if x["xy"] > 0.2),
+          "| converged but more than 0.1 m off in the map around them | %d | 0 |" % sum(
+              1 for x in conv if x["local_xy"] is not None and x["local_xy"] > 0.1),
+          "| robot ATE RMSE (refined, unaligned), median / max | %.3f / %.3f m | - |" % (med([r["ate"] for r in res]), max(r["ate"] for r in res)),
+          "| refinement, median share of the replay's wall time | %.0f %% | <= 10 %% |" % (100 * med([r["refine_s"] / r["wall_s"] for r in res]))]
+    with open(os.path.join(HERE, "bench", "fixedlogs%s.md" % suffix), "w") as f:
+        f.write("\n".join(L) + "\n")
+    res_json = os.path.join(HERE, "bench", "results.json")
+    if os.path.exists(res_json):
+        write_benchmarks_md(json.load(open(res_json)))
+    print("\n".join(L))
+
+
 def ground_truth_views(path):
     """{id: (view, (x, y, yaw_deg))} from a simulated ground_truth.yaml (flow-style lines)."""
     import re
@@ -761,10 +863,10 @@ def search_md(res, seeds):
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("what", choices=["bench", "slam", "refine", "reallogs", "experiments", "views", "search", "buildings"])
-    ap.add_argument("--logs", default=os.path.join(HERE, "bench", "logs"), help="folder of CARMEN logs (reallogs)")
+    ap.add_argument("what", choices=["bench", "slam", "refine", "reallogs", "experiments", "views", "search", "buildings", "fixedlogs"])
+    ap.add_argument("--logs", default=os.path.join(HERE, "bench", "logs"), help="folder of CARMEN logs (reallogs, fixedlogs)")
     ap.add_argument("--max-range", type=float, default=None, help="real logs: override the profile's robot range cap")
-    ap.add_argument("--no-guess", action="store_true", help="refine: remove every initial_pose (-> bench/noguess.md)")
+    ap.add_argument("--no-guess", action="store_true", help="refine, fixedlogs: remove every initial_pose (-> bench/noguess.md, fixedlogs_noguess.md)")
     ap.add_argument("--no-live-robot-fit", action="store_true",
                     help="refine: replay with --no-live-robot-fit (-> bench/noguess_nolive.md, refine_nolive.md)")
     ap.add_argument("--no-live-search", action="store_true",
@@ -779,6 +881,6 @@ if __name__ == "__main__":
     ap.add_argument("--particle-counts", type=int, nargs="+", default=[30, 100, 300])
     a = ap.parse_args()
     if a.seeds is None:
-        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 3, "experiments": 20, "views": 8, "search": 8, "buildings": 20}[a.what]
+        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 3, "experiments": 20, "views": 8, "search": 8, "buildings": 20, "fixedlogs": 3}[a.what]
     {"bench": bench, "slam": slam, "refine": refine, "reallogs": reallogs, "experiments": experiments,
-     "views": views, "search": search, "buildings": buildings}[a.what](a)
+     "views": views, "search": search, "buildings": buildings, "fixedlogs": fixedlogs}[a.what](a)
