@@ -312,18 +312,22 @@ int tool(int (*fn)(int, char**), std::vector<std::string> words) {
   for (auto& w : words) argv.push_back(&w[0]);
   return fn(static_cast<int>(argv.size()), argv.data());
 }
+
+/** The 40-scan Intel excerpt imported (corrected, odometry seed 3) into a fresh DIR/bag. */
+bool importIntelExcerpt(const std::string& dir) {
+  const std::string log =
+      std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/test/fixtures/carmen/intel_excerpt.log.gz";
+  return std::system(("rm -rf " + dir).c_str()) == 0 &&
+         tool(runImportTool, {"--carmen", log, "--out", dir + "/bag", "--seed", "3",
+                              "--corrected", "yes"}) == EXIT_SUCCESS;
+}
 }  // namespace
 
 // A real recording end to end: 40 scans of the Intel lab (SICK LMS, 180 deg) imported from the
 // CARMEN log, replayed at 20 m range, scored against the log's corrected trajectory.
 TEST(RealLog, ImportReplayEvaluate) {
   const std::string dir = kDir + "_intel";
-  ASSERT_EQ(std::system(("rm -rf " + dir).c_str()), 0);
-  const std::string log =
-      std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/test/fixtures/carmen/intel_excerpt.log.gz";
-  ASSERT_EQ(tool(runImportTool, {"--carmen", log, "--out", dir + "/bag", "--seed", "3",
-                                 "--corrected", "yes"}),
-            EXIT_SUCCESS);
+  ASSERT_TRUE(importIntelExcerpt(dir));
   const auto gt = loadTum(dir + "/bag/ground_truth.tum");
   EXPECT_EQ(loadTum(dir + "/bag/odometry.tum").size(), 40u);
   ASSERT_EQ(gt.size(), 40u);
@@ -365,12 +369,7 @@ TEST(RealLog, ImportReplayEvaluate) {
 // walls, their scans ray-cast along the corrected trajectory; the replay places them.
 TEST(RealLog, FixedSensorsInTheLoggedBuilding) {
   const std::string dir = kDir + "_intel_fixed";
-  ASSERT_EQ(std::system(("rm -rf " + dir).c_str()), 0);
-  const std::string log =
-      std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/test/fixtures/carmen/intel_excerpt.log.gz";
-  ASSERT_EQ(tool(runImportTool, {"--carmen", log, "--out", dir + "/bag", "--seed", "3",
-                                 "--corrected", "yes"}),
-            EXIT_SUCCESS);
+  ASSERT_TRUE(importIntelExcerpt(dir));
   ASSERT_EQ(tool(runSimulateTool,
                  {"--from-log", dir + "/bag", "--out", dir + "/sim", "--sensors", "2"}),
             EXIT_SUCCESS);
