@@ -42,6 +42,9 @@ std::vector<LiveSearchEvent> LiveGlobalSearcher::update(MapSharing& sharing, dou
   s_.resize(sharing.size());
   std::unique_ptr<GlobalSearchMap> gsm;  // built once, when the first search is due
   Calibration cal;                        // read then too; sensor i's entry before its seed
+  // The whole map, every yaw, pruned below what the decisions below need: a best mode under
+  // min_score seeds nothing, a second one under ambiguity_ratio of the best does not matter.
+  SearchWindow whole;
   const auto t0 = std::chrono::steady_clock::now();
   for (size_t i = 0; i < sharing.size(); ++i) {
     PerSensor& ps = s_[i];
@@ -52,14 +55,18 @@ std::vector<LiveSearchEvent> LiveGlobalSearcher::update(MapSharing& sharing, dou
       continue;
     if (ps.interval <= 0.0) ps.interval = p_.interval;
     if (!gsm) {
-      gsm = std::make_unique<GlobalSearchMap>(robot_map(), p_.search);
+      const GridMap m = robot_map();
+      gsm = std::make_unique<GlobalSearchMap>(m, p_.search);
       if (gsm->empty()) break;  // no map yet: nothing is due before the next call
       cal = sharing.calibration();
+      const double w = m.width * m.resolution, h = m.height * m.resolution;
+      whole = {{m.origin_x + 0.5 * w, m.origin_y + 0.5 * h, 0.0}, 0.5 * std::hypot(w, h) + m.resolution,
+               kPi, p_.min_score, p_.ambiguity_ratio};
     }
     std::vector<Point2> pts;
     pts.reserve(lm->staticCells().size());
     for (const StaticCell& c : lm->staticCells()) pts.push_back(c.centroid);
-    const GlobalSearchResult r = gsm->search(pts);
+    const GlobalSearchResult r = gsm->search(pts, whole);
     ++searches_;
     LiveSearchEvent e;
     e.sensor = i;

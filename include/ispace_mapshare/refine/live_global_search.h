@@ -56,7 +56,9 @@ struct LiveSearchEvent {
   bool seeded = false;     ///< the filter was started again around the best mode
   bool ambiguous = false;  ///< the second mode scored within ambiguity_ratio of the best
   std::vector<Pose2> modes;  ///< what was seeded (the best mode; empty if nothing)
-  double best_score = 0.0, current_score = 0.0;  ///< the search's best, the filter's pose
+  /** The search's best (0 when nothing reaches min_score: the search prunes below it), the
+   * filter's pose. */
+  double best_score = 0.0, current_score = 0.0;
   Pose2 before;            ///< the sensor's estimate before
 };
 
