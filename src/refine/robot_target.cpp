@@ -34,6 +34,12 @@ bool interpolate(const std::vector<std::pair<double, Pose2>>& traj, double t, Po
 }
 }  // namespace
 
+bool robotUnseen(const RobotTargetFit& v, const RobotDetectionParams& p) {
+  const int n = static_cast<int>(v.in_view_scans);
+  return (n >= p.min_unseen_scans && v.coverage < p.unseen_coverage) ||
+         (2 * n >= p.min_unseen_scans && v.coverage == 0.0);
+}
+
 bool trajectoryMotionAt(const std::vector<std::pair<double, Pose2>>& traj, double t, Pose2& pose,
                         Pose2& velocity, double max_gap) {
   if (!interpolate(traj, t, pose, velocity, max_gap)) return false;

@@ -224,8 +224,7 @@ void checkAgainstRobot(const MapSharing& sharing, size_t i, const SharingRefinem
                                             store.scanStamps(), /*search=*/false);
   r.robot_in_view = v.in_view_scans;
   r.robot_coverage = v.coverage;
-  if (static_cast<int>(v.in_view_scans) >= dp.min_unseen_scans && v.coverage < dp.unseen_coverage)
-    r.state = SensorState::kInconsistent;
+  if (robotUnseen(v, dp)) r.state = SensorState::kInconsistent;
 }
 
 /** Whether the refinement placed sensor \a i with enough detections of the robot, consistently

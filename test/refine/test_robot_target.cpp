@@ -231,6 +231,24 @@ TEST(RobotTarget, APoseWhoseViewTheRobotCrossedUnseenIsRefused) {
   EXPECT_LT(poseError(b.pose, wrong).xy, 0.5);
 }
 
+// Unseen: many scans in view and rarely detected, or half as many and never.
+TEST(RobotTarget, UnseenNeedsEnoughScansInView) {
+  const RobotDetectionParams p;  // 20 scans, 30 %
+  const auto unseen = [&p](size_t n, double coverage) {
+    RobotTargetFit v;
+    v.in_view_scans = n;
+    v.coverage = coverage;
+    return robotUnseen(v, p);
+  };
+  EXPECT_TRUE(unseen(25, 0.2));
+  EXPECT_FALSE(unseen(25, 0.5));
+  EXPECT_FALSE(unseen(19, 0.1));  // a few scans seen of too few in view: no verdict
+  EXPECT_TRUE(unseen(19, 0.0));   // the intel room sensor relocated 25 m off: never seen
+  EXPECT_TRUE(unseen(10, 0.0));
+  EXPECT_FALSE(unseen(9, 0.0));
+  EXPECT_FALSE(unseen(0, 0.0));
+}
+
 TEST(RobotTarget, ADecoyThatOutscoresTheRobotInTheSearchIsNotTheFit) {
   // Two people walk the robot's path 0.7 m aside, side by side and in step: with the sensor
   // 0.7 m off, both are where the robot is, twice the robot's score, so the search ranks that

@@ -118,7 +118,9 @@ struct RobotDetectionParams {
   double min_coverage = 0.7;
   /** A pose found from the static map alone (the global search) is refused when the trajectory
    * puts the robot in its line of sight in this many scans or more and the robot was detected
-   * in fewer than `unseen_coverage` of them: the robot drove through that view unseen. */
+   * in fewer than `unseen_coverage` of them, or in half as many scans and it was never
+   * detected: the robot drove through that view unseen (measured: a room sensor of the intel
+   * log relocated 25 m off, 19 scans in view, none detected). */
   int min_unseen_scans = 20;
   double unseen_coverage = 0.3;
   int max_points_per_detection = 12;

@@ -121,6 +121,10 @@ struct RobotTargetFit {
   std::vector<size_t> inliers;  ///< indices into the candidates given
 };
 
+/** \brief The robot drove through a pose's view unseen (RobotDetectionParams::min_unseen_scans,
+ * unseen_coverage): the fit \a v of a pose found from the static map alone refuses it. */
+bool robotUnseen(const RobotTargetFit& v, const RobotDetectionParams& p);
+
 /** \brief Whether the sensor could see a robot at \a q (sensor frame): the beam towards it
  * meets no static cell of the sensor's local map before the robot's body (\a body_radius short
  * of q). For RobotTargetFit::coverage; an absent map sees everything. */
