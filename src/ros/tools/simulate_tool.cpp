@@ -295,7 +295,9 @@ LogScenario buildFromLog(const SimulateOptions& o) {
     if (ls.conditioning.back() < kDegenerateConditioning) f.view = "degenerate";
     ls.cfg.sensors.push_back(f);
   }
-  ls.cfg.name = o.from_log.substr(o.from_log.find_last_of('/', o.from_log.size() - 2) + 1);
+  std::string dir = o.from_log;  // its last component names the scenario
+  while (dir.size() > 1 && dir.back() == '/') dir.pop_back();
+  ls.cfg.name = dir.substr(dir.find_last_of('/') + 1);
   if (!o.no_guess) drawGuesses(ls.cfg, o.guess_xy, o.guess_yaw, o.seed);
   return ls;
 }
