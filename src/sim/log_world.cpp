@@ -23,12 +23,12 @@ struct CellIndex {
   size_t at(int i, int j) const { return static_cast<size_t>(j) * w + i; }
 };
 
-bool isStructure(const GridMap& g, const std::vector<int>& hits, size_t k,
-                 const LogOccupancyParams& p) {
-  return hits[k] >= p.min_hits && g.occupancy[k] >= p.occupied_ratio;
+/** Cell (i, j) of \a g holds \a value (false outside the grid). */
+bool holds(const GridMap& g, int i, int j, float value) {
+  return i >= 0 && j >= 0 && i < g.width && j < g.height && g.at(i, j) == value;
 }
 
-}  // namespace
+}  // namespace  // namespace
 
 GridMap occupancyFromScans(const std::vector<Pose2>& poses, const std::vector<LaserScan2D>& scans,
                            const LogOccupancyParams& p, std::vector<int>* hits_out) {
@@ -95,14 +95,23 @@ GridMap occupancyFromScans(const std::vector<Pose2>& poses, const std::vector<La
   return g;
 }
 
-void addStructureCells(World2D& world, const GridMap& g, const std::vector<int>& hits,
-                       const LogOccupancyParams& p) {
+GridMap structureMap(const GridMap& g, const std::vector<int>& hits, const LogOccupancyParams& p) {
   if (hits.size() != g.occupancy.size())
-    throw std::invalid_argument("addStructureCells: hit counts do not match the grid");
-  addOccupiedCells(world, g.width, g.height, g.resolution, {g.origin_x, g.origin_y},
-                   [&](int i, int j) {
-                     return isStructure(g, hits, static_cast<size_t>(j) * g.width + i, p);
-                   });
+    throw std::invalid_argument("structureMap: hit counts do not match the grid");
+  GridMap m = g;
+  for (size_t k = 0; k < hits.size(); ++k) {
+    const float r = g.occupancy[k];
+    m.occupancy[k] = hits[k] >= p.min_hits && r >= p.occupied_ratio ? 1.0f
+                     : r >= 0.0f && r < 0.1f                         ? 0.0f
+                                                                     : -1.0f;
+  }
+  return m;
+}
+
+void addStructureCells(World2D& world, const GridMap& structure) {
+  addOccupiedCells(world, structure.width, structure.height, structure.resolution,
+                   {structure.origin_x, structure.origin_y},
+                   [&](int i, int j) { return structure.at(i, j) == 1.0f; });
 }
 
 double viewConditioning(const LaserScan2D& scan, const Pose2& pose) {
@@ -135,22 +144,11 @@ double viewConditioning(const LaserScan2D& scan, const Pose2& pose) {
 }
 
 std::vector<WallMount> mountSensorsOnWalls(const World2D& world, const GridMap& g,
-                                           const std::vector<int>& hits,
-                                           const LogOccupancyParams& occ,
                                            const std::vector<Pose2>& robot_path,
                                            const LaserSpec& laser, const WallMountParams& p,
                                            uint64_t seed) {
-  if (hits.size() != g.occupancy.size())
-    throw std::invalid_argument("mountSensorsOnWalls: hit counts do not match the grid");
-  const auto structure = [&](int i, int j) {
-    return i >= 0 && j >= 0 && i < g.width && j < g.height &&
-           isStructure(g, hits, static_cast<size_t>(j) * g.width + i, occ);
-  };
-  const auto known_free = [&](int i, int j) {
-    if (i < 0 || j < 0 || i >= g.width || j >= g.height) return false;
-    const size_t k = static_cast<size_t>(j) * g.width + i;
-    return g.occupancy[k] >= 0.0f && g.occupancy[k] < 0.1f && !structure(i, j);
-  };
+  const auto structure = [&](int i, int j) { return holds(g, i, j, 1.0f); };
+  const auto known_free = [&](int i, int j) { return holds(g, i, j, 0.0f); };
   // Wall cells: structure with known free space beside them.
   std::vector<std::pair<int, int>> walls;
   for (int j = 0; j < g.height; ++j)

@@ -54,9 +54,9 @@ TEST(LogWorld, StructureFromScansMatchesTheBuilding) {
   }
   LogOccupancyParams p;
   std::vector<int> hits;
-  const GridMap g = occupancyFromScans(path, scans, p, &hits);
+  const GridMap g = structureMap(occupancyFromScans(path, scans, p, &hits), hits, p);
   World2D built;
-  addStructureCells(built, g, hits, p);
+  addStructureCells(built, g);
   // Rays from places the robot never was agree with the true building.
   size_t agree = 0, total = 0;
   for (const Pose2& o : {Pose2{5, 1.0, 0.3}, Pose2{15, 2.2, 2.0}, Pose2{18.0, 8.0, -1.0}})
@@ -74,6 +74,7 @@ TEST(LogWorld, StructureFromScansMatchesTheBuilding) {
   }
   // Wrong sizes and nothing in range are named errors.
   EXPECT_THROW(occupancyFromScans(path, {}, p), std::invalid_argument);
+  EXPECT_THROW(structureMap(g, {}, p), std::invalid_argument);
   std::vector<LaserScan2D> none(path.size(), scans.front());
   for (auto& s : none) std::fill(s.ranges.begin(), s.ranges.end(), std::nanf(""));
   EXPECT_THROW(occupancyFromScans(path, none, p), std::invalid_argument);
@@ -89,14 +90,14 @@ TEST(LogWorld, SensorsAreMountedOnWallsFacingOpenSpace) {
   for (const Pose2& o : path) scans.push_back(simulateScan(truth, o, robotLaser(), &rng));
   LogOccupancyParams occ;
   std::vector<int> hits;
-  const GridMap g = occupancyFromScans(path, scans, occ, &hits);
+  const GridMap g = structureMap(occupancyFromScans(path, scans, occ, &hits), hits, occ);
   World2D built;
-  addStructureCells(built, g, hits, occ);
+  addStructureCells(built, g);
   WallMountParams p;
   p.sensors = 4;
   p.min_separation = 5.0;
   LaserSpec urg = defaultFixedLaser().spec;
-  const std::vector<WallMount> m = mountSensorsOnWalls(built, g, hits, occ, path, urg, p, 1);
+  const std::vector<WallMount> m = mountSensorsOnWalls(built, g, path, urg, p, 1);
   ASSERT_EQ(m.size(), 4u);
   for (size_t k = 0; k < m.size(); ++k) {
     const Pose2& s = m[k].pose;
@@ -108,8 +109,8 @@ TEST(LogWorld, SensorsAreMountedOnWallsFacingOpenSpace) {
     for (size_t j = 0; j < k; ++j)
       EXPECT_GE(std::hypot(s.x - m[j].pose.x, s.y - m[j].pose.y), p.min_separation);
   }
-  const auto again = mountSensorsOnWalls(built, g, hits, occ, path, urg, p, 1);
-  const auto other = mountSensorsOnWalls(built, g, hits, occ, path, urg, p, 2);
+  const auto again = mountSensorsOnWalls(built, g, path, urg, p, 1);
+  const auto other = mountSensorsOnWalls(built, g, path, urg, p, 2);
   ASSERT_EQ(again.size(), m.size());
   EXPECT_EQ(again[0].pose.x, m[0].pose.x);
   EXPECT_EQ(again[3].pose.yaw, m[3].pose.yaw);
@@ -117,7 +118,7 @@ TEST(LogWorld, SensorsAreMountedOnWallsFacingOpenSpace) {
   EXPECT_TRUE(other[0].pose.x != m[0].pose.x || other[0].pose.y != m[0].pose.y);
   // Asked for more than the floor holds at that separation: fewer, never a bad place.
   p.sensors = 50;
-  const auto many = mountSensorsOnWalls(built, g, hits, occ, path, urg, p, 1);
+  const auto many = mountSensorsOnWalls(built, g, path, urg, p, 1);
   EXPECT_GT(many.size(), 4u);
   EXPECT_LT(many.size(), 50u);
 }

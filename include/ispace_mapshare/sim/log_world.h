@@ -37,10 +37,15 @@ GridMap occupancyFromScans(const std::vector<Pose2>& laser_poses,
                            const std::vector<LaserScan2D>& scans, const LogOccupancyParams& p,
                            std::vector<int>* hits = nullptr);
 
-/** \brief Every structure cell of \a occupancy (see LogOccupancyParams) as a box in \a world
- * (runs of cells along a row merged). */
-void addStructureCells(World2D& world, const GridMap& occupancy, const std::vector<int>& hits,
-                       const LogOccupancyParams& p);
+/** \brief occupancyFromScans()'s grid as map_server's trinary: 1 structure (LogOccupancyParams),
+ * 0 known free (reached, and hit by fewer than 10 % of the beams that reached it), -1 unknown.
+ * Throws std::invalid_argument when \a hits does not match the grid. */
+GridMap structureMap(const GridMap& occupancy, const std::vector<int>& hits,
+                     const LogOccupancyParams& p);
+
+/** \brief Every structure cell (1) of \a structure (structureMap()) as a box in \a world (runs
+ * of cells along a row merged). */
+void addStructureCells(World2D& world, const GridMap& structure);
 
 /** \brief Where the fixed sensors go when their poses are not given. */
 struct WallMountParams {
@@ -71,13 +76,12 @@ struct WallMount {
 double viewConditioning(const LaserScan2D& scan, const Pose2& pose);
 
 /** \brief Mounts up to p.sensors sensors on walls of \a world, facing open space: candidates
- * along the walls of \a occupancy's structure, tried in an order drawn from \a seed, each kept
+ * along the walls of \a structure (structureMap(): structure cells beside known free ones),
+ * tried in an order drawn from \a seed, each kept
  * when the robot's path (\a robot_path, base poses in the map frame) passes in its view long
  * enough, its static view returns enough and it is far enough from the sensors kept before.
  * Fewer than p.sensors when the building has no more such places. */
-std::vector<WallMount> mountSensorsOnWalls(const World2D& world, const GridMap& occupancy,
-                                           const std::vector<int>& hits,
-                                           const LogOccupancyParams& occ,
+std::vector<WallMount> mountSensorsOnWalls(const World2D& world, const GridMap& structure,
                                            const std::vector<Pose2>& robot_path,
                                            const LaserSpec& laser, const WallMountParams& p,
                                            uint64_t seed);

@@ -209,7 +209,7 @@ ScenarioConfig buildScenario(const SimulateOptions& o) {
 struct LogScenario {
   ScenarioConfig cfg;             ///< the world from the log, the sensors; no robot tour
   std::vector<TimedPose> truth;   ///< the corrected trajectory (base_link, map frame)
-  GridMap world_map;              ///< the structure, for world.pgm
+  GridMap world_map;              ///< the structure (structureMap()), also world.pgm
   std::vector<WallMount> mounts;  ///< when the sensors were mounted automatically
   std::vector<double> conditioning;  ///< each sensor's viewConditioning()
 };
@@ -257,14 +257,8 @@ LogScenario buildFromLog(const SimulateOptions& o) {
                              " within the ground truth's time span");
   const LogOccupancyParams occ;
   std::vector<int> hits;
-  const GridMap g = occupancyFromScans(poses, scans, occ, &hits);
-  addStructureCells(ls.cfg.world, g, hits, occ);
-  ls.world_map = g;
-  for (size_t k = 0; k < g.occupancy.size(); ++k)  // map_server's trinary: structure, free, unknown
-    ls.world_map.occupancy[k] = hits[k] >= occ.min_hits && g.occupancy[k] >= occ.occupied_ratio
-                                    ? 1.0f
-                                : g.occupancy[k] >= 0.0f && g.occupancy[k] < 0.1f ? 0.0f
-                                                                                    : -1.0f;
+  ls.world_map = structureMap(occupancyFromScans(poses, scans, occ, &hits), hits, occ);
+  addStructureCells(ls.cfg.world, ls.world_map);
   const LaserConfig urg = defaultFixedLaser();
   std::vector<Pose2> sensor_poses = o.sensor_poses;
   if (sensor_poses.empty()) {
@@ -272,7 +266,7 @@ LogScenario buildFromLog(const SimulateOptions& o) {
     for (const auto& tp : ls.truth) path.push_back(tp.second);
     WallMountParams wp;
     wp.sensors = o.log_sensors;
-    ls.mounts = mountSensorsOnWalls(ls.cfg.world, g, hits, occ, path, urg.spec, wp, o.seed);
+    ls.mounts = mountSensorsOnWalls(ls.cfg.world, ls.world_map, path, urg.spec, wp, o.seed);
     for (const WallMount& m : ls.mounts) sensor_poses.push_back(m.pose);
     if (static_cast<int>(ls.mounts.size()) < o.log_sensors)
       std::cerr << "mapshare_simulate: warning: only " << ls.mounts.size() << " of "
