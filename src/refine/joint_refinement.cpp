@@ -460,11 +460,7 @@ JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
   LoopSearchResult loops;
   if (p.refine_path && p.loop.enabled) {
     loops = closeLoops(keyframes, p.loop);
-    res.loop_searched = loops.searched;
-    res.loop_matches = loops.closures.size();
-    res.loop_closures = loops.used;
-    res.loop_seconds = loops.seconds;
-    res.loop_missed = loops.missed;
+    res.loop_search = loops.counts();
     if (loops.missed) {
       closed = keyframes;
       for (size_t k = 0; k < closed.size(); ++k) closed[k].pose = loops.poses[k];

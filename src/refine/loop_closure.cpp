@@ -204,12 +204,16 @@ double searchResolution(const std::vector<RefineKeyframe>& kfs, const LoopSearch
 LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& kfs,
                             const LoopSearchParams& params) {
   validateLoopSearchParams(params);
-  LoopSearchParams p = params;
-  p.resolution = searchResolution(kfs, params);
   const auto t0 = std::chrono::steady_clock::now();
   LoopSearchResult res;
   for (const auto& k : kfs) res.poses.push_back(k.pose);
-  if (!p.enabled || kfs.size() < static_cast<size_t>(p.min_index_gap) + 1) return res;
+  if (!params.enabled || kfs.size() < static_cast<size_t>(params.min_index_gap) + 1) return res;
+  LoopSearchParams p = params;
+  p.resolution = searchResolution(kfs, params);
+  // Each keyframe's matched points, once: a keyframe is searched against up to `candidates`
+  // submaps and checks its neighbours' matches.
+  std::vector<std::vector<Point2>> matched;
+  for (const auto& k : kfs) matched.push_back(pointsOf(k, p.max_range, p.points));
   std::vector<double> along(kfs.size(), 0.0);
   for (size_t k = 1; k < kfs.size(); ++k)
     along[k] = along[k - 1] + std::hypot(kfs[k].pose.x - kfs[k - 1].pose.x,
@@ -235,7 +239,7 @@ LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& kfs,
       if (map.empty()) continue;
       for (size_t c : groups[g].second) {
         const size_t j = cands[c].j;
-        const std::vector<Point2> pts = pointsOf(kfs[j], p.max_range, p.points);
+        const std::vector<Point2>& pts = matched[j];
         if (static_cast<int>(pts.size()) < p.points / 3) continue;
         const double len = along[j] - along[i];
         SearchWindow w;
@@ -254,7 +258,7 @@ LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& kfs,
         for (size_t k : {j - 1, j + 1}) {
           if (k >= kfs.size()) continue;  // j - 1 wraps round when j = 0
           const Pose2 rel = match.compose(kfs[j].pose.inverse().compose(kfs[k].pose));
-          sum += map.score(pointsOf(kfs[k], p.max_range, p.points), rel);
+          sum += map.score(matched[k], rel);
           ++n;
         }
         const double nb = n ? sum / n : 0.0;

@@ -152,11 +152,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     return out;
   }
   out.result.seconds += path_seconds;
-  out.result.loop_searched = path.loop_searched;
-  out.result.loop_matches = path.loop_matches;
-  out.result.loop_closures = path.loop_closures;
-  out.result.loop_missed = path.loop_missed;
-  out.result.loop_seconds = path.loop_seconds;
+  out.result.loop_search = path.loop_search;
   if (!p.refine_path) {
     out.spread_before = mapSpread(kfs, out.kf_before);
     out.spread_after = mapSpread(kfs, out.result.keyframes);

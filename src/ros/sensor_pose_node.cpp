@@ -561,7 +561,7 @@ bool SensorPoseNode::refine(std::string& message) {
                 "refined (%d unobservable, %d inconsistent), %d of %zu placed by the global search%s, "
                 "in %.2f s",
                 r.result.keyframes.size(), r.result.scan_pairs, r.result.loop_pairs,
-                r.result.loop_closures, r.result.loop_matches, refined,
+                r.result.loop_search.closures, r.result.loop_search.matches, refined,
                 unobservable, inconsistent, placed, reloc.size(),
                 global_map_.empty() ? " (no map received yet)" : "", r.result.seconds);
   message = buf;

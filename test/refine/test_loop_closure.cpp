@@ -92,8 +92,8 @@ TEST(LoopClosure, ADriftedLoopIsClosed) {
   // BENCHMARKS.md.)
   const JointRefineResult r = refineJointly(kfs, {});
   ASSERT_TRUE(r.ok) << r.message;
-  EXPECT_EQ(r.loop_searched, loops.searched);
-  EXPECT_EQ(r.loop_closures, loops.used);
+  EXPECT_EQ(r.loop_search.searched, loops.searched);
+  EXPECT_EQ(r.loop_search.closures, loops.used);
   for (size_t k : {size_t{5}, last - 5, last}) {  // where the loop closes
     EXPECT_LT(poseError(r.keyframes[k], truth[k]).xy, 0.03) << k;
     EXPECT_LT(rad2deg(poseError(r.keyframes[k], truth[k]).yaw), 0.3) << k;
@@ -103,7 +103,7 @@ TEST(LoopClosure, ADriftedLoopIsClosed) {
   for (size_t k = 0; k <= last; ++k) EXPECT_LT(poseError(r.keyframes[k], truth[k]).xy, 0.12) << k;
   JointRefineParams off;
   off.loop.enabled = false;
-  EXPECT_EQ(refineJointly(kfs, {}, off).loop_searched, 0u);
+  EXPECT_EQ(refineJointly(kfs, {}, off).loop_search.searched, 0u);
 }
 
 TEST(LoopClosure, APathThatClosedItsLoopIsLeftAsItIs) {

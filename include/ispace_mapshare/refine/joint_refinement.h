@@ -163,11 +163,8 @@ struct JointRefineResult {
   size_t scan_pairs = 0;                        ///< keyframe pairs matched in the last round
   size_t loop_pairs = 0;                        ///< of which non-consecutive (loop closures)
   size_t rejected_pairs = 0;                    ///< loop candidates rejected for too little overlap
-  /** The loop search before it (refine/loop_closure.h): pairs searched, matches accepted, of
-   * them kept by the pose graph and of those loops the path missed, its time (s, in seconds
-   * too). */
-  size_t loop_searched = 0, loop_matches = 0, loop_closures = 0, loop_missed = 0;
-  double loop_seconds = 0.0;
+  /** The loop search before it (refine/loop_closure.h); its time is in seconds too. */
+  LoopSearchCounts loop_search;
   double initial_cost = 0.0, final_cost = 0.0;  ///< of the last round's problem
   double seconds = 0.0;
 };

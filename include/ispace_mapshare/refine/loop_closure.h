@@ -74,6 +74,13 @@ struct LoopClosure {
   bool missed = false;  ///< kept, and the path was missed_xy / missed_yaw or more from it
 };
 
+/** \brief What a loop search did, as the refinement reports it: (i, j) pairs searched, matches
+ * accepted, of them kept by the pose graph, of those loops the path missed, its time (s). */
+struct LoopSearchCounts {
+  size_t searched = 0, matches = 0, closures = 0, missed = 0;
+  double seconds = 0.0;
+};
+
 struct LoopSearchResult {
   std::vector<Pose2> poses;  ///< the keyframes after the graph (the input's when none is used)
   std::vector<LoopClosure> closures;  ///< accepted matches, used or dropped by the graph
@@ -81,6 +88,7 @@ struct LoopSearchResult {
   size_t used = 0;                    ///< closures kept by the graph
   size_t missed = 0;                  ///< of them, loops the path missed (poses moved only then)
   double seconds = 0.0;
+  LoopSearchCounts counts() const { return {searched, closures.size(), used, missed, seconds}; }
 };
 
 /** \brief Throws std::invalid_argument naming the first parameter out of range (inline: the

@@ -418,11 +418,11 @@ RefinementSummary summarise(const SharingRefinement& ref, const std::vector<Time
   f.scan_pairs = r.scan_pairs;
   f.loop_pairs = r.loop_pairs;
   f.rejected_pairs = r.rejected_pairs;
-  f.loop_searched = r.loop_searched;
-  f.loop_matches = r.loop_matches;
-  f.loop_closures = r.loop_closures;
-  f.loop_missed = r.loop_missed;
-  f.loop_seconds = r.loop_seconds;
+  f.loop_searched = r.loop_search.searched;  // eval does not depend on refine: copied
+  f.loop_matches = r.loop_search.matches;
+  f.loop_closures = r.loop_search.closures;
+  f.loop_missed = r.loop_search.missed;
+  f.loop_seconds = r.loop_search.seconds;
   f.spread_before = ref.spread_before;
   f.spread_after = ref.spread_after;
   f.path_rejected = ref.path_rejected;
