@@ -421,6 +421,20 @@ TEST(RealLog, FixedSensorsInTheLoggedBuilding) {
             EXIT_FAILURE);
   EXPECT_EQ(tool(runSimulateTool, {"--from-log", dir + "/nothing", "--out", dir + "/x"}),
             EXIT_FAILURE);
+  // A log without the laser's mount (/tf_static) cannot place its scans: a named error, no bag.
+  ASSERT_EQ(std::system(("mkdir -p " + dir + "/nomount && cp " + dir + "/bag/ground_truth.tum " +
+                         dir + "/nomount/")
+                            .c_str()),
+            0);
+  {
+    rosbag::Bag in(dir + "/bag/log.bag", rosbag::bagmode::Read);
+    rosbag::Bag out(dir + "/nomount/log.bag", rosbag::bagmode::Write);
+    for (const rosbag::MessageInstance& m : rosbag::View(in))
+      if (m.getTopic() != "/tf_static") out.write(m.getTopic(), m.getTime(), m);
+  }
+  EXPECT_EQ(tool(runSimulateTool, {"--from-log", dir + "/nomount", "--out", dir + "/nm"}),
+            EXIT_FAILURE);
+  EXPECT_NE(std::system(("test -e " + dir + "/nm/scenario.bag").c_str()), 0);
   std::system(("rm -rf " + dir).c_str());
 }
 
