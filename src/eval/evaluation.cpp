@@ -90,7 +90,8 @@ std::string refinementJson(const ReplayReport& r) {
     o << ", \"skipped\": " << quoted(f.skipped) << "}";
     return o.str();
   }
-  o << ", \"seconds\": " << num(f.seconds) << ", \"keyframes\": " << f.keyframes
+  o << ", \"seconds\": " << num(f.seconds) << ", \"phase_s\": " << num(f.phase_seconds)
+    << ", \"keyframes\": " << f.keyframes
     << ", \"scan_pairs\": " << f.scan_pairs << ", \"loop_pairs\": " << f.loop_pairs
     << ", \"rejected_loop_pairs\": " << f.rejected_pairs
     << ", \"loop_search\": {\"searched\": " << f.loop_searched
@@ -416,7 +417,8 @@ std::string refinementMarkdown(const ReplayReport& r) {
     if (!f.skipped.empty()) o << "Joint refinement not run: " << f.skipped << "\n\n";
     return o.str();
   }
-  o << "## Joint refinement\n\n" << std::setprecision(2) << f.seconds << " s; " << f.keyframes
+  o << "## Joint refinement\n\n" << std::setprecision(2) << f.seconds << " s (the whole phase after the "
+    << "bag, robot fits and map included: " << f.phase_seconds << " s); " << f.keyframes
     << " keyframes, " << f.scan_pairs << " scan pairs (" << f.loop_pairs << " loop closures, "
     << f.rejected_pairs << " loop candidates rejected). Loop search first: " << f.loop_searched
     << " keyframe pairs searched, " << f.loop_matches << " matched, " << f.loop_closures

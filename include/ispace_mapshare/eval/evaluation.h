@@ -54,7 +54,10 @@ struct ReplayTiming {
 struct RefinementSummary {
   bool ran = false;
   std::string skipped;  ///< why not, when it did not run
-  double seconds = 0.0;
+  double seconds = 0.0;  ///< the joint solves and the global searches (relocated)
+  /** The whole end-of-run phase, wall time: the robot fits of every sensor, the solves, the
+   * refined map's rendering and the global searches (what the replay waits for after the bag). */
+  double phase_seconds = 0.0;
   size_t keyframes = 0, scan_pairs = 0, loop_pairs = 0, rejected_pairs = 0;
   /** The loop search before it: pairs searched, matches accepted, kept by the pose graph, of
    * them loops the SLAM's path missed. */

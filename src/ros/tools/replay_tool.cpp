@@ -513,6 +513,7 @@ GridMap renderRefinedMap(const SlamEngine& slam, const std::vector<RobotScan>& s
 RefinementSummary refineAtTheEnd(const ReplayOptions& o, const SlamEngine& slam, MapSharing& sharing,
                                  const Replay& replay, const std::vector<TimedPose>& truth_traj,
                                  std::vector<TimedPose>& traj, GridMap& map) {
+  const auto t0 = std::chrono::steady_clock::now();
   RefinementSummary refinement;
   if (!o.refine || o.mode == MapSharingMode::kNone) {
     refinement.skipped = o.refine ? "mode none (the plain FastSLAM baseline)" : "--no-refine";
@@ -521,14 +522,19 @@ RefinementSummary refineAtTheEnd(const ReplayOptions& o, const SlamEngine& slam,
   const SharingRefinement ref = refineSharing(sharing, replay.keyframes().keyframes(), traj,
                                               slam.refineParams(), !truth_traj.empty());
   refinement = summarise(ref, traj, truth_traj);
+  const auto since = [&t0] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
   if (!ref.ran) {
     std::cerr << "mapshare_replay: joint refinement not run: " << ref.skipped << "\n";
+    refinement.phase_seconds = since();
     return refinement;
   }
   traj = ref.trajectory;
   map = renderRefinedMap(slam, replay.keyframeScans(), ref);
   addRelocations(refinement, relocateSensors(sharing, ref, replay.keyframes().keyframes(), map,
                                              slam.refineParams()));
+  refinement.phase_seconds = since();
   return refinement;
 }
 
