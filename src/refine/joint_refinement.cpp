@@ -346,13 +346,12 @@ class Refiner {
       if (footprintMedianDistance(d.points, robot, d.velocity, sp, ddt_[si], p_.footprint) > g)
         continue;
       use = evenly(d.points.size(), p_.detection_points);
-      std::vector<std::unique_ptr<ceres::CostFunction>> parts;
-      for (size_t q : use)
-        parts.emplace_back(new ceres::AutoDiffCostFunction<FootprintResidual, 1, 3, 1>(
-            new FootprintResidual(d.points[q], robot, d.velocity, &p_.footprint,
-                                  1.0 / p_.detection_sigma)));
-      blocks.push_back(problem.AddResidualBlock(new RobustBatchCost(std::move(parts), scale),
-                                                nullptr, s_[si].data(), &ddt_[si]));
+      std::vector<Point2> returns;
+      for (size_t q : use) returns.push_back(d.points[q]);
+      blocks.push_back(problem.AddResidualBlock(
+          new FootprintBatchCost(std::move(returns), robot, d.velocity, &p_.footprint,
+                                 1.0 / p_.detection_sigma, scale),
+          nullptr, s_[si].data(), &ddt_[si]));
       added += use.size();
       ++out.detections;
     }

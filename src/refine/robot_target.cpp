@@ -1,6 +1,7 @@
 #include "ispace_mapshare/refine/robot_target.h"
 
 #include "detail.h"
+#include "ispace_mapshare/refine/point_batch.h"
 
 #include <ceres/ceres.h>
 
@@ -55,21 +56,40 @@ bool trajectoryMotionAt(const std::vector<std::pair<double, Pose2>>& traj, doubl
   return true;
 }
 
+FootprintFrame::FootprintFrame(const Pose2& robot, const Pose2& velocity, const Pose2& sensor,
+                               double dt, const RobotFootprint& fp)
+    : fp_(fp), sx_(sensor.x), sy_(sensor.y), sc_(std::cos(sensor.yaw)), ss_(std::sin(sensor.yaw)) {
+  // As FootprintResidual::operator() at doubles.
+  const double c = std::cos(robot.yaw), sn = std::sin(robot.yaw);
+  rx_ = robot.x + (c * velocity.x - sn * velocity.y) * dt;
+  ry_ = robot.y + (sn * velocity.x + c * velocity.y) * dt;
+  const double ryaw = robot.yaw + velocity.yaw * dt;
+  rc_ = std::cos(ryaw), rs_ = std::sin(ryaw);
+  const double ox = sx_ - rx_, oy = sy_ - ry_;
+  viewer_ = {rc_ * ox + rs_ * oy, -rs_ * ox + rc_ * oy};
+}
+
+double FootprintFrame::distance(const Point2& p) const {
+  const double qx = sc_ * p.x - ss_ * p.y + sx_;
+  const double qy = ss_ * p.x + sc_ * p.y + sy_;
+  const double dx = qx - rx_, dy = qy - ry_;
+  const double u = rc_ * dx + rs_ * dy, v = -rs_ * dx + rc_ * dy;
+  return fp_.edgeDistance(u, v, &viewer_);
+}
+
 double footprintDistance(const Point2& p, const Pose2& robot, const Pose2& velocity,
                          const Pose2& sensor, double dt, const RobotFootprint& fp) {
-  const double s[3] = {sensor.x, sensor.y, sensor.yaw};
-  double v = 0.0;
-  FootprintResidual(p, robot, velocity, &fp, 1.0)(s, &dt, &v);
-  return v;
+  return FootprintFrame(robot, velocity, sensor, dt, fp).distance(p);
 }
 
 double footprintMedianDistance(const std::vector<Point2>& points, const Pose2& robot,
                                const Pose2& velocity, const Pose2& sensor, double dt,
                                const RobotFootprint& fp) {
+  if (points.empty()) return 1e9;
+  const FootprintFrame f(robot, velocity, sensor, dt, fp);
   std::vector<double> d;
-  for (const Point2& p : points)
-    d.push_back(std::abs(footprintDistance(p, robot, velocity, sensor, dt, fp)));
-  if (d.empty()) return 1e9;
+  d.reserve(points.size());
+  for (const Point2& p : points) d.push_back(std::abs(f.distance(p)));
   std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
   return d[d.size() / 2];
 }
@@ -120,7 +140,12 @@ class Fitter {
       dts_.push_back(-dt);
     }
     const double bias = 0.7 * p.footprint.radius();
-    for (const RobotCandidate& k : cands_) centres_.push_back(candidateCentre(k, bias));
+    for (const RobotCandidate& k : cands_) {
+      centres_.push_back(candidateCentre(k, bias));
+      double r2 = 0.0;
+      for (const Point2& q : k.points) r2 = std::max(r2, dist2(q, k.centroid));
+      reach_.push_back(std::sqrt(r2));
+    }
   }
 
   /** Robot positions at every candidate's stamp + dt (false: not on the trajectory). */
@@ -142,9 +167,11 @@ class Fitter {
     h.dt = dt;
     h.cost = 0.0;
     const double g2 = p_.inlier_distance * p_.inlier_distance;
+    const double c = std::cos(s.yaw), sn = std::sin(s.yaw);  // s.transform's, once
     for (size_t k : idx) {
       if (!ok[k]) continue;
-      const double d = dist2(s.transform(centres_[k]), r[k]);
+      const Point2& q = centres_[k];
+      const double d = dist2({s.x + c * q.x - sn * q.y, s.y + sn * q.x + c * q.y}, r[k]);
       h.cost += std::min(d, g2);
       h.inliers += d < g2;
     }
@@ -255,7 +282,13 @@ class Fitter {
   /** Whether observation \a o is a detection for the sensor at \a sensor: a candidate whose
    * returns lie on the robot's outline within \a gate (their median distance). */
   bool onFootprint(const RobotObservation& o, const Pose2& sensor, double gate) const {
-    return o.candidate && footprintMedianDistance(o.candidate->points, o.robot, o.velocity, sensor,
+    if (!o.candidate) return false;
+    // Every return is within reach_[k] of the centroid and the outline within the footprint's
+    // radius of the robot: a centroid farther than both and the gate has no return within it.
+    const Point2 c = sensor.transform(o.candidate->centroid);
+    const double far = p_.footprint.radius() + gate + reach_[o.candidate - cands_.data()];
+    if (dist2(c, {o.robot.x, o.robot.y}) > far * far) return false;
+    return footprintMedianDistance(o.candidate->points, o.robot, o.velocity, sensor,
                                                   0.0, p_.footprint) < gate;
   }
 
@@ -267,7 +300,8 @@ class Fitter {
    * no speed change.
    * \a velocity: the mean. */
   bool clockObservable(const Hypothesis& h, Point2& velocity) const {
-    const std::vector<RobotObservation> obs = observations(h.dt);
+    const auto held = observations(h.dt);
+    const std::vector<RobotObservation>& obs = *held;
     std::vector<std::array<double, 3>> v;  // world-frame vx, vy and the turn's speed
     for (size_t k = 0; k < obs.size(); ++k) {
       if (!onFootprint(obs[k], h.pose, p_.inlier_residual)) continue;
@@ -291,7 +325,8 @@ class Fitter {
    * gates (the clock offset held at h.dt when \a fix_clock). */
   void solve(Hypothesis& h, RobotTargetFit& fit, bool fix_clock) const {
     for (double gate : {0.3, 0.15, 0.08, p_.inlier_residual}) {
-      std::vector<RobotObservation> obs = observations(h.dt);
+      const auto held = observations(h.dt);
+      const std::vector<RobotObservation>& obs = *held;
       std::vector<size_t> near;
       for (size_t k = 0; k < obs.size(); ++k)
         if (onFootprint(obs[k], h.pose, gate)) near.push_back(k);
@@ -299,15 +334,16 @@ class Fitter {
       std::array<double, 3> s = {h.pose.x, h.pose.y, h.pose.yaw};
       double ddt = 0.0;
       ceres::Problem problem;
-      ceres::CauchyLoss* loss = new ceres::CauchyLoss(2.0);
+      // One block per detection, the Cauchy loss (scale 2) on each return's residual: the same
+      // cost as a block per return, without Ceres' overhead per block.
       for (size_t k : evenly(near.size(), p_.max_detections)) {
         const RobotObservation& o = obs[near[k]];
         const auto& pts = o.candidate->points;
-        for (size_t q : evenly(pts.size(), p_.max_points_per_detection))
-          problem.AddResidualBlock(
-              new ceres::AutoDiffCostFunction<FootprintResidual, 1, 3, 1>(new FootprintResidual(
-                  pts[q], o.robot, o.velocity, &p_.footprint, 1.0 / p_.point_sigma)),
-              loss, s.data(), &ddt);
+        std::vector<Point2> used;
+        for (size_t q : evenly(pts.size(), p_.max_points_per_detection)) used.push_back(pts[q]);
+        problem.AddResidualBlock(new FootprintBatchCost(std::move(used), o.robot, o.velocity,
+                                                        &p_.footprint, 1.0 / p_.point_sigma, 2.0),
+                                 nullptr, s.data(), &ddt);
       }
       // Weak: only where the detections cannot tell an offset from a shift along the path.
       problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ClockPrior, 1, 1>(new ClockPrior(
@@ -332,7 +368,8 @@ class Fitter {
   void evaluate(const Hypothesis& h, RobotTargetFit& fit) const {
     fit.pose = h.pose;
     fit.clock_offset = -h.dt;  // the robot was at stamp + dt: the sensor's clock is -dt ahead
-    const std::vector<RobotObservation> obs = observations(h.dt);
+    const auto held = observations(h.dt);
+    const std::vector<RobotObservation>& obs = *held;
     fit.candidates = 0;
     fit.inliers.clear();
     double ss = 0.0;
@@ -343,9 +380,9 @@ class Fitter {
       ++fit.candidates;
       if (!onFootprint(obs[k], h.pose, p_.inlier_residual)) continue;
       fit.inliers.push_back(k);
+      const FootprintFrame frame(obs[k].robot, obs[k].velocity, h.pose, 0.0, p_.footprint);
       for (const Point2& q : obs[k].candidate->points) {
-        const double v =
-            footprintDistance(q, obs[k].robot, obs[k].velocity, h.pose, 0.0, p_.footprint);
+        const double v = frame.distance(q);
         if (std::abs(v) > 2.0 * p_.inlier_residual) continue;  // not the body (a leg, a wall)
         ss += v * v;
         ++n;
@@ -400,12 +437,19 @@ class Fitter {
     return in_view ? static_cast<double>(seen) / static_cast<double>(in_view) : 0.0;
   }
 
-  /** Each candidate with the robot's motion at its stamp + dt (candidate null: off the path). */
-  std::vector<RobotObservation> observations(double dt) const {
-    std::vector<RobotObservation> out(cands_.size());
+  /** Each candidate with the robot's motion at its stamp + dt (candidate null: off the path).
+   * The last few offsets' are kept: the fits ask for the same offset (mostly 0) again and again,
+   * and each asks the trajectory once per candidate. */
+  std::shared_ptr<const std::vector<RobotObservation>> observations(double dt) const {
+    for (const auto& [t, o] : observed_)
+      if (t == dt) return o;
+    auto out = std::make_shared<std::vector<RobotObservation>>(cands_.size());
     for (size_t k = 0; k < cands_.size(); ++k)
-      if (motion_(cands_[k].stamp + dt, out[k].robot, out[k].velocity))
-        out[k].candidate = &cands_[k];
+      if (motion_(cands_[k].stamp + dt, (*out)[k].robot, (*out)[k].velocity))
+        (*out)[k].candidate = &cands_[k];
+    constexpr size_t kKept = 4;
+    if (observed_.size() >= kKept) observed_.erase(observed_.begin());
+    observed_.emplace_back(dt, out);
     return out;
   }
 
@@ -429,6 +473,9 @@ class Fitter {
   const std::vector<double>& scan_stamps_;
   std::vector<double> dts_;
   std::vector<Point2> centres_;
+  std::vector<double> reach_;  ///< per candidate, its returns' farthest from its centroid (m)
+  mutable std::vector<std::pair<double, std::shared_ptr<const std::vector<RobotObservation>>>>
+      observed_;  ///< observations(dt)'s, by dt
 };
 
 }  // namespace
@@ -464,6 +511,7 @@ RobotTargetFit fitSensorToRobot(const std::vector<RobotCandidate>& candidates,
   // where the search's fit has 240); the search's fit replaces the guess's when it has at least
   // 1.5 times its detections.
   constexpr size_t kStarts = 4;
+  constexpr double kSameFitXy = 0.1, kSameFitYaw = 2.0 * kPi / 180.0, kSameFitDt = 0.05;
   constexpr double kReplaceRatio = 1.5;
   const size_t min_detections = static_cast<size_t>(p.min_detections);
   RobotTargetFit best;
@@ -492,9 +540,22 @@ RobotTargetFit fitSensorToRobot(const std::vector<RobotCandidate>& candidates,
   const bool guess_ok = have && best.ok;
   const RobotTargetFit from_guess = guess_ok ? best : RobotTargetFit{};
   size_t most = h.inliers;
+  // A start next to a fit already found refines into that fit again (the same detections): not
+  // refined twice.
+  std::vector<RobotTargetFit> found;
+  if (guess_ok) found.push_back(from_guess);
+  const auto known = [&found](const Hypothesis& s) {
+    return std::any_of(found.begin(), found.end(), [&s](const RobotTargetFit& t) {
+      return t.ok && std::hypot(s.pose.x - t.pose.x, s.pose.y - t.pose.y) < kSameFitXy &&
+             std::abs(wrapAngle(s.pose.yaw - t.pose.yaw)) < kSameFitYaw &&
+             std::abs(s.dt + t.clock_offset) < kSameFitDt;
+    });
+  };
   for (const Hypothesis& s : f.search(kStarts)) {
     most = std::max(most, s.inliers);
-    if (s.inliers >= min_detections) refineFrom(s, true);
+    if (s.inliers < min_detections || known(s)) continue;
+    refineFrom(s, true);
+    if (best.ok) found.push_back(best);
   }
   // The guess's fit gives way only to a clearly better one (another mode that explains much more
   // of the robot): near it, a shift along a corridor traded for a clock offset can explain a few

@@ -7,6 +7,7 @@
 #include <random>
 
 #include "ispace_mapshare/refine/point_batch.h"
+#include "ispace_mapshare/refine/robot_target.h"
 
 namespace ispace_mapshare {
 namespace {
@@ -135,6 +136,50 @@ TEST(PointBatch, RobustBatchOfAutodiffPartsEqualsTheAnalyticBatch) {
     }
   }
   expectJacobiansMatch(generic, a, b);
+}
+
+TEST(FootprintBatch, EqualsTheAutodiffResidualOfEachReturnWithItsLoss) {
+  // Returns on the robot's near sides, beyond its corners, inside it and far off (a leg, a
+  // wall), the robot turning and moving, the clock offset non-zero: every branch of the
+  // outline's distance, residuals within and far beyond the loss' scale.
+  const RobotFootprint fp = RobotFootprint::pioneer3dx();
+  const Pose2 robot{2.0, 1.0, 0.6}, vel{0.4, 0.05, 0.3};
+  const double s[3] = {-0.5, -1.2, 0.35}, dt[1] = {0.07};
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-0.6, 0.6), far(-2.0, 2.0);
+  // The robot at the stamp + dt in the sensor's frame: returns placed around its body there.
+  const Pose2 at = robot.compose({vel.x * dt[0], vel.y * dt[0], vel.yaw * dt[0]});
+  const Pose2 in_sensor = Pose2{s[0], s[1], s[2]}.inverse().compose(at);
+  std::vector<Point2> pts;
+  for (int k = 0; k < 40; ++k)
+    pts.push_back(in_sensor.transform(k % 5 == 4 ? Point2{far(rng), far(rng)}
+                                                  : Point2{u(rng), u(rng)}));
+  for (double scale : {0.0, 2.0}) {
+    std::vector<std::unique_ptr<ceres::CostFunction>> parts;
+    for (const Point2& p : pts)
+      parts.emplace_back(new ceres::AutoDiffCostFunction<FootprintResidual, 1, 3, 1>(
+          new FootprintResidual(p, robot, vel, &fp, 20.0)));
+    const RobustBatchCost reference(std::move(parts), scale);
+    const FootprintBatchCost analytic(pts, robot, vel, &fp, 20.0, scale);
+    const int n = analytic.num_residuals();
+    ASSERT_EQ(n, reference.num_residuals());
+    const double* params[2] = {s, dt};
+    std::vector<double> r1(n), r2(n), r3(n), js1(3 * n), jt1(n), js2(3 * n), jt2(n);
+    double* j1[2] = {js1.data(), jt1.data()};
+    double* j2[2] = {js2.data(), jt2.data()};
+    ASSERT_TRUE(reference.Evaluate(params, r1.data(), j1));
+    ASSERT_TRUE(analytic.Evaluate(params, r2.data(), j2));
+    ASSERT_TRUE(analytic.Evaluate(params, r3.data(), nullptr));
+    double largest = 0.0;
+    for (int q = 0; q < n; ++q) {
+      largest = std::max(largest, std::abs(r1[q]));
+      EXPECT_NEAR(r1[q], r2[q], 1e-9) << "return " << q << " scale " << scale;
+      EXPECT_EQ(r2[q], r3[q]);
+      for (int k = 0; k < 3; ++k) EXPECT_NEAR(js1[q * 3 + k], js2[q * 3 + k], 1e-8) << q;
+      EXPECT_NEAR(jt1[q], jt2[q], 1e-8) << q;
+    }
+    EXPECT_GT(largest, 4.0);  // some returns far beyond the loss' scale (2)
+  }
 }
 
 /** One parameter block: a shape the point residuals do not have. */

@@ -10,8 +10,8 @@
  * its residual r (1 or 2 values, squared norm s) is returned as sqrt(rho(s) / s) r, which makes
  * the block's cost the sum of rho(s) over its correspondences, the same cost (and gradient) as
  * one block per point with the loss; only the Gauss-Newton approximation of the Hessian differs.
- * RobustBatchCost does the same for any small cost functions on the same parameter blocks (the
- * returns of one detection of the robot).
+ * RobustBatchCost does the same for any small cost functions on the same parameter blocks;
+ * FootprintBatchCost is the returns of one detection of the robot, analytic.
  */
 #pragma once
 
@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "ispace_mapshare/core/geometry.h"
+#include "ispace_mapshare/core/robot_detection.h"
 
 namespace ispace_mapshare {
 
@@ -72,6 +73,26 @@ class RobustBatchCost final : public ceres::CostFunction {
  private:
   std::vector<std::unique_ptr<ceres::CostFunction>> parts_;
   double a2_;
+};
+
+/** \brief The returns of one detection of the robot on its footprint's outline (the residuals
+ * of FootprintResidual in refine/robot_target.h, one per return, each robust on its own), with
+ * analytic Jacobians. Parameters: the sensor's pose (x, y, yaw, map frame) and the clock offset
+ * dt (s): the robot at \a robot + \a velocity x dt. The outline's nearest side is chosen on the
+ * values, as in FootprintResidual. */
+class FootprintBatchCost final : public ceres::CostFunction {
+ public:
+  /** \param fp must outlive the cost. \param cauchy_scale as PointBatchCost's. */
+  FootprintBatchCost(std::vector<Point2> returns, const Pose2& robot, const Pose2& velocity,
+                     const RobotFootprint* fp, double inv_sigma, double cauchy_scale);
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override;
+
+ private:
+  std::vector<Point2> p_;
+  Pose2 r_, v_;
+  const RobotFootprint* fp_;
+  double w_, a2_;
 };
 
 /** \brief The per-correspondence Cauchy loss of PointBatchCost, in place: residuals \a r (\a d

@@ -82,6 +82,24 @@ struct RobotObservation {
   Pose2 robot, velocity;
 };
 
+/** \brief FootprintResidual's distance (unweighted) for the returns of one candidate: the
+ * sensor's and the robot's sines and cosines once per candidate instead of per return (the
+ * same arithmetic as the residual at doubles, so the same values). */
+class FootprintFrame {
+ public:
+  FootprintFrame(const Pose2& robot, const Pose2& velocity, const Pose2& sensor, double dt,
+                 const RobotFootprint& fp);
+  /** Signed distance (m, > 0 outside) of return \a p (sensor frame) to the outline's sides
+   * that face the sensor. */
+  double distance(const Point2& p) const;
+
+ private:
+  const RobotFootprint& fp_;
+  double sx_, sy_, sc_, ss_;  ///< the sensor's position, cos and sin of its yaw
+  double rx_, ry_, rc_, rs_;  ///< the robot's (at stamp + dt)
+  Point2 viewer_;             ///< the sensor in the robot's frame
+};
+
 /** \brief Signed distance (m, > 0 outside) of one return \a p (sensor frame) to the footprint
  * outline's sides that face the sensor: FootprintResidual evaluated at \a sensor and \a dt. */
 double footprintDistance(const Point2& p, const Pose2& robot, const Pose2& velocity,
