@@ -34,9 +34,8 @@ void LocalMapBuilder::clear() {
 ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
   const ScanError err = validateScan(scan);
   if (err != ScanError::kOk) return err;
-  const double res = p_.resolution, inv = 1.0 / res;
+  const double inv = 1.0 / p_.resolution;
   const double rmax = std::min(scan.range_max, p_.max_range);
-  // A multiplication, not a division, per ray step (the ray walk is most of a unit's time).
   auto cellOf = [&](double x, double y) {
     const int i = static_cast<int>(std::floor((x - geom_.origin_x) * inv));
     const int j = static_cast<int>(std::floor((y - geom_.origin_y) * inv));
@@ -53,6 +52,7 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
   struct Beam {
     double ex, ey, len;
     bool hit;
+    size_t index;
   };
   std::vector<Beam> beams;
   beams.reserve(scan.ranges.size());
@@ -64,7 +64,7 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
     if (!hit && !p_.clear_on_no_return) continue;
     const double len = hit ? r : rmax;
     const double a = scan.angle_min + b * scan.angle_increment;
-    beams.push_back({len * std::cos(a), len * std::sin(a), len, hit});
+    beams.push_back({len * std::cos(a), len * std::sin(a), len, hit, b});
     if (hit) {
       const int idx = cellOf(beams.back().ex, beams.back().ey);
       if (mark_[idx] != scan_stamp_) {
@@ -77,14 +77,14 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
       ++sum_n_[idx];
     }
   }
+  const Rays* rays = p_.clear_free_space && !beams.empty() ? &raysFor(scan, rmax) : nullptr;
   for (const Beam& bm : beams) {
-    if (!p_.clear_free_space) break;
-    // Walk the ray in half-cell steps; stop before the end cell of a hit.
-    const int steps = static_cast<int>(std::ceil(bm.len / (0.5 * res)));
+    if (!rays) break;
+    // The ray's cells up to the return; stop before the end cell of a hit.
     const int end_idx = cellOf(bm.ex, bm.ey);
-    for (int s = 0; s < steps; ++s) {
-      const double t = (s + 0.5) / steps;
-      const int idx = cellOf(t * bm.ex, t * bm.ey);
+    for (uint32_t k = rays->begin[bm.index], e = rays->begin[bm.index + 1]; k < e; ++k) {
+      if (rays->enter[k] >= bm.len) break;
+      const int idx = rays->cell[k];
       if (bm.hit && idx == end_idx) break;
       if (mark_[idx] == scan_stamp_) continue;  // already updated (hit or miss) in this scan
       mark_[idx] = scan_stamp_;
@@ -94,6 +94,34 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
   }
   ++scans_;
   return ScanError::kOk;
+}
+
+const LocalMapBuilder::Rays& LocalMapBuilder::raysFor(const LaserScan2D& scan, double reach) {
+  Rays& r = rays_;
+  if (r.beams == scan.ranges.size() && r.angle_min == scan.angle_min &&
+      r.angle_increment == scan.angle_increment && r.reach == reach)
+    return r;
+  r = Rays{scan.angle_min, scan.angle_increment, reach, scan.ranges.size(), {}, {}, {}};
+  const double res = p_.resolution, inv = 1.0 / res, step = 0.5 * res;
+  const int samples = static_cast<int>(std::ceil(reach / step));
+  for (size_t b = 0; b < r.beams; ++b) {
+    r.begin.push_back(static_cast<uint32_t>(r.cell.size()));
+    const double a = scan.angle_min + b * scan.angle_increment;
+    const double c = std::cos(a), sn = std::sin(a);
+    int last = -1;
+    for (int s = 0; s < samples; ++s) {
+      const double d = (s + 0.5) * step;
+      const int i = static_cast<int>(std::floor((d * c - geom_.origin_x) * inv));
+      const int j = static_cast<int>(std::floor((d * sn - geom_.origin_y) * inv));
+      const int idx = j * geom_.width + i;
+      if (idx == last) continue;
+      last = idx;
+      r.cell.push_back(idx);
+      r.enter.push_back(static_cast<float>(d));
+    }
+  }
+  r.begin.push_back(static_cast<uint32_t>(r.cell.size()));
+  return r;
 }
 
 namespace {

@@ -69,6 +69,19 @@ class LocalMapBuilder {
   std::vector<uint32_t> mark_;   ///< per-scan stamp: one update per cell and scan
   uint32_t scan_stamp_ = 0;
   size_t scans_ = 0;
+  /** The cells each beam of the sensor's scans passes, in order from the sensor, with the
+   * distance at which the ray (sampled every half cell) is first in each: the sensor does not
+   * move, so its rays are walked once and then read (rebuilt when the scans' beam layout or
+   * reach changes). */
+  struct Rays {
+    double angle_min = 0.0, angle_increment = 0.0, reach = -1.0;
+    size_t beams = 0;
+    std::vector<uint32_t> begin;  ///< beam b's cells: [begin[b], begin[b + 1])
+    std::vector<int32_t> cell;
+    std::vector<float> enter;  ///< (m)
+  };
+  Rays rays_;
+  const Rays& raysFor(const LaserScan2D& scan, double reach);
 };
 
 }  // namespace ispace_mapshare
