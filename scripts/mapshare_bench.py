@@ -51,6 +51,12 @@ def replay(sim, out, mode="proposed", seed=1, particles=None, figures=False, ext
     return rep
 
 
+def phase_s(refinement):
+    """The whole end-of-run phase (robot fits, joint solves, refined map, global searches); a report
+    written before phase_s existed gives its solves and searches only."""
+    return refinement.get("phase_s", refinement.get("seconds", 0.0))
+
+
 def med(v):
     return statistics.median(v) if v else float("nan")
 
@@ -270,7 +276,7 @@ def refine(args):
         before = [(x["error_before"]["xy_m"], x["error_before"]["yaw_deg"]) for x in f.get("sensors", []) if "error_before" in x]
         row = {"seed": seed, "ran": f["ran"], "before": before, "after": after,
                "ate_before": f["slam_before"]["ate_rmse_m"] if f["ran"] else rep["slam"]["ate_rmse_m"],
-               "ate_after": rep["slam"]["ate_rmse_m"], "seconds": f.get("seconds", 0.0),
+               "ate_after": rep["slam"]["ate_rmse_m"], "seconds": f.get("seconds", 0.0), "phase_s": phase_s(f),
                "wall_s": rep["timing"]["wall_s"], "bag_s": rep["timing"]["bag_s"],
                "unobservable": sum(1 for x in f.get("sensors", []) if x["refined"] and not x["observable"]),
                "states": [x["state"] for x in rep["sensors"]],
@@ -305,7 +311,7 @@ def refine(args):
     wrong_conv = sum(1 for e, st in pairs if e[0] > 0.2 and st == "converged")
     incons = sum(1 for e, st in pairs if st == "inconsistent")
     incons_bad = sum(1 for e, st in pairs if st == "inconsistent" and e[0] > 0.2)
-    frac = [r["seconds"] / r["wall_s"] for r in rows if r["wall_s"] > 0]
+    frac = [r.get("phase_s", r["seconds"]) / r["wall_s"] for r in rows if r["wall_s"] > 0]
     n = len(rows)
     conv = [(e, st) for e, st in pairs if st == "converged"]
     wrong_conv_05 = sum(1 for e, st in conv if e[0] > 0.05 or e[1] > 0.5)
@@ -336,8 +342,10 @@ def refine(args):
          "| sensors flagged unobservable | - | %d of %d | - |" % (sum(r["unobservable"] for r in rows), len(a)),
          "| sensors within 0.05 m and 0.5 deg / flagged (not converged) / converged but off by more | - | %.1f %% / %d / %d | >= 95 %% / - / 0 |" % (
              100.0 * within_05 / max(1, len(pairs)), flagged, wrong_conv_05),
-         "| refinement time, median / max (share of the replay's wall time, median) | - | %.2f / %.2f s (%.0f %%) | <= 10 %% |" % (
-             med([r["seconds"] for r in rows]), max(r["seconds"] for r in rows), 100 * med(frac)),
+         "| joint solves and global searches, median / max | - | %.2f / %.2f s | - |" % (
+             med([r["seconds"] for r in rows]), max(r["seconds"] for r in rows)),
+         "| the whole phase after the bag (robot fits, solves, refined map, searches), median / max (share of the replay's wall time, median) | - | %.2f / %.2f s (%.0f %%) | <= 10 %% |" % (
+             med([r.get("phase_s", r["seconds"]) for r in rows]), max(r.get("phase_s", r["seconds"]) for r in rows), 100 * med(frac)),
          ]
     live = [e for r in rows for e in r.get("mapping", [])]
     if live:  # what rviz showed and the SLAM's term used at the end of the bag
@@ -528,7 +536,7 @@ def views(args):
         print("views seed %d %s: %s, ATE %.3f" % (seed, "robot" if robot else "static",
               " ".join("%.3f/%s" % (r["xy"], r["state"][:4]) for r in rows), rep["slam"]["ate_rmse_m"]), flush=True)
         return {"seed": seed, "robot": robot, "sensors": rows, "ate": rep["slam"]["ate_rmse_m"],
-                "refine_s": rep["refinement"].get("seconds", 0.0), "wall_s": rep["timing"]["wall_s"]}
+                "refine_s": phase_s(rep["refinement"]), "wall_s": rep["timing"]["wall_s"]}
 
     jobs = [(s, r) for s in range(1, args.seeds + 1) for r in (True, False)]
     with ThreadPoolExecutor(max_workers=2) as ex:  # each bag once, before its two replays
@@ -554,7 +562,7 @@ def views(args):
         rr = [r for r in res if r["robot"] == robot]
         conv = [x for r in rr for x in r["sensors"] if x["state"] == "converged"]
         L += ["", "%s: ATE median %.3f m (max %.3f); sensors converged within 0.05 m / 0.5 deg %d of %d, within 0.10 m %d; "
-              "converged farther than 0.2 m: %d; refinement %.2f s median (%.0f %% of the replay)." % (
+              "converged farther than 0.2 m: %d; the phase after the bag (robot fits, refinement, searches) %.2f s median (%.0f %% of the replay)." % (
                   "With the detections" if robot else "Without them (`--no-robot-detection`)",
                   med([r["ate"] for r in rr]), max(r["ate"] for r in rr),
                   sum(1 for x in conv if x["xy"] <= 0.05 and x["yaw"] <= 0.5), sum(len(r["sensors"]) for r in rr),
@@ -617,7 +625,7 @@ def fixedlogs(args):
              os.path.join(sim, "ground_truth.tum"), "--tolerance", "0.001", "--json", ev_json])
         return {"log": name, "seed": seed, "sensors": rows, "ate": rep["slam"]["ate_rmse_m"],
                 "ate_aligned": json.load(open(ev_json))["ate_aligned_rmse_m"],
-                "rt": rep["timing"]["realtime_factor"], "refine_s": rep["refinement"].get("seconds", 0.0),
+                "rt": rep["timing"]["realtime_factor"], "refine_s": phase_s(rep["refinement"]),
                 "wall_s": rep["timing"]["wall_s"]}
 
     with ThreadPoolExecutor(max_workers=2) as ex:
@@ -668,7 +676,7 @@ def fixedlogs(args):
           "| converged but more than 0.1 m off in the map around them | %d | 0 |" % sum(
               1 for x in conv if x["local_xy"] is not None and x["local_xy"] > 0.1),
           "| robot ATE RMSE (refined, unaligned), median / max | %.3f / %.3f m | - |" % (med([r["ate"] for r in res]), max(r["ate"] for r in res)),
-          "| refinement, median share of the replay's wall time | %.0f %% | <= 10 %% |" % (100 * med([r["refine_s"] / r["wall_s"] for r in res]))]
+          "| the phase after the bag (robot fits, joint refinement, map, searches), median share of the replay's wall time | %.0f %% | <= 10 %% |" % (100 * med([r["refine_s"] / r["wall_s"] for r in res]))]
     with open(os.path.join(HERE, "bench", "fixedlogs%s.md" % suffix), "w") as f:
         f.write("\n".join(L) + "\n")
     res_json = os.path.join(HERE, "bench", "results.json")
@@ -721,7 +729,7 @@ def buildings(args):
         print("buildings seed %d: %s, ATE %.3f" % (seed, " ".join("%s %.3f/%s" % (r["view"][:5], r["xy"], r["state"][:4])
                                                              for r in rows), rep["slam"]["ate_rmse_m"]), flush=True)
         return {"seed": seed, "sensors": rows, "ate": rep["slam"]["ate_rmse_m"],
-                "refine_s": rep["refinement"].get("seconds", 0.0), "wall_s": rep["timing"]["wall_s"],
+                "refine_s": phase_s(rep["refinement"]), "wall_s": rep["timing"]["wall_s"],
                 "bag_s": rep["timing"]["bag_s"], "live_fit_s": rep["timing"].get("live_fit_s", 0.0),
                 "live_search_s": rep["timing"].get("live_search_s", 0.0)}
 
@@ -769,7 +777,7 @@ def buildings_md(res, seeds, n):
           "| converged but off by more than 0.05 m / 0.5 deg; by more than 0.2 m | %d; %d | 0 |" % (
               len(wrong), sum(1 for x in wrong if x["xy"] > 0.2)),
           "| robot ATE RMSE (refined), median / max | %.3f / %.3f m | - |" % (med([r["ate"] for r in res]), max(r["ate"] for r in res)),
-          "| refinement, median (share of the replay's wall time) | %.2f s (%.0f %%) | <= 10 %% |" % (
+          "| the phase after the bag (robot fits, joint refinement, map, searches), median (share of the replay's wall time) | %.2f s (%.0f %%) | <= 10 %% |" % (
               med([r["refine_s"] for r in res]), 100 * med([r["refine_s"] / r["wall_s"] for r in res])),
           "| real-time factor, median | %.1fx | - |" % med([r["bag_s"] / r["wall_s"] for r in res])]
     live = [x for x in allx if x.get("mapping_xy") is not None]
