@@ -1,9 +1,11 @@
 #include "ispace_mapshare/refine/sharing_refinement.h"
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <limits>
 #include <map>
+#include <thread>
 
 #include "detail.h"
 
@@ -111,21 +113,40 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   const RobotMotionAt motion = [&path_traj, &dp](double t, Pose2& pose, Pose2& vel) {
     return trajectoryMotionAt(path_traj, t, pose, vel, dp.max_trajectory_gap);
   };
+  // Each sensor's fit to the robot's detections: independent of the others, on the threads.
+  std::vector<RobotTargetFit> robot_fits(sharing.size());
+  std::vector<size_t> to_fit;
+  for (size_t i = 0; i < sharing.size(); ++i)
+    if (dp.enabled && sharing.localMap(i) && !sharing.robotCandidates(i).candidates().empty())
+      to_fit.push_back(i);
+  std::atomic<size_t> next_fit{0};
+  const auto fitSensors = [&] {
+    for (size_t k = next_fit++; k < to_fit.size(); k = next_fit++) {
+      const size_t i = to_fit[k];
+      const SensorStatus& st = sharing.status(i);
+      const RobotCandidateStore& store = sharing.robotCandidates(i);
+      const Pose2 guess = cal.sensors[i].pose;
+      const bool use_guess = st.estimate.accepted > 0 || st.config.has_initial_pose;
+      robot_fits[i] = fitSensorToRobot(store.candidates(), motion, dp, use_guess ? &guess : nullptr,
+                                       lineOfSight(sharing.localMap(i), dp.footprint.radius()),
+                                       store.scanStamps());
+    }
+  };
+  {
+    std::vector<std::thread> pool;
+    for (int t = 1; t < std::min<int>(p.threads, static_cast<int>(to_fit.size())); ++t)
+      pool.emplace_back(fitSensors);
+    fitSensors();
+    for (auto& t : pool) t.join();
+  }
   std::vector<RefineSensor> sensors;
   for (size_t i = 0; i < sharing.size(); ++i) {
     const SensorStatus& st = sharing.status(i);
     const auto map = sharing.localMap(i);
     if (!map) continue;
     const bool matched = st.estimate.accepted > 0;
-    RobotTargetFit fit;
-    const RobotCandidateStore& store = sharing.robotCandidates(i);
-    const auto& cands = store.candidates();
-    if (dp.enabled && !cands.empty()) {
-      const Pose2 guess = cal.sensors[i].pose;
-      fit = fitSensorToRobot(cands, motion, dp,
-                             matched || st.config.has_initial_pose ? &guess : nullptr,
-                             lineOfSight(map, dp.footprint.radius()), store.scanStamps());
-    }
+    const RobotTargetFit& fit = robot_fits[i];
+    const auto& cands = sharing.robotCandidates(i).candidates();
     if (!matched && !fit.ok) continue;
     RefineSensor s;
     s.id = st.config.id;
