@@ -49,6 +49,9 @@ class GlobalSearchMap::Pyramid {
     if (i + span < 0 || j + span < 0 || i >= w_ || j >= h_) return 0.0f;
     return levels_[lv][static_cast<size_t>(std::max(j, 0)) * w_ + std::max(i, 0)];
   }
+  const float* level(int lv) const { return levels_[lv].data(); }
+  int width() const { return w_; }
+  int height() const { return h_; }
 
  private:
   int w_, h_;
@@ -132,17 +135,38 @@ GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points,
     i_lo = cell(c.x - r, map.origin_x), i_hi = cell(c.x + r, map.origin_x) + 1;
     j_lo = cell(c.y - r, map.origin_y), j_hi = cell(c.y + r, map.origin_y) + 1;
   }
-  // Per yaw, the points rotated and in cells relative to the translation offset.
-  std::vector<std::vector<std::pair<int, int>>> rot(nyaw);
+  // Per yaw, the points rotated and in cells relative to the translation offset; their cells'
+  // bounding box, and each one's offset in the grid's row-major layout.
+  struct Rotated {
+    std::vector<std::pair<int, int>> cells;
+    std::vector<long> offsets;
+    int u_lo = 0, u_hi = 0, v_lo = 0, v_hi = 0;
+  };
+  std::vector<Rotated> rot(nyaw);
+  const int gw = pyr.width(), gh = pyr.height();
   for (int k = 0; k < nyaw; ++k) {
     const double c = std::cos(yaw0 + k * dyaw), s = std::sin(yaw0 + k * dyaw);
-    for (const auto& q : points)
-      rot[k].push_back({static_cast<int>(std::floor((c * q.x - s * q.y) / map.resolution)),
-                        static_cast<int>(std::floor((s * q.x + c * q.y) / map.resolution))});
+    Rotated& r = rot[k];
+    for (const auto& q : points) {
+      const int u = static_cast<int>(std::floor((c * q.x - s * q.y) / map.resolution));
+      const int v = static_cast<int>(std::floor((s * q.x + c * q.y) / map.resolution));
+      r.cells.push_back({u, v});
+      r.offsets.push_back(static_cast<long>(v) * gw + u);
+      if (r.cells.size() == 1) r.u_lo = r.u_hi = u, r.v_lo = r.v_hi = v;
+      r.u_lo = std::min(r.u_lo, u), r.u_hi = std::max(r.u_hi, u);
+      r.v_lo = std::min(r.v_lo, v), r.v_hi = std::max(r.v_hi, v);
+    }
   }
   auto score = [&](int lv, int k, int i, int j) {
+    const Rotated& r = rot[k];
     double s = 0.0;
-    for (const auto& [u, v] : rot[k]) s += pyr.at(lv, i + u, j + v);
+    if (i + r.u_lo >= 0 && j + r.v_lo >= 0 && i + r.u_hi < gw && j + r.v_hi < gh) {
+      // Every point in the map: the level's cells read directly (what at() gives there).
+      const float* base = pyr.level(lv) + static_cast<long>(j) * gw + i;
+      for (const long o : r.offsets) s += base[o];
+    } else {
+      for (const auto& [u, v] : r.cells) s += pyr.at(lv, i + u, j + v);
+    }
     ++res.evaluated;
     return s / static_cast<double>(points.size());
   };
