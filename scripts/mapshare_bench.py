@@ -275,6 +275,7 @@ def refine(args):
         after = sensor_errors(rep)
         before = [(x["error_before"]["xy_m"], x["error_before"]["yaw_deg"]) for x in f.get("sensors", []) if "error_before" in x]
         row = {"seed": seed, "ran": f["ran"], "before": before, "after": after,
+               "local": sensor_errors(rep, "local_error"),
                "ate_before": f["slam_before"]["ate_rmse_m"] if f["ran"] else rep["slam"]["ate_rmse_m"],
                "ate_after": rep["slam"]["ate_rmse_m"], "seconds": f.get("seconds", 0.0), "phase_s": phase_s(f),
                "wall_s": rep["timing"]["wall_s"], "bag_s": rep["timing"]["bag_s"],
@@ -332,6 +333,8 @@ def refine(args):
          "| sensor yaw error, median / p90 / max | %.2f / %.2f / %.2f deg | %.2f / %.2f / %.2f deg | - |" % (
              med([e[1] for e in b]), pct([e[1] for e in b], 0.9), max(e[1] for e in b), med([e[1] for e in a]), pct([e[1] for e in a], 0.9), max(e[1] for e in a)),
          "| runs with every sensor within 0.02 m and 0.3 deg | - | %.0f %% | >= 95 %% |" % (100.0 * runs_02 / n),
+         "| ... in the map around each sensor (report.json's local_error: the refined path within its monitoring range fitted onto the truth first) | - | %.0f %% | - |" % (
+             100.0 * sum(1 for r in rows if r.get("local") and all(e[0] < 0.02 and e[1] < 0.3 for e in r["local"])) / n),
          "| runs with every sensor within 0.03 m and 0.5 deg | - | %.0f %% | - |" % (100.0 * runs_03 / n),
          "| runs with every sensor within 0.05 m and 0.5 deg | - | %.0f %% | - |" % (100.0 * runs_05 / n),
          "| gross failures (a sensor > 0.2 m off) | %d | %d | 0 |" % (sum(1 for e in b if e[0] > 0.2), gross),
