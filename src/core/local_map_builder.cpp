@@ -31,6 +31,23 @@ void LocalMapBuilder::clear() {
   scans_ = 0;
 }
 
+template <typename Visit>
+void LocalMapBuilder::walkRay(double angle, double reach, Visit&& visit) const {
+  const double inv = 1.0 / p_.resolution, step = 0.5 * p_.resolution;
+  const int samples = static_cast<int>(std::ceil(reach / step));
+  const double c = std::cos(angle), sn = std::sin(angle);
+  int last = -1;
+  for (int s = 0; s < samples; ++s) {
+    const double d = (s + 0.5) * step;
+    const int i = static_cast<int>(std::floor((d * c - geom_.origin_x) * inv));
+    const int j = static_cast<int>(std::floor((d * sn - geom_.origin_y) * inv));
+    const int idx = j * geom_.width + i;
+    if (idx == last) continue;
+    last = idx;
+    if (!visit(idx, static_cast<float>(d))) return;
+  }
+}
+
 ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
   const ScanError err = validateScan(scan);
   if (err != ScanError::kOk) return err;
@@ -77,51 +94,52 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
       ++sum_n_[idx];
     }
   }
-  const Rays* rays = p_.clear_free_space && !beams.empty() ? &raysFor(scan, rmax) : nullptr;
-  for (const Beam& bm : beams) {
-    if (!rays) break;
-    // The ray's cells up to the return; stop before the end cell of a hit.
-    const int end_idx = cellOf(bm.ex, bm.ey);
-    for (uint32_t k = rays->begin[bm.index], e = rays->begin[bm.index + 1]; k < e; ++k) {
-      if (rays->enter[k] >= bm.len) break;
-      const int idx = rays->cell[k];
-      if (bm.hit && idx == end_idx) break;
-      if (mark_[idx] == scan_stamp_) continue;  // already updated (hit or miss) in this scan
+  const Rays* rays = p_.clear_free_space && !beams.empty() ? raysFor(scan, rmax) : nullptr;
+  // One cell of a ray up to the return: false once past it (or at a hit's end cell).
+  const auto miss = [this](const Beam& bm, int end_idx, int idx, float enter) {
+    if (enter >= bm.len || (bm.hit && idx == end_idx)) return false;
+    if (mark_[idx] != scan_stamp_) {  // else already updated (hit or miss) in this scan
       mark_[idx] = scan_stamp_;
       observed_[idx] = 1;
       ++misses_[idx];
+    }
+    return true;
+  };
+  for (const Beam& bm : beams) {
+    if (!p_.clear_free_space) break;
+    const int end_idx = cellOf(bm.ex, bm.ey);
+    if (rays) {
+      for (uint32_t k = rays->begin[bm.index], e = rays->begin[bm.index + 1]; k < e; ++k)
+        if (!miss(bm, end_idx, rays->cell[k], rays->enter[k])) break;
+    } else {
+      walkRay(scan.angle_min + bm.index * scan.angle_increment, rmax, [&](int idx, float d) {
+        return miss(bm, end_idx, idx, d);
+      });
     }
   }
   ++scans_;
   return ScanError::kOk;
 }
 
-const LocalMapBuilder::Rays& LocalMapBuilder::raysFor(const LaserScan2D& scan, double reach) {
+const LocalMapBuilder::Rays* LocalMapBuilder::raysFor(const LaserScan2D& scan, double reach) {
   Rays& r = rays_;
   if (r.beams == scan.ranges.size() && r.angle_min == scan.angle_min &&
       r.angle_increment == scan.angle_increment && r.reach == reach)
-    return r;
+    return &r;
+  // At most a cell per half-cell sample: bound before walking.
+  const double cells = std::ceil(reach / (0.5 * p_.resolution)) * scan.ranges.size();
+  if (cells > static_cast<double>(p_.max_ray_cells)) return nullptr;
   r = Rays{scan.angle_min, scan.angle_increment, reach, scan.ranges.size(), {}, {}, {}};
-  const double res = p_.resolution, inv = 1.0 / res, step = 0.5 * res;
-  const int samples = static_cast<int>(std::ceil(reach / step));
   for (size_t b = 0; b < r.beams; ++b) {
     r.begin.push_back(static_cast<uint32_t>(r.cell.size()));
-    const double a = scan.angle_min + b * scan.angle_increment;
-    const double c = std::cos(a), sn = std::sin(a);
-    int last = -1;
-    for (int s = 0; s < samples; ++s) {
-      const double d = (s + 0.5) * step;
-      const int i = static_cast<int>(std::floor((d * c - geom_.origin_x) * inv));
-      const int j = static_cast<int>(std::floor((d * sn - geom_.origin_y) * inv));
-      const int idx = j * geom_.width + i;
-      if (idx == last) continue;
-      last = idx;
+    walkRay(scan.angle_min + b * scan.angle_increment, reach, [&r](int idx, float d) {
       r.cell.push_back(idx);
-      r.enter.push_back(static_cast<float>(d));
-    }
+      r.enter.push_back(d);
+      return true;
+    });
   }
   r.begin.push_back(static_cast<uint32_t>(r.cell.size()));
-  return r;
+  return &r;
 }
 
 namespace {

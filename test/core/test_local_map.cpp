@@ -89,6 +89,27 @@ TEST(LocalMapBuilder, WithoutClearingThePersonWouldStay) {
   EXPECT_GE(trail, 5);
 }
 
+TEST(LocalMapBuilder, RaysKeptOrWalkedPerScanGiveTheSameMap) {
+  // The rays' cells kept for the scan layout (the default) or walked per scan (a layout beyond
+  // max_ray_cells): the same counts, byte for byte; a layout change (another field of view)
+  // rebuilds the kept ones.
+  LocalMapBuilderParams walked;
+  walked.max_ray_cells = 0;
+  LocalMapBuilder a, b(walked);
+  const World2D w = synthetic::lShapedRoom();
+  std::mt19937_64 rng(3);
+  LaserSpec wide = synthetic::fixedSensorSpec(), narrow = wide;
+  narrow.fov *= 0.5;
+  narrow.beams /= 2;
+  for (int k = 0; k < 12; ++k) {
+    const LaserScan2D s = simulateScan(w, {6.0, 2.2, 2.0}, k % 3 ? wide : narrow, &rng, 0.1 * k);
+    ASSERT_EQ(a.insertScan(s), ScanError::kOk);
+    ASSERT_EQ(b.insertScan(s), ScanError::kOk);
+  }
+  EXPECT_EQ(a.serialize(), b.serialize());
+  EXPECT_GT(a.build()->staticCells().size(), 20u);
+}
+
 TEST(LocalMapBuilder, RejectsBadScanWithReason) {
   LocalMapBuilder b;
   LaserScan2D s;

@@ -26,6 +26,10 @@ struct LocalMapBuilderParams {
   bool clear_on_no_return = true;  ///< +Inf / beyond max_range clears the ray up to max_range
   double prior_hits = 0.5;         ///< Beta prior of the hit frequency (pseudo-counts)
   double prior_misses = 2.0;
+  /** The cells of the sensor's rays are kept (walked once, read per scan) up to this many
+   * (about 6 bytes each); a scan layout with more (very many beams) is walked per scan instead,
+   * the same cells. */
+  size_t max_ray_cells = 4000000;
   LocalMapFeatureParams features = staticDefaults();
 
   /** A cell hit in a quarter of the scans that observed it (and in at least 3) is static. */
@@ -81,7 +85,13 @@ class LocalMapBuilder {
     std::vector<float> enter;  ///< (m)
   };
   Rays rays_;
-  const Rays& raysFor(const LaserScan2D& scan, double reach);
+  /** The cache for \a scan's layout; null when it would exceed max_ray_cells (a scan of very
+   * many beams): its rays are then walked per scan, the same cells. */
+  const Rays* raysFor(const LaserScan2D& scan, double reach);
+  /** Calls visit(cell, distance) for each cell the ray at \a angle passes within \a reach, in
+   * order, sampled every half cell; stops when visit returns false. */
+  template <typename Visit>
+  void walkRay(double angle, double reach, Visit&& visit) const;
 };
 
 }  // namespace ispace_mapshare
