@@ -4,6 +4,7 @@
 #include <sys/stat.h>
 #include <visualization_msgs/MarkerArray.h>
 
+#include <chrono>
 #include <cmath>
 #include <map>
 
@@ -225,6 +226,30 @@ void SensorPoseNode::onRobotScanTf(const sensor_msgs::LaserScan::ConstPtr& msg) 
   onRobotScan(*msg, nullptr);
 }
 
+void SensorPoseNode::liveSearch(double stamp) {
+  if (search_running_.valid()) {
+    if (search_running_.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
+    LiveSearchOutcome outcome;
+    try {
+      outcome = search_running_.get();
+    } catch (const std::exception& e) {  // its sensors are planned again at their next time
+      ROS_ERROR("sensor_pose_node: live global search failed: %s", e.what());
+      search_->abandon();
+    }
+    for (const LiveSearchEvent& e : search_->apply(*sharing_, outcome))
+      if (e.seeded)
+        ROS_INFO("sensor_pose_node: sensor %d restarted at (%.2f, %.2f, %.1f deg) from the global "
+                 "search (score %.2f; its pose scored %.2f)",
+                 sensors_[e.sensor].id, e.modes[0].x, e.modes[0].y, rad2deg(e.modes[0].yaw),
+                 e.best_score, e.current_score);
+  }
+  LiveSearchJob job = search_->plan(*sharing_, stamp, [this] { return global_map_; });
+  if (job.empty()) return;
+  search_running_ = std::async(std::launch::async, [job = std::move(job)] {
+    return LiveGlobalSearcher::run(job);
+  });
+}
+
 void SensorPoseNode::onRobotScan(const sensor_msgs::LaserScan& msg, const Pose2* robot_in_map) {
   RobotScan scan;
   std::string why;
@@ -246,14 +271,7 @@ void SensorPoseNode::onRobotScan(const sensor_msgs::LaserScan& msg, const Pose2*
                  "detections of the robot (%.2f m from its estimate)", sensors_[e.sensor].id,
                  e.pose.x, e.pose.y, rad2deg(e.pose.yaw), e.detections,
                  std::hypot(e.pose.x - e.before.x, e.pose.y - e.before.y));
-  if (search_ && !global_map_.empty())
-    for (const LiveSearchEvent& e :
-         search_->update(*sharing_, scan.scan.stamp, [this] { return global_map_; }))
-      if (e.seeded)
-        ROS_INFO("sensor_pose_node: sensor %d restarted at (%.2f, %.2f, %.1f deg) from the global "
-                 "search (score %.2f; its pose scored %.2f)",
-                 sensors_[e.sensor].id, e.modes[0].x, e.modes[0].y, rad2deg(e.modes[0].yaw),
-                 e.best_score, e.current_score);
+  if (search_ && !global_map_.empty()) liveSearch(scan.scan.stamp);
   if (r.compared.empty()) return;
   transformPoints(robot, scan.points_in_base, last_scan_world_);
   std::vector<Point2> local;

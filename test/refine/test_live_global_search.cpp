@@ -4,6 +4,7 @@
 // left alone or named.
 #include <gtest/gtest.h>
 
+#include <future>
 #include <stdexcept>
 
 #include "fixtures/synthetic_scene.h"
@@ -91,6 +92,48 @@ TEST(LiveGlobalSearch, AMapThatMovesTheBestModeStartsTheFilterAgain) {
   EXPECT_LT(ev[0].current_score, 0.5 * ev[0].best_score);
   EXPECT_LT(poseError(ms.calibration().sensors[0].pose, kSensor).xy, 0.12);
   EXPECT_EQ(ms.status(0).search_seeds, 2);
+}
+
+TEST(LiveGlobalSearch, AJobRunOnAnotherThreadIsAppliedAsUpdateDoesAndPlannedOnce) {
+  // What the companion node does: plan on its thread, run on a worker, apply on its thread.
+  const World2D w = synthetic::lShapedRoom();
+  const GridMap map = synthetic::rasterise(w, 0.1);
+  const auto robot_map = [&map] { return map; };
+  MapSharing at_once({config(false)}, MapSharingParams{}), split({config(false)}, MapSharingParams{});
+  scanRoom(at_once, w);
+  scanRoom(split, w);
+  LiveGlobalSearcher a, b;
+  const std::vector<LiveSearchEvent> ea = a.update(at_once, 10.0, robot_map);
+  LiveSearchJob job = b.plan(split, 10.0, robot_map);
+  ASSERT_EQ(job.sensors.size(), 1u);
+  EXPECT_TRUE(b.plan(split, 30.0, robot_map).empty()) << "planned again while in flight";
+  std::future<LiveSearchOutcome> running =
+      std::async(std::launch::async, [&job] { return LiveGlobalSearcher::run(job); });
+  const std::vector<LiveSearchEvent> eb = b.apply(split, running.get());
+  ASSERT_EQ(ea.size(), 1u);
+  ASSERT_EQ(eb.size(), 1u);
+  EXPECT_TRUE(eb[0].seeded);
+  EXPECT_EQ(ea[0].best_score, eb[0].best_score);
+  EXPECT_EQ(ea[0].modes.at(0).x, eb[0].modes.at(0).x);
+  EXPECT_EQ(ea[0].modes.at(0).yaw, eb[0].modes.at(0).yaw);
+  EXPECT_EQ(split.status(0).search_seeds, 1);
+  EXPECT_EQ(b.searches(), 1u);
+  // Applied: on the same schedule as update()'s (not before 20 s, due at 20 s).
+  EXPECT_TRUE(b.plan(split, 15.0, robot_map).empty());
+  job = b.plan(split, 20.0, robot_map);
+  ASSERT_EQ(job.sensors.size(), 1u);
+  // The sensor is settled before the outcome comes back (the refinement placed it): the outcome
+  // leaves it alone, and a failed job's sensors are planned again.
+  split.applyRefinement(0, kSensor, Eigen::Matrix3d::Identity() * 1e-4, SensorState::kConverged);
+  EXPECT_TRUE(b.apply(split, LiveGlobalSearcher::run(job)).empty());
+  EXPECT_EQ(split.status(0).search_seeds, 1);
+  MapSharing again({config(false)}, MapSharingParams{});
+  scanRoom(again, w);
+  LiveGlobalSearcher c;
+  ASSERT_FALSE(c.plan(again, 10.0, robot_map).empty());
+  EXPECT_TRUE(c.plan(again, 10.0, robot_map).empty());
+  c.abandon();
+  EXPECT_FALSE(c.plan(again, 10.0, robot_map).empty());
 }
 
 TEST(LiveGlobalSearch, LeavesGuessedSensorsAndMapsWithoutTheSensorsSurroundings) {

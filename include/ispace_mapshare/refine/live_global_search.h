@@ -13,6 +13,8 @@
 #pragma once
 
 #include <functional>
+#include <memory>
+#include <utility>
 #include <vector>
 
 #include "ispace_mapshare/core/geometry.h"
@@ -62,21 +64,65 @@ struct LiveSearchEvent {
   Pose2 before;            ///< the sensor's estimate before
 };
 
+/** \brief The searches due at one time, self-contained (copies of the map and of the sensors'
+ * static cells): run() needs nothing else, so a node runs it on a worker thread while its
+ * callbacks go on, and hands the result to LiveGlobalSearcher::apply() on its own thread. */
+struct LiveSearchJob {
+  double stamp = 0.0;  ///< robot time the searches were due
+  GridMap map;
+  struct Sensor {
+    size_t index = 0;
+    std::vector<Point2> points;  ///< its static cells' centroids (sensor frame)
+  };
+  std::vector<Sensor> sensors;
+  GlobalSearchParams search;
+  SearchWindow window;  ///< the whole map, pruned below min_score / ambiguity_ratio
+  bool empty() const { return sensors.empty(); }
+};
+
+/** \brief What run() found: per sensor of the job, in its order, the search's result; the search
+ * map, to score the sensor's pose when the result is applied; the wall time. */
+struct LiveSearchOutcome {
+  double stamp = 0.0;
+  std::vector<std::pair<size_t, GlobalSearchResult>> results;
+  std::vector<std::vector<Point2>> points;
+  std::shared_ptr<const GlobalSearchMap> map;
+  double seconds = 0.0;
+};
+
 class LiveGlobalSearcher {
  public:
   explicit LiveGlobalSearcher(LiveGlobalSearchParams p = {});
-  /** \brief The searches due at robot time \a now. \a robot_map is called at most once, only
-   * when a search is due (the robot's map as it is now). A no-op when disabled. */
+  /** \brief The searches due at robot time \a now, run and applied at once: apply(run(plan())).
+   * \a robot_map is called at most once, only when a search is due (the robot's map as it is
+   * now). A no-op when disabled. */
   std::vector<LiveSearchEvent> update(MapSharing& sharing, double now,
                                       const std::function<GridMap()>& robot_map);
+  /** \brief The searches due at \a now (empty: none, or no map yet). The sensors in it are not
+   * planned again until their outcome is applied. */
+  LiveSearchJob plan(const MapSharing& sharing, double now,
+                     const std::function<GridMap()>& robot_map);
+  /** \brief The job's searches; thread-safe (touches nothing but the job). */
+  static LiveSearchOutcome run(const LiveSearchJob& job);
+  /** \brief Seeds the filters from \a outcome, as update() does, with each sensor as it is now:
+   * one placed meanwhile by the robot's detections, finalized or refined is left alone, and the
+   * filter's current pose is the one scored against the best mode. */
+  std::vector<LiveSearchEvent> apply(MapSharing& sharing, const LiveSearchOutcome& outcome);
+  /** \brief The job in flight gives no outcome (its search failed): its sensors can be planned
+   * again, at their next time. */
+  void abandon() {
+    for (PerSensor& ps : s_) ps.planned = false;
+  }
   double seconds() const { return seconds_; }  ///< wall time spent (map and searches)
   size_t searches() const { return searches_; }
   size_t seeds() const { return seeds_; }
-
  private:
+  /** Sensor \a i's search would be useful now (its state, not its schedule). */
+  static bool wanted(const MapSharing& sharing, size_t i);
   struct PerSensor {
     double next = -1e300;
     double interval = 0.0;
+    bool planned = false;  ///< in a job whose outcome is not applied yet
   };
   LiveGlobalSearchParams p_;
   std::vector<PerSensor> s_;

@@ -25,6 +25,7 @@
 #include <tf2_ros/transform_broadcaster.h>
 #include <tf2_ros/transform_listener.h>
 
+#include <future>
 #include <map>
 #include <memory>
 #include <string>
@@ -109,6 +110,11 @@ class SensorPoseNode {
   std::unique_ptr<MapSharing> sharing_;
   std::unique_ptr<LiveRobotFitter> live_;  ///< with robot_detection and live_robot_fit
   std::unique_ptr<LiveGlobalSearcher> search_;  ///< with live_global_search
+  /** The live searches due, on a worker thread (a search of a large map takes a few tenths of a
+   * second per sensor: the scan callbacks go on meanwhile); applied by the next robot scan after
+   * they finish. */
+  std::future<LiveSearchOutcome> search_running_;
+  void liveSearch(double stamp);
   std::string sensors_file_, map_frame_, base_frame_, output_dir_, local_maps_source_;
   std::string robot_pose_topic_, trajectory_topic_, poses_service_;
   double robot_max_range_ = 5.0, tf_rate_ = 10.0, state_rate_ = 2.0;
