@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <thread>
 
 namespace ispace_mapshare {
 
@@ -124,13 +125,21 @@ ComparisonRecord SensorPoseFilter::update(const LocalMap& map, const std::vector
   if (particles_.empty()) throw std::logic_error("SensorPoseFilter::update before init");
   ComparisonRecord rec;
   rec.stamp = stamp;
-  std::vector<Point2> scratch;
   std::vector<int> matched(particles_.size());
   std::vector<double> ratio(particles_.size()), slope(particles_.size());
-  for (size_t i = 0; i < particles_.size(); ++i) {
-    particles_[i].log_w +=
-        evaluate(map, world, particles_[i], scratch, matched[i], ratio[i], slope[i]);
-  }
+  // Each particle on its own (the map and the scan are read only): split over the threads.
+  const auto evaluateRange = [&](size_t lo, size_t hi) {
+    std::vector<Point2> scratch;
+    for (size_t i = lo; i < hi; ++i)
+      particles_[i].log_w +=
+          evaluate(map, world, particles_[i], scratch, matched[i], ratio[i], slope[i]);
+  };
+  const size_t n = particles_.size();
+  const size_t parts = std::clamp<size_t>(static_cast<size_t>(std::max(1, p_.threads)), 1, n / 8 + 1);
+  std::vector<std::thread> pool;
+  for (size_t t = 1; t < parts; ++t) pool.emplace_back(evaluateRange, t * n / parts, (t + 1) * n / parts);
+  evaluateRange(0, n / parts);
+  for (auto& t : pool) t.join();
   const auto best_it =
       std::max_element(particles_.begin(), particles_.end(),
                        [](const Particle& a, const Particle& b) { return a.log_w < b.log_w; });

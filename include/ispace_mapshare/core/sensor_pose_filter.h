@@ -44,6 +44,9 @@ struct SensorPoseFilterParams {
   double converged_sigma_yaw = deg2rad(0.5);
   int converged_min_comparisons = 3;  ///< accepted comparisons in a row below the thresholds
   AlignmentParams alignment;
+  /** The particles of one comparison are evaluated (aligned and compared) on this many threads;
+   * each on its own, so the result is the same for any number. */
+  int threads = 2;
 };
 
 struct Particle {
