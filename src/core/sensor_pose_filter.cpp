@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
 #include <limits>
 #include <stdexcept>
 #include <thread>
@@ -128,11 +129,16 @@ ComparisonRecord SensorPoseFilter::update(const LocalMap& map, const std::vector
   std::vector<int> matched(particles_.size());
   std::vector<double> ratio(particles_.size()), slope(particles_.size());
   // Each particle on its own (the map and the scan are read only): split over the threads.
+  std::vector<std::exception_ptr> failed(particles_.size());  // rethrown below, in order
   const auto evaluateRange = [&](size_t lo, size_t hi) {
     std::vector<Point2> scratch;
-    for (size_t i = lo; i < hi; ++i)
-      particles_[i].log_w +=
-          evaluate(map, world, particles_[i], scratch, matched[i], ratio[i], slope[i]);
+    for (size_t i = lo; i < hi; ++i) try {
+        particles_[i].log_w +=
+            evaluate(map, world, particles_[i], scratch, matched[i], ratio[i], slope[i]);
+      } catch (...) {
+        failed[i] = std::current_exception();
+        return;
+      }
   };
   const size_t n = particles_.size();
   const size_t parts = std::clamp<size_t>(static_cast<size_t>(std::max(1, p_.threads)), 1, n / 8 + 1);
@@ -140,6 +146,8 @@ ComparisonRecord SensorPoseFilter::update(const LocalMap& map, const std::vector
   for (size_t t = 1; t < parts; ++t) pool.emplace_back(evaluateRange, t * n / parts, (t + 1) * n / parts);
   evaluateRange(0, n / parts);
   for (auto& t : pool) t.join();
+  for (const std::exception_ptr& e : failed)
+    if (e) std::rethrow_exception(e);
   const auto best_it =
       std::max_element(particles_.begin(), particles_.end(),
                        [](const Particle& a, const Particle& b) { return a.log_w < b.log_w; });

@@ -3,8 +3,10 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <exception>
 #include <limits>
 #include <map>
+#include <mutex>
 #include <thread>
 
 #include "detail.h"
@@ -120,7 +122,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     if (dp.enabled && sharing.localMap(i) && !sharing.robotCandidates(i).candidates().empty())
       to_fit.push_back(i);
   std::atomic<size_t> next_fit{0};
-  const auto fitSensors = [&] {
+  const auto fitEach = [&] {
     for (size_t k = next_fit++; k < to_fit.size(); k = next_fit++) {
       const size_t i = to_fit[k];
       const SensorStatus& st = sharing.status(i);
@@ -132,6 +134,17 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
                                        store.scanStamps());
     }
   };
+  std::exception_ptr failed;  // a fit's exception, rethrown here as without the threads
+  std::mutex failed_mu;
+  const auto fitSensors = [&] {
+    try {
+      fitEach();
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(failed_mu);
+      if (!failed) failed = std::current_exception();
+      next_fit = to_fit.size();
+    }
+  };
   {
     std::vector<std::thread> pool;
     for (int t = 1; t < std::min<int>(p.threads, static_cast<int>(to_fit.size())); ++t)
@@ -139,6 +152,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     fitSensors();
     for (auto& t : pool) t.join();
   }
+  if (failed) std::rethrow_exception(failed);
   std::vector<RefineSensor> sensors;
   for (size_t i = 0; i < sharing.size(); ++i) {
     const SensorStatus& st = sharing.status(i);
