@@ -141,9 +141,11 @@ ComparisonRecord SensorPoseFilter::update(const LocalMap& map, const std::vector
       }
   };
   const size_t n = particles_.size();
-  const size_t parts = std::clamp<size_t>(static_cast<size_t>(std::max(1, p_.threads)), 1, n / 8 + 1);
+  const size_t parts =
+      std::clamp<size_t>(static_cast<size_t>(std::max(1, p_.threads)), 1, n / 8 + 1);
   std::vector<std::thread> pool;
-  for (size_t t = 1; t < parts; ++t) pool.emplace_back(evaluateRange, t * n / parts, (t + 1) * n / parts);
+  for (size_t t = 1; t < parts; ++t)
+    pool.emplace_back(evaluateRange, t * n / parts, (t + 1) * n / parts);
   evaluateRange(0, n / parts);
   for (auto& t : pool) t.join();
   for (const std::exception_ptr& e : failed)

@@ -417,8 +417,9 @@ std::string refinementMarkdown(const ReplayReport& r) {
     if (!f.skipped.empty()) o << "Joint refinement not run: " << f.skipped << "\n\n";
     return o.str();
   }
-  o << "## Joint refinement\n\n" << std::setprecision(2) << f.seconds << " s (the whole phase after the "
-    << "bag, robot fits and map included: " << f.phase_seconds << " s); " << f.keyframes
+  o << "## Joint refinement\n\n" << std::setprecision(2) << f.seconds
+    << " s (the whole phase after the bag, robot fits and map included: " << f.phase_seconds
+    << " s); " << f.keyframes
     << " keyframes, " << f.scan_pairs << " scan pairs (" << f.loop_pairs << " loop closures, "
     << f.rejected_pairs << " loop candidates rejected). Loop search first: " << f.loop_searched
     << " keyframe pairs searched, " << f.loop_matches << " matched, " << f.loop_closures

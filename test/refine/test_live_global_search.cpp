@@ -99,7 +99,8 @@ TEST(LiveGlobalSearch, AJobRunOnAnotherThreadIsAppliedAsUpdateDoesAndPlannedOnce
   const World2D w = synthetic::lShapedRoom();
   const GridMap map = synthetic::rasterise(w, 0.1);
   const auto robot_map = [&map] { return map; };
-  MapSharing at_once({config(false)}, MapSharingParams{}), split({config(false)}, MapSharingParams{});
+  MapSharing at_once({config(false)}, MapSharingParams{});
+  MapSharing split({config(false)}, MapSharingParams{});
   scanRoom(at_once, w);
   scanRoom(split, w);
   LiveGlobalSearcher a, b;
