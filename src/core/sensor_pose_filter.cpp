@@ -2,10 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
-#include <exception>
 #include <limits>
 #include <stdexcept>
-#include <thread>
+
+#include "ispace_mapshare/core/parallel.h"
 
 namespace ispace_mapshare {
 
@@ -128,28 +128,15 @@ ComparisonRecord SensorPoseFilter::update(const LocalMap& map, const std::vector
   rec.stamp = stamp;
   std::vector<int> matched(particles_.size());
   std::vector<double> ratio(particles_.size()), slope(particles_.size());
-  // Each particle on its own (the map and the scan are read only): split over the threads.
-  std::vector<std::exception_ptr> failed(particles_.size());  // rethrown below, in order
-  const auto evaluateRange = [&](size_t lo, size_t hi) {
-    std::vector<Point2> scratch;
-    for (size_t i = lo; i < hi; ++i) try {
-        particles_[i].log_w +=
-            evaluate(map, world, particles_[i], scratch, matched[i], ratio[i], slope[i]);
-      } catch (...) {
-        failed[i] = std::current_exception();
-        return;
-      }
-  };
+  // Each particle on its own (the map and the scan are read only): spread over the threads,
+  // none for a handful.
   const size_t n = particles_.size();
-  const size_t parts =
-      std::clamp<size_t>(static_cast<size_t>(std::max(1, p_.threads)), 1, n / 8 + 1);
-  std::vector<std::thread> pool;
-  for (size_t t = 1; t < parts; ++t)
-    pool.emplace_back(evaluateRange, t * n / parts, (t + 1) * n / parts);
-  evaluateRange(0, n / parts);
-  for (auto& t : pool) t.join();
-  for (const std::exception_ptr& e : failed)
-    if (e) std::rethrow_exception(e);
+  const size_t threads = std::min<size_t>(std::max(1, p_.threads), n / 8 + 1);
+  std::vector<std::vector<Point2>> scratch(threads);
+  parallelFor(n, static_cast<int>(threads), [&](size_t i, int worker) {
+    particles_[i].log_w +=
+        evaluate(map, world, particles_[i], scratch[worker], matched[i], ratio[i], slope[i]);
+  });
   const auto best_it =
       std::max_element(particles_.begin(), particles_.end(),
                        [](const Particle& a, const Particle& b) { return a.log_w < b.log_w; });

@@ -3,17 +3,16 @@
 #include <ceres/ceres.h>
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <stdexcept>
-#include <thread>
 
 #include "detail.h"
 #include "ispace_mapshare/core/grid_map.h"
+#include "ispace_mapshare/core/parallel.h"
 #include "ispace_mapshare/refine/global_search.h"
 #include "ispace_mapshare/refine/joint_refinement.h"
 
@@ -229,49 +228,42 @@ LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& kfs,
   gp.hit_sigma = p.resolution;
   gp.separation_xy = 1.0;
   gp.separation_yaw = deg2rad(10.0);
-  std::atomic<size_t> next{0};
   std::mutex mu;
-  auto work = [&]() {
-    for (size_t g = next++; g < groups.size(); g = next++) {
-      const size_t i = groups[g].first;
-      const Submap sub = submapOf(kfs, i, p);
-      const GlobalSearchMap map(sub.grid, gp);
-      if (map.empty()) continue;
-      for (size_t c : groups[g].second) {
-        const size_t j = cands[c].j;
-        const std::vector<Point2>& pts = matched[j];
-        if (static_cast<int>(pts.size()) < p.points / 3) continue;
-        const double len = along[j] - along[i];
-        SearchWindow w;
-        w.center = kfs[i].pose.inverse().compose(kfs[j].pose);
-        w.radius_xy = std::min(p.radius_max, p.radius_min + p.radius_per_m * len);
-        w.radius_yaw = std::min(p.yaw_max, p.yaw_min + p.yaw_per_m * len);
-        w.min_score = p.min_score;  // a weaker best is rejected anyway: not searched for
-        w.second_fraction = 1.0 - p.ambiguity;  // ... and so is a weaker second mode
-        const GlobalSearchResult r = map.search(pts, w);
-        if (!r.best.found || r.best.score < p.min_score || r.ambiguous(p.ambiguity)) continue;
-        const double score = r.best.score;
-        const Pose2 match = icp(sub, pts, r.best.pose);
-        // j's neighbours at the same correction.
-        double sum = 0.0;
-        int n = 0;
-        for (size_t k : {j - 1, j + 1}) {
-          if (k >= kfs.size()) continue;  // j - 1 wraps round when j = 0
-          const Pose2 rel = match.compose(kfs[j].pose.inverse().compose(kfs[k].pose));
-          sum += map.score(matched[k], rel);
-          ++n;
-        }
-        const double nb = n ? sum / n : 0.0;
-        if (nb < p.min_score) continue;
-        std::lock_guard<std::mutex> lock(mu);
-        res.closures.push_back({i, j, match, score, nb, false});
+  parallelFor(groups.size(), p.threads, [&](size_t g, int) {
+    const size_t i = groups[g].first;
+    const Submap sub = submapOf(kfs, i, p);
+    const GlobalSearchMap map(sub.grid, gp);
+    if (map.empty()) return;
+    for (size_t c : groups[g].second) {
+      const size_t j = cands[c].j;
+      const std::vector<Point2>& pts = matched[j];
+      if (static_cast<int>(pts.size()) < p.points / 3) continue;
+      const double len = along[j] - along[i];
+      SearchWindow w;
+      w.center = kfs[i].pose.inverse().compose(kfs[j].pose);
+      w.radius_xy = std::min(p.radius_max, p.radius_min + p.radius_per_m * len);
+      w.radius_yaw = std::min(p.yaw_max, p.yaw_min + p.yaw_per_m * len);
+      w.min_score = p.min_score;  // a weaker best is rejected anyway: not searched for
+      w.second_fraction = 1.0 - p.ambiguity;  // ... and so is a weaker second mode
+      const GlobalSearchResult r = map.search(pts, w);
+      if (!r.best.found || r.best.score < p.min_score || r.ambiguous(p.ambiguity)) continue;
+      const double score = r.best.score;
+      const Pose2 match = icp(sub, pts, r.best.pose);
+      // j's neighbours at the same correction.
+      double sum = 0.0;
+      int n = 0;
+      for (size_t k : {j - 1, j + 1}) {
+        if (k >= kfs.size()) continue;  // j - 1 wraps round when j = 0
+        const Pose2 rel = match.compose(kfs[j].pose.inverse().compose(kfs[k].pose));
+        sum += map.score(matched[k], rel);
+        ++n;
       }
+      const double nb = n ? sum / n : 0.0;
+      if (nb < p.min_score) continue;
+      std::lock_guard<std::mutex> lock(mu);
+      res.closures.push_back({i, j, match, score, nb, false});
     }
-  };
-  std::vector<std::thread> pool;
-  for (int t = 1; t < p.threads; ++t) pool.emplace_back(work);
-  work();
-  for (auto& t : pool) t.join();
+  });
   // Same input, same graph: the threads found them in any order.
   std::sort(res.closures.begin(), res.closures.end(),
             [](const LoopClosure& a, const LoopClosure& b) {

@@ -1,15 +1,12 @@
 #include "ispace_mapshare/refine/sharing_refinement.h"
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
-#include <exception>
 #include <limits>
 #include <map>
-#include <mutex>
-#include <thread>
 
 #include "detail.h"
+#include "ispace_mapshare/core/parallel.h"
 
 namespace ispace_mapshare {
 
@@ -121,38 +118,16 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   for (size_t i = 0; i < sharing.size(); ++i)
     if (dp.enabled && sharing.localMap(i) && !sharing.robotCandidates(i).candidates().empty())
       to_fit.push_back(i);
-  std::atomic<size_t> next_fit{0};
-  const auto fitEach = [&] {
-    for (size_t k = next_fit++; k < to_fit.size(); k = next_fit++) {
-      const size_t i = to_fit[k];
-      const SensorStatus& st = sharing.status(i);
-      const RobotCandidateStore& store = sharing.robotCandidates(i);
-      const Pose2 guess = cal.sensors[i].pose;
-      const bool use_guess = st.estimate.accepted > 0 || st.config.has_initial_pose;
-      robot_fits[i] = fitSensorToRobot(store.candidates(), motion, dp, use_guess ? &guess : nullptr,
-                                       lineOfSight(sharing.localMap(i), dp.footprint.radius()),
-                                       store.scanStamps());
-    }
-  };
-  std::exception_ptr failed;  // a fit's exception, rethrown here as without the threads
-  std::mutex failed_mu;
-  const auto fitSensors = [&] {
-    try {
-      fitEach();
-    } catch (...) {
-      std::lock_guard<std::mutex> lock(failed_mu);
-      if (!failed) failed = std::current_exception();
-      next_fit = to_fit.size();
-    }
-  };
-  {
-    std::vector<std::thread> pool;
-    for (int t = 1; t < std::min<int>(p.threads, static_cast<int>(to_fit.size())); ++t)
-      pool.emplace_back(fitSensors);
-    fitSensors();
-    for (auto& t : pool) t.join();
-  }
-  if (failed) std::rethrow_exception(failed);
+  parallelFor(to_fit.size(), p.threads, [&](size_t k, int) {
+    const size_t i = to_fit[k];
+    const SensorStatus& st = sharing.status(i);
+    const RobotCandidateStore& store = sharing.robotCandidates(i);
+    const Pose2 guess = cal.sensors[i].pose;
+    const bool use_guess = st.estimate.accepted > 0 || st.config.has_initial_pose;
+    robot_fits[i] = fitSensorToRobot(store.candidates(), motion, dp, use_guess ? &guess : nullptr,
+                                     lineOfSight(sharing.localMap(i), dp.footprint.radius()),
+                                     store.scanStamps());
+  });
   std::vector<RefineSensor> sensors;
   for (size_t i = 0; i < sharing.size(); ++i) {
     const SensorStatus& st = sharing.status(i);

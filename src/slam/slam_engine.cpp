@@ -16,13 +16,13 @@
 #include <algorithm>
 #include <cmath>
 #include <deque>
-#include <exception>
 #include <random>
 #include <stdexcept>
 #include <thread>
 #include <tuple>
 
 #include "ispace_mapshare/core/names.h"
+#include "ispace_mapshare/core/parallel.h"
 #include "ispace_mapshare/slam/distance_field.h"
 #include "ispace_mapshare/slam/mrpt_map_registry.h"
 #include "ispace_mapshare/slam/rbpf_resampling.h"
@@ -324,32 +324,18 @@ bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Po
         }
       if (source[i] == i) fitted.push_back(i);
     }
-    std::vector<std::exception_ptr> errors(n);
-    const auto match = [&](size_t begin, size_t step) {
-      std::vector<SurfaceElement> ref_elements;
-      for (size_t k = begin; k < fitted.size(); k += step) {
-        const size_t i = fitted[k];
-        try {
-          const auto& d = *pdf.m_particles[i].d;
-          const Pose2 prev = toPose2(d.robotPath.back());
-          placeReferences(refs, d.robotPath, ref_elements);
-          proposals[i] = proposeParticle(prev.compose(delta), rotateCovariance(local_cov, prev.yaw),
-                                         match_pts, ref_elements);
-        } catch (...) {
-          errors[i] = std::current_exception();
-        }
-      }
-    };
-    int threads = impl_->proposal.threads > 0
-                      ? impl_->proposal.threads
-                      : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-    threads = static_cast<int>(std::min<size_t>(static_cast<size_t>(threads), fitted.size()));
-    std::vector<std::thread> pool;
-    for (int t = 1; t < threads; ++t) pool.emplace_back(match, static_cast<size_t>(t), threads);
-    match(0, static_cast<size_t>(threads));
-    for (auto& th : pool) th.join();
-    for (const auto& e : errors)
-      if (e) std::rethrow_exception(e);
+    const int threads = impl_->proposal.threads > 0
+                            ? impl_->proposal.threads
+                            : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    std::vector<std::vector<SurfaceElement>> ref_elements(static_cast<size_t>(threads));
+    parallelFor(fitted.size(), threads, [&](size_t k, int worker) {
+      const size_t i = fitted[k];
+      const auto& d = *pdf.m_particles[i].d;
+      const Pose2 prev = toPose2(d.robotPath.back());
+      placeReferences(refs, d.robotPath, ref_elements[worker]);
+      proposals[i] = proposeParticle(prev.compose(delta), rotateCovariance(local_cov, prev.yaw),
+                                     match_pts, ref_elements[worker]);
+    });
     for (size_t i = 0; i < n; ++i) proposals[i] = proposals[source[i]];
     proposals_fitted_ += fitted.size();
     proposals_needed_ += n;
