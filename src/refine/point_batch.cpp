@@ -6,6 +6,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "ispace_mapshare/refine/robot_target.h"
+
 namespace ispace_mapshare {
 
 bool sameSurface(const Point2& a, const Point2& na, const Point2& va, const Point2& b,
@@ -108,26 +110,15 @@ FootprintBatchCost::FootprintBatchCost(std::vector<Point2> returns, const Pose2&
 bool FootprintBatchCost::Evaluate(double const* const* parameters, double* residuals,
                                   double** jacobians) const {
   const double* s = parameters[0];
-  const double dt = parameters[1][0];
   double* js = jacobians ? jacobians[0] : nullptr;
   double* jt = jacobians ? jacobians[1] : nullptr;
-  const double sc = std::cos(s[2]), ss = std::sin(s[2]);
-  // The robot at the sensor's stamp + dt, moved along its own velocity (first order).
-  const double c = std::cos(r_.yaw), sn = std::sin(r_.yaw);
-  const double wx = c * v_.x - sn * v_.y, wy = sn * v_.x + c * v_.y;  // d(rx, ry) / d dt
-  const double rx = r_.x + wx * dt, ry = r_.y + wy * dt, ryaw = r_.yaw + v_.yaw * dt;
-  const double rc = std::cos(ryaw), rs = std::sin(ryaw);
-  // The sensor in the robot's frame: the body's sides that face it are the ones it sees.
-  const double ox = s[0] - rx, oy = s[1] - ry;
-  const Point2 viewer{rc * ox + rs * oy, -rs * ox + rc * oy};
+  const FootprintFrame f(r_, v_, {s[0], s[1], s[2]}, parameters[1][0], *fp_);
   using Jet2 = ceres::Jet<double, 2>;
   for (size_t k = 0; k < p_.size(); ++k) {
-    const Point2& p = p_[k];
-    const double qx = sc * p.x - ss * p.y + s[0], qy = ss * p.x + sc * p.y + s[1];
-    const double dx = qx - rx, dy = qy - ry;
-    const double u = rc * dx + rs * dy, v = -rs * dx + rc * dy;
+    double duv[2][4];
+    const Point2 uv = f.inRobot(p_[k], js || jt ? duv : nullptr);
     // The outline's distance and its gradient in (u, v), the side chosen on the values.
-    const Jet2 e = fp_->edgeDistance(Jet2(u, 0), Jet2(v, 1), &viewer);
+    const Jet2 e = fp_->edgeDistance(Jet2(uv.x, 0), Jet2(uv.y, 1), &f.viewer());
     double r = w_ * e.a;
     if (!js && !jt) {
       robustify(a2_, 1, &r, nullptr, nullptr, 0);
@@ -135,13 +126,9 @@ bool FootprintBatchCost::Evaluate(double const* const* parameters, double* resid
       continue;
     }
     const double eu = w_ * e.v[0], ev = w_ * e.v[1];
-    // d(qx, qy) / d(s_x, s_y, s_yaw); (u, v) = R(ryaw)^T (q - r(dt)).
-    const double dq[3][2] = {{1.0, 0.0}, {0.0, 1.0}, {-(qy - s[1]), qx - s[0]}};
-    double j[4];
-    for (int i = 0; i < 3; ++i)
-      j[i] = eu * (rc * dq[i][0] + rs * dq[i][1]) + ev * (-rs * dq[i][0] + rc * dq[i][1]);
-    j[3] = eu * (-(rc * wx + rs * wy) + v * v_.yaw) + ev * ((rs * wx - rc * wy) - u * v_.yaw);
-    double js_row[3] = {j[0], j[1], j[2]}, jt_row[1] = {j[3]};
+    double js_row[3], jt_row[1];
+    for (int i = 0; i < 3; ++i) js_row[i] = eu * duv[0][i] + ev * duv[1][i];
+    jt_row[0] = eu * duv[0][3] + ev * duv[1][3];
     double* const rows[2] = {js_row, jt_row};
     const int cols[2] = {3, 1};
     robustify(a2_, 1, &r, rows, cols, 2);

@@ -59,22 +59,39 @@ bool trajectoryMotionAt(const std::vector<std::pair<double, Pose2>>& traj, doubl
 FootprintFrame::FootprintFrame(const Pose2& robot, const Pose2& velocity, const Pose2& sensor,
                                double dt, const RobotFootprint& fp)
     : fp_(fp), sx_(sensor.x), sy_(sensor.y), sc_(std::cos(sensor.yaw)), ss_(std::sin(sensor.yaw)) {
-  // As FootprintResidual::operator() at doubles.
+  // As FootprintResidual::operator() at doubles: the robot moved along its own velocity.
   const double c = std::cos(robot.yaw), sn = std::sin(robot.yaw);
-  rx_ = robot.x + (c * velocity.x - sn * velocity.y) * dt;
-  ry_ = robot.y + (sn * velocity.x + c * velocity.y) * dt;
-  const double ryaw = robot.yaw + velocity.yaw * dt;
+  wx_ = c * velocity.x - sn * velocity.y;
+  wy_ = sn * velocity.x + c * velocity.y;
+  wyaw_ = velocity.yaw;
+  rx_ = robot.x + wx_ * dt;
+  ry_ = robot.y + wy_ * dt;
+  const double ryaw = robot.yaw + wyaw_ * dt;
   rc_ = std::cos(ryaw), rs_ = std::sin(ryaw);
   const double ox = sx_ - rx_, oy = sy_ - ry_;
   viewer_ = {rc_ * ox + rs_ * oy, -rs_ * ox + rc_ * oy};
 }
 
+Point2 FootprintFrame::inRobot(const Point2& p, double (*jacobian)[4]) const {
+  const double px = sc_ * p.x - ss_ * p.y, py = ss_ * p.x + sc_ * p.y;  // p turned by the yaw
+  const double dx = px + sx_ - rx_, dy = py + sy_ - ry_;
+  const Point2 uv{rc_ * dx + rs_ * dy, -rs_ * dx + rc_ * dy};
+  if (jacobian) {
+    // d(qx, qy) / d(s_x, s_y, s_yaw), q = R(s_yaw) p + s; (u, v) = R(ryaw)^T (q - r(dt)).
+    const double dq[3][2] = {{1.0, 0.0}, {0.0, 1.0}, {-py, px}};
+    for (int i = 0; i < 3; ++i) {
+      jacobian[0][i] = rc_ * dq[i][0] + rs_ * dq[i][1];
+      jacobian[1][i] = -rs_ * dq[i][0] + rc_ * dq[i][1];
+    }
+    jacobian[0][3] = -(rc_ * wx_ + rs_ * wy_) + uv.y * wyaw_;
+    jacobian[1][3] = (rs_ * wx_ - rc_ * wy_) - uv.x * wyaw_;
+  }
+  return uv;
+}
+
 double FootprintFrame::distance(const Point2& p) const {
-  const double qx = sc_ * p.x - ss_ * p.y + sx_;
-  const double qy = ss_ * p.x + sc_ * p.y + sy_;
-  const double dx = qx - rx_, dy = qy - ry_;
-  const double u = rc_ * dx + rs_ * dy, v = -rs_ * dx + rc_ * dy;
-  return fp_.edgeDistance(u, v, &viewer_);
+  const Point2 uv = inRobot(p);
+  return fp_.edgeDistance(uv.x, uv.y, &viewer_);
 }
 
 double footprintDistance(const Point2& p, const Pose2& robot, const Pose2& velocity,

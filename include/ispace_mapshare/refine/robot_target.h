@@ -82,13 +82,18 @@ struct RobotObservation {
   Pose2 robot, velocity;
 };
 
-/** \brief FootprintResidual's distance (unweighted) for the returns of one candidate: the
+/** \brief FootprintResidual's geometry at doubles for the returns of one candidate: the
  * sensor's and the robot's sines and cosines once per candidate instead of per return (the
- * same arithmetic as the residual at doubles, so the same values). */
+ * same arithmetic as the residual, so the same values). Also FootprintBatchCost's. */
 class FootprintFrame {
  public:
   FootprintFrame(const Pose2& robot, const Pose2& velocity, const Pose2& sensor, double dt,
                  const RobotFootprint& fp);
+  /** Return \a p (sensor frame) in the robot's frame at stamp + dt; with \a jacobian, its
+   * derivatives (rows u, v) by the sensor's x, y, yaw and by dt. */
+  Point2 inRobot(const Point2& p, double (*jacobian)[4] = nullptr) const;
+  /** The sensor in the robot's frame: the outline's sides facing it are the ones it sees. */
+  const Point2& viewer() const { return viewer_; }
   /** Signed distance (m, > 0 outside) of return \a p (sensor frame) to the outline's sides
    * that face the sensor. */
   double distance(const Point2& p) const;
@@ -97,7 +102,8 @@ class FootprintFrame {
   const RobotFootprint& fp_;
   double sx_, sy_, sc_, ss_;  ///< the sensor's position, cos and sin of its yaw
   double rx_, ry_, rc_, rs_;  ///< the robot's (at stamp + dt)
-  Point2 viewer_;             ///< the sensor in the robot's frame
+  double wx_, wy_, wyaw_;     ///< the robot's velocity in the map frame: d(rx, ry, ryaw) / d dt
+  Point2 viewer_;
 };
 
 /** \brief Signed distance (m, > 0 outside) of one return \a p (sensor frame) to the footprint
