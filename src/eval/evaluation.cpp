@@ -64,6 +64,12 @@ std::string num(double v, int prec = 6) {
   o << std::setprecision(prec) << v;
   return o.str();
 }
+std::string fixed(double v, int prec) {
+  std::ostringstream o;
+  o << std::fixed << std::setprecision(prec) << v;
+  return o.str();
+}
+std::string signedFixed(double v, int prec) { return (v >= 0 ? "+" : "") + fixed(v, prec); }
 std::string quoted(const std::string& s) {
   std::string o = "\"";
   for (char c : s) {
@@ -100,6 +106,14 @@ std::string refinementJson(const ReplayReport& r) {
     << ", \"map_spread_before\": " << num(f.spread_before)
     << ", \"map_spread_after\": " << num(f.spread_after)
     << ", \"path_rejected\": " << (f.path_rejected ? "true" : "false");
+  if (f.odom_estimated)
+    o << ", \"odometry_calibration\": {\"scale_error_pct\": " << num(100.0 * f.odom_scale_error)
+      << ", \"scale_error_std_pct\": " << num(100.0 * f.odom_scale_error_std)
+      << ", \"heading_drift_deg_per_m\": " << num(rad2deg(f.odom_drift))
+      << ", \"heading_drift_std_deg_per_m\": " << num(rad2deg(f.odom_drift_std))
+      << ", \"rotation_scale_error_pct\": " << num(100.0 * f.odom_rotation_scale_error)
+      << ", \"rotation_scale_error_std_pct\": " << num(100.0 * f.odom_rotation_scale_error_std)
+      << "}";
   if (r.has_truth_trajectory) {
     o << ", \"slam_before\": " << trajectoryJson(f.slam_before);
     if (f.has_without) o << ", \"slam_without_sensors\": " << trajectoryJson(f.slam_without);
@@ -431,6 +445,26 @@ std::string refinementMarkdown(const ReplayReport& r) {
                           "the SLAM's path)"
                         : " refined")
     << ".\n\n";
+  if (f.odom_estimated) {
+    // An error held at zero (its prior's std-dev 0) has neither value nor std-dev.
+    const auto held = [](double v, double sd) { return v == 0.0 && sd == 0.0; };
+    o << "Odometry's systematic errors, estimated with the path: distances read "
+      << (held(f.odom_scale_error, f.odom_scale_error_std)
+              ? std::string("(held at 0)")
+              : signedFixed(100.0 * f.odom_scale_error, 2) + " % (+- " +
+                    fixed(100.0 * f.odom_scale_error_std, 2) + ")")
+      << ", the heading drifts "
+      << (held(f.odom_drift, f.odom_drift_std)
+              ? std::string("(held at 0)")
+              : signedFixed(rad2deg(f.odom_drift), 3) + " deg per metre (+- " +
+                    fixed(rad2deg(f.odom_drift_std), 3) + ")")
+      << ", rotations read "
+      << (held(f.odom_rotation_scale_error, f.odom_rotation_scale_error_std)
+              ? std::string("(held at 0)")
+              : signedFixed(100.0 * f.odom_rotation_scale_error, 2) + " % (+- " +
+                    fixed(100.0 * f.odom_rotation_scale_error_std, 2) + ")")
+      << ".\n\n";
+  }
   if (r.has_truth_trajectory) {
     o << std::setprecision(3) << "| robot trajectory | ATE RMSE (m) | final error (m) |\n|---|---|---|\n"
       << "| RBPF (before) | " << f.slam_before.ate_rmse << " | " << f.slam_before.final_xy << " |\n";

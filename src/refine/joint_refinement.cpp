@@ -140,6 +140,47 @@ double odomStd(double a_lin, double a_ang, double lin, double ang, double floor_
   return std::max(floor_std, a_lin * lin + a_ang * std::abs(ang));
 }
 
+/** Odometry between two keyframes \a a, \b b, its reading \a z first undone by the systematic
+ * errors \a c (OdometryCalibration: scale error, drift per metre, rotation scale error): the
+ * true distance d / (1 + c0), the true turn (yaw - c1 d_true) / (1 + c2), the translation turned
+ * by half the yaw's correction (it points along the mid-way heading). \a signed_distance: the
+ * odometry's travel, negative backwards. */
+struct CalibratedOdometryResidual {
+  CalibratedOdometryResidual(const Pose2& z, double signed_distance, double inv_xy, double inv_yaw)
+      : z_(z), d_(signed_distance), wxy_(inv_xy), wy_(inv_yaw) {}
+  template <typename T>
+  bool operator()(const T* a, const T* b, const T* c, T* r) const {
+    using std::atan2;
+    using std::cos;
+    using std::sin;
+    const T scale = T(1.0) / (T(1.0) + c[0]);
+    const T yaw = (T(z_.yaw) - c[1] * (d_ * scale)) / (T(1.0) + c[2]);
+    const T half = T(0.5) * (yaw - T(z_.yaw));
+    const T ch = cos(half), sh = sin(half);
+    const T zx = scale * (ch * z_.x - sh * z_.y), zy = scale * (sh * z_.x + ch * z_.y);
+    const T ca = cos(a[2]), sa = sin(a[2]);
+    const T dx = b[0] - a[0], dy = b[1] - a[1];
+    r[0] = (ca * dx + sa * dy - zx) * wxy_;
+    r[1] = (-sa * dx + ca * dy - zy) * wxy_;
+    const T e = b[2] - a[2] - yaw;
+    r[2] = atan2(sin(e), cos(e)) * wy_;
+    return true;
+  }
+  Pose2 z_;
+  double d_, wxy_, wy_;
+};
+
+/** Zero-mean prior on the odometry's systematic errors. */
+struct CalibrationPrior {
+  explicit CalibrationPrior(const std::array<double, 3>& inv_std) : w_(inv_std) {}
+  template <typename T>
+  bool operator()(const T* c, T* r) const {
+    for (int i = 0; i < 3; ++i) r[i] = c[i] * w_[i];
+    return true;
+  }
+  std::array<double, 3> w_;
+};
+
 class Refiner {
  public:
   /** \a closures: keyframe pairs the loop search matched, matched here too whatever their
@@ -158,6 +199,17 @@ class Refiner {
                               : std::vector<char>{});
     }
     pairs_ = selectPairs(kfs, p);
+    double path = 0.0;
+    for (size_t k = 1; k < kfs.size(); ++k) {
+      const Pose2 z = kfs[k - 1].odom.inverse().compose(kfs[k].odom);
+      path += std::max(std::hypot(z.x, z.y), kfs[k].travelled);
+    }
+    const std::array<double, 3> stds{p.odom_scale_std, p.odom_drift_std,
+                                     p.odom_rotation_scale_std};
+    for (int i = 0; i < 3; ++i)
+      if (stds[i] > 0) calib_free_.push_back(i);
+    calibrate_ = p.odom_calibration && p.refine_path && path >= p.odom_calibration_min_path &&
+                 !calib_free_.empty();
     for (const LoopClosure& c : closures)
       if (c.used && std::none_of(pairs_.begin(), pairs_.end(), [&](const Pair& q) {
             return q.i == c.i && q.j == c.j;
@@ -183,6 +235,10 @@ class Refiner {
     // The sensors' covariance and observability at the solution, finest gate.
     solve(fine, true, sensors, false, res, /*evaluate_only=*/true);
     for (const auto& b : x_) res.keyframes.push_back(toPose(b));
+    res.odometry.estimated = calibrate_;
+    res.odometry.scale_error = calib_[0];
+    res.odometry.drift = calib_[1];
+    res.odometry.rotation_scale_error = calib_[2];
   }
 
  private:
@@ -203,6 +259,7 @@ class Refiner {
         problem.SetParameterBlockConstant(b.data());
     if (evaluate_only) {
       observability(problem, sensor_blocks, res);
+      if (calibrate_ && pairs) calibrationStd(problem, res.odometry);
       return;
     }
     if (problem.NumResidualBlocks() == 0) return;
@@ -225,10 +282,46 @@ class Refiner {
       const double ang = std::max(std::abs(z.yaw), kfs_[k].turned);
       const double sxy = odomStd(p_.odom_a1, p_.odom_a2, lin, ang, p_.odom_min_std_xy);
       const double syaw = odomStd(p_.odom_a3, p_.odom_a4, lin, ang, p_.odom_min_std_yaw);
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<OdometryResidual, 3, 3, 3>(
-                                   new OdometryResidual(z, 1.0 / sxy, 1.0 / syaw)),
-                               nullptr, x_[k - 1].data(), x_[k].data());
+      if (!calibrate_) {
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<OdometryResidual, 3, 3, 3>(
+                                     new OdometryResidual(z, 1.0 / sxy, 1.0 / syaw)),
+                                 nullptr, x_[k - 1].data(), x_[k].data());
+        continue;
+      }
+      problem.AddResidualBlock(
+          new ceres::AutoDiffCostFunction<CalibratedOdometryResidual, 3, 3, 3, 3>(
+              new CalibratedOdometryResidual(z, z.x < 0 ? -lin : lin, 1.0 / sxy, 1.0 / syaw)),
+          nullptr, x_[k - 1].data(), x_[k].data(), calib_.data());
     }
+    if (!calibrate_) return;
+    // An error whose std-dev is 0 is held at zero (not estimated).
+    std::array<double, 3> w{0.0, 0.0, 0.0};
+    const std::array<double, 3> stds{p_.odom_scale_std, p_.odom_drift_std,
+                                     p_.odom_rotation_scale_std};
+    std::vector<int> held;
+    for (int i = 0; i < 3; ++i)
+      if (stds[i] > 0)
+        w[i] = 1.0 / stds[i];
+      else
+        held.push_back(i);
+    problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<CalibrationPrior, 3, 3>(new CalibrationPrior(w)), nullptr,
+        calib_.data());
+    if (!held.empty()) problem.SetManifold(calib_.data(), new ceres::SubsetManifold(3, held));
+  }
+
+  /** The calibration's std-devs from the information of the whole path problem about it (the
+   * poses marginalised). */
+  void calibrationStd(ceres::Problem& problem, OdometryCalibration& out) {
+    ceres::Covariance cov{ceres::Covariance::Options()};  // sparse QR: a rank-deficient path fails
+    const std::vector<std::pair<const double*, const double*>> blocks = {
+        {calib_.data(), calib_.data()}};
+    if (!cov.Compute(blocks, &problem)) return;
+    double c[9];
+    if (!cov.GetCovarianceBlock(calib_.data(), calib_.data(), c)) return;
+    out.scale_error_std = std::sqrt(std::max(0.0, c[0]));
+    out.drift_std = std::sqrt(std::max(0.0, c[4]));
+    out.rotation_scale_error_std = std::sqrt(std::max(0.0, c[8]));
   }
 
   /** Robot scan <-> robot scan, point-to-line: one residual block per keyframe pair, robust
@@ -427,6 +520,9 @@ class Refiner {
   std::vector<ScanTarget> targets_;
   std::vector<Block> x_, s_;
   std::vector<double> ddt_;  ///< per sensor: robot time added to its detections (s)
+  bool calibrate_ = false;   ///< the odometry's systematic errors estimated (calib_)
+  std::array<double, 3> calib_{0.0, 0.0, 0.0};
+  std::vector<int> calib_free_;  ///< which of them (std-dev > 0)
   std::vector<Pair> pairs_;
   std::vector<std::vector<char>> usable_;  ///< per sensor, per static cell
 };

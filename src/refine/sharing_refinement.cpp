@@ -163,6 +163,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   }
   out.result.seconds += path_seconds;
   out.result.loop_search = path.loop_search;
+  if (p.refine_path && !out.path_rejected) out.result.odometry = path.odometry;
   if (!p.refine_path) {
     out.spread_before = mapSpread(kfs, out.kf_before);
     out.spread_after = mapSpread(kfs, out.result.keyframes);

@@ -583,6 +583,16 @@ bool SensorPoseNode::refine(std::string& message) {
                 unobservable, inconsistent, placed, reloc.size(),
                 global_map_.empty() ? " (no map received yet)" : "", r.result.seconds);
   message = buf;
+  const OdometryCalibration& oc = r.result.odometry;
+  if (oc.estimated) {
+    std::snprintf(buf, sizeof(buf),
+                  "; the odometry reads distances %+.2f %% (+- %.2f), drifts %+.3f deg/m (+- "
+                  "%.3f), reads rotations %+.2f %% (+- %.2f)",
+                  100.0 * oc.scale_error, 100.0 * oc.scale_error_std, rad2deg(oc.drift),
+                  rad2deg(oc.drift_std), 100.0 * oc.rotation_scale_error,
+                  100.0 * oc.rotation_scale_error_std);
+    message += buf;
+  }
   return true;
 }
 

@@ -119,7 +119,8 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
         "unobservable_std_xy", "unobservable_std_yaw_deg", "free_log_odds", "conflict_clearance",
         "max_conflict_ratio", "loop_search", "loop_min_score", "loop_radius_max",
         "loop_yaw_max_deg", "loop_stride", "loop_max_range", "loop_resolution",
-        "loop_candidates"}},
+        "loop_candidates", "odom_calibration", "odom_scale_std", "odom_drift_std_deg_per_m",
+        "odom_rotation_scale_std", "odom_calibration_min_path"}},
       {"MappingApplication_distributedSensorsMap_00_likelihoodOpts",
        {"slope_sigma_deg", "match_weight", "slope_miss_loglik", "decimation", "scale",
         "field_weight", "field_sigma"}}};
@@ -152,6 +153,14 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
   p.min_pair_overlap = ini.read_double(sec, "min_pair_overlap", p.min_pair_overlap);
   p.solver_iterations = ini.read_int(sec, "solver_iterations", p.solver_iterations);
   p.joint_rounds = ini.read_int(sec, "joint_rounds", p.joint_rounds);
+  p.odom_calibration = ini.read_bool(sec, "odom_calibration", p.odom_calibration);
+  p.odom_scale_std = ini.read_double(sec, "odom_scale_std", p.odom_scale_std);
+  p.odom_drift_std = deg2rad(
+      ini.read_double(sec, "odom_drift_std_deg_per_m", rad2deg(p.odom_drift_std)));
+  p.odom_rotation_scale_std =
+      ini.read_double(sec, "odom_rotation_scale_std", p.odom_rotation_scale_std);
+  p.odom_calibration_min_path =
+      ini.read_double(sec, "odom_calibration_min_path", p.odom_calibration_min_path);
   p.max_spread_increase = ini.read_double(sec, "max_spread_increase", p.max_spread_increase);
   p.max_normal_angle =
       deg2rad(ini.read_double(sec, "max_normal_angle_deg", rad2deg(p.max_normal_angle)));
@@ -175,11 +184,12 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
   validateLoopSearchParams(l);
   if (!(p.point_sigma > 0) || p.points_per_scan < 1 || p.sensor_points_per_scan < 1 ||
       p.solver_iterations < 1 || p.max_pairs < 0 || p.joint_rounds < 0 ||
+      !(p.odom_scale_std >= 0) || !(p.odom_drift_std >= 0) || !(p.odom_rotation_scale_std >= 0) ||
       !(p.conflict_clearance >= 0 && p.conflict_clearance < 10))
     throw std::invalid_argument(
         "[JointRefinement]: point_sigma must be > 0, points_per_scan, sensor_points_per_scan "
-        "and solver_iterations >= 1, max_pairs and joint_rounds >= 0, conflict_clearance in "
-        "[0, 10) m");
+        "and solver_iterations >= 1, max_pairs and joint_rounds >= 0, the odom_*_std >= 0, "
+        "conflict_clearance in [0, 10) m");
   return p;
 }
 

@@ -289,6 +289,79 @@ TEST(JointRefinement, KeyframeAfterALeftOutLapHasLooseOdometry) {
   EXPECT_GT(err[0], 1e-3);
 }
 
+TEST(JointRefinement, TheOdometrysSystematicErrorsAreEstimatedWithThePath) {
+  // A loop around a room with a box, driven forward and turning at the corners. The wheels read
+  // every metre 3 % long and turn the heading 1 deg per metre (a wheel radius and a wheel-radius
+  // mismatch off), the turns 4 % short (the wheelbase): no noise. The scans place every keyframe;
+  // the odometry between them is the biased reading, which the joint problem explains.
+  World2D w;
+  w.addPolyline({{-1, -1}, {9, -1}, {9, 6}, {-1, 6}}, true);
+  w.addBox(4.0, 2.5, 1.2, 0.8, 0.3);
+  w.addCircle({7.5, 4.5}, 0.2);
+  std::vector<Pose2> truth;
+  for (int k = 0; k < 28; ++k) truth.push_back({0.3 * k, 0.0, 0.0});
+  for (int k = 0; k <= 6; ++k) truth.push_back({8.1, 0.0, k * kPi / 12});  // turning in place
+  for (int k = 1; k < 17; ++k) truth.push_back({8.1, 0.3 * k, kPi / 2});
+  for (int k = 1; k <= 6; ++k) truth.push_back({8.1, 4.8, kPi / 2 + k * kPi / 12});
+  for (int k = 1; k < 24; ++k) truth.push_back({8.1 - 0.3 * k, 4.8, kPi});
+  const double scale = 0.03, drift = deg2rad(1.0), rot = -0.04;
+  std::vector<RefineKeyframe> kfs;
+  Pose2 odom{0, 0, 0};
+  for (size_t k = 0; k < truth.size(); ++k) {
+    if (k) {  // the reading of the true step
+      const Pose2 rel = truth[k - 1].inverse().compose(truth[k]);
+      const double d = std::hypot(rel.x, rel.y);
+      const double yaw = rel.yaw * (1 + rot) + drift * d;
+      odom = odom.compose({d * (1 + scale) * std::cos(0.5 * yaw),
+                           d * (1 + scale) * std::sin(0.5 * yaw), yaw});
+    }
+    kfs.push_back(keyframe(w, truth[k], static_cast<double>(k)));
+    kfs.back().odom = odom;
+    // The RBPF's path: near the truth, a little off.
+    kfs.back().pose = {truth[k].x + 0.01 * std::sin(1.3 * k), truth[k].y + 0.01 * std::cos(0.7 * k),
+                       truth[k].yaw + deg2rad(0.3) * std::sin(0.9 * k)};
+  }
+  kfs[0].pose = truth[0];
+  const JointRefineParams all;  // the defaults estimate all three
+  const JointRefineResult r = refineJointly(kfs, {}, all);
+  ASSERT_TRUE(r.ok) << r.message;
+  ASSERT_TRUE(r.odometry.estimated);
+  // Measured: 2.96 %, 0.97 deg/m, -3.7 %; every keyframe within 2.9 mm (29 mm uncalibrated).
+  EXPECT_NEAR(r.odometry.scale_error, scale, 0.002);
+  EXPECT_NEAR(rad2deg(r.odometry.drift), 1.0, 0.1);
+  EXPECT_NEAR(r.odometry.rotation_scale_error, rot, 0.01);
+  EXPECT_GT(r.odometry.scale_error_std, 0.0);
+  EXPECT_LT(r.odometry.scale_error_std, 0.01);
+  const auto worst = [&truth](const JointRefineResult& x) {
+    double w = 0;
+    for (size_t k = 0; k < truth.size(); ++k)
+      w = std::max(w, poseError(x.keyframes[k], truth[k]).xy);
+    return w;
+  };
+  EXPECT_LT(worst(r), 5e-3);
+  // The scale held (the paper profile): the drift and the turns are still found.
+  JointRefineParams no_scale;
+  no_scale.odom_scale_std = 0.0;
+  const JointRefineResult d = refineJointly(kfs, {}, no_scale);
+  ASSERT_TRUE(d.odometry.estimated);
+  EXPECT_EQ(d.odometry.scale_error, 0.0);
+  EXPECT_EQ(d.odometry.scale_error_std, 0.0);
+  EXPECT_NEAR(rad2deg(d.odometry.drift), 1.0, 0.15);
+  EXPECT_NEAR(d.odometry.rotation_scale_error, rot, 0.01);
+  // Off, or on a path too short to tell: held at zero, the plain motion model.
+  JointRefineParams off = all;
+  off.odom_calibration = false;
+  const JointRefineResult o = refineJointly(kfs, {}, off);
+  EXPECT_FALSE(o.odometry.estimated);
+  EXPECT_EQ(o.odometry.drift, 0.0);
+  EXPECT_GT(worst(o), 5.0 * worst(r));  // measured 29 mm against 2.9 mm
+  const std::vector<RefineKeyframe> few(kfs.begin(), kfs.begin() + 20);  // 5.7 m
+  const JointRefineResult s = refineJointly(few, {}, all);
+  ASSERT_TRUE(s.ok);
+  EXPECT_FALSE(s.odometry.estimated);
+  EXPECT_EQ(s.odometry.scale_error, 0.0);
+}
+
 TEST(JointRefinement, MapSpreadGrowsWhenAKeyframeIsMisplaced) {
   World2D w;
   w.addPolyline({{0, 0}, {6, 0}, {6, 4}, {0, 4}}, true);

@@ -64,6 +64,12 @@ struct RefinementSummary {
   size_t loop_searched = 0, loop_matches = 0, loop_closures = 0, loop_missed = 0;
   double loop_seconds = 0.0;
   double spread_before = 0.0, spread_after = 0.0;  ///< SharingRefinement's map spread
+  /** The odometry's systematic errors estimated with the refined path (JointRefineResult's
+   * OdometryCalibration): reading = truth x (1 + scale error), heading drift per metre, rotation
+   * scale error; with their std-devs. */
+  bool odom_estimated = false;
+  double odom_scale_error = 0.0, odom_drift = 0.0, odom_rotation_scale_error = 0.0;
+  double odom_scale_error_std = 0.0, odom_drift_std = 0.0, odom_rotation_scale_error_std = 0.0;
   bool path_rejected = false;
   TrajectoryError slam_before;  ///< the RBPF's trajectory (ReplayReport::slam is the refined one)
   bool has_without = false;

@@ -4,7 +4,10 @@
  * values and the data association.
  *
  * Residuals, each divided by its standard deviation:
- *  - odometry between consecutive keyframes (the motion model's noise, as in MRPT's ini);
+ *  - odometry between consecutive keyframes (the motion model's noise, as in MRPT's ini),
+ *    corrected by the odometry's systematic errors, estimated with the path (OdometryCalibration:
+ *    a wheel radius off by 1 % makes every metre 1 cm long, unequal wheels turn the heading by
+ *    the same amount every metre; the motion model treats both as zero-mean noise);
  *  - robot scan <-> robot scan, point-to-line, between keyframes that overlap, incl. loop
  *    closures (a non-consecutive pair is kept only while enough of its points correspond);
  *  - robot scan <-> fixed sensor's static local map, point-to-line against the sub-cell
@@ -77,6 +80,18 @@ struct JointRefineParams {
   /** Odometry noise (MRPT's Thrun motion model, [MotionModel] a1..a4 and floors). */
   double odom_a1 = 0.05, odom_a2 = 0.001, odom_a3 = 0.05, odom_a4 = 0.05;
   double odom_min_std_xy = 0.01, odom_min_std_yaw = deg2rad(0.5);
+  /** Estimate the odometry's systematic errors (OdometryCalibration) with the path, each with a
+   * zero-mean prior of the std-dev below (0: held at zero); only on a path of at least
+   * `odom_calibration_min_path` metres (shorter, they are held at zero: the plain motion
+   * model). */
+  bool odom_calibration = true;
+  /** ... of the translation scale error (fraction). The paper profile holds it (0): with its
+   * 5 m robot range the scans see few corridor ends, and estimating it shrank the refined path
+   * along the corridors (config/paper.ini). */
+  double odom_scale_std = 0.05;
+  double odom_drift_std = deg2rad(2.0);      ///< of the heading drift (rad per metre)
+  double odom_rotation_scale_std = 0.05;     ///< of the rotation scale error (fraction)
+  double odom_calibration_min_path = 10.0;   ///< (m)
   int points_per_scan = 90;          ///< robot scan points matched with other keyframes
   int sensor_points_per_scan = 360;  ///< ... with a sensor's local map (evenly by beam)
   double point_sigma = 0.03;         ///< std-dev of one point-to-line residual (m)
@@ -155,6 +170,15 @@ struct RefinedSensor {
   bool clock_fixed = false;   ///< held at the input's (RefineSensor::clock_fixed)
 };
 
+/** \brief The odometry's systematic errors (Borenstein's UMBmark types): what the joint problem
+ * found, the odometry's reading = truth x (1 + scale_error) in translation, the heading gains
+ * drift rad per metre driven forward, the rotations read (1 + rotation_scale_error) x truth. */
+struct OdometryCalibration {
+  bool estimated = false;  ///< false: held at zero (off, path too short, or no path refined)
+  double scale_error = 0.0, drift = 0.0, rotation_scale_error = 0.0;
+  double scale_error_std = 0.0, drift_std = 0.0, rotation_scale_error_std = 0.0;
+};
+
 struct JointRefineResult {
   bool ok = false;
   std::string message;                          ///< why not ok, or Ceres' brief report
@@ -165,6 +189,7 @@ struct JointRefineResult {
   size_t rejected_pairs = 0;                    ///< loop candidates rejected for too little overlap
   /** The loop search before it (refine/loop_closure.h); its time is in seconds too. */
   LoopSearchCounts loop_search;
+  OdometryCalibration odometry;                 ///< with the refined path
   double initial_cost = 0.0, final_cost = 0.0;  ///< of the last round's problem
   double seconds = 0.0;
 };

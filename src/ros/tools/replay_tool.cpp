@@ -424,6 +424,12 @@ RefinementSummary summarise(const SharingRefinement& ref, const std::vector<Time
   f.loop_missed = r.loop_search.missed;
   f.loop_seconds = r.loop_search.seconds;
   f.spread_before = ref.spread_before;
+  const OdometryCalibration& oc = r.odometry;
+  f.odom_estimated = oc.estimated;
+  f.odom_scale_error = oc.scale_error, f.odom_scale_error_std = oc.scale_error_std;
+  f.odom_drift = oc.drift, f.odom_drift_std = oc.drift_std;
+  f.odom_rotation_scale_error = oc.rotation_scale_error;
+  f.odom_rotation_scale_error_std = oc.rotation_scale_error_std;
   f.spread_after = ref.spread_after;
   f.path_rejected = ref.path_rejected;
   f.slam_before = trajectoryError(traj, truth_traj);
