@@ -140,7 +140,7 @@ double odomStd(double a_lin, double a_ang, double lin, double ang, double floor_
   return std::max(floor_std, a_lin * lin + a_ang * std::abs(ang));
 }
 
-/** Odometry between two keyframes \a a, \b b, its reading \a z first undone by the systematic
+/** Odometry between two keyframes \a a, \a b, its reading \a z first undone by the systematic
  * errors \a c (OdometryCalibration: scale error, drift per metre, rotation scale error): the
  * true distance d / (1 + c0), the true turn (yaw - c1 d_true) / (1 + c2), the translation turned
  * by half the yaw's correction (it points along the mid-way heading). \a signed_distance: the
@@ -207,9 +207,12 @@ class Refiner {
     const std::array<double, 3> stds{p.odom_scale_std, p.odom_drift_std,
                                      p.odom_rotation_scale_std};
     for (int i = 0; i < 3; ++i)
-      if (stds[i] > 0) calib_free_.push_back(i);
+      if (stds[i] > 0)
+        calib_inv_std_[i] = 1.0 / stds[i];
+      else
+        calib_held_.push_back(i);
     calibrate_ = p.odom_calibration && p.refine_path && path >= p.odom_calibration_min_path &&
-                 !calib_free_.empty();
+                 calib_held_.size() < 3;
     for (const LoopClosure& c : closures)
       if (c.used && std::none_of(pairs_.begin(), pairs_.end(), [&](const Pair& q) {
             return q.i == c.i && q.j == c.j;
@@ -294,20 +297,11 @@ class Refiner {
           nullptr, x_[k - 1].data(), x_[k].data(), calib_.data());
     }
     if (!calibrate_) return;
-    // An error whose std-dev is 0 is held at zero (not estimated).
-    std::array<double, 3> w{0.0, 0.0, 0.0};
-    const std::array<double, 3> stds{p_.odom_scale_std, p_.odom_drift_std,
-                                     p_.odom_rotation_scale_std};
-    std::vector<int> held;
-    for (int i = 0; i < 3; ++i)
-      if (stds[i] > 0)
-        w[i] = 1.0 / stds[i];
-      else
-        held.push_back(i);
-    problem.AddResidualBlock(
-        new ceres::AutoDiffCostFunction<CalibrationPrior, 3, 3>(new CalibrationPrior(w)), nullptr,
-        calib_.data());
-    if (!held.empty()) problem.SetManifold(calib_.data(), new ceres::SubsetManifold(3, held));
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<CalibrationPrior, 3, 3>(
+                                 new CalibrationPrior(calib_inv_std_)),
+                             nullptr, calib_.data());
+    if (!calib_held_.empty())
+      problem.SetManifold(calib_.data(), new ceres::SubsetManifold(3, calib_held_));
   }
 
   /** The calibration's std-devs from the information of the whole path problem about it (the
@@ -522,7 +516,8 @@ class Refiner {
   std::vector<double> ddt_;  ///< per sensor: robot time added to its detections (s)
   bool calibrate_ = false;   ///< the odometry's systematic errors estimated (calib_)
   std::array<double, 3> calib_{0.0, 0.0, 0.0};
-  std::vector<int> calib_free_;  ///< which of them (std-dev > 0)
+  std::array<double, 3> calib_inv_std_{0.0, 0.0, 0.0};  ///< their priors (0: held)
+  std::vector<int> calib_held_;  ///< held at zero (a prior's std-dev 0)
   std::vector<Pair> pairs_;
   std::vector<std::vector<char>> usable_;  ///< per sensor, per static cell
 };
