@@ -106,14 +106,22 @@ std::string refinementJson(const ReplayReport& r) {
     << ", \"map_spread_before\": " << num(f.spread_before)
     << ", \"map_spread_after\": " << num(f.spread_after)
     << ", \"path_rejected\": " << (f.path_rejected ? "true" : "false");
-  if (f.odom_estimated)
-    o << ", \"odometry_calibration\": {\"scale_error_pct\": " << num(100.0 * f.odom_scale_error)
-      << ", \"scale_error_std_pct\": " << num(100.0 * f.odom_scale_error_std)
-      << ", \"heading_drift_deg_per_m\": " << num(rad2deg(f.odom_drift))
-      << ", \"heading_drift_std_deg_per_m\": " << num(rad2deg(f.odom_drift_std))
-      << ", \"rotation_scale_error_pct\": " << num(100.0 * f.odom_rotation_scale_error)
-      << ", \"rotation_scale_error_std_pct\": " << num(100.0 * f.odom_rotation_scale_error_std)
-      << "}";
+  if (f.odom_estimated) {
+    // An error held at zero (its prior's std-dev 0: not estimated) is null, not 0.
+    const auto value = [](double v, double sd, double unit) {
+      return v == 0.0 && sd == 0.0 ? std::string("null") : num(unit * v);
+    };
+    const double pct = 100.0, deg = rad2deg(1.0);
+    o << ", \"odometry_calibration\": {\"scale_error_pct\": "
+      << value(f.odom_scale_error, f.odom_scale_error_std, pct)
+      << ", \"scale_error_std_pct\": " << value(f.odom_scale_error_std, f.odom_scale_error, pct)
+      << ", \"heading_drift_deg_per_m\": " << value(f.odom_drift, f.odom_drift_std, deg)
+      << ", \"heading_drift_std_deg_per_m\": " << value(f.odom_drift_std, f.odom_drift, deg)
+      << ", \"rotation_scale_error_pct\": "
+      << value(f.odom_rotation_scale_error, f.odom_rotation_scale_error_std, pct)
+      << ", \"rotation_scale_error_std_pct\": "
+      << value(f.odom_rotation_scale_error_std, f.odom_rotation_scale_error, pct) << "}";
+  }
   if (r.has_truth_trajectory) {
     o << ", \"slam_before\": " << trajectoryJson(f.slam_before);
     if (f.has_without) o << ", \"slam_without_sensors\": " << trajectoryJson(f.slam_without);

@@ -53,6 +53,28 @@ TEST(Evaluation, Percentiles) {
   EXPECT_DOUBLE_EQ(percentile({}, 50), 0.0);
 }
 
+TEST(Evaluation, TheOdometrysCalibrationIsReportedAndAHeldErrorIsNull) {
+  ReplayReport r;
+  r.mode = "proposed";
+  r.refinement.ran = true;
+  r.refinement.odom_estimated = true;
+  r.refinement.odom_drift = deg2rad(0.8), r.refinement.odom_drift_std = deg2rad(0.25);
+  r.refinement.odom_rotation_scale_error = -0.02, r.refinement.odom_rotation_scale_error_std = 0.01;
+  // The scale held (0 and no std-dev): null in report.json, "held" in report.md, never "0 %".
+  const std::string json = reportJson(r);
+  EXPECT_NE(json.find("\"scale_error_pct\": null, \"scale_error_std_pct\": null"), std::string::npos)
+      << json;
+  EXPECT_NE(json.find("\"heading_drift_deg_per_m\": 0.8"), std::string::npos) << json;
+  EXPECT_NE(json.find("\"rotation_scale_error_pct\": -2,"), std::string::npos) << json;
+  const std::string md = reportMarkdown(r, {});
+  EXPECT_NE(md.find("distances read (held at 0), the heading drifts +0.800 deg per metre (+- 0.250), "
+                    "rotations read -2.00 % (+- 1.00)"),
+            std::string::npos)
+      << md;
+  r.refinement.odom_estimated = false;  // not estimated (off, or a path too short): no entry
+  EXPECT_EQ(reportJson(r).find("odometry_calibration"), std::string::npos);
+}
+
 TEST(Evaluation, ReportsCarryEverySensorTheErrorAndTheFigures) {
   ReplayReport r;
   r.mode = "proposed";
