@@ -365,7 +365,7 @@ def refine(args):
     L += ["",
          "Claim B (the sensors improve the robot's path) is not measured here: by default (`joint_rounds = 0`) the sensors",
          "are fitted to the refined path and do not move it; with `joint_rounds = 2` they did, and made it no better",
-         "(2026-12-18, `mapshare_replay --profile paper --config` config/paper.ini plus `[JointRefinement] joint_rounds = 2`, seeds 1-12: ATE lower than without the sensors in 7 of 12 (target 90 %), median 0.0100 m; the worst sensor closer than with the default in 6, farther in 5; again at 14:20 with the odometry calibration, `joint_rounds = 2` added to config/paper.ini's section: lower in 8 of 12, median 0.0098 m, the worst sensor closer in 6, farther in 6)."]
+         "(2026-12-18, `mapshare_replay --profile paper --config` config/paper.ini plus `[JointRefinement] joint_rounds = 2`, seeds 1-12: ATE lower than without the sensors in 7 of 12 (target 90 %), median 0.0100 m; the worst sensor closer than with the default in 6, farther in 5; again at 14:20 with the odometry calibration (and 90 points per pair, before the paper profile took 180), `joint_rounds = 2` added to config/paper.ini's section: lower in 8 of 12, median 0.0098 m, the worst sensor closer in 6, farther in 6)."]
     if args.no_guess:  # the claim-B note belongs to the refinement section only
         L = L[:L.index("Claim B (the sensors improve the robot's path) is not measured here: by default (`joint_rounds = 0`) the sensors") - 1]
     with open(os.path.join(HERE, "bench", tag.replace("ref", "refine") + ".md"), "w") as f:
