@@ -105,18 +105,18 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
     }
     return true;
   };
-  for (const Beam& bm : beams) {
-    if (!p_.clear_free_space) break;
-    const int end_idx = cellOf(bm.ex, bm.ey);
-    if (rays) {
-      for (uint32_t k = rays->begin[bm.index], e = rays->begin[bm.index + 1]; k < e; ++k)
-        if (!miss(bm, end_idx, rays->cell[k], rays->enter[k])) break;
-    } else {
-      walkRay(scan.angle_min + bm.index * scan.angle_increment, rmax, [&](int idx, float d) {
-        return miss(bm, end_idx, idx, d);
-      });
+  if (p_.clear_free_space)
+    for (const Beam& bm : beams) {
+      const int end_idx = cellOf(bm.ex, bm.ey);
+      if (rays) {
+        for (uint32_t k = rays->begin[bm.index], e = rays->begin[bm.index + 1]; k < e; ++k)
+          if (!miss(bm, end_idx, rays->cell[k], rays->enter[k])) break;
+      } else {
+        walkRay(scan.angle_min + bm.index * scan.angle_increment, rmax, [&](int idx, float d) {
+          return miss(bm, end_idx, idx, d);
+        });
+      }
     }
-  }
   ++scans_;
   return ScanError::kOk;
 }

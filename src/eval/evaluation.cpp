@@ -70,6 +70,9 @@ std::string fixed(double v, int prec) {
   return o.str();
 }
 std::string signedFixed(double v, int prec) { return (v >= 0 ? "+" : "") + fixed(v, prec); }
+/** An odometry error held at zero (its prior's std-dev 0: not estimated) has neither value nor
+ * std-dev; report.json gives null and report.md "held at 0" for it, never 0 %. */
+bool heldAtZero(double v, double sd) { return v == 0.0 && sd == 0.0; }
 std::string quoted(const std::string& s) {
   std::string o = "\"";
   for (char c : s) {
@@ -107,9 +110,8 @@ std::string refinementJson(const ReplayReport& r) {
     << ", \"map_spread_after\": " << num(f.spread_after)
     << ", \"path_rejected\": " << (f.path_rejected ? "true" : "false");
   if (f.odom_estimated) {
-    // An error held at zero (its prior's std-dev 0: not estimated) is null, not 0.
     const auto value = [](double v, double sd, double unit) {
-      return v == 0.0 && sd == 0.0 ? std::string("null") : num(unit * v);
+      return heldAtZero(v, sd) ? std::string("null") : num(unit * v);
     };
     const double pct = 100.0, deg = rad2deg(1.0);
     o << ", \"odometry_calibration\": {\"scale_error_pct\": "
@@ -454,23 +456,17 @@ std::string refinementMarkdown(const ReplayReport& r) {
                         : " refined")
     << ".\n\n";
   if (f.odom_estimated) {
-    // An error held at zero (its prior's std-dev 0) has neither value nor std-dev.
-    const auto held = [](double v, double sd) { return v == 0.0 && sd == 0.0; };
+    // "+v unit (+- sd)" in \a unit x the value, \a prec decimals; or held.
+    const auto part = [](double v, double sd, double scale, int prec, const char* unit) {
+      return heldAtZero(v, sd) ? std::string("(held at 0)")
+                               : signedFixed(scale * v, prec) + unit + " (+- " +
+                                     fixed(scale * sd, prec) + ")";
+    };
     o << "Odometry's systematic errors, estimated with the path: distances read "
-      << (held(f.odom_scale_error, f.odom_scale_error_std)
-              ? std::string("(held at 0)")
-              : signedFixed(100.0 * f.odom_scale_error, 2) + " % (+- " +
-                    fixed(100.0 * f.odom_scale_error_std, 2) + ")")
-      << ", the heading drifts "
-      << (held(f.odom_drift, f.odom_drift_std)
-              ? std::string("(held at 0)")
-              : signedFixed(rad2deg(f.odom_drift), 3) + " deg per metre (+- " +
-                    fixed(rad2deg(f.odom_drift_std), 3) + ")")
+      << part(f.odom_scale_error, f.odom_scale_error_std, 100.0, 2, " %") << ", the heading drifts "
+      << part(f.odom_drift, f.odom_drift_std, rad2deg(1.0), 3, " deg per metre")
       << ", rotations read "
-      << (held(f.odom_rotation_scale_error, f.odom_rotation_scale_error_std)
-              ? std::string("(held at 0)")
-              : signedFixed(100.0 * f.odom_rotation_scale_error, 2) + " % (+- " +
-                    fixed(100.0 * f.odom_rotation_scale_error_std, 2) + ")")
+      << part(f.odom_rotation_scale_error, f.odom_rotation_scale_error_std, 100.0, 2, " %")
       << ".\n\n";
   }
   if (r.has_truth_trajectory) {

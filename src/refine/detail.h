@@ -95,6 +95,22 @@ class PointGrid {
   std::unordered_map<uint64_t, std::vector<int>> grid_;
 };
 
+/** \brief Poses \a a and \a b's relative pose in a's frame against (zx, zy, zyaw), in units of
+ * the std-devs (1 / wxy, 1 / wyaw). */
+template <typename T, typename Z>
+void relativePoseError(const T* a, const T* b, const Z& zx, const Z& zy, const Z& zyaw,
+                       double wxy, double wyaw, T* r) {
+  using std::atan2;
+  using std::cos;
+  using std::sin;
+  const T ca = cos(a[2]), sa = sin(a[2]);
+  const T dx = b[0] - a[0], dy = b[1] - a[1];
+  r[0] = (ca * dx + sa * dy - zx) * wxy;
+  r[1] = (-sa * dx + ca * dy - zy) * wxy;
+  const T e = b[2] - a[2] - zyaw;
+  r[2] = atan2(sin(e), cos(e)) * wyaw;
+}
+
 /** \brief A relative pose between keyframes i and j (odometry, a loop closure): their relative
  * pose in i's frame against the measured \a z, in units of its std-devs. */
 struct RelativePoseResidual {
@@ -102,15 +118,7 @@ struct RelativePoseResidual {
       : z_(z), wxy_(inv_xy), wy_(inv_yaw) {}
   template <typename T>
   bool operator()(const T* a, const T* b, T* r) const {
-    using std::atan2;
-    using std::cos;
-    using std::sin;
-    const T ca = cos(a[2]), sa = sin(a[2]);
-    const T dx = b[0] - a[0], dy = b[1] - a[1];
-    r[0] = (ca * dx + sa * dy - z_.x) * wxy_;
-    r[1] = (-sa * dx + ca * dy - z_.y) * wxy_;
-    const T e = b[2] - a[2] - z_.yaw;
-    r[2] = atan2(sin(e), cos(e)) * wy_;
+    relativePoseError(a, b, z_.x, z_.y, z_.yaw, wxy_, wy_, r);
     return true;
   }
   Pose2 z_;

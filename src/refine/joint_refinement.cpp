@@ -150,7 +150,6 @@ struct CalibratedOdometryResidual {
       : z_(z), d_(signed_distance), wxy_(inv_xy), wy_(inv_yaw) {}
   template <typename T>
   bool operator()(const T* a, const T* b, const T* c, T* r) const {
-    using std::atan2;
     using std::cos;
     using std::sin;
     const T scale = T(1.0) / (T(1.0) + c[0]);
@@ -158,12 +157,7 @@ struct CalibratedOdometryResidual {
     const T half = T(0.5) * (yaw - T(z_.yaw));
     const T ch = cos(half), sh = sin(half);
     const T zx = scale * (ch * z_.x - sh * z_.y), zy = scale * (sh * z_.x + ch * z_.y);
-    const T ca = cos(a[2]), sa = sin(a[2]);
-    const T dx = b[0] - a[0], dy = b[1] - a[1];
-    r[0] = (ca * dx + sa * dy - zx) * wxy_;
-    r[1] = (-sa * dx + ca * dy - zy) * wxy_;
-    const T e = b[2] - a[2] - yaw;
-    r[2] = atan2(sin(e), cos(e)) * wy_;
+    refine_detail::relativePoseError(a, b, zx, zy, yaw, wxy_, wy_, r);
     return true;
   }
   Pose2 z_;

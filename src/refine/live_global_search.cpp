@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <memory>
+#include <optional>
 #include <stdexcept>
 #include <string>
 
@@ -101,6 +102,8 @@ std::vector<LiveSearchEvent> LiveGlobalSearcher::apply(MapSharing& sharing,
   std::vector<LiveSearchEvent> out;
   const auto t0 = std::chrono::steady_clock::now();
   s_.resize(sharing.size());
+  // Read once, before any seed below: each sensor's entry as it was before its own seed.
+  std::optional<Calibration> cal;
   for (size_t k = 0; k < outcome.results.size(); ++k) {
     const auto& [i, r] = outcome.results[k];
     if (i >= sharing.size()) continue;
@@ -112,7 +115,8 @@ std::vector<LiveSearchEvent> LiveGlobalSearcher::apply(MapSharing& sharing,
     LiveSearchEvent e;
     e.sensor = i;
     e.stamp = outcome.stamp;
-    e.before = sharing.calibration().sensors.at(i).pose;
+    if (!cal) cal = sharing.calibration();
+    e.before = cal->sensors.at(i).pose;
     e.best_score = r.best.found ? r.best.score : 0.0;
     const bool placed = st.placed();
     e.current_score =
