@@ -33,6 +33,7 @@
 
   <node pkg="ispace_mapshare" type="sensor_pose_node" name="sensor_pose_node" output="screen">
     <rosparam command="load" file="$(arg params)"/>
+    <param name="config" value="$(arg config)"/>
     <param name="sensors_file" value="$(arg sensors)"/>
     <param name="mode" value="$(arg mode)"/>
     <param name="local_maps" value="$(arg local_maps)"/>

@@ -14,6 +14,7 @@
 #include "ispace_mapshare/ros/node_common.h"
 #include "ispace_mapshare/ros/robot_step.h"
 #include "ispace_mapshare/ros/visualization.h"
+#include "ispace_mapshare/slam/slam_engine.h"
 
 namespace ispace_mapshare {
 
@@ -100,6 +101,16 @@ bool SensorPoseNode::setParams() {
     save_on_shutdown_ = param<bool>(pnh_, "save_on_shutdown", true);
     refine_on_save_ = param<bool>(pnh_, "refine_on_save", true);
     odom_frame_ = frameParam(pnh_, "odom_frame", "odom");
+    // The profile's ini, as the SLAM node's: the refinement's keys and odometry noise (without
+    // it the package's defaults, which are not the paper profile's).
+    const std::string config = param<std::string>(pnh_, "config", "");
+    if (!config.empty()) {
+      try {
+        refine_params_ = loadJointRefineParams(config);
+      } catch (const std::exception& e) {
+        throw ParamError("parameter '" + pnh_.resolveName("config") + "': " + e.what());
+      }
+    }
     max_keyframes_ = param<int>(pnh_, "max_keyframes", max_keyframes_);
     if (max_keyframes_ < 2)
       throw ParamError("parameter '" + pnh_.resolveName("max_keyframes") + "' must be >= 2");
@@ -547,14 +558,15 @@ bool SensorPoseNode::refine(std::string& message) {
     return false;
   }
   const std::vector<std::pair<double, Pose2>> traj(keyframe_poses_.begin(), keyframe_poses_.end());
-  const SharingRefinement r = refineSharing(*sharing_, keyframes_.keyframes(), traj, {}, false);
+  const SharingRefinement r =
+      refineSharing(*sharing_, keyframes_.keyframes(), traj, refine_params_, false);
   if (!r.ran) {
     message = "joint refinement not run: " + r.skipped;
     return false;
   }
   // Sensors inconsistent or without a guess: searched in the SLAM node's map.
   const std::vector<Relocation> reloc =
-      relocateSensors(*sharing_, r, keyframes_.keyframes(), global_map_, JointRefineParams{});
+      relocateSensors(*sharing_, r, keyframes_.keyframes(), global_map_, refine_params_);
   int refined = 0, unobservable = 0, inconsistent = 0;
   for (const RefinedSensor& s : r.result.sensors) {
     refined += s.refined;

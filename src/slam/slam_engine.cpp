@@ -16,6 +16,7 @@
 #include <algorithm>
 #include <cmath>
 #include <deque>
+#include <fstream>
 #include <random>
 #include <stdexcept>
 #include <thread>
@@ -133,6 +134,21 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
         throw std::invalid_argument("ini '" + file + "' [" + section + "] has the unknown key '" +
                                     k + "' (did you mean '" + closestName(k, known) + "'?)");
   }
+}
+
+/** [MotionModel]: MRPT's Gaussian odometry model (also the joint refinement's odometry noise). */
+mrpt::obs::CActionRobotMovement2D::TMotionModelOptions readMotionModel(
+    const mrpt::config::CConfigFileBase& ini) {
+  mrpt::obs::CActionRobotMovement2D::TMotionModelOptions m;
+  auto& g = m.gaussianModel;
+  m.modelSelection = mrpt::obs::CActionRobotMovement2D::mmGaussian;
+  g.a1 = ini.read_double("MotionModel", "a1", 0.05);
+  g.a2 = ini.read_double("MotionModel", "a2", 0.001);
+  g.a3 = ini.read_double("MotionModel", "a3", 0.05);
+  g.a4 = ini.read_double("MotionModel", "a4", 0.05);
+  g.minStdXY = ini.read_double("MotionModel", "minStdXY", 0.01);
+  g.minStdPHI = deg2rad(ini.read_double("MotionModel", "minStdPHI_deg", 0.5));
+  return m;
 }
 
 /** [JointRefinement], with the odometry noise of [MotionModel]. */
@@ -387,6 +403,14 @@ bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Po
   return true;
 }
 
+JointRefineParams loadJointRefineParams(const std::string& ini_file) {
+  if (ini_file.empty() || !std::ifstream(ini_file).good())
+    throw std::invalid_argument("ini file '" + ini_file + "' does not exist");
+  mrpt::config::CConfigFile ini(ini_file);
+  checkOwnSections(ini, ini_file);
+  return loadRefineParams(ini, readMotionModel(ini));
+}
+
 SlamEngine::SlamEngine(const SlamEngineParams& p) : impl_(new Impl), p_(p) {
   ispace_mapshare_mrpt_plugin_register_classes();
   checkRequestedMapTypes(p_.ini_file);  // throws MapTypeError naming the unregistered type
@@ -407,14 +431,7 @@ SlamEngine::SlamEngine(const SlamEngineParams& p) : impl_(new Impl), p_(p) {
     if (auto* d = dynamic_cast<mrpt_plugin::CDistributedSensorsMap::TMapDefinition*>(def.get()))
       d->likelihoodOpts.scale *= p_.term_scale;
   }
-  auto& g = impl_->motion.gaussianModel;
-  impl_->motion.modelSelection = mrpt::obs::CActionRobotMovement2D::mmGaussian;
-  g.a1 = ini.read_double("MotionModel", "a1", 0.05);
-  g.a2 = ini.read_double("MotionModel", "a2", 0.001);
-  g.a3 = ini.read_double("MotionModel", "a3", 0.05);
-  g.a4 = ini.read_double("MotionModel", "a4", 0.05);
-  g.minStdXY = ini.read_double("MotionModel", "minStdXY", 0.01);
-  g.minStdPHI = deg2rad(ini.read_double("MotionModel", "minStdPHI_deg", 0.5));
+  impl_->motion = readMotionModel(ini);
 
   impl_->pf = opts.PF_options;
   impl_->keyframe_lin = std::min(opts.insertionLinDistance, opts.localizeLinDistance);

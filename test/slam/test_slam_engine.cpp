@@ -286,6 +286,48 @@ SlamEngineParams withIniSection(const std::string& profile, const std::string& s
   return p;
 }
 
+// The companion node refines with loadJointRefineParams(~config): the profile's refinement, as
+// mapshare_replay's engine reads it (the paper profile's 180 points and held scale had reached
+// the replay only).
+TEST(SlamEngine, TheCompanionReadsTheProfilesRefinementAsTheEngineDoes) {
+  for (const char* profile : {"paper", "real"}) {
+    SCOPED_TRACE(profile);
+    const JointRefineParams q = loadJointRefineParams(profileIni(profile));
+    SlamEngineParams p;
+    p.ini_file = profileIni(profile);
+    const SlamEngine s(p);
+    const JointRefineParams& e = s.refineParams();
+    EXPECT_EQ(q.points_per_scan, e.points_per_scan);
+    EXPECT_EQ(q.odom_scale_std, e.odom_scale_std);
+    EXPECT_EQ(q.odom_a1, e.odom_a1);
+    EXPECT_EQ(q.odom_a3, e.odom_a3);
+    EXPECT_EQ(q.odom_min_std_yaw, e.odom_min_std_yaw);
+    EXPECT_EQ(q.loop.threads, e.loop.threads);
+  }
+  const JointRefineParams paper = loadJointRefineParams(profileIni("paper"));
+  EXPECT_EQ(paper.points_per_scan, 180);
+  EXPECT_EQ(paper.odom_scale_std, 0.0);
+  EXPECT_EQ(loadJointRefineParams(profileIni("real")).points_per_scan,
+            JointRefineParams{}.points_per_scan);
+  // A missing file, a misspelt key, a bad value: named errors.
+  const auto message = [](const std::string& file) {
+    try {
+      loadJointRefineParams(file);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message("/nonexistent/paper.ini").find("does not exist"), std::string::npos);
+  EXPECT_NE(message("").find("does not exist"), std::string::npos);
+  EXPECT_NE(message(withIniSection("paper", "JointRefinement", "odom_scale_sdt = 0.1").ini_file)
+                .find("did you mean 'odom_scale_std'"),
+            std::string::npos);
+  EXPECT_NE(message(withIniSection("real", "JointRefinement", "odom_drift_std_deg_per_m = -1").ini_file)
+                .find("odom_*_std >= 0"),
+            std::string::npos);
+}
+
 TEST(SlamEngine, JointRefinementConflictClearanceIsReadAndChecked) {
   ASSERT_FALSE(readFileOrEmpty(profileIni("paper")).empty());
   auto withRefinement = [](const std::string& lines) {

@@ -106,6 +106,7 @@ class SensorPoseNode {
   std::unique_ptr<diagnostic_updater::Updater> diag_;
   size_t robot_scans_used_ = 0, robot_scans_dropped_ = 0;
   MapSharingParams mp_;
+  JointRefineParams refine_params_;  ///< from ~config (the profile's ini), else the defaults
   std::vector<SensorConfig> sensors_;
   std::unique_ptr<MapSharing> sharing_;
   std::unique_ptr<LiveRobotFitter> live_;  ///< with robot_detection and live_robot_fit

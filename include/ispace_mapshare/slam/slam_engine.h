@@ -24,6 +24,12 @@ class CSensoryFrame;
 
 namespace ispace_mapshare {
 
+/** \brief The joint refinement's parameters as SlamEngine reads them from \a ini_file
+ * ([JointRefinement], with the odometry noise of [MotionModel]): what the companion node refines
+ * with, so that a profile's refinement is the same in mapshare_replay and in the nodes. Throws
+ * std::invalid_argument naming the file (missing) or the key (unknown, out of range). */
+JointRefineParams loadJointRefineParams(const std::string& ini_file);
+
 struct SlamEngineParams {
   std::string ini_file;                 ///< MRPT ini ([MappingApplication], [MotionModel])
   int particles = 0;                    ///< overrides sampleSize when > 0
