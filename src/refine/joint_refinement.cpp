@@ -3,10 +3,13 @@
 #include "ispace_mapshare/refine/point_batch.h"
 #include "ispace_mapshare/refine/robot_target.h"
 #include "detail.h"
+#include "ispace_mapshare/core/parallel.h"
 
 #include <ceres/ceres.h>
 
 #include <Eigen/Eigenvalues>
+#include <Eigen/Sparse>
+#include <Eigen/SparseCholesky>
 #include <algorithm>
 #include <array>
 #include <chrono>
@@ -182,10 +185,8 @@ class Refiner {
   Refiner(const std::vector<RefineKeyframe>& kfs, const std::vector<RefineSensor>& sensors,
           const JointRefineParams& p, const std::vector<LoopClosure>& closures = {})
       : kfs_(kfs), sensors_(sensors), p_(p), targets_(kfs.size()) {
-    for (size_t k = 0; k < kfs.size(); ++k) {
-      targets_[k].build(kfs[k].scan, p);
-      x_.push_back(toBlock(kfs[k].pose));
-    }
+    parallelFor(kfs.size(), p.threads, [&](size_t k, int) { targets_[k].build(kfs[k].scan, p); });
+    for (const RefineKeyframe& k : kfs) x_.push_back(toBlock(k.pose));
     for (const auto& s : sensors) {
       s_.push_back(toBlock(s.pose));
       ddt_.push_back(0.0);
@@ -299,17 +300,48 @@ class Refiner {
   }
 
   /** The calibration's std-devs from the information of the whole path problem about it (the
-   * poses marginalised). */
+   * poses marginalised): J^T J over every free block, the calibration's last, factored once
+   * (sparse LDL^T) and solved for the calibration's columns. A rank-deficient path (a pivot
+   * below 1e-10 of the largest) gives none. ceres::Covariance's sparse QR gave the same std-devs
+   * to the report's six digits (a random building, profiles paper and real) at three times the
+   * cost (measured on the paper scenario: 0.066 s of a 0.3 s path stage, now 0.022 s). */
   void calibrationStd(ceres::Problem& problem, OdometryCalibration& out) {
-    ceres::Covariance cov{ceres::Covariance::Options()};  // sparse QR: a rank-deficient path fails
-    const std::vector<std::pair<const double*, const double*>> blocks = {
-        {calib_.data(), calib_.data()}};
-    if (!cov.Compute(blocks, &problem)) return;
-    double c[9];
-    if (!cov.GetCovarianceBlock(calib_.data(), calib_.data(), c)) return;
-    out.scale_error_std = std::sqrt(std::max(0.0, c[0]));
-    out.drift_std = std::sqrt(std::max(0.0, c[4]));
-    out.rotation_scale_error_std = std::sqrt(std::max(0.0, c[8]));
+    std::vector<double*> blocks;
+    for (auto& b : x_)
+      if (problem.HasParameterBlock(b.data()) && !problem.IsParameterBlockConstant(b.data()))
+        blocks.push_back(b.data());
+    blocks.push_back(calib_.data());
+    ceres::Problem::EvaluateOptions eo;
+    eo.parameter_blocks = blocks;
+    eo.num_threads = std::max(1, p_.threads);
+    ceres::CRSMatrix jac;
+    if (!problem.Evaluate(eo, nullptr, nullptr, nullptr, &jac)) return;
+    const int free = 3 - static_cast<int>(calib_held_.size());  // the calibration's tangent size
+    const int n = jac.num_cols;
+    std::vector<Eigen::Triplet<double>> t;
+    t.reserve(jac.values.size());
+    for (int r = 0; r < jac.num_rows; ++r)
+      for (int q = jac.rows[r]; q < jac.rows[r + 1]; ++q)
+        t.emplace_back(r, jac.cols[q], jac.values[q]);
+    Eigen::SparseMatrix<double> j(jac.num_rows, n);
+    j.setFromTriplets(t.begin(), t.end());
+    const Eigen::SparseMatrix<double> h = Eigen::SparseMatrix<double>(j.transpose() * j);
+    const Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt(h);
+    if (ldlt.info() != Eigen::Success) return;
+    const Eigen::VectorXd d = ldlt.vectorD();
+    if (!(d.minCoeff() > 1e-10 * d.maxCoeff())) return;
+    Eigen::MatrixXd e = Eigen::MatrixXd::Zero(n, free);
+    for (int c = 0; c < free; ++c) e(n - free + c, c) = 1.0;
+    const Eigen::MatrixXd x = ldlt.solve(e);
+    std::array<double, 3> var{0, 0, 0};
+    for (int i = 0, c = 0; i < 3; ++i)
+      if (std::find(calib_held_.begin(), calib_held_.end(), i) == calib_held_.end()) {
+        var[i] = x(n - free + c, c);
+        ++c;
+      }
+    out.scale_error_std = std::sqrt(std::max(0.0, var[0]));
+    out.drift_std = std::sqrt(std::max(0.0, var[1]));
+    out.rotation_scale_error_std = std::sqrt(std::max(0.0, var[2]));
   }
 
   /** Robot scan <-> robot scan, point-to-line: one residual block per keyframe pair, robust
@@ -318,12 +350,14 @@ class Refiner {
     size_t used = 0;
     res.rejected_pairs = 0;
     res.loop_pairs = 0;
-    std::vector<PointCorrespondence> corr;
-    for (const Pair& pr : pairs_) {
+    // The correspondences of each pair on the threads (each pair its own), the blocks in order.
+    std::vector<std::vector<PointCorrespondence>> pair_corr(pairs_.size());
+    parallelFor(pairs_.size(), p_.threads, [&](size_t n, int) {
+      const Pair& pr = pairs_[n];
       const Pose2 tij = toPose(x_[pr.i]).inverse().compose(toPose(x_[pr.j]));
       const ScanTarget& ti = targets_[pr.i];
       const ScanTarget& tj = targets_[pr.j];
-      corr.clear();
+      std::vector<PointCorrespondence>& corr = pair_corr[n];
       for (size_t s : tj.sources) {
         const Point2 q = tij.transform(tj.points[s]);
         const int m = ti.nearest(q, gate);
@@ -331,13 +365,18 @@ class Refiner {
                                   ti.points[m], ti.normals[m], {0, 0}, p_.max_normal_angle))
           corr.push_back({tj.points[s], ti.points[m], ti.normals[m], 1.0 / p_.point_sigma});
       }
-      if (pr.loop && corr.size() < p_.min_pair_overlap * static_cast<double>(tj.sources.size())) {
+    });
+    for (size_t n = 0; n < pairs_.size(); ++n) {
+      const Pair& pr = pairs_[n];
+      std::vector<PointCorrespondence>& corr = pair_corr[n];
+      const double sources = static_cast<double>(targets_[pr.j].sources.size());
+      if (pr.loop && corr.size() < p_.min_pair_overlap * sources) {
         ++res.rejected_pairs;
         continue;
       }
       if (!corr.empty())
-        problem.AddResidualBlock(new PointBatchCost(corr, scale), nullptr, x_[pr.i].data(),
-                                 x_[pr.j].data());
+        problem.AddResidualBlock(new PointBatchCost(std::move(corr), scale), nullptr,
+                                 x_[pr.i].data(), x_[pr.j].data());
       ++used;
       res.loop_pairs += pr.loop;
     }

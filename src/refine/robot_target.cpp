@@ -264,6 +264,18 @@ class Fitter {
     return best;
   }
 
+  /** The hypothesis after the widest round of solve only (the clock free): where a start is
+   * headed, at a twelfth of refine's cost; its inliers are the candidates on the footprint
+   * within that round's gate there. */
+  Hypothesis probe(Hypothesis h) const {
+    RobotTargetFit unused;
+    solve(h, unused, false, true);
+    const auto held = observations(h.dt);
+    h.inliers = 0;
+    for (const RobotObservation& o : *held) h.inliers += onFootprint(o, h.pose, kWidestGate);
+    return h;
+  }
+
   /** The hypothesis refined on the footprint residuals (solve), the clock held at 0 when the
    * motion cannot tell it (clockObservable); fills the fit. */
   void refine(Hypothesis h, RobotTargetFit& fit) const {
@@ -284,17 +296,20 @@ class Fitter {
       if (static_cast<double>(f0.detections) < kSameDetections * static_cast<double>(fit.detections) ||
           f0.rms > kSameRms * fit.rms)
         return;  // the offset found is kept; the fit holds its figures already
+      // The clock held at 0 (z, solved so already); the motion's mean velocity stays the one
+      // found, for the covariance the assumed clock error adds.
       fit.clock_observable = false;
-      fit.velocity = f0.velocity;
       h = z;
+    } else {
+      // The clock held at 0; the pose slides along the pass to it.
+      h.dt = 0.0;
+      solve(h, fit, true);
     }
-    // The clock held at 0; the pose slides along the pass to it.
-    h.dt = 0.0;
-    solve(h, fit, true);
     fit.clock_offset_std = 0.0;
     evaluate(h, fit);
   }
   static constexpr double kSameDetections = 0.97, kSameRms = 1.1;
+  static constexpr double kWidestGate = 0.3;  ///< solve's first round (m)
 
   /** Whether observation \a o is a detection for the sensor at \a sensor: a candidate whose
    * returns lie on the robot's outline within \a gate (their median distance). */
@@ -340,8 +355,9 @@ class Fitter {
 
   /** Footprint residuals of the candidates near the hypothesis, a few rounds with shrinking
    * gates (the clock offset held at h.dt when \a fix_clock). */
-  void solve(Hypothesis& h, RobotTargetFit& fit, bool fix_clock) const {
-    for (double gate : {0.3, 0.15, 0.08, p_.inlier_residual}) {
+  void solve(Hypothesis& h, RobotTargetFit& fit, bool fix_clock, bool widest_only = false) const {
+    for (double gate : {kWidestGate, 0.15, 0.08, p_.inlier_residual}) {
+      if (widest_only && gate < kWidestGate) break;
       const auto held = observations(h.dt);
       const std::vector<RobotObservation>& obs = *held;
       std::vector<size_t> near;
@@ -530,6 +546,7 @@ RobotTargetFit fitSensorToRobot(const std::vector<RobotCandidate>& candidates,
   constexpr size_t kStarts = 4;
   constexpr double kSameFitXy = 0.1, kSameFitYaw = 2.0 * kPi / 180.0, kSameFitDt = 0.05;
   constexpr double kReplaceRatio = 1.5;
+  constexpr double kProbedTolerance = 2.0;  // a probed start is on its way into the fit
   const size_t min_detections = static_cast<size_t>(p.min_detections);
   RobotTargetFit best;
   bool have = false;
@@ -558,19 +575,34 @@ RobotTargetFit fitSensorToRobot(const std::vector<RobotCandidate>& candidates,
   const RobotTargetFit from_guess = guess_ok ? best : RobotTargetFit{};
   size_t most = h.inliers;
   // A start next to a fit already found refines into that fit again (the same detections): not
-  // refined twice.
+  // refined twice. The clock offset tells two fits apart only where the motion tells it (a fit
+  // whose clock is held at 0 takes any start near its pose back to 0). A start is checked as it
+  // comes from the search, then after the widest round of the solve (within twice the
+  // distances: the widest round stops short of the finer rounds' optimum, measured 0.1 m and
+  // 3 deg on a start the full refinement took into the fit): the search's poses are the
+  // centres' (biased), its offsets a grid's, and most of its starts are a known fit's pose a few
+  // centimetres and a clock step or two off (measured on the paper scenario, seed 42: of the
+  // final fits' 14 refined starts 11 ended on a fit already found and 3 on no fit, two thirds of
+  // the fits' time). Once an ok fit is found, a start whose probe puts no more candidates within
+  // its wide gate than that fit's detections is not refined: the later rounds' gates are
+  // tighter and their poses near the probe's, so it would end with fewer.
   std::vector<RobotTargetFit> found;
   if (guess_ok) found.push_back(from_guess);
-  const auto known = [&found](const Hypothesis& s) {
-    return std::any_of(found.begin(), found.end(), [&s](const RobotTargetFit& t) {
-      return t.ok && std::hypot(s.pose.x - t.pose.x, s.pose.y - t.pose.y) < kSameFitXy &&
-             std::abs(wrapAngle(s.pose.yaw - t.pose.yaw)) < kSameFitYaw &&
-             std::abs(s.dt + t.clock_offset) < kSameFitDt;
+  const auto known = [&found](const Hypothesis& s, double tolerance = 1.0) {
+    return std::any_of(found.begin(), found.end(), [&](const RobotTargetFit& t) {
+      return t.ok &&
+             std::hypot(s.pose.x - t.pose.x, s.pose.y - t.pose.y) < tolerance * kSameFitXy &&
+             std::abs(wrapAngle(s.pose.yaw - t.pose.yaw)) < tolerance * kSameFitYaw &&
+             (!t.clock_observable || std::abs(s.dt + t.clock_offset) < kSameFitDt);
     });
   };
   for (const Hypothesis& s : f.search(kStarts)) {
     most = std::max(most, s.inliers);
     if (s.inliers < min_detections || known(s)) continue;
+    if (have && best.ok) {  // a start that cannot end as a better ok fit is not refined
+      const Hypothesis q = f.probe(s);
+      if (known(q, kProbedTolerance) || q.inliers <= best.detections) continue;
+    }
     refineFrom(s, true);
     if (best.ok) found.push_back(best);
   }
