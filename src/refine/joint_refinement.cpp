@@ -79,15 +79,36 @@ struct ScanTarget {
 struct Pair {
   size_t i, j;
   bool loop;
+  bool check_overlap;  ///< dropped below min_pair_overlap (loops and the longer sequential links)
 };
 
-/** Keyframe pairs to match, from the initial poses: the two previous keyframes, and up to
- * max_pairs earlier ones nearby, from different passes (loop closures). */
+/** Keyframe pairs to match, from the initial poses: `sequential_pairs` previous keyframes at
+ * offsets 1, 2, 4, 8, ... (below min_loop_index_gap; beyond the first two only within
+ * pair_distance, over at most sequential_max_turn of turning and, like the loops, with
+ * min_pair_overlap of their points matched, as is any pair more than pair_distance apart by the
+ * odometry), and up to max_pairs earlier ones nearby, from different passes (loop closures). */
 std::vector<Pair> selectPairs(const std::vector<RefineKeyframe>& kfs, const JointRefineParams& p) {
   std::vector<Pair> pairs;
   const double d2max = p.pair_distance * p.pair_distance;
   for (size_t j = 1; j < kfs.size(); ++j) {
-    for (size_t i = j >= 2 ? j - 2 : 0; i < j; ++i) pairs.push_back({i, j, false});
+    size_t offset = 1;
+    for (int n = 0; n < p.sequential_pairs && offset <= j &&
+                    (n < 2 || offset < static_cast<size_t>(p.min_loop_index_gap));
+         ++n, offset *= 2) {
+      const size_t i = j - offset;
+      double turned = 0.0, travelled = 0.0;  // by the initial poses / by the odometry, i to j
+      for (size_t q = i + 1; q <= j; ++q) {
+        turned += std::abs(wrapAngle(kfs[q].pose.yaw - kfs[q - 1].pose.yaw));
+        const Pose2 z = kfs[q - 1].odom.inverse().compose(kfs[q].odom);
+        travelled += std::max(std::hypot(z.x, z.y), kfs[q].travelled);
+      }
+      if (n >= 2 && (turned > p.sequential_max_turn ||
+                     dist2({kfs[i].pose.x, kfs[i].pose.y}, {kfs[j].pose.x, kfs[j].pose.y}) >= d2max))
+        continue;
+      // Over a long stretch (a gap between keyframes) the initial relative pose is no better
+      // known than a loop's: the overlap is checked as for a loop.
+      pairs.push_back({i, j, false, n >= 2 || travelled > p.pair_distance});
+    }
     std::vector<std::pair<double, size_t>> cand;
     for (size_t i = 0; i + static_cast<size_t>(p.min_loop_index_gap) <= j; ++i) {
       const double d = dist2({kfs[i].pose.x, kfs[i].pose.y}, {kfs[j].pose.x, kfs[j].pose.y});
@@ -102,7 +123,7 @@ std::vector<Pair> selectPairs(const std::vector<RefineKeyframe>& kfs, const Join
       });
       if (near_chosen) continue;
       chosen.push_back(i);
-      pairs.push_back({i, j, true});
+      pairs.push_back({i, j, true, true});
     }
   }
   return pairs;
@@ -212,7 +233,7 @@ class Refiner {
       if (c.used && std::none_of(pairs_.begin(), pairs_.end(), [&](const Pair& q) {
             return q.i == c.i && q.j == c.j;
           }))
-        pairs_.push_back({c.i, c.j, true});
+        pairs_.push_back({c.i, c.j, true, true});
   }
 
   /** Coarse to fine, one subsystem at a time, then together: a wide gate admits wrong
@@ -370,8 +391,8 @@ class Refiner {
       const Pair& pr = pairs_[n];
       std::vector<PointCorrespondence>& corr = pair_corr[n];
       const double sources = static_cast<double>(targets_[pr.j].sources.size());
-      if (pr.loop && corr.size() < p_.min_pair_overlap * sources) {
-        ++res.rejected_pairs;
+      if (pr.check_overlap && corr.size() < p_.min_pair_overlap * sources) {
+        res.rejected_pairs += pr.loop;  // the loops' (reported as such)
         continue;
       }
       if (!corr.empty())

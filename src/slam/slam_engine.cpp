@@ -114,7 +114,8 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
         "threads"}},
       {"MotionModel", {"a1", "a2", "a3", "a4", "minStdXY", "minStdPHI_deg"}},
       {"JointRefinement",
-       {"point_sigma", "sensor_point_sigma", "points_per_scan", "sensor_points_per_scan", "pair_distance", "max_pairs",
+       {"point_sigma", "sensor_point_sigma", "points_per_scan", "sensor_points_per_scan",
+        "pair_distance", "sequential_pairs", "sequential_max_turn_deg", "max_pairs",
         "min_loop_index_gap", "min_pair_overlap", "solver_iterations", "joint_rounds",
         "max_normal_angle_deg", "max_spread_increase",
         "unobservable_std_xy", "unobservable_std_yaw_deg", "free_log_odds", "conflict_clearance",
@@ -165,6 +166,9 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
   p.sensor_points_per_scan = ini.read_int(sec, "sensor_points_per_scan", p.sensor_points_per_scan);
   p.pair_distance = ini.read_double(sec, "pair_distance", p.pair_distance);
   p.max_pairs = ini.read_int(sec, "max_pairs", p.max_pairs);
+  p.sequential_pairs = ini.read_int(sec, "sequential_pairs", p.sequential_pairs);
+  p.sequential_max_turn = deg2rad(
+      ini.read_double(sec, "sequential_max_turn_deg", rad2deg(p.sequential_max_turn)));
   p.min_loop_index_gap = ini.read_int(sec, "min_loop_index_gap", p.min_loop_index_gap);
   p.min_pair_overlap = ini.read_double(sec, "min_pair_overlap", p.min_pair_overlap);
   p.solver_iterations = ini.read_int(sec, "solver_iterations", p.solver_iterations);
@@ -199,13 +203,14 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
   l.threads = std::max(1, p.threads);
   validateLoopSearchParams(l);
   if (!(p.point_sigma > 0) || p.points_per_scan < 1 || p.sensor_points_per_scan < 1 ||
-      p.solver_iterations < 1 || p.max_pairs < 0 || p.joint_rounds < 0 ||
+      p.solver_iterations < 1 || p.max_pairs < 0 || p.sequential_pairs < 1 ||
+      !(p.sequential_max_turn >= 0) || p.joint_rounds < 0 ||
       !(p.odom_scale_std >= 0) || !(p.odom_drift_std >= 0) || !(p.odom_rotation_scale_std >= 0) ||
       !(p.conflict_clearance >= 0 && p.conflict_clearance < 10))
     throw std::invalid_argument(
-        "[JointRefinement]: point_sigma must be > 0, points_per_scan, sensor_points_per_scan "
-        "and solver_iterations >= 1, max_pairs and joint_rounds >= 0, the odom_*_std >= 0, "
-        "conflict_clearance in [0, 10) m");
+        "[JointRefinement]: point_sigma must be > 0, points_per_scan, sensor_points_per_scan, "
+        "solver_iterations and sequential_pairs >= 1, sequential_max_turn_deg, max_pairs and "
+        "joint_rounds >= 0, the odom_*_std >= 0, conflict_clearance in [0, 10) m");
   return p;
 }
 

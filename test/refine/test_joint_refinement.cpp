@@ -261,6 +261,37 @@ TEST(JointRefinement, WrongLoopClosureIsRejected) {
   EXPECT_GT(bad.loop_pairs, r.loop_pairs);
 }
 
+TEST(JointRefinement, LongerSequentialLinksSpanStraightStretchesNotTurns) {
+  // A corridor with a few boxes, 30 keyframes 0.25 m apart along it, then 6 turning in place by
+  // 20 deg each at its end. Each keyframe is matched with the previous ones at offsets 1, 2, 4
+  // and 8 (all within pair_distance), but a longer link (4, 8) only over less than
+  // sequential_max_turn (30 deg) of turning. (The turning keyframes also get loop pairs, with
+  // keyframes 15 and more back: counted apart.)
+  World2D w;
+  w.addSegment({-2, -1}, {12, -1});
+  w.addSegment({-2, 1.5}, {12, 1.5});
+  w.addBox(2.0, -0.8, 0.4, 0.3, 0.0);
+  w.addBox(6.0, 1.3, 0.5, 0.3, 0.0);
+  w.addBox(9.0, -0.8, 0.3, 0.3, 0.0);
+  std::vector<RefineKeyframe> kfs;
+  for (int k = 0; k < 30; ++k) kfs.push_back(keyframe(w, {0.25 * k, 0.0, 0.0}, k));
+  for (int k = 1; k <= 6; ++k) kfs.push_back(keyframe(w, {7.25, 0.0, deg2rad(20.0 * k)}, 29 + k));
+  const auto pairs = [&kfs](int sequential, double max_turn_deg) {
+    JointRefineParams p;
+    p.sequential_pairs = sequential;
+    p.sequential_max_turn = deg2rad(max_turn_deg);
+    const JointRefineResult r = refineJointly(kfs, {}, p);
+    EXPECT_TRUE(r.ok) << r.message;
+    EXPECT_EQ(r.rejected_pairs, 0u);
+    return r.scan_pairs - r.loop_pairs;
+  };
+  // Straight: 29 + 28 (offsets 1, 2) + 26 + 22 (4, 8); the turn: 6 + 6, and only its first
+  // keyframe (20 deg from the straight) linked 4 and 8 back.
+  EXPECT_EQ(pairs(2, 30.0), 29u + 28u + 12u);
+  EXPECT_EQ(pairs(4, 30.0), 29u + 28u + 26u + 22u + 12u + 2u);
+  EXPECT_EQ(pairs(4, 360.0), 29u + 28u + 26u + 22u + 12u + 12u);
+}
+
 TEST(JointRefinement, KeyframeAfterALeftOutLapHasLooseOdometry) {
   // The companion keeps two keyframes per place: a third pass adds none, and the next keyframe
   // it keeps is joined to the previous one by the odometry of the whole lap in between (here
@@ -326,7 +357,7 @@ TEST(JointRefinement, TheOdometrysSystematicErrorsAreEstimatedWithThePath) {
   const JointRefineResult r = refineJointly(kfs, {}, all);
   ASSERT_TRUE(r.ok) << r.message;
   ASSERT_TRUE(r.odometry.estimated);
-  // Measured: 2.96 %, 0.97 deg/m, -3.7 %; every keyframe within 2.9 mm (29 mm uncalibrated).
+  // Measured: 2.96 %, 0.97 deg/m, -3.7 %; every keyframe within 1.9 mm (4.6 mm uncalibrated).
   EXPECT_NEAR(r.odometry.scale_error, scale, 0.002);
   EXPECT_NEAR(rad2deg(r.odometry.drift), 1.0, 0.1);
   EXPECT_NEAR(r.odometry.rotation_scale_error, rot, 0.01);
@@ -354,7 +385,9 @@ TEST(JointRefinement, TheOdometrysSystematicErrorsAreEstimatedWithThePath) {
   const JointRefineResult o = refineJointly(kfs, {}, off);
   EXPECT_FALSE(o.odometry.estimated);
   EXPECT_EQ(o.odometry.drift, 0.0);
-  EXPECT_GT(worst(o), 5.0 * worst(r));  // measured 29 mm against 2.9 mm
+  // Measured 4.6 mm against 1.9 mm (29 mm against 2.9 mm when each keyframe was matched with its
+  // two neighbours only: the longer sequential links hold much of the path on their own).
+  EXPECT_GT(worst(o), 2.0 * worst(r));
   const std::vector<RefineKeyframe> few(kfs.begin(), kfs.begin() + 20);  // 5.7 m
   const JointRefineResult s = refineJointly(few, {}, all);
   ASSERT_TRUE(s.ok);

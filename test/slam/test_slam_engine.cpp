@@ -287,8 +287,8 @@ SlamEngineParams withIniSection(const std::string& profile, const std::string& s
 }
 
 // The companion node refines with loadJointRefineParams(~config): the profile's refinement, as
-// mapshare_replay's engine reads it (the paper profile's 180 points and held scale had reached
-// the replay only).
+// mapshare_replay's engine reads it (the paper profile's points per scan and held scale had
+// reached the replay only).
 TEST(SlamEngine, TheCompanionReadsTheProfilesRefinementAsTheEngineDoes) {
   for (const char* profile : {"paper", "real"}) {
     SCOPED_TRACE(profile);
@@ -298,6 +298,8 @@ TEST(SlamEngine, TheCompanionReadsTheProfilesRefinementAsTheEngineDoes) {
     const SlamEngine s(p);
     const JointRefineParams& e = s.refineParams();
     EXPECT_EQ(q.points_per_scan, e.points_per_scan);
+    EXPECT_EQ(q.sequential_pairs, e.sequential_pairs);
+    EXPECT_EQ(q.sequential_max_turn, e.sequential_max_turn);
     EXPECT_EQ(q.odom_scale_std, e.odom_scale_std);
     EXPECT_EQ(q.odom_a1, e.odom_a1);
     EXPECT_EQ(q.odom_a3, e.odom_a3);
@@ -305,10 +307,10 @@ TEST(SlamEngine, TheCompanionReadsTheProfilesRefinementAsTheEngineDoes) {
     EXPECT_EQ(q.loop.threads, e.loop.threads);
   }
   const JointRefineParams paper = loadJointRefineParams(profileIni("paper"));
-  EXPECT_EQ(paper.points_per_scan, 180);
   EXPECT_EQ(paper.odom_scale_std, 0.0);
-  EXPECT_EQ(loadJointRefineParams(profileIni("real")).points_per_scan,
-            JointRefineParams{}.points_per_scan);
+  EXPECT_NE(paper.odom_scale_std, JointRefineParams{}.odom_scale_std);  // the profile's own
+  EXPECT_EQ(loadJointRefineParams(profileIni("real")).odom_scale_std,
+            JointRefineParams{}.odom_scale_std);
   // A missing file, a misspelt key, a bad value: named errors.
   const auto message = [](const std::string& file) {
     try {
@@ -326,6 +328,17 @@ TEST(SlamEngine, TheCompanionReadsTheProfilesRefinementAsTheEngineDoes) {
   EXPECT_NE(message(withIniSection("real", "JointRefinement", "odom_drift_std_deg_per_m = -1").ini_file)
                 .find("odom_*_std >= 0"),
             std::string::npos);
+  EXPECT_NE(message(withIniSection("real", "JointRefinement", "sequential_pairs = 0").ini_file)
+                .find("sequential_pairs >= 1"),
+            std::string::npos);
+  EXPECT_NE(message(withIniSection("real", "JointRefinement", "sequential_max_turn_deg = -5").ini_file)
+                .find("sequential_max_turn_deg"),
+            std::string::npos);
+  const JointRefineParams set = loadJointRefineParams(
+      withIniSection("real", "JointRefinement", "sequential_pairs = 3\nsequential_max_turn_deg = 45")
+          .ini_file);
+  EXPECT_EQ(set.sequential_pairs, 3);
+  EXPECT_NEAR(set.sequential_max_turn, deg2rad(45.0), 1e-12);
 }
 
 TEST(SlamEngine, JointRefinementConflictClearanceIsReadAndChecked) {

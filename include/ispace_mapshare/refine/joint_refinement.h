@@ -103,11 +103,24 @@ struct JointRefineParams {
    * two sides of a corner, a surface one keyframe does not see). */
   double max_normal_angle = deg2rad(30.0);
   double pair_distance = 3.0;     ///< keyframes this close (m) are matched with each other
-  int max_pairs = 6;              ///< per keyframe, besides the two previous ones
+  /** Previous keyframes each is matched with, at offsets 1, 2, 4, 8, ...: beyond the
+   * neighbours, the longer links keep the errors of a corridor's few features along it from
+   * adding up pair by pair (measured, 2 -> 4: the paper scenario's runs with every sensor within
+   * 0.02 m / 0.3 deg 94 -> 100 %, random buildings' ATE max 0.018 -> 0.010 m). */
+  int sequential_pairs = 4;
+  /** ... the longer links only over a stretch that turned less than this (rad), by the initial
+   * poses: on the sparse real logs (aces: a keyframe every 0.7 m and 15 deg) they made the
+   * relations 0.43 -> 0.51-0.88 m; along corridors, where they matter, the robot turns little. */
+  double sequential_max_turn = deg2rad(30.0);
+  int max_pairs = 6;              ///< per keyframe, besides the sequential ones
   int min_loop_index_gap = 15;    ///< non-consecutive pairs are apart by this many keyframes
   double min_pair_overlap = 0.4;  ///< a loop pair needs this fraction of its points matched
   std::vector<double> gates = {0.3, 0.15, 0.08, 0.05};  ///< correspondence gates (m), per round
-  int solver_iterations = 20;                           ///< Ceres iterations per round
+  /** Ceres iterations per round at most (a round ends sooner once converged: 3-4 on the paper
+   * scenario). A path segment whose initial values are far off swings back slowly when the
+   * longer links make it stiff (measured: a room 19 m off, 0.16 m left after 20 per round,
+   * 0.003 m after 50). */
+  int solver_iterations = 50;
   /** Rounds of the last stage, everything free at the finest gate (0: the sensors are fitted
    * to the refined robot path and do not correct it). Default 0: on the paper scenario (seeds
    * 1-6) 2 rounds left the sensors worse (worst sensor 0.015-0.042 m vs 0.010-0.025 m) and the
