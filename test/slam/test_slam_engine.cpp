@@ -3,6 +3,7 @@
 #include <fstream>
 #include <sstream>
 
+#include <array>
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -322,18 +323,16 @@ TEST(SlamEngine, TheCompanionReadsTheProfilesRefinementAsTheEngineDoes) {
   };
   EXPECT_NE(message("/nonexistent/paper.ini").find("does not exist"), std::string::npos);
   EXPECT_NE(message("").find("does not exist"), std::string::npos);
-  EXPECT_NE(message(withIniSection("paper", "JointRefinement", "odom_scale_sdt = 0.1").ini_file)
-                .find("did you mean 'odom_scale_std'"),
-            std::string::npos);
-  EXPECT_NE(message(withIniSection("real", "JointRefinement", "odom_drift_std_deg_per_m = -1").ini_file)
-                .find("odom_*_std >= 0"),
-            std::string::npos);
-  EXPECT_NE(message(withIniSection("real", "JointRefinement", "sequential_pairs = 0").ini_file)
-                .find("sequential_pairs >= 1"),
-            std::string::npos);
-  EXPECT_NE(message(withIniSection("real", "JointRefinement", "sequential_max_turn_deg = -5").ini_file)
-                .find("sequential_max_turn_deg"),
-            std::string::npos);
+  // Each [JointRefinement] line of a profile's ini: the error names what is wrong.
+  const std::vector<std::array<const char*, 3>> bad = {
+      {"paper", "odom_scale_sdt = 0.1", "did you mean 'odom_scale_std'"},
+      {"real", "odom_drift_std_deg_per_m = -1", "odom_*_std >= 0"},
+      {"real", "sequential_pairs = 0", "sequential_pairs >= 1"},
+      {"real", "sequential_max_turn_deg = -5", "sequential_max_turn_deg"}};
+  for (const auto& [profile, line, what] : bad)
+    EXPECT_NE(message(withIniSection(profile, "JointRefinement", line).ini_file).find(what),
+              std::string::npos)
+        << line;
   const JointRefineParams set = loadJointRefineParams(
       withIniSection("real", "JointRefinement", "sequential_pairs = 3\nsequential_max_turn_deg = 45")
           .ini_file);
