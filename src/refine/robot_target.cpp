@@ -156,6 +156,7 @@ class Fitter {
       dts_.push_back(dt);
       dts_.push_back(-dt);
     }
+    positions_.resize(dts_.size());
     const double bias = 0.7 * p.footprint.radius();
     for (const RobotCandidate& k : cands_) {
       centres_.push_back(candidateCentre(k, bias));
@@ -165,8 +166,16 @@ class Fitter {
     }
   }
 
-  /** Robot positions at every candidate's stamp + dt (false: not on the trajectory). */
+  /** Robot positions at every candidate's stamp + dt (false: not on the trajectory). Those of
+   * the offsets' grid are kept: the clock search and the RANSAC search walk the same grid. */
   void positions(double dt, std::vector<Point2>& r, std::vector<char>& ok) const {
+    const auto grid = std::find(dts_.begin(), dts_.end(), dt);
+    Positions* kept = grid == dts_.end() ? nullptr : &positions_[grid - dts_.begin()];
+    if (kept && !kept->ok.empty()) {
+      r = kept->r;
+      ok = kept->ok;
+      return;
+    }
     r.assign(cands_.size(), Point2{});
     ok.assign(cands_.size(), 0);
     for (size_t k = 0; k < cands_.size(); ++k) {
@@ -175,6 +184,7 @@ class Fitter {
       r[k] = {pose.x, pose.y};
       ok[k] = 1;
     }
+    if (kept) *kept = {r, ok};
   }
 
   Hypothesis score(const Pose2& s, double dt, const std::vector<size_t>& idx,
@@ -509,6 +519,11 @@ class Fitter {
   const RobotVisible& visible_;
   const std::vector<double>& scan_stamps_;
   std::vector<double> dts_;
+  struct Positions {
+    std::vector<Point2> r;
+    std::vector<char> ok;  ///< empty: not computed yet
+  };
+  mutable std::vector<Positions> positions_;  ///< positions(dt)'s, per offset of dts_
   std::vector<Point2> centres_;
   std::vector<double> reach_;  ///< per candidate, its returns' farthest from its centroid (m)
   mutable std::vector<std::pair<double, std::shared_ptr<const std::vector<RobotObservation>>>>
