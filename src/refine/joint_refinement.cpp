@@ -45,21 +45,29 @@ struct ScanTarget {
     points = pts;
     normals.assign(pts.size(), Point2{0, 0});
     const double r2 = p.normal_radius * p.normal_radius;
-    for (size_t k = 0; k < pts.size(); ++k) {
+    // Each neighbourhood's mean and scatter from prefix sums (x, y, xx, xy, yy), about the
+    // scan's first point (no cancellation at 30 m): a window of 60 points at 1 m had been summed
+    // point by point for each of its points.
+    const size_t n = pts.size();
+    std::vector<std::array<double, 5>> sum(n + 1, {0, 0, 0, 0, 0});
+    const Point2 o = n ? pts[0] : Point2{0, 0};
+    for (size_t k = 0; k < n; ++k) {
+      const double x = pts[k].x - o.x, y = pts[k].y - o.y;
+      const std::array<double, 5> v{x, y, x * x, x * y, y * y};
+      for (int q = 0; q < 5; ++q) sum[k + 1][q] = sum[k][q] + v[q];
+    }
+    for (size_t k = 0; k < n; ++k) {
       size_t lo = k, hi = k;
       while (lo > 0 && dist2(pts[lo - 1], pts[k]) < r2) --lo;
-      while (hi + 1 < pts.size() && dist2(pts[hi + 1], pts[k]) < r2) ++hi;
+      while (hi + 1 < n && dist2(pts[hi + 1], pts[k]) < r2) ++hi;
       if (hi - lo < 2) continue;
-      Eigen::Vector2d mean(0, 0);
-      for (size_t q = lo; q <= hi; ++q) mean += Eigen::Vector2d(pts[q].x, pts[q].y);
-      mean /= static_cast<double>(hi - lo + 1);
-      Eigen::Matrix2d c = Eigen::Matrix2d::Zero();
-      for (size_t q = lo; q <= hi; ++q) {
-        const Eigen::Vector2d d = Eigen::Vector2d(pts[q].x, pts[q].y) - mean;
-        c += d * d.transpose();
-      }
-      c /= static_cast<double>(hi - lo + 1);
-      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(c);
+      const double m = static_cast<double>(hi - lo + 1);
+      std::array<double, 5> s;
+      for (int q = 0; q < 5; ++q) s[q] = (sum[hi + 1][q] - sum[lo][q]) / m;
+      Eigen::Matrix2d c;
+      c << s[2] - s[0] * s[0], s[3] - s[0] * s[1], s[3] - s[0] * s[1], s[4] - s[1] * s[1];
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es;
+      es.computeDirect(c);
       if (std::sqrt(std::max(0.0, es.eigenvalues()(0))) > p.max_line_rms) continue;
       // Towards the scan's origin (the robot): the side the surface was seen from.
       normals[k] = facing({es.eigenvectors()(0, 0), es.eigenvectors()(1, 0)}, pts[k], {0, 0});
