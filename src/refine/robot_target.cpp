@@ -166,25 +166,27 @@ class Fitter {
     }
   }
 
-  /** Robot positions at every candidate's stamp + dt (false: not on the trajectory). Those of
+  struct Positions {
+    std::vector<Point2> r;
+    std::vector<char> ok;  ///< per candidate, on the trajectory; empty: not computed yet
+  };
+
+  /** Robot positions at every candidate's stamp + dt (ok false: not on the trajectory). Those of
    * the offsets' grid are kept: the clock search and the RANSAC search walk the same grid. */
-  void positions(double dt, std::vector<Point2>& r, std::vector<char>& ok) const {
+  const Positions& positions(double dt) const {
     const auto grid = std::find(dts_.begin(), dts_.end(), dt);
-    Positions* kept = grid == dts_.end() ? nullptr : &positions_[grid - dts_.begin()];
-    if (kept && !kept->ok.empty()) {
-      r = kept->r;
-      ok = kept->ok;
-      return;
-    }
-    r.assign(cands_.size(), Point2{});
-    ok.assign(cands_.size(), 0);
+    const bool kept = grid != dts_.end();
+    Positions& out = kept ? positions_[grid - dts_.begin()] : off_grid_;
+    if (kept && !out.ok.empty()) return out;
+    out.r.assign(cands_.size(), Point2{});
+    out.ok.assign(cands_.size(), 0);
     for (size_t k = 0; k < cands_.size(); ++k) {
       Pose2 pose, vel;
       if (!motion_(cands_[k].stamp + dt, pose, vel)) continue;
-      r[k] = {pose.x, pose.y};
-      ok[k] = 1;
+      out.r[k] = {pose.x, pose.y};
+      out.ok[k] = 1;
     }
-    if (kept) *kept = {r, ok};
+    return out;
   }
 
   Hypothesis score(const Pose2& s, double dt, const std::vector<size_t>& idx,
@@ -213,11 +215,9 @@ class Fitter {
   Hypothesis searchClock(const Pose2& s) const {
     Hypothesis best;
     const std::vector<size_t> idx = evenly(cands_.size(), 1500);
-    std::vector<Point2> r;
-    std::vector<char> ok;
     for (double dt : dts_) {
-      positions(dt, r, ok);
-      const Hypothesis h = score(s, dt, idx, r, ok);
+      const Positions& at = positions(dt);
+      const Hypothesis h = score(s, dt, idx, at.r, at.ok);
       if (better(h, best)) best = h;
     }
     return best;
@@ -245,10 +245,10 @@ class Fitter {
       std::sort(best.begin(), best.end(), better);
       if (best.size() > keep) best.pop_back();
     };
-    std::vector<Point2> r;
-    std::vector<char> ok;
     for (double dt : dts_) {
-      positions(dt, r, ok);
+      const Positions& at = positions(dt);
+      const std::vector<Point2>& r = at.r;
+      const std::vector<char>& ok = at.ok;
       for (int it = 0; it < p_.ransac_iterations; ++it) {
         const size_t i = idx[pick(rng)], j = idx[pick(rng)];
         if (!ok[i] || !ok[j] || cands_[i].stamp == cands_[j].stamp) continue;
@@ -261,7 +261,9 @@ class Fitter {
     // Least squares on the inliers of each.
     const double g2 = p_.inlier_distance * p_.inlier_distance;
     for (Hypothesis& b : best) {
-      positions(b.dt, r, ok);
+      const Positions& at = positions(b.dt);
+      const std::vector<Point2>& r = at.r;
+      const std::vector<char>& ok = at.ok;
       std::vector<Point2> a, c;
       for (size_t k : idx)
         if (ok[k] && dist2(b.pose.transform(centres_[k]), r[k]) < g2)
@@ -519,11 +521,8 @@ class Fitter {
   const RobotVisible& visible_;
   const std::vector<double>& scan_stamps_;
   std::vector<double> dts_;
-  struct Positions {
-    std::vector<Point2> r;
-    std::vector<char> ok;  ///< empty: not computed yet
-  };
   mutable std::vector<Positions> positions_;  ///< positions(dt)'s, per offset of dts_
+  mutable Positions off_grid_;                 ///< ... of an offset off the grid (not kept)
   std::vector<Point2> centres_;
   std::vector<double> reach_;  ///< per candidate, its returns' farthest from its centroid (m)
   mutable std::vector<std::pair<double, std::shared_ptr<const std::vector<RobotObservation>>>>
