@@ -292,6 +292,28 @@ TEST(JointRefinement, LongerSequentialLinksSpanStraightStretchesNotTurns) {
   EXPECT_EQ(pairs(4, 360.0), 29u + 28u + 26u + 22u + 12u + 12u);
 }
 
+TEST(JointRefinement, NeighboursFarApartByTheOdometryAreOverlapChecked) {
+  // Two keyframes, one in each of two rooms 20 m apart (a gap in the recording), the second's
+  // initial pose wrongly on top of the first. Their scans share nothing: a pair 19 m apart by
+  // the odometry is checked for overlap like a loop and dropped; 0.3 m apart it is kept
+  // unchecked (neighbours may legitimately see little in common).
+  World2D w;
+  w.addPolyline({{0, 0}, {6, 0}, {6, 4}, {0, 4}}, true);
+  w.addBox(2.0, 2.5, 0.6, 0.6, 0.4);
+  w.addPolyline({{19.5, -0.5}, {24, 0.8}, {23, 6.5}, {20.3, 5.5}}, true);
+  std::vector<RefineKeyframe> kfs{keyframe(w, {1.0, 1.0, 0.0}, 0.0),
+                                  keyframe(w, {21.0, 1.0, kPi / 2}, 1.0)};
+  kfs[1].pose = {2.0, 1.0, kPi / 2};
+  JointRefineParams p;
+  p.loop.enabled = false;
+  EXPECT_EQ(refineJointly(kfs, {}, p).scan_pairs, 0u);
+  JointRefineParams no_check = p;
+  no_check.min_pair_overlap = 0.0;
+  EXPECT_EQ(refineJointly(kfs, {}, no_check).scan_pairs, 1u);
+  kfs[1].odom = {1.3, 1.0, kPi / 2};  // the same scans, 0.3 m apart by the odometry
+  EXPECT_EQ(refineJointly(kfs, {}, p).scan_pairs, 1u);
+}
+
 TEST(JointRefinement, KeyframeAfterALeftOutLapHasLooseOdometry) {
   // The companion keeps two keyframes per place: a third pass adds none, and the next keyframe
   // it keeps is joined to the previous one by the odometry of the whole lap in between (here
