@@ -163,4 +163,107 @@ void everyKthScan(const std::vector<double>& stamps, const std::vector<RobotCand
       kept.push_back(c);
 }
 
+namespace {
+/** The pose at \a t between the two samples around it, and their relative motion per second. */
+bool interpolate(const std::vector<std::pair<double, Pose2>>& traj, double t, Pose2& pose,
+                 Pose2& velocity, double max_gap) {
+  if (traj.size() < 2 || !std::isfinite(t)) return false;
+  const auto it = std::lower_bound(traj.begin(), traj.end(), t,
+                                   [](const std::pair<double, Pose2>& a, double v) {
+                                     return a.first < v;
+                                   });
+  if (it == traj.end()) return false;
+  if (it == traj.begin() && it->first > t) return false;
+  const auto& b = it == traj.begin() ? *(it + 1) : *it;
+  const auto& a = it == traj.begin() ? *it : *(it - 1);
+  const double span = b.first - a.first;
+  if (!(span > 0.0) || span > max_gap) return false;
+  const double f = (t - a.first) / span;
+  const Pose2 rel = a.second.inverse().compose(b.second);
+  pose = a.second.compose({f * rel.x, f * rel.y, f * rel.yaw});
+  velocity = {rel.x / span, rel.y / span, rel.yaw / span};
+  return true;
+}
+}  // namespace
+
+bool trajectoryMotionAt(const std::vector<std::pair<double, Pose2>>& traj, double t, Pose2& pose,
+                        Pose2& velocity, double max_gap) {
+  if (!interpolate(traj, t, pose, velocity, max_gap)) return false;
+  // The velocity over +-0.25 s where the path has it: a refined path moves rigidly with each
+  // keyframe and steps a little at the next one, and a step between two samples 0.05 s apart
+  // is a wrong velocity (measured: a room sensor's fit cut to 57 % coverage, refused).
+  constexpr double kHalf = 0.25;
+  Pose2 a, b, va, vb;
+  if (interpolate(traj, t - kHalf, a, va, max_gap) && interpolate(traj, t + kHalf, b, vb, max_gap)) {
+    const Pose2 rel = a.inverse().compose(b);
+    velocity = {rel.x / (2 * kHalf), rel.y / (2 * kHalf), rel.yaw / (2 * kHalf)};
+  }
+  return true;
+}
+
+FootprintFrame::FootprintFrame(const Pose2& robot, const Pose2& velocity, const Pose2& sensor,
+                               double dt, const RobotFootprint& fp)
+    : fp_(fp), sx_(sensor.x), sy_(sensor.y), sc_(std::cos(sensor.yaw)), ss_(std::sin(sensor.yaw)) {
+  // As FootprintResidual::operator() at doubles: the robot moved along its own velocity.
+  const double c = std::cos(robot.yaw), sn = std::sin(robot.yaw);
+  wx_ = c * velocity.x - sn * velocity.y;
+  wy_ = sn * velocity.x + c * velocity.y;
+  wyaw_ = velocity.yaw;
+  rx_ = robot.x + wx_ * dt;
+  ry_ = robot.y + wy_ * dt;
+  const double ryaw = robot.yaw + wyaw_ * dt;
+  rc_ = std::cos(ryaw), rs_ = std::sin(ryaw);
+  const double ox = sx_ - rx_, oy = sy_ - ry_;
+  viewer_ = {rc_ * ox + rs_ * oy, -rs_ * ox + rc_ * oy};
+}
+
+Point2 FootprintFrame::inRobot(const Point2& p, double (*jacobian)[4]) const {
+  const double px = sc_ * p.x - ss_ * p.y, py = ss_ * p.x + sc_ * p.y;  // p turned by the yaw
+  const double dx = px + sx_ - rx_, dy = py + sy_ - ry_;
+  const Point2 uv{rc_ * dx + rs_ * dy, -rs_ * dx + rc_ * dy};
+  if (jacobian) {
+    // d(qx, qy) / d(s_x, s_y, s_yaw), q = R(s_yaw) p + s; (u, v) = R(ryaw)^T (q - r(dt)).
+    const double dq[3][2] = {{1.0, 0.0}, {0.0, 1.0}, {-py, px}};
+    for (int i = 0; i < 3; ++i) {
+      jacobian[0][i] = rc_ * dq[i][0] + rs_ * dq[i][1];
+      jacobian[1][i] = -rs_ * dq[i][0] + rc_ * dq[i][1];
+    }
+    jacobian[0][3] = -(rc_ * wx_ + rs_ * wy_) + uv.y * wyaw_;
+    jacobian[1][3] = (rs_ * wx_ - rc_ * wy_) - uv.x * wyaw_;
+  }
+  return uv;
+}
+
+double FootprintFrame::distance(const Point2& p) const {
+  const Point2 uv = inRobot(p);
+  return fp_.edgeDistance(uv.x, uv.y, &viewer_);
+}
+
+double footprintDistance(const Point2& p, const Pose2& robot, const Pose2& velocity,
+                         const Pose2& sensor, double dt, const RobotFootprint& fp) {
+  return FootprintFrame(robot, velocity, sensor, dt, fp).distance(p);
+}
+
+double footprintMedianDistance(const std::vector<Point2>& points, const Pose2& robot,
+                               const Pose2& velocity, const Pose2& sensor, double dt,
+                               const RobotFootprint& fp) {
+  if (points.empty()) return 1e9;
+  const FootprintFrame f(robot, velocity, sensor, dt, fp);
+  std::vector<double> d;
+  d.reserve(points.size());
+  for (const Point2& p : points) d.push_back(std::abs(f.distance(p)));
+  std::nth_element(d.begin(), d.begin() + d.size() / 2, d.end());
+  return d[d.size() / 2];
+}
+
+bool inLineOfSight(const LocalMap& map, const Point2& q, double body_radius) {
+  const double r = std::hypot(q.x, q.y);
+  const double step = 0.5 * map.resolution();
+  for (double d = step; d < r - body_radius; d += step) {
+    const int c = map.cellIndex({q.x * d / r, q.y * d / r});
+    if (c >= 0 && map.isStatic(c)) return false;
+  }
+  return true;
+}
+
 }  // namespace ispace_mapshare

@@ -2,13 +2,17 @@
  * \brief The robot as a calibration target (issue: no initial guess): a fixed sensor's scans
  * contain the robot's body when it passes. This file finds the candidates in one scan: runs of
  * returns that are not the sensor's static structure and are no larger than the robot's
- * footprint. Which candidates are the robot (and not a person) is decided later, against the
- * robot's own trajectory (refine/robot_target.h).
+ * footprint. Which candidates are the robot (and not a person) is decided against the robot's
+ * own trajectory: by the sensors' filters, per particle, from the distance of a candidate's
+ * returns to the footprint's outline (the geometry at the end of this file), and by the fit of
+ * refine/robot_target.h.
  */
 #pragma once
 
 #include <cmath>
+#include <functional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "ispace_mapshare/core/geometry.h"
@@ -170,5 +174,54 @@ class RobotCandidateStore {
   std::vector<double> stamps_;
   size_t seen_ = 0, stride_ = 1;
 };
+
+/** \brief The robot in the map frame at a time, with its velocity in its own frame (m/s, rad/s).
+ * Returns false where the trajectory does not reach. */
+using RobotMotionAt = std::function<bool(double t, Pose2& pose, Pose2& velocity)>;
+
+/** \brief Linear interpolation of a trajectory (stamps ascending), velocity from its neighbours;
+ * false before the first or after the last stamp, or across a gap longer than \a max_gap. */
+bool trajectoryMotionAt(const std::vector<std::pair<double, Pose2>>& traj, double t, Pose2& pose,
+                        Pose2& velocity, double max_gap = 0.5);
+
+/** \brief FootprintResidual's (refine/robot_target.h) geometry at doubles for the returns of
+ * one candidate: the sensor's and the robot's sines and cosines once per candidate instead of
+ * per return (the same arithmetic as the residual, so the same values). Also
+ * FootprintBatchCost's and the sensor filters' likelihood of a sighting. */
+class FootprintFrame {
+ public:
+  FootprintFrame(const Pose2& robot, const Pose2& velocity, const Pose2& sensor, double dt,
+                 const RobotFootprint& fp);
+  /** Return \a p (sensor frame) in the robot's frame at stamp + dt; with \a jacobian, its
+   * derivatives (rows u, v) by the sensor's x, y, yaw and by dt. */
+  Point2 inRobot(const Point2& p, double (*jacobian)[4] = nullptr) const;
+  /** The sensor in the robot's frame: the outline's sides facing it are the ones it sees. */
+  const Point2& viewer() const { return viewer_; }
+  /** Signed distance (m, > 0 outside) of return \a p (sensor frame) to the outline's sides
+   * that face the sensor. */
+  double distance(const Point2& p) const;
+
+ private:
+  const RobotFootprint& fp_;
+  double sx_, sy_, sc_, ss_;  ///< the sensor's position, cos and sin of its yaw
+  double rx_, ry_, rc_, rs_;  ///< the robot's (at stamp + dt)
+  double wx_, wy_, wyaw_;     ///< the robot's velocity in the map frame: d(rx, ry, ryaw) / d dt
+  Point2 viewer_;
+};
+
+/** \brief Signed distance (m, > 0 outside) of one return \a p (sensor frame) to the footprint
+ * outline's sides that face the sensor: FootprintResidual evaluated at \a sensor and \a dt. */
+double footprintDistance(const Point2& p, const Pose2& robot, const Pose2& velocity,
+                         const Pose2& sensor, double dt, const RobotFootprint& fp);
+
+/** \brief Median |footprintDistance| (m) of returns (sensor frame), sensor at \a sensor, robot
+ * at \a robot + \a velocity * dt. */
+double footprintMedianDistance(const std::vector<Point2>& points, const Pose2& robot,
+                               const Pose2& velocity, const Pose2& sensor, double dt,
+                               const RobotFootprint& fp);
+
+/** \brief Whether the sensor could see a robot at \a q (sensor frame): the beam towards it meets
+ * no static cell of its local map \a map before the robot's body (\a body_radius short of q). */
+bool inLineOfSight(const LocalMap& map, const Point2& q, double body_radius);
 
 }  // namespace ispace_mapshare

@@ -23,15 +23,6 @@
 
 namespace ispace_mapshare {
 
-/** \brief The robot in the map frame at a time, with its velocity in its own frame (m/s, rad/s).
- * Returns false where the trajectory does not reach. */
-using RobotMotionAt = std::function<bool(double t, Pose2& pose, Pose2& velocity)>;
-
-/** \brief Linear interpolation of a trajectory (stamps ascending), velocity from its neighbours;
- * false before the first or after the last stamp, or across a gap longer than \a max_gap. */
-bool trajectoryMotionAt(const std::vector<std::pair<double, Pose2>>& traj, double t, Pose2& pose,
-                        Pose2& velocity, double max_gap = 0.5);
-
 /** \brief One return on the robot: its distance to the footprint's outline when the sensor is
  * at s (map frame) and the robot at `robot` (+) velocity * dt. */
 struct FootprintResidual {
@@ -81,41 +72,6 @@ struct RobotObservation {
   const RobotCandidate* candidate = nullptr;
   Pose2 robot, velocity;
 };
-
-/** \brief FootprintResidual's geometry at doubles for the returns of one candidate: the
- * sensor's and the robot's sines and cosines once per candidate instead of per return (the
- * same arithmetic as the residual, so the same values). Also FootprintBatchCost's. */
-class FootprintFrame {
- public:
-  FootprintFrame(const Pose2& robot, const Pose2& velocity, const Pose2& sensor, double dt,
-                 const RobotFootprint& fp);
-  /** Return \a p (sensor frame) in the robot's frame at stamp + dt; with \a jacobian, its
-   * derivatives (rows u, v) by the sensor's x, y, yaw and by dt. */
-  Point2 inRobot(const Point2& p, double (*jacobian)[4] = nullptr) const;
-  /** The sensor in the robot's frame: the outline's sides facing it are the ones it sees. */
-  const Point2& viewer() const { return viewer_; }
-  /** Signed distance (m, > 0 outside) of return \a p (sensor frame) to the outline's sides
-   * that face the sensor. */
-  double distance(const Point2& p) const;
-
- private:
-  const RobotFootprint& fp_;
-  double sx_, sy_, sc_, ss_;  ///< the sensor's position, cos and sin of its yaw
-  double rx_, ry_, rc_, rs_;  ///< the robot's (at stamp + dt)
-  double wx_, wy_, wyaw_;     ///< the robot's velocity in the map frame: d(rx, ry, ryaw) / d dt
-  Point2 viewer_;
-};
-
-/** \brief Signed distance (m, > 0 outside) of one return \a p (sensor frame) to the footprint
- * outline's sides that face the sensor: FootprintResidual evaluated at \a sensor and \a dt. */
-double footprintDistance(const Point2& p, const Pose2& robot, const Pose2& velocity,
-                         const Pose2& sensor, double dt, const RobotFootprint& fp);
-
-/** \brief Median |footprintDistance| (m) of returns (sensor frame), sensor at \a sensor, robot
- * at \a robot + \a velocity * dt. */
-double footprintMedianDistance(const std::vector<Point2>& points, const Pose2& robot,
-                               const Pose2& velocity, const Pose2& sensor, double dt,
-                               const RobotFootprint& fp);
 
 struct RobotTargetFit {
   bool ok = false;
