@@ -35,6 +35,11 @@ MapSharing::MapSharing(const std::vector<SensorConfig>& sensors, const MapSharin
     p_.filter.refine = false;
     p_.filter.comparison.count_only = true;
   }
+  // The robot as a target in the filters: not in the paper's conventional matching, and only
+  // where the sensors' scans are searched for the robot at all.
+  p_.filter.sighting.enabled = p_.filter.sighting.enabled && p_.detection.enabled &&
+                               p_.mode != MapSharingMode::kCountOnly && p_.max_sightings > 0;
+  p_.filter.sighting.footprint = p_.detection.footprint;
   sensors_.reserve(sensors.size());
   for (const auto& c : sensors) {
     LocalMapBuilderParams lp = p_.local_map;
@@ -70,8 +75,25 @@ ScanError MapSharing::addSensorScan(size_t i, const LaserScan2D& scan) {
   }
   // The robot's body in this scan (kept for the final fit; the local map in use now tells the
   // static structure from what moves).
-  if (p_.detection.enabled && s.map)
-    s.robot.add(scan.stamp, extractRobotCandidates(scan, *s.map, p_.detection));
+  if (!p_.detection.enabled || !s.map) return e;
+  std::vector<RobotCandidate> c = extractRobotCandidates(scan, *s.map, p_.detection);
+  if (p_.filter.sighting.enabled) {
+    while (!s.recent.empty() && s.recent.front().first < scan.stamp - p_.sighting_window)
+      s.recent.pop_front();
+    if (!c.empty()) {
+      // Evenly thinned returns: a median distance needs no more.
+      const size_t keep = static_cast<size_t>(std::max(1, p_.detection.max_points_per_detection));
+      std::vector<std::vector<Point2>> returns;
+      for (const RobotCandidate& rc : c) {
+        std::vector<Point2> pts;
+        const size_t m = rc.points.size();
+        for (size_t k = 0; k < std::min(m, keep); ++k) pts.push_back(rc.points[k * m / std::min(m, keep)]);
+        returns.push_back(std::move(pts));
+      }
+      s.recent.emplace_back(scan.stamp, std::move(returns));
+    }
+  }
+  s.robot.add(scan.stamp, std::move(c));
   return e;
 }
 
@@ -89,6 +111,37 @@ Pose2 MapSharing::currentPose(const Sensor& s) const {
   if (s.filter && s.status.placed())
     return s.status.estimate.mean;
   return s.status.config.initial_pose;
+}
+
+std::vector<RobotSighting> MapSharing::takeSightings(Sensor& s, double stamp) const {
+  std::vector<RobotSighting> out;
+  if (!p_.filter.sighting.enabled || trajectory_.size() < 2) return out;
+  // A scan stamped t (the sensor's clock) was taken at robot time t - offset.
+  const double clock = std::isfinite(s.status.clock_offset) ? s.status.clock_offset : 0.0;
+  std::vector<const std::pair<double, std::vector<std::vector<Point2>>>*> due;
+  for (const auto& r : s.recent)
+    if (r.first > s.sighted_until && r.first >= stamp + clock - p_.sighting_window &&
+        r.first <= stamp + clock)
+      due.push_back(&r);
+  s.sighted_until = std::max(s.sighted_until, stamp + clock);
+  // Only where the robot was in the sensor's range (once placed): the candidates of the other
+  // scans are people and cost every particle alike.
+  const bool placed = s.filter && s.status.placed();
+  const Pose2 at = currentPose(s);
+  const double reach = s.range + p_.detection.footprint.radius();
+  std::vector<RobotSighting> all;
+  for (const auto* r : due) {
+    RobotSighting sg;
+    if (!trajectoryMotionAt(trajectory_, r->first - clock, sg.robot, sg.velocity,
+                            p_.detection.max_trajectory_gap) ||
+        (placed && std::hypot(sg.robot.x - at.x, sg.robot.y - at.y) > reach))
+      continue;
+    sg.candidates = r->second;
+    all.push_back(std::move(sg));
+  }
+  const size_t n = std::min(all.size(), static_cast<size_t>(p_.max_sightings));
+  for (size_t k = 0; k < n; ++k) out.push_back(std::move(all[k * all.size() / n]));
+  return out;
 }
 
 void MapSharing::initFilter(Sensor& s, size_t index) {
@@ -168,7 +221,7 @@ std::vector<size_t> MapSharing::onRobotScan(double stamp, const Pose2& robot,
     s.last_compare_robot = robot;
     if (!s.filter) initFilter(s, i);
     if (world.empty()) transformPoints(robot, scan_in_base, world);
-    const ComparisonRecord rec = s.filter->update(*map, world, stamp);
+    const ComparisonRecord rec = s.filter->update(*map, world, stamp, takeSightings(s, stamp));
     s.status.estimate = s.filter->estimate();
     s.status.comparisons.push_back(rec);
     if (rec.accepted && rec.matched_cells > s.status.most_matched_cells) {

@@ -1,17 +1,34 @@
 #include "ispace_mapshare/core/sensor_pose_filter.h"
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <string>
 
 #include "ispace_mapshare/core/parallel.h"
 
 namespace ispace_mapshare {
 
+void SightingParams::validate() const {
+  const auto need = [](bool ok, const char* what) {
+    if (!ok) throw std::invalid_argument(std::string("sighting: ") + what);
+  };
+  need(sigma > 0 && std::isfinite(sigma), "sigma must be > 0");
+  need(gate > 0 && std::isfinite(gate), "gate must be > 0");
+  need(weight >= 0 && std::isfinite(weight), "weight must be >= 0");
+  need(min_sightings >= 1, "min_sightings must be >= 1");
+  need(capture > 0 && std::isfinite(capture), "capture must be > 0");
+  need(prior_xy > 0 && std::isfinite(prior_xy), "prior_xy must be > 0");
+  need(prior_yaw > 0 && std::isfinite(prior_yaw), "prior_yaw must be > 0");
+  need(iterations >= 0, "iterations must be >= 0");
+}
+
 SensorPoseFilter::SensorPoseFilter(const SensorPoseFilterParams& p) : p_(p), rng_(p.seed) {
   if (p_.num_particles < 1)
     throw std::invalid_argument("SensorPoseFilter: num_particles must be >= 1");
+  if (p_.sighting.enabled) p_.sighting.validate();
   est_.slope_diff = std::numeric_limits<double>::quiet_NaN();
 }
 
@@ -93,9 +110,62 @@ double SensorPoseFilter::priorLogDensity(const Pose2& x) const {
   return mx + std::log(sum);
 }
 
+Pose2 SensorPoseFilter::refineOnSightings(const LocalMap& map,
+                                         const std::vector<RobotSighting>& sightings,
+                                         const Pose2& start) const {
+  const SightingParams& sp = p_.sighting;
+  const RobotFootprint& fp = sp.footprint;
+  const Eigen::Vector3d prior(1.0 / (sp.prior_xy * sp.prior_xy), 1.0 / (sp.prior_xy * sp.prior_xy),
+                              1.0 / (sp.prior_yaw * sp.prior_yaw));
+  const double w0 = 1.0 / (sp.sigma * sp.sigma), h = 1e-5;
+  Pose2 x = start;
+  for (int it = 0; it < sp.iterations; ++it) {
+    const Eigen::Vector3d off(x.x - start.x, x.y - start.y, wrapAngle(x.yaw - start.yaw));
+    Eigen::Matrix3d H = prior.asDiagonal();
+    Eigen::Vector3d g = prior.cwiseProduct(off);
+    int used = 0;
+    const Pose2 inv = x.inverse();
+    for (const RobotSighting& s : sightings) {
+      // Where the static map hides the robot from this pose, its candidates are people.
+      if (!inLineOfSight(map, inv.transform({s.robot.x, s.robot.y}), fp.radius())) continue;
+      // The candidate the robot's pose at the scan's stamp points to (a person elsewhere is not).
+      const std::vector<Point2>* best = nullptr;
+      double bd = sp.capture;
+      for (const std::vector<Point2>& c : s.candidates) {
+        const double d = footprintMedianDistance(c, s.robot, s.velocity, x, 0.0, fp);
+        if (d < bd) bd = d, best = &c;
+      }
+      if (!best) continue;
+      ++used;
+      const FootprintFrame f(s.robot, s.velocity, x, 0.0, fp);
+      for (const Point2& p : *best) {
+        double J[2][4];
+        const Point2 uv = f.inRobot(p, J);
+        const double r = fp.edgeDistance(uv.x, uv.y, &f.viewer());
+        const double gu = (fp.edgeDistance(uv.x + h, uv.y, &f.viewer()) -
+                           fp.edgeDistance(uv.x - h, uv.y, &f.viewer())) / (2 * h);
+        const double gv = (fp.edgeDistance(uv.x, uv.y + h, &f.viewer()) -
+                           fp.edgeDistance(uv.x, uv.y - h, &f.viewer())) / (2 * h);
+        const Eigen::Vector3d j(gu * J[0][0] + gv * J[1][0], gu * J[0][1] + gv * J[1][1],
+                                gu * J[0][2] + gv * J[1][2]);
+        const double w = w0 * (std::abs(r) <= sp.sigma ? 1.0 : sp.sigma / std::abs(r));  // Huber
+        H += w * j * j.transpose();
+        g += w * r * j;
+      }
+    }
+    if (used < sp.min_sightings) return it == 0 ? start : x;
+    const Eigen::Vector3d dx = -H.ldlt().solve(g);
+    if (!dx.allFinite()) return start;
+    x = {x.x + dx(0), x.y + dx(1), wrapAngle(x.yaw + dx(2))};
+    if (dx.head<2>().norm() < 1e-4 && std::abs(dx(2)) < 1e-5) break;
+  }
+  return x;
+}
+
 double SensorPoseFilter::evaluate(const LocalMap& map, const std::vector<Point2>& world,
-                                  Particle& pt, std::vector<Point2>& local, int& matched,
-                                  double& ratio, double& slope) {
+                                  const std::vector<RobotSighting>& sightings, Particle& pt,
+                                  std::vector<Point2>& local, int& matched, double& ratio,
+                                  double& slope) {
   transformPoints(pt.pose.inverse(), world, local);
   double ll = 0.0;
   // The slope before any move: recorded, and the proposal's rotation.
@@ -111,7 +181,15 @@ double SensorPoseFilter::evaluate(const LocalMap& map, const std::vector<Point2>
     const AlignmentResult a = alignToLocalMap(map, world, pt.pose, p_.alignment);
     if (a.updated && a.pose.isFinite()) pt.pose = a.pose;
   }
-  if (p_.slope_proposal || p_.refine) {
+  bool moved = false;
+  if (!sightings.empty() && p_.sighting.refine) {
+    const Pose2 s = refineOnSightings(map, sightings, pt.pose);
+    if (s.isFinite() && !(s.x == pt.pose.x && s.y == pt.pose.y && s.yaw == pt.pose.yaw)) {
+      pt.pose = s;
+      moved = true;
+    }
+  }
+  if (p_.slope_proposal || p_.refine || moved) {
     transformPoints(pt.pose.inverse(), world, local);
     if (p_.prior_correction) ll += priorLogDensity(pt.pose) - priorLogDensity(before);
   }
@@ -121,13 +199,35 @@ double SensorPoseFilter::evaluate(const LocalMap& map, const std::vector<Point2>
   return ll + cmp.loglik;
 }
 
+double SensorPoseFilter::sightingLogLik(const std::vector<RobotSighting>& sightings,
+                                        const Pose2& pose, int& explained) const {
+  const SightingParams& sp = p_.sighting;
+  explained = 0;
+  if (sightings.empty()) return 0.0;
+  double cost = 0.0;
+  for (const RobotSighting& s : sightings) {
+    double d = std::numeric_limits<double>::infinity();
+    for (const std::vector<Point2>& c : s.candidates)
+      d = std::min(d, footprintMedianDistance(c, s.robot, s.velocity, pose, 0.0, sp.footprint));
+    explained += d <= 2.0 * sp.sigma;
+    const double r = std::min(d / sp.sigma, sp.gate);
+    cost += r * r / (sp.gate * sp.gate);
+  }
+  return -sp.weight * cost / static_cast<double>(sightings.size());
+}
+
 ComparisonRecord SensorPoseFilter::update(const LocalMap& map, const std::vector<Point2>& world,
-                                          double stamp) {
+                                          double stamp,
+                                          const std::vector<RobotSighting>& sightings_in) {
   if (particles_.empty()) throw std::logic_error("SensorPoseFilter::update before init");
   ComparisonRecord rec;
   rec.stamp = stamp;
-  std::vector<int> matched(particles_.size());
-  std::vector<double> ratio(particles_.size()), slope(particles_.size());
+  static const std::vector<RobotSighting> kNone;
+  const std::vector<RobotSighting>& sightings = p_.sighting.enabled ? sightings_in : kNone;
+  rec.sightings = static_cast<int>(sightings.size());
+  std::vector<int> matched(particles_.size()), explained(particles_.size());
+  std::vector<double> ratio(particles_.size()), slope(particles_.size()),
+      sighted(particles_.size());
   // Each particle on its own (the map and the scan are read only): spread over the threads,
   // none for a handful.
   const size_t n = particles_.size();
@@ -135,12 +235,16 @@ ComparisonRecord SensorPoseFilter::update(const LocalMap& map, const std::vector
   std::vector<std::vector<Point2>> scratch(threads);
   parallelFor(n, static_cast<int>(threads), [&](size_t i, int worker) {
     particles_[i].log_w +=
-        evaluate(map, world, particles_[i], scratch[worker], matched[i], ratio[i], slope[i]);
+        evaluate(map, world, sightings, particles_[i], scratch[worker], matched[i], ratio[i],
+                 slope[i]);
+    // At the pose the static comparison left it (step 2 may have moved it).
+    sighted[i] = sightingLogLik(sightings, particles_[i].pose, explained[i]);
+    particles_[i].log_w += sighted[i];
   });
   const auto best_it =
       std::max_element(particles_.begin(), particles_.end(),
                        [](const Particle& a, const Particle& b) { return a.log_w < b.log_w; });
-  const size_t bi = static_cast<size_t>(best_it - particles_.begin());
+  size_t bi = static_cast<size_t>(best_it - particles_.begin());
   ++est_.comparisons;
   rec.matched_cells = matched[bi];
   rec.match_ratio = ratio[bi];
@@ -158,7 +262,30 @@ ComparisonRecord SensorPoseFilter::update(const LocalMap& map, const std::vector
   for (auto& pt : particles_) pt.log_w -= lsum;
   rec.ess = sum * sum / sum2;
 
+  rec.sightings_explained = explained[bi];
   rec.accepted = ratio[bi] >= p_.min_match_ratio;
+  if (!rec.accepted && !sightings.empty() && p_.sighting.accept_alone) {
+    // The static match is too poor; the sightings alone may still say where the sensor is.
+    const size_t si = static_cast<size_t>(
+        std::max_element(sighted.begin(), sighted.end()) - sighted.begin());
+    if (explained[si] >= p_.sighting.min_sightings) {
+      rec.accepted = rec.by_sightings = true;
+      bi = si;
+      rec.matched_cells = matched[bi];
+      rec.match_ratio = ratio[bi];
+      rec.slope_diff = slope[bi];
+      rec.sightings_explained = explained[bi];
+      double sum = 0.0, sum2 = 0.0;
+      for (size_t i = 0; i < n; ++i) {
+        const double w = std::exp(sighted[i] - sighted[bi]);
+        sum += w;
+        sum2 += w * w;
+      }
+      for (size_t i = 0; i < n; ++i)
+        particles_[i].log_w = sighted[i] - sighted[bi] - std::log(sum);
+      rec.ess = sum * sum / sum2;
+    }
+  }
   if (!rec.accepted) {
     // Wrong pairing or robot not really in view: forget this comparison's weights.
     for (auto& pt : particles_) pt.log_w = 0.0;

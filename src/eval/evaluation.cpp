@@ -232,6 +232,10 @@ std::string reportJson(const ReplayReport& r) {
         const PoseError pm = poseError(r.mapping_calibration.sensors[i].pose, t->second);
         o << ", \"mapping_error\": {\"xy_m\": " << num(pm.xy)
           << ", \"yaw_deg\": " << num(rad2deg(pm.yaw)) << "}";
+        const auto ml = r.mapping_local_error.find(e.id);
+        if (ml != r.mapping_local_error.end())
+          o << ", \"mapping_local_error\": {\"xy_m\": " << num(ml->second.xy)
+            << ", \"yaw_deg\": " << num(rad2deg(ml->second.yaw)) << "}";
       }
       if (i < r.sensors.size() && r.sensors[i].most_matched_cells >= 0) {
         const PoseError pm = poseError(r.sensors[i].most_matched_pose, t->second);

@@ -81,6 +81,8 @@ bool SensorPoseNode::setParams() {
     // With robot_detection: the detections also restart, while the robot maps, the filters of
     // sensors they place elsewhere (refine/live_robot_fit.h).
     live_robot_fit_ = param<bool>(pnh_, "live_robot_fit", true);
+    // ... and each comparison of a sensor's filter weighs its scans of the robot since the last.
+    mp_.filter.sighting.enabled = param<bool>(pnh_, "filter_sightings", true);
     // Sensors without initial_pose: their static map searched in the robot's map (map_topic)
     // every few seconds while the robot maps (refine/live_global_search.h).
     live_global_search_ = param<bool>(pnh_, "live_global_search", true);

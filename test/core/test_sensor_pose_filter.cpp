@@ -136,3 +136,91 @@ TEST(SensorPoseFilter, ReseedFromTwoModesKeepsTheOneTheScansAgreeWith) {
   EXPECT_THROW(f.reseed({Pose2{std::nan(""), 0, 0}}, 0.1, 0.1), std::invalid_argument);
   EXPECT_THROW(f.reseed({sc.truth}, -1.0, 0.1), std::invalid_argument);
 }
+
+namespace {
+/** A 40 m plain corridor, 2 m wide, along x; a sensor on its wall looks across it (its static
+ * view cannot tell where along the corridor it is). The robot drives along the middle at
+ * 0.5 m/s; the sensor scans at 10 Hz and sees its body, and a person walking the other way. */
+struct CorridorRun {
+  World2D w;
+  Pose2 sensor{0.0, 0.3, kPi / 2};
+  LocalMap::ConstPtr map;
+  CorridorRun() {
+    w.addSegment({-20, 0}, {20, 0});
+    w.addSegment({-20, 2}, {20, 2});
+    map = synthetic::buildLocalMap(w, sensor, 40, 11, false);
+  }
+  static Pose2 robotAt(double t) { return {-3.0 + 0.5 * t, 1.0, 0.0}; }
+  /** One comparison every second (0.5 m) for 12 s; \a sightings off: the static view only.
+   * \a hide_robot: the sensor sees the person only (the robot hidden). */
+  PoseError run(bool sightings, const Pose2& guess, bool hide_robot = false,
+                SensorPoseFilter* out = nullptr) const {
+    SensorPoseFilterParams p;
+    p.seed = 4;
+    p.sighting.enabled = sightings;
+    SensorPoseFilter f(p);
+    f.initAround(guess, 0.5, deg2rad(3.0));
+    RobotDetectionParams dp;
+    std::mt19937_64 rng(9);
+    for (int k = 1; k <= 12; ++k) {
+      std::vector<RobotSighting> sg;
+      for (int j = 0; j < 10; ++j) {
+        const double t = k - 1 + 0.1 * j;
+        const Pose2 robot = robotAt(t);
+        const std::vector<Segment> body = synthetic::robotBody(robot, dp.footprint);
+        const std::vector<Circle> person{{{2.0 - 0.6 * t, 1.4}, 0.2}};
+        const LaserScan2D scan = simulateScan(w, sensor, synthetic::fixedSensorSpec(), &rng, t,
+                                              &person, hide_robot ? nullptr : &body);
+        RobotSighting s;
+        s.robot = robot;
+        s.velocity = {0.5, 0.0, 0.0};
+        for (const RobotCandidate& c : extractRobotCandidates(scan, *map, dp))
+          s.candidates.push_back(c.points);
+        if (!s.candidates.empty()) sg.push_back(s);
+      }
+      f.update(*map, synthetic::robotScanWorld(w, robotAt(k), rng), k, sg);
+    }
+    if (out) *out = f;
+    return poseError(f.estimate().mean, sensor);
+  }
+};
+}  // namespace
+
+TEST(SensorPoseFilter, TheRobotsSightingsPlaceASensorAlongAPlainCorridor) {
+  const CorridorRun c;
+  const Pose2 guess{c.sensor.x + 0.4, c.sensor.y + 0.05, c.sensor.yaw + deg2rad(1.0)};
+  SensorPoseFilter with;
+  const PoseError e = c.run(true, guess, false, &with);
+  EXPECT_LT(e.xy, 0.05);
+  EXPECT_LT(rad2deg(e.yaw), 0.5);
+  const auto explained = [](const SensorPoseFilter& f) {
+    int n = 0, of = 0;
+    for (const ComparisonRecord& h : f.history()) n += h.sightings_explained, of += h.sightings;
+    return std::make_pair(n, of);
+  };
+  EXPECT_GT(explained(with).first, 0.8 * explained(with).second);
+  EXPECT_GE(explained(with).second, 100);
+  // The static view alone cannot hold it along the corridor (its alignment slides).
+  const PoseError without = c.run(false, guess);
+  EXPECT_GT(without.xy, 0.25);
+  // A person the sensor sees while the robot is hidden is not taken for the robot (the robot's
+  // pose at each scan puts no candidate near its outline): the sensor is not placed by it.
+  SensorPoseFilter hidden;
+  const PoseError h = c.run(true, guess, true, &hidden);
+  EXPECT_GE(explained(hidden).second, 100);
+  EXPECT_LT(explained(hidden).first, 0.05 * explained(hidden).second);  // where it passes the robot
+  EXPECT_GT(h.xy, 0.25);
+}
+
+TEST(SensorPoseFilter, BadSightingParametersAreNamed) {
+  SensorPoseFilterParams p;
+  p.sighting.sigma = 0.0;
+  try {
+    SensorPoseFilter f(p);
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("sigma"), std::string::npos) << e.what();
+  }
+  p.sighting.enabled = false;  // not used: not checked
+  EXPECT_NO_THROW(SensorPoseFilter{p});
+}

@@ -6,6 +6,7 @@
  */
 #pragma once
 
+#include <deque>
 #include <functional>
 #include <limits>
 #include <map>
@@ -47,6 +48,11 @@ struct MapSharingParams {
    * final refinement: refine/robot_target.h). Needs the sensors' scans (not a local map
    * received ready-made). */
   RobotDetectionParams detection;
+  /** With detection enabled (and filter.sighting.enabled, not in kCountOnly): each comparison
+   * weighs the sensor's scans with robot candidates since the one before, at most this long
+   * (s) before it, paired with the robot's trajectory (SensorPoseFilter step 4). */
+  double sighting_window = 3.0;
+  int max_sightings = 10;  ///< per comparison, evenly over that window
 };
 
 /** \brief What is known of one sensor. */
@@ -176,6 +182,10 @@ class MapSharing {
     Pose2 last_compare_robot;
     double range = 5.0;
     RobotCandidateStore robot;
+    /** The newest scans with robot candidates (stamp, each candidate's returns), for the
+     * filter's sightings; those up to sighted_until (the sensor's clock) were weighed. */
+    std::deque<std::pair<double, std::vector<std::vector<Point2>>>> recent;
+    double sighted_until = -std::numeric_limits<double>::infinity();
     struct Stored {
       double stamp;
       Pose2 robot;
@@ -186,6 +196,8 @@ class MapSharing {
         : builder(lp), robot(max_candidates) {}
   };
   Pose2 currentPose(const Sensor& s) const;
+  /** The sightings of \a s for a comparison at robot time \a stamp (marked weighed). */
+  std::vector<RobotSighting> takeSightings(Sensor& s, double stamp) const;
   void initFilter(Sensor& s, size_t index);
   /** The filter started again around \a modes (the live estimates from the old pose dropped). */
   void restart(Sensor& s, size_t index, const std::vector<Pose2>& modes, double sigma_xy,

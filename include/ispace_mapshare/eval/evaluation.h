@@ -121,6 +121,9 @@ struct ReplayReport {
    * monitoring range (local_error) and over the whole path (aligned_error: the gauge removed, as
    * the aligned ATE). */
   std::map<int, PoseError> local_error, aligned_error;
+  /** mapping_calibration's error in the SLAM's map around each sensor (the RBPF's path within
+   * the monitoring range fitted onto the truth), by id. */
+  std::map<int, PoseError> mapping_local_error;
   bool has_truth_trajectory = false;
   TrajectoryError slam;
   ReplayTiming timing;

@@ -56,6 +56,7 @@ const char* kUsage =
     "  --no-robot-detection             do not use the sensors' detections of the robot\n"
     "  --no-live-robot-fit              use them at the end only, not to restart the filters of\n"
     "                                   sensors they place far off while the robot maps\n"
+    "  --no-filter-sightings            nor as a likelihood in the sensors' particle filters\n"
     "  --no-live-search                 search sensors without a guess in the robot's map at\n"
     "                                   the end only, not every few seconds while it maps\n"
     "  --no-figures                     skip the PNG figures\n"
@@ -138,6 +139,8 @@ bool parseReplayArgs(int argc, char** argv, ReplayOptions& o) {
       o.robot_detection = false;
     } else if (a == "--no-live-robot-fit") {
       o.live_robot_fit = false;
+    } else if (a == "--no-filter-sightings") {
+      o.filter_sightings = false;
     } else if (a == "--no-live-search") {
       o.live_search = false;
     } else if (a == "--footprint") {
@@ -645,6 +648,7 @@ int runReplay(const ReplayOptions& o) {
   mp.filter.seed = o.seed;
   mp.detection.enabled = o.robot_detection;
   mp.detection.footprint = o.footprint;
+  mp.filter.sighting.enabled = o.filter_sightings;
   MapSharing sharing(sensors, mp);
   Replay replay(o, *slam, sharing, sensors);
   Progress progress;
@@ -703,6 +707,17 @@ int runReplay(const ReplayOptions& o) {
   ReplayReport rep = makeReport(o, *slam, sharing, final_traj, truth, truth_traj);
   rep.truth_clock_offset = truth_clock;
   rep.mapping_calibration = mapping_calibration;
+  for (size_t i = 0; i < mapping_calibration.sensors.size() && i < rep.sensors.size(); ++i) {
+    // The filters' estimate in the SLAM's own map around the sensor (its error there, not the
+    // map's): the RBPF's path within the monitoring range fitted onto the truth first.
+    const CalibrationEntry& e = mapping_calibration.sensors[i];
+    const auto t = truth.find(e.id);
+    const double range = rep.sensors[i].config.monitoring_range;
+    PoseError local;
+    if (t != truth.end() && localSensorError(e.pose, t->second, traj, truth_traj,
+                                             range > 0 ? range : 5.0, local))
+      rep.mapping_local_error[e.id] = local;
+  }
   rep.refinement = refinement;
   rep.interrupted = g_interrupted != 0;
   rep.read_error = read_error;

@@ -36,6 +36,8 @@ struct ReplayOptions {
   bool robot_detection = true;  ///< the sensors' detections of the robot (--no-robot-detection)
   /** ... also while mapping, to restart filters that are far off (--no-live-robot-fit). */
   bool live_robot_fit = true;
+  /** ... and as a likelihood of each particle of the sensors' filters (--no-filter-sightings). */
+  bool filter_sightings = true;
   /** The global search of sensors without a guess, while mapping (--no-live-search). */
   bool live_search = true;
   RobotFootprint footprint;     ///< --footprint
