@@ -711,7 +711,11 @@ def buildings(args):
         sim = simulate(os.path.join(tmp, "hv_%d_%d" % (n, seed)), seed,
                        ["--random-building", str(n), "--hard-views", "--no-guess"])
         rep = replay(sim, os.path.join(tmp, "hv_%d_%d_rep" % (n, seed)), "proposed", seed, profile="real")
+        # The same without the robot's sightings in the filters: what they do while mapping.
+        nos = replay(sim, os.path.join(tmp, "hv_%d_%d_nosight" % (n, seed)), "proposed", seed, profile="real",
+                     extra=["--no-filter-sightings"])
         truth = ground_truth_views(os.path.join(sim, "ground_truth.yaml"))
+        local = lambda x: (x.get("mapping_local_error", {}).get("xy_m"), x.get("mapping_local_error", {}).get("yaw_deg"))
         fits = {x["id"]: x for x in rep["refinement"].get("sensors", [])}
         rows = []
         for x in rep["sensors"]:
@@ -727,6 +731,7 @@ def buildings(args):
             rows.append({"id": x["id"], "view": view, "xy": x["error"]["xy_m"], "yaw": x["error"]["yaw_deg"],
                          "along": along, "state": x["state"], "detections": f.get("robot", {}).get("detections", 0),
                          "mapping_xy": x.get("mapping_error", {}).get("xy_m"), "mapping_yaw": x.get("mapping_error", {}).get("yaw_deg"),
+                         "mapping_local": local(x), "nosight_local": local(nos["sensors"][len(rows)]),
                          "seeds": x.get("robot_seeds", 0), "search_seeds": x.get("search_seeds", 0),
                          "robot_fit": bool(f.get("robot", {}).get("fit"))})
         print("buildings seed %d: %s, ATE %.3f" % (seed, " ".join("%s %.3f/%s" % (r["view"][:5], r["xy"], r["state"][:4])
@@ -795,6 +800,23 @@ def buildings_md(res, seeds, n):
         L += ["", "Converged but off: %s." % "; ".join("seed %d sensor %d (%s) %.3f m / %.2f deg" % (
             r["seed"], x["id"], x["view"], x["xy"], x["yaw"]) for r in res for x in r["sensors"]
             if x["state"] == "converged" and not ok(x))]
+    if any(x.get("nosight_local", (None,))[0] is not None for x in allx):
+        L += ["", "While mapping, the robot's sightings in the sensors' filters (each particle moved onto them and weighed by",
+              "them, README \"In the sensors' filters\") against the same replays with `--no-filter-sightings`: each sensor's",
+              "estimate at the end of the bag in the RBPF's map around it (report.json `mapping_local_error`). The two runs",
+              "differ from the first comparison on (the SLAM's term uses the filters), so a seed's pair is not a paired sample.", "",
+              "| view | sensors | median m, with / without | within 0.1 m / 1 deg, with / without | > 1 m off, with / without |",
+              "|---|---|---|---|---|"]
+        for v in HARD_VIEWS + ["all"]:
+            ss = [x for x in allx if (v == "all" or x["view"] == v) and x.get("mapping_local", (None,))[0] is not None
+                  and x.get("nosight_local", (None,))[0] is not None]
+            if not ss:
+                continue
+            w, o = [x["mapping_local"] for x in ss], [x["nosight_local"] for x in ss]
+            within = lambda e: sum(1 for a, b in e if a <= 0.1 and b <= 1.0)
+            far = lambda e: sum(1 for a, b in e if a > 1.0)
+            L.append("| %s | %d | %.2f / %.2f | %d / %d | %d / %d |" % (
+                v.replace("_", " "), len(ss), med([a for a, b in w]), med([a for a, b in o]), within(w), within(o), far(w), far(o)))
     with open(os.path.join(HERE, "bench", "buildings.md"), "w") as f:
         f.write("\n".join(L) + "\n")
     print("\n".join(L))
