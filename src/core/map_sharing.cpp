@@ -86,8 +86,8 @@ ScanError MapSharing::addSensorScan(size_t i, const LaserScan2D& scan) {
       std::vector<std::vector<Point2>> returns;
       for (const RobotCandidate& rc : c) {
         std::vector<Point2> pts;
-        const size_t m = rc.points.size();
-        for (size_t k = 0; k < std::min(m, keep); ++k) pts.push_back(rc.points[k * m / std::min(m, keep)]);
+        const size_t m = rc.points.size(), use = std::min(m, keep);
+        for (size_t k = 0; k < use; ++k) pts.push_back(rc.points[k * m / use]);
         returns.push_back(std::move(pts));
       }
       s.recent.emplace_back(scan.stamp, std::move(returns));

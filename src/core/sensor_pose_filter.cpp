@@ -237,7 +237,7 @@ ComparisonRecord SensorPoseFilter::update(const LocalMap& map, const std::vector
     particles_[i].log_w +=
         evaluate(map, world, sightings, particles_[i], scratch[worker], matched[i], ratio[i],
                  slope[i]);
-    // At the pose the static comparison left it (step 2 may have moved it).
+    // At the pose steps 2 and 4 left it.
     sighted[i] = sightingLogLik(sightings, particles_[i].pose, explained[i]);
     particles_[i].log_w += sighted[i];
   });

@@ -10,10 +10,9 @@
  *     particle matches too few cells is rejected (wrong pairing, robot not really in view);
  *  4. (optional) the robot as a target: the sensor's own scans since the last comparison, each
  *     paired with the robot's SLAM pose at its stamp (RobotSighting); a particle that puts a
- *     candidate's returns on the robot's outline explains the sighting. This is what places a
- *     sensor along a view the static comparison cannot (a plain corridor), and one that shares
- *     too little structure with the robot's scans (the comparison is then accepted on its
- *     sightings alone).
+ *     candidate's returns on the robot's outline explains the sighting; each particle is first
+ *     moved to explain them. This is what places a sensor along a view the static comparison
+ *     cannot (a plain corridor).
  * then normalises, estimates (mean + covariance and best particle), low-variance resamples and
  * jitters. Converged = particle spread below thresholds for a number of accepted comparisons.
  */
