@@ -234,6 +234,37 @@ Point2 FootprintFrame::inRobot(const Point2& p, double (*jacobian)[4]) const {
   return uv;
 }
 
+namespace {
+/** A number and its derivatives by (u, v), for RobotFootprint::edgeDistance's gradient: the
+ * arithmetic of ceres::Jet<double, 2> for the operations it uses (core does not use Ceres). */
+struct UvDual {
+  double a;
+  double v[2];
+};
+UvDual operator-(const UvDual& f) { return {-f.a, {-f.v[0], -f.v[1]}}; }
+UvDual operator-(const UvDual& f, double s) { return {f.a - s, {f.v[0], f.v[1]}}; }
+UvDual operator+(const UvDual& f, const UvDual& g) {
+  return {f.a + g.a, {f.v[0] + g.v[0], f.v[1] + g.v[1]}};
+}
+UvDual operator*(double s, const UvDual& f) { return {f.a * s, {f.v[0] * s, f.v[1] * s}}; }
+UvDual operator*(const UvDual& f, const UvDual& g) {
+  return {f.a * g.a, {f.a * g.v[0] + f.v[0] * g.a, f.a * g.v[1] + f.v[1] * g.a}};
+}
+UvDual sqrt(const UvDual& f) {
+  const double t = std::sqrt(f.a), inv = 1.0 / (2.0 * t);
+  return {t, {f.v[0] * inv, f.v[1] * inv}};
+}
+}  // namespace
+
+double FootprintFrame::distance(const Point2& p, double grad[4], double scale) const {
+  double duv[2][4];
+  const Point2 uv = inRobot(p, duv);
+  const UvDual e = fp_.edgeDistance(UvDual{uv.x, {1.0, 0.0}}, UvDual{uv.y, {0.0, 1.0}}, &viewer_);
+  const double eu = scale * e.v[0], ev = scale * e.v[1];
+  for (int i = 0; i < 4; ++i) grad[i] = eu * duv[0][i] + ev * duv[1][i];
+  return e.a;
+}
+
 double FootprintFrame::distance(const Point2& p) const {
   const Point2 uv = inRobot(p);
   return fp_.edgeDistance(uv.x, uv.y, &viewer_);

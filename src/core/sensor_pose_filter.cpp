@@ -117,7 +117,7 @@ Pose2 SensorPoseFilter::refineOnSightings(const LocalMap& map,
   const RobotFootprint& fp = sp.footprint;
   const Eigen::Vector3d prior(1.0 / (sp.prior_xy * sp.prior_xy), 1.0 / (sp.prior_xy * sp.prior_xy),
                               1.0 / (sp.prior_yaw * sp.prior_yaw));
-  const double w0 = 1.0 / (sp.sigma * sp.sigma), h = 1e-5;
+  const double w0 = 1.0 / (sp.sigma * sp.sigma);
   Pose2 x = start;
   for (int it = 0; it < sp.iterations; ++it) {
     const Eigen::Vector3d off(x.x - start.x, x.y - start.y, wrapAngle(x.yaw - start.yaw));
@@ -139,15 +139,9 @@ Pose2 SensorPoseFilter::refineOnSightings(const LocalMap& map,
       ++used;
       const FootprintFrame f(s.robot, s.velocity, x, 0.0, fp);
       for (const Point2& p : *best) {
-        double J[2][4];
-        const Point2 uv = f.inRobot(p, J);
-        const double r = fp.edgeDistance(uv.x, uv.y, &f.viewer());
-        const double gu = (fp.edgeDistance(uv.x + h, uv.y, &f.viewer()) -
-                           fp.edgeDistance(uv.x - h, uv.y, &f.viewer())) / (2 * h);
-        const double gv = (fp.edgeDistance(uv.x, uv.y + h, &f.viewer()) -
-                           fp.edgeDistance(uv.x, uv.y - h, &f.viewer())) / (2 * h);
-        const Eigen::Vector3d j(gu * J[0][0] + gv * J[1][0], gu * J[0][1] + gv * J[1][1],
-                                gu * J[0][2] + gv * J[1][2]);
+        double grad[4];  // by the sensor's x, y, yaw (and dt, unused: the clock is not moved)
+        const double r = f.distance(p, grad);
+        const Eigen::Vector3d j(grad[0], grad[1], grad[2]);
         const double w = w0 * (std::abs(r) <= sp.sigma ? 1.0 : sp.sigma / std::abs(r));  // Huber
         H += w * j * j.transpose();
         g += w * r * j;

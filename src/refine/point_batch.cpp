@@ -1,7 +1,5 @@
 #include "ispace_mapshare/refine/point_batch.h"
 
-#include <ceres/jet.h>
-
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
@@ -113,22 +111,18 @@ bool FootprintBatchCost::Evaluate(double const* const* parameters, double* resid
   double* js = jacobians ? jacobians[0] : nullptr;
   double* jt = jacobians ? jacobians[1] : nullptr;
   const FootprintFrame f(r_, v_, {s[0], s[1], s[2]}, parameters[1][0], *fp_);
-  using Jet2 = ceres::Jet<double, 2>;
   for (size_t k = 0; k < p_.size(); ++k) {
-    double duv[2][4];
-    const Point2 uv = f.inRobot(p_[k], js || jt ? duv : nullptr);
-    // The outline's distance and its gradient in (u, v), the side chosen on the values.
-    const Jet2 e = fp_->edgeDistance(Jet2(uv.x, 0), Jet2(uv.y, 1), &f.viewer());
-    double r = w_ * e.a;
     if (!js && !jt) {
+      double r = w_ * f.distance(p_[k]);
       robustify(a2_, 1, &r, nullptr, nullptr, 0);
       residuals[k] = r;
       continue;
     }
-    const double eu = w_ * e.v[0], ev = w_ * e.v[1];
+    double grad[4];
+    double r = w_ * f.distance(p_[k], grad, w_);
     double js_row[3], jt_row[1];
-    for (int i = 0; i < 3; ++i) js_row[i] = eu * duv[0][i] + ev * duv[1][i];
-    jt_row[0] = eu * duv[0][3] + ev * duv[1][3];
+    for (int i = 0; i < 3; ++i) js_row[i] = grad[i];
+    jt_row[0] = grad[3];
     double* const rows[2] = {js_row, jt_row};
     const int cols[2] = {3, 1};
     robustify(a2_, 1, &r, rows, cols, 2);

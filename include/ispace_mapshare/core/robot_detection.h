@@ -200,6 +200,9 @@ class FootprintFrame {
   /** Signed distance (m, > 0 outside) of return \a p (sensor frame) to the outline's sides
    * that face the sensor. */
   double distance(const Point2& p) const;
+  /** The same, and its derivatives \a grad by the sensor's x, y, yaw and by dt (the side
+   * chosen on the values, differentiated along it), times \a scale (a residual's weight). */
+  double distance(const Point2& p, double grad[4], double scale = 1.0) const;
 
  private:
   const RobotFootprint& fp_;
