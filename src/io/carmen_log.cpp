@@ -78,6 +78,7 @@ void parseFlaser(const Fields& f, CarmenLog& log, std::vector<size_t>& pending_a
   s.laser_pose = pose(f, 2 + n);
   s.robot_pose = pose(f, 5 + n);
   s.stamp = f.number(8 + n);
+  s.odometry_before = log.odometry.size();
   pending_angles.push_back(log.scans.size());  // angles once every PARAM is known
   log.scans.push_back(std::move(s));
 }
@@ -101,10 +102,73 @@ void parseRobotLaser(const Fields& f, CarmenLog& log) {
   s.robot_pose = pose(f, p + 3);
   s.stamp = f.number(p + 11);
   s.has_laser_offset = true;
+  s.odometry_before = log.odometry.size();
   log.scans.push_back(std::move(s));
 }
 
 }  // namespace
+
+std::vector<Pose2> recoverLogOdometry(const CarmenLog& log, std::vector<bool>* measured,
+                                      std::string* why) {
+  const auto fail = [why](const std::string& reason) {
+    if (why) *why = reason;
+    return std::vector<Pose2>{};
+  };
+  const std::vector<CarmenOdom>& od = log.odometry;
+  if (log.scans.empty() || od.empty()) return fail("the log has no ODOM line");
+  // The chain: each stamped line's pose in the frame of the first stamped one.
+  std::vector<Pose2> chain(od.size());
+  std::vector<bool> stamped(od.size());
+  int prev = -1, anchor = -1;
+  for (size_t i = 0; i < od.size(); ++i) {
+    stamped[i] = od[i].stamp != 0.0;
+    if (!stamped[i]) {
+      anchor = static_cast<int>(i);
+      continue;
+    }
+    if (prev < 0)
+      chain[i] = Pose2{};
+    else  // across an anchor the odometry restarted at the scan's pose (the previous line's time)
+      chain[i] = chain[prev].compose(od[anchor > prev ? anchor : prev].pose.inverse().compose(od[i].pose));
+    prev = static_cast<int>(i);
+  }
+  size_t anchored = 0, near = 0;
+  std::vector<Pose2> out;
+  std::vector<bool> fresh, anchors;
+  for (const CarmenScan& s : log.scans) {
+    const size_t b = s.odometry_before;
+    anchors.push_back(b < od.size() && !stamped[b]);
+    anchored += anchors.back();
+    int last = -1;
+    for (size_t i = b; i-- > 0;)
+      if (stamped[i]) {
+        last = static_cast<int>(i);
+        break;
+      }
+    if (last < 0)  // before the first stamped line: the first one
+      for (size_t i = b; i < od.size() && last < 0; ++i)
+        if (stamped[i]) last = static_cast<int>(i);
+    if (last < 0) return fail("the log has no stamped ODOM line");
+    fresh.push_back(std::fabs(od[last].stamp - s.stamp) <= 0.1);
+    near += fresh.back();
+    out.push_back(chain[last]);
+  }
+  const double n = static_cast<double>(log.scans.size());
+  if (anchored < 0.9 * n)
+    return fail(std::to_string(anchored) + " of " + std::to_string(log.scans.size()) +
+                " scans are followed by an anchoring ODOM line (stamp 0)");
+  if (near < 0.9 * n)
+    return fail(std::to_string(near) + " of " + std::to_string(log.scans.size()) +
+                " scans have an ODOM line within 0.1 s before them");
+  if (measured) {
+    measured->assign(out.size(), true);
+    // Scan k's pose from the odometry at its stamp, the previous one's too or the chain restarted
+    // at the previous scan (its anchor): then the step between them is the wheels'.
+    for (size_t k = 1; k < out.size(); ++k)
+      (*measured)[k] = fresh[k] && (fresh[k - 1] || anchors[k - 1]);
+  }
+  return out;
+}
 
 CarmenLog parseCarmenLog(const std::string& text, const std::string& name) {
   CarmenLog log;

@@ -1,6 +1,8 @@
 // CARMEN logs: the message types the importer reads, the angles, the "corrected" test, errors.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include "ispace_mapshare/io/calibration.h"
 #include "ispace_mapshare/io/carmen_log.h"
 
@@ -96,4 +98,62 @@ TEST(CarmenLog, CorrectedExcerptFromGzip) {
   for (size_t k = 1; k < log.scans.size(); ++k)
     EXPECT_GT(log.scans[k].stamp, log.scans[k - 1].stamp);
   EXPECT_THROW(readCarmenLog("/nonexistent/log.gz"), ConfigError);
+}
+
+// GMapping's corrected logs keep the wheel odometry: before each scan the odometry at its stamp,
+// after it an ODOM line stamped 0 with the corrected pose, and from there the odometry re-anchored
+// at it. The chain of increments is the robot's own odometry; a step the log has no odometry line
+// for is flagged.
+namespace {
+std::string odomLine(const Pose2& p, double t) {
+  char b[160];
+  std::snprintf(b, sizeof(b), "ODOM %.9f %.9f %.9f 0 0 0 %.6f host %.6f\n", p.x, p.y, p.yaw, t, t);
+  return b;
+}
+/** \a n scans 1 s apart; the wheels say `step` each time, the corrected poses differ; no odometry
+ * line before the scans in \a gaps. */
+std::string gmappingLog(size_t n, const Pose2& step, const std::vector<size_t>& gaps) {
+  std::string text;
+  Pose2 anchor{5.0, -2.0, 1.0}, raw{40.0, 7.0, -2.0};  // the raw frame before the first scan
+  for (size_t k = 0; k < n; ++k) {
+    const double t = 10.0 + k;
+    const Pose2 at = k == 0 ? raw : anchor.compose(step);  // re-anchored odometry at the scan
+    if (std::find(gaps.begin(), gaps.end(), k) == gaps.end()) text += odomLine(at, t);
+    const Pose2 c{0.9 * k, 0.3 * std::sin(k), 0.07 * k};  // the corrected pose
+    text += flaser(180, c.x, c.y, c.yaw, c.x, c.y, c.yaw, t) + odomLine(c, 0.0);
+    anchor = c;
+  }
+  return text;
+}
+}  // namespace
+
+TEST(CarmenLog, RecoversTheRobotsOwnOdometryFromACorrectedLog) {
+  const Pose2 step{1.0, 0.05, 0.1};
+  std::string why;
+  std::vector<bool> measured;
+  const CarmenLog log = parseCarmenLog(gmappingLog(12, step, {5}), "mem");
+  EXPECT_EQ(log.scans[1].odometry_before, 3u);
+  const std::vector<Pose2> own = recoverLogOdometry(log, &measured, &why);
+  ASSERT_EQ(own.size(), 12u) << why;
+  for (size_t k = 1; k < own.size(); ++k) {
+    EXPECT_EQ(measured[k], k != 5) << k;
+    if (!measured[k]) continue;
+    const Pose2 d = own[k - 1].inverse().compose(own[k]);
+    EXPECT_NEAR(d.x, step.x, 1e-6) << k;
+    EXPECT_NEAR(d.y, step.y, 1e-6) << k;
+    EXPECT_NEAR(d.yaw, step.yaw, 1e-6) << k;
+  }
+  // Too many scans without odometry just before them: not recovered, and why.
+  EXPECT_TRUE(recoverLogOdometry(parseCarmenLog(gmappingLog(12, step, {2, 5, 8}), "mem"),
+                                 nullptr, &why)
+                  .empty());
+  EXPECT_NE(why.find("9 of 12 scans have an ODOM line within 0.1 s"), std::string::npos) << why;
+  // A raw log (no anchors): not this form either.
+  EXPECT_TRUE(recoverLogOdometry(parseCarmenLog(flaser(180, 0, 0, 0, 0, 0, 0, 1) +
+                                                    "ODOM 0 0 0 0 0 0 1 host 1\n" +
+                                                    flaser(180, 1, 0, 0, 1, 0, 0, 2),
+                                                "mem"),
+                                 nullptr, &why)
+                  .empty());
+  EXPECT_NE(why.find("anchoring"), std::string::npos) << why;
 }

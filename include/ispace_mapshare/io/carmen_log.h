@@ -22,6 +22,7 @@ struct CarmenScan {
   Pose2 laser_pose;               ///< in the log's world frame (corrected logs: the corrected pose)
   Pose2 robot_pose;               ///< odometry of the robot (base) at the reading
   bool has_laser_offset = false;  ///< ROBOTLASER1: laser_pose is the robot pose + the mount
+  size_t odometry_before = 0;     ///< ODOM lines before this one in the file
 };
 
 struct CarmenOdom {
@@ -40,6 +41,18 @@ struct CarmenLog {
    * log with a zero laser offset: the file alone cannot tell them apart). */
   bool odometryEqualsLaserPose() const;
 };
+
+/** \brief The robot's own odometry at each scan of a corrected log, when the log keeps it:
+ * GMapping's corrected logs (those of the SLAM benchmarks) write after each scan an ODOM line
+ * stamped 0 holding the scan's corrected pose, and then the wheel odometry re-anchored there, so
+ * the raw odometry is the chain of the ODOM lines' increments, restarted at each anchor. The pose
+ * at a scan is that of the last stamped ODOM line before it, in the chain's frame (the first one's).
+ * \a measured (when given) gets, per scan k, whether the step from scan k - 1 is the log's: scan k
+ * has an ODOM line within 0.1 s before it, and so has scan k - 1 or an anchor follows it (some
+ * logs drop the odometry for seconds: such a step reads as no motion; [0] is true). Empty, with the reason in \a why, when the log has not
+ * that form: fewer than 90 % of the scans followed by an anchor or with such an ODOM line. */
+std::vector<Pose2> recoverLogOdometry(const CarmenLog& log, std::vector<bool>* measured = nullptr,
+                                      std::string* why = nullptr);
 
 /** \brief Reads a CARMEN log (gzip when the file starts with the gzip magic). FLASER angles:
  * the PARAMs' field of view (default 180 deg) from -fov/2, fov/(n-1) apart for an odd count of

@@ -23,6 +23,10 @@ namespace ispace_mapshare {
 namespace {
 const char* kUsage =
     "usage: mapshare_import --carmen LOG[.gz] --out DIR [options]\n"
+    "  --odometry auto|log|synthetic  a corrected log's odometry: the robot's own, recovered from\n"
+    "                             the log's ODOM lines (log: GMapping's corrected logs keep it,\n"
+    "                             re-anchored at each scan), or synthesised from the truth with the\n"
+    "                             noise below; auto (default) = the log's when it has that form\n"
     "  --seed K                   odometry noise seed for corrected logs (default 1)\n"
     "  --odometry-noise PCT,DEG   systematic scale error (%) and heading drift (deg per m) of the\n"
     "                             synthesised odometry (default 1.5,0.8; 0,0 = exact)\n"
@@ -35,7 +39,7 @@ const char* kUsage =
     "                             odometry; auto (default) = the file name contains 'corrected'\n"
     "Writes DIR/log.bag (/scan, /tf, /tf_static) and, for a corrected log, DIR/ground_truth.tum\n"
     "(base_link in the frame of the first pose: mapshare_replay's map frame) and DIR/odometry.tum\n"
-    "(the synthesised odometry alone, a baseline for mapshare_eval).\n";
+    "(the odometry alone, a baseline for mapshare_eval).\n";
 
 struct ImportOptions {
   std::string log, out_dir;
@@ -44,6 +48,7 @@ struct ImportOptions {
   double max_range = 0.0;
   double scan_period = 0.2;
   std::string corrected = "auto";
+  std::string odometry = "auto";
 };
 
 bool parseImportArgs(int argc, char** argv, ImportOptions& o) {
@@ -63,6 +68,10 @@ bool parseImportArgs(int argc, char** argv, ImportOptions& o) {
       o.corrected = r.value();
       if (o.corrected != "yes" && o.corrected != "no" && o.corrected != "auto")
         throw args::ArgError("--corrected '" + o.corrected + "' must be yes, no or auto");
+    } else if (a == "--odometry") {
+      o.odometry = r.value();
+      if (o.odometry != "auto" && o.odometry != "log" && o.odometry != "synthetic")
+        throw args::ArgError("--odometry '" + o.odometry + "' must be auto, log or synthetic");
     } else if (a == "--scan-period") {
       o.scan_period = r.real(1e-3, 60.0);
     } else {
@@ -169,10 +178,44 @@ int runImportTool(int argc, char** argv) {
     truth.push_back(s.laser_pose.compose(mount.inverse()));
     odom.push_back(s.robot_pose);
   }
+  std::string odometry_source = "odometry from the log";
   if (corrected) {
     const Pose2 origin_inv = truth.front().inverse();
     for (Pose2& p : truth) p = origin_inv.compose(p);
-    odom = synthesiseOdometry(truth, o.noise, o.seed);
+    std::string why;
+    std::vector<bool> measured;
+    const std::vector<Pose2> own = o.odometry == "synthetic"
+                                       ? std::vector<Pose2>{}
+                                       : recoverLogOdometry(log, &measured, &why);
+    if (!own.empty()) {
+      // The steps the log has no odometry for are synthesised from the truth (same noise model).
+      const std::vector<Pose2> syn = synthesiseOdometry(truth, o.noise, o.seed);
+      const Pose2 mount_inv = mount_flaser.inverse();  // the log's poses are the laser's
+      size_t filled = 0;
+      odom.assign(own.size(), Pose2{});
+      for (size_t k = 1; k < own.size(); ++k) {
+        filled += !measured[k];
+        const Pose2 step =
+            measured[k] ? mount_flaser.compose(own[k - 1].inverse().compose(own[k])).compose(mount_inv)
+                        : syn[k - 1].inverse().compose(syn[k]);
+        odom[k] = odom[k - 1].compose(step);
+      }
+      odometry_source = "the robot's own odometry";
+      if (filled)
+        odometry_source += " (" + std::to_string(filled) + " of " +
+                           std::to_string(own.size() - 1) +
+                           " steps without it in the log synthesised)";
+    } else if (o.odometry == "log") {
+      std::cerr << "mapshare_import: --odometry log: " << o.log
+                << " does not keep the robot's odometry: " << why << "\n";
+      return EXIT_FAILURE;
+    } else {
+      if (o.odometry == "auto")
+        std::cerr << "mapshare_import: " << o.log << ": no odometry of the robot to recover ("
+                  << why << "); synthesising it\n";
+      odom = synthesiseOdometry(truth, o.noise, o.seed);
+      odometry_source = "synthesised odometry";
+    }
   }
   const std::string bag_path = o.out_dir + "/log.bag", tmp = bag_path + ".part";
   try {
@@ -200,7 +243,7 @@ int runImportTool(int argc, char** argv) {
       std::vector<TimedPose> gt;
       for (size_t k = 0; k < truth.size(); ++k) gt.push_back({stamps[k], truth[k]});
       writeFileAtomic(o.out_dir + "/ground_truth.tum", toTum(gt));
-      std::vector<TimedPose> od;  // the synthesised odometry alone, as a baseline to score
+      std::vector<TimedPose> od;  // the odometry alone, as a baseline to score
       for (size_t k = 0; k < odom.size(); ++k) od.push_back({stamps[k], odom[k]});
       writeFileAtomic(o.out_dir + "/odometry.tum", toTum(od));
     }
@@ -215,7 +258,8 @@ int runImportTool(int argc, char** argv) {
   std::printf(
       "%s: %zu scans (%zu beams), %.0f s, path %.1f m, %s -> %s%s\n", o.log.c_str(),
       log.scans.size(), log.scans.front().ranges.size(), stamps.back() - stamps.front(), path,
-      corrected ? "corrected log: ground truth + synthesised odometry" : "odometry from the log",
+      corrected ? ("corrected log: ground truth + " + odometry_source).c_str()
+                : odometry_source.c_str(),
       bag_path.c_str(), corrected ? " + ground_truth.tum" : "");
   return EXIT_SUCCESS;
 }
