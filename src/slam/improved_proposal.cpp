@@ -4,6 +4,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace ispace_mapshare {
 
@@ -91,14 +92,17 @@ Eigen::Matrix3d withFloors(Eigen::Matrix3d cov, const ProposalParams& p) {
 }
 }  // namespace
 
-ProposalGaussian fitProposal(const std::function<double(const Pose2&)>& loglik,
-                             const Pose2& predicted, const Eigen::Matrix3d& motion_cov,
-                             const ProposalParams& p, const GaussNewtonTerms& gauss_newton) {
+namespace {
+ProposalGaussian fitProposalFrom(const std::function<double(const Pose2&)>& loglik,
+                                 const Pose2& predicted, const Pose2& start,
+                                 const Eigen::Matrix3d& motion_cov, const ProposalParams& p,
+                                 const GaussNewtonTerms& gauss_newton) {
   ProposalGaussian g;
   const Eigen::Matrix3d prior_info = motion_cov.inverse();
   const auto f = [&](const Pose2& x) { return loglik(x) + logGaussian(x, predicted, prior_info); };
   double fx = 0.0;
-  Pose2 x = climb(f, predicted, fx, p, g.evaluations);
+  Pose2 x = climb(f, start, fx, p, g.evaluations);
+  g.value = fx;
   if (gauss_newton) {
     Eigen::Matrix3d cov;
     refineGaussNewton(gauss_newton, predicted, prior_info, p, x, cov);
@@ -144,6 +148,52 @@ ProposalGaussian fitProposal(const std::function<double(const Pose2&)>& loglik,
   g.mean = offset(x, step);
   g.covariance = withFloors(cov, p);
   return g;
+}
+
+}  // namespace
+
+ProposalGaussian fitProposal(const std::function<double(const Pose2&)>& loglik,
+                             const Pose2& predicted, const Eigen::Matrix3d& motion_cov,
+                             const ProposalParams& p, const GaussNewtonTerms& gauss_newton) {
+  return fitProposalFrom(loglik, predicted, predicted, motion_cov, p, gauss_newton);
+}
+
+ProposalGaussian fitProposalSearching(const std::function<double(const Pose2&)>& loglik,
+                                      const std::function<double(const Pose2&)>& coarse_loglik,
+                                      const std::function<double(const Pose2&)>& matched,
+                                      const Pose2& predicted, const Eigen::Matrix3d& motion_cov,
+                                      const ProposalParams& p,
+                                      const GaussNewtonTerms& gauss_newton) {
+  ProposalGaussian g = fitProposal(loglik, predicted, motion_cov, p, gauss_newton);
+  if (!(p.search_xy > 0 || p.search_yaw > 0) || matched(g.mean) >= p.search_below) return g;
+  double v = 0.0;
+  const Pose2 start = searchWindow(coarse_loglik, predicted, motion_cov, p, v, g.evaluations);
+  ProposalGaussian h = fitProposalFrom(loglik, predicted, start, motion_cov, p, gauss_newton);
+  h.evaluations += g.evaluations;
+  return h.value > g.value ? h : g;
+}
+
+Pose2 searchWindow(const std::function<double(const Pose2&)>& loglik, const Pose2& predicted,
+                   const Eigen::Matrix3d& motion_cov, const ProposalParams& p, double& value,
+                   int& evaluations) {
+  const Eigen::Matrix3d prior_info = motion_cov.inverse();
+  const int nxy = p.search_xy_step > 0 ? static_cast<int>(std::floor(p.search_xy / p.search_xy_step + 1e-9)) : 0;
+  const int nyaw = p.search_yaw_step > 0 ? static_cast<int>(std::floor(p.search_yaw / p.search_yaw_step + 1e-9)) : 0;
+  Pose2 best = predicted;
+  value = -std::numeric_limits<double>::infinity();
+  for (int a = -nyaw; a <= nyaw; ++a)
+    for (int i = -nxy; i <= nxy; ++i)
+      for (int j = -nxy; j <= nxy; ++j) {
+        const Pose2 c = offset(predicted, Eigen::Vector3d(i * p.search_xy_step, j * p.search_xy_step,
+                                                          a * p.search_yaw_step));
+        const double v = loglik(c) + logGaussian(c, predicted, prior_info);
+        ++evaluations;
+        if (v > value) {
+          value = v;
+          best = c;
+        }
+      }
+  return best;
 }
 
 Pose2 samplePose(const Pose2& mean, const Eigen::Matrix3d& cov, std::mt19937_64& rng) {

@@ -110,7 +110,8 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
        {"enabled", "step_xy", "step_yaw_deg", "refinements", "hessian_xy", "hessian_yaw_deg",
         "min_match_fraction", "reference_scans", "field_resolution", "tangent_reach",
         "max_tangent_reach", "match_sigma", "match_max_distance", "match_range", "stride",
-        "edge_margin", "gauss_newton", "gauss_newton_iterations", "information_divisor",
+        "edge_margin", "search_below", "search_xy", "search_xy_step", "search_yaw_deg",
+        "search_yaw_step_deg", "search_stride", "gauss_newton", "gauss_newton_iterations", "information_divisor",
         "threads"}},
       {"MotionModel", {"a1", "a2", "a3", "a4", "minStdXY", "minStdPHI_deg"}},
       {"JointRefinement",
@@ -233,6 +234,12 @@ ProposalParams loadProposalParams(const mrpt::config::CConfigFileBase& ini) {
   p.match_range = ini.read_double(sec, "match_range", p.match_range);
   p.stride = ini.read_int(sec, "stride", p.stride);
   p.edge_margin = ini.read_double(sec, "edge_margin", p.edge_margin);
+  p.search_below = ini.read_double(sec, "search_below", p.search_below);
+  p.search_xy = ini.read_double(sec, "search_xy", p.search_xy);
+  p.search_xy_step = ini.read_double(sec, "search_xy_step", p.search_xy_step);
+  p.search_yaw = deg2rad(ini.read_double(sec, "search_yaw_deg", rad2deg(p.search_yaw)));
+  p.search_yaw_step = deg2rad(ini.read_double(sec, "search_yaw_step_deg", rad2deg(p.search_yaw_step)));
+  p.search_stride = ini.read_int(sec, "search_stride", p.search_stride);
   p.gauss_newton = ini.read_bool(sec, "gauss_newton", p.gauss_newton);
   p.gauss_newton_iterations = ini.read_int(sec, "gauss_newton_iterations", p.gauss_newton_iterations);
   p.information_divisor = ini.read_double(sec, "information_divisor", p.information_divisor);
@@ -245,12 +252,16 @@ ProposalParams loadProposalParams(const mrpt::config::CConfigFileBase& ini) {
       p.reference_scans < 1 || !(p.field_resolution > 0) || !(p.tangent_reach >= 0) ||
       p.max_tangent_reach < p.tangent_reach ||
       !(p.match_sigma > 0) || !(p.match_max_distance > 0) || !(p.match_range > 0) || p.stride < 1 ||
-      !(p.edge_margin >= 0) || p.gauss_newton_iterations < 0 || !(p.information_divisor > 0))
+      !(p.edge_margin >= 0) || p.gauss_newton_iterations < 0 || !(p.information_divisor > 0) ||
+      !(p.search_below >= 0 && p.search_below <= 1) || !(p.search_xy >= 0 && p.search_xy <= 5) ||
+      !(p.search_yaw >= 0 && p.search_yaw <= kPi) || !(p.search_xy_step > 0) ||
+      !(p.search_yaw_step > 0) || p.search_stride < 1)
     throw std::invalid_argument(
         "[ImprovedProposal]: steps, field_resolution, match_sigma, match_max_distance, "
         "match_range and information_divisor must be > 0, refinements, edge_margin and "
         "gauss_newton_iterations >= 0, reference_scans and stride >= 1, max_tangent_reach >= "
-        "tangent_reach >= 0, min_match_fraction in [0, 1]");
+        "tangent_reach >= 0, min_match_fraction and search_below in [0, 1], search_xy in [0, 5] m, "
+        "search_yaw_deg in [0, 180], the search steps > 0, search_stride >= 1");
   return p;
 }
 
@@ -300,9 +311,14 @@ SlamEngine::Proposal SlamEngine::proposeParticle(const Pose2& pred, const Eigen:
   const GaussNewtonTerms gn = [&](const Pose2& x, Eigen::Matrix3d& H, Eigen::Vector3d& grad) {
     field.gaussNewton(scan, x, pp.stride, 3.0 * pp.match_sigma, pp.match_sigma, H, grad);
   };
-  const ProposalGaussian g = fitProposal(loglik, pred, cov, pp, pp.gauss_newton ? gn : GaussNewtonTerms{});
-  if (field.matchedFraction(scan, g.mean, 2.0 * pp.field_resolution) >= pp.min_match_fraction)
-    return {g.mean, g.covariance};
+  // The odometry may be off beyond the climb's reach: then a window search (ProposalParams).
+  const auto matched = [&](const Pose2& x) {
+    return field.matchedFraction(scan, x, 2.0 * pp.field_resolution);
+  };
+  const auto coarse = [&](const Pose2& x) { return field.logLikelihood(scan, x, pp.search_stride); };
+  const ProposalGaussian g = fitProposalSearching(loglik, coarse, matched, pred, cov, pp,
+                                                  pp.gauss_newton ? gn : GaussNewtonTerms{});
+  if (matched(g.mean) >= pp.min_match_fraction) return {g.mean, g.covariance};
   return {pred, cov};  // nothing to match: the motion model alone
 }
 

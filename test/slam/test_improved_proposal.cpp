@@ -11,24 +11,26 @@
 using namespace ispace_mapshare;
 
 namespace {
-std::vector<Point2> scanAt(const World2D& w, const Pose2& pose, uint64_t seed = 0) {
+std::vector<Point2> scanAt(const World2D& w, const Pose2& pose, uint64_t seed = 0,
+                           double range = 5.0) {
   LaserSpec spec;
   spec.noise_sigma = seed ? 0.01 : 0.0;
-  spec.range_max = 5.0;
+  spec.range_max = range;
   std::mt19937_64 rng(seed);
-  return scanToPoints(simulateScan(w, pose, spec, seed ? &rng : nullptr), Pose2{}, 5.0);
+  return scanToPoints(simulateScan(w, pose, spec, seed ? &rng : nullptr), Pose2{}, range);
 }
 
 /** The reference field of a scan taken at \a ref (what a particle builds from its keyframes). */
-DistanceField referenceField(const World2D& w, const Pose2& ref, const ProposalParams& p) {
+DistanceField referenceField(const World2D& w, const Pose2& ref, const ProposalParams& p,
+                             double range = 5.0) {
   std::vector<SurfaceElement> els;
   for (const SurfaceElement& e :
-       scanElements(scanAt(w, ref, 3), p.stride, p.tangent_reach, p.max_tangent_reach))
+       scanElements(scanAt(w, ref, 3, range), p.stride, p.tangent_reach, p.max_tangent_reach))
     els.push_back(transformElement(ref, e));
   LikelihoodFieldParams lp;
   lp.sigma = p.match_sigma;
   lp.max_distance = p.match_max_distance;
-  return DistanceField::fromElements(p.field_resolution, {ref.x, ref.y}, 6.0, els, lp);
+  return DistanceField::fromElements(p.field_resolution, {ref.x, ref.y}, range + 1.0, els, lp);
 }
 
 Eigen::Matrix3d cov(double sxy, double syaw) {
@@ -153,4 +155,58 @@ TEST(ImprovedProposal, CorridorWithoutGaussNewtonKeepsTheOdometryAlongIt) {
   EXPECT_NEAR(r.mean.x, pred.x, 0.03) << "slid along the corridor";
   EXPECT_NEAR(r.mean.y, truth.y, 0.01) << "not corrected across";
   EXPECT_NEAR(r.mean.yaw, truth.yaw, deg2rad(0.2));
+}
+
+// Real wheel odometry between two scans of a sparse recording is off by up to 10 deg (measured on
+// the SLAM benchmarks' logs): among small things metres away (furniture, pillars; long walls
+// would slide into place along themselves) every point is then far from the structure, the
+// likelihood flat, and the climb stays. The window search finds the posterior's mode (the motion
+// prior stays at the odometry); in a corridor it does not slide.
+TEST(ImprovedProposal, WindowSearchRecoversOdometryBeyondTheClimbsReach) {
+  World2D w;
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<double> dist(3.0, 10.0), bearing(-kPi, kPi);
+  for (int k = 0; k < 60; ++k) {
+    const double d = dist(rng), t = bearing(rng);
+    w.addBox(d * std::cos(t), d * std::sin(t), 0.3, 0.3);
+  }
+  const Pose2 truth{0.3, -0.2, 0.4};
+  const ProposalParams p;
+  const DistanceField f = referenceField(w, {-0.7, -0.3, 0.3}, p, 12.0);
+  const auto pts = scanAt(w, truth, 7, 12.0);
+  const auto loglik = [&](const Pose2& x) { return f.logLikelihood(pts, x, p.stride); };
+  const Pose2 pred{truth.x + 0.2, truth.y - 0.15, truth.yaw + deg2rad(11.0)};
+  const Eigen::Matrix3d c = cov(0.05, deg2rad(1.5));  // a motion model that trusts the odometry
+  const auto matched = [&](const Pose2& x) { return f.matchedFraction(pts, x, 2 * p.field_resolution); };
+  const ProposalGaussian climbed = fitProposal(loglik, pred, c, p);
+  EXPECT_GT(rad2deg(poseError(climbed.mean, truth).yaw), 2.0) << "the climb alone got there";
+  EXPECT_LT(matched(climbed.mean), p.search_below);
+  double v = 0.0;
+  int evals = 0;
+  searchWindow(loglik, pred, c, p, v, evals);
+  EXPECT_EQ(evals, 25 * 13 * 13);
+  const auto coarse = [&](const Pose2& x) { return f.logLikelihood(pts, x, p.search_stride); };
+  const ProposalGaussian r = fitProposalSearching(loglik, coarse, matched, pred, c, p);
+  EXPECT_GT(r.value, climbed.value);
+  const PoseError e = poseError(r.mean, truth);
+  EXPECT_LT(e.xy, 0.005);
+  EXPECT_LT(rad2deg(e.yaw), 0.1);
+  EXPECT_GT(matched(r.mean), 0.85);  // the reference saw other faces of some boxes
+
+  World2D corridor;
+  corridor.addSegment({-30, -1.0}, {30, -1.0});
+  corridor.addSegment({-30, 1.0}, {30, 1.0});
+  const DistanceField g = referenceField(corridor, {-0.3, 0.0, 0.0}, p);
+  const Pose2 in{0.0, 0.1, 0.0};
+  std::vector<Point2> cp;
+  for (const Point2& q : scanAt(corridor, in, 9))
+    if (std::hypot(q.x, q.y) < 5.0 - p.edge_margin) cp.push_back(q);
+  const Pose2 odo{0.25, -0.05, deg2rad(8.0)};
+  const ProposalGaussian q = fitProposalSearching(
+      [&](const Pose2& x) { return g.logLikelihood(cp, x, p.stride); },
+      [&](const Pose2& x) { return g.logLikelihood(cp, x, p.search_stride); },
+      [&](const Pose2& x) { return g.matchedFraction(cp, x, 2 * p.field_resolution); }, odo, c, p);
+  EXPECT_NEAR(q.mean.x, odo.x, 0.03) << "slid along the corridor";
+  EXPECT_NEAR(q.mean.y, in.y, 0.01);
+  EXPECT_NEAR(q.mean.yaw, in.yaw, deg2rad(0.2));
 }

@@ -49,6 +49,22 @@ struct ProposalParams {
   /** Scan points within this of the scan's farthest return are not matched: the reference scans,
    * taken behind, do not cover them yet, and they would pull every particle back. */
   double edge_margin = 0.5;
+  /** A window search for odometry outside the climb's reach: real wheel odometry between two
+   * scans of a sparse recording is off by up to 10 deg and 0.2 m (measured on the SLAM
+   * benchmarks' logs with their own odometry), far outside the hill climb's basin (the hit model
+   * is flat beyond match_max_distance, 0.4 m at 5 m for 5 deg). When the climb's optimum matches
+   * less than `search_below` of the points, f is evaluated on a grid of +-`search_xy` (step
+   * `search_xy_step`) and +-`search_yaw` (step `search_yaw_step`) around the prediction, the
+   * climb restarts from the best cell and the higher of the two optima is kept. The posterior is
+   * the same (the motion prior stays at the prediction): only its optimiser looks farther. The
+   * grid scores every `search_stride`-th scan point (of those matched), the climb all of them.
+   * search_xy = search_yaw = 0: off. */
+  double search_below = 0.8;
+  double search_xy = 0.3;
+  double search_xy_step = 0.05;
+  double search_yaw = deg2rad(12.0);
+  double search_yaw_step = deg2rad(1.0);
+  int search_stride = 8;
   /** Refine and take the covariance from Gauss-Newton on the point-to-surface residuals (true)
    * or from central differences of the log-likelihood (false). */
   bool gauss_newton = false;
@@ -66,6 +82,7 @@ struct ProposalGaussian {
   Pose2 mean;                                     ///< the fused optimum x*
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Identity();
   int evaluations = 0;                            ///< log-likelihood calls used
+  double value = 0.0;                             ///< log-posterior at the climb's optimum
 };
 
 /** \brief log N(x; mean, cov) over (x, y, yaw) with the yaw difference wrapped, up to the
@@ -85,6 +102,23 @@ using GaussNewtonTerms = std::function<void(const Pose2&, Eigen::Matrix3d&, Eige
 ProposalGaussian fitProposal(const std::function<double(const Pose2&)>& loglik,
                              const Pose2& predicted, const Eigen::Matrix3d& motion_cov,
                              const ProposalParams& p, const GaussNewtonTerms& gauss_newton = {});
+
+/** \brief fitProposal(), then, when its optimum matches less than ProposalParams::search_below of
+ * the points (\a matched: the fraction at a pose), the window search (searchWindow) on
+ * \a coarse_loglik (fewer points: search_stride) and a climb on \a loglik from its best cell; the
+ * optimum of higher log-posterior is returned. */
+ProposalGaussian fitProposalSearching(const std::function<double(const Pose2&)>& loglik,
+                                      const std::function<double(const Pose2&)>& coarse_loglik,
+                                      const std::function<double(const Pose2&)>& matched,
+                                      const Pose2& predicted, const Eigen::Matrix3d& motion_cov,
+                                      const ProposalParams& p,
+                                      const GaussNewtonTerms& gauss_newton = {});
+
+/** \brief The best cell of the window search (ProposalParams::search_*) of the log-posterior
+ * loglik + log N(predicted, motion_cov) around \a predicted; \a value gets its value. */
+Pose2 searchWindow(const std::function<double(const Pose2&)>& loglik, const Pose2& predicted,
+                   const Eigen::Matrix3d& motion_cov, const ProposalParams& p, double& value,
+                   int& evaluations);
 
 /** \brief Draws a pose from N(mean, cov). */
 Pose2 samplePose(const Pose2& mean, const Eigen::Matrix3d& cov, std::mt19937_64& rng);
