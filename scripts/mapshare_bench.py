@@ -398,21 +398,14 @@ def map_size(rep_dir):
 
 def reallogs(args):
     """Real recordings: every CARMEN log in --logs (e.g. acschaefer/ple data/carmen/*-corrected.log.gz),
-    imported with a synthesised drifting odometry (seed 1), replayed with the defaults (profile real),
-    scored with mapshare_eval against the corrected trajectory (ATE and relations drawn from it).
-    MIT logs (CSAIL, the infinite corridor) are skipped: they are kept for an independent check."""
+    imported with the robot's own odometry (mapshare_import's default; a synthesised drifting one where
+    the log keeps none) and again with the synthesised one (seed 1), replayed with the defaults
+    (profile real), scored with mapshare_eval against the corrected trajectory (ATE and relations
+    drawn from it). MIT logs (CSAIL, the infinite corridor) are skipped: kept for an independent check."""
     tmp = os.path.join(HERE, "bench", "tmp", "logs")
     os.makedirs(tmp, exist_ok=True)
-    rows = []
-    for f in sorted(os.listdir(args.logs)):
-        if not (f.endswith(".log") or f.endswith(".log.gz") or f.endswith(".clf")):
-            continue
-        if any(k in f.lower() for k in ("csail", "mit", "infinite-corridor")):  # MIT, any building
-            print("skipping %s (kept for an independent check)" % f)
-            continue
-        name = f.split(".")[0]
-        d = os.path.join(tmp, name)
-        run([os.path.join(BIN, "mapshare_import"), "--carmen", os.path.join(args.logs, f), "--out", d, "--seed", "1"])
+
+    def replay_log(d, name, tag):
         # Several replay seeds: one run of an RBPF on a real log can be lucky or not (a loop closed
         # or missed); the table gives the median run and the range.
         runs = []
@@ -433,9 +426,9 @@ def reallogs(args):
                          "rt": rep["timing"]["realtime_factor"], "rss_mib": rss / 1024.0, "eval": ev,
                          "ate_before_refine": f_["slam_before"]["ate_rmse_m"] if f_.get("ran") else None,
                          "loop_search": f_.get("loop_search"), "path_rejected": f_.get("path_rejected")})
-            print("%s seed %d: ATE %.3f m (odometry %.3f), relations %.3f m / %.2f deg, %.1fx real time" % (
-                name, seed, ev["slam"]["ate_rmse_m"], ev["odometry"]["ate_rmse_m"], ev["slam"]["relations_trans_m"],
-                ev["slam"]["relations_rot_deg"], runs[-1]["rt"]), flush=True)
+            print("%s (%s) seed %d: ATE %.3f m (odometry %.3f), relations %.3f m / %.2f deg, %.1fx real time" % (
+                name, tag, seed, ev["slam"]["ate_rmse_m"], ev["odometry"]["ate_rmse_m"],
+                ev["slam"]["relations_trans_m"], ev["slam"]["relations_rot_deg"], runs[-1]["rt"]), flush=True)
         order = sorted(runs, key=lambda r: r["eval"]["slam"]["relations_trans_m"])
         row = dict(order[len(order) // 2])  # the median run (by relations)
         row["log"] = name
@@ -444,30 +437,57 @@ def reallogs(args):
         row["runs"] = [{"seed": r["seed"], "relations_m": r["eval"]["slam"]["relations_trans_m"],
                         "relations_deg": r["eval"]["slam"]["relations_rot_deg"], "ate_m": r["eval"]["slam"]["ate_rmse_m"],
                         "rt": r["rt"]} for r in runs]
+        return row
+
+    rows = []
+    for f in sorted(os.listdir(args.logs)):
+        if not (f.endswith(".log") or f.endswith(".log.gz") or f.endswith(".clf")):
+            continue
+        if any(k in f.lower() for k in ("csail", "mit", "infinite-corridor")):  # MIT, any building
+            print("skipping %s (kept for an independent check)" % f)
+            continue
+        name = f.split(".")[0]
+        d = os.path.join(tmp, name)
+        out = subprocess.run([os.path.join(BIN, "mapshare_import"), "--carmen", os.path.join(args.logs, f), "--out", d,
+                              "--seed", "1"], check=True, capture_output=True, text=True).stdout
+        row = replay_log(d, name, "own odometry")
+        row["odometry_source"] = "own" if "own odometry" in out else "synthesised"
+        if row["odometry_source"] == "own":
+            ds = d + "_synthetic"
+            run([os.path.join(BIN, "mapshare_import"), "--carmen", os.path.join(args.logs, f), "--out", ds,
+                 "--seed", "1", "--odometry", "synthetic"])
+            row["synthetic"] = replay_log(ds, name, "synthesised odometry")
         rows.append(row)
     L = ["## Real recordings (`scripts/bench reallogs --logs DIR`, %s)" % time.strftime("%Y-%m-%d %H:%M"), "",
          "CARMEN logs of the SLAM benchmarks (github.com/acschaefer/ple, data/carmen/*-corrected.log.gz), imported by",
-         "`mapshare_import` with a synthesised drifting odometry (1.5 % scale, 0.8 deg/m, seed 1: their own odometry is",
-         "not in these files), replayed with the defaults (profile real: each scan's range_max capped at %s), scored by `mapshare_eval` against the" % (
+         "`mapshare_import` with the robot's own wheel odometry (these GMapping outputs keep it, re-anchored at each",
+         "scan; orebro's does not: a synthesised drifting one there, 1.5 % scale, 0.8 deg/m, seed 1), replayed with",
+         "the defaults (profile real: each scan's range_max capped at %s), scored by `mapshare_eval` against the" % (
              "%g m" % args.max_range if args.max_range else "30 m"),
          "corrected trajectory. The relations are drawn from that trajectory (each pose with the next 10 + 2000 random",
          "pairs), not the published relations files, so the figures are not comparable with published tables.",
          "Each log is replayed with seeds 1..%d (`--seeds`); a row is the median run by relations, with the range over" % args.seeds,
-         "the seeds.", "",
+         "the seeds. The last column: the same log with the synthesised odometry instead (`mapshare_import --odometry",
+         "synthetic`, what this table used before 2026-12-19), its median relations and their range.", "",
          "Loop search: keyframe pairs searched / matches / kept by its pose graph / of them loops the SLAM's path missed,",
          "and its time; `rejected` when the map-spread guard kept the SLAM's path.", "",
-         "| log | scans | ATE m (aligned) | relations m (range over seeds) | relations deg | odometry alone: ATE m / relations m, deg | ATE before refinement m | loop search | real-time | peak MiB |",
-         "|---|---|---|---|---|---|---|---|---|---|"]
+         "| log | scans | odometry | ATE m (aligned) | relations m (range over seeds) | relations deg | odometry alone: ATE m / relations m, deg | ATE before refinement m | loop search | real-time | peak MiB | synthesised odometry: relations m (range), deg |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         s_, o_ = r["eval"]["slam"], r["eval"]["odometry"]
         ls = r.get("loop_search")
         loops = ("%d / %d / %d / %d, %.2f s" % (ls["searched"], ls["matches"], ls["closures"], ls["missed"], ls["seconds"])
                  if ls else "-") + ("; rejected" if r.get("path_rejected") else "")
-        L.append("| %s | %d | %.3f (%.3f) | %.3f +- %.3f (%.3f .. %.3f) | %.2f +- %.2f | %.3f / %.3f, %.2f | %s | %s | %.1fx | %.0f |" % (
-            r["log"], r["scans"], s_["ate_rmse_m"], s_["ate_aligned_rmse_m"], s_["relations_trans_m"], s_["relations_trans_std_m"],
+        sy = r.get("synthetic")
+        syn = ("%.3f (%.3f .. %.3f), %.2f" % (sy["eval"]["slam"]["relations_trans_m"], sy["relations_range_m"][0],
+                                             sy["relations_range_m"][1], sy["eval"]["slam"]["relations_rot_deg"])
+               if sy else "-")
+        L.append("| %s | %d | %s | %.3f (%.3f) | %.3f +- %.3f (%.3f .. %.3f) | %.2f +- %.2f | %.3f / %.3f, %.2f | %s | %s | %.1fx | %.0f | %s |" % (
+            r["log"], r["scans"], r.get("odometry_source", "synthesised"), s_["ate_rmse_m"], s_["ate_aligned_rmse_m"], s_["relations_trans_m"], s_["relations_trans_std_m"],
             r["relations_range_m"][0], r["relations_range_m"][1],
             s_["relations_rot_deg"], s_["relations_rot_std_deg"], o_["ate_rmse_m"], o_["relations_trans_m"], o_["relations_rot_deg"],
-            "%.3f" % r["ate_before_refine"] if r["ate_before_refine"] is not None else "-", loops, r["rt"], r["rss_mib"]))
+            "%.3f" % r["ate_before_refine"] if r["ate_before_refine"] is not None else "-", loops, r["rt"], r["rss_mib"],
+            syn))
     L += ["", "Target (SLAM issue): relations <= 0.05 m and <= 1.0 deg on each log."]
     with open(os.path.join(HERE, "bench", "reallogs.md"), "w") as f:
         f.write("\n".join(L) + "\n")
