@@ -129,7 +129,8 @@ std::vector<Pose2> recoverLogOdometry(const CarmenLog& log, std::vector<bool>* m
     if (prev < 0)
       chain[i] = Pose2{};
     else  // across an anchor the odometry restarted at the scan's pose (the previous line's time)
-      chain[i] = chain[prev].compose(od[anchor > prev ? anchor : prev].pose.inverse().compose(od[i].pose));
+      chain[i] = chain[prev].compose(
+          od[anchor > prev ? anchor : prev].pose.inverse().compose(od[i].pose));
     prev = static_cast<int>(i);
   }
   size_t anchored = 0, near = 0;

@@ -177,15 +177,18 @@ Pose2 searchWindow(const std::function<double(const Pose2&)>& loglik, const Pose
                    const Eigen::Matrix3d& motion_cov, const ProposalParams& p, double& value,
                    int& evaluations) {
   const Eigen::Matrix3d prior_info = motion_cov.inverse();
-  const int nxy = p.search_xy_step > 0 ? static_cast<int>(std::floor(p.search_xy / p.search_xy_step + 1e-9)) : 0;
-  const int nyaw = p.search_yaw_step > 0 ? static_cast<int>(std::floor(p.search_yaw / p.search_yaw_step + 1e-9)) : 0;
+  const auto cells = [](double half, double step) {
+    return step > 0 ? static_cast<int>(std::floor(half / step + 1e-9)) : 0;
+  };
+  const int nxy = cells(p.search_xy, p.search_xy_step);
+  const int nyaw = cells(p.search_yaw, p.search_yaw_step);
   Pose2 best = predicted;
   value = -std::numeric_limits<double>::infinity();
   for (int a = -nyaw; a <= nyaw; ++a)
     for (int i = -nxy; i <= nxy; ++i)
       for (int j = -nxy; j <= nxy; ++j) {
-        const Pose2 c = offset(predicted, Eigen::Vector3d(i * p.search_xy_step, j * p.search_xy_step,
-                                                          a * p.search_yaw_step));
+        const Eigen::Vector3d d(i * p.search_xy_step, j * p.search_xy_step, a * p.search_yaw_step);
+        const Pose2 c = offset(predicted, d);
         const double v = loglik(c) + logGaussian(c, predicted, prior_info);
         ++evaluations;
         if (v > value) {

@@ -111,8 +111,8 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
         "min_match_fraction", "reference_scans", "field_resolution", "tangent_reach",
         "max_tangent_reach", "match_sigma", "match_max_distance", "match_range", "stride",
         "edge_margin", "search_below", "search_xy", "search_xy_step", "search_yaw_deg",
-        "search_yaw_step_deg", "search_stride", "gauss_newton", "gauss_newton_iterations", "information_divisor",
-        "threads"}},
+        "search_yaw_step_deg", "search_stride", "gauss_newton", "gauss_newton_iterations",
+        "information_divisor", "threads"}},
       {"MotionModel", {"a1", "a2", "a3", "a4", "minStdXY", "minStdPHI_deg"}},
       {"JointRefinement",
        {"point_sigma", "sensor_point_sigma", "points_per_scan", "sensor_points_per_scan",
@@ -238,7 +238,8 @@ ProposalParams loadProposalParams(const mrpt::config::CConfigFileBase& ini) {
   p.search_xy = ini.read_double(sec, "search_xy", p.search_xy);
   p.search_xy_step = ini.read_double(sec, "search_xy_step", p.search_xy_step);
   p.search_yaw = deg2rad(ini.read_double(sec, "search_yaw_deg", rad2deg(p.search_yaw)));
-  p.search_yaw_step = deg2rad(ini.read_double(sec, "search_yaw_step_deg", rad2deg(p.search_yaw_step)));
+  p.search_yaw_step =
+      deg2rad(ini.read_double(sec, "search_yaw_step_deg", rad2deg(p.search_yaw_step)));
   p.search_stride = ini.read_int(sec, "search_stride", p.search_stride);
   p.gauss_newton = ini.read_bool(sec, "gauss_newton", p.gauss_newton);
   p.gauss_newton_iterations = ini.read_int(sec, "gauss_newton_iterations", p.gauss_newton_iterations);
@@ -315,7 +316,9 @@ SlamEngine::Proposal SlamEngine::proposeParticle(const Pose2& pred, const Eigen:
   const auto matched = [&](const Pose2& x) {
     return field.matchedFraction(scan, x, 2.0 * pp.field_resolution);
   };
-  const auto coarse = [&](const Pose2& x) { return field.logLikelihood(scan, x, pp.search_stride); };
+  const auto coarse = [&](const Pose2& x) {
+    return field.logLikelihood(scan, x, pp.search_stride);
+  };
   const ProposalGaussian g = fitProposalSearching(loglik, coarse, matched, pred, cov, pp,
                                                   pp.gauss_newton ? gn : GaussNewtonTerms{});
   if (matched(g.mean) >= pp.min_match_fraction) return {g.mean, g.covariance};

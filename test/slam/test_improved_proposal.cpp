@@ -177,7 +177,9 @@ TEST(ImprovedProposal, WindowSearchRecoversOdometryBeyondTheClimbsReach) {
   const auto loglik = [&](const Pose2& x) { return f.logLikelihood(pts, x, p.stride); };
   const Pose2 pred{truth.x + 0.2, truth.y - 0.15, truth.yaw + deg2rad(11.0)};
   const Eigen::Matrix3d c = cov(0.05, deg2rad(1.5));  // a motion model that trusts the odometry
-  const auto matched = [&](const Pose2& x) { return f.matchedFraction(pts, x, 2 * p.field_resolution); };
+  const auto matched = [&](const Pose2& x) {
+    return f.matchedFraction(pts, x, 2 * p.field_resolution);
+  };
   const ProposalGaussian climbed = fitProposal(loglik, pred, c, p);
   EXPECT_GT(rad2deg(poseError(climbed.mean, truth).yaw), 2.0) << "the climb alone got there";
   EXPECT_LT(matched(climbed.mean), p.search_below);

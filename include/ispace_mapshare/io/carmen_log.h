@@ -45,12 +45,13 @@ struct CarmenLog {
 /** \brief The robot's own odometry at each scan of a corrected log, when the log keeps it:
  * GMapping's corrected logs (those of the SLAM benchmarks) write after each scan an ODOM line
  * stamped 0 holding the scan's corrected pose, and then the wheel odometry re-anchored there, so
- * the raw odometry is the chain of the ODOM lines' increments, restarted at each anchor. The pose
- * at a scan is that of the last stamped ODOM line before it, in the chain's frame (the first one's).
- * \a measured (when given) gets, per scan k, whether the step from scan k - 1 is the log's: scan k
- * has an ODOM line within 0.1 s before it, and so has scan k - 1 or an anchor follows it (some
- * logs drop the odometry for seconds: such a step reads as no motion; [0] is true). Empty, with the reason in \a why, when the log has not
- * that form: fewer than 90 % of the scans followed by an anchor or with such an ODOM line. */
+ * the raw odometry is the chain of the ODOM lines' increments, restarted at each anchor. The
+ * pose at a scan is that of the last stamped ODOM line before it, in the chain's frame (the first
+ * one's). \a measured (when given) gets, per scan k, whether the step from scan k - 1 is the
+ * log's: scan k has an ODOM line within 0.1 s before it, and so has scan k - 1 or an anchor
+ * follows it (some logs drop the odometry for seconds: such a step reads as no motion; [0] is
+ * true). Empty, with the reason in \a why, when the log has not that form: fewer than 90 % of the
+ * scans followed by an anchor or with such an ODOM line. */
 std::vector<Pose2> recoverLogOdometry(const CarmenLog& log, std::vector<bool>* measured = nullptr,
                                       std::string* why = nullptr);
 

@@ -23,10 +23,11 @@ namespace ispace_mapshare {
 namespace {
 const char* kUsage =
     "usage: mapshare_import --carmen LOG[.gz] --out DIR [options]\n"
-    "  --odometry auto|log|synthetic  a corrected log's odometry: the robot's own, recovered from\n"
-    "                             the log's ODOM lines (log: GMapping's corrected logs keep it,\n"
-    "                             re-anchored at each scan), or synthesised from the truth with the\n"
-    "                             noise below; auto (default) = the log's when it has that form\n"
+    "  --odometry auto|log|synthetic  a corrected log's odometry: the robot's own, recovered\n"
+    "                             from the log's ODOM lines (log: GMapping's corrected logs keep\n"
+    "                             it, re-anchored at each scan), or synthesised from the truth\n"
+    "                             with the noise below; auto (default) = the log's when it has\n"
+    "                             that form\n"
     "  --seed K                   odometry noise seed for corrected logs (default 1)\n"
     "  --odometry-noise PCT,DEG   systematic scale error (%) and heading drift (deg per m) of the\n"
     "                             synthesised odometry (default 1.5,0.8; 0,0 = exact)\n"
@@ -195,9 +196,9 @@ int runImportTool(int argc, char** argv) {
       odom.assign(own.size(), Pose2{});
       for (size_t k = 1; k < own.size(); ++k) {
         filled += !measured[k];
-        const Pose2 step =
-            measured[k] ? mount_flaser.compose(own[k - 1].inverse().compose(own[k])).compose(mount_inv)
-                        : syn[k - 1].inverse().compose(syn[k]);
+        const Pose2 step = measured[k] ? mount_flaser.compose(own[k - 1].inverse().compose(own[k]))
+                                             .compose(mount_inv)
+                                       : syn[k - 1].inverse().compose(syn[k]);
         odom[k] = odom[k - 1].compose(step);
       }
       odometry_source = "the robot's own odometry";
