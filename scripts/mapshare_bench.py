@@ -188,14 +188,21 @@ def write_benchmarks_md(r):
         f.write("\n".join(L) + "\n")
 
 
-def mrpt_step_ini(tmp, profile):
-    """The profile's ini with the improved proposal off: MRPT's own RBPF step (the old proposal)."""
-    path = os.path.join(tmp, "mrpt_step_%s.ini" % profile)
+def edited_ini(tmp, profile, tag, old, new):
+    """The profile's ini with its text `old` (which must be there) replaced by `new`."""
+    path = os.path.join(tmp, "%s_%s.ini" % (tag, profile))
     with open(os.path.join(HERE, "config", profile + ".ini")) as f:
         text = f.read()
+    if old not in text:
+        sys.exit("config/%s.ini lacks %r" % (profile, old))
     with open(path, "w") as f:
-        f.write(text.replace("[ImprovedProposal]\nenabled = 1", "[ImprovedProposal]\nenabled = 0"))
+        f.write(text.replace(old, new, 1))
     return path
+
+
+def mrpt_step_ini(tmp, profile):
+    """The profile's ini with the improved proposal off: MRPT's own RBPF step (the old proposal)."""
+    return edited_ini(tmp, profile, "mrpt_step", "[ImprovedProposal]\nenabled = 1", "[ImprovedProposal]\nenabled = 0")
 
 
 def slam(args):
@@ -210,13 +217,16 @@ def slam(args):
     rows = []
     for name, sim_flags, profile, seeds in cases:
         configs = [("improved proposal (default)", []),
+                   ("improved proposal without the window search (search_xy = search_yaw_deg = 0)",
+                    ["--config", edited_ini(tmp, profile, "no_search", "[ImprovedProposal]\nenabled = 1",
+                                            "[ImprovedProposal]\nenabled = 1\nsearch_xy = 0\nsearch_yaw_deg = 0")]),
                    ("MRPT's step (enabled = 0)", ["--config", mrpt_step_ini(tmp, profile)])]
         for cname, cflags in configs:
             ates, rbpf, rts, rss = [], [], [], []
             for seed in range(1, seeds + 1):
                 tag = "slam_%s_%d" % ("".join(c for c in name if c.isalnum())[:24], seed)
                 sim = simulate(os.path.join(tmp, tag), seed, sim_flags)
-                rep = replay(sim, os.path.join(tmp, tag + ("_mrpt" if cflags else "_new")), "proposed", seed,
+                rep = replay(sim, os.path.join(tmp, tag + "_%d" % configs.index((cname, cflags))), "proposed", seed,
                              extra=cflags, profile=profile)
                 ates.append(rep["slam"]["ate_rmse_m"])
                 f_ = rep.get("refinement", {})
@@ -229,7 +239,7 @@ def slam(args):
             print("slam: %s / %s: RBPF ATE median %.3f max %.3f, refined %.3f / %.3f, %.1fx real time" % (
                 name, cname, med(rbpf), max(rbpf), med(ates), max(ates), med(rts)), flush=True)
     L = ["## Robot SLAM (`scripts/bench slam`, %s)" % time.strftime("%Y-%m-%d %H:%M"), "",
-         "ATE RMSE against the simulator's ground truth, in the same run for both proposals (same bags, same seeds,",
+         "ATE RMSE against the simulator's ground truth, in the same run for every proposal (same bags, same seeds,",
          "defaults otherwise): the RBPF's own trajectory (the best particle's) and, as `mapshare_replay` writes it, after",
          "the joint refinement at the end of the run. Targets of the SLAM issue: paper scenario median <= 0.03 m and",
          "worst <= 0.08 m; perfect odometry <= 0.02 m; random buildings median <= 0.04 m, none above 0.10 m; >= 20x real time.",
@@ -661,7 +671,8 @@ def fixedlogs(args):
          "`mapshare_simulate --from-log` on the corrected CARMEN logs of %s (imported as in the real-log" % ", ".join(FIXED_LOGS),
          "benchmark): the building's structure from the log's scans at the corrected trajectory, 6 URG-04LX sensors",
          "mounted on its walls facing open space where the robot's path passes in view, their scans ray-cast at 10 Hz",
-         "with the robot's body in view; the robot keeps its real scans. %s Seeds 1..%d" % (
+         "with the robot's body in view; the robot keeps its real scans and its own wheel odometry (from 2026-12-19;",
+         "synthesised drifting odometry before; freiburg-079's tears the robot's map: bench/reallogs.md). %s Seeds 1..%d" % (
              "No initial guess." if args.no_guess else "Initial guesses up to 1 m / 10 deg off.", args.seeds),
          "(mounts, guesses, noise differ). Replayed with the defaults. Error: against the truth in the corrected",
          "trajectory's frame (the robot's first pose); aligned: after fitting the whole SLAM path onto the truth (SE(2), the",
