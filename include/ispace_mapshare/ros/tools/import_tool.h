@@ -1,9 +1,10 @@
 /** \file
  * \brief mapshare_import: a CARMEN log (plain or gzip) into the package's bag layout (/scan in
  * `laser`, /tf odom -> base_link, /tf_static base_link -> laser), so that mapshare_replay and the
- * nodes run on real recordings. A "corrected" log (the SLAM benchmarks' logs: no odometry, the
- * laser poses are the corrected trajectory) gives ground_truth.tum and a synthesised drifting
- * odometry (seeded; the model is in the usage text).
+ * nodes run on real recordings. A "corrected" log (the SLAM benchmarks' logs: the laser poses are
+ * the corrected trajectory) gives ground_truth.tum and, as the bag's odometry, the robot's own when
+ * the log keeps it (recoverLogOdometry), else a synthesised drifting one (seeded; the model is in
+ * the usage text).
  */
 #pragma once
 
