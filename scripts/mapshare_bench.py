@@ -221,12 +221,12 @@ def slam(args):
                     ["--config", edited_ini(tmp, profile, "no_search", "[ImprovedProposal]\nenabled = 1",
                                             "[ImprovedProposal]\nenabled = 1\nsearch_xy = 0\nsearch_yaw_deg = 0")]),
                    ("MRPT's step (enabled = 0)", ["--config", mrpt_step_ini(tmp, profile)])]
-        for cname, cflags in configs:
+        for ci, (cname, cflags) in enumerate(configs):
             ates, rbpf, rts, rss = [], [], [], []
             for seed in range(1, seeds + 1):
                 tag = "slam_%s_%d" % ("".join(c for c in name if c.isalnum())[:24], seed)
                 sim = simulate(os.path.join(tmp, tag), seed, sim_flags)
-                rep = replay(sim, os.path.join(tmp, tag + "_%d" % configs.index((cname, cflags))), "proposed", seed,
+                rep = replay(sim, os.path.join(tmp, tag + "_%d" % ci), "proposed", seed,
                              extra=cflags, profile=profile)
                 ates.append(rep["slam"]["ate_rmse_m"])
                 f_ = rep.get("refinement", {})

@@ -166,16 +166,14 @@ ProposalGaussian fitProposalSearching(const std::function<double(const Pose2&)>&
                                       const GaussNewtonTerms& gauss_newton) {
   ProposalGaussian g = fitProposal(loglik, predicted, motion_cov, p, gauss_newton);
   if (!(p.search_xy > 0 || p.search_yaw > 0) || matched(g.mean) >= p.search_below) return g;
-  double v = 0.0;
-  const Pose2 start = searchWindow(coarse_loglik, predicted, motion_cov, p, v, g.evaluations);
+  const Pose2 start = searchWindow(coarse_loglik, predicted, motion_cov, p, g.evaluations);
   ProposalGaussian h = fitProposalFrom(loglik, predicted, start, motion_cov, p, gauss_newton);
   h.evaluations += g.evaluations;
   return h.value > g.value ? h : g;
 }
 
 Pose2 searchWindow(const std::function<double(const Pose2&)>& loglik, const Pose2& predicted,
-                   const Eigen::Matrix3d& motion_cov, const ProposalParams& p, double& value,
-                   int& evaluations) {
+                   const Eigen::Matrix3d& motion_cov, const ProposalParams& p, int& evaluations) {
   const Eigen::Matrix3d prior_info = motion_cov.inverse();
   const auto cells = [](double half, double step) {
     return step > 0 ? static_cast<int>(std::floor(half / step + 1e-9)) : 0;
@@ -183,7 +181,7 @@ Pose2 searchWindow(const std::function<double(const Pose2&)>& loglik, const Pose
   const int nxy = cells(p.search_xy, p.search_xy_step);
   const int nyaw = cells(p.search_yaw, p.search_yaw_step);
   Pose2 best = predicted;
-  value = -std::numeric_limits<double>::infinity();
+  double value = -std::numeric_limits<double>::infinity();
   for (int a = -nyaw; a <= nyaw; ++a)
     for (int i = -nxy; i <= nxy; ++i)
       for (int j = -nxy; j <= nxy; ++j) {

@@ -183,9 +183,8 @@ TEST(ImprovedProposal, WindowSearchRecoversOdometryBeyondTheClimbsReach) {
   const ProposalGaussian climbed = fitProposal(loglik, pred, c, p);
   EXPECT_GT(rad2deg(poseError(climbed.mean, truth).yaw), 2.0) << "the climb alone got there";
   EXPECT_LT(matched(climbed.mean), p.search_below);
-  double v = 0.0;
   int evals = 0;
-  searchWindow(loglik, pred, c, p, v, evals);
+  searchWindow(loglik, pred, c, p, evals);
   EXPECT_EQ(evals, 25 * 13 * 13);
   const auto coarse = [&](const Pose2& x) { return f.logLikelihood(pts, x, p.search_stride); };
   const ProposalGaussian r = fitProposalSearching(loglik, coarse, matched, pred, c, p);

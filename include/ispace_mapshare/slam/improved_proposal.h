@@ -115,10 +115,9 @@ ProposalGaussian fitProposalSearching(const std::function<double(const Pose2&)>&
                                       const GaussNewtonTerms& gauss_newton = {});
 
 /** \brief The best cell of the window search (ProposalParams::search_*) of the log-posterior
- * loglik + log N(predicted, motion_cov) around \a predicted; \a value gets its value. */
+ * loglik + log N(predicted, motion_cov) around \a predicted; \a evaluations grows by the cells. */
 Pose2 searchWindow(const std::function<double(const Pose2&)>& loglik, const Pose2& predicted,
-                   const Eigen::Matrix3d& motion_cov, const ProposalParams& p, double& value,
-                   int& evaluations);
+                   const Eigen::Matrix3d& motion_cov, const ProposalParams& p, int& evaluations);
 
 /** \brief Draws a pose from N(mean, cov). */
 Pose2 samplePose(const Pose2& mean, const Eigen::Matrix3d& cov, std::mt19937_64& rng);
