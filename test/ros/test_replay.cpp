@@ -14,6 +14,7 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <fstream>
 #include <algorithm>
 #include <functional>
 #include <limits>
@@ -359,6 +360,17 @@ TEST(RealLog, ImportReplayEvaluate) {
   const std::string bad = dir + "/bad.log";
   writeFileAtomic(bad, "FLASER 3 1 2 3\n");
   EXPECT_EQ(tool(runImportTool, {"--carmen", bad, "--out", dir + "/bad"}), EXIT_FAILURE);
+  // The excerpt keeps one ODOM line per scan, no anchors: --odometry log refuses it, writes no
+  // bag; an unknown --odometry is an error too.
+  const std::string log =
+      std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/test/fixtures/carmen/intel_excerpt.log.gz";
+  EXPECT_EQ(tool(runImportTool, {"--carmen", log, "--out", dir + "/own", "--corrected", "yes",
+                                 "--odometry", "log"}),
+            EXIT_FAILURE);
+  EXPECT_FALSE(std::ifstream(dir + "/own/log.bag").good());
+  EXPECT_EQ(tool(runImportTool, {"--carmen", log, "--out", dir + "/own", "--corrected", "yes",
+                                 "--odometry", "wheels"}),
+            EXIT_FAILURE);
   EXPECT_EQ(tool(runEvalTool, {"--trajectory", dir + "/rep/trajectory.tum", "--ground-truth",
                                bad}),
             EXIT_FAILURE);

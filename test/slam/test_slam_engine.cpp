@@ -259,6 +259,17 @@ TEST(SlamEngine, MisspeltMapCountAndZeroParticlesAreNamedErrors) {
     EXPECT_NE(std::string(e.what()).find("did you mean 'match_sigma'"), std::string::npos)
         << e.what();
   }
+  // The proposal's window search: out-of-range values are named, not clamped.
+  for (const char* bad : {"search_below = 1.5", "search_stride = 0", "search_xy = -0.1",
+                          "search_yaw_step_deg = 0"}) {
+    try {
+      SlamEngine s(withReplaced("edge_margin = 0.5", std::string("edge_margin = 0.5\n") + bad));
+      FAIL() << bad;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("[ImprovedProposal]"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("search_"), std::string::npos) << e.what();
+    }
+  }
   for (const char* bad : {"sampleSize         = 0", "sampleSize         = lots"}) {
     try {
       SlamEngine s(withReplaced("sampleSize         = 30", bad));
