@@ -49,6 +49,8 @@ struct SlamEngine::Impl {
   };
   std::deque<RefScan> refs;
   bool inserted = false;  ///< the improved proposal inserted a first scan
+  /** The last scan's surface elements, in its own frame (ProposalParams::track_scans). */
+  std::vector<SurfaceElement> previous_scan;
   size_t pathSize() const { return rbpf->mapPDF.m_particles.front().d->robotPath.size(); }
 };
 
@@ -111,7 +113,9 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
         "min_match_fraction", "reference_scans", "field_resolution", "tangent_reach",
         "max_tangent_reach", "match_sigma", "match_max_distance", "match_range", "stride",
         "edge_margin", "search_below", "search_xy", "search_xy_step", "search_yaw_deg",
-        "search_yaw_step_deg", "search_stride", "gauss_newton", "gauss_newton_iterations",
+        "search_yaw_step_deg", "search_stride", "track_scans", "track_min_std_xy",
+        "track_min_std_yaw_deg", "track_below", "track_min_gain",
+        "gauss_newton", "gauss_newton_iterations",
         "information_divisor", "threads"}},
       {"MotionModel", {"a1", "a2", "a3", "a4", "minStdXY", "minStdPHI_deg"}},
       {"JointRefinement",
@@ -241,6 +245,12 @@ ProposalParams loadProposalParams(const mrpt::config::CConfigFileBase& ini) {
   p.search_yaw_step =
       deg2rad(ini.read_double(sec, "search_yaw_step_deg", rad2deg(p.search_yaw_step)));
   p.search_stride = ini.read_int(sec, "search_stride", p.search_stride);
+  p.track_scans = ini.read_bool(sec, "track_scans", p.track_scans);
+  p.track_min_std_xy = ini.read_double(sec, "track_min_std_xy", p.track_min_std_xy);
+  p.track_min_std_yaw =
+      deg2rad(ini.read_double(sec, "track_min_std_yaw_deg", rad2deg(p.track_min_std_yaw)));
+  p.track_below = ini.read_double(sec, "track_below", p.track_below);
+  p.track_min_gain = ini.read_double(sec, "track_min_gain", p.track_min_gain);
   p.gauss_newton = ini.read_bool(sec, "gauss_newton", p.gauss_newton);
   p.gauss_newton_iterations = ini.read_int(sec, "gauss_newton_iterations", p.gauss_newton_iterations);
   p.information_divisor = ini.read_double(sec, "information_divisor", p.information_divisor);
@@ -256,13 +266,16 @@ ProposalParams loadProposalParams(const mrpt::config::CConfigFileBase& ini) {
       !(p.edge_margin >= 0) || p.gauss_newton_iterations < 0 || !(p.information_divisor > 0) ||
       !(p.search_below >= 0 && p.search_below <= 1) || !(p.search_xy >= 0 && p.search_xy <= 5) ||
       !(p.search_yaw >= 0 && p.search_yaw <= kPi) || !(p.search_xy_step > 0) ||
-      !(p.search_yaw_step > 0) || p.search_stride < 1)
+      !(p.search_yaw_step > 0) || p.search_stride < 1 || !(p.track_min_std_xy >= 0) ||
+      !(p.track_min_std_yaw >= 0) || !(p.track_below >= 0 && p.track_below <= 1) ||
+      !(p.track_min_gain >= 0 && p.track_min_gain <= 1))
     throw std::invalid_argument(
         "[ImprovedProposal]: steps, field_resolution, match_sigma, match_max_distance, "
         "match_range and information_divisor must be > 0, refinements, edge_margin and "
         "gauss_newton_iterations >= 0, reference_scans and stride >= 1, max_tangent_reach >= "
         "tangent_reach >= 0, min_match_fraction and search_below in [0, 1], search_xy in [0, 5] m, "
-        "search_yaw_deg in [0, 180], the search steps > 0, search_stride >= 1");
+        "search_yaw_deg in [0, 180], the search steps > 0, search_stride >= 1, the track_min_std_* "
+        ">= 0, track_below and track_min_gain in [0, 1]");
   return p;
 }
 
@@ -295,19 +308,29 @@ GridMap toGridMap(const mrpt::maps::COccupancyGridMap2D& grid) {
 
 }  // namespace
 
-SlamEngine::Proposal SlamEngine::proposeParticle(const Pose2& pred, const Eigen::Matrix3d& cov,
-                                                 const std::vector<Point2>& scan,
-                                                 const std::vector<SurfaceElement>& refs) const {
-  const ProposalParams& pp = impl_->proposal;
+namespace {
+/** Half the side of the field a scan is matched in: the scan's reach, capped by match_range. */
+double fieldReach(const std::vector<Point2>& scan, const ProposalParams& pp) {
   double reach = 0.5;
   for (const Point2& q : scan) reach = std::max(reach, std::hypot(q.x, q.y) + 0.5);
-  reach = std::min(reach, pp.match_range + 0.5);
+  return std::min(reach, pp.match_range + 0.5);
+}
+
+/** The field over +-\a window around \a centre, its hit model's random term over \a reach. */
+DistanceField proposalField(const Point2& centre, double window, double reach,
+                            const std::vector<SurfaceElement>& refs, const ProposalParams& pp) {
   LikelihoodFieldParams lp;
   lp.sigma = pp.match_sigma;
   lp.max_distance = pp.match_max_distance;
   lp.max_range = reach;
-  const DistanceField field =
-      DistanceField::fromElements(pp.field_resolution, {pred.x, pred.y}, reach, refs, lp);
+  return DistanceField::fromElements(pp.field_resolution, centre, window, refs, lp);
+}
+}  // namespace
+
+SlamEngine::Proposal SlamEngine::fitOnField(const DistanceField& field, const Pose2& pred,
+                                            const Eigen::Matrix3d& cov,
+                                            const std::vector<Point2>& scan) const {
+  const ProposalParams& pp = impl_->proposal;
   const auto loglik = [&](const Pose2& x) { return field.logLikelihood(scan, x, pp.stride); };
   const GaussNewtonTerms gn = [&](const Pose2& x, Eigen::Matrix3d& H, Eigen::Vector3d& grad) {
     field.gaussNewton(scan, x, pp.stride, 3.0 * pp.match_sigma, pp.match_sigma, H, grad);
@@ -321,8 +344,83 @@ SlamEngine::Proposal SlamEngine::proposeParticle(const Pose2& pred, const Eigen:
   };
   const ProposalGaussian g = fitProposalSearching(loglik, coarse, matched, pred, cov, pp,
                                                   pp.gauss_newton ? gn : GaussNewtonTerms{});
-  if (matched(g.mean) >= pp.min_match_fraction) return {g.mean, g.covariance};
-  return {pred, cov};  // nothing to match: the motion model alone
+  if (matched(g.mean) >= pp.min_match_fraction) return {g.mean, g.covariance, true};
+  return {pred, cov, false};  // nothing to match: the motion model alone
+}
+
+SlamEngine::Proposal SlamEngine::proposeParticle(const Pose2& pred, const Eigen::Matrix3d& cov,
+                                                 const std::vector<Point2>& scan,
+                                                 const std::vector<SurfaceElement>& refs) const {
+  const double reach = fieldReach(scan, impl_->proposal);
+  const DistanceField field =
+      proposalField({pred.x, pred.y}, reach, reach, refs, impl_->proposal);
+  return fitOnField(field, pred, cov, scan);
+}
+
+std::vector<Point2> SlamEngine::matchPoints(const std::vector<Point2>& scan_in_base) const {
+  // Not the farthest points, which the reference scans (taken behind) do not cover yet and
+  // which would pull every particle back along a corridor.
+  double far = 0.0;
+  for (const Point2& q : scan_in_base) far = std::max(far, std::hypot(q.x, q.y));
+  const double limit = std::min(impl_->proposal.match_range, far - impl_->proposal.edge_margin);
+  std::vector<Point2> out;
+  for (const Point2& q : scan_in_base)
+    if (std::hypot(q.x, q.y) <= limit) out.push_back(q);
+  return out;
+}
+
+Eigen::Matrix3d SlamEngine::motionCovariance(const Pose2& delta) const {
+  mrpt::obs::CActionRobotMovement2D act;
+  act.computeFromOdometry(mrpt::poses::CPose2D(delta.x, delta.y, delta.yaw), impl_->motion);
+  const auto c = std::get<0>(act.poseChange->getCovarianceAndMean());
+  Eigen::Matrix3d out;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) out(i, j) = c(i, j);
+  return out;
+}
+
+Pose2 SlamEngine::trackScan(const std::vector<Point2>& scan_in_base, const Pose2& pred,
+                            const Pose2& step) {
+  const ProposalParams& pp = impl_->proposal;
+  // Against the previous scan alone, not the particles' references (nor the last step's scan):
+  // where a filter's map is off (stretched along a corridor) the wheels do not fit it either,
+  // and a correction towards it feeds the error back; a scan 0.25 m ahead sees new ground that
+  // a look-alike pose explains (measured on simulated buildings with exact wheels: 0.2-0.4 m
+  // jumps along corridors, RBPF ATE 0.10 -> 0.21 and 0.42 m). Two consecutive scans tell a slip.
+  std::vector<SurfaceElement> previous = std::move(impl_->previous_scan);
+  impl_->previous_scan =
+      scanElements(scan_in_base, pp.stride, pp.tangent_reach, pp.max_tangent_reach);
+  // A scan that makes a step is matched by every particle (from this prediction): not here.
+  // Measured with it: the logs whose every scan is a step (1 m apart) worse (edmonton relations
+  // 0.38 -> 1.03 m, aces 0.66 -> 2.10).
+  const Pose2 from_step = kf_odom_.back().inverse().compose(pred);
+  if (std::hypot(from_step.x, from_step.y) > impl_->keyframe_lin ||
+      std::fabs(from_step.yaw) > impl_->keyframe_ang)
+    return pred;
+  const std::vector<Point2> pts = matchPoints(scan_in_base);
+  if (previous.empty() || pts.empty()) return pred;
+  const double reach = fieldReach(pts, pp);
+  // In the previous scan's frame: the wheels put this one at `step`.
+  const DistanceField field =
+      proposalField({0.0, 0.0}, reach + std::hypot(step.x, step.y), reach, previous, pp);
+  const double radius = 2.0 * pp.field_resolution;
+  const double at_wheels = field.matchedFraction(pts, step, radius);
+  ++tracked_scans_;
+  if (at_wheels >= pp.track_below) return pred;  // the wheels agree with the scans
+  Eigen::Matrix3d cov = motionCovariance(step);
+  cov(0, 0) += pp.track_min_std_xy * pp.track_min_std_xy;
+  cov(1, 1) += pp.track_min_std_xy * pp.track_min_std_xy;
+  cov(2, 2) += pp.track_min_std_yaw * pp.track_min_std_yaw;
+  const Proposal m = fitOnField(field, step, cov, pts);
+  // New ground, or a person in front, matches little anywhere: corrected only where the scan
+  // matches the previous one well and clearly better than at the wheels' step (of the points
+  // the wheels' step leaves unmatched, at most 1 - track_min_gain left).
+  const double unmatched = 1.0 - field.matchedFraction(pts, m.mean, radius);
+  if (!m.matched || unmatched > 1.0 - pp.track_below ||
+      unmatched > (1.0 - pp.track_min_gain) * (1.0 - at_wheels))
+    return pred;
+  ++tracked_matched_;
+  return pred.compose(step.inverse().compose(m.mean));
 }
 
 bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Point2>& scan_in_base,
@@ -333,22 +431,10 @@ bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Po
   if (!first && std::hypot(delta.x, delta.y) <= impl_->keyframe_lin &&
       std::fabs(delta.yaw) <= impl_->keyframe_ang)
     return false;
-  mrpt::obs::CActionRobotMovement2D act;
-  act.computeFromOdometry(mrpt::poses::CPose2D(delta.x, delta.y, delta.yaw), impl_->motion);
-  const auto cov_mrpt = std::get<0>(act.poseChange->getCovarianceAndMean());
-  Eigen::Matrix3d local_cov;
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) local_cov(i, j) = cov_mrpt(i, j);
+  const Eigen::Matrix3d local_cov = motionCovariance(delta);
   std::deque<RefScanView> refs;
   for (const auto& r : impl_->refs) refs.push_back({r.path_index, &r.elements});
-  // The points matched: not the farthest ones, which the reference scans (taken behind) do not
-  // cover yet and which would pull every particle back along a corridor.
-  double far = 0.0;
-  for (const Point2& q : scan_in_base) far = std::max(far, std::hypot(q.x, q.y));
-  const double limit = std::min(impl_->proposal.match_range, far - impl_->proposal.edge_margin);
-  std::vector<Point2> match_pts;
-  for (const Point2& q : scan_in_base)
-    if (std::hypot(q.x, q.y) <= limit) match_pts.push_back(q);
+  const std::vector<Point2> match_pts = matchPoints(scan_in_base);
   // The matches, in parallel (each particle against its own references, nothing shared but
   // read-only inputs); then the draws and weights in particle order on this thread.
   const size_t n = pdf.m_particles.size();
@@ -476,10 +562,13 @@ bool SlamEngine::processScan(const LaserScan2D& scan, const Pose2& odom, const P
   using namespace mrpt::obs;
   if (validateScan(scan) != ScanError::kOk) return false;
   if (!odom.isFinite() || !laser_on_base.isFinite()) return false;
-  const Pose2 delta = have_odom_ ? last_odom_.inverse().compose(odom) : Pose2{};
+  const Pose2 delta = have_odom_ ? raw_odom_.inverse().compose(odom) : Pose2{};
+  // The odometry the filter runs on: the wheels' chain, corrected where the scans say the wheels
+  // slipped (ProposalParams::track_scans).
+  Pose2 tracked = have_odom_ ? last_odom_.compose(delta) : odom;
   if (!have_odom_) kf_odom_.push_back(odom);  // path[0] is the start pose
   have_odom_ = true;
-  last_odom_ = odom;
+  raw_odom_ = odom;
 
   CActionCollection acts;
   CActionRobotMovement2D act;
@@ -494,6 +583,8 @@ bool SlamEngine::processScan(const LaserScan2D& scan, const Pose2& odom, const P
   const bool term = has_plugin_map_ && p_.distributed_sensor_term && !sensors.empty();
   std::vector<Point2> pts;  // the scan in base_link, for the term and the proposal alike
   if (term || impl_->proposal.enabled) pts = scanToPoints(scan, laser_on_base, p_.robot_max_range);
+  if (impl_->proposal.enabled && impl_->proposal.track_scans) tracked = trackScan(pts, tracked, delta);
+  last_odom_ = tracked;
   mrpt_plugin::CObservationDistributedSensors::Ptr d;
   if (term) {
     d = mrpt_plugin::CObservationDistributedSensors::Create();
@@ -506,7 +597,7 @@ bool SlamEngine::processScan(const LaserScan2D& scan, const Pose2& odom, const P
   }
   const size_t before = impl_->pathSize();
   if (impl_->proposal.enabled) {
-    improvedStep(sf, pts, odom);  // keeps no copy of the frame
+    improvedStep(sf, pts, tracked);  // keeps no copy of the frame
   } else {
     impl_->rbpf->processActionObservation(acts, sf);
     releaseStoredFrame(*obs, d.get());  // MRPT's map PDF keeps the frame
@@ -514,11 +605,11 @@ bool SlamEngine::processScan(const LaserScan2D& scan, const Pose2& odom, const P
   const size_t after = impl_->pathSize();
   const bool ran = after > before;
   if (ran) {
-    for (size_t k = before; k < after; ++k) kf_odom_.push_back(odom);
+    for (size_t k = before; k < after; ++k) kf_odom_.push_back(tracked);
     ++keyframes_;
   }
   if (!scans_.empty() && !(scan.stamp > scans_.back().stamp)) scans_sorted_ = false;
-  scans_.push_back({scan.stamp, odom, static_cast<int>(after) - 1});
+  scans_.push_back({scan.stamp, tracked, static_cast<int>(after) - 1});
   return ran;
 }
 
@@ -538,7 +629,7 @@ Pose2 SlamEngine::currentPose() const {
 }
 
 Pose2 SlamEngine::mapToOdom() const {
-  return have_odom_ ? currentPose().compose(last_odom_.inverse()) : Pose2{};
+  return have_odom_ ? currentPose().compose(raw_odom_.inverse()) : Pose2{};
 }
 
 std::vector<Pose2> SlamEngine::particlePoses() const {

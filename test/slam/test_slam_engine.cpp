@@ -225,6 +225,74 @@ TEST(SlamEngine, SameResultWithAnyNumberOfThreads) {
   }
 }
 
+// Between two RBPF steps the wheels' odometry was chained as it came: wheels that slip moved
+// every particle's prediction beyond the proposal's window by the next step (measured on a real
+// log at 4 Hz: 0.1 m per scan forward while the robot backed up 0.1 m, 25 scans, the map torn).
+// With [ImprovedProposal] track_scans (profile real) a scan between two steps whose wheels' step
+// does not fit the previous scan is matched there. Here, the same: a 4 Hz laser, 0.4 m/s along
+// the paper corridor, and for 3 s the encoders count the motion backwards.
+TEST(SlamEngine, TrackedScansFollowTheRobotWhereTheWheelsSlip) {
+  ScenarioConfig cfg = loadScenarioYaml(std::string(ISPACE_MAPSHARE_SOURCE_DIR) +
+                                        "/config/scenarios/paper_corridor.yaml");
+  cfg.robot.waypoints.resize(2);
+  cfg.robot.laser.rate = 4.0;
+  const std::string real = std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/real.ini";
+  std::string text = readFileOrEmpty(real);
+  const std::string key = "track_scans = 1";
+  ASSERT_NE(text.find(key), std::string::npos);
+  const std::string off = "/tmp/ispace_mapshare_untracked_" + std::to_string(getpid()) + ".ini";
+  {
+    std::ofstream f(off);
+    f << text.replace(text.find(key), key.size(), "track_scans = 0");
+  }
+  constexpr double kSlipFrom = 6.0, kSlipTo = 9.0;  // s
+  std::map<std::string, double> error_after, error_end;
+  std::map<std::string, std::pair<size_t, size_t>> tracked;
+  double slip_metres = 0.0;
+  for (const std::string& ini : {real, off}) {
+    SlamEngineParams p;
+    p.ini_file = ini;
+    p.particles = 8;
+    p.robot_max_range = 30.0;
+    SlamEngine slam(p);
+    Pose2 wheels, last_true_odom;
+    bool have = false;
+    std::vector<std::pair<double, Pose2>> truth;  // at each scan
+    simulate(cfg, 2, [&](const ScenarioEvent& ev) {
+      if (ev.type == ScenarioEvent::kOdometry) {
+        Pose2 d = have ? last_true_odom.inverse().compose(ev.pose) : Pose2{};
+        if (ev.t >= kSlipFrom && ev.t < kSlipTo) d = {-d.x, -d.y, d.yaw};  // counted backwards
+        wheels = have ? wheels.compose(d) : ev.pose;
+        last_true_odom = ev.pose;
+        have = true;
+      }
+      if (ev.type == ScenarioEvent::kGroundTruth) truth.emplace_back(ev.t, ev.pose);
+      if (ev.type == ScenarioEvent::kRobotScan)
+        slam.processScan(*ev.scan, wheels, cfg.robot.laser_pose, {});
+    });
+    const auto traj = slam.trajectory();
+    ASSERT_EQ(traj.size(), truth.size());
+    size_t after = 0, from = 0;
+    for (size_t k = 0; k < truth.size(); ++k) {
+      if (truth[k].first < kSlipFrom) from = k;
+      if (truth[k].first < kSlipTo) after = k;
+    }
+    slip_metres = std::hypot(truth[after].second.x - truth[from].second.x,
+                             truth[after].second.y - truth[from].second.y);
+    error_after[ini] = poseError(traj[after].second, truth[after].second).xy;
+    error_end[ini] = poseError(traj.back().second, truth.back().second).xy;
+    tracked[ini] = slam.trackedScans();
+  }
+  std::remove(off.c_str());
+  EXPECT_GT(slip_metres, 1.0);
+  EXPECT_GT(error_after[off], 0.3);  // the wheels' 2 x 1.2 m, partly caught by the steps
+  EXPECT_LT(error_after[real], 0.05);
+  EXPECT_LT(error_end[real], 0.05);
+  EXPECT_EQ(tracked[off].first, 0u);
+  EXPECT_GT(tracked[real].second, 3u);  // the slipping scans between steps corrected
+  EXPECT_GE(tracked[real].first, tracked[real].second);
+}
+
 // Regressions: "distributedSensorsMap_cuont" turned the term off silently; sampleSize = 0 aborted.
 TEST(SlamEngine, MisspeltMapCountAndZeroParticlesAreNamedErrors) {
   const std::string good =
@@ -261,13 +329,15 @@ TEST(SlamEngine, MisspeltMapCountAndZeroParticlesAreNamedErrors) {
   }
   // The proposal's window search: out-of-range values are named, not clamped.
   for (const char* bad : {"search_below = 1.5", "search_stride = 0", "search_xy = -0.1",
-                          "search_yaw_step_deg = 0"}) {
+                          "search_yaw_step_deg = 0", "track_below = 1.2", "track_min_gain = -1",
+                          "track_min_std_xy = -0.05", "track_min_std_yaw_deg = nan"}) {
     try {
       SlamEngine s(withReplaced("edge_margin = 0.5", std::string("edge_margin = 0.5\n") + bad));
       FAIL() << bad;
     } catch (const std::invalid_argument& e) {
       EXPECT_NE(std::string(e.what()).find("[ImprovedProposal]"), std::string::npos) << e.what();
-      EXPECT_NE(std::string(e.what()).find("search_"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(std::string(bad).substr(0, 6)), std::string::npos)
+          << e.what();
     }
   }
   for (const char* bad : {"sampleSize         = 0", "sampleSize         = lots"}) {

@@ -98,6 +98,9 @@ class SlamEngine {
   /** \brief Improved proposal: the proposals fitted so far, and the particles that needed one
    * (copies of one particle by the resampling share theirs). */
   std::pair<size_t, size_t> proposalFits() const { return {proposals_fitted_, proposals_needed_}; }
+  /** \brief ProposalParams::track_scans: scans checked against the previous scan / of them
+   * corrected (the wheels had slipped). */
+  std::pair<size_t, size_t> trackedScans() const { return {tracked_scans_, tracked_matched_}; }
   /** \brief Number of RBPF steps so far. */
   int keyframes() const { return keyframes_; }
   /** \brief Whether the ini contains the plugin map (the term is live). */
@@ -119,10 +122,21 @@ class SlamEngine {
   struct Proposal {
     Pose2 mean;
     Eigen::Matrix3d covariance;
+    bool matched = false;  ///< false: the motion model (the scan matched too little)
   };
   Proposal proposeParticle(const Pose2& pred, const Eigen::Matrix3d& cov,
                            const std::vector<Point2>& scan,
                            const std::vector<SurfaceElement>& refs) const;
+  Proposal fitOnField(const DistanceField& field, const Pose2& pred, const Eigen::Matrix3d& cov,
+                      const std::vector<Point2>& scan) const;
+  /** The scan points the proposal matches (ProposalParams::match_range, edge_margin). */
+  std::vector<Point2> matchPoints(const std::vector<Point2>& scan_in_base) const;
+  /** The motion model's covariance of an odometry step, in the frame it starts from. */
+  Eigen::Matrix3d motionCovariance(const Pose2& delta) const;
+  /** ProposalParams::track_scans: the scan's pose in the odometry chain, \a pred (the chain
+   * moved by the wheels' \a step), or where it matches the previous scan when \a step does not
+   * (a slip). */
+  Pose2 trackScan(const std::vector<Point2>& scan_in_base, const Pose2& pred, const Pose2& step);
 
  public:
   /** A reference scan as the step reads it (internal). */
@@ -144,7 +158,9 @@ class SlamEngine {
   int keyframes_ = 0;
   bool has_plugin_map_ = false;
   bool have_odom_ = false;
-  Pose2 last_odom_;
+  Pose2 last_odom_;  ///< the chain the filter runs on (the wheels', or tracked: track_scans)
+  Pose2 raw_odom_;   ///< the wheels' odometry at the last scan (map -> odom is against it)
+  size_t tracked_scans_ = 0, tracked_matched_ = 0;
 };
 
 }  // namespace ispace_mapshare
