@@ -15,6 +15,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <deque>
 #include <fstream>
 #include <random>
@@ -49,8 +50,8 @@ struct SlamEngine::Impl {
   };
   std::deque<RefScan> refs;
   bool inserted = false;  ///< the improved proposal inserted a first scan
-  /** The last scan's surface elements, in its own frame (ProposalParams::track_scans). */
-  std::vector<SurfaceElement> previous_scan;
+  /** The last scan's points, in its own base_link (ProposalParams::track_scans). */
+  std::vector<Point2> previous_scan;
   size_t pathSize() const { return rbpf->mapPDF.m_particles.front().d->robotPath.size(); }
 };
 
@@ -327,6 +328,54 @@ DistanceField proposalField(const Point2& centre, double window, double reach,
 }
 }  // namespace
 
+namespace {
+/** One scan's points sorted by cells of \a radius: the fraction of another scan's points (every
+ * \a stride-th) that have one within \a radius, without a distance field (the check of every
+ * scan; measured: a hash map of them cost 1.07x wall at 20 Hz). */
+class PointCells {
+ public:
+  PointCells(const std::vector<Point2>& pts, double radius) : r_(radius) {
+    cells_.reserve(pts.size());
+    for (const Point2& q : pts) cells_.push_back({key(cell(q.x), cell(q.y)), q});
+    std::sort(cells_.begin(), cells_.end(),
+              [](const Entry& a, const Entry& b) { return a.key < b.key; });
+  }
+  double matchedFraction(const std::vector<Point2>& pts, const Pose2& at, int stride) const {
+    const double c = std::cos(at.yaw), s = std::sin(at.yaw);
+    size_t hits = 0, n = 0;
+    for (size_t k = 0; k < pts.size(); k += static_cast<size_t>(stride), ++n) {
+      const Point2& q = pts[k];
+      hits += near({at.x + c * q.x - s * q.y, at.y + s * q.x + c * q.y});
+    }
+    return n ? static_cast<double>(hits) / static_cast<double>(n) : 0.0;
+  }
+
+ private:
+  struct Entry {
+    uint64_t key;
+    Point2 p;
+  };
+  int64_t cell(double v) const { return static_cast<int64_t>(std::floor(v / r_)); }
+  static uint64_t key(int64_t i, int64_t j) {
+    return (static_cast<uint64_t>(i) << 32) ^ (static_cast<uint64_t>(j) & 0xffffffffu);
+  }
+  bool near(const Point2& w) const {
+    const int64_t i = cell(w.x), j = cell(w.y);
+    for (int64_t a = i - 1; a <= i + 1; ++a)
+      for (int64_t b = j - 1; b <= j + 1; ++b) {
+        const uint64_t k = key(a, b);
+        auto it = std::lower_bound(cells_.begin(), cells_.end(), k,
+                                   [](const Entry& e, uint64_t v) { return e.key < v; });
+        for (; it != cells_.end() && it->key == k; ++it)
+          if (std::hypot(it->p.x - w.x, it->p.y - w.y) <= r_) return true;
+      }
+    return false;
+  }
+  double r_;
+  std::vector<Entry> cells_;
+};
+}  // namespace
+
 SlamEngine::Proposal SlamEngine::fitOnField(const DistanceField& field, const Pose2& pred,
                                             const Eigen::Matrix3d& cov,
                                             const std::vector<Point2>& scan) const {
@@ -387,9 +436,8 @@ Pose2 SlamEngine::trackScan(const std::vector<Point2>& scan_in_base, const Pose2
   // and a correction towards it feeds the error back; a scan 0.25 m ahead sees new ground that
   // a look-alike pose explains (measured on simulated buildings with exact wheels: 0.2-0.4 m
   // jumps along corridors, RBPF ATE 0.10 -> 0.21 and 0.42 m). Two consecutive scans tell a slip.
-  std::vector<SurfaceElement> previous = std::move(impl_->previous_scan);
-  impl_->previous_scan =
-      scanElements(scan_in_base, pp.stride, pp.tangent_reach, pp.max_tangent_reach);
+  const std::vector<Point2> previous = std::move(impl_->previous_scan);
+  impl_->previous_scan = scan_in_base;
   // A scan that makes a step is matched by every particle (from this prediction): not here.
   // Measured with it: the logs whose every scan is a step (1 m apart) worse (edmonton relations
   // 0.38 -> 1.03 m, aces 0.66 -> 2.10).
@@ -399,13 +447,18 @@ Pose2 SlamEngine::trackScan(const std::vector<Point2>& scan_in_base, const Pose2
     return pred;
   const std::vector<Point2> pts = matchPoints(scan_in_base);
   if (previous.empty() || pts.empty()) return pred;
-  const double reach = fieldReach(pts, pp);
-  // In the previous scan's frame: the wheels put this one at `step`.
-  const DistanceField field =
-      proposalField({0.0, 0.0}, reach + std::hypot(step.x, step.y), reach, previous, pp);
+  // In the previous scan's frame: the wheels put this one at `step`. Checked on its points
+  // first (cheap); its surface's field only where they disagree (a field a scan cost 1.11x wall
+  // on a simulated building at 20 Hz; 6 of its 2660 scans need one).
   const double radius = 2.0 * pp.field_resolution;
-  const double at_wheels = field.matchedFraction(pts, step, radius);
   ++tracked_scans_;
+  if (PointCells(previous, radius).matchedFraction(pts, step, 2 * pp.stride) >= pp.track_below)
+    return pred;
+  const double reach = fieldReach(pts, pp);
+  const DistanceField field = proposalField(
+      {0.0, 0.0}, reach + std::hypot(step.x, step.y), reach,
+      scanElements(previous, pp.stride, pp.tangent_reach, pp.max_tangent_reach), pp);
+  const double at_wheels = field.matchedFraction(pts, step, radius);
   if (at_wheels >= pp.track_below) return pred;  // the wheels agree with the scans
   Eigen::Matrix3d cov = motionCovariance(step);
   cov(0, 0) += pp.track_min_std_xy * pp.track_min_std_xy;
