@@ -183,6 +183,8 @@ std::string reportJson(const ReplayReport& r) {
     << ",\n  \"bag\": " << quoted(r.bag) << ",\n  \"particles\": " << r.particles
     << ",\n  \"keyframes\": " << r.keyframes << ",\n  \"proposals_fitted\": " << r.proposals_fitted
     << ",\n  \"proposals_needed\": " << r.proposals_needed
+    << ",\n  \"slips_checked\": " << r.slips_checked
+    << ",\n  \"slips_corrected\": " << r.slips_corrected
     << ",\n  \"interrupted\": " << (r.interrupted ? "true" : "false");
   if (!r.read_error.empty()) o << ",\n  \"read_error\": " << quoted(r.read_error);
   o << ",\n  \"sensors\": [";
@@ -573,6 +575,9 @@ std::string reportMarkdown(const ReplayReport& r, const std::vector<std::string>
   if (r.proposals_needed > 0)
     o << ", " << r.proposals_fitted << " proposals fitted for " << r.proposals_needed
       << " particle draws (resampled copies share theirs)";
+  if (r.slips_checked > 0)
+    o << "; wheel slips between steps: " << r.slips_corrected << " of " << r.slips_checked
+      << " scans corrected (track_scans)";
   o << "\n";
   o << std::setprecision(2) << "- timing: " << r.timing.wall_s << " s wall for " << r.timing.bag_s
     << " s of data (" << (r.timing.wall_s > 0 ? r.timing.bag_s / r.timing.wall_s : 0.0)

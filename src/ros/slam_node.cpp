@@ -142,6 +142,9 @@ void SlamNode::diagnose(diagnostic_updater::DiagnosticStatusWrapper& st) {
   if (slam_)
     st.addf("proposals fitted", "%zu for %zu particle draws", slam_->proposalFits().first,
             slam_->proposalFits().second);
+  if (slam_)
+    st.addf("wheel slips corrected", "%zu of %zu scans between steps (track_scans)",
+            slam_->trackedScans().second, slam_->trackedScans().first);
   st.add("seconds since the last scan", since);
   st.add("scan topic", scan_sub_ ? scan_sub_->getTopic() : std::string());
   if (used_ == 0)

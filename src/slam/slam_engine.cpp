@@ -636,7 +636,8 @@ bool SlamEngine::processScan(const LaserScan2D& scan, const Pose2& odom, const P
   const bool term = has_plugin_map_ && p_.distributed_sensor_term && !sensors.empty();
   std::vector<Point2> pts;  // the scan in base_link, for the term and the proposal alike
   if (term || impl_->proposal.enabled) pts = scanToPoints(scan, laser_on_base, p_.robot_max_range);
-  if (impl_->proposal.enabled && impl_->proposal.track_scans) tracked = trackScan(pts, tracked, delta);
+  if (impl_->proposal.enabled && impl_->proposal.track_scans)
+    tracked = trackScan(pts, tracked, delta);
   last_odom_ = tracked;
   mrpt_plugin::CObservationDistributedSensors::Ptr d;
   if (term) {

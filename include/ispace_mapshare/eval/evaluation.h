@@ -131,6 +131,8 @@ struct ReplayReport {
   int keyframes = 0;
   /** Improved proposal: proposals fitted / particles that needed one (resampled copies share). */
   size_t proposals_fitted = 0, proposals_needed = 0;
+  /** [ImprovedProposal] track_scans: scans checked for a slip / of them corrected. */
+  size_t slips_checked = 0, slips_corrected = 0;
   bool interrupted = false;  ///< the run was stopped (SIGINT / SIGTERM) before the bag's end
   std::string read_error;    ///< the bag could not be read to its end (why); empty = it was
   RefinementSummary refinement;

@@ -576,6 +576,7 @@ ReplayReport makeReport(const ReplayOptions& o, const SlamEngine& slam, const Ma
   rep.particles = static_cast<int>(slam.particlePoses().size());
   rep.keyframes = slam.keyframes();
   std::tie(rep.proposals_fitted, rep.proposals_needed) = slam.proposalFits();
+  std::tie(rep.slips_checked, rep.slips_corrected) = slam.trackedScans();
   return rep;
 }
 
