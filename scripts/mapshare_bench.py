@@ -672,7 +672,7 @@ def fixedlogs(args):
          "benchmark): the building's structure from the log's scans at the corrected trajectory, 6 URG-04LX sensors",
          "mounted on its walls facing open space where the robot's path passes in view, their scans ray-cast at 10 Hz",
          "with the robot's body in view; the robot keeps its real scans and its own wheel odometry (from 2026-12-19;",
-         "synthesised drifting odometry before; freiburg-079's tears the robot's map: bench/reallogs.md). %s Seeds 1..%d" % (
+         "synthesised drifting odometry before; freiburg-079's wheels count a reversal forwards for 25 scans: bench/reallogs.md). %s Seeds 1..%d" % (
              "No initial guess." if args.no_guess else "Initial guesses up to 1 m / 10 deg off.", args.seeds),
          "(mounts, guesses, noise differ). Replayed with the defaults. Error: against the truth in the corrected",
          "trajectory's frame (the robot's first pose); aligned: after fitting the whole SLAM path onto the truth (SE(2), the",
