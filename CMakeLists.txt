@@ -170,6 +170,7 @@ if(CATKIN_ENABLE_TESTING)
     test/core/test_local_map.cpp
     test/core/test_map_sharing.cpp
     test/core/test_parallel.cpp
+    test/core/test_point_grid.cpp
     test/core/test_robot_detection.cpp
     test/core/test_scan_alignment.cpp
     test/core/test_sensor_pose_filter.cpp

@@ -11,12 +11,11 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
-#include <cstdint>
 #include <string>
-#include <unordered_map>
 #include <vector>
 
 #include "ispace_mapshare/core/geometry.h"
+#include "ispace_mapshare/core/point_grid.h"
 
 namespace ispace_mapshare {
 namespace refine_detail {
@@ -57,43 +56,7 @@ inline Eigen::Matrix4d information(ceres::Problem& problem, const std::vector<do
   return h;
 }
 
-/** \brief Points hashed into square cells: the nearest one to a query within a gate no larger
- * than the cell (the 3 x 3 cells around the query are searched). */
-class PointGrid {
- public:
-  explicit PointGrid(double cell = 0.3) : cell_(cell) {}
-  /** Point \a q, known to the caller as \a index (into its own array). */
-  void add(const Point2& q, int index) { grid_[key(q)].push_back(index); }
-  /** The index of the nearest of \a points (the caller's array) within \a gate of \a q, or -1. */
-  int nearest(const std::vector<Point2>& points, const Point2& q, double gate) const {
-    const int ci = static_cast<int>(std::floor(q.x / cell_)),
-              cj = static_cast<int>(std::floor(q.y / cell_));
-    int best = -1;
-    double bd = gate * gate;
-    for (int di = -1; di <= 1; ++di)
-      for (int dj = -1; dj <= 1; ++dj) {
-        const auto it = grid_.find(key(ci + di, cj + dj));
-        if (it == grid_.end()) continue;
-        for (int k : it->second) {
-          const double d = dist2(points[k], q);
-          if (d < bd) bd = d, best = k;
-        }
-      }
-    return best;
-  }
-
- private:
-  /** Cell (i, j) as one key; the unsigned casts keep negative cells well defined. */
-  static uint64_t key(int i, int j) {
-    return (static_cast<uint64_t>(static_cast<uint32_t>(i)) << 32) | static_cast<uint32_t>(j);
-  }
-  uint64_t key(const Point2& q) const {
-    return key(static_cast<int>(std::floor(q.x / cell_)),
-               static_cast<int>(std::floor(q.y / cell_)));
-  }
-  double cell_;
-  std::unordered_map<uint64_t, std::vector<int>> grid_;
-};
+using ispace_mapshare::PointGrid;  // (core/point_grid.h)
 
 /** \brief Poses \a a and \a b's relative pose in a's frame against (zx, zy, zyaw), in units of
  * the std-devs (1 / wxy, 1 / wyaw). */

@@ -78,6 +78,7 @@ struct ScanTarget {
         p.gates.empty() ? 0.3 : *std::max_element(p.gates.begin(), p.gates.end()));
     for (size_t k = 0; k < pts.size(); ++k)
       if (normals[k].x != 0.0 || normals[k].y != 0.0) grid.add(pts[k], static_cast<int>(k));
+    grid.build();
   }
 
   /** Nearest point with a normal within \a gate of q, or -1. */

@@ -54,6 +54,7 @@ Submap submapOf(const std::vector<RefineKeyframe>& kfs, size_t i, const LoopSear
     for (const Point2& q : pointsOf(kfs[k], p.max_range, 0)) pts.push_back(t.transform(q));
   }
   for (size_t k = 0; k < pts.size(); ++k) m.index.add(pts[k], static_cast<int>(k));
+  m.index.build();
   m.grid = rasterise(pts, p.resolution);
   return m;
 }

@@ -13,6 +13,13 @@ double logGaussian(const Pose2& x, const Pose2& m, const Eigen::Matrix3d& inv_co
   return -0.5 * d.dot(inv_cov * d);
 }
 
+Eigen::Matrix3d addStdFloors(Eigen::Matrix3d cov, double std_xy, double std_yaw) {
+  cov(0, 0) += std_xy * std_xy;
+  cov(1, 1) += std_xy * std_xy;
+  cov(2, 2) += std_yaw * std_yaw;
+  return cov;
+}
+
 Eigen::Matrix3d rotateCovariance(const Eigen::Matrix3d& local, double yaw) {
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
   R(0, 0) = R(1, 1) = std::cos(yaw);
@@ -84,11 +91,8 @@ void refineGaussNewton(const GaussNewtonTerms& gn, const Pose2& predicted,
   cov = Ht.inverse();
 }
 /** The proposal's standard-deviation floors (min_std_xy, min_std_yaw) added to \a cov. */
-Eigen::Matrix3d withFloors(Eigen::Matrix3d cov, const ProposalParams& p) {
-  cov(0, 0) += p.min_std_xy * p.min_std_xy;
-  cov(1, 1) += p.min_std_xy * p.min_std_xy;
-  cov(2, 2) += p.min_std_yaw * p.min_std_yaw;
-  return cov;
+Eigen::Matrix3d withFloors(const Eigen::Matrix3d& cov, const ProposalParams& p) {
+  return addStdFloors(cov, p.min_std_xy, p.min_std_yaw);
 }
 }  // namespace
 

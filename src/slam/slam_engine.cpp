@@ -15,7 +15,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdint>
 #include <deque>
 #include <fstream>
 #include <random>
@@ -25,6 +24,7 @@
 
 #include "ispace_mapshare/core/names.h"
 #include "ispace_mapshare/core/parallel.h"
+#include "ispace_mapshare/core/point_grid.h"
 #include "ispace_mapshare/slam/distance_field.h"
 #include "ispace_mapshare/slam/mrpt_map_registry.h"
 #include "ispace_mapshare/slam/rbpf_resampling.h"
@@ -329,51 +329,18 @@ DistanceField proposalField(const Point2& centre, double window, double reach,
 }  // namespace
 
 namespace {
-/** One scan's points sorted by cells of \a radius: the fraction of another scan's points (every
- * \a stride-th) that have one within \a radius, without a distance field (the check of every
- * scan; measured: a hash map of them cost 1.07x wall at 20 Hz). */
-class PointCells {
- public:
-  PointCells(const std::vector<Point2>& pts, double radius) : r_(radius) {
-    cells_.reserve(pts.size());
-    for (const Point2& q : pts) cells_.push_back({key(cell(q.x), cell(q.y)), q});
-    std::sort(cells_.begin(), cells_.end(),
-              [](const Entry& a, const Entry& b) { return a.key < b.key; });
-  }
-  double matchedFraction(const std::vector<Point2>& pts, const Pose2& at, int stride) const {
-    const double c = std::cos(at.yaw), s = std::sin(at.yaw);
-    size_t hits = 0, n = 0;
-    for (size_t k = 0; k < pts.size(); k += static_cast<size_t>(stride), ++n) {
-      const Point2& q = pts[k];
-      hits += near({at.x + c * q.x - s * q.y, at.y + s * q.x + c * q.y});
-    }
-    return n ? static_cast<double>(hits) / static_cast<double>(n) : 0.0;
-  }
-
- private:
-  struct Entry {
-    uint64_t key;
-    Point2 p;
-  };
-  int64_t cell(double v) const { return static_cast<int64_t>(std::floor(v / r_)); }
-  static uint64_t key(int64_t i, int64_t j) {
-    return (static_cast<uint64_t>(i) << 32) ^ (static_cast<uint64_t>(j) & 0xffffffffu);
-  }
-  bool near(const Point2& w) const {
-    const int64_t i = cell(w.x), j = cell(w.y);
-    for (int64_t a = i - 1; a <= i + 1; ++a)
-      for (int64_t b = j - 1; b <= j + 1; ++b) {
-        const uint64_t k = key(a, b);
-        auto it = std::lower_bound(cells_.begin(), cells_.end(), k,
-                                   [](const Entry& e, uint64_t v) { return e.key < v; });
-        for (; it != cells_.end() && it->key == k; ++it)
-          if (std::hypot(it->p.x - w.x, it->p.y - w.y) <= r_) return true;
-      }
-    return false;
-  }
-  double r_;
-  std::vector<Entry> cells_;
-};
+/** The fraction of \a pts (every \a stride-th) at \a at with one of \a ref within \a radius:
+ * the check of every scan, without a distance field. */
+double pointsMatched(const std::vector<Point2>& ref, const std::vector<Point2>& pts,
+                     const Pose2& at, double radius, int stride) {
+  PointGrid grid(radius);
+  for (size_t k = 0; k < ref.size(); ++k) grid.add(ref[k], static_cast<int>(k));
+  grid.build();
+  size_t hits = 0, n = 0;
+  for (size_t k = 0; k < pts.size(); k += static_cast<size_t>(stride), ++n)
+    hits += grid.nearest(ref, at.transform(pts[k]), radius) >= 0;
+  return n ? static_cast<double>(hits) / static_cast<double>(n) : 0.0;
+}
 }  // namespace
 
 SlamEngine::Proposal SlamEngine::fitOnField(const DistanceField& field, const Pose2& pred,
@@ -393,8 +360,9 @@ SlamEngine::Proposal SlamEngine::fitOnField(const DistanceField& field, const Po
   };
   const ProposalGaussian g = fitProposalSearching(loglik, coarse, matched, pred, cov, pp,
                                                   pp.gauss_newton ? gn : GaussNewtonTerms{});
-  if (matched(g.mean) >= pp.min_match_fraction) return {g.mean, g.covariance, true};
-  return {pred, cov, false};  // nothing to match: the motion model alone
+  const double fraction = matched(g.mean);
+  if (fraction >= pp.min_match_fraction) return {g.mean, g.covariance, true, fraction};
+  return {pred, cov, false, fraction};  // nothing to match: the motion model alone
 }
 
 SlamEngine::Proposal SlamEngine::proposeParticle(const Pose2& pred, const Eigen::Matrix3d& cov,
@@ -452,23 +420,20 @@ Pose2 SlamEngine::trackScan(const std::vector<Point2>& scan_in_base, const Pose2
   // on a simulated building at 20 Hz; 6 of its 2660 scans need one).
   const double radius = 2.0 * pp.field_resolution;
   ++tracked_scans_;
-  if (PointCells(previous, radius).matchedFraction(pts, step, 2 * pp.stride) >= pp.track_below)
-    return pred;
+  if (pointsMatched(previous, pts, step, radius, 2 * pp.stride) >= pp.track_below) return pred;
   const double reach = fieldReach(pts, pp);
   const DistanceField field = proposalField(
       {0.0, 0.0}, reach + std::hypot(step.x, step.y), reach,
       scanElements(previous, pp.stride, pp.tangent_reach, pp.max_tangent_reach), pp);
   const double at_wheels = field.matchedFraction(pts, step, radius);
   if (at_wheels >= pp.track_below) return pred;  // the wheels agree with the scans
-  Eigen::Matrix3d cov = motionCovariance(step);
-  cov(0, 0) += pp.track_min_std_xy * pp.track_min_std_xy;
-  cov(1, 1) += pp.track_min_std_xy * pp.track_min_std_xy;
-  cov(2, 2) += pp.track_min_std_yaw * pp.track_min_std_yaw;
+  const Eigen::Matrix3d cov =
+      addStdFloors(motionCovariance(step), pp.track_min_std_xy, pp.track_min_std_yaw);
   const Proposal m = fitOnField(field, step, cov, pts);
   // New ground, or a person in front, matches little anywhere: corrected only where the scan
   // matches the previous one well and clearly better than at the wheels' step (of the points
   // the wheels' step leaves unmatched, at most 1 - track_min_gain left).
-  const double unmatched = 1.0 - field.matchedFraction(pts, m.mean, radius);
+  const double unmatched = 1.0 - m.fraction;
   if (!m.matched || unmatched > 1.0 - pp.track_below ||
       unmatched > (1.0 - pp.track_min_gain) * (1.0 - at_wheels))
     return pred;

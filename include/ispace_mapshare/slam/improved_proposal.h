@@ -136,6 +136,9 @@ Pose2 searchWindow(const std::function<double(const Pose2&)>& loglik, const Pose
 /** \brief Draws a pose from N(mean, cov). */
 Pose2 samplePose(const Pose2& mean, const Eigen::Matrix3d& cov, std::mt19937_64& rng);
 
+/** \brief \a cov with std-devs \a std_xy (x and y) and \a std_yaw added in quadrature. */
+Eigen::Matrix3d addStdFloors(Eigen::Matrix3d cov, double std_xy, double std_yaw);
+
 /** \brief The motion model's covariance in the map frame for a particle at heading \a yaw, from
  * the covariance \a local in the frame of the previous pose. */
 Eigen::Matrix3d rotateCovariance(const Eigen::Matrix3d& local, double yaw);

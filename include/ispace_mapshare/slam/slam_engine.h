@@ -123,6 +123,7 @@ class SlamEngine {
     Pose2 mean;
     Eigen::Matrix3d covariance;
     bool matched = false;  ///< false: the motion model (the scan matched too little)
+    double fraction = 0.0;  ///< of the scan matched at the fit's optimum (= mean when matched)
   };
   Proposal proposeParticle(const Pose2& pred, const Eigen::Matrix3d& cov,
                            const std::vector<Point2>& scan,
