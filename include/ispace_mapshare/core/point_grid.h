@@ -17,8 +17,7 @@ namespace ispace_mapshare {
 /** \brief Points in square cells: the nearest one to a query within a gate no larger than the
  * cell (the 3 x 3 cells around the query are searched). add() the points, build() once (sorts
  * them by cell), then nearest(); a grid queried unbuilt throws std::logic_error. Sorted, not
- * hashed: a scan's grid is built for every scan of the SLAM's slip check (measured with a hash map
- * of cells: 1.05x wall on a 20 Hz bag; sorted 1.00x). */
+ * hashed: the SLAM's slip check builds one for every scan (no allocation per cell). */
 class PointGrid {
  public:
   explicit PointGrid(double cell = 0.3) : cell_(cell) {}
