@@ -435,7 +435,8 @@ def reallogs(args):
             runs.append({"seed": seed, "scans": rep["timing"]["scans"], "bag_s": rep["timing"]["bag_s"],
                          "rt": rep["timing"]["realtime_factor"], "rss_mib": rss / 1024.0, "eval": ev,
                          "ate_before_refine": f_["slam_before"]["ate_rmse_m"] if f_.get("ran") else None,
-                         "loop_search": f_.get("loop_search"), "path_rejected": f_.get("path_rejected")})
+                         "loop_search": f_.get("loop_search"), "path_rejected": f_.get("path_rejected"),
+                         "path_from_loops": f_.get("path_from_loops")})
             print("%s (%s) seed %d: ATE %.3f m (odometry %.3f), relations %.3f m / %.2f deg, %.1fx real time" % (
                 name, tag, seed, ev["slam"]["ate_rmse_m"], ev["odometry"]["ate_rmse_m"],
                 ev["slam"]["relations_trans_m"], ev["slam"]["relations_rot_deg"], runs[-1]["rt"]), flush=True)
@@ -480,14 +481,16 @@ def reallogs(args):
          "the seeds. The last column: the same log with the synthesised odometry instead (`mapshare_import --odometry",
          "synthetic`, what this table used before 2026-12-19), its median relations and their range.", "",
          "Loop search: keyframe pairs searched / matches / kept by its pose graph / of them loops the SLAM's path missed,",
-         "and its time; `rejected` when the map-spread guard kept the SLAM's path.", "",
+         "and its time; `rejected` when the map-spread guard kept the SLAM's path, `graph's kept` when it kept",
+         "the loop search's graph's path (the refined one spread the map more).", "",
          "| log | scans | odometry | ATE m (aligned) | relations m (range over seeds) | relations deg | odometry alone: ATE m / relations m, deg | ATE before refinement m | loop search | real-time | peak MiB | synthesised odometry: relations m (range), deg |",
          "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         s_, o_ = r["eval"]["slam"], r["eval"]["odometry"]
         ls = r.get("loop_search")
         loops = ("%d / %d / %d / %d, %.2f s" % (ls["searched"], ls["matches"], ls["closures"], ls["missed"], ls["seconds"])
-                 if ls else "-") + ("; rejected" if r.get("path_rejected") else "")
+                 if ls else "-") + (("; refined rejected, graph's kept" if r.get("path_from_loops") else "; rejected")
+                                   if r.get("path_rejected") else "")
         sy = r.get("synthetic")
         syn = ("%.3f (%.3f .. %.3f), %.2f" % (sy["eval"]["slam"]["relations_trans_m"], sy["relations_range_m"][0],
                                              sy["relations_range_m"][1], sy["eval"]["slam"]["relations_rot_deg"])

@@ -103,12 +103,15 @@ std::string refinementJson(const ReplayReport& r) {
     << ", \"keyframes\": " << f.keyframes
     << ", \"scan_pairs\": " << f.scan_pairs << ", \"loop_pairs\": " << f.loop_pairs
     << ", \"rejected_loop_pairs\": " << f.rejected_pairs
+    << ", \"held_loop_closures\": " << f.held_closures
     << ", \"loop_search\": {\"searched\": " << f.loop_searched
     << ", \"matches\": " << f.loop_matches << ", \"closures\": " << f.loop_closures
     << ", \"missed\": " << f.loop_missed << ", \"seconds\": " << num(f.loop_seconds) << "}"
     << ", \"map_spread_before\": " << num(f.spread_before)
     << ", \"map_spread_after\": " << num(f.spread_after)
-    << ", \"path_rejected\": " << (f.path_rejected ? "true" : "false");
+    << ", \"map_spread_loops\": " << num(f.spread_loops)
+    << ", \"path_rejected\": " << (f.path_rejected ? "true" : "false")
+    << ", \"path_from_loops\": " << (f.path_from_loops ? "true" : "false");
   if (f.odom_estimated) {
     const auto value = [](double v, double sd, double unit) {
       return heldAtZero(v, sd) ? std::string("null") : num(unit * v);
@@ -451,15 +454,21 @@ std::string refinementMarkdown(const ReplayReport& r) {
     << " s (the whole phase after the bag, robot fits and map included: " << f.phase_seconds
     << " s); " << f.keyframes
     << " keyframes, " << f.scan_pairs << " scan pairs (" << f.loop_pairs << " loop closures, "
-    << f.rejected_pairs << " loop candidates rejected). Loop search first: " << f.loop_searched
+    << f.rejected_pairs << " loop candidates rejected for too little overlap, " << f.held_closures
+    << " of them the loop search's closures, held by its match). Loop search first: "
+    << f.loop_searched
     << " keyframe pairs searched, " << f.loop_matches << " matched, " << f.loop_closures
     << " kept by the pose graph (" << f.loop_missed
     << " of them loops the SLAM's path missed), in " << std::setprecision(2) << f.loop_seconds
     << " s. Map spread (cells per scan point) "
-    << std::setprecision(4) << f.spread_before << " with the SLAM's path, " << f.spread_after
-    << (f.path_rejected ? " with the refined one, which was rejected (the sensors are fitted to "
-                          "the SLAM's path)"
-                        : " refined")
+    << std::setprecision(4) << f.spread_before << " with the SLAM's path, ";
+  if (f.spread_loops > 0.0) o << f.spread_loops << " with the loop search's graph, ";
+  o << f.spread_after
+    << (!f.path_rejected ? " refined"
+        : f.path_from_loops ? " with the refined one, which was rejected (the sensors are fitted "
+                              "to the graph's path)"
+                            : " with the refined one, which was rejected (the sensors are fitted "
+                              "to the SLAM's path)")
     << ".\n\n";
   if (f.odom_estimated) {
     // "+v unit (+- sd)" in \a unit x the value, \a prec decimals; or held.

@@ -89,6 +89,10 @@ struct Pair {
   size_t i, j;
   bool loop;
   bool check_overlap;  ///< dropped below min_pair_overlap (loops and the longer sequential links)
+  /** A closure of the loop search: where its points overlap too little at a round's gate, its
+   * own match (relative, at the search's std-devs, Cauchy) holds the pair instead of nothing. */
+  bool closure = false;
+  Pose2 relative{};
 };
 
 /** Keyframe pairs to match, from the initial poses: `sequential_pairs` previous keyframes at
@@ -238,11 +242,14 @@ class Refiner {
         calib_held_.push_back(i);
     calibrate_ = p.odom_calibration && p.refine_path && path >= p.odom_calibration_min_path &&
                  calib_held_.size() < 3;
-    for (const LoopClosure& c : closures)
-      if (c.used && std::none_of(pairs_.begin(), pairs_.end(), [&](const Pair& q) {
-            return q.i == c.i && q.j == c.j;
-          }))
-        pairs_.push_back({c.i, c.j, true, true});
+    for (const LoopClosure& c : closures) {
+      if (!c.used) continue;
+      auto it = std::find_if(pairs_.begin(), pairs_.end(),
+                             [&](const Pair& q) { return q.i == c.i && q.j == c.j; });
+      if (it == pairs_.end()) it = pairs_.insert(pairs_.end(), {c.i, c.j, true, true});
+      it->closure = true;
+      it->relative = c.relative;
+    }
   }
 
   /** Coarse to fine, one subsystem at a time, then together: a wide gate admits wrong
@@ -380,6 +387,7 @@ class Refiner {
     size_t used = 0;
     res.rejected_pairs = 0;
     res.loop_pairs = 0;
+    res.held_closures = 0;
     // The correspondences of each pair on the threads (each pair its own), the blocks in order.
     std::vector<std::vector<PointCorrespondence>> pair_corr(pairs_.size());
     parallelFor(pairs_.size(), p_.threads, [&](size_t n, int) {
@@ -401,6 +409,16 @@ class Refiner {
       std::vector<PointCorrespondence>& corr = pair_corr[n];
       const double sources = static_cast<double>(targets_[pr.j].sources.size());
       if (pr.check_overlap && corr.size() < p_.min_pair_overlap * sources) {
+        if (pr.closure) {
+          // Measured on aces (own odometry): the loop search's closures put the path 0.41 m
+          // from the truth (4.1 m before); dropped as their overlap fell at the finer gates
+          // (59 loops at 0.3 m, 16 at 0.05 m), the chain sprang back open to 3.1 m.
+          problem.AddResidualBlock(new ceres::AutoDiffCostFunction<OdometryResidual, 3, 3, 3>(
+                                       new OdometryResidual(pr.relative, 1.0 / p_.loop.sigma_xy,
+                                                            1.0 / p_.loop.sigma_yaw)),
+                                   new ceres::CauchyLoss(1.0), x_[pr.i].data(), x_[pr.j].data());
+          ++res.held_closures;
+        }
         res.rejected_pairs += pr.loop;  // the loops' (reported as such)
         continue;
       }
@@ -617,6 +635,7 @@ JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
     if (loops.missed) {
       closed = keyframes;
       for (size_t k = 0; k < closed.size(); ++k) closed[k].pose = loops.poses[k];
+      res.loop_keyframes = loops.poses;
     }
   }
   Refiner r(closed.empty() ? keyframes : closed, sensors, p,
@@ -650,6 +669,15 @@ std::vector<std::pair<double, Pose2>> correctTrajectory(
                        wrapAngle(a.yaw + f * wrapAngle(b.yaw - a.yaw))}});
   }
   return out;
+}
+
+PathChoice choosePath(double spread_slam, double spread_loops, double spread_refined,
+                      double max_increase) {
+  const double limit = 1.0 + max_increase;
+  const bool graph = spread_loops > 0.0;
+  const double lower = graph ? std::min(spread_slam, spread_loops) : spread_slam;
+  if (spread_refined <= lower * limit) return PathChoice::kRefined;
+  return graph && spread_loops <= spread_slam * limit ? PathChoice::kLoopGraph : PathChoice::kSlam;
 }
 
 double mapSpread(const std::vector<RefineKeyframe>& keyframes, const std::vector<Pose2>& poses,

@@ -129,11 +129,10 @@ std::vector<Candidate> candidatesOf(const std::vector<RefineKeyframe>& kfs,
   return out;
 }
 
-/** The pose graph: the path's relative poses between consecutive keyframes and the closures
- * (Cauchy), the first keyframe fixed. Drops the closures the solution disagrees with by more
- * than max_outlier std-devs and solves again, until none is dropped. */
-std::vector<Pose2> solveGraph(const std::vector<RefineKeyframe>& kfs,
-                              std::vector<LoopClosure>& closures, const LoopSearchParams& p) {
+}  // namespace
+
+std::vector<Pose2> solveLoopGraph(const std::vector<RefineKeyframe>& kfs,
+                                  std::vector<LoopClosure>& closures, const LoopSearchParams& p) {
   using Block = std::array<double, 3>;
   using Residual = refine_detail::RelativePoseResidual;
   for (auto& c : closures) c.used = true;
@@ -187,6 +186,8 @@ std::vector<Pose2> solveGraph(const std::vector<RefineKeyframe>& kfs,
     for (const auto& b : x) out.push_back({b[0], b[1], wrapAngle(b[2])});
   return out;
 }
+
+namespace {
 
 /** LoopSearchParams::resolution, 0 resolved from the scans' reach. */
 double searchResolution(const std::vector<RefineKeyframe>& kfs, const LoopSearchParams& p) {
@@ -270,7 +271,7 @@ LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& kfs,
             [](const LoopClosure& a, const LoopClosure& b) {
               return a.j != b.j ? a.j < b.j : a.i < b.i;
             });
-  if (!res.closures.empty()) res.poses = solveGraph(kfs, res.closures, p);
+  if (!res.closures.empty()) res.poses = solveLoopGraph(kfs, res.closures, p);
   for (LoopClosure& c : res.closures) {
     if (!c.used) continue;
     ++res.used;

@@ -98,14 +98,23 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     path_seconds = path.seconds;
     out.spread_before = mapSpread(kfs, out.kf_before);
     out.spread_after = mapSpread(kfs, path.keyframes);
-    if (out.spread_after > out.spread_before * (1.0 + p.max_spread_increase))
-      out.path_rejected = true;  // the sensors are fitted to the SLAM's path
-    else
-      for (size_t k = 0; k < kfs.size(); ++k) kfs[k].pose = path.keyframes[k];
+    // The graph's path is a candidate too: on the sparse real logs the path's scan pairs can
+    // bend a good start (edmonton: the graph 0.54 m from the truth where the SLAM's was 0.70,
+    // refined from it 9.1 m; map spread 0.7549 / 0.7684 / 0.7758).
+    if (!path.loop_keyframes.empty()) out.spread_loops = mapSpread(kfs, path.loop_keyframes);
+    const PathChoice choice =
+        choosePath(out.spread_before, out.spread_loops, out.spread_after, p.max_spread_increase);
+    out.path_rejected = choice != PathChoice::kRefined;  // the sensors are fitted to another
+    out.path_from_loops = choice == PathChoice::kLoopGraph;
+    const std::vector<Pose2>* kept = choice == PathChoice::kRefined    ? &path.keyframes
+                                     : choice == PathChoice::kLoopGraph ? &path.loop_keyframes
+                                                                        : nullptr;
+    if (kept)
+      for (size_t k = 0; k < kfs.size(); ++k) kfs[k].pose = (*kept)[k];
   }
   std::vector<Pose2> path_poses;
   for (const RefineKeyframe& k : kfs) path_poses.push_back(k.pose);
-  const bool moved = p.refine_path && !out.path_rejected;
+  const bool moved = p.refine_path && (!out.path_rejected || out.path_from_loops);
   const std::vector<std::pair<double, Pose2>> path_traj =
       moved ? correctTrajectory(traj, out.kf_stamps, out.kf_before, path_poses, true) : traj;
   const Calibration cal = sharing.calibration();

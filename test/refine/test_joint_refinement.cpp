@@ -434,6 +434,19 @@ TEST(JointRefinement, MapSpreadGrowsWhenAKeyframeIsMisplaced) {
   EXPECT_EQ(mapSpread({}, {}), 0.0);
 }
 
+TEST(JointRefinement, ThePathKeptIsTheOneThatSpreadsTheMapLeast) {
+  // The spreads measured on edmonton (SLAM, graph, refined from the graph): the graph's.
+  EXPECT_EQ(choosePath(0.7684, 0.7549, 0.7758, 0.01), PathChoice::kLoopGraph);
+  // A refinement that tightens the graph's map, or spreads it within the margin: refined.
+  EXPECT_EQ(choosePath(0.398, 0.30, 0.238, 0.01), PathChoice::kRefined);
+  EXPECT_EQ(choosePath(0.60, 0.55, 0.555, 0.01), PathChoice::kRefined);
+  // ... but not within the margin over the SLAM's when the graph is worse than both.
+  EXPECT_EQ(choosePath(0.60, 0.70, 0.62, 0.01), PathChoice::kSlam);
+  // No graph (it closed nothing the path missed): refined against the SLAM's only.
+  EXPECT_EQ(choosePath(0.7304, 0.0, 0.7350, 0.01), PathChoice::kRefined);
+  EXPECT_EQ(choosePath(0.7304, 0.0, 0.7688, 0.01), PathChoice::kSlam);
+}
+
 TEST(JointRefinement, TooFewKeyframesIsANamedNoOp) {
   const JointRefineResult r = refineJointly({RefineKeyframe{}}, {});
   EXPECT_FALSE(r.ok);

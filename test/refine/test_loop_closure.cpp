@@ -106,6 +106,51 @@ TEST(LoopClosure, ADriftedLoopIsClosed) {
   EXPECT_EQ(refineJointly(kfs, {}, off).loop_search.searched, 0u);
 }
 
+TEST(LoopClosure, TheGraphShutsALoopMissedByMetres) {
+  // A 400 m drive, 1 m between keyframes, twice round a 50 x 50 m square, the path's heading
+  // drifting 0.03 deg per metre: where it comes back it is metres off, some 100 std-devs of a
+  // closure (as on aces: 5.4 m). Right closures at the revisits, and one wrong by 3 m: the right
+  // ones shut the loop, the wrong one is dropped.
+  std::vector<Pose2> truth;
+  for (int lap = 0; lap < 2; ++lap)
+    for (int side = 0; side < 4; ++side)
+      for (int k = 0; k < 50; ++k) {
+        const double yaw = side * kPi / 2.0;
+        const Point2 c[] = {{0, 0}, {50, 0}, {50, 50}, {0, 50}};
+        truth.push_back({c[side].x + k * std::cos(yaw), c[side].y + k * std::sin(yaw), yaw});
+      }
+  std::vector<RefineKeyframe> kfs(truth.size());
+  Pose2 path = truth[0];
+  for (size_t k = 0; k < truth.size(); ++k) {
+    if (k > 0) {
+      const Pose2 z = truth[k - 1].inverse().compose(truth[k]);
+      path = path.compose({z.x, z.y, z.yaw + deg2rad(0.03) * std::hypot(z.x, z.y)});
+    }
+    kfs[k].stamp = static_cast<double>(k);
+    kfs[k].pose = kfs[k].odom = path;
+  }
+  ASSERT_GT(poseError(kfs[200].pose, truth[200]).xy, 3.0);
+  std::vector<LoopClosure> closures;
+  for (size_t j = 200; j < truth.size(); j += 10) {
+    LoopClosure c;
+    c.i = j - 200, c.j = j;
+    c.relative = truth[c.i].inverse().compose(truth[c.j]);
+    closures.push_back(c);
+  }
+  LoopClosure wrong;
+  wrong.i = 120, wrong.j = 330;
+  wrong.relative = truth[120].inverse().compose(truth[330]).compose({3.0, 0.0, 0.0});
+  closures.push_back(wrong);
+  const std::vector<Pose2> poses = solveLoopGraph(kfs, closures);
+  ASSERT_EQ(poses.size(), kfs.size());
+  // Where the laps meet, to the millimetre; between, the chain keeps some of its drift's shape
+  // (measured 0.51 m at most, 6.9 m before).
+  EXPECT_LT(poseError(poses[200], truth[200]).xy, 0.01);
+  for (size_t k = 0; k < kfs.size(); k += 25) EXPECT_LT(poseError(poses[k], truth[k]).xy, 0.6) << k;
+  for (size_t c = 0; c + 1 < closures.size(); ++c) EXPECT_TRUE(closures[c].used) << c;
+  EXPECT_FALSE(closures.back().used);
+}
+
 TEST(LoopClosure, APathThatClosedItsLoopIsLeftAsItIs) {
   // The loop matched where the path already has it: nothing missed, nothing moved.
   const World2D w = blockWorld();

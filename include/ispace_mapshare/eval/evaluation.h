@@ -59,11 +59,14 @@ struct RefinementSummary {
    * refined map's rendering and the global searches (what the replay waits for after the bag). */
   double phase_seconds = 0.0;
   size_t keyframes = 0, scan_pairs = 0, loop_pairs = 0, rejected_pairs = 0;
+  size_t held_closures = 0;  ///< of the rejected, the loop search's closures held by their match
   /** The loop search before it: pairs searched, matches accepted, kept by the pose graph, of
    * them loops the SLAM's path missed. */
   size_t loop_searched = 0, loop_matches = 0, loop_closures = 0, loop_missed = 0;
   double loop_seconds = 0.0;
-  double spread_before = 0.0, spread_after = 0.0;  ///< SharingRefinement's map spread
+  /** SharingRefinement's map spread: the SLAM's path, the refined one, the loop search's graph
+   * (0: it closed no loop the path missed). */
+  double spread_before = 0.0, spread_after = 0.0, spread_loops = 0.0;
   /** The odometry's systematic errors estimated with the refined path (JointRefineResult's
    * OdometryCalibration): reading = truth x (1 + scale error), heading drift per metre, rotation
    * scale error; with their std-devs. */
@@ -71,6 +74,7 @@ struct RefinementSummary {
   double odom_scale_error = 0.0, odom_drift = 0.0, odom_rotation_scale_error = 0.0;
   double odom_scale_error_std = 0.0, odom_drift_std = 0.0, odom_rotation_scale_error_std = 0.0;
   bool path_rejected = false;
+  bool path_from_loops = false;  ///< rejected, the loop search's graph's path kept instead
   TrajectoryError slam_before;  ///< the RBPF's trajectory (ReplayReport::slam is the refined one)
   bool has_without = false;
   TrajectoryError slam_without;  ///< refined without the sensors' residuals (claim B)

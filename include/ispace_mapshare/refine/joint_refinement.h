@@ -127,8 +127,9 @@ struct JointRefineParams {
    * path no better (ATE lower than without the sensors in 1 of 6 seeds). */
   int joint_rounds = 0;
   /** The refined path is kept only if it does not spread the robot's map (mapSpread) by more
-   * than this fraction over the SLAM's path; otherwise the sensors are fitted to the SLAM's path
-   * (a refinement that accepted wrong loop closures on a sparse recording draws walls twice).
+   * than this fraction over the SLAM's path and the loop search's graph's; otherwise the sensors
+   * are fitted to the graph's path, or the SLAM's (choosePath; a refinement that accepted wrong
+   * loop closures on a sparse recording draws walls twice).
    * Measured (bench/refine.md, bench/reallogs.md): the wrong refinements of aces, fhw and orebro
    * +2.0 .. +3.7 %; good ones fall (intel -29 %, the paper scenario and its perfect-odometry
    * variant -6 .. -17 %). */
@@ -200,8 +201,13 @@ struct JointRefineResult {
   size_t scan_pairs = 0;                        ///< keyframe pairs matched in the last round
   size_t loop_pairs = 0;                        ///< of which non-consecutive (loop closures)
   size_t rejected_pairs = 0;                    ///< loop candidates rejected for too little overlap
+  /** Of the rejected ones, the loop search's closures held by their own match instead. */
+  size_t held_closures = 0;
   /** The loop search before it (refine/loop_closure.h); its time is in seconds too. */
   LoopSearchCounts loop_search;
+  /** Where the loop search's pose graph put the keyframes, when it closed loops the path
+   * missed (empty otherwise): the refinement's start. */
+  std::vector<Pose2> loop_keyframes;
   OdometryCalibration odometry;                 ///< with the refined path
   double initial_cost = 0.0, final_cost = 0.0;  ///< of the last round's problem
   double seconds = 0.0;
@@ -219,6 +225,17 @@ JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
  * wrong loop closure draws walls twice (higher). No ground truth needed. */
 double mapSpread(const std::vector<RefineKeyframe>& keyframes, const std::vector<Pose2>& poses,
                  double cell = 0.05, double max_range = 10.0);
+
+/** The robot paths a refinement chooses from: the SLAM's, the loop search's pose graph's, and
+ * the one refined from that graph. */
+enum class PathChoice { kRefined, kLoopGraph, kSlam };
+
+/** \brief The path to keep, by the map spread (mapSpread) at each (\a spread_loops <= 0: the
+ * loop search closed no loop the path missed): the refined one unless it spreads the map more
+ * than \a max_increase (a fraction) over the lower of the other two; then the graph's unless it
+ * spreads it more than that over the SLAM's; else the SLAM's. */
+PathChoice choosePath(double spread_slam, double spread_loops, double spread_refined,
+                      double max_increase);
 
 /** \brief Moves each pose of a trajectory rigidly with the keyframe at or before its stamp
  * (before: \a kf_before, after: \a kf_after, stamps \a kf_stamps ascending): the SLAM's path

@@ -117,6 +117,15 @@ inline void validateLoopSearchParams(const LoopSearchParams& p) {
         "ambiguity in [0, 1)");
 }
 
+/** \brief The loop search's pose graph: the path's relative poses between consecutive
+ * keyframes (chain_sigma_*) and the closures (sigma_xy / sigma_yaw, Cauchy), the first keyframe
+ * fixed. Drops the closures the solution disagrees with by more than max_outlier std-devs
+ * (LoopClosure::used false) and solves again, until none is dropped. Returns the keyframes'
+ * poses as given when no closure is kept. */
+std::vector<Pose2> solveLoopGraph(const std::vector<RefineKeyframe>& keyframes,
+                                  std::vector<LoopClosure>& closures,
+                                  const LoopSearchParams& params = {});
+
 /** \brief Finds and closes the loops of \a keyframes (their poses are the path). Never throws on
  * data: no candidate or no accepted closure returns the poses as given. Throws
  * std::invalid_argument on parameters out of range. */

@@ -41,12 +41,15 @@ struct SharingRefinement {
    * a sensor without accepted comparisons is refined only when this fit is ok). */
   std::vector<RobotTargetFit> robot_fits;
   JointRefineResult result;          ///< with the sensors' residuals
-  /** The robot map's spread (mapSpread) at the SLAM's keyframe poses and at the refined ones;
-   * path_rejected: the refined path spread it more (max_spread_increase), so result holds the
-   * sensors fitted to the SLAM's path and the trajectory is the SLAM's (spread_after is still
-   * the rejected path's). */
-  double spread_before = 0.0, spread_after = 0.0;
+  /** The robot map's spread (mapSpread) at the SLAM's keyframe poses, at the loop search's
+   * graph's (spread_loops, 0 when it closed no loop the path missed) and at the refined ones;
+   * path_rejected: the refined path spread it more than either other (max_spread_increase), so
+   * result holds the sensors fitted to the graph's path (path_from_loops: it spread the map no
+   * more than the SLAM's) or else the SLAM's, and the trajectory is that path (spread_after is
+   * still the rejected path's). */
+  double spread_before = 0.0, spread_after = 0.0, spread_loops = 0.0;
   bool path_rejected = false;
+  bool path_from_loops = false;
   bool has_without = false;
   JointRefineResult without_sensors;  ///< the same problem without them (claim B), if asked
   std::vector<double> kf_stamps;

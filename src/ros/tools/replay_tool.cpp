@@ -421,6 +421,7 @@ RefinementSummary summarise(const SharingRefinement& ref, const std::vector<Time
   f.scan_pairs = r.scan_pairs;
   f.loop_pairs = r.loop_pairs;
   f.rejected_pairs = r.rejected_pairs;
+  f.held_closures = r.held_closures;
   f.loop_searched = r.loop_search.searched;  // eval does not depend on refine: copied
   f.loop_matches = r.loop_search.matches;
   f.loop_closures = r.loop_search.closures;
@@ -435,6 +436,8 @@ RefinementSummary summarise(const SharingRefinement& ref, const std::vector<Time
   f.odom_rotation_scale_error_std = oc.rotation_scale_error_std;
   f.spread_after = ref.spread_after;
   f.path_rejected = ref.path_rejected;
+  f.spread_loops = ref.spread_loops;
+  f.path_from_loops = ref.path_from_loops;
   f.slam_before = trajectoryError(traj, truth_traj);
   f.has_without = ref.has_without;
   if (ref.has_without) f.slam_without = trajectoryError(ref.trajectory_without, truth_traj);
