@@ -106,6 +106,26 @@ TEST(LoopClosure, ADriftedLoopIsClosed) {
   EXPECT_EQ(refineJointly(kfs, {}, off).loop_search.searched, 0u);
 }
 
+TEST(LoopClosure, AClosureWhosePointsStopOverlappingStillHoldsTheLoop) {
+  // No scan pairs but the loops' (sequential_pairs 0), and no pair ever overlapping enough
+  // (min_pair_overlap > 1): only the odometry, which drifted the loop open by metres, and the loop
+  // search's closures, each held by its own match. Dropped instead, the path would be the
+  // odometry's (measured: on aces the refinement's path sprang back from 0.41 to 3.1 m).
+  const World2D w = blockWorld();
+  const std::vector<Pose2> truth = loopTruth();
+  const std::vector<RefineKeyframe> kfs = driftedKeyframes(w, truth);
+  const size_t last = kfs.size() - 1;
+  JointRefineParams p;
+  p.sequential_pairs = 0;
+  p.min_pair_overlap = 1.01;  // more than all of its points: no pair passes
+  const JointRefineResult r = refineJointly(kfs, {}, p);
+  ASSERT_TRUE(r.ok) << r.message;
+  ASSERT_FALSE(r.loop_keyframes.empty());  // the graph closed a loop the path missed
+  EXPECT_GE(r.held_closures, 3u);
+  ASSERT_GT(poseError(kfs[last].pose, truth[last]).xy, 2.0);
+  EXPECT_LT(poseError(r.keyframes[last], truth[last]).xy, 0.3);
+}
+
 TEST(LoopClosure, TheGraphShutsALoopMissedByMetres) {
   // A 400 m drive, 1 m between keyframes, twice round a 50 x 50 m square, the path's heading
   // drifting 0.03 deg per metre: where it comes back it is metres off, some 100 std-devs of a
