@@ -463,13 +463,13 @@ std::string refinementMarkdown(const ReplayReport& r) {
     << " s. Map spread (cells per scan point) "
     << std::setprecision(4) << f.spread_before << " with the SLAM's path, ";
   if (f.spread_loops > 0.0) o << f.spread_loops << " with the loop search's graph, ";
-  o << f.spread_after
-    << (!f.path_rejected ? " refined"
-        : f.path_from_loops ? " with the refined one, which was rejected (the sensors are fitted "
-                              "to the graph's path)"
-                            : " with the refined one, which was rejected (the sensors are fitted "
-                              "to the SLAM's path)")
-    << ".\n\n";
+  o << f.spread_after;
+  if (f.path_rejected)
+    o << " with the refined one, which was rejected (the sensors are fitted to the "
+      << (f.path_from_loops ? "graph's" : "SLAM's") << " path)";
+  else
+    o << " refined";
+  o << ".\n\n";
   if (f.odom_estimated) {
     // "+v unit (+- sd)" in \a unit x the value, \a prec decimals; or held.
     const auto part = [](double v, double sd, double scale, int prec, const char* unit) {

@@ -413,9 +413,10 @@ class Refiner {
           // Measured on aces (own odometry): the loop search's closures put the path 0.41 m
           // from the truth (4.1 m before); dropped as their overlap fell at the finer gates
           // (59 loops at 0.3 m, 16 at 0.05 m), the chain sprang back open to 3.1 m.
-          problem.AddResidualBlock(new ceres::AutoDiffCostFunction<OdometryResidual, 3, 3, 3>(
-                                       new OdometryResidual(pr.relative, 1.0 / p_.loop.sigma_xy,
-                                                            1.0 / p_.loop.sigma_yaw)),
+          using ClosureResidual = refine_detail::RelativePoseResidual;  // as in the loop graph
+          problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ClosureResidual, 3, 3, 3>(
+                                       new ClosureResidual(pr.relative, 1.0 / p_.loop.sigma_xy,
+                                                           1.0 / p_.loop.sigma_yaw)),
                                    new ceres::CauchyLoss(1.0), x_[pr.i].data(), x_[pr.j].data());
           ++res.held_closures;
         }

@@ -85,6 +85,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   // building whose RBPF path was 0.62 m off; the fits against it put two sensors 0.4 m off
   // with a clock offset absorbing the rest).
   double path_seconds = 0.0;
+  bool moved = false;  // a path other than the SLAM's kept
   JointRefineResult path;  // the robot's path alone (its loop_* counts are the loop search's)
   if (p.refine_path) {
     JointRefineParams q = pd;
@@ -109,12 +110,12 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     const std::vector<Pose2>* kept = choice == PathChoice::kRefined    ? &path.keyframes
                                      : choice == PathChoice::kLoopGraph ? &path.loop_keyframes
                                                                         : nullptr;
-    if (kept)
+    moved = kept != nullptr;
+    if (moved)
       for (size_t k = 0; k < kfs.size(); ++k) kfs[k].pose = (*kept)[k];
   }
   std::vector<Pose2> path_poses;
   for (const RefineKeyframe& k : kfs) path_poses.push_back(k.pose);
-  const bool moved = p.refine_path && (!out.path_rejected || out.path_from_loops);
   const std::vector<std::pair<double, Pose2>> path_traj =
       moved ? correctTrajectory(traj, out.kf_stamps, out.kf_before, path_poses, true) : traj;
   const Calibration cal = sharing.calibration();

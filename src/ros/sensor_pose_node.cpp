@@ -598,11 +598,8 @@ bool SensorPoseNode::refine(std::string& message) {
                 global_map_.empty() ? " (no map received yet)" : "", r.result.seconds);
   message = buf;
   if (r.path_rejected)  // the map-spread guard's choice (choosePath)
-    message += r.path_from_loops
-                   ? "; the refined path spread the map more: the sensors are fitted to the loop "
-                     "search's graph's path"
-                   : "; the refined path spread the map more: the sensors are fitted to the SLAM's "
-                     "path";
+    message += std::string("; the refined path spread the map more: the sensors are fitted to the ") +
+               (r.path_from_loops ? "loop search's graph's" : "SLAM's") + " path";
   const OdometryCalibration& oc = r.result.odometry;
   if (oc.estimated) {
     std::snprintf(buf, sizeof(buf),

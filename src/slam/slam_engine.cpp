@@ -326,9 +326,7 @@ DistanceField proposalField(const Point2& centre, double window, double reach,
   lp.max_range = reach;
   return DistanceField::fromElements(pp.field_resolution, centre, window, refs, lp);
 }
-}  // namespace
 
-namespace {
 /** The fraction of \a pts (every \a stride-th) at \a at with one of \a ref within \a radius:
  * the check of every scan, without a distance field. */
 double pointsMatched(const std::vector<Point2>& ref, const std::vector<Point2>& pts,
