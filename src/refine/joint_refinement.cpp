@@ -15,7 +15,6 @@
 #include <chrono>
 #include <cmath>
 #include <unordered_map>
-#include <unordered_set>
 
 namespace ispace_mapshare {
 
@@ -267,8 +266,9 @@ class Refiner {
       for (double g : p_.gates) solve(g, false, true, true, res);
       for (int k = 0; k < p_.joint_rounds; ++k) solve(fine, true, true, false, res);
     }
-    // The sensors' covariance and observability at the solution, finest gate.
-    solve(fine, true, sensors, false, res, /*evaluate_only=*/true);
+    // The sensors' covariance and observability at the solution, finest gate (and the scan
+    // pairs counted there, the odometry calibration's std-devs).
+    solve(fine, p_.refine_path || p_.count_pairs, sensors, false, res, /*evaluate_only=*/true);
     for (const auto& b : x_) res.keyframes.push_back(toPose(b));
     res.odometry.estimated = calibrate_;
     res.odometry.scale_error = calib_[0];
@@ -298,11 +298,7 @@ class Refiner {
       return;
     }
     if (problem.NumResidualBlocks() == 0) return;
-    ceres::Solver::Options so;
-    so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-    so.max_num_iterations = p_.solver_iterations;
-    so.num_threads = std::max(1, p_.threads);
-    so.logging_type = ceres::SILENT;
+    const ceres::Solver::Options so = refine_detail::sparseOptions(p_.solver_iterations, p_.threads);
     ceres::Solver::Summary sum;
     ceres::Solve(so, &problem, &sum);
     res.initial_cost = sum.initial_cost;
@@ -682,13 +678,13 @@ PathChoice choosePath(double spread_slam, double spread_loops, double spread_ref
 }
 
 double mapSpread(const std::vector<RefineKeyframe>& keyframes, const std::vector<Pose2>& poses,
-                 double cell, double max_range) {
+                 double cell, double max_range, int threads) {
   // Nine grids shifted by thirds of a cell: a wall that lies on a cell boundary of one grid
   // (walls at round coordinates, noiseless scans) would count twice there and make an exact
   // path look spread (measured: the perfect-odometry scenario, refined to 1 mm, +6 %).
   constexpr int kShifts = 3;
-  std::vector<std::unordered_set<uint64_t>> cells(kShifts * kShifts);
-  size_t points = 0;
+  std::vector<Point2> at;  // every other point within max_range, in cells
+  double lo_x = 0, lo_y = 0, hi_x = 0, hi_y = 0;
   for (size_t k = 0; k < keyframes.size() && k < poses.size(); ++k) {
     const Pose2& T = poses[k];
     const double c = std::cos(T.yaw), s = std::sin(T.yaw);
@@ -696,20 +692,52 @@ double mapSpread(const std::vector<RefineKeyframe>& keyframes, const std::vector
     for (size_t n = 0; n < scan.size(); n += 2) {
       const Point2& q = scan[n];
       if (!(std::hypot(q.x, q.y) <= max_range)) continue;
-      const double x = (T.x + c * q.x - s * q.y) / cell, y = (T.y + s * q.x + c * q.y) / cell;
-      for (int a = 0; a < kShifts; ++a)
-        for (int b = 0; b < kShifts; ++b) {
-          const auto ix = static_cast<int64_t>(std::floor(x + a / double(kShifts)));
-          const auto iy = static_cast<int64_t>(std::floor(y + b / double(kShifts)));
-          cells[a * kShifts + b].insert((static_cast<uint64_t>(ix) << 32) ^
-                                        (static_cast<uint64_t>(iy) & 0xffffffffu));
-        }
-      ++points;
+      const Point2 v{(T.x + c * q.x - s * q.y) / cell, (T.y + s * q.x + c * q.y) / cell};
+      if (!std::isfinite(v.x) || !std::isfinite(v.y)) continue;
+      if (at.empty()) lo_x = hi_x = v.x, lo_y = hi_y = v.y;
+      lo_x = std::min(lo_x, v.x), hi_x = std::max(hi_x, v.x);
+      lo_y = std::min(lo_y, v.y), hi_y = std::max(hi_y, v.y);
+      at.push_back(v);
     }
   }
+  if (at.empty()) return 0.0;
+  // The distinct cells of each shifted grid: a bitmap over the points' bounding box (48k points
+  // per call on the paper scenario; nine hash sets took 0.06 s of the phase after the bag), the
+  // keys sorted where the box is too large for one.
+  const auto x0 = static_cast<int64_t>(std::floor(lo_x)), y0 = static_cast<int64_t>(std::floor(lo_y));
+  const double w = std::floor(hi_x + 1.0) - static_cast<double>(x0) + 1.0;
+  const double h = std::floor(hi_y + 1.0) - static_cast<double>(y0) + 1.0;
+  constexpr double kMaxBitmapCells = 64.0 * 1024 * 1024;  // 8 MiB per grid
+  const bool bitmap = w * h <= kMaxBitmapCells;
+  std::vector<size_t> distinct(kShifts * kShifts, 0);
+  parallelFor(distinct.size(), threads, [&](size_t g, int) {
+    const double a = static_cast<double>(g / kShifts) / kShifts;
+    const double b = static_cast<double>(g % kShifts) / kShifts;
+    if (bitmap) {
+      const auto width = static_cast<uint64_t>(w);
+      std::vector<uint64_t> bits((static_cast<uint64_t>(w * h) + 63) / 64, 0);
+      for (const Point2& v : at) {
+        const auto ix = static_cast<uint64_t>(static_cast<int64_t>(std::floor(v.x + a)) - x0);
+        const auto iy = static_cast<uint64_t>(static_cast<int64_t>(std::floor(v.y + b)) - y0);
+        const uint64_t i = iy * width + ix, bit = uint64_t{1} << (i & 63);
+        distinct[g] += (bits[i >> 6] & bit) == 0;
+        bits[i >> 6] |= bit;
+      }
+      return;
+    }
+    std::vector<uint64_t> keys;
+    keys.reserve(at.size());
+    for (const Point2& v : at) {
+      const auto ix = static_cast<int64_t>(std::floor(v.x + a));
+      const auto iy = static_cast<int64_t>(std::floor(v.y + b));
+      keys.push_back((static_cast<uint64_t>(ix) << 32) ^ (static_cast<uint64_t>(iy) & 0xffffffffu));
+    }
+    std::sort(keys.begin(), keys.end());
+    distinct[g] = static_cast<size_t>(std::unique(keys.begin(), keys.end()) - keys.begin());
+  });
   size_t total = 0;
-  for (const auto& g : cells) total += g.size();
-  return points ? static_cast<double>(total) / (static_cast<double>(points) * cells.size()) : 0.0;
+  for (size_t n : distinct) total += n;
+  return static_cast<double>(total) / (static_cast<double>(at.size()) * distinct.size());
 }
 
 }  // namespace ispace_mapshare

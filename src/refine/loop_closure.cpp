@@ -160,11 +160,7 @@ std::vector<Pose2> solveLoopGraph(const std::vector<RefineKeyframe>& kfs,
     }
     if (ids.empty()) break;
     problem.SetParameterBlockConstant(x[0].data());
-    ceres::Solver::Options so;
-    so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-    so.max_num_iterations = 100;
-    so.num_threads = std::max(1, p.threads);
-    so.logging_type = ceres::SILENT;
+    const ceres::Solver::Options so = refine_detail::sparseOptions(100, p.threads);
     ceres::Solver::Summary sum;
     ceres::Solve(so, &problem, &sum);
     bool dropped = false;

@@ -75,6 +75,9 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     out.trajectory = traj;
     return out;
   }
+  const auto spread = [&kfs, &p](const std::vector<Pose2>& poses) {  // (only the scans of kfs)
+    return mapSpread(kfs, poses, 0.05, 10.0, p.threads);
+  };
   JointRefineParams pd = p;
   const RobotDetectionParams& dp = sharing.params().detection;
   pd.footprint = dp.footprint;
@@ -97,12 +100,12 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
       return out;
     }
     path_seconds = path.seconds;
-    out.spread_before = mapSpread(kfs, out.kf_before);
-    out.spread_after = mapSpread(kfs, path.keyframes);
+    out.spread_before = spread(out.kf_before);
+    out.spread_after = spread(path.keyframes);
     // The graph's path is a candidate too: on the sparse real logs the path's scan pairs can
     // bend a good start (edmonton: the graph 0.54 m from the truth where the SLAM's was 0.70,
     // refined from it 9.1 m; map spread 0.7549 / 0.7684 / 0.7758).
-    if (!path.loop_keyframes.empty()) out.spread_loops = mapSpread(kfs, path.loop_keyframes);
+    if (!path.loop_keyframes.empty()) out.spread_loops = spread(path.loop_keyframes);
     const PathChoice choice =
         choosePath(out.spread_before, out.spread_loops, out.spread_after, p.max_spread_increase);
     out.path_rejected = choice != PathChoice::kRefined;  // the sensors are fitted to another
@@ -165,6 +168,10 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   // The sensors against that path held fixed (and, with joint_rounds, all together).
   JointRefineParams q = pd;
   q.refine_path = false;
+  // The pairs at the refined path kept were counted by its refinement (with the loop search's
+  // closures, which this problem does not have).
+  const bool counted = p.refine_path && !out.path_rejected;
+  q.count_pairs = !counted;
   out.result = refineJointly(kfs, sensors, q);
   if (!out.result.ok) {
     out.skipped = out.result.message;
@@ -172,11 +179,17 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     return out;
   }
   out.result.seconds += path_seconds;
+  if (counted) {
+    out.result.scan_pairs = path.scan_pairs;
+    out.result.loop_pairs = path.loop_pairs;
+    out.result.rejected_pairs = path.rejected_pairs;
+    out.result.held_closures = path.held_closures;
+  }
   out.result.loop_search = path.loop_search;
   if (p.refine_path && !out.path_rejected) out.result.odometry = path.odometry;
   if (!p.refine_path) {
-    out.spread_before = mapSpread(kfs, out.kf_before);
-    out.spread_after = mapSpread(kfs, out.result.keyframes);
+    out.spread_before = spread(out.kf_before);
+    out.spread_after = spread(out.result.keyframes);
   }
   out.ran = true;
   out.trajectory = correctTrajectory(traj, out.kf_stamps, out.kf_before, out.result.keyframes);

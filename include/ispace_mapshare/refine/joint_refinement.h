@@ -77,6 +77,9 @@ struct RefineSensor {
 struct JointRefineParams {
   bool use_sensors = true;  ///< false: the same problem without the sensors' residuals
   bool refine_path = true;  ///< false: the keyframes are held where they are given (sensors only)
+  /** With refine_path false: the scan pairs counted at the end all the same (scan_pairs,
+   * loop_pairs, ...). Off for a caller that has them from the refinement of the same path. */
+  bool count_pairs = true;
   /** Odometry noise (MRPT's Thrun motion model, [MotionModel] a1..a4 and floors). */
   double odom_a1 = 0.05, odom_a2 = 0.001, odom_a3 = 0.05, odom_a4 = 0.05;
   double odom_min_std_xy = 0.01, odom_min_std_yaw = deg2rad(0.5);
@@ -222,9 +225,10 @@ JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
 /** \brief How spread the robot's map is when each keyframe's scan is placed at \a poses: the
  * number of distinct \a cell x \a cell cells hit by the scan points within \a max_range of
  * their keyframe, per point. A consistent path draws every wall once (low); a torn one or a
- * wrong loop closure draws walls twice (higher). No ground truth needed. */
+ * wrong loop closure draws walls twice (higher). No ground truth needed. The same for any
+ * number of \a threads. */
 double mapSpread(const std::vector<RefineKeyframe>& keyframes, const std::vector<Pose2>& poses,
-                 double cell = 0.05, double max_range = 10.0);
+                 double cell = 0.05, double max_range = 10.0, int threads = 1);
 
 /** The robot paths a refinement chooses from: the SLAM's, the loop search's pose graph's, and
  * the one refined from that graph. */
