@@ -463,6 +463,7 @@ RobotTargetFit fitSensorToRobot(const std::vector<RobotCandidate>& candidates,
   constexpr size_t kStarts = 4;
   constexpr double kSameFitXy = 0.1, kSameFitYaw = 2.0 * kPi / 180.0, kSameFitDt = 0.05;
   constexpr double kReplaceRatio = 1.5;
+  constexpr double kNearGuessXy = 1.0, kNearGuessYaw = 10.0 * kPi / 180.0;
   constexpr double kProbedTolerance = 2.0;  // a probed start is on its way into the fit
   const size_t min_detections = static_cast<size_t>(p.min_detections);
   RobotTargetFit best;
@@ -513,9 +514,18 @@ RobotTargetFit fitSensorToRobot(const std::vector<RobotCandidate>& candidates,
              (!t.clock_observable || std::abs(s.dt + t.clock_offset) < kSameFitDt);
     });
   };
+  // With the guess's fit ok, the search is there for another pose that explains clearly more of
+  // the robot (the sensor 11.8 m off above): a start near that fit is not probed. Measured on the
+  // paper scenario (seeds 2, 5): the starts within 1 m / 10 deg of it (0.1-0.7 m, 0.2-8.8 deg,
+  // other clock offsets) all probed into it again, half of the fits' probes.
+  const auto nearGuess = [&](const Hypothesis& s) {
+    return guess_ok && std::hypot(s.pose.x - from_guess.pose.x, s.pose.y - from_guess.pose.y) <
+                           kNearGuessXy &&
+           std::abs(wrapAngle(s.pose.yaw - from_guess.pose.yaw)) < kNearGuessYaw;
+  };
   for (const Hypothesis& s : f.search(kStarts)) {
     most = std::max(most, s.inliers);
-    if (s.inliers < min_detections || known(s)) continue;
+    if (s.inliers < min_detections || known(s) || nearGuess(s)) continue;
     if (have && best.ok) {  // a start that cannot end as a better ok fit is not refined
       const Hypothesis q = f.probe(s);
       if (known(q, kProbedTolerance) || q.inliers <= best.detections) continue;
