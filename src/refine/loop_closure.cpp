@@ -82,16 +82,29 @@ GridMap rasterise(const std::vector<Point2>& pts, double resolution) {
 }
 
 /** Point-to-point ICP of \a pts onto the submap's points from \a pose (closed-form rigid fits,
- * the gate shrinking to 5 cm): the search's lattice pose to the centimetre. */
+ * the gate shrinking to 5 cm): the search's lattice pose to the centimetre. A round that pairs
+ * the same points as the round before at the same gate would give the same pose again (the fit
+ * is closed-form): the rest of the rounds at that gate are skipped (the ICP was 0.077 of the
+ * loop search's 0.145 CPU-s on the paper scenario). */
 Pose2 icp(const Submap& m, const std::vector<Point2>& pts, Pose2 pose) {
+  std::vector<int> paired, before;
+  double gate_before = -1.0;
+  bool settled = false;  // at gate_before
   for (double gate : {0.3, 0.2, 0.1, 0.1, 0.05, 0.05, 0.05, 0.05}) {
+    if (settled && gate == gate_before) continue;
     std::vector<Point2> from, to;
+    paired.clear();
     for (const Point2& q : pts) {
       const int k = m.index.nearest(m.points, pose.transform(q), gate);
+      paired.push_back(k);
       if (k >= 0) from.push_back(q), to.push_back(m.points[k]);
     }
     if (from.size() < 10) return pose;
+    settled = gate == gate_before && paired == before;
+    if (settled) continue;
     pose = rigidFit(from, to);
+    before.swap(paired);
+    gate_before = gate;
   }
   return pose;
 }
