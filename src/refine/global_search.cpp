@@ -178,12 +178,28 @@ GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points,
                  wrapAngle(yaw0 + k * dyaw)};
   };
   const double min_score = window ? window->min_score : 0.0;
+  // Whether every pose of a block lies within the separation of \a exclude: its yaw, and its
+  // four corner cells (the disc is convex). Such a block is not searched for a second mode: each
+  // of its poses would be skipped at level 0 (the neighbours of the best mode, found again one by
+  // one, were most of the second search's work in the loop search's corridors).
+  auto excluded = [&](const SearchCandidate* exclude, int k, int i, int j, int lv) {
+    if (!exclude) return false;
+    const Pose2 a = poseOf(k, i, j);
+    if (!(std::fabs(wrapAngle(a.yaw - exclude->pose.yaw)) < p.separation_yaw)) return false;
+    const double span = ((1 << lv) - 1) * map.resolution;
+    for (const double dx : {0.0, span})
+      for (const double dy : {0.0, span})
+        if (!(std::hypot(a.x + dx - exclude->pose.x, a.y + dy - exclude->pose.y) < p.separation_xy))
+          return false;
+    return true;
+  };
   auto search = [&](const SearchCandidate* exclude, double at_least) {
     SearchCandidate best;
     std::priority_queue<Node> open;
     for (int k = 0; k < nyaw; ++k)
       for (int j = j_lo; j < j_hi; j += block)
         for (int i = i_lo; i < i_hi; i += block) {
+          if (excluded(exclude, k, i, j, top)) continue;
           const double b = score(top, k, i, j);
           if (b >= at_least) open.push({b, k, i, j, top});
         }
@@ -204,7 +220,7 @@ GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points,
       for (int dj = 0; dj < 2; ++dj)
         for (int di = 0; di < 2; ++di) {
           const int i = n.i + di * half, j = n.j + dj * half;
-          if (i >= i_hi || j >= j_hi) continue;
+          if (i >= i_hi || j >= j_hi || excluded(exclude, n.yaw, i, j, n.level - 1)) continue;
           const double b = score(n.level - 1, n.yaw, i, j);
           if (b >= at_least && (!best.found || b > best.score))
             open.push({b, n.yaw, i, j, n.level - 1});

@@ -298,7 +298,8 @@ class Refiner {
       return;
     }
     if (problem.NumResidualBlocks() == 0) return;
-    const ceres::Solver::Options so = refine_detail::sparseOptions(p_.solver_iterations, p_.threads);
+    const ceres::Solver::Options so =
+        refine_detail::sparseOptions(p_.solver_iterations, p_.threads);
     ceres::Solver::Summary sum;
     ceres::Solve(so, &problem, &sum);
     res.initial_cost = sum.initial_cost;
@@ -704,7 +705,8 @@ double mapSpread(const std::vector<RefineKeyframe>& keyframes, const std::vector
   // The distinct cells of each shifted grid: a bitmap over the points' bounding box (48k points
   // per call on the paper scenario; nine hash sets took 0.06 s of the phase after the bag), the
   // keys sorted where the box is too large for one.
-  const auto x0 = static_cast<int64_t>(std::floor(lo_x)), y0 = static_cast<int64_t>(std::floor(lo_y));
+  const auto x0 = static_cast<int64_t>(std::floor(lo_x));
+  const auto y0 = static_cast<int64_t>(std::floor(lo_y));
   const double w = std::floor(hi_x + 1.0) - static_cast<double>(x0) + 1.0;
   const double h = std::floor(hi_y + 1.0) - static_cast<double>(y0) + 1.0;
   constexpr double kMaxBitmapCells = 64.0 * 1024 * 1024;  // 8 MiB per grid

@@ -434,6 +434,30 @@ TEST(JointRefinement, MapSpreadGrowsWhenAKeyframeIsMisplaced) {
   EXPECT_EQ(mapSpread({}, {}), 0.0);
 }
 
+TEST(JointRefinement, MapSpreadIsTheSameOnAnyThreadsAndAnyFloorSize) {
+  World2D w;
+  w.addPolyline({{0, 0}, {6, 0}, {6, 4}, {0, 4}}, true);
+  w.addBox(2.45, 1.6, 0.5, 0.6);
+  std::vector<RefineKeyframe> kfs;
+  std::vector<Pose2> poses;
+  for (int k = 0; k < 6; ++k) {
+    kfs.push_back(keyframe(w, {1.1 + 0.7 * k, 2.3, 0.3 * k}, k));
+    poses.push_back(kfs.back().pose);
+  }
+  const double one = mapSpread(kfs, poses, 0.05, 10.0, 1);
+  EXPECT_EQ(mapSpread(kfs, poses, 0.05, 10.0, 3), one);
+  // The same views again 2048 m away (a whole number of cells): twice the points on twice the
+  // cells, the same spread. The box around both is too large for a bitmap of its cells (the
+  // cells' keys are sorted instead): both ways count the same.
+  std::vector<RefineKeyframe> twice = kfs;
+  std::vector<Pose2> far = poses;
+  for (size_t k = 0; k < kfs.size(); ++k) {
+    twice.push_back(kfs[k]);
+    far.push_back({poses[k].x + 2048.0, poses[k].y + 2048.0, poses[k].yaw});
+  }
+  EXPECT_NEAR(mapSpread(twice, far, 0.05, 10.0, 2), one, 1e-12);
+}
+
 TEST(JointRefinement, ThePathKeptIsTheOneThatSpreadsTheMapLeast) {
   // The spreads measured on edmonton (SLAM, graph, refined from the graph): the graph's.
   EXPECT_EQ(choosePath(0.7684, 0.7549, 0.7758, 0.01), PathChoice::kLoopGraph);
