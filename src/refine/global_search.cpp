@@ -180,8 +180,7 @@ GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points,
   const double min_score = window ? window->min_score : 0.0;
   // Whether every pose of a block lies within the separation of \a exclude: its yaw, and its
   // four corner cells (the disc is convex). Such a block is not searched for a second mode: each
-  // of its poses would be skipped at level 0 (the neighbours of the best mode, found again one by
-  // one, were most of the second search's work in the loop search's corridors).
+  // of its poses would be expanded down to level 0 and skipped there.
   auto excluded = [&](const SearchCandidate* exclude, int k, int i, int j, int lv) {
     if (!exclude) return false;
     const Pose2 a = poseOf(k, i, j);

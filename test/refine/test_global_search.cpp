@@ -68,6 +68,9 @@ TEST(GlobalSearch, ASymmetricRoomIsAmbiguous) {
       std::min(poseError(r.second.pose, truth).xy, poseError(r.second.pose, image).xy);
   EXPECT_LT(d1, 0.1);
   EXPECT_LT(d2, 0.1);
+  // One of each: the second is the other mode, not a neighbour of the best.
+  EXPECT_GT(poseError(r.best.pose, r.second.pose).xy, 1.0);
+  EXPECT_NEAR(r.second.score, r.best.score, 0.05 * r.best.score);
 }
 
 TEST(GlobalSearch, AWindowSearchesOnlyInsideIt) {
