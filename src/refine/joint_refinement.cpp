@@ -715,13 +715,18 @@ double mapSpread(const std::vector<RefineKeyframe>& keyframes, const std::vector
   parallelFor(distinct.size(), threads, [&](size_t g, int) {
     const double a = static_cast<double>(g / kShifts) / kShifts;
     const double b = static_cast<double>(g % kShifts) / kShifts;
+    // Point v's cell in this shifted grid, from the box's corner (x0, y0).
+    const auto cellOf = [&](const Point2& v) {
+      return std::pair<int64_t, int64_t>{static_cast<int64_t>(std::floor(v.x + a)) - x0,
+                                         static_cast<int64_t>(std::floor(v.y + b)) - y0};
+    };
     if (bitmap) {
       const auto width = static_cast<uint64_t>(w);
       std::vector<uint64_t> bits((static_cast<uint64_t>(w * h) + 63) / 64, 0);
       for (const Point2& v : at) {
-        const auto ix = static_cast<uint64_t>(static_cast<int64_t>(std::floor(v.x + a)) - x0);
-        const auto iy = static_cast<uint64_t>(static_cast<int64_t>(std::floor(v.y + b)) - y0);
-        const uint64_t i = iy * width + ix, bit = uint64_t{1} << (i & 63);
+        const auto [ix, iy] = cellOf(v);
+        const uint64_t i = static_cast<uint64_t>(iy) * width + static_cast<uint64_t>(ix);
+        const uint64_t bit = uint64_t{1} << (i & 63);
         distinct[g] += (bits[i >> 6] & bit) == 0;
         bits[i >> 6] |= bit;
       }
@@ -730,8 +735,7 @@ double mapSpread(const std::vector<RefineKeyframe>& keyframes, const std::vector
     std::vector<uint64_t> keys;
     keys.reserve(at.size());
     for (const Point2& v : at) {
-      const auto ix = static_cast<int64_t>(std::floor(v.x + a));
-      const auto iy = static_cast<int64_t>(std::floor(v.y + b));
+      const auto [ix, iy] = cellOf(v);
       keys.push_back((static_cast<uint64_t>(ix) << 32) ^ (static_cast<uint64_t>(iy) & 0xffffffffu));
     }
     std::sort(keys.begin(), keys.end());

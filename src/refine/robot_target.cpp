@@ -508,9 +508,8 @@ RobotTargetFit fitSensorToRobot(const std::vector<RobotCandidate>& candidates,
   if (guess_ok) found.push_back(from_guess);
   const auto known = [&found](const Hypothesis& s, double tolerance = 1.0) {
     return std::any_of(found.begin(), found.end(), [&](const RobotTargetFit& t) {
-      return t.ok &&
-             std::hypot(s.pose.x - t.pose.x, s.pose.y - t.pose.y) < tolerance * kSameFitXy &&
-             std::abs(wrapAngle(s.pose.yaw - t.pose.yaw)) < tolerance * kSameFitYaw &&
+      const PoseError d = poseError(s.pose, t.pose);
+      return t.ok && d.xy < tolerance * kSameFitXy && d.yaw < tolerance * kSameFitYaw &&
              (!t.clock_observable || std::abs(s.dt + t.clock_offset) < kSameFitDt);
     });
   };
@@ -519,9 +518,8 @@ RobotTargetFit fitSensorToRobot(const std::vector<RobotCandidate>& candidates,
   // paper scenario (seeds 2, 5): the starts within 1 m / 10 deg of it (0.1-0.7 m, 0.2-8.8 deg,
   // other clock offsets) all probed into it again, half of the fits' probes.
   const auto nearGuess = [&](const Hypothesis& s) {
-    return guess_ok && std::hypot(s.pose.x - from_guess.pose.x, s.pose.y - from_guess.pose.y) <
-                           kNearGuessXy &&
-           std::abs(wrapAngle(s.pose.yaw - from_guess.pose.yaw)) < kNearGuessYaw;
+    const PoseError d = poseError(s.pose, from_guess.pose);
+    return guess_ok && d.xy < kNearGuessXy && d.yaw < kNearGuessYaw;
   };
   for (const Hypothesis& s : f.search(kStarts)) {
     most = std::max(most, s.inliers);

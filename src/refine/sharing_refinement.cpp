@@ -169,7 +169,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   JointRefineParams q = pd;
   q.refine_path = false;
   // The pairs at the refined path kept were counted by its refinement (with the loop search's
-  // closures, which this problem does not have).
+  // closures, which this problem does not have), and its odometry calibration estimated.
   const bool counted = p.refine_path && !out.path_rejected;
   q.count_pairs = !counted;
   out.result = refineJointly(kfs, sensors, q);
@@ -184,9 +184,9 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     out.result.loop_pairs = path.loop_pairs;
     out.result.rejected_pairs = path.rejected_pairs;
     out.result.held_closures = path.held_closures;
+    out.result.odometry = path.odometry;
   }
   out.result.loop_search = path.loop_search;
-  if (p.refine_path && !out.path_rejected) out.result.odometry = path.odometry;
   if (!p.refine_path) {
     out.spread_before = spread(out.kf_before);
     out.spread_after = spread(out.result.keyframes);
