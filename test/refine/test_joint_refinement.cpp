@@ -1,6 +1,8 @@
 // The joint refinement on hand-built problems with known answers.
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include "fixtures/synthetic_scene.h"
 #include "ispace_mapshare/refine/joint_refinement.h"
 
@@ -456,6 +458,12 @@ TEST(JointRefinement, MapSpreadIsTheSameOnAnyThreadsAndAnyFloorSize) {
     far.push_back({poses[k].x + 2048.0, poses[k].y + 2048.0, poses[k].yaw});
   }
   EXPECT_NEAR(mapSpread(twice, far, 0.05, 10.0, 2), one, 1e-12);
+  // A keyframe at a non-finite pose draws nothing (its points are left out, not counted).
+  std::vector<Pose2> bad = poses;
+  bad.push_back({std::numeric_limits<double>::quiet_NaN(), 0.0, 0.0});
+  std::vector<RefineKeyframe> more = kfs;
+  more.push_back(kfs[0]);
+  EXPECT_EQ(mapSpread(more, bad, 0.05, 10.0, 2), one);
 }
 
 TEST(JointRefinement, ThePathKeptIsTheOneThatSpreadsTheMapLeast) {
