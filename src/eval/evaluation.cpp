@@ -112,6 +112,10 @@ std::string refinementJson(const ReplayReport& r) {
     << ", \"map_spread_loops\": " << num(f.spread_loops)
     << ", \"path_rejected\": " << (f.path_rejected ? "true" : "false")
     << ", \"path_from_loops\": " << (f.path_from_loops ? "true" : "false");
+  if (f.joint_ran)
+    o << ", \"joint_rounds\": {\"rejected\": " << (f.joint_rejected ? "true" : "false")
+      << ", \"map_spread\": " << num(f.spread_joint) << "}";
+  if (f.without_seconds > 0.0) o << ", \"without_sensors_s\": " << num(f.without_seconds);
   if (f.odom_estimated) {
     const auto value = [](double v, double sd, double unit) {
       return heldAtZero(v, sd) ? std::string("null") : num(unit * v);
@@ -469,6 +473,10 @@ std::string refinementMarkdown(const ReplayReport& r) {
       << (f.path_from_loops ? "graph's" : "SLAM's") << " path)";
   else
     o << " refined";
+  if (f.joint_ran)
+    o << "; " << f.spread_joint << " after the rounds where the sensors move the path too"
+      << (f.joint_rejected ? ", which were rejected (the sensors are fitted to the refined path)"
+                           : "");
   o << ".\n\n";
   if (f.odom_estimated) {
     // "+v unit (+- sd)" in \a unit x the value, \a prec decimals; or held.

@@ -266,9 +266,29 @@ class Refiner {
       for (double g : p_.gates) solve(g, false, true, true, res);
       for (int k = 0; k < p_.joint_rounds; ++k) solve(fine, true, true, false, res);
     }
-    // The sensors' covariance and observability at the solution, finest gate (and the scan
-    // pairs counted there, the odometry calibration's std-devs).
-    solve(fine, p_.refine_path || p_.count_pairs, sensors, false, res, /*evaluate_only=*/true);
+    finish(sensors, res);
+  }
+
+  /** Stage (3) alone (refineJointRounds), the odometry calibration started at \a start: with
+   * refine_path off, the problem of the path's own refinement (its loop closures, the
+   * calibration) would not be there, and the rounds would bend the path towards the
+   * uncalibrated odometry. */
+  void runJoint(const OdometryCalibration& start, JointRefineResult& res) {
+    if (calibrate_ && start.estimated)
+      for (int i = 0; i < 3; ++i)
+        if (std::find(calib_held_.begin(), calib_held_.end(), i) == calib_held_.end())
+          calib_[i] = i == 0 ? start.scale_error : i == 1 ? start.drift : start.rotation_scale_error;
+    const bool sensors = p_.use_sensors && !sensors_.empty();
+    for (int k = 0; k < p_.joint_rounds; ++k) solve(p_.gates.back(), true, sensors, false, res);
+    finish(sensors, res);
+  }
+
+ private:
+  /** The sensors' covariance and observability at the solution, finest gate (and the scan
+   * pairs counted there, the odometry calibration's std-devs); the result's poses. */
+  void finish(bool sensors, JointRefineResult& res) {
+    solve(p_.gates.back(), p_.refine_path || p_.count_pairs, sensors, false, res,
+          /*evaluate_only=*/true);
     for (const auto& b : x_) res.keyframes.push_back(toPose(b));
     res.odometry.estimated = calibrate_;
     res.odometry.scale_error = calib_[0];
@@ -276,7 +296,7 @@ class Refiner {
     res.odometry.rotation_scale_error = calib_[2];
   }
 
- private:
+
   /** One round: correspondences at \a gate, then a Ceres solve (or only the observability). */
   void solve(double gate, bool pairs, bool sensors, bool path_fixed, JointRefineResult& res,
              bool evaluate_only = false) {
@@ -603,11 +623,12 @@ class Refiner {
 
 }  // namespace
 
-JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
-                                const std::vector<RefineSensor>& sensors,
-                                const JointRefineParams& p) {
-  const auto t0 = std::chrono::steady_clock::now();
-  JointRefineResult res;
+namespace {
+/** The result before any solve (the input's poses), false with the reason when the input
+ * cannot be refined. */
+bool startResult(const std::vector<RefineKeyframe>& keyframes,
+                 const std::vector<RefineSensor>& sensors, const JointRefineParams& p,
+                 JointRefineResult& res) {
   for (const auto& s : sensors) {
     RefinedSensor r;
     r.id = s.id;
@@ -618,13 +639,23 @@ JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
   for (const auto& k : keyframes) res.keyframes.push_back(k.pose);
   if (keyframes.size() < 2) {
     res.message = "fewer than two keyframes: nothing to refine";
-    return res;
+    return false;
   }
   if (p.gates.empty() || p.point_sigma <= 0.0) {
     res.message = "no correspondence gates or a non-positive point_sigma";
-    return res;
+    return false;
   }
   res.keyframes.clear();
+  return true;
+}
+}  // namespace
+
+JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
+                                const std::vector<RefineSensor>& sensors,
+                                const JointRefineParams& p) {
+  const auto t0 = std::chrono::steady_clock::now();
+  JointRefineResult res;
+  if (!startResult(keyframes, sensors, p, res)) return res;
   std::vector<RefineKeyframe> closed;  // the keyframes, started where the loop closures put them
   LoopSearchResult loops;
   if (p.refine_path && p.loop.enabled) {
@@ -634,11 +665,29 @@ JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
       closed = keyframes;
       for (size_t k = 0; k < closed.size(); ++k) closed[k].pose = loops.poses[k];
       res.loop_keyframes = loops.poses;
+      res.closures = loops.closures;
     }
   }
-  Refiner r(closed.empty() ? keyframes : closed, sensors, p,
-            closed.empty() ? std::vector<LoopClosure>{} : loops.closures);
+  Refiner r(closed.empty() ? keyframes : closed, sensors, p, res.closures);
   r.run(res);
+  res.ok = true;
+  res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return res;
+}
+
+JointRefineResult refineJointRounds(const std::vector<RefineKeyframe>& keyframes,
+                                    const std::vector<RefineSensor>& sensors,
+                                    const JointRefineParams& p,
+                                    const std::vector<LoopClosure>& closures,
+                                    const OdometryCalibration& odometry) {
+  const auto t0 = std::chrono::steady_clock::now();
+  JointRefineResult res;
+  if (!startResult(keyframes, sensors, p, res)) return res;
+  JointRefineParams q = p;
+  q.refine_path = true;  // the path free (and its odometry calibration)
+  Refiner r(keyframes, sensors, q, closures);
+  r.runJoint(odometry, res);
+  res.closures = closures;
   res.ok = true;
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;

@@ -41,6 +41,39 @@ void attachDetections(const RobotTargetFit& fit, const std::vector<RobotCandidat
     s.detections.push_back(std::move(d));
   }
 }
+
+/** The joint rounds (refineJointRounds) from the refined path \a kfs and the sensors fitted to
+ * it (out.result), with the path's loop closures and odometry calibration: the sensors move the
+ * path. Kept unless they spread the robot's map more than max_spread_increase over the path
+ * they started from (the sensors fitted to that path stay then). \a also_without: the same
+ * rounds without the sensors, into out.without_sensors. */
+template <typename Spread>
+void jointRounds(const std::vector<RefineKeyframe>& kfs, std::vector<RefineSensor> sensors,
+                 const JointRefineParams& p, const JointRefineResult& path, const Spread& spread,
+                 bool also_without, SharingRefinement& out) {
+  for (size_t k = 0; k < sensors.size(); ++k)
+    if (out.result.sensors[k].refined) sensors[k].pose = out.result.sensors[k].pose;
+  JointRefineResult joint = refineJointRounds(kfs, sensors, p, path.closures, path.odometry);
+  out.joint_seconds = joint.seconds;
+  if (!joint.ok) return;
+  out.joint_ran = true;
+  out.spread_joint = spread(joint.keyframes);
+  out.joint_rejected = out.spread_joint > out.spread_after * (1.0 + p.max_spread_increase);
+  if (!out.joint_rejected) {
+    for (size_t k = 0; k < sensors.size(); ++k) {
+      joint.sensors[k].before = out.result.sensors[k].before;
+      if (!out.result.sensors[k].refined) joint.sensors[k] = out.result.sensors[k];
+    }
+    joint.loop_search = path.loop_search;
+    joint.seconds += out.result.seconds;
+    out.result = std::move(joint);
+  } else {
+    out.result.seconds += joint.seconds;
+  }
+  if (!also_without) return;
+  out.without_sensors = refineJointRounds(kfs, {}, p, path.closures, path.odometry);
+  out.has_without = out.without_sensors.ok;
+}
 }  // namespace
 
 void KeyframeRecorder::add(double stamp, const Pose2& odom,
@@ -165,9 +198,10 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     out.sensor_index.push_back(i);
     out.robot_fits.push_back(fit);
   }
-  // The sensors against that path held fixed (and, with joint_rounds, all together).
+  // The sensors against that path held fixed; with joint_rounds, then all together (below).
   JointRefineParams q = pd;
   q.refine_path = false;
+  q.joint_rounds = 0;
   // The pairs at the refined path kept were counted by its refinement (with the loop search's
   // closures, which this problem does not have), and its odometry calibration estimated.
   const bool counted = p.refine_path && !out.path_rejected;
@@ -187,6 +221,8 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     out.result.odometry = path.odometry;
   }
   out.result.loop_search = path.loop_search;
+  if (p.joint_rounds > 0 && counted && !sensors.empty())
+    jointRounds(kfs, sensors, pd, path, spread, also_without_sensors, out);
   if (!p.refine_path) {
     out.spread_before = spread(out.kf_before);
     out.spread_after = spread(out.result.keyframes);
@@ -211,15 +247,9 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
                                 : std::numeric_limits<double>::quiet_NaN());
   }
   // With joint_rounds = 0 the sensors do not move the path: "without" is the same solution.
-  if (also_without_sensors && !sensors.empty() && p.joint_rounds > 0) {
-    JointRefineParams q = p;
-    q.use_sensors = false;
-    out.without_sensors = refineJointly(kfs, {}, q);
-    out.has_without = out.without_sensors.ok;
-    if (out.has_without)
-      out.trajectory_without =
-          correctTrajectory(traj, out.kf_stamps, out.kf_before, out.without_sensors.keyframes);
-  }
+  if (out.has_without)
+    out.trajectory_without =
+        correctTrajectory(traj, out.kf_stamps, out.kf_before, out.without_sensors.keyframes);
   return out;
 }
 

@@ -412,6 +412,25 @@ TEST(JointRefinement, TheOdometrysSystematicErrorsAreEstimatedWithThePath) {
   // Measured 4.6 mm against 1.9 mm (29 mm against 2.9 mm when each keyframe was matched with its
   // two neighbours only: the longer sequential links hold much of the path on their own).
   EXPECT_GT(worst(o), 2.0 * worst(r));
+  // The joint rounds (where the sensors move the path too) continue this problem: from the
+  // refined path and its calibration, two rounds (here without sensors) keep both. Without the
+  // calibration in them, as before refineJointRounds, the rounds bend the path towards the
+  // biased odometry (measured: 2.07 mm before the rounds, 2.09 mm after; 4.6 mm without the
+  // calibration).
+  JointRefineParams rounds = all;
+  rounds.joint_rounds = 2;
+  std::vector<RefineKeyframe> refined = kfs;
+  for (size_t k = 0; k < kfs.size(); ++k) refined[k].pose = r.keyframes[k];
+  const JointRefineResult j = refineJointRounds(refined, {}, rounds, r.closures, r.odometry);
+  ASSERT_TRUE(j.ok) << j.message;
+  ASSERT_TRUE(j.odometry.estimated);
+  EXPECT_NEAR(j.odometry.scale_error, scale, 0.002);
+  EXPECT_NEAR(rad2deg(j.odometry.drift), 1.0, 0.1);
+  EXPECT_LT(worst(j), 1.2 * worst(r));
+  rounds.odom_calibration = false;
+  const JointRefineResult u = refineJointRounds(refined, {}, rounds, r.closures, r.odometry);
+  ASSERT_TRUE(u.ok);
+  EXPECT_GT(worst(u), 1.5 * worst(j));
   const std::vector<RefineKeyframe> few(kfs.begin(), kfs.begin() + 20);  // 5.7 m
   const JointRefineResult s = refineJointly(few, {}, all);
   ASSERT_TRUE(s.ok);

@@ -56,8 +56,15 @@ struct RefinementSummary {
   std::string skipped;  ///< why not, when it did not run
   double seconds = 0.0;  ///< the joint solves and the global searches (relocated)
   /** The whole end-of-run phase, wall time: the robot fits of every sensor, the solves, the
-   * refined map's rendering and the global searches (what the replay waits for after the bag). */
+   * refined map's rendering and the global searches (what the replay waits for after the bag),
+   * but for the comparison without the sensors (without_seconds: run for the report only, with
+   * a ground-truth trajectory). */
   double phase_seconds = 0.0;
+  double without_seconds = 0.0;
+  /** SharingRefinement's joint rounds (joint_rounds > 0): ran; rejected for the map spread
+   * (spread_joint) they gave. */
+  bool joint_ran = false, joint_rejected = false;
+  double spread_joint = 0.0;
   size_t keyframes = 0, scan_pairs = 0, loop_pairs = 0, rejected_pairs = 0;
   size_t held_closures = 0;  ///< of the rejected, the loop search's closures held by their match
   /** The loop search before it: pairs searched, matches accepted, kept by the pose graph, of

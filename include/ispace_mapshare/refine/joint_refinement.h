@@ -125,9 +125,12 @@ struct JointRefineParams {
    * 0.003 m after 50). */
   int solver_iterations = 50;
   /** Rounds of the last stage, everything free at the finest gate (0: the sensors are fitted
-   * to the refined robot path and do not correct it). Default 0: on the paper scenario (seeds
-   * 1-6) 2 rounds left the sensors worse (worst sensor 0.015-0.042 m vs 0.010-0.025 m) and the
-   * path no better (ATE lower than without the sensors in 1 of 6 seeds). */
+   * to the refined robot path and do not correct it; refineSharing runs them with
+   * refineJointRounds, the path's own problem with the sensors added). Default 0: they do not
+   * make the path better. Measured (2026-12-20, 2 rounds, seeds 1-12 of the paper scenario):
+   * ATE lower than the same rounds without the sensors in 8 of 12 (median 0.0079 vs 0.0081 m),
+   * the worst sensor closer than with 0 rounds in 9 of 12 but farther in the other 3 (max 0.014
+   * vs 0.012 m); 5 random buildings (profile real): lower in 3 of 5. */
   int joint_rounds = 0;
   /** The refined path is kept only if it does not spread the robot's map (mapSpread) by more
    * than this fraction over the SLAM's path and the loop search's graph's; otherwise the sensors
@@ -211,6 +214,9 @@ struct JointRefineResult {
   /** Where the loop search's pose graph put the keyframes, when it closed loops the path
    * missed (empty otherwise): the refinement's start. */
   std::vector<Pose2> loop_keyframes;
+  /** The loop search's closures matched as loop pairs (when it closed loops the path missed;
+   * empty otherwise): what refineJointRounds is given to solve the same problem again. */
+  std::vector<LoopClosure> closures;
   OdometryCalibration odometry;                 ///< with the refined path
   double initial_cost = 0.0, final_cost = 0.0;  ///< of the last round's problem
   double seconds = 0.0;
@@ -221,6 +227,19 @@ struct JointRefineResult {
 JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
                                 const std::vector<RefineSensor>& sensors,
                                 const JointRefineParams& p = {});
+
+/** \brief The last stage of refineJointly alone: `joint_rounds` rounds at the finest gate with
+ * the path, the sensors and the odometry's systematic errors all free, from the poses given
+ * (a path refined by refineJointly without the sensors, the sensors fitted to it) and with what
+ * that refinement had besides its scan pairs: the loop search's \a closures and the odometry
+ * calibration \a odometry as the start. With \a sensors empty: the same rounds without them,
+ * what the sensors' residuals are compared with (claim B). The loop search is not run again.
+ * Never throws on data (ok = false as refineJointly). */
+JointRefineResult refineJointRounds(const std::vector<RefineKeyframe>& keyframes,
+                                    const std::vector<RefineSensor>& sensors,
+                                    const JointRefineParams& p,
+                                    const std::vector<LoopClosure>& closures,
+                                    const OdometryCalibration& odometry);
 
 /** \brief How spread the robot's map is when each keyframe's scan is placed at \a poses: the
  * number of distinct \a cell x \a cell cells hit by the scan points within \a max_range of

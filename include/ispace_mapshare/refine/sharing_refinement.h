@@ -50,8 +50,16 @@ struct SharingRefinement {
   double spread_before = 0.0, spread_after = 0.0, spread_loops = 0.0;
   bool path_rejected = false;
   bool path_from_loops = false;
+  /** With joint_rounds > 0 and the refined path kept: the rounds with the sensors moving the
+   * path ran (result is theirs unless joint_rejected: they spread the map, spread_joint, more
+   * than max_spread_increase over spread_after; result is then the sensors fitted to the
+   * path). Their time is in result.seconds and joint_seconds. */
+  bool joint_ran = false, joint_rejected = false;
+  double spread_joint = 0.0, joint_seconds = 0.0;
+  /** The same rounds without the sensors' residuals, from the same path (claim B), if asked
+   * and the rounds ran; its time is not in result.seconds. */
   bool has_without = false;
-  JointRefineResult without_sensors;  ///< the same problem without them (claim B), if asked
+  JointRefineResult without_sensors;
   std::vector<double> kf_stamps;
   std::vector<Pose2> kf_before;
   std::vector<std::pair<double, Pose2>> trajectory;          ///< corrected (base_link in the map)
@@ -64,8 +72,10 @@ struct SharingRefinement {
  * (fitSensorToRobot against \a traj corrected by that path: the fit's
  * pose is the initial value when the filter's does not explain the detections, and the
  * detections are residuals with the sensor's clock offset); applies the result to
- * \a sharing (MapSharing::applyRefinement) unless it failed. \a also_without_sensors solves
- * the problem a second time without the sensors' residuals (for the report's claim B). */
+ * \a sharing (MapSharing::applyRefinement) unless it failed. With joint_rounds > 0, then the
+ * rounds where the sensors move the path too (SharingRefinement::joint_ran);
+ * \a also_without_sensors solves those rounds a second time without the sensors' residuals
+ * (for the report's claim B). */
 SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKeyframe>& keyframes,
                                 const std::vector<std::pair<double, Pose2>>& traj,
                                 const JointRefineParams& p, bool also_without_sensors);

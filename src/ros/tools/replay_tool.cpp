@@ -416,7 +416,11 @@ RefinementSummary summarise(const SharingRefinement& ref, const std::vector<Time
   f.skipped = ref.skipped;
   if (!ref.ran) return f;
   const JointRefineResult& r = ref.result;
-  f.seconds = r.seconds + (ref.has_without ? ref.without_sensors.seconds : 0.0);
+  f.seconds = r.seconds;
+  f.without_seconds = ref.has_without ? ref.without_sensors.seconds : 0.0;
+  f.joint_ran = ref.joint_ran;
+  f.joint_rejected = ref.joint_rejected;
+  f.spread_joint = ref.spread_joint;
   f.keyframes = r.keyframes.size();
   f.scan_pairs = r.scan_pairs;
   f.loop_pairs = r.loop_pairs;
@@ -539,14 +543,14 @@ RefinementSummary refineAtTheEnd(const ReplayOptions& o, const SlamEngine& slam,
   };
   if (!ref.ran) {
     std::cerr << "mapshare_replay: joint refinement not run: " << ref.skipped << "\n";
-    refinement.phase_seconds = since();
+    refinement.phase_seconds = since() - refinement.without_seconds;
     return refinement;
   }
   traj = ref.trajectory;
   map = renderRefinedMap(slam, replay.keyframeScans(), ref);
   addRelocations(refinement, relocateSensors(sharing, ref, replay.keyframes().keyframes(), map,
                                              slam.refineParams()));
-  refinement.phase_seconds = since();
+  refinement.phase_seconds = since() - refinement.without_seconds;
   return refinement;
 }
 
