@@ -180,7 +180,7 @@ def write_benchmarks_md(r):
           "## Scaling with particles (paper scenario, seed 1)", "", "| particles | real-time factor | wall s | scan p99 ms | ATE m |", "|---|---|---|---|---|"]
     for x in r["scaling_particles"]:
         L.append("| %d | %.1fx | %.1f | %.1f | %.3f |" % (x["particles"], x["realtime_factor"], x["wall_s"], x["scan_ms_p99"], x["ate_rmse_m"]))
-    for extra in ("refine.md", "noguess.md", "noguess_nolive.md", "noguess_nodet.md", "noguess_nosearch_nodet.md", "views.md", "buildings.md", "search.md", "slam.md", "reallogs.md", "fixedlogs.md", "fixedlogs_noguess.md", "soak.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
+    for extra in ("refine.md", "noguess.md", "noguess_nolive.md", "noguess_nodet.md", "noguess_nosearch_nodet.md", "views.md", "buildings.md", "search.md", "slam.md", "claimb.md", "reallogs.md", "fixedlogs.md", "fixedlogs_noguess.md", "soak.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
         path = os.path.join(HERE, "bench", extra)
         if os.path.exists(path):
             L += [""] + open(path).read().rstrip().split("\n")
@@ -374,8 +374,7 @@ def refine(args):
             len(reloc), med([m[0] for m in maps]), med([m[1] for m in maps]), maps[0][2], med(reloc), max(reloc)))
     L += ["",
          "Claim B (the sensors improve the robot's path) is not measured here: by default (`joint_rounds = 0`) the sensors",
-         "are fitted to the refined path and do not move it; with `joint_rounds = 2` they did, and made it no better",
-         "(2026-12-18, `mapshare_replay --profile paper --config` config/paper.ini plus `[JointRefinement] joint_rounds = 2`, seeds 1-12: ATE lower than without the sensors in 7 of 12 (target 90 %), median 0.0100 m; the worst sensor closer than with the default in 6, farther in 5; again at 14:20 with the odometry calibration (and 90 points per pair, before the paper profile took 180), `joint_rounds = 2` added to config/paper.ini's section: lower in 8 of 12, median 0.0098 m, the worst sensor closer in 6, farther in 6; again at 16:50 with the longer sequential links (`sequential_pairs` 4): lower in 8 of 12, median 0.0080 m, the worst sensor closer than with the default in 6, farther in 6)."]
+         "are fitted to the refined path and do not move it; `scripts/bench claimb` measures the rounds where they do."]
     if args.no_guess:  # the claim-B note belongs to the refinement section only
         L = L[:L.index("Claim B (the sensors improve the robot's path) is not measured here: by default (`joint_rounds = 0`) the sensors") - 1]
     with open(os.path.join(HERE, "bench", tag.replace("ref", "refine") + ".md"), "w") as f:
@@ -384,6 +383,66 @@ def refine(args):
         json.dump(rows, f, indent=1)
     res_json = os.path.join(HERE, "bench", "results.json")
     if os.path.exists(res_json):  # BENCHMARKS.md again, with this section
+        write_benchmarks_md(json.load(open(res_json)))
+    print("\n".join(L))
+
+
+def claimb(args):
+    """Claim B: the sensors' residuals moving the robot's path (`joint_rounds` rounds) against the same rounds
+    without them, from the same refined path (the report's slam_without_sensors); paper scenario (the accuracy
+    bags) and random buildings at full range (the SLAM benchmark's bags)."""
+    tmp = os.path.join(HERE, "bench", "tmp")
+    os.makedirs(tmp, exist_ok=True)
+    rounds = "[JointRefinement]\njoint_rounds = %d\n" % args.joint_rounds
+    cases = [("paper scenario (profile paper)", "paper", args.seeds,
+              lambda seed: simulate(os.path.join(tmp, "acc_%d" % seed), seed, ["--scenario", SCENARIO, "--guess-error", "1.5,15"]),
+              edited_ini(tmp, "paper", "claimb", "[JointRefinement]\n", rounds)),
+             ("random buildings (4 sensors), 30 m range (profile real)", "real", args.building_seeds,
+              lambda seed: simulate(os.path.join(tmp, "slam_randombuildings4sensors3_%d" % seed), seed, ["--random-building", "4"]),
+              None)]
+    rows = []
+    for name, profile, seeds, sim_of, ini in cases:
+        if ini is None:  # config/real.ini has no [JointRefinement] section: one appended
+            ini = os.path.join(tmp, "claimb_%s.ini" % profile)
+            with open(os.path.join(HERE, "config", profile + ".ini")) as f, open(ini, "w") as g:
+                g.write(f.read() + "\n" + rounds)
+        for seed in range(1, seeds + 1):
+            rep = replay(sim_of(seed), os.path.join(tmp, "claimb_%s_%d" % (profile, seed)), "proposed", seed,
+                         extra=["--config", ini], profile=profile)
+            base = replay(sim_of(seed), os.path.join(tmp, "claimb_%s_%d_default" % (profile, seed)), "proposed", seed,
+                          profile=profile)
+            f = rep["refinement"]
+            # No rounds (the refined path was not kept): the sensors did not move the path, counted as not lower.
+            ran = "slam_without_sensors" in f
+            row = {"case": name, "seed": seed, "ran": ran, "ate": rep["slam"]["ate_rmse_m"],
+                   "ate_without": f["slam_without_sensors"]["ate_rmse_m"] if ran else rep["slam"]["ate_rmse_m"],
+                   "ate_default": base["slam"]["ate_rmse_m"],
+                   "worst": max(e[0] for e in sensor_errors(rep)), "worst_default": max(e[0] for e in sensor_errors(base)),
+                   "rejected": f.get("joint_rounds", {}).get("rejected", False)}
+            rows.append(row)
+            print("claimb: %s seed %d: ATE %.4f, without the sensors %.4f, default %.4f; worst sensor %.4f (default %.4f)" % (
+                name, seed, row["ate"], row["ate_without"], row["ate_default"], row["worst"], row["worst_default"]), flush=True)
+    L = ["## Claim B (`scripts/bench claimb`, %s)" % time.strftime("%Y-%m-%d %H:%M"), "",
+         "The sensors improve the robot's path? Replays with `[JointRefinement] joint_rounds = %d` (the sensors' residuals" % args.joint_rounds,
+         "move the path, in its own problem: loop closures, odometry calibration) against the same rounds from the same",
+         "refined path without the sensors' residuals (report.json's `slam_without_sensors`), and the defaults",
+         "(`joint_rounds = 0`: the sensors are fitted to the path and do not move it). ATE RMSE over every pose.", "",
+         "| case | seeds | ATE lower with the sensors than without | ATE median with / without / default (m) | worst sensor closer than with the default | worst sensor median / max, rounds vs default (m) | rounds not run / rejected (map spread) | target |",
+         "|---|---|---|---|---|---|---|---|"]
+    for name, _, seeds, _, _ in cases:
+        rs = [r for r in rows if r["case"] == name]
+        L.append("| %s | %d | %d of %d | %.4f / %.4f / %.4f | %d of %d | %.4f / %.4f vs %.4f / %.4f | %d / %d | lower in >= 90 %%, median <= 0.02 m |" % (
+            name, seeds, sum(r["ate"] < r["ate_without"] for r in rs), len(rs), med([r["ate"] for r in rs]),
+            med([r["ate_without"] for r in rs]), med([r["ate_default"] for r in rs]),
+            sum(r["worst"] < r["worst_default"] for r in rs), len(rs), med([r["worst"] for r in rs]), max(r["worst"] for r in rs),
+            med([r["worst_default"] for r in rs]), max(r["worst_default"] for r in rs), sum(not r["ran"] for r in rs),
+            sum(r["rejected"] for r in rs)))
+    with open(os.path.join(HERE, "bench", "claimb.md"), "w") as f:
+        f.write("\n".join(L) + "\n")
+    with open(os.path.join(HERE, "bench", "claimb.json"), "w") as f:
+        json.dump(rows, f, indent=1)
+    res_json = os.path.join(HERE, "bench", "results.json")
+    if os.path.exists(res_json):
         write_benchmarks_md(json.load(open(res_json)))
     print("\n".join(L))
 
@@ -1059,7 +1118,7 @@ def search_md(res, seeds):
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("what", choices=["bench", "slam", "refine", "reallogs", "experiments", "views", "search", "buildings", "fixedlogs"])
+    ap.add_argument("what", choices=["bench", "slam", "refine", "reallogs", "experiments", "views", "search", "buildings", "fixedlogs", "claimb"])
     ap.add_argument("--logs", default=os.path.join(HERE, "bench", "logs"), help="folder of CARMEN logs (reallogs, fixedlogs)")
     ap.add_argument("--max-range", type=float, default=None, help="real logs: override the profile's robot range cap")
     ap.add_argument("--no-guess", action="store_true", help="refine, fixedlogs: remove every initial_pose (-> bench/noguess.md, fixedlogs_noguess.md)")
@@ -1072,11 +1131,12 @@ if __name__ == "__main__":
     ap.add_argument("--building-seeds", type=int, default=5)
     ap.add_argument("--building-sensors", type=int, default=6, help="buildings: sensors per building")
     ap.add_argument("--seeds", type=int, default=None)
+    ap.add_argument("--joint-rounds", type=int, default=2, help="claimb: the rounds where the sensors move the path")
     ap.add_argument("--overhead-seeds", type=int, default=10)
     ap.add_argument("--sensor-counts", type=int, nargs="+", default=[4, 20, 100])
     ap.add_argument("--particle-counts", type=int, nargs="+", default=[30, 100, 300])
     a = ap.parse_args()
     if a.seeds is None:
-        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 3, "experiments": 20, "views": 8, "search": 8, "buildings": 20, "fixedlogs": 3}[a.what]
+        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 3, "experiments": 20, "views": 8, "search": 8, "buildings": 20, "fixedlogs": 3, "claimb": 12}[a.what]
     {"bench": bench, "slam": slam, "refine": refine, "reallogs": reallogs, "experiments": experiments,
-     "views": views, "search": search, "buildings": buildings, "fixedlogs": fixedlogs}[a.what](a)
+     "views": views, "search": search, "buildings": buildings, "fixedlogs": fixedlogs, "claimb": claimb}[a.what](a)

@@ -127,10 +127,10 @@ struct JointRefineParams {
   /** Rounds of the last stage, everything free at the finest gate (0: the sensors are fitted
    * to the refined robot path and do not correct it; refineSharing runs them with
    * refineJointRounds, the path's own problem with the sensors added). Default 0: they do not
-   * make the path better. Measured (2026-12-20, 2 rounds, seeds 1-12 of the paper scenario):
-   * ATE lower than the same rounds without the sensors in 8 of 12 (median 0.0079 vs 0.0081 m),
-   * the worst sensor closer than with 0 rounds in 9 of 12 but farther in the other 3 (max 0.014
-   * vs 0.012 m); 5 random buildings (profile real): lower in 3 of 5. */
+   * make the path better. Measured (`scripts/bench claimb`, 2 rounds): paper scenario seeds
+   * 1-12, ATE lower than the same rounds without the sensors in 8 of 12 (median 0.0079 vs
+   * 0.0081 m), the worst sensor closer than with 0 rounds in 8 of 12 (max 0.014 vs 0.012 m);
+   * 5 random buildings (profile real): lower in 3 of 5. */
   int joint_rounds = 0;
   /** The refined path is kept only if it does not spread the robot's map (mapSpread) by more
    * than this fraction over the SLAM's path and the loop search's graph's; otherwise the sensors
