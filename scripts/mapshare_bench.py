@@ -188,6 +188,20 @@ def write_benchmarks_md(r):
         f.write("\n".join(L) + "\n")
 
 
+def write_section(name, lines, rows=None):
+    """bench/NAME.md (and NAME.json with \a rows), BENCHMARKS.md again with this section (when bench/results.json
+    is there), and the section printed."""
+    with open(os.path.join(HERE, "bench", name + ".md"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    if rows is not None:
+        with open(os.path.join(HERE, "bench", name + ".json"), "w") as f:
+            json.dump(rows, f, indent=1)
+    res_json = os.path.join(HERE, "bench", "results.json")
+    if os.path.exists(res_json):
+        write_benchmarks_md(json.load(open(res_json)))
+    print("\n".join(lines))
+
+
 def edited_ini(tmp, profile, tag, old, new):
     """The profile's ini with its text `old` (which must be there) replaced by `new`."""
     path = os.path.join(tmp, "%s_%s.ini" % (tag, profile))
@@ -377,14 +391,7 @@ def refine(args):
          "are fitted to the refined path and do not move it; `scripts/bench claimb` measures the rounds where they do."]
     if args.no_guess:  # the claim-B note belongs to the refinement section only
         L = L[:L.index("Claim B (the sensors improve the robot's path) is not measured here: by default (`joint_rounds = 0`) the sensors") - 1]
-    with open(os.path.join(HERE, "bench", tag.replace("ref", "refine") + ".md"), "w") as f:
-        f.write("\n".join(L) + "\n")
-    with open(os.path.join(HERE, "bench", tag.replace("ref", "refine") + ".json"), "w") as f:
-        json.dump(rows, f, indent=1)
-    res_json = os.path.join(HERE, "bench", "results.json")
-    if os.path.exists(res_json):  # BENCHMARKS.md again, with this section
-        write_benchmarks_md(json.load(open(res_json)))
-    print("\n".join(L))
+    write_section(tag.replace("ref", "refine"), L, rows)
 
 
 def claimb(args):
@@ -437,14 +444,7 @@ def claimb(args):
             sum(r["worst"] < r["worst_default"] for r in rs), len(rs), med([r["worst"] for r in rs]), max(r["worst"] for r in rs),
             med([r["worst_default"] for r in rs]), max(r["worst_default"] for r in rs), sum(not r["ran"] for r in rs),
             sum(r["rejected"] for r in rs)))
-    with open(os.path.join(HERE, "bench", "claimb.md"), "w") as f:
-        f.write("\n".join(L) + "\n")
-    with open(os.path.join(HERE, "bench", "claimb.json"), "w") as f:
-        json.dump(rows, f, indent=1)
-    res_json = os.path.join(HERE, "bench", "results.json")
-    if os.path.exists(res_json):
-        write_benchmarks_md(json.load(open(res_json)))
-    print("\n".join(L))
+    write_section("claimb", L, rows)
 
 
 def map_size(rep_dir):
@@ -690,14 +690,7 @@ def reallogs(args):
             L.append("| %s | %s | %.3f, %.2f |" % (r["log"], " | ".join(
                 p_[k] for k in ("Cartographer", "graph mapping", "GMapping")),
                 e["local_relations_trans_m"], e["local_relations_rot_deg"]))
-    with open(os.path.join(HERE, "bench", "reallogs.md"), "w") as f:
-        f.write("\n".join(L) + "\n")
-    with open(os.path.join(HERE, "bench", "reallogs.json"), "w") as f:
-        json.dump(rows, f, indent=1)
-    res_json = os.path.join(HERE, "bench", "results.json")
-    if os.path.exists(res_json):
-        write_benchmarks_md(json.load(open(res_json)))
-    print("\n".join(L))
+    write_section("reallogs", L, rows)
 
 
 def experiments(args):
@@ -902,12 +895,7 @@ def fixedlogs(args):
               1 for x in conv if x["local_xy"] is not None and x["local_xy"] > 0.1),
           "| robot ATE RMSE (refined, unaligned), median / max | %.3f / %.3f m | - |" % (med([r["ate"] for r in res]), max(r["ate"] for r in res)),
           "| the phase after the bag (robot fits, joint refinement, map, searches), median share of the replay's wall time | %.0f %% | <= 10 %% |" % (100 * med([r["refine_s"] / r["wall_s"] for r in res]))]
-    with open(os.path.join(HERE, "bench", "fixedlogs%s.md" % suffix), "w") as f:
-        f.write("\n".join(L) + "\n")
-    res_json = os.path.join(HERE, "bench", "results.json")
-    if os.path.exists(res_json):
-        write_benchmarks_md(json.load(open(res_json)))
-    print("\n".join(L))
+    write_section("fixedlogs" + suffix, L)
 
 
 def ground_truth_views(path):
