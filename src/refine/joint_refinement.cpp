@@ -296,7 +296,6 @@ class Refiner {
     res.odometry.rotation_scale_error = calib_[2];
   }
 
-
   /** One round: correspondences at \a gate, then a Ceres solve (or only the observability). */
   void solve(double gate, bool pairs, bool sensors, bool path_fixed, JointRefineResult& res,
              bool evaluate_only = false) {
