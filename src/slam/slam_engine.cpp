@@ -115,7 +115,8 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
         "max_tangent_reach", "match_sigma", "match_max_distance", "match_range", "stride",
         "edge_margin", "search_below", "search_xy", "search_xy_step", "search_yaw_deg",
         "search_yaw_step_deg", "search_stride", "track_scans", "track_min_std_xy",
-        "track_min_std_yaw_deg", "track_below", "track_min_gain",
+        "track_min_std_yaw_deg", "track_below", "track_accept", "track_min_gain",
+        "track_search_yaw_deg",
         "gauss_newton", "gauss_newton_iterations",
         "information_divisor", "threads"}},
       {"MotionModel", {"a1", "a2", "a3", "a4", "minStdXY", "minStdPHI_deg"}},
@@ -251,7 +252,10 @@ ProposalParams loadProposalParams(const mrpt::config::CConfigFileBase& ini) {
   p.track_min_std_yaw =
       deg2rad(ini.read_double(sec, "track_min_std_yaw_deg", rad2deg(p.track_min_std_yaw)));
   p.track_below = ini.read_double(sec, "track_below", p.track_below);
+  p.track_accept = ini.read_double(sec, "track_accept", p.track_accept);
   p.track_min_gain = ini.read_double(sec, "track_min_gain", p.track_min_gain);
+  p.track_search_yaw =
+      deg2rad(ini.read_double(sec, "track_search_yaw_deg", rad2deg(p.track_search_yaw)));
   p.gauss_newton = ini.read_bool(sec, "gauss_newton", p.gauss_newton);
   p.gauss_newton_iterations = ini.read_int(sec, "gauss_newton_iterations", p.gauss_newton_iterations);
   p.information_divisor = ini.read_double(sec, "information_divisor", p.information_divisor);
@@ -269,14 +273,17 @@ ProposalParams loadProposalParams(const mrpt::config::CConfigFileBase& ini) {
       !(p.search_yaw >= 0 && p.search_yaw <= kPi) || !(p.search_xy_step > 0) ||
       !(p.search_yaw_step > 0) || p.search_stride < 1 || !(p.track_min_std_xy >= 0) ||
       !(p.track_min_std_yaw >= 0) || !(p.track_below >= 0 && p.track_below <= 1) ||
-      !(p.track_min_gain >= 0 && p.track_min_gain <= 1))
+      !(p.track_min_gain >= 0 && p.track_min_gain <= 1) ||
+      !(p.track_accept >= 0 && p.track_accept <= 1) ||
+      !(p.track_search_yaw >= 0 && p.track_search_yaw <= kPi))
     throw std::invalid_argument(
         "[ImprovedProposal]: steps, field_resolution, match_sigma, match_max_distance, "
         "match_range and information_divisor must be > 0, refinements, edge_margin and "
         "gauss_newton_iterations >= 0, reference_scans and stride >= 1, max_tangent_reach >= "
         "tangent_reach >= 0, min_match_fraction and search_below in [0, 1], search_xy in [0, 5] m, "
         "search_yaw_deg in [0, 180], the search steps > 0, search_stride >= 1, the track_min_std_* "
-        ">= 0, track_below and track_min_gain in [0, 1]");
+        ">= 0, track_below, track_accept and track_min_gain in [0, 1], track_search_yaw_deg in "
+        "[0, 180]");
   return p;
 }
 
@@ -343,8 +350,9 @@ double pointsMatched(const std::vector<Point2>& ref, const std::vector<Point2>& 
 
 SlamEngine::Proposal SlamEngine::fitOnField(const DistanceField& field, const Pose2& pred,
                                             const Eigen::Matrix3d& cov,
-                                            const std::vector<Point2>& scan) const {
-  const ProposalParams& pp = impl_->proposal;
+                                            const std::vector<Point2>& scan,
+                                            const ProposalParams* params) const {
+  const ProposalParams& pp = params ? *params : impl_->proposal;
   const auto loglik = [&](const Pose2& x) { return field.logLikelihood(scan, x, pp.stride); };
   const GaussNewtonTerms gn = [&](const Pose2& x, Eigen::Matrix3d& H, Eigen::Vector3d& grad) {
     field.gaussNewton(scan, x, pp.stride, 3.0 * pp.match_sigma, pp.match_sigma, H, grad);
@@ -427,12 +435,14 @@ Pose2 SlamEngine::trackScan(const std::vector<Point2>& scan_in_base, const Pose2
   if (at_wheels >= pp.track_below) return pred;  // the wheels agree with the scans
   const Eigen::Matrix3d cov =
       addStdFloors(motionCovariance(step), pp.track_min_std_xy, pp.track_min_std_yaw);
-  const Proposal m = fitOnField(field, step, cov, pts);
+  ProposalParams wide = pp;  // the window search over the tracking's yaw range
+  wide.search_yaw = pp.track_search_yaw;
+  const Proposal m = fitOnField(field, step, cov, pts, &wide);
   // New ground, or a person in front, matches little anywhere: corrected only where the scan
   // matches the previous one well and clearly better than at the wheels' step (of the points
   // the wheels' step leaves unmatched, at most 1 - track_min_gain left).
   const double unmatched = 1.0 - m.fraction;
-  if (!m.matched || unmatched > 1.0 - pp.track_below ||
+  if (!m.matched || unmatched > 1.0 - pp.track_accept ||
       unmatched > (1.0 - pp.track_min_gain) * (1.0 - at_wheels))
     return pred;
   ++tracked_matched_;

@@ -330,7 +330,8 @@ TEST(SlamEngine, MisspeltMapCountAndZeroParticlesAreNamedErrors) {
   // The proposal's window search: out-of-range values are named, not clamped.
   for (const char* bad : {"search_below = 1.5", "search_stride = 0", "search_xy = -0.1",
                           "search_yaw_step_deg = 0", "track_below = 1.2", "track_min_gain = -1",
-                          "track_min_std_xy = -0.05", "track_min_std_yaw_deg = nan"}) {
+                          "track_min_std_xy = -0.05", "track_min_std_yaw_deg = nan",
+                          "track_accept = 1.5", "track_search_yaw_deg = 200"}) {
     try {
       SlamEngine s(withReplaced("edge_margin = 0.5", std::string("edge_margin = 0.5\n") + bad));
       FAIL() << bad;

@@ -67,18 +67,23 @@ struct ProposalParams {
   int search_stride = 8;
   /** Slips between two steps: each scan between them is matched against the previous scan
    * (one scan, not the particles' maps) at the pose the wheels give it. Where that pose matches
-   * less than `track_below` of its points, the scan is fitted there (window search included)
-   * with the wheels' motion model widened by track_min_std_*, and its pose replaces the wheels'
-   * when it matches at least track_below and leaves unmatched at most 1 - `track_min_gain` of
-   * what the wheels' pose left; the odometry the next steps predict from is the chain of those
-   * poses. Between two steps a recording's wheels can drift beyond the window above (measured on
-   * a real log: 0.1 m per scan forward while the robot backed up 0.1 m, for 25 scans: 0.6 m by
-   * each step). */
+   * less than `track_below` of its points, the scan is fitted there (the window search
+   * included, over +-`track_search_yaw` instead of search_yaw) with the wheels' motion model
+   * widened by track_min_std_*, and its pose replaces the wheels' when it matches at least
+   * `track_accept` and leaves unmatched at most 1 - `track_min_gain` of what the wheels' pose
+   * left; the odometry the next steps predict from is the chain of those poses. Between two
+   * steps a recording's wheels can drift beyond the window above (measured on a real log: 0.1 m
+   * per scan forward while the robot backed up 0.1 m, for 25 scans: 0.6 m by each step), and
+   * between two scans of a sparse one turn the wrong way (belgioioso: 5.3 deg one way where the
+   * robot turned 8.5 deg the other; at +-12 deg the fit stopped at the window's edge, at +-20
+   * deg it found 9.5 deg with 0.888 of the points matched). */
   bool track_scans = false;
   double track_min_std_xy = 0.05;         ///< m, added to the motion model's std-dev
   double track_min_std_yaw = deg2rad(1.0);
   double track_below = 0.9;
+  double track_accept = 0.85;
   double track_min_gain = 0.5;
+  double track_search_yaw = deg2rad(20.0);
   /** Refine and take the covariance from Gauss-Newton on the point-to-surface residuals (true)
    * or from central differences of the log-likelihood (false). */
   bool gauss_newton = false;

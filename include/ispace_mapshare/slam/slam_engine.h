@@ -128,8 +128,9 @@ class SlamEngine {
   Proposal proposeParticle(const Pose2& pred, const Eigen::Matrix3d& cov,
                            const std::vector<Point2>& scan,
                            const std::vector<SurfaceElement>& refs) const;
+  /** \a params: other than the engine's (the tracking's window), or null. */
   Proposal fitOnField(const DistanceField& field, const Pose2& pred, const Eigen::Matrix3d& cov,
-                      const std::vector<Point2>& scan) const;
+                      const std::vector<Point2>& scan, const ProposalParams* params = nullptr) const;
   /** The scan points the proposal matches (ProposalParams::match_range, edge_margin). */
   std::vector<Point2> matchPoints(const std::vector<Point2>& scan_in_base) const;
   /** The motion model's covariance of an odometry step, in the frame it starts from. */
