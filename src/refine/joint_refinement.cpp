@@ -274,10 +274,9 @@ class Refiner {
    * calibration) would not be there, and the rounds would bend the path towards the
    * uncalibrated odometry. */
   void runJoint(const OdometryCalibration& start, JointRefineResult& res) {
+    // (A term held at zero there is zero in start too.)
     if (calibrate_ && start.estimated)
-      for (int i = 0; i < 3; ++i)
-        if (std::find(calib_held_.begin(), calib_held_.end(), i) == calib_held_.end())
-          calib_[i] = i == 0 ? start.scale_error : i == 1 ? start.drift : start.rotation_scale_error;
+      calib_ = {start.scale_error, start.drift, start.rotation_scale_error};
     const bool sensors = p_.use_sensors && !sensors_.empty();
     for (int k = 0; k < p_.joint_rounds; ++k) solve(p_.gates.back(), true, sensors, false, res);
     finish(sensors, res);

@@ -54,7 +54,6 @@ void jointRounds(const std::vector<RefineKeyframe>& kfs, std::vector<RefineSenso
   for (size_t k = 0; k < sensors.size(); ++k)
     if (out.result.sensors[k].refined) sensors[k].pose = out.result.sensors[k].pose;
   JointRefineResult joint = refineJointRounds(kfs, sensors, p, path.closures, path.odometry);
-  out.joint_seconds = joint.seconds;
   if (!joint.ok) return;
   out.joint_ran = true;
   out.spread_joint = spread(joint.keyframes);

@@ -53,9 +53,9 @@ struct SharingRefinement {
   /** With joint_rounds > 0 and the refined path kept: the rounds with the sensors moving the
    * path ran (result is theirs unless joint_rejected: they spread the map, spread_joint, more
    * than max_spread_increase over spread_after; result is then the sensors fitted to the
-   * path). Their time is in result.seconds and joint_seconds. */
+   * path). Their time is in result.seconds. */
   bool joint_ran = false, joint_rejected = false;
-  double spread_joint = 0.0, joint_seconds = 0.0;
+  double spread_joint = 0.0;
   /** The same rounds without the sensors' residuals, from the same path (claim B), if asked
    * and the rounds ran; its time is not in result.seconds. */
   bool has_without = false;
