@@ -503,6 +503,18 @@ TEST(JointRefinement, TooFewKeyframesIsANamedNoOp) {
   EXPECT_FALSE(r.ok);
   EXPECT_NE(r.message.find("fewer than two"), std::string::npos);
   EXPECT_EQ(r.keyframes.size(), 1u);
+  // The joint rounds alone, likewise; and without correspondence gates.
+  JointRefineParams rounds;
+  rounds.joint_rounds = 2;
+  const JointRefineResult j = refineJointRounds({RefineKeyframe{}}, {}, rounds, {}, {});
+  EXPECT_FALSE(j.ok);
+  EXPECT_NE(j.message.find("fewer than two"), std::string::npos);
+  EXPECT_EQ(j.keyframes.size(), 1u);
+  rounds.gates.clear();
+  const JointRefineResult g =
+      refineJointRounds({RefineKeyframe{}, RefineKeyframe{}}, {}, rounds, {}, {});
+  EXPECT_FALSE(g.ok);
+  EXPECT_NE(g.message.find("no correspondence gates"), std::string::npos);
 }
 
 TEST(JointRefinement, TrajectoryCorrectionMovesEachSegmentWithItsKeyframe) {
