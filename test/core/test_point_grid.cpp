@@ -1,7 +1,10 @@
 // PointGrid: the nearest point within the gate across cell borders (negative cells too), the
-// first added of points equally near, nothing beyond the gate, and a query before build() refused.
+// first added of points equally near, nothing beyond the gate, and a query before build() refused;
+// against a brute-force search on points around the origin (rows of cells that cross from
+// negative to positive cells are searched cell by cell, the others as one range).
 #include <gtest/gtest.h>
 
+#include <random>
 #include <stdexcept>
 #include <vector>
 
@@ -24,6 +27,28 @@ TEST(PointGrid, NearestWithinTheGateAfterBuild) {
   EXPECT_EQ(g.nearest(pts, {2.0, 2.1}, 0.3), 4);
   PointGrid empty;
   EXPECT_EQ(empty.nearest(pts, {0, 0}, 0.3), -1);    // nothing added: nothing to build
+}
+
+TEST(PointGrid, SameAsABruteForceSearchAcrossTheAxes) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<Point2> pts;
+  for (int k = 0; k < 400; ++k) pts.push_back({u(rng), u(rng)});
+  PointGrid g(0.15);
+  for (size_t k = 0; k < pts.size(); ++k) g.add(pts[k], static_cast<int>(k));
+  g.build();
+  int found = 0;
+  for (int n = 0; n < 2000; ++n) {
+    const Point2 q{u(rng), u(rng)};
+    const double gate = n % 2 ? 0.15 : 0.05;
+    int best = -1;
+    double bd = gate * gate;
+    for (size_t k = 0; k < pts.size(); ++k)
+      if (dist2(pts[k], q) < bd) bd = dist2(pts[k], q), best = static_cast<int>(k);
+    ASSERT_EQ(g.nearest(pts, q, gate), best) << "query " << q.x << ", " << q.y;
+    found += best >= 0;
+  }
+  EXPECT_GT(found, 1000);  // the queries do find points (not only -1 == -1)
 }
 
 }  // namespace ispace_mapshare

@@ -41,16 +41,25 @@ class PointGrid {
               cj = static_cast<int>(std::floor(q.y / cell_));
     int best = -1;
     double bd = gate * gate;
-    for (int di = -1; di <= 1; ++di)
-      for (int dj = -1; dj <= 1; ++dj) {
-        const uint64_t k = key(ci + di, cj + dj);
-        auto it = std::lower_bound(entries_.begin(), entries_.end(), k,
-                                   [](const Entry& e, uint64_t v) { return e.key < v; });
-        for (; it != entries_.end() && it->key == k; ++it) {
-          const double d = dist2(points[it->index], q);
-          if (d < bd) bd = d, best = it->index;
-        }
+    // A row's three cells are consecutive keys unless j crosses from -1 to 0 (the unsigned
+    // cast): one binary search per row then, else one per cell; the same cells in the same
+    // order either way (the binary searches were most of a query's time).
+    const auto scan = [&](uint64_t lo, uint64_t hi) {
+      auto it = std::lower_bound(entries_.begin(), entries_.end(), lo,
+                                 [](const Entry& e, uint64_t v) { return e.key < v; });
+      for (; it != entries_.end() && it->key <= hi; ++it) {
+        const double d = dist2(points[it->index], q);
+        if (d < bd) bd = d, best = it->index;
       }
+    };
+    const bool contiguous = cj - 1 >= 0 || cj + 1 < 0;
+    for (int di = -1; di <= 1; ++di) {
+      if (contiguous) {
+        scan(key(ci + di, cj - 1), key(ci + di, cj + 1));
+        continue;
+      }
+      for (int dj = -1; dj <= 1; ++dj) scan(key(ci + di, cj + dj), key(ci + di, cj + dj));
+    }
     return best;
   }
 
