@@ -71,6 +71,12 @@ inline Eigen::Matrix4d information(ceres::Problem& problem, const std::vector<do
   return h;
 }
 
+/** \brief The std-dev of an odometry reading over \a lin metres and \a ang rad: \a a_lin per metre
+ * plus \a a_ang per radian (MRPT's Thrun model's pairs), at least \a floor_std. */
+inline double odomStd(double a_lin, double a_ang, double lin, double ang, double floor_std) {
+  return std::max(floor_std, a_lin * lin + a_ang * std::abs(ang));
+}
+
 using ispace_mapshare::PointGrid;  // (core/point_grid.h)
 
 /** \brief Poses \a a and \a b's relative pose in a's frame against (zx, zy, zyaw), in units of
