@@ -107,7 +107,7 @@ target_compile_definitions(ispace_mapshare_slam PRIVATE ISPACE_MAPSHARE_PLUGIN_P
 add_library(ispace_mapshare_refine src/refine/global_search.cpp src/refine/joint_refinement.cpp
   src/refine/loop_closure.cpp src/refine/point_batch.cpp
   src/refine/live_global_search.cpp src/refine/live_robot_fit.cpp src/refine/robot_target.cpp
-  src/refine/sharing_refinement.cpp)
+  src/refine/scan_localisation.cpp src/refine/sharing_refinement.cpp)
 target_link_libraries(ispace_mapshare_refine PUBLIC ispace_mapshare_core PRIVATE Ceres::ceres)
 
 # src/ros: conversions, node classes (thin shells around the core).
@@ -201,7 +201,8 @@ if(CATKIN_ENABLE_TESTING)
 
   catkin_add_gtest(test_refine test/refine/test_global_search.cpp test/refine/test_joint_refinement.cpp
     test/refine/test_live_global_search.cpp test/refine/test_loop_closure.cpp
-    test/refine/test_live_robot_fit.cpp test/refine/test_point_batch.cpp test/refine/test_robot_target.cpp)
+    test/refine/test_live_robot_fit.cpp test/refine/test_point_batch.cpp test/refine/test_robot_target.cpp
+    test/refine/test_scan_localisation.cpp)
   target_link_libraries(test_refine ispace_mapshare_refine ispace_mapshare_test_fixtures Ceres::ceres
     gtest_main)
 

@@ -111,7 +111,10 @@ std::string refinementJson(const ReplayReport& r) {
     << ", \"map_spread_after\": " << num(f.spread_after)
     << ", \"map_spread_loops\": " << num(f.spread_loops)
     << ", \"path_rejected\": " << (f.path_rejected ? "true" : "false")
-    << ", \"path_from_loops\": " << (f.path_from_loops ? "true" : "false");
+    << ", \"path_from_loops\": " << (f.path_from_loops ? "true" : "false")
+    << ", \"scans_localised\": {\"between_keyframes\": " << f.scans_between
+    << ", \"localised\": " << f.scans_localised << ", \"seconds\": " << num(f.localise_seconds)
+    << "}";
   if (f.joint_ran)
     o << ", \"joint_rounds\": {\"rejected\": " << (f.joint_rejected ? "true" : "false")
       << ", \"map_spread\": " << num(f.spread_joint) << "}";
@@ -477,7 +480,12 @@ std::string refinementMarkdown(const ReplayReport& r) {
     o << "; " << f.spread_joint << " after the rounds where the sensors move the path too"
       << (f.joint_rejected ? ", which were rejected (the sensors are fitted to the refined path)"
                            : "");
-  o << ".\n\n";
+  o << ".";
+  if (f.scans_between > 0)
+    o << " The " << f.scans_between << " poses between the keyframes: " << f.scans_localised
+      << " matched against the keyframes around them, the rest moved with the keyframe before"
+      << " (" << std::setprecision(2) << f.localise_seconds << " s).";
+  o << "\n\n";
   if (f.odom_estimated) {
     // "+v unit (+- sd)" in \a unit x the value, \a prec decimals; or held.
     const auto part = [](double v, double sd, double scale, int prec, const char* unit) {

@@ -89,7 +89,8 @@ void KeyframeRecorder::add(double stamp, const Pose2& odom,
 
 SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKeyframe>& keyframes,
                                 const std::vector<std::pair<double, Pose2>>& traj,
-                                const JointRefineParams& p, bool also_without_sensors) {
+                                const JointRefineParams& p, bool also_without_sensors,
+                                const std::vector<TimedScan>* scans) {
   SharingRefinement out;
   const std::map<double, Pose2> by_stamp(traj.begin(), traj.end());
   std::vector<RefineKeyframe> kfs;
@@ -227,7 +228,13 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     out.spread_after = spread(out.result.keyframes);
   }
   out.ran = true;
-  out.trajectory = correctTrajectory(traj, out.kf_stamps, out.kf_before, out.result.keyframes);
+  // The poses between the keyframes: moved with them, then each scan matched against them.
+  const auto corrected = [&](const std::vector<Pose2>& after, ScanLocalisationCounts* counts) {
+    return scans && p.localise_scans
+               ? localiseScans(traj, kfs, out.kf_before, after, *scans, p, counts)
+               : correctTrajectory(traj, out.kf_stamps, out.kf_before, after);
+  };
+  out.trajectory = corrected(out.result.keyframes, &out.localised);
   for (size_t k = 0; k < sensors.size(); ++k) {
     const RefinedSensor& r = out.result.sensors[k];
     if (!r.refined) {  // nothing corresponds; the sensor's free space says it is wrong
@@ -247,8 +254,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   }
   // With joint_rounds = 0 the sensors do not move the path: "without" is the same solution.
   if (out.has_without)
-    out.trajectory_without =
-        correctTrajectory(traj, out.kf_stamps, out.kf_before, out.without_sensors.keyframes);
+    out.trajectory_without = corrected(out.without_sensors.keyframes, nullptr);
   return out;
 }
 

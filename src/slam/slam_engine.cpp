@@ -123,7 +123,8 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
       {"JointRefinement",
        {"point_sigma", "sensor_point_sigma", "points_per_scan", "sensor_points_per_scan",
         "pair_distance", "sequential_pairs", "sequential_max_turn_deg", "max_pairs",
-        "min_loop_index_gap", "min_pair_overlap", "solver_iterations", "joint_rounds",
+        "min_loop_index_gap", "min_pair_overlap", "solver_iterations", "joint_rounds", "localise_scans",
+        "localise_prior_scale",
         "max_normal_angle_deg", "max_spread_increase",
         "unobservable_std_xy", "unobservable_std_yaw_deg", "free_log_odds", "conflict_clearance",
         "max_conflict_ratio", "loop_search", "loop_min_score", "loop_radius_max",
@@ -180,6 +181,8 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
   p.min_pair_overlap = ini.read_double(sec, "min_pair_overlap", p.min_pair_overlap);
   p.solver_iterations = ini.read_int(sec, "solver_iterations", p.solver_iterations);
   p.joint_rounds = ini.read_int(sec, "joint_rounds", p.joint_rounds);
+  p.localise_scans = ini.read_bool(sec, "localise_scans", p.localise_scans);
+  p.localise_prior_scale = ini.read_double(sec, "localise_prior_scale", p.localise_prior_scale);
   p.odom_calibration = ini.read_bool(sec, "odom_calibration", p.odom_calibration);
   p.odom_scale_std = ini.read_double(sec, "odom_scale_std", p.odom_scale_std);
   p.odom_drift_std = deg2rad(
@@ -211,13 +214,14 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
   validateLoopSearchParams(l);
   if (!(p.point_sigma > 0) || p.points_per_scan < 1 || p.sensor_points_per_scan < 1 ||
       p.solver_iterations < 1 || p.max_pairs < 0 || p.sequential_pairs < 1 ||
-      !(p.sequential_max_turn >= 0) || p.joint_rounds < 0 ||
+      !(p.sequential_max_turn >= 0) || p.joint_rounds < 0 || !(p.localise_prior_scale > 0) ||
       !(p.odom_scale_std >= 0) || !(p.odom_drift_std >= 0) || !(p.odom_rotation_scale_std >= 0) ||
       !(p.conflict_clearance >= 0 && p.conflict_clearance < 10))
     throw std::invalid_argument(
         "[JointRefinement]: point_sigma must be > 0, points_per_scan, sensor_points_per_scan, "
         "solver_iterations and sequential_pairs >= 1, sequential_max_turn_deg, max_pairs and "
-        "joint_rounds >= 0, the odom_*_std >= 0, conflict_clearance in [0, 10) m");
+        "joint_rounds >= 0, localise_prior_scale > 0, the odom_*_std >= 0, conflict_clearance in "
+        "[0, 10) m");
   return p;
 }
 

@@ -82,6 +82,9 @@ struct RefinementSummary {
   double odom_scale_error_std = 0.0, odom_drift_std = 0.0, odom_rotation_scale_error_std = 0.0;
   bool path_rejected = false;
   bool path_from_loops = false;  ///< rejected, the loop search's graph's path kept instead
+  /** The trajectory's poses between the keyframes (localiseScans): with a scan, matched. */
+  size_t scans_between = 0, scans_localised = 0;
+  double localise_seconds = 0.0;
   TrajectoryError slam_before;  ///< the RBPF's trajectory (ReplayReport::slam is the refined one)
   bool has_without = false;
   TrajectoryError slam_without;  ///< refined without the sensors' residuals (claim B)

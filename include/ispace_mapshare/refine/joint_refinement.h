@@ -132,6 +132,13 @@ struct JointRefineParams {
    * 0.0081 m), the worst sensor closer than with 0 rounds in 8 of 12 (max 0.014 vs 0.012 m);
    * 5 random buildings (profile real): lower in 3 of 5. */
   int joint_rounds = 0;
+  /** The trajectory's poses between the keyframes each matched against the two refined
+   * keyframes around it (refine/scan_localisation.h, where the scans are given: refineSharing);
+   * false: moved rigidly with the keyframe before (correctTrajectory). */
+  bool localise_scans = true;
+  /** ... their prior (the two keyframes' corrections blended) has this many times the motion
+   * model's std-devs over the stretch to the nearer keyframe. */
+  double localise_prior_scale = 3.0;
   /** The refined path is kept only if it does not spread the robot's map (mapSpread) by more
    * than this fraction over the SLAM's path and the loop search's graph's; otherwise the sensors
    * are fitted to the graph's path, or the SLAM's (choosePath; a refinement that accepted wrong

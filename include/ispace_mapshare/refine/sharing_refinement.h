@@ -15,6 +15,7 @@
 #include "ispace_mapshare/refine/global_search.h"
 #include "ispace_mapshare/refine/joint_refinement.h"
 #include "ispace_mapshare/refine/robot_target.h"
+#include "ispace_mapshare/refine/scan_localisation.h"
 
 namespace ispace_mapshare {
 
@@ -64,6 +65,7 @@ struct SharingRefinement {
   std::vector<Pose2> kf_before;
   std::vector<std::pair<double, Pose2>> trajectory;          ///< corrected (base_link in the map)
   std::vector<std::pair<double, Pose2>> trajectory_without;  ///< ... by the run without sensors
+  ScanLocalisationCounts localised;  ///< the poses between the keyframes (localiseScans)
 };
 
 /** \brief Refines the run: initial keyframe poses from \a traj (matched by stamp), refined alone
@@ -75,10 +77,13 @@ struct SharingRefinement {
  * \a sharing (MapSharing::applyRefinement) unless it failed. With joint_rounds > 0, then the
  * rounds where the sensors move the path too (SharingRefinement::joint_ran);
  * \a also_without_sensors solves those rounds a second time without the sensors' residuals
- * (for the report's claim B). */
+ * (for the report's claim B). With \a scans (every robot scan, stamps ascending) and
+ * JointRefineParams::localise_scans, the trajectories' poses between the keyframes are each
+ * matched against them (localiseScans); else moved rigidly with them (correctTrajectory). */
 SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKeyframe>& keyframes,
                                 const std::vector<std::pair<double, Pose2>>& traj,
-                                const JointRefineParams& p, bool also_without_sensors);
+                                const JointRefineParams& p, bool also_without_sensors,
+                                const std::vector<TimedScan>* scans = nullptr);
 
 /** \brief What the global search did for one sensor. */
 struct Relocation {

@@ -242,6 +242,8 @@ class Replay {
   const KeyframeRecorder& keyframes() const { return recorder_; }
   /** \brief The robot scan of every keyframe, in order (to draw the refined map). */
   const std::vector<RobotScan>& keyframeScans() const { return keyframe_scans_; }
+  /** Every robot scan used (points in base_link), in order. */
+  const std::vector<TimedScan>& scans() const { return scans_; }
   /** \brief Dropped robot scans by reason, for the summary. */
   const std::map<std::string, size_t>& drops() const { return drops_; }
 
@@ -310,6 +312,7 @@ class Replay {
                            sensors_[e.sensor].id, stamp - first_stamp_,
                            std::hypot(e.modes[0].x - e.before.x, e.modes[0].y - e.before.y),
                            e.best_score, e.current_score);
+        scans_.push_back({stamp, rs.points_in_base});  // every pose is localised at the end
         if (step.slam_ran) {  // an RBPF step: a keyframe of the final refinement
           recorder_.add(stamp, rs.base_in_fixed, rs.points_in_base);
           keyframe_scans_.push_back(std::move(rs));
@@ -336,6 +339,7 @@ class Replay {
   ReplayTiming timing_;
   KeyframeRecorder recorder_;
   std::vector<RobotScan> keyframe_scans_;
+  std::vector<TimedScan> scans_;
   LiveRobotFitter live_;
   LiveGlobalSearcher search_;
 };
@@ -442,6 +446,9 @@ RefinementSummary summarise(const SharingRefinement& ref, const std::vector<Time
   f.path_rejected = ref.path_rejected;
   f.spread_loops = ref.spread_loops;
   f.path_from_loops = ref.path_from_loops;
+  f.scans_between = ref.localised.between;
+  f.scans_localised = ref.localised.localised;
+  f.localise_seconds = ref.localised.seconds;
   f.slam_before = trajectoryError(traj, truth_traj);
   f.has_without = ref.has_without;
   if (ref.has_without) f.slam_without = trajectoryError(ref.trajectory_without, truth_traj);
@@ -536,7 +543,8 @@ RefinementSummary refineAtTheEnd(const ReplayOptions& o, const SlamEngine& slam,
     return refinement;
   }
   const SharingRefinement ref = refineSharing(sharing, replay.keyframes().keyframes(), traj,
-                                              slam.refineParams(), !truth_traj.empty());
+                                              slam.refineParams(), !truth_traj.empty(),
+                                              &replay.scans());
   refinement = summarise(ref, traj, truth_traj);
   const auto since = [&t0] {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
