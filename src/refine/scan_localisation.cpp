@@ -39,7 +39,7 @@ struct MapCorrespondence {
  * in the joint refinement) with the prior \a prior (std-devs \a sxy, \a syaw). Returns whether
  * at least kMinMatched of the sources corresponded, in every target, at the last gate;
  * \a x is the result. */
-bool localise(const ScanTarget& src, const std::vector<const ScanTarget*>& targets,
+bool localise(const TimedScan& src, const std::vector<const ScanTarget*>& targets,
               const std::vector<Pose2>& poses, const Pose2& prior, double sxy, double syaw,
               const JointRefineParams& p, Pose2& x) {
   std::vector<MapCorrespondence> corr;
@@ -69,9 +69,8 @@ bool localise(const ScanTarget& src, const std::vector<const ScanTarget*>& targe
     const double agree = std::min(gate, 2.0 * p.point_sigma);
     matched = 0;
     std::vector<MapCorrespondence> found(targets.size());
-    for (const size_t s : src.sources) {
-      const Point2& ps = src.points[s];
-      const Point2& ns = src.normals[s];
+    for (const std::array<float, 4>& sp : src.sources) {
+      const Point2 ps{sp[0], sp[1]}, ns{sp[2], sp[3]};
       bool all = true;
       for (size_t t = 0; t < targets.size() && all; ++t) {
         const Frame& f = frames[t];
@@ -133,6 +132,22 @@ bool localise(const ScanTarget& src, const std::vector<const ScanTarget*>& targe
 
 }  // namespace
 
+TimedScan TimedScan::of(double stamp, const std::vector<Point2>& points,
+                        const JointRefineParams& p) {
+  JointRefineParams q = p;
+  q.points_per_scan = 2 * p.points_per_scan;
+  ScanTarget t;
+  t.buildSources(points, q);
+  TimedScan out;
+  out.stamp = stamp;
+  out.sources.reserve(t.sources.size());
+  for (const size_t k : t.sources)
+    out.sources.push_back({static_cast<float>(t.points[k].x), static_cast<float>(t.points[k].y),
+                           static_cast<float>(t.normals[k].x),
+                           static_cast<float>(t.normals[k].y)});
+  return out;
+}
+
 std::vector<std::pair<double, Pose2>> localiseScans(
     const std::vector<std::pair<double, Pose2>>& traj, const std::vector<RefineKeyframe>& keyframes,
     const std::vector<Pose2>& kf_before, const std::vector<Pose2>& kf_after,
@@ -151,7 +166,6 @@ std::vector<std::pair<double, Pose2>> localiseScans(
   const std::vector<std::pair<double, Pose2>> blended =
       correctTrajectory(traj, kf_stamps, kf_before, kf_after, true);
   JointRefineParams q = p;
-  q.points_per_scan = 2 * p.points_per_scan;
   // The refinement's gates from kMaxGate down (none of them: kMaxGate alone).
   q.gates.clear();
   for (const double g : p.gates)
@@ -167,7 +181,7 @@ std::vector<std::pair<double, Pose2>> localiseScans(
     const auto it = std::upper_bound(kf_stamps.begin(), kf_stamps.end(), t);
     if (it == kf_stamps.begin() || it == kf_stamps.end() || *(it - 1) == t) continue;
     while (s < scans.size() && scans[s].stamp < t) ++s;
-    if (s == scans.size() || scans[s].stamp != t || scans[s].points.empty()) continue;
+    if (s == scans.size() || scans[s].stamp != t || scans[s].sources.empty()) continue;
     jobs.push_back({i, s, static_cast<size_t>(it - kf_stamps.begin()) - 1});
   }
   // The keyframes' targets, built once, only those next to a job (on the threads).
@@ -181,8 +195,6 @@ std::vector<std::pair<double, Pose2>> localiseScans(
   std::vector<Pose2> found(jobs.size());
   parallelFor(jobs.size(), p.threads, [&](size_t n, int) {
     const Job& j = jobs[n];
-    ScanTarget src;
-    src.buildSources(scans[j.scan].points, q);
     const Pose2& prior = blended[j.pose].second;
     // The odometry's noise over the stretch to the nearer keyframe (RBPF path: odometry there).
     const Pose2 da = kf_before[j.before].inverse().compose(traj[j.pose].second);
@@ -193,7 +205,7 @@ std::vector<std::pair<double, Pose2>> localiseScans(
                        refine_detail::odomStd(p.odom_a1, p.odom_a2, lin, ang, p.odom_min_std_xy);
     const double syaw = p.localise_prior_scale *
                         refine_detail::odomStd(p.odom_a3, p.odom_a4, lin, ang, p.odom_min_std_yaw);
-    ok[n] = localise(src, {&targets[j.before], &targets[j.before + 1]},
+    ok[n] = localise(scans[j.scan], {&targets[j.before], &targets[j.before + 1]},
                      {kf_after[j.before], kf_after[j.before + 1]}, prior, sxy, syaw, q, found[n]);
   });
   size_t localised = 0;

@@ -61,8 +61,8 @@ struct Scene {
     for (const auto& [t, p] : traj) {
       (void)p;
       const Pose2 truth = t == 0.3 ? s1 : t == 0.6 ? s2 : t == 0.0 ? a : t == 1.0 ? b : Pose2{};
-      scans.push_back(
-          {t, t == 0.3 || t == 0.6 ? scanAt(w, truth, people(truth)) : std::vector<Point2>{}});
+      scans.push_back(TimedScan::of(
+          t, t == 0.3 || t == 0.6 ? scanAt(w, truth, people(truth)) : std::vector<Point2>{}, {}));
     }
   }
 };
@@ -107,7 +107,7 @@ TEST(ScanLocalisation, AScanThatMatchesNothingKeepsTheOdometrysPose) {
   Scene sc;
   // Scan 0.3 is of another place (a corner of the room the keyframes do not see like this):
   // points 3 m away from anything the keyframes saw.
-  for (Point2& q : sc.scans[2].points) q = {q.x + 30.0, q.y};
+  for (std::array<float, 4>& q : sc.scans[2].sources) q[0] += 30.0f;
   ScanLocalisationCounts n;
   const auto out = localiseScans(sc.traj, sc.kfs, sc.before, sc.after, sc.scans, {}, &n);
   const auto moved = correctTrajectory(sc.traj, {0.0, 1.0}, sc.before, sc.after);

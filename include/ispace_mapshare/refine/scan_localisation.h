@@ -17,6 +17,7 @@
  */
 #pragma once
 
+#include <array>
 #include <utility>
 #include <vector>
 
@@ -25,10 +26,16 @@
 
 namespace ispace_mapshare {
 
-/** \brief One robot scan: its stamp and its points in base_link. */
+/** \brief One robot scan as localiseScans uses it: its stamp and 2 x points_per_scan of its
+ * points (evenly by beam), each with the normal of its line ((0, 0): none), base_link, in single
+ * precision (x, y, nx, ny): 2.9 kB a scan, a sixth of a 1081-beam scan's points (what a
+ * recording of an hour at 40 Hz would have kept: 2.5 GB). */
 struct TimedScan {
   double stamp = 0.0;
-  std::vector<Point2> points;
+  std::vector<std::array<float, 4>> sources;
+  /** From \a points (base_link, in beam order) with \a p's points_per_scan, normal_radius and
+   * max_line_rms. */
+  static TimedScan of(double stamp, const std::vector<Point2>& points, const JointRefineParams& p);
 };
 
 /** \brief What localiseScans did. */
@@ -42,8 +49,8 @@ struct ScanLocalisationCounts {
  * \a keyframes[k].stamp ascending, scans in base_link, poses \a kf_before in \a traj and
  * \a kf_after refined) as correctTrajectory does, then every pose strictly between two
  * keyframes whose stamp has a scan in \a scans (stamps ascending) matched against those two
- * keyframes' scans (see the file comment). Parameters from \a p: points_per_scan x 2 points
- * of each scan, the gates up to 0.15 m, point_sigma, normal_radius, max_line_rms,
+ * keyframes' scans (see the file comment). Parameters from \a p (the same as for TimedScan::of):
+ * the gates up to 0.15 m, point_sigma, normal_radius, max_line_rms,
  * max_normal_angle, the odometry's noise (odom_a*, odom_min_std_*) times localise_prior_scale
  * for the prior, threads. Poses outside the keyframes' stretch, and the keyframes', are as
  * correctTrajectory leaves them. Throws std::invalid_argument when \a keyframes and the poses

@@ -242,7 +242,7 @@ class Replay {
   const KeyframeRecorder& keyframes() const { return recorder_; }
   /** \brief The robot scan of every keyframe, in order (to draw the refined map). */
   const std::vector<RobotScan>& keyframeScans() const { return keyframe_scans_; }
-  /** Every robot scan used (points in base_link), in order. */
+  /** Every robot scan used, in order, as the localisation of the poses uses them. */
   const std::vector<TimedScan>& scans() const { return scans_; }
   /** \brief Dropped robot scans by reason, for the summary. */
   const std::map<std::string, size_t>& drops() const { return drops_; }
@@ -312,7 +312,9 @@ class Replay {
                            sensors_[e.sensor].id, stamp - first_stamp_,
                            std::hypot(e.modes[0].x - e.before.x, e.modes[0].y - e.before.y),
                            e.best_score, e.current_score);
-        scans_.push_back({stamp, rs.points_in_base});  // every pose is localised at the end
+        // Every pose is localised at the end (refine/scan_localisation.h).
+        if (slam_.refineParams().localise_scans)
+          scans_.push_back(TimedScan::of(stamp, rs.points_in_base, slam_.refineParams()));
         if (step.slam_ran) {  // an RBPF step: a keyframe of the final refinement
           recorder_.add(stamp, rs.base_in_fixed, rs.points_in_base);
           keyframe_scans_.push_back(std::move(rs));
