@@ -18,7 +18,7 @@ namespace {
 
 using refine_detail::ScanTarget;
 
-/** (m) The widest correspondence gate: the blended prior is within centimetres. Measured on
+/** (m) The widest correspondence gate: the prior is within centimetres. Measured on
  * freiburg-079, whose odometry is the worst: 0.08 m gave 1.02 deg of local relations, 0.15 m
  * 0.97 deg; 0.3 m only cost time. */
 constexpr double kMaxGate = 0.15;
@@ -163,8 +163,6 @@ std::vector<std::pair<double, Pose2>> localiseScans(
   std::vector<double> kf_stamps;
   for (const RefineKeyframe& k : keyframes) kf_stamps.push_back(k.stamp);
   std::vector<std::pair<double, Pose2>> out = correctTrajectory(traj, kf_stamps, kf_before, kf_after);
-  const std::vector<std::pair<double, Pose2>> blended =
-      correctTrajectory(traj, kf_stamps, kf_before, kf_after, true);
   JointRefineParams q = p;
   // The refinement's gates from kMaxGate down (none of them: kMaxGate alone).
   q.gates.clear();
@@ -195,12 +193,14 @@ std::vector<std::pair<double, Pose2>> localiseScans(
   std::vector<Pose2> found(jobs.size());
   parallelFor(jobs.size(), p.threads, [&](size_t n, int) {
     const Job& j = jobs[n];
-    const Pose2& prior = blended[j.pose].second;
-    // The odometry's noise over the stretch to the nearer keyframe (RBPF path: odometry there).
+    // The prior: the odometry from the keyframe before (the SLAM's path between keyframes),
+    // moved with it. Not the two keyframes' corrections blended: the SLAM's pose at the keyframe
+    // after can jump from its odometry (a resampling, the proposal's match), and that
+    // keyframe's correction applied to the poses before it moved them by the jump (measured, a
+    // random building: 18 cm along a corridor, where the scans could not pull them back).
+    const Pose2& prior = out[j.pose].second;
     const Pose2 da = kf_before[j.before].inverse().compose(traj[j.pose].second);
-    const Pose2 db = traj[j.pose].second.inverse().compose(kf_before[j.before + 1]);
-    const double lin = std::min(std::hypot(da.x, da.y), std::hypot(db.x, db.y));
-    const double ang = std::min(std::abs(da.yaw), std::abs(db.yaw));
+    const double lin = std::hypot(da.x, da.y), ang = std::abs(da.yaw);
     const double sxy = p.localise_prior_scale *
                        refine_detail::odomStd(p.odom_a1, p.odom_a2, lin, ang, p.odom_min_std_xy);
     const double syaw = p.localise_prior_scale *

@@ -225,6 +225,43 @@ TEST_F(Replay, BadScansAreDroppedAloneAndLateStaticsUsedFromTheStart) {
     }
 }
 
+TEST_F(Replay, ThePosesBetweenKeyframesAreMatchedToThem) {
+  // At 5 Hz about half the robot's scans fall between two keyframes (0.25 m apart): each is
+  // matched to the refined keyframes around it, which brings the trajectory closer to the truth
+  // than moving it rigidly with the keyframe before (localise_scans = 0).
+  const std::string truth = kDir + "/sim/ground_truth.tum";
+  ASSERT_EQ(run(kDir + "/sim/scenario.bag", "loc", {"--ground-truth-trajectory", truth}),
+            EXIT_SUCCESS);
+  const std::string ini = kDir + "/noloc.ini";
+  writeFileAtomic(ini, readFile(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/real.ini") +
+                           "\n[JointRefinement]\nlocalise_scans = 0\n");
+  ASSERT_EQ(run(kDir + "/sim/scenario.bag", "noloc",
+                {"--ground-truth-trajectory", truth, "--config", ini}),
+            EXIT_SUCCESS);
+  const std::string a = readReport(kDir + "/loc"), b = readReport(kDir + "/noloc");
+  const auto counts = [](const std::string& rep, size_t& between, size_t& localised) {
+    std::smatch m;
+    const std::regex re(
+        "\"scans_localised\": \\{\"between_keyframes\": (\\d+), \"localised\": (\\d+)");
+    if (!std::regex_search(rep, m, re)) return false;
+    between = std::stoul(m[1]);
+    localised = std::stoul(m[2]);
+    return true;
+  };
+  const auto ate = [](const std::string& rep) {
+    const auto k = rep.find("\"slam\": {\"ate_rmse_m\": ");
+    return k == std::string::npos ? -1.0 : std::stod(rep.substr(k + 24));
+  };
+  size_t between = 0, localised = 0;
+  ASSERT_TRUE(counts(a, between, localised)) << a;
+  EXPECT_GT(between, scansUsed(a) / 4) << a;
+  EXPECT_GT(localised, 9 * between / 10) << a;
+  ASSERT_TRUE(counts(b, between, localised)) << b;
+  EXPECT_EQ(between, 0u) << b;
+  EXPECT_GT(ate(a), 0.0) << a;
+  EXPECT_LT(ate(a), 0.9 * ate(b)) << "localised " << ate(a) << " m, not " << ate(b) << " m";
+}
+
 TEST_F(Replay, ARunThatUsesNoScanFails) {
   copyBag(kDir + "/no_scan.bag", 20.0,
           [](const rosbag::MessageInstance& m, rosbag::Bag&) { return m.getTopic() != "/scan"; });

@@ -9,9 +9,9 @@
  * is ~2 deg off, and two thirds of the trajectory's poses are such poses. Here every scan between
  * two keyframes is matched, point-to-line (the joint refinement's correspondences and Cauchy
  * loss, its coarse-to-fine gates up to 0.15 m), against the scans of the keyframes before and
- * after it, both held at their refined poses, from the two keyframes' corrections blended by time,
- * with that as a prior (localise_prior_scale times the motion model's std-devs over the stretch
- * to the nearer keyframe). A point is used only where both keyframes saw one surface there (a
+ * after it, both held at their refined poses, from its pose moved with the keyframe before (the
+ * odometry from it), with that as a prior (localise_prior_scale times the motion model's
+ * std-devs over the stretch from that keyframe). A point is used only where both keyframes saw one surface there (a
  * person walking by is not one, and dragged the scans with them). A scan with less than a quarter
  * of its points matched so keeps the odometry's pose.
  */
