@@ -130,7 +130,8 @@ struct JointRefineParams {
    * make the path better. Measured (`scripts/bench claimb`, 2 rounds): paper scenario seeds
    * 1-12, ATE lower than the same rounds without the sensors in 8 of 12 (median 0.0079 vs
    * 0.0081 m), the worst sensor closer than with 0 rounds in 8 of 12 (max 0.014 vs 0.012 m);
-   * 5 random buildings (profile real): lower in 3 of 5. */
+   * 5 random buildings (profile real): lower in 3 of 5. With localise_scans (2026-12-23): 7 of 12
+   * (median 0.0045 vs 0.0052 m), 3 of 5 (0.0042 vs 0.0038 m). */
   int joint_rounds = 0;
   /** The trajectory's poses between the keyframes each matched against the two refined
    * keyframes around it (refine/scan_localisation.h, where the scans are given: refineSharing);
