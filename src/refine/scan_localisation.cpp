@@ -162,7 +162,8 @@ std::vector<std::pair<double, Pose2>> localiseScans(
     throw std::invalid_argument("localiseScans: localise_prior_scale must be finite and > 0");
   std::vector<double> kf_stamps;
   for (const RefineKeyframe& k : keyframes) kf_stamps.push_back(k.stamp);
-  std::vector<std::pair<double, Pose2>> out = correctTrajectory(traj, kf_stamps, kf_before, kf_after);
+  std::vector<std::pair<double, Pose2>> out =
+      correctTrajectory(traj, kf_stamps, kf_before, kf_after);
   JointRefineParams q = p;
   // The refinement's gates from kMaxGate down (none of them: kMaxGate alone).
   q.gates.clear();

@@ -137,8 +137,8 @@ struct JointRefineParams {
    * keyframes around it (refine/scan_localisation.h, where the scans are given: refineSharing);
    * false: moved rigidly with the keyframe before (correctTrajectory). */
   bool localise_scans = true;
-  /** ... their prior (the two keyframes' corrections blended) has this many times the motion
-   * model's std-devs over the stretch to the nearer keyframe. */
+  /** ... their prior (the pose moved with the keyframe before) has this many times the motion
+   * model's std-devs over the stretch from that keyframe. */
   double localise_prior_scale = 3.0;
   /** The refined path is kept only if it does not spread the robot's map (mapSpread) by more
    * than this fraction over the SLAM's path and the loop search's graph's; otherwise the sensors

@@ -11,9 +11,9 @@
  * loss, its coarse-to-fine gates up to 0.15 m), against the scans of the keyframes before and
  * after it, both held at their refined poses, from its pose moved with the keyframe before (the
  * odometry from it), with that as a prior (localise_prior_scale times the motion model's
- * std-devs over the stretch from that keyframe). A point is used only where both keyframes saw one surface there (a
- * person walking by is not one, and dragged the scans with them). A scan with less than a quarter
- * of its points matched so keeps the odometry's pose.
+ * std-devs over the stretch from that keyframe). A point is used only where both keyframes saw
+ * one surface there (a person walking by is not one, and dragged the scans with them). A scan
+ * with less than a quarter of its points matched so keeps the odometry's pose.
  */
 #pragma once
 
