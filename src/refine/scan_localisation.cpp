@@ -42,7 +42,7 @@ struct MapCorrespondence {
 bool localise(const TimedScan& src, const std::vector<const ScanTarget*>& targets,
               const std::vector<Pose2>& poses, const Pose2& prior, double sxy, double syaw,
               const JointRefineParams& p, Pose2& x) {
-  std::vector<MapCorrespondence> corr;
+  std::vector<MapCorrespondence> corr, found(targets.size());  // found: one source's, per target
   size_t matched = 0;  // source points with a correspondence in every target
   x = prior;
   for (const double gate : p.gates) {
@@ -53,13 +53,12 @@ bool localise(const TimedScan& src, const std::vector<const ScanTarget*>& target
     struct Frame {
       double c, s, x, y;  ///< scan -> target (rotation, translation)
       double mc, ms;      ///< target -> map (rotation)
-      Pose2 pose;
     };
     std::vector<Frame> frames;
     for (const Pose2& tp : poses) {
       const Pose2 rel = tp.inverse().compose(x);
       frames.push_back({std::cos(rel.yaw), std::sin(rel.yaw), rel.x, rel.y, std::cos(tp.yaw),
-                        std::sin(tp.yaw), tp});
+                        std::sin(tp.yaw)});
     }
     // Each source point against every target: a point of the static world is seen by both
     // keyframes around the scan, on one surface (their two points on each other's lines within
@@ -68,11 +67,10 @@ bool localise(const TimedScan& src, const std::vector<const ScanTarget*>& target
     // a random building: 41 of 2411 poses 5-15 cm off, the offset growing scan by scan).
     const double agree = std::min(gate, 2.0 * p.point_sigma);
     matched = 0;
-    std::vector<MapCorrespondence> found(targets.size());
     for (const std::array<float, 4>& sp : src.sources) {
       const Point2 ps{sp[0], sp[1]}, ns{sp[2], sp[3]};
       bool all = true;
-      for (size_t t = 0; t < targets.size() && all; ++t) {
+      for (size_t t = 0; t < targets.size(); ++t) {
         const Frame& f = frames[t];
         const Point2 qt{f.x + f.c * ps.x - f.s * ps.y, f.y + f.s * ps.x + f.c * ps.y};
         const ScanTarget& target = *targets[t];
@@ -88,8 +86,9 @@ bool localise(const TimedScan& src, const std::vector<const ScanTarget*>& target
           all = false;
           break;
         }
+        const Pose2& tp = poses[t];
         found[t] = {ps,
-                    {f.pose.x + f.mc * tm.x - f.ms * tm.y, f.pose.y + f.ms * tm.x + f.mc * tm.y},
+                    {tp.x + f.mc * tm.x - f.ms * tm.y, tp.y + f.ms * tm.x + f.mc * tm.y},
                     {f.mc * tn.x - f.ms * tn.y, f.ms * tn.x + f.mc * tn.y}};
       }
       for (size_t t = 1; t < targets.size() && all; ++t) {
