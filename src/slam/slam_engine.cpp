@@ -12,6 +12,7 @@
 #include <mrpt/poses/CPose3D.h>
 #include <mrpt/random/RandomGenerators.h>
 #include <mrpt/slam/CMetricMapBuilderRBPF.h>
+#include <mrpt/system/string_utils.h>
 
 #include <algorithm>
 #include <cmath>
@@ -160,6 +161,33 @@ mrpt::obs::CActionRobotMovement2D::TMotionModelOptions readMotionModel(
   return m;
 }
 
+/** A yes/no key of the package's own sections: true / false, yes / no (any case) or an integer
+ * (0 = false), as MRPT's read_bool reads them; anything else is an error naming the key. MRPT's
+ * read_bool reads any other word as false without a word (checked on 2.5.8: "on" and "maybe"
+ * are false, so "localise_scans = on" turned the step off). */
+bool readBool(const mrpt::config::CConfigFileBase& ini, const std::string& sec,
+              const std::string& key, bool def) {
+  // MRPT keeps a "; comment" after the value (its read_bool and read_double skip it by reading
+  // the leading number): cut it.
+  std::string raw = ini.read_string(sec, key, "");
+  raw = raw.substr(0, raw.find_first_of(";#"));
+  const std::string v = mrpt::system::trim(raw);
+  if (v.empty()) return def;
+  std::string lower(v);
+  std::transform(lower.begin(), lower.end(), lower.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  if (lower == "true" || lower == "yes") return true;
+  if (lower == "false" || lower == "no") return false;
+  size_t used = 0;
+  try {
+    const long n = std::stol(v, &used);
+    if (used == v.size()) return n != 0;
+  } catch (const std::exception&) {
+  }
+  throw std::invalid_argument("[" + sec + "] " + key + " = " + v +
+                              ": must be true, false, yes, no or an integer (0 = false)");
+}
+
 /** [JointRefinement], with the odometry noise of [MotionModel]. */
 JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
                                    const mrpt::obs::CActionRobotMovement2D::TMotionModelOptions& m) {
@@ -181,9 +209,9 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
   p.min_pair_overlap = ini.read_double(sec, "min_pair_overlap", p.min_pair_overlap);
   p.solver_iterations = ini.read_int(sec, "solver_iterations", p.solver_iterations);
   p.joint_rounds = ini.read_int(sec, "joint_rounds", p.joint_rounds);
-  p.localise_scans = ini.read_bool(sec, "localise_scans", p.localise_scans);
+  p.localise_scans = readBool(ini, sec, "localise_scans", p.localise_scans);
   p.localise_prior_scale = ini.read_double(sec, "localise_prior_scale", p.localise_prior_scale);
-  p.odom_calibration = ini.read_bool(sec, "odom_calibration", p.odom_calibration);
+  p.odom_calibration = readBool(ini, sec, "odom_calibration", p.odom_calibration);
   p.odom_scale_std = ini.read_double(sec, "odom_scale_std", p.odom_scale_std);
   p.odom_drift_std = deg2rad(
       ini.read_double(sec, "odom_drift_std_deg_per_m", rad2deg(p.odom_drift_std)));
@@ -201,7 +229,7 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
   p.unobservable_std_yaw =
       deg2rad(ini.read_double(sec, "unobservable_std_yaw_deg", rad2deg(p.unobservable_std_yaw)));
   LoopSearchParams& l = p.loop;
-  l.enabled = ini.read_bool(sec, "loop_search", l.enabled);
+  l.enabled = readBool(ini, sec, "loop_search", l.enabled);
   l.min_score = ini.read_double(sec, "loop_min_score", l.min_score);
   l.radius_max = ini.read_double(sec, "loop_radius_max", l.radius_max);
   l.yaw_max = deg2rad(ini.read_double(sec, "loop_yaw_max_deg", rad2deg(l.yaw_max)));
@@ -214,13 +242,15 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
   validateLoopSearchParams(l);
   if (!(p.point_sigma > 0) || p.points_per_scan < 1 || p.sensor_points_per_scan < 1 ||
       p.solver_iterations < 1 || p.max_pairs < 0 || p.sequential_pairs < 1 ||
-      !(p.sequential_max_turn >= 0) || p.joint_rounds < 0 || !(p.localise_prior_scale > 0) ||
+      !(p.sequential_max_turn >= 0) || p.joint_rounds < 0 ||
+      !(p.localise_prior_scale > 0) || !std::isfinite(p.localise_prior_scale) ||
       !(p.odom_scale_std >= 0) || !(p.odom_drift_std >= 0) || !(p.odom_rotation_scale_std >= 0) ||
       !(p.conflict_clearance >= 0 && p.conflict_clearance < 10))
     throw std::invalid_argument(
         "[JointRefinement]: point_sigma must be > 0, points_per_scan, sensor_points_per_scan, "
         "solver_iterations and sequential_pairs >= 1, sequential_max_turn_deg, max_pairs and "
-        "joint_rounds >= 0, localise_prior_scale > 0, the odom_*_std >= 0, conflict_clearance in "
+        "joint_rounds >= 0, localise_prior_scale finite and > 0, the odom_*_std >= 0, "
+        "conflict_clearance in "
         "[0, 10) m");
   return p;
 }
@@ -228,7 +258,7 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
 ProposalParams loadProposalParams(const mrpt::config::CConfigFileBase& ini) {
   const std::string sec = "ImprovedProposal";
   ProposalParams p;
-  p.enabled = ini.read_bool(sec, "enabled", false);
+  p.enabled = readBool(ini, sec, "enabled", false);
   p.step_xy = ini.read_double(sec, "step_xy", p.step_xy);
   p.step_yaw = deg2rad(ini.read_double(sec, "step_yaw_deg", rad2deg(p.step_yaw)));
   p.refinements = ini.read_int(sec, "refinements", p.refinements);
@@ -251,7 +281,7 @@ ProposalParams loadProposalParams(const mrpt::config::CConfigFileBase& ini) {
   p.search_yaw_step =
       deg2rad(ini.read_double(sec, "search_yaw_step_deg", rad2deg(p.search_yaw_step)));
   p.search_stride = ini.read_int(sec, "search_stride", p.search_stride);
-  p.track_scans = ini.read_bool(sec, "track_scans", p.track_scans);
+  p.track_scans = readBool(ini, sec, "track_scans", p.track_scans);
   p.track_min_std_xy = ini.read_double(sec, "track_min_std_xy", p.track_min_std_xy);
   p.track_min_std_yaw =
       deg2rad(ini.read_double(sec, "track_min_std_yaw_deg", rad2deg(p.track_min_std_yaw)));
@@ -260,7 +290,7 @@ ProposalParams loadProposalParams(const mrpt::config::CConfigFileBase& ini) {
   p.track_min_gain = ini.read_double(sec, "track_min_gain", p.track_min_gain);
   p.track_search_yaw =
       deg2rad(ini.read_double(sec, "track_search_yaw_deg", rad2deg(p.track_search_yaw)));
-  p.gauss_newton = ini.read_bool(sec, "gauss_newton", p.gauss_newton);
+  p.gauss_newton = readBool(ini, sec, "gauss_newton", p.gauss_newton);
   p.gauss_newton_iterations = ini.read_int(sec, "gauss_newton_iterations", p.gauss_newton_iterations);
   p.information_divisor = ini.read_double(sec, "information_divisor", p.information_divisor);
   p.threads = ini.read_int(sec, "threads", p.threads);

@@ -4,6 +4,7 @@
 // leaves them; the same on any number of threads; sizes that disagree are a named error.
 #include <gtest/gtest.h>
 
+#include <limits>
 #include <stdexcept>
 
 #include "fixtures/synthetic_scene.h"
@@ -134,7 +135,7 @@ TEST(ScanLocalisation, SameOnAnyThreads) {
   }
 }
 
-TEST(ScanLocalisation, PosesThatDisagreeWithTheKeyframesAreANamedError) {
+TEST(ScanLocalisation, PosesThatDisagreeWithTheKeyframesOrABadPriorAreNamedErrors) {
   const Scene sc;
   try {
     localiseScans(sc.traj, sc.kfs, {sc.before[0]}, sc.after, sc.scans, {});
@@ -143,6 +144,13 @@ TEST(ScanLocalisation, PosesThatDisagreeWithTheKeyframesAreANamedError) {
     EXPECT_NE(std::string(e.what()).find("localiseScans: 2 keyframes but 1 and 2 poses"),
               std::string::npos)
         << e.what();
+  }
+  JointRefineParams p;
+  for (const double scale : {0.0, -1.0, std::numeric_limits<double>::infinity()}) {
+    p.localise_prior_scale = scale;
+    EXPECT_THROW(localiseScans(sc.traj, sc.kfs, sc.before, sc.after, sc.scans, p),
+                 std::invalid_argument)
+        << scale;
   }
 }
 

@@ -410,7 +410,11 @@ TEST(SlamEngine, TheCompanionReadsTheProfilesRefinementAsTheEngineDoes) {
       {"paper", "odom_scale_sdt = 0.1", "did you mean 'odom_scale_std'"},
       {"real", "odom_drift_std_deg_per_m = -1", "odom_*_std >= 0"},
       {"real", "sequential_pairs = 0", "sequential_pairs >= 1"},
-      {"real", "sequential_max_turn_deg = -5", "sequential_max_turn_deg"}};
+      {"real", "sequential_max_turn_deg = -5", "sequential_max_turn_deg"},
+      {"real", "localise_prior_scale = 0", "localise_prior_scale finite and > 0"},
+      {"paper", "localise_prior_scale = inf", "localise_prior_scale finite and > 0"},
+      {"real", "localise_scans = on", "localise_scans = on: must be true, false, yes, no"},
+      {"paper", "loop_search = maybe", "loop_search = maybe: must be"}};
   for (const auto& [profile, line, what] : bad)
     EXPECT_NE(message(withIniSection(profile, "JointRefinement", line).ini_file).find(what),
               std::string::npos)
@@ -420,6 +424,20 @@ TEST(SlamEngine, TheCompanionReadsTheProfilesRefinementAsTheEngineDoes) {
           .ini_file);
   EXPECT_EQ(set.sequential_pairs, 3);
   EXPECT_NEAR(set.sequential_max_turn, deg2rad(45.0), 1e-12);
+  EXPECT_TRUE(set.localise_scans);  // the default
+  for (const auto& [value, expected] : std::vector<std::pair<const char*, bool>>{
+           {"no", false}, {"TRUE", true}, {"0", false}, {"1", true}, {" yes ", true}, {"0   ; a comment", false}})
+    EXPECT_EQ(loadJointRefineParams(withIniSection("real", "JointRefinement",
+                                                   std::string("odom_calibration = ") + value)
+                                        .ini_file)
+                  .odom_calibration,
+              expected)
+        << value;
+  const JointRefineParams loc = loadJointRefineParams(
+      withIniSection("real", "JointRefinement", "localise_scans = 0\nlocalise_prior_scale = 5")
+          .ini_file);
+  EXPECT_FALSE(loc.localise_scans);
+  EXPECT_DOUBLE_EQ(loc.localise_prior_scale, 5.0);
 }
 
 TEST(SlamEngine, JointRefinementConflictClearanceIsReadAndChecked) {
