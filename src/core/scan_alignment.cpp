@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "ispace_mapshare/core/normal_equations.h"
+
 namespace ispace_mapshare {
 
 AlignmentResult alignToLocalMap(const LocalMap& map, const std::vector<Point2>& all,
@@ -24,15 +26,12 @@ AlignmentResult alignToLocalMap(const LocalMap& map, const std::vector<Point2>& 
     const double maxd = p.max_distance + t * (p.final_max_distance - p.max_distance);
     const double maxd2 = maxd * maxd;
     transformPoints(res.pose.inverse(), world, local);
-    Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
-    Eigen::Vector3d g = Eigen::Vector3d::Zero();
+    NormalEquations3 eq;
     int n = 0;
     double sse = 0.0;
-    auto addResidual = [&](double r, const Eigen::Vector3d& J) {
+    auto addResidual = [&](double r, double j0, double j1, double j2) {
       const double a = std::fabs(r);
-      const double w = a <= p.huber ? 1.0 : p.huber / a;
-      H += w * J * J.transpose();
-      g += w * J * r;
+      eq.add(a <= p.huber ? 1.0 : p.huber / a, j0, j1, j2, r);
     };
     for (const auto& q : local) {
       const StaticCell* c = map.nearestStatic(q);
@@ -42,12 +41,11 @@ AlignmentResult alignToLocalMap(const LocalMap& map, const std::vector<Point2>& 
       // Increment A = (tx, ty, th) applied to local points: q' = R(th) q + t.
       if (c->normal.x != 0.0 || c->normal.y != 0.0) {
         const double r = c->normal.x * dx + c->normal.y * dy;
-        const Eigen::Vector3d J(c->normal.x, c->normal.y, c->normal.x * -q.y + c->normal.y * q.x);
-        addResidual(r, J);
+        addResidual(r, c->normal.x, c->normal.y, c->normal.x * -q.y + c->normal.y * q.x);
         sse += r * r;
       } else {
-        addResidual(dx, Eigen::Vector3d(1.0, 0.0, -q.y));
-        addResidual(dy, Eigen::Vector3d(0.0, 1.0, q.x));
+        addResidual(dx, 1.0, 0.0, -q.y);
+        addResidual(dy, 0.0, 1.0, q.x);
         sse += dx * dx + dy * dy;
       }
       ++n;
@@ -55,8 +53,8 @@ AlignmentResult alignToLocalMap(const LocalMap& map, const std::vector<Point2>& 
     res.inliers = n;
     res.rms = n > 0 ? std::sqrt(sse / n) : 0.0;
     if (n < p.min_inliers) break;
-    H += 1e-6 * Eigen::Matrix3d::Identity();
-    Eigen::Vector3d d = -H.ldlt().solve(g);
+    const Eigen::Matrix3d H = eq.H() + 1e-6 * Eigen::Matrix3d::Identity();
+    Eigen::Vector3d d = -H.ldlt().solve(eq.g());
     if (!d.allFinite()) break;
     const double sxy = std::hypot(d(0), d(1));
     if (sxy > p.max_step_xy) d.head<2>() *= p.max_step_xy / sxy;

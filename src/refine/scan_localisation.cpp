@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "detail.h"
+#include "ispace_mapshare/core/normal_equations.h"
 #include "ispace_mapshare/core/parallel.h"
 #include "ispace_mapshare/refine/point_batch.h"
 #include "scan_target.h"
@@ -103,8 +104,7 @@ bool localise(const TimedScan& src, const std::vector<const ScanTarget*>& target
     }
     if (corr.size() < 3) return false;
     for (int it = 0; it < 10; ++it) {
-      Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
-      Eigen::Vector3d g = Eigen::Vector3d::Zero();
+      NormalEquations3 eq;
       const double c = std::cos(x.yaw), s = std::sin(x.yaw);
       const double w_pt = 1.0 / (p.point_sigma * p.point_sigma);
       for (const MapCorrespondence& k : corr) {
@@ -113,13 +113,13 @@ bool localise(const TimedScan& src, const std::vector<const ScanTarget*>& target
         const Eigen::Vector3d j(k.n.x, k.n.y,
                                 k.n.x * (-s * k.p.x - c * k.p.y) + k.n.y * (c * k.p.x - s * k.p.y));
         const double w = w_pt / (1.0 + r * r * w_pt / a2);  // Cauchy on the whitened residual
-        h += w * j * j.transpose();
-        g += w * r * j;
+        eq.addWeightedResidual(w, j, r);
       }
       const Eigen::Vector3d e(x.x - prior.x, x.y - prior.y, wrapAngle(x.yaw - prior.yaw));
       const Eigen::Vector3d wp(1.0 / (sxy * sxy), 1.0 / (sxy * sxy), 1.0 / (syaw * syaw));
+      Eigen::Matrix3d h = eq.H();
       h += wp.asDiagonal();
-      g += wp.cwiseProduct(e);
+      const Eigen::Vector3d g = eq.g() + wp.cwiseProduct(e);
       const Eigen::Vector3d dx = h.ldlt().solve(-g);
       if (!dx.allFinite()) return false;
       x = {x.x + dx(0), x.y + dx(1), wrapAngle(x.yaw + dx(2))};

@@ -87,10 +87,10 @@ double DistanceField::elementDistance(int e, double x, double y) const {
 }
 
 int DistanceField::elementAt(double x, double y) const {
-  const int a = static_cast<int>(std::floor((x - ox_) / res_));
-  const int b = static_cast<int>(std::floor((y - oy_) / res_));
-  if (a < 0 || b < 0 || a >= w_ || b >= h_) return -1;
-  return nearest_[static_cast<size_t>(b) * w_ + a];
+  const int a = axisCell(x, ox_, res_, w_);
+  if (a < 0) return -1;
+  const int b = axisCell(y, oy_, res_, h_);
+  return b < 0 ? -1 : nearest_[static_cast<size_t>(b) * w_ + a];
 }
 
 double DistanceField::distance(double x, double y) const {

@@ -42,10 +42,13 @@ Pose2 climb(const std::function<double(const Pose2&)>& f, const Pose2& start, do
   ++evals;
   Eigen::Vector3d step(p.step_xy, p.step_xy, p.step_yaw);
   for (int level = 0; level <= p.refinements; ++level) {
+    int back = -1;  // the move just made, reversed: where the climb comes from, lower
     for (int it = 0; it < p.max_iterations; ++it) {
       Pose2 arg = x;
       double val = best;
+      int moved = -1;
       for (int k = 0; k < 6; ++k) {
+        if (k == back) continue;
         Eigen::Vector3d d = Eigen::Vector3d::Zero();
         d[k / 2] = (k % 2 ? -1.0 : 1.0) * step[k / 2];
         const Pose2 c = offset(x, d);
@@ -54,11 +57,13 @@ Pose2 climb(const std::function<double(const Pose2&)>& f, const Pose2& start, do
         if (v > val) {
           val = v;
           arg = c;
+          moved = k;
         }
       }
       if (!(val > best)) break;
       best = val;
       x = arg;
+      back = moved ^ 1;
     }
     step *= 0.5;
   }

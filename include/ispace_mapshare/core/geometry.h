@@ -25,6 +25,14 @@ struct Point2 {
   double y = 0.0;
 };
 
+/** \brief The cell of \a v along a grid axis of \a n cells of size \a res from \a origin:
+ * floor((v - origin) / res), or -1 outside [0, n) (and for NaN). Exactly the floor's cell, without
+ * it (a truncation of a number known to be >= 0): the per-point lookups of the matches. */
+inline int axisCell(double v, double origin, double res, int n) {
+  const double u = (v - origin) / res;
+  return u >= 0.0 && u < n ? static_cast<int>(u) : -1;
+}
+
 inline double dist2(const Point2& a, const Point2& b) {
   const double dx = a.x - b.x, dy = a.y - b.y;
   return dx * dx + dy * dy;

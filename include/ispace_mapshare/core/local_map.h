@@ -70,10 +70,10 @@ class LocalMap {
 
   /** \brief Cell index of a point in the sensor frame, or -1 outside the grid. */
   int cellIndex(const Point2& p) const {
-    const int i = static_cast<int>(std::floor((p.x - geom_.origin_x) / geom_.resolution));
-    const int j = static_cast<int>(std::floor((p.y - geom_.origin_y) / geom_.resolution));
-    if (i < 0 || j < 0 || i >= geom_.width || j >= geom_.height) return -1;
-    return j * geom_.width + i;
+    const int i = axisCell(p.x, geom_.origin_x, geom_.resolution, geom_.width);
+    if (i < 0) return -1;
+    const int j = axisCell(p.y, geom_.origin_y, geom_.resolution, geom_.height);
+    return j < 0 ? -1 : j * geom_.width + i;
   }
   Point2 cellCenter(int idx) const {
     return {geom_.origin_x + (idx % geom_.width + 0.5) * geom_.resolution,
