@@ -1,8 +1,12 @@
 #include <gtest/gtest.h>
 
+#include <Eigen/Dense>
+#include <cmath>
+#include <limits>
 #include <random>
 
 #include "fixtures/synthetic_scene.h"
+#include "ispace_mapshare/core/normal_equations.h"
 #include "ispace_mapshare/core/scan_alignment.h"
 
 using namespace ispace_mapshare;
@@ -72,4 +76,50 @@ TEST(ScanAlignment, ManyPointsAreThinnedEvenlyToTheCap) {
   // At or under the cap nothing is dropped.
   p.max_points = pts.size();
   EXPECT_EQ(alignToLocalMap(*s.map, pts, start, p).inliers, all.inliers);
+}
+
+TEST(AxisCell, IsTheFloorsCellInsideAndMinusOneOutside) {
+  // origin -1, 0.05 m cells, 40 of them: [-1, 1).
+  const double res = 0.05;
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(-1.5, 1.5);
+  for (int k = 0; k < 20000; ++k) {
+    const double v = u(rng);
+    const int f = static_cast<int>(std::floor((v + 1.0) / res));
+    EXPECT_EQ(axisCell(v, -1.0, res, 40), f >= 0 && f < 40 ? f : -1) << v;
+  }
+  EXPECT_EQ(axisCell(-1.0, -1.0, res, 40), 0);
+  EXPECT_EQ(axisCell(-1.0 - 1e-12, -1.0, res, 40), -1);  // truncation alone would give 0
+  EXPECT_EQ(axisCell(1.0, -1.0, res, 40), -1);
+  EXPECT_EQ(axisCell(std::nan(""), -1.0, res, 40), -1);
+  EXPECT_EQ(axisCell(1e300, -1.0, res, 40), -1);
+  EXPECT_EQ(axisCell(-std::numeric_limits<double>::infinity(), -1.0, res, 40), -1);
+}
+
+TEST(NormalEquations3, SumsBitForBitAsEigen) {
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> n(0.0, 1.0);
+  Eigen::Matrix3d H = Eigen::Matrix3d::Zero(), H2 = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d g = Eigen::Vector3d::Zero(), g2 = Eigen::Vector3d::Zero();
+  NormalEquations3 a, b;
+  for (int k = 0; k < 1000; ++k) {
+    const Eigen::Vector3d j(n(rng), n(rng), n(rng));
+    const double w = std::exp(n(rng)), r = n(rng);
+    H += w * j * j.transpose();
+    g += w * j * r;
+    a.add(w, j.x(), j.y(), j.z(), r);
+    H2 += w * j * j.transpose();
+    g2 += w * r * j;
+    b.addWeightedResidual(w, j, r);
+  }
+  for (int r = 0; r < 3; ++r) {
+    EXPECT_EQ(a.g()(r), g(r));
+    EXPECT_EQ(b.g()(r), g2(r));
+    for (int c = 0; c <= r; ++c) {  // the lower triangle, which LDLT reads
+      EXPECT_EQ(a.H()(r, c), H(r, c));
+      EXPECT_EQ(b.H()(r, c), H2(r, c));
+      EXPECT_EQ(a.H()(c, r), a.H()(r, c));
+    }
+  }
+  EXPECT_EQ(a.H().ldlt().solve(a.g()), H.ldlt().solve(g));
 }
