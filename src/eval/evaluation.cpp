@@ -118,6 +118,10 @@ std::string refinementJson(const ReplayReport& r) {
   if (f.joint_ran)
     o << ", \"joint_rounds\": {\"rejected\": " << (f.joint_rejected ? "true" : "false")
       << ", \"map_spread\": " << num(f.spread_joint) << "}";
+  o << ", \"phase_steps_s\": {\"path\": " << num(f.path_s) << ", \"robot_fits\": "
+    << num(f.robot_fits_s) << ", \"sensors\": " << num(f.sensors_s)
+    << ", \"localise\": " << num(f.localise_s) << ", \"map\": " << num(f.map_s)
+    << ", \"searches\": " << num(f.searches_s) << "}";
   if (f.without_seconds > 0.0) o << ", \"without_sensors_s\": " << num(f.without_seconds);
   if (f.odom_estimated) {
     const auto value = [](double v, double sd, double unit) {
@@ -459,7 +463,9 @@ std::string refinementMarkdown(const ReplayReport& r) {
   }
   o << "## Joint refinement\n\n" << std::setprecision(2) << f.seconds
     << " s (the whole phase after the bag, robot fits and map included: " << f.phase_seconds
-    << " s); " << f.keyframes
+    << " s: the path " << f.path_s << ", the robot fits " << f.robot_fits_s << ", the sensors "
+    << f.sensors_s << ", the poses between keyframes " << f.localise_s << ", the map " << f.map_s
+    << ", the searches " << f.searches_s << "); " << f.keyframes
     << " keyframes, " << f.scan_pairs << " scan pairs (" << f.loop_pairs << " loop closures, "
     << f.rejected_pairs << " loop candidates rejected for too little overlap, " << f.held_closures
     << " of them the loop search's closures, held by its match). Loop search first: "

@@ -42,6 +42,14 @@ void attachDetections(const RobotTargetFit& fit, const std::vector<RobotCandidat
   }
 }
 
+/** Seconds since \a t, and \a t moved to now. */
+double lap(std::chrono::steady_clock::time_point& t) {
+  const auto now = std::chrono::steady_clock::now();
+  const double s = std::chrono::duration<double>(now - t).count();
+  t = now;
+  return s;
+}
+
 /** The joint rounds (refineJointRounds) from the refined path \a kfs and the sensors fitted to
  * it (out.result), with the path's loop closures and odometry calibration: the sensors move the
  * path. Kept unless they spread the robot's map more than max_spread_increase over the path
@@ -70,8 +78,10 @@ void jointRounds(const std::vector<RefineKeyframe>& kfs, std::vector<RefineSenso
     out.result.seconds += joint.seconds;
   }
   if (!also_without) return;
+  auto t = std::chrono::steady_clock::now();
   out.without_sensors = refineJointRounds(kfs, {}, p, path.closures, path.odometry);
   out.has_without = out.without_sensors.ok;
+  out.times.report_only += lap(t);
 }
 }  // namespace
 
@@ -92,6 +102,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
                                 const JointRefineParams& p, bool also_without_sensors,
                                 const std::vector<TimedScan>* scans) {
   SharingRefinement out;
+  auto clock = std::chrono::steady_clock::now();
   const std::map<double, Pose2> by_stamp(traj.begin(), traj.end());
   std::vector<RefineKeyframe> kfs;
   kfs.reserve(keyframes.size());
@@ -150,6 +161,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     if (moved)
       for (size_t k = 0; k < kfs.size(); ++k) kfs[k].pose = (*kept)[k];
   }
+  out.times.path = lap(clock);
   std::vector<Pose2> path_poses;
   for (const RefineKeyframe& k : kfs) path_poses.push_back(k.pose);
   const std::vector<std::pair<double, Pose2>> path_traj =
@@ -174,6 +186,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
                                      lineOfSight(sharing.localMap(i), dp.footprint.radius()),
                                      store.scanStamps());
   });
+  out.times.robot_fits = lap(clock);
   std::vector<RefineSensor> sensors;
   for (size_t i = 0; i < sharing.size(); ++i) {
     const SensorStatus& st = sharing.status(i);
@@ -228,6 +241,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     out.spread_after = spread(out.result.keyframes);
   }
   out.ran = true;
+  out.times.sensors = lap(clock) - out.times.report_only;
   // The poses between the keyframes: moved with them, then each scan matched against them.
   const auto corrected = [&](const std::vector<Pose2>& after, ScanLocalisationCounts* counts) {
     return scans && p.localise_scans
@@ -235,6 +249,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
                : correctTrajectory(traj, out.kf_stamps, out.kf_before, after);
   };
   out.trajectory = corrected(out.result.keyframes, &out.localised);
+  out.times.localise = lap(clock);
   for (size_t k = 0; k < sensors.size(); ++k) {
     const RefinedSensor& r = out.result.sensors[k];
     if (!r.refined) {  // nothing corresponds; the sensor's free space says it is wrong
@@ -253,8 +268,11 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
                                 : std::numeric_limits<double>::quiet_NaN());
   }
   // With joint_rounds = 0 the sensors do not move the path: "without" is the same solution.
-  if (out.has_without)
+  if (out.has_without) {
+    auto t = std::chrono::steady_clock::now();
     out.trajectory_without = corrected(out.without_sensors.keyframes, nullptr);
+    out.times.report_only += lap(t);
+  }
   return out;
 }
 

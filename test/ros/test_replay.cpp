@@ -260,6 +260,23 @@ TEST_F(Replay, ThePosesBetweenKeyframesAreMatchedToThem) {
   EXPECT_EQ(between, 0u) << b;
   EXPECT_GT(ate(a), 0.0) << a;
   EXPECT_LT(ate(a), 0.9 * ate(b)) << "localised " << ate(a) << " m, not " << ate(b) << " m";
+  // The phase after the bag, step by step: the steps account for it (and nothing twice).
+  std::smatch m;
+  ASSERT_TRUE(std::regex_search(a, m, std::regex("\"phase_s\": ([0-9.e-]+)"))) << a;
+  const double phase = std::stod(m[1]);
+  const std::regex step_re("\"phase_steps_s\": \\{\"path\": ([0-9.e-]+), \"robot_fits\": "
+                           "([0-9.e-]+), \"sensors\": ([0-9.e-]+), \"localise\": ([0-9.e-]+), "
+                           "\"map\": ([0-9.e-]+), \"searches\": ([0-9.e-]+)\\}");
+  ASSERT_TRUE(std::regex_search(a, m, step_re)) << a;
+  double sum = 0.0;
+  for (int k = 1; k <= 6; ++k) {
+    EXPECT_GE(std::stod(m[k]), 0.0) << m[0];
+    sum += std::stod(m[k]);
+  }
+  EXPECT_GT(std::stod(m[1]), 0.0) << m[0];  // the path and the poses between keyframes ran
+  EXPECT_GT(std::stod(m[4]), 0.0) << m[0];
+  EXPECT_LE(sum, phase + 1e-3) << m[0] << " vs " << phase;
+  EXPECT_GE(sum, 0.8 * phase) << m[0] << " vs " << phase;
 }
 
 TEST_F(Replay, ARunThatUsesNoScanFails) {

@@ -61,6 +61,11 @@ struct RefinementSummary {
    * a ground-truth trajectory). */
   double phase_seconds = 0.0;
   double without_seconds = 0.0;
+  /** The phase's steps (s, wall): the robot's path alone (its loop search included), the
+   * sensors' fits to the robot's detections, the sensors' solve (and joint rounds), the poses
+   * between the keyframes, the refined map, the global searches. */
+  double path_s = 0.0, robot_fits_s = 0.0, sensors_s = 0.0, localise_s = 0.0, map_s = 0.0,
+         searches_s = 0.0;
   /** SharingRefinement's joint rounds (joint_rounds > 0): ran; rejected for the map spread
    * (spread_joint) they gave. */
   bool joint_ran = false, joint_rejected = false;

@@ -66,6 +66,13 @@ struct SharingRefinement {
   std::vector<std::pair<double, Pose2>> trajectory;          ///< corrected (base_link in the map)
   std::vector<std::pair<double, Pose2>> trajectory_without;  ///< ... by the run without sensors
   ScanLocalisationCounts localised;  ///< the poses between the keyframes (localiseScans)
+  /** Wall time of the steps (s): the path alone (with its loop search and map spreads), the
+   * sensors' fits to the robot's detections, the sensors against the path (with the joint
+   * rounds), the poses between the keyframes; report_only: what ran only for the report
+   * (also_without_sensors: the rounds and the poses without the sensors). */
+  struct Times {
+    double path = 0.0, robot_fits = 0.0, sensors = 0.0, localise = 0.0, report_only = 0.0;
+  } times;
 };
 
 /** \brief Refines the run: initial keyframe poses from \a traj (matched by stamp), refined alone

@@ -423,7 +423,11 @@ RefinementSummary summarise(const SharingRefinement& ref, const std::vector<Time
   if (!ref.ran) return f;
   const JointRefineResult& r = ref.result;
   f.seconds = r.seconds;
-  f.without_seconds = ref.has_without ? ref.without_sensors.seconds : 0.0;
+  f.without_seconds = ref.times.report_only;
+  f.path_s = ref.times.path;
+  f.robot_fits_s = ref.times.robot_fits;
+  f.sensors_s = ref.times.sensors;
+  f.localise_s = ref.times.localise;
   f.joint_ran = ref.joint_ran;
   f.joint_rejected = ref.joint_rejected;
   f.spread_joint = ref.spread_joint;
@@ -557,9 +561,13 @@ RefinementSummary refineAtTheEnd(const ReplayOptions& o, const SlamEngine& slam,
     return refinement;
   }
   traj = ref.trajectory;
+  const double before_map = since();
   map = renderRefinedMap(slam, replay.keyframeScans(), ref);
+  const double before_searches = since();
+  refinement.map_s = before_searches - before_map;
   addRelocations(refinement, relocateSensors(sharing, ref, replay.keyframes().keyframes(), map,
                                              slam.refineParams()));
+  refinement.searches_s = since() - before_searches;
   refinement.phase_seconds = since() - refinement.without_seconds;
   return refinement;
 }
