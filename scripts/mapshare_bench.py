@@ -424,23 +424,30 @@ def claimb(args):
             row = {"case": name, "seed": seed, "ran": ran, "ate": rep["slam"]["ate_rmse_m"],
                    "ate_without": f["slam_without_sensors"]["ate_rmse_m"] if ran else rep["slam"]["ate_rmse_m"],
                    "ate_default": base["slam"]["ate_rmse_m"],
+                   "aligned": rep["slam"]["ate_aligned_m"],
+                   "aligned_without": (f["slam_without_sensors"] if ran else rep["slam"])["ate_aligned_m"],
                    "worst": max(e[0] for e in sensor_errors(rep)), "worst_default": max(e[0] for e in sensor_errors(base)),
                    "rejected": f.get("joint_rounds", {}).get("rejected", False)}
             rows.append(row)
-            print("claimb: %s seed %d: ATE %.4f, without the sensors %.4f, default %.4f; worst sensor %.4f (default %.4f)" % (
-                name, seed, row["ate"], row["ate_without"], row["ate_default"], row["worst"], row["worst_default"]), flush=True)
+            print("claimb: %s seed %d: ATE %.4f, without the sensors %.4f, default %.4f (aligned %.4f vs %.4f); worst sensor %.4f (default %.4f)" % (
+                name, seed, row["ate"], row["ate_without"], row["ate_default"], row["aligned"], row["aligned_without"],
+                row["worst"], row["worst_default"]), flush=True)
     L = ["## Claim B (`scripts/bench claimb`, %s)" % time.strftime("%Y-%m-%d %H:%M"), "",
          "The sensors improve the robot's path? Replays with `[JointRefinement] joint_rounds = %d` (the sensors' residuals" % args.joint_rounds,
          "move the path, in its own problem: loop closures, odometry calibration) against the same rounds from the same",
          "refined path without the sensors' residuals (report.json's `slam_without_sensors`), and the defaults",
-         "(`joint_rounds = 0`: the sensors are fitted to the path and do not move it). ATE RMSE over every pose.", "",
-         "| case | seeds | ATE lower with the sensors than without | ATE median with / without / default (m) | worst sensor closer than with the default | worst sensor median / max, rounds vs default (m) | rounds not run / rejected (map spread) | target |",
-         "|---|---|---|---|---|---|---|---|"]
+         "(`joint_rounds = 0`: the sensors are fitted to the path and do not move it). ATE RMSE over every pose;",
+         "aligned: after the SE(2) fit of the path onto the truth (the gauge removed: the map frame is the robot's",
+         "first pose, and the whole map turned by a tenth of a degree about it puts sensors 5 m away 1 cm off).", "",
+         "| case | seeds | ATE lower with the sensors than without | ATE median with / without / default (m) | aligned ATE lower with the sensors, median with / without (m) | worst sensor closer than with the default | worst sensor median / max, rounds vs default (m) | rounds not run / rejected (map spread) | target |",
+         "|---|---|---|---|---|---|---|---|---|"]
     for name, _, seeds, _, _ in cases:
         rs = [r for r in rows if r["case"] == name]
-        L.append("| %s | %d | %d of %d | %.4f / %.4f / %.4f | %d of %d | %.4f / %.4f vs %.4f / %.4f | %d / %d | lower in >= 90 %%, median <= 0.02 m |" % (
+        L.append("| %s | %d | %d of %d | %.4f / %.4f / %.4f | %d of %d, %.4f / %.4f | %d of %d | %.4f / %.4f vs %.4f / %.4f | %d / %d | lower in >= 90 %%, median <= 0.02 m |" % (
             name, seeds, sum(r["ate"] < r["ate_without"] for r in rs), len(rs), med([r["ate"] for r in rs]),
             med([r["ate_without"] for r in rs]), med([r["ate_default"] for r in rs]),
+            sum(r["aligned"] < r["aligned_without"] for r in rs), len(rs), med([r["aligned"] for r in rs]),
+            med([r["aligned_without"] for r in rs]),
             sum(r["worst"] < r["worst_default"] for r in rs), len(rs), med([r["worst"] for r in rs]), max(r["worst"] for r in rs),
             med([r["worst_default"] for r in rs]), max(r["worst_default"] for r in rs), sum(not r["ran"] for r in rs),
             sum(r["rejected"] for r in rs)))

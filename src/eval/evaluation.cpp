@@ -30,6 +30,7 @@ TrajectoryError trajectoryError(const std::vector<TimedPose>& est,
     ++e.matched;
   }
   e.ate_rmse = e.matched ? std::sqrt(se / e.matched) : 0.0;
+  if (e.matched) e.ate_aligned = absoluteTrajectoryError(est, truth, tol).aligned_rmse;
   return e;
 }
 
@@ -87,7 +88,8 @@ namespace {
 std::string trajectoryJson(const TrajectoryError& e) {
   std::ostringstream o;
   o << "{\"ate_rmse_m\": " << num(e.ate_rmse) << ", \"final_xy_m\": " << num(e.final_xy)
-    << ", \"max_xy_m\": " << num(e.max_xy) << "}";
+    << ", \"max_xy_m\": " << num(e.max_xy) << ", \"ate_aligned_m\": " << num(e.ate_aligned)
+    << "}";
   return o.str();
 }
 
@@ -265,7 +267,8 @@ std::string reportJson(const ReplayReport& r) {
   if (r.has_truth_trajectory)
     o << "\"ate_rmse_m\": " << num(r.slam.ate_rmse) << ", \"final_xy_m\": " << num(r.slam.final_xy)
       << ", \"final_yaw_deg\": " << num(rad2deg(r.slam.final_yaw))
-      << ", \"max_xy_m\": " << num(r.slam.max_xy) << ", \"matched_poses\": " << r.slam.matched;
+      << ", \"max_xy_m\": " << num(r.slam.max_xy) << ", \"ate_aligned_m\": "
+      << num(r.slam.ate_aligned) << ", \"matched_poses\": " << r.slam.matched;
   o << "},\n  \"refinement\": " << refinementJson(r);
   o << ",\n  \"timing\": {\"wall_s\": " << num(r.timing.wall_s)
     << ", \"bag_s\": " << num(r.timing.bag_s) << ", \"realtime_factor\": "
@@ -507,12 +510,17 @@ std::string refinementMarkdown(const ReplayReport& r) {
       << ".\n\n";
   }
   if (r.has_truth_trajectory) {
-    o << std::setprecision(3) << "| robot trajectory | ATE RMSE (m) | final error (m) |\n|---|---|---|\n"
-      << "| RBPF (before) | " << f.slam_before.ate_rmse << " | " << f.slam_before.final_xy << " |\n";
-    if (f.has_without)
-      o << "| refined without the sensors | " << f.slam_without.ate_rmse << " | "
-        << f.slam_without.final_xy << " |\n";
-    o << "| refined with the sensors | " << r.slam.ate_rmse << " | " << r.slam.final_xy << " |\n\n";
+    const auto row = [&o](const char* what, const TrajectoryError& e) {
+      o << "| " << what << " | " << e.ate_rmse << " | " << e.ate_aligned << " | " << e.final_xy
+        << " |\n";
+    };
+    o << std::setprecision(4)
+      << "| robot trajectory | ATE RMSE (m) | aligned (SE(2), m) | final error (m) |\n"
+         "|---|---|---|---|\n";
+    row("RBPF (before)", f.slam_before);
+    if (f.has_without) row("refined without the sensors", f.slam_without);
+    row("refined with the sensors", r.slam);
+    o << "\n";
   }
   o << "| sensor | error before xy (m) / yaw (deg) | error after | residuals | RMS (m) | weakest "
        "std (m) along (deg) | yaw std (deg) | conflicts | verdict |\n|---|---|---|---|---|---|---|---|---|\n";

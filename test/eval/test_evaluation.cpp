@@ -19,6 +19,26 @@ TEST(Evaluation, TrajectoryErrorByHand) {
   EXPECT_EQ(trajectoryError(est, {}).matched, 0u);
 }
 
+TEST(Evaluation, AlignedTrajectoryErrorRemovesTheGauge) {
+  // A square path turned by 0.1 deg about the start: unaligned, the far corner is 1.4 cm off;
+  // aligned, nothing. Plus 1 cm off in y at one pose: aligned, about that pose's share.
+  std::vector<TimedPose> truth, est;
+  const Pose2 turn{0, 0, deg2rad(0.1)};
+  for (int k = 0; k < 40; ++k) {
+    const double a = k < 10 ? k : 10, b = k < 10 ? 0 : k < 20 ? k - 10 : 10;
+    const Pose2 p{0.8 * a, 0.8 * b, 0.0};
+    truth.push_back({k * 0.5, p});
+    est.push_back({k * 0.5, turn.compose(p)});
+  }
+  const TrajectoryError e = trajectoryError(est, truth);
+  EXPECT_GT(e.ate_rmse, 0.005);
+  EXPECT_NEAR(e.ate_aligned, 0.0, 1e-9);
+  est[5].second.y += 0.01;
+  const TrajectoryError f = trajectoryError(est, truth);
+  EXPECT_GT(f.ate_aligned, 0.001);
+  EXPECT_LT(f.ate_aligned, 0.01 / std::sqrt(40.0) + 1e-4);
+}
+
 // A map bent by 2 deg about the robot's start: a sensor estimated right in it is 0.35 m off in the
 // start's frame, right after the whole path's alignment and in the map around it; a sensor 5 cm
 // off in the map around it stays 5 cm off; too few poses nearby give no local figure.

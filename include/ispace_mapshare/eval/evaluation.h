@@ -21,6 +21,9 @@ struct TrajectoryError {
   double final_xy = 0.0;  ///< position error at the last matched pose (loop-closure error)
   double final_yaw = 0.0;
   double max_xy = 0.0;
+  /** After the SE(2) transform that fits the path onto the truth (the gauge removed: the map
+   * frame is the robot's first pose, and a tenth of a degree there turns the whole map). */
+  double ate_aligned = 0.0;
   size_t matched = 0;
 };
 TrajectoryError trajectoryError(const std::vector<TimedPose>& est,
