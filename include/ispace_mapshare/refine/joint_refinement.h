@@ -131,7 +131,11 @@ struct JointRefineParams {
    * 1-12, ATE lower than the same rounds without the sensors in 8 of 12 (median 0.0079 vs
    * 0.0081 m), the worst sensor closer than with 0 rounds in 8 of 12 (max 0.014 vs 0.012 m);
    * 5 random buildings (profile real): lower in 3 of 5. With localise_scans (2026-12-23): 7 of 12
-   * (median 0.0045 vs 0.0052 m), 3 of 5 (0.0042 vs 0.0038 m). */
+   * (median 0.0045 vs 0.0052 m), 3 of 5 (0.0042 vs 0.0038 m); the SE(2)-aligned ATE lower in 11 of
+   * 12 and 5 of 5 (0.0035 vs 0.0040, 0.0034 vs 0.0037 m): they make the map's shape better, the
+   * unaligned ATE measures the gauge (the map turned about the first keyframe). Kept at 0: the
+   * worst sensor's error is better at the median (0.0054 vs 0.0071 m, 0.0024 vs 0.0027) but worse
+   * at the maximum on the paper scenario (0.0141 vs 0.0122 m), and the rounds cost time. */
   int joint_rounds = 0;
   /** The trajectory's poses between the keyframes each matched against the two refined
    * keyframes around it (refine/scan_localisation.h, where the scans are given: refineSharing);
