@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <future>
 #include <limits>
 #include <map>
 
@@ -164,6 +165,20 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   out.times.path = lap(clock);
   std::vector<Pose2> path_poses;
   for (const RefineKeyframe& k : kfs) path_poses.push_back(k.pose);
+  // The poses between the keyframes depend on the keyframes alone, and without joint rounds the
+  // sensors' stage holds them fixed: they are matched on their own thread meanwhile (its robot
+  // fits and solves leave a core idle part of the time), against the poses that stage returns
+  // (its blocks' angles wrapped once more), checked bit for bit before use.
+  std::vector<Pose2> early_poses;
+  std::future<std::pair<std::vector<std::pair<double, Pose2>>, ScanLocalisationCounts>> early;
+  if (scans && p.localise_scans && p.joint_rounds == 0) {
+    for (const Pose2& q : path_poses) early_poses.push_back({q.x, q.y, wrapAngle(q.yaw)});
+    early = std::async(std::launch::async, [&, kf_before = out.kf_before] {
+      ScanLocalisationCounts c;
+      auto t = localiseScans(traj, kfs, kf_before, early_poses, *scans, p, &c);
+      return std::make_pair(std::move(t), c);
+    });
+  }
   const std::vector<std::pair<double, Pose2>> path_traj =
       moved ? correctTrajectory(traj, out.kf_stamps, out.kf_before, path_poses, true) : traj;
   const Calibration cal = sharing.calibration();
@@ -248,8 +263,20 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
                ? localiseScans(traj, kfs, out.kf_before, after, *scans, p, counts)
                : correctTrajectory(traj, out.kf_stamps, out.kf_before, after);
   };
-  out.trajectory = corrected(out.result.keyframes, &out.localised);
-  out.times.localise = lap(clock);
+  const auto same = [](const std::vector<Pose2>& a, const std::vector<Pose2>& b) {
+    return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin(), [](auto& u, auto& v) {
+             return u.x == v.x && u.y == v.y && u.yaw == v.yaw;
+           });
+  };
+  if (early.valid()) {
+    auto [t, c] = early.get();
+    if (same(early_poses, out.result.keyframes)) {
+      out.trajectory = std::move(t);
+      out.localised = c;
+    }
+  }
+  if (out.trajectory.empty()) out.trajectory = corrected(out.result.keyframes, &out.localised);
+  out.times.localise = lap(clock);  // (the wait for it, when it ran beside the sensors)
   for (size_t k = 0; k < sensors.size(); ++k) {
     const RefinedSensor& r = out.result.sensors[k];
     if (!r.refined) {  // nothing corresponds; the sensor's free space says it is wrong

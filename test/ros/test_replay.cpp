@@ -256,6 +256,20 @@ TEST_F(Replay, ThePosesBetweenKeyframesAreMatchedToThem) {
   ASSERT_TRUE(counts(a, between, localised)) << a;
   EXPECT_GT(between, scansUsed(a) / 4) << a;
   EXPECT_GT(localised, 9 * between / 10) << a;
+  // With joint rounds the keyframes can move after the sensors' stage: the poses between them
+  // are matched after it (without, beside it): the same poses localised either way.
+  const std::string rounds = kDir + "/rounds.ini";
+  writeFileAtomic(rounds, readFile(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/real.ini") +
+                              "\n[JointRefinement]\njoint_rounds = 2\n");
+  ASSERT_EQ(run(kDir + "/sim/scenario.bag", "rounds",
+                {"--ground-truth-trajectory", truth, "--config", rounds}),
+            EXIT_SUCCESS);
+  const std::string c = readReport(kDir + "/rounds");
+  size_t between_r = 0, localised_r = 0;
+  ASSERT_TRUE(counts(c, between_r, localised_r)) << c;
+  EXPECT_EQ(between_r, between) << c;
+  EXPECT_GT(localised_r, 9 * between_r / 10) << c;
+  EXPECT_LT(ate(c), 0.9 * ate(b)) << c;
   ASSERT_TRUE(counts(b, between, localised)) << b;
   EXPECT_EQ(between, 0u) << b;
   EXPECT_GT(ate(a), 0.0) << a;
