@@ -232,12 +232,15 @@ TEST_F(Replay, ThePosesBetweenKeyframesAreMatchedToThem) {
   const std::string truth = kDir + "/sim/ground_truth.tum";
   ASSERT_EQ(run(kDir + "/sim/scenario.bag", "loc", {"--ground-truth-trajectory", truth}),
             EXIT_SUCCESS);
-  const std::string ini = kDir + "/noloc.ini";
-  writeFileAtomic(ini, readFile(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/real.ini") +
-                           "\n[JointRefinement]\nlocalise_scans = 0\n");
-  ASSERT_EQ(run(kDir + "/sim/scenario.bag", "noloc",
-                {"--ground-truth-trajectory", truth, "--config", ini}),
-            EXIT_SUCCESS);
+  // The default profile's ini with one [JointRefinement] key more, replayed into \a name.
+  const auto runWith = [&](const std::string& name, const std::string& key) {
+    const std::string ini = kDir + "/" + name + ".ini";
+    writeFileAtomic(ini, readFile(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/real.ini") +
+                             "\n[JointRefinement]\n" + key + "\n");
+    return run(kDir + "/sim/scenario.bag", name,
+               {"--ground-truth-trajectory", truth, "--config", ini});
+  };
+  ASSERT_EQ(runWith("noloc", "localise_scans = 0"), EXIT_SUCCESS);
   const std::string a = readReport(kDir + "/loc"), b = readReport(kDir + "/noloc");
   const auto counts = [](const std::string& rep, size_t& between, size_t& localised) {
     std::smatch m;
@@ -258,12 +261,7 @@ TEST_F(Replay, ThePosesBetweenKeyframesAreMatchedToThem) {
   EXPECT_GT(localised, 9 * between / 10) << a;
   // With joint rounds the keyframes can move after the sensors' stage: the poses between them
   // are matched after it (without, beside it): the same poses localised either way.
-  const std::string rounds = kDir + "/rounds.ini";
-  writeFileAtomic(rounds, readFile(std::string(ISPACE_MAPSHARE_SOURCE_DIR) + "/config/real.ini") +
-                              "\n[JointRefinement]\njoint_rounds = 2\n");
-  ASSERT_EQ(run(kDir + "/sim/scenario.bag", "rounds",
-                {"--ground-truth-trajectory", truth, "--config", rounds}),
-            EXIT_SUCCESS);
+  ASSERT_EQ(runWith("rounds", "joint_rounds = 2"), EXIT_SUCCESS);
   const std::string c = readReport(kDir + "/rounds");
   size_t between_r = 0, localised_r = 0;
   ASSERT_TRUE(counts(c, between_r, localised_r)) << c;
@@ -274,7 +272,8 @@ TEST_F(Replay, ThePosesBetweenKeyframesAreMatchedToThem) {
   EXPECT_EQ(between, 0u) << b;
   EXPECT_GT(ate(a), 0.0) << a;
   EXPECT_LT(ate(a), 0.9 * ate(b)) << "localised " << ate(a) << " m, not " << ate(b) << " m";
-  // The phase after the bag, step by step: the steps account for it (and nothing twice).
+  // The phase after the bag, step by step: the steps account for it (and nothing twice; the
+  // poses between keyframes ran beside the sensors' stage, their step is the wait for them).
   std::smatch m;
   ASSERT_TRUE(std::regex_search(a, m, std::regex("\"phase_s\": ([0-9.e-]+)"))) << a;
   const double phase = std::stod(m[1]);
@@ -287,10 +286,13 @@ TEST_F(Replay, ThePosesBetweenKeyframesAreMatchedToThem) {
     EXPECT_GE(std::stod(m[k]), 0.0) << m[0];
     sum += std::stod(m[k]);
   }
-  EXPECT_GT(std::stod(m[1]), 0.0) << m[0];  // the path and the poses between keyframes ran
-  EXPECT_GT(std::stod(m[4]), 0.0) << m[0];
+  EXPECT_GT(std::stod(m[1]), 0.0) << m[0];  // the path ran
   EXPECT_LE(sum, phase + 1e-3) << m[0] << " vs " << phase;
   EXPECT_GE(sum, 0.8 * phase) << m[0] << " vs " << phase;
+  ASSERT_TRUE(std::regex_search(
+      a, m, std::regex("\"scans_localised\": \\{[^}]*\"seconds\": ([0-9.e-]+)\\}")))
+      << a;
+  EXPECT_GT(std::stod(m[1]), 0.0) << m[0];  // its own time, whichever thread it ran on
 }
 
 TEST_F(Replay, ARunThatUsesNoScanFails) {
