@@ -162,8 +162,22 @@ GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points,
     double s = 0.0;
     if (i + r.u_lo >= 0 && j + r.v_lo >= 0 && i + r.u_hi < gw && j + r.v_hi < gh) {
       // Every point in the map: the level's cells read directly (what at() gives there).
+      // Four sums, not one: the one sum's chain of additions was the search's time. The cells are
+      // floats in [exp(-9), 1] or 0 at the defaults (hit_sigma a whole number of cells, its
+      // 3-sigma disc), multiples of 2^-36, so a sum of fewer than 2^16 of them in double is exact
+      // in any order; a finer hit_sigma than the map's cells can change the last bit.
       const float* base = pyr.level(lv) + static_cast<long>(j) * gw + i;
-      for (const long o : r.offsets) s += base[o];
+      const long* o = r.offsets.data();
+      const size_t n = r.offsets.size(), n4 = n & ~size_t{3};
+      double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+      for (size_t q = 0; q < n4; q += 4) {
+        s0 += base[o[q]];
+        s1 += base[o[q + 1]];
+        s2 += base[o[q + 2]];
+        s3 += base[o[q + 3]];
+      }
+      for (size_t q = n4; q < n; ++q) s0 += base[o[q]];
+      s = (s0 + s1) + (s2 + s3);
     } else {
       for (const auto& [u, v] : r.cells) s += pyr.at(lv, i + u, j + v);
     }
