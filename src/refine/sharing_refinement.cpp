@@ -268,14 +268,16 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
              return u.x == v.x && u.y == v.y && u.yaw == v.yaw;
            });
   };
+  bool localised = false;
   if (early.valid()) {
     auto [t, c] = early.get();
-    if (same(early_poses, out.result.keyframes)) {
+    localised = same(early_poses, out.result.keyframes);
+    if (localised) {
       out.trajectory = std::move(t);
       out.localised = c;
     }
   }
-  if (out.trajectory.empty()) out.trajectory = corrected(out.result.keyframes, &out.localised);
+  if (!localised) out.trajectory = corrected(out.result.keyframes, &out.localised);
   out.times.localise = lap(clock);  // (the wait for it, when it ran beside the sensors)
   for (size_t k = 0; k < sensors.size(); ++k) {
     const RefinedSensor& r = out.result.sensors[k];

@@ -4,6 +4,7 @@
 // negative to positive cells are searched cell by cell, the others as one range).
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <random>
 #include <stdexcept>
 #include <vector>
@@ -25,6 +26,11 @@ TEST(PointGrid, NearestWithinTheGateAfterBuild) {
   EXPECT_EQ(g.nearest(pts, {1.0, 1.0}, 0.3), -1);    // nothing within the gate
   EXPECT_EQ(g.nearest(pts, {2.0, 2.1}, 0.05), -1);   // the gate, not the cell
   EXPECT_EQ(g.nearest(pts, {2.0, 2.1}, 0.3), 4);
+  // No gate, a negative or a NaN one: nothing is nearer (the point itself neither).
+  EXPECT_EQ(g.nearest(pts, {2.0, 2.0}, 0.0), -1);
+  EXPECT_EQ(g.nearest(pts, {2.0, 2.0}, -0.1), -1);
+  EXPECT_EQ(g.nearest(pts, {2.0, 2.0}, std::nan("")), -1);
+  EXPECT_EQ(g.nearest(pts, {2.0, 2.0}, 1e-6), 4);
   PointGrid empty;
   EXPECT_EQ(empty.nearest(pts, {0, 0}, 0.3), -1);    // nothing added: nothing to build
 }
