@@ -73,6 +73,7 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
   };
   std::vector<Beam> beams;
   beams.reserve(scan.ranges.size());
+  const Directions& dirs = directionsFor(scan);
   for (size_t b = 0; b < scan.ranges.size(); ++b) {
     const double r = scan.ranges[b];
     if (std::isnan(r) || r == -std::numeric_limits<float>::infinity() || r < scan.range_min)
@@ -80,8 +81,7 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
     const bool hit = std::isfinite(r) && r <= rmax;
     if (!hit && !p_.clear_on_no_return) continue;
     const double len = hit ? r : rmax;
-    const double a = scan.angle_min + b * scan.angle_increment;
-    beams.push_back({len * std::cos(a), len * std::sin(a), len, hit, b});
+    beams.push_back({len * dirs.c[b], len * dirs.s[b], len, hit, b});
     if (hit) {
       const int idx = cellOf(beams.back().ex, beams.back().ey);
       if (mark_[idx] != scan_stamp_) {
@@ -119,6 +119,23 @@ ScanError LocalMapBuilder::insertScan(const LaserScan2D& scan) {
     }
   ++scans_;
   return ScanError::kOk;
+}
+
+const LocalMapBuilder::Directions& LocalMapBuilder::directionsFor(const LaserScan2D& scan) {
+  Directions& d = dirs_;
+  if (d.c.size() == scan.ranges.size() && d.angle_min == scan.angle_min &&
+      d.angle_increment == scan.angle_increment)
+    return d;
+  d.angle_min = scan.angle_min;
+  d.angle_increment = scan.angle_increment;
+  d.c.resize(scan.ranges.size());
+  d.s.resize(scan.ranges.size());
+  for (size_t b = 0; b < scan.ranges.size(); ++b) {
+    const double a = scan.angle_min + b * scan.angle_increment;
+    d.c[b] = std::cos(a);
+    d.s[b] = std::sin(a);
+  }
+  return d;
 }
 
 const LocalMapBuilder::Rays* LocalMapBuilder::raysFor(const LaserScan2D& scan, double reach) {

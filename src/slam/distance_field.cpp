@@ -47,6 +47,11 @@ DistanceField DistanceField::fromElements(double res, const Point2& center, doub
   f.nearest_.assign(f.d_.size(), -1);
   f.elements_ = elements;
   const int k = static_cast<int>(std::ceil(dmax / res));
+  // A cell never holds more than its initial value, so a row of centres that far from an
+  // element or farther cannot change owner (a row in nine at the defaults; the same comparisons
+  // in the same order otherwise). Narrowing each row to the disc's chord cost more than it saved
+  // (a division and a square root per row of nine cells).
+  const double never = static_cast<double>(f.d_.empty() ? 0.0f : f.d_[0]);
   std::vector<double> dx2(2 * k + 1);  // squared offsets of the columns from the element
   for (size_t n = 0; n < elements.size(); ++n) {
     const Point2& q = elements[n].point;
@@ -59,6 +64,7 @@ DistanceField DistanceField::fromElements(double res, const Point2& center, doub
     }
     for (int b = std::max(0, cj - k); b <= std::min(f.h_ - 1, cj + k); ++b) {
       const double vy = f.oy_ + (b + 0.5) * res - q.y, vy2 = vy * vy;
+      if (!(vy2 < never)) continue;
       float* d = f.d_.data() + static_cast<size_t>(b) * f.w_;
       int* owner = f.nearest_.data() + static_cast<size_t>(b) * f.w_;
       for (int a = a0; a <= a1; ++a) {
@@ -209,10 +215,23 @@ std::vector<SurfaceElement> scanElements(const std::vector<Point2>& pts, int str
   return out;
 }
 
-SurfaceElement transformElement(const Pose2& T, const SurfaceElement& e) {
-  const double c = std::cos(T.yaw), s = std::sin(T.yaw);
-  return {T.transform(e.point), {c * e.normal.x - s * e.normal.y, s * e.normal.x + c * e.normal.y},
+namespace {
+SurfaceElement rotated(const Pose2& T, double c, double s, const SurfaceElement& e) {
+  // Pose2::transform's expressions, with its cosine and sine.
+  return {{T.x + c * e.point.x - s * e.point.y, T.y + s * e.point.x + c * e.point.y},
+          {c * e.normal.x - s * e.normal.y, s * e.normal.x + c * e.normal.y},
           e.reach};
+}
+}  // namespace
+
+SurfaceElement transformElement(const Pose2& T, const SurfaceElement& e) {
+  return rotated(T, std::cos(T.yaw), std::sin(T.yaw), e);
+}
+
+void appendTransformed(const Pose2& T, const std::vector<SurfaceElement>& in,
+                       std::vector<SurfaceElement>& out) {
+  const double c = std::cos(T.yaw), s = std::sin(T.yaw);
+  for (const SurfaceElement& e : in) out.push_back(rotated(T, c, s, e));
 }
 
 }  // namespace ispace_mapshare

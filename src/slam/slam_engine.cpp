@@ -327,8 +327,7 @@ void placeReferences(const std::deque<SlamEngine::RefScanView>& refs,
                      std::vector<SurfaceElement>& out) {
   out.clear();
   for (const auto& r : refs) {
-    const Pose2 T = toPose2(path[r.path_index]);
-    for (const SurfaceElement& e : *r.elements) out.push_back(transformElement(T, e));
+    appendTransformed(toPose2(path[r.path_index]), *r.elements, out);
   }
 }
 GridMap toGridMap(const mrpt::maps::COccupancyGridMap2D& grid) {

@@ -110,6 +110,35 @@ TEST(LocalMapBuilder, RaysKeptOrWalkedPerScanGiveTheSameMap) {
   EXPECT_GT(a.build()->staticCells().size(), 20u);
 }
 
+TEST(LocalMapBuilder, BeamDirectionsFollowTheScansLayout) {
+  // The beams' directions are kept for the scans' layout: after a scan of another layout, a scan
+  // gives the same counts as in a builder that never saw the first layout (a copy through
+  // serialize keeps the counts, not the directions), and the hits are where the beams ended.
+  const World2D w = synthetic::lShapedRoom();
+  std::mt19937_64 rng(5);
+  LaserSpec wide = synthetic::fixedSensorSpec(), narrow = wide;
+  narrow.fov *= 0.5;  // as many beams, other angles
+  const Pose2 at{6.0, 2.2, 2.0};
+  const LaserScan2D first = simulateScan(w, at, wide, &rng);
+  const LaserScan2D second = simulateScan(w, at, narrow, &rng);
+  LocalMapBuilder a, b;
+  ASSERT_EQ(a.insertScan(first), ScanError::kOk);
+  b.deserialize(a.serialize(), "test");
+  ASSERT_EQ(a.insertScan(second), ScanError::kOk);
+  ASSERT_EQ(b.insertScan(second), ScanError::kOk);
+  EXPECT_EQ(a.serialize(), b.serialize());
+  LocalMapBuilder c;
+  ASSERT_EQ(c.insertScan(second), ScanError::kOk);
+  const auto map = c.build();
+  const int on_wall = static_cast<int>(second.ranges.size() / 3);
+  const double r = second.ranges[on_wall];
+  ASSERT_TRUE(std::isfinite(r));
+  const double ang = second.angle_min + on_wall * second.angle_increment;
+  const int cell = map->cellIndex({r * std::cos(ang), r * std::sin(ang)});
+  ASSERT_GE(cell, 0);
+  EXPECT_GT(map->hitsData()[static_cast<size_t>(cell)], 0u);
+}
+
 TEST(LocalMapBuilder, RejectsBadScanWithReason) {
   LocalMapBuilder b;
   LaserScan2D s;

@@ -63,6 +63,80 @@ TEST(DistanceField, ElementsGiveExactPointToLineDistances) {
   EXPECT_EQ(ce[2].normal.y, 0.0);
 }
 
+TEST(DistanceField, EachCellIsOwnedByTheElementNearestItsCentre) {
+  // Against brute force: the element nearest (Euclidean) to the centre of a query's cell, if
+  // within max_distance, gives the distance (point-to-line within its reach, else to its point).
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(0.0, 4.0), ang(-kPi, kPi);
+  std::vector<SurfaceElement> els;
+  for (int k = 0; k < 300; ++k) {
+    const double a = ang(rng);
+    els.push_back({{u(rng), u(rng)},
+                   k % 5 ? Point2{std::cos(a), std::sin(a)} : Point2{0, 0},
+                   0.05 + 0.1 * (k % 3)});
+  }
+  LikelihoodFieldParams lp;
+  lp.max_distance = 0.2;
+  const double res = 0.05;
+  const DistanceField f = DistanceField::fromElements(res, {2, 2}, 10.0, els, lp);
+  double ox = 1e9, oy = 1e9;
+  for (const auto& e : els) {
+    ox = std::min(ox, e.point.x);
+    oy = std::min(oy, e.point.y);
+  }
+  ox -= lp.max_distance;
+  oy -= lp.max_distance;
+  int far = 0, near = 0;
+  for (int n = 0; n < 20000; ++n) {
+    const double x = u(rng), y = u(rng);
+    const double cx = ox + (std::floor((x - ox) / res) + 0.5) * res;
+    const double cy = oy + (std::floor((y - oy) / res) + 0.5) * res;
+    int best = -1;
+    double b2 = static_cast<float>(lp.max_distance * lp.max_distance);  // as the cells start
+    for (size_t k = 0; k < els.size(); ++k) {
+      const double d2 = dist2(els[k].point, {cx, cy});
+      if (d2 < b2) {
+        b2 = d2;
+        best = static_cast<int>(k);
+      }
+    }
+    double want = lp.max_distance;
+    if (best >= 0) {
+      const SurfaceElement& e = els[static_cast<size_t>(best)];
+      const double vx = x - e.point.x, vy = y - e.point.y;
+      const bool line = (e.normal.x != 0 || e.normal.y != 0) &&
+                        std::fabs(-e.normal.y * vx + e.normal.x * vy) <= e.reach;
+      want = std::min(want, line ? std::fabs(e.normal.x * vx + e.normal.y * vy) : std::hypot(vx, vy));
+    }
+    (best >= 0 ? near : far)++;
+    ASSERT_NEAR(f.distance(x, y), want, 1e-12) << x << " " << y;
+  }
+  EXPECT_GT(near, 5000);  // both cases tried
+  EXPECT_GT(far, 1000);
+}
+
+TEST(DistanceField, ElementsMovedTogetherAsOneByOne) {
+  // appendTransformed (one cosine and sine for all) gives transformElement's values, bit for bit.
+  std::vector<Point2> pts;
+  for (int k = 0; k < 50; ++k) pts.push_back({0.1 * k, 0.3 * std::sin(0.2 * k)});
+  const auto els = scanElements(pts, 1, 0.1, 0.5);
+  const Pose2 T{1.3, -0.7, 2.9};
+  std::vector<SurfaceElement> all{transformElement(T, els[0])};
+  appendTransformed(T, els, all);
+  ASSERT_EQ(all.size(), els.size() + 1);
+  for (size_t k = 0; k < els.size(); ++k) {
+    const SurfaceElement one = transformElement(T, els[k]), &many = all[k + 1];
+    EXPECT_EQ(one.point.x, many.point.x);
+    EXPECT_EQ(one.point.y, many.point.y);
+    EXPECT_EQ(one.normal.x, many.normal.x);
+    EXPECT_EQ(one.normal.y, many.normal.y);
+    EXPECT_EQ(one.reach, many.reach);
+    const Point2 q = T.transform(els[k].point);
+    EXPECT_EQ(q.x, many.point.x);
+    EXPECT_EQ(q.y, many.point.y);
+  }
+}
+
 // In an asymmetric room the proposal finds the true pose from a prediction 0.12 m / 3 deg off
 // (the scan noisy, the reference another noisy scan 0.3 m back), with a tight covariance.
 TEST(ImprovedProposal, MatchesAndIsConfidentInARoom) {

@@ -85,6 +85,14 @@ class LocalMapBuilder {
     std::vector<float> enter;  ///< (m)
   };
   Rays rays_;
+  /** Each beam's direction (cosine, sine) for the scans' beam layout: the sensor's scans share
+   * it, so it is computed once per layout. */
+  struct Directions {
+    double angle_min = 0.0, angle_increment = 0.0;
+    std::vector<double> c, s;
+  };
+  Directions dirs_;
+  const Directions& directionsFor(const LaserScan2D& scan);
   /** The cache for \a scan's layout; null when it would exceed max_ray_cells (a scan of very
    * many beams): its rays are then walked per scan, the same cells. */
   const Rays* raysFor(const LaserScan2D& scan, double reach);

@@ -47,6 +47,10 @@ std::vector<SurfaceElement> scanElements(const std::vector<Point2>& pts, int str
 
 /** \brief \a e moved by \a T (point and normal). */
 SurfaceElement transformElement(const Pose2& T, const SurfaceElement& e);
+/** \brief Every element of \a in moved by \a T, appended to \a out: transformElement's values,
+ * with the rotation's cosine and sine taken once. */
+void appendTransformed(const Pose2& T, const std::vector<SurfaceElement>& in,
+                       std::vector<SurfaceElement>& out);
 
 class DistanceField {
  public:
