@@ -265,6 +265,11 @@ class Refiner {
     res.message = sum.BriefReport();
   }
 
+  /** A new loss per block (the problem owns and deletes it), or none: quadratic. */
+  ceres::LossFunction* odometryLoss() const {
+    return p_.odom_huber > 0 ? new ceres::HuberLoss(p_.odom_huber) : nullptr;
+  }
+
   void addOdometry(ceres::Problem& problem) {
     for (size_t k = 1; k < kfs_.size(); ++k) {
       const Pose2 z = kfs_[k - 1].odom.inverse().compose(kfs_[k].odom);
@@ -275,13 +280,13 @@ class Refiner {
       if (!calibrate_) {
         problem.AddResidualBlock(new ceres::AutoDiffCostFunction<OdometryResidual, 3, 3, 3>(
                                      new OdometryResidual(z, 1.0 / sxy, 1.0 / syaw)),
-                                 nullptr, x_[k - 1].data(), x_[k].data());
+                                 odometryLoss(), x_[k - 1].data(), x_[k].data());
         continue;
       }
       problem.AddResidualBlock(
           new ceres::AutoDiffCostFunction<CalibratedOdometryResidual, 3, 3, 3, 3>(
               new CalibratedOdometryResidual(z, z.x < 0 ? -lin : lin, 1.0 / sxy, 1.0 / syaw)),
-          nullptr, x_[k - 1].data(), x_[k].data(), calib_.data());
+          odometryLoss(), x_[k - 1].data(), x_[k].data(), calib_.data());
     }
     if (!calibrate_) return;
     problem.AddResidualBlock(new ceres::AutoDiffCostFunction<CalibrationPrior, 3, 3>(

@@ -131,7 +131,7 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
         "max_conflict_ratio", "loop_search", "loop_min_score", "loop_radius_max",
         "loop_yaw_max_deg", "loop_stride", "loop_max_range", "loop_resolution",
         "loop_candidates", "odom_calibration", "odom_scale_std", "odom_drift_std_deg_per_m",
-        "odom_rotation_scale_std", "odom_calibration_min_path"}},
+        "odom_rotation_scale_std", "odom_calibration_min_path", "odom_huber"}},
       {"MappingApplication_distributedSensorsMap_00_likelihoodOpts",
        {"slope_sigma_deg", "match_weight", "slope_miss_loglik", "decimation", "scale",
         "field_weight", "field_sigma"}}};
@@ -219,6 +219,7 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
       ini.read_double(sec, "odom_rotation_scale_std", p.odom_rotation_scale_std);
   p.odom_calibration_min_path =
       ini.read_double(sec, "odom_calibration_min_path", p.odom_calibration_min_path);
+  p.odom_huber = ini.read_double(sec, "odom_huber", p.odom_huber);
   p.max_spread_increase = ini.read_double(sec, "max_spread_increase", p.max_spread_increase);
   p.max_normal_angle =
       deg2rad(ini.read_double(sec, "max_normal_angle_deg", rad2deg(p.max_normal_angle)));
@@ -245,12 +246,13 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
       !(p.sequential_max_turn >= 0) || p.joint_rounds < 0 ||
       !(p.localise_prior_scale > 0) || !std::isfinite(p.localise_prior_scale) ||
       !(p.odom_scale_std >= 0) || !(p.odom_drift_std >= 0) || !(p.odom_rotation_scale_std >= 0) ||
+      !(p.odom_huber >= 0) || !std::isfinite(p.odom_huber) ||
       !(p.conflict_clearance >= 0 && p.conflict_clearance < 10))
     throw std::invalid_argument(
         "[JointRefinement]: point_sigma must be > 0, points_per_scan, sensor_points_per_scan, "
         "solver_iterations and sequential_pairs >= 1, sequential_max_turn_deg, max_pairs and "
         "joint_rounds >= 0, localise_prior_scale finite and > 0, the odom_*_std >= 0, "
-        "conflict_clearance in "
+        "odom_huber finite and >= 0, conflict_clearance in "
         "[0, 10) m");
   return p;
 }

@@ -331,17 +331,51 @@ TEST(JointRefinement, KeyframeAfterALeftOutLapHasLooseOdometry) {
   back.odom = kfs.back().odom.compose(kfs.back().pose.inverse().compose(truth))
                   .compose({0.3, 0.0, deg2rad(4.0)});  // the lap's drift
   kfs.push_back(back);
+  // The odometry's robust loss (odom_huber) would let the scans win here too: the factor's
+  // looseness alone is checked.
+  JointRefineParams quadratic;
+  quadratic.odom_huber = 0.0;
   double err[2];
   for (int travel = 0; travel < 2; ++travel) {
     kfs.back().travelled = travel ? 30.0 : 0.0;
     kfs.back().turned = travel ? 2.0 * kPi : 0.0;
-    const JointRefineResult r = refineJointly(kfs, {});
+    const JointRefineResult r = refineJointly(kfs, {}, quadratic);
     ASSERT_TRUE(r.ok) << r.message;
     err[travel] = poseError(r.keyframes.back(), truth).xy;
   }
   // Measured 0.1 mm with the travel, 2.1 mm without (the scans' robust loss holds the rest).
   EXPECT_LT(err[1], 5e-4);
   EXPECT_GT(err[0], 1e-3);
+}
+
+TEST(JointRefinement, WheelsCountingAReversalForwardsYieldToTheScans) {
+  // The robot drives 2.7 m along a room, then backs up 0.8 m; its wheels count the reversal
+  // forwards (freiburg-079's do, for 25 scans). The initial poses are right (the SLAM's scan
+  // matching followed the reversal). With the odometry's Huber loss the scans keep the
+  // backing-up keyframes there; with a quadratic one each is split between them and the wheels.
+  World2D w;
+  w.addPolyline({{0, 0}, {6, 0}, {6, 4}, {0, 4}}, true);
+  w.addBox(2.0, 2.5, 0.6, 0.6, 0.4);
+  w.addBox(4.5, 1.0, 0.4, 0.8, 0.0);
+  std::vector<RefineKeyframe> kfs;
+  std::vector<Pose2> truth;
+  for (int k = 0; k < 10; ++k) truth.push_back({1.0 + 0.3 * k, 2.0, 0.02 * k});
+  for (int k = 1; k <= 4; ++k) truth.push_back(truth[9].compose({-0.2 * k, 0.0, 0.0}));
+  for (size_t k = 0; k < truth.size(); ++k) kfs.push_back(keyframe(w, truth[k], k));
+  for (size_t k = 10; k < kfs.size(); ++k)  // forwards, by as much
+    kfs[k].odom = kfs[k - 1].odom.compose({0.2, 0.0, 0.0});
+  JointRefineParams quadratic;
+  quadratic.odom_huber = 0.0;
+  double worst[2] = {0.0, 0.0};
+  for (int robust = 0; robust < 2; ++robust) {
+    const JointRefineResult r = refineJointly(kfs, {}, robust ? JointRefineParams{} : quadratic);
+    ASSERT_TRUE(r.ok) << r.message;
+    for (size_t k = 0; k < truth.size(); ++k)
+      worst[robust] = std::max(worst[robust], poseError(r.keyframes[k], truth[k]).xy);
+  }
+  // Measured: 5 mm with the Huber loss (at its default 5; 3 mm at 3), 0.45 m without.
+  EXPECT_LT(worst[1], 0.01);
+  EXPECT_GT(worst[0], 0.1);
 }
 
 TEST(JointRefinement, TheOdometrysSystematicErrorsAreEstimatedWithThePath) {

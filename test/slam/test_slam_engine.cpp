@@ -413,6 +413,8 @@ TEST(SlamEngine, TheCompanionReadsTheProfilesRefinementAsTheEngineDoes) {
       {"real", "sequential_max_turn_deg = -5", "sequential_max_turn_deg"},
       {"real", "localise_prior_scale = 0", "localise_prior_scale finite and > 0"},
       {"paper", "localise_prior_scale = inf", "localise_prior_scale finite and > 0"},
+      {"real", "odom_huber = -1", "odom_huber finite and >= 0"},
+      {"paper", "odom_huber = nan", "odom_huber finite and >= 0"},
       {"real", "localise_scans = on", "localise_scans = on: must be true, false, yes, no"},
       {"paper", "loop_search = maybe", "loop_search = maybe: must be"}};
   for (const auto& [profile, line, what] : bad)
@@ -438,6 +440,11 @@ TEST(SlamEngine, TheCompanionReadsTheProfilesRefinementAsTheEngineDoes) {
           .ini_file);
   EXPECT_FALSE(loc.localise_scans);
   EXPECT_DOUBLE_EQ(loc.localise_prior_scale, 5.0);
+  EXPECT_DOUBLE_EQ(set.odom_huber, 5.0);  // the default
+  EXPECT_DOUBLE_EQ(
+      loadJointRefineParams(withIniSection("real", "JointRefinement", "odom_huber = 0").ini_file)
+          .odom_huber,
+      0.0);
 }
 
 TEST(SlamEngine, JointRefinementConflictClearanceIsReadAndChecked) {

@@ -83,6 +83,16 @@ struct JointRefineParams {
   /** Odometry noise (MRPT's Thrun motion model, [MotionModel] a1..a4 and floors). */
   double odom_a1 = 0.05, odom_a2 = 0.001, odom_a3 = 0.05, odom_a4 = 0.05;
   double odom_min_std_xy = 0.01, odom_min_std_yaw = deg2rad(0.5);
+  /** The odometry between two keyframes costs quadratically up to this whitened norm (its
+   * (x, y, yaw) residual over the motion model's std-devs) and linearly beyond (Huber; 0:
+   * quadratic everywhere). A stretch where the wheels are simply wrong then yields to the scans
+   * instead of being split with them. Measured (freiburg-079, whose wheels count a reversal
+   * forwards for 25 scans, 6 fixed sensors, seed 1): quadratic, the refined path bent 5 m there
+   * (ATE 0.566 m, map spread 0.123); 3, 5 and 10: ATE 0.112, 0.112, 0.114 m. At 3 (3 % of
+   * right odometry factors beyond it, a chi-square of 3 degrees) a random building of the
+   * hard views (seed 13) had 0.6 s of its path 0.43 m off (ATE 0.005 -> 0.024 m); at 5 (a
+   * factor in 30000) not. */
+  double odom_huber = 5.0;
   /** Estimate the odometry's systematic errors (OdometryCalibration) with the path, each with a
    * zero-mean prior of the std-dev below (0: held at zero); only on a path of at least
    * `odom_calibration_min_path` metres (shorter, they are held at zero: the plain motion
