@@ -91,7 +91,7 @@ struct JointRefineParams {
    * (ATE 0.566 m, map spread 0.123); 3, 5 and 10: ATE 0.112, 0.112, 0.114 m. At 3 (3 % of
    * right odometry factors beyond it, a chi-square of 3 degrees) a random building of the
    * hard views (seed 13) had 0.6 s of its path 0.43 m off (ATE 0.005 -> 0.024 m); at 5 (a
-   * factor in 30000) not. */
+   * right factor in 65000, were the motion model's std-devs exact) not. */
   double odom_huber = 5.0;
   /** Estimate the odometry's systematic errors (OdometryCalibration) with the path, each with a
    * zero-mean prior of the std-dev below (0: held at zero); only on a path of at least
