@@ -15,13 +15,17 @@ namespace ispace_mapshare {
 
 
 TrajectoryError trajectoryError(const std::vector<TimedPose>& est,
-                                const std::vector<TimedPose>& truth, double tol) {
+                                const std::vector<TimedPose>& truth_in, double tol) {
   TrajectoryError e;
-  if (truth.empty()) return e;
+  if (truth_in.empty()) return e;
+  const std::vector<TimedPose> truth = sortedByStamp(truth_in);
   double se = 0.0;
+  std::vector<Point2> from, to;  // the matched positions, for the aligned ATE
   for (const auto& [t, p] : est) {
     const TimedPose* best = nearestPose(truth, t, tol);
     if (!best) continue;
+    from.push_back({p.x, p.y});
+    to.push_back({best->second.x, best->second.y});
     const PoseError pe = poseError(p, best->second);
     se += pe.xy * pe.xy;
     e.max_xy = std::max(e.max_xy, pe.xy);
@@ -30,7 +34,7 @@ TrajectoryError trajectoryError(const std::vector<TimedPose>& est,
     ++e.matched;
   }
   e.ate_rmse = e.matched ? std::sqrt(se / e.matched) : 0.0;
-  if (e.matched) e.ate_aligned = absoluteTrajectoryError(est, truth, tol).aligned_rmse;
+  e.ate_aligned = alignedRmse(from, to);
   return e;
 }
 

@@ -47,17 +47,15 @@ const TimedPose* nearestPose(const std::vector<TimedPose>& truth, double t, doub
   return best;
 }
 
-namespace {
-std::vector<TimedPose> sorted(std::vector<TimedPose> v) {
+std::vector<TimedPose> sortedByStamp(std::vector<TimedPose> v) {
   std::sort(v.begin(), v.end(),
             [](const TimedPose& a, const TimedPose& b) { return a.first < b.first; });
   return v;
 }
-}  // namespace
 
 AteResult absoluteTrajectoryError(const std::vector<TimedPose>& est,
                                   const std::vector<TimedPose>& truth_in, double tol) {
-  const std::vector<TimedPose> truth = sorted(truth_in);
+  const std::vector<TimedPose> truth = sortedByStamp(truth_in);
   std::vector<std::pair<Point2, Point2>> pairs;  // (estimate, truth)
   AteResult r;
   double se = 0.0;
@@ -72,19 +70,24 @@ AteResult absoluteTrajectoryError(const std::vector<TimedPose>& est,
   r.matched = pairs.size();
   if (pairs.empty()) return r;
   r.rmse = std::sqrt(se / pairs.size());
-  // Closed-form SE(2) alignment of the estimate onto the truth.
   std::vector<Point2> from, to;
   for (const auto& [e, g] : pairs) from.push_back(e), to.push_back(g);
-  const Pose2 align = rigidFit(from, to);
-  double sa = 0.0;
-  for (const auto& [e, g] : pairs) sa += dist2(align.transform(e), g);
-  r.aligned_rmse = std::sqrt(sa / pairs.size());
+  r.aligned_rmse = alignedRmse(from, to);
   return r;
+}
+
+double alignedRmse(const std::vector<Point2>& est, const std::vector<Point2>& truth) {
+  if (est.empty()) return 0.0;
+  // Closed-form SE(2) alignment of the estimate onto the truth.
+  const Pose2 align = rigidFit(est, truth);
+  double sa = 0.0;
+  for (size_t k = 0; k < est.size(); ++k) sa += dist2(align.transform(est[k]), truth[k]);
+  return std::sqrt(sa / est.size());
 }
 
 RelationsResult relationsError(const std::vector<TimedPose>& est_in,
                                const std::vector<Relation>& rel, double tol) {
-  const std::vector<TimedPose> est = sorted(est_in);
+  const std::vector<TimedPose> est = sortedByStamp(est_in);
   RelationsResult r;
   r.total = rel.size();
   std::vector<double> te, re;
@@ -113,7 +116,7 @@ RelationsResult relationsError(const std::vector<TimedPose>& est_in,
 
 std::vector<Relation> relationsFromTrajectory(const std::vector<TimedPose>& truth_in, size_t step,
                                               size_t random_pairs, uint64_t seed) {
-  const std::vector<TimedPose> truth = sorted(truth_in);
+  const std::vector<TimedPose> truth = sortedByStamp(truth_in);
   std::vector<Relation> out;
   if (truth.size() < 2) return out;
   auto add = [&](size_t i, size_t j) {
@@ -135,7 +138,7 @@ std::vector<Relation> relationsFromTrajectory(const std::vector<TimedPose>& trut
 std::vector<Relation> localRelationsFromTrajectory(const std::vector<TimedPose>& truth_in,
                                                    double max_dist, size_t max_pairs,
                                                    uint64_t seed) {
-  const std::vector<TimedPose> truth = sorted(truth_in);
+  const std::vector<TimedPose> truth = sortedByStamp(truth_in);
   // Poses sorted by x, so each one's neighbours within max_dist are a short run.
   std::vector<size_t> by_x(truth.size());
   for (size_t i = 0; i < by_x.size(); ++i) by_x[i] = i;

@@ -43,7 +43,8 @@ DistanceField DistanceField::fromElements(double res, const Point2& center, doub
   f.oy_ = y0;
   f.w_ = std::max(2, static_cast<int>(std::ceil((x1 - x0) / res)));
   f.h_ = std::max(2, static_cast<int>(std::ceil((y1 - y0) / res)));
-  f.d_.assign(static_cast<size_t>(f.w_) * f.h_, static_cast<float>(dmax * dmax));
+  const float start = static_cast<float>(dmax * dmax);  // every cell's value before any element
+  f.d_.assign(static_cast<size_t>(f.w_) * f.h_, start);
   f.nearest_.assign(f.d_.size(), -1);
   f.elements_ = elements;
   const int k = static_cast<int>(std::ceil(dmax / res));
@@ -51,7 +52,6 @@ DistanceField DistanceField::fromElements(double res, const Point2& center, doub
   // element or farther cannot change owner (a row in nine at the defaults; the same comparisons
   // in the same order otherwise). Narrowing each row to the disc's chord cost more than it saved
   // (a division and a square root per row of nine cells).
-  const double never = static_cast<double>(f.d_.empty() ? 0.0f : f.d_[0]);
   std::vector<double> dx2(2 * k + 1);  // squared offsets of the columns from the element
   for (size_t n = 0; n < elements.size(); ++n) {
     const Point2& q = elements[n].point;
@@ -64,7 +64,7 @@ DistanceField DistanceField::fromElements(double res, const Point2& center, doub
     }
     for (int b = std::max(0, cj - k); b <= std::min(f.h_ - 1, cj + k); ++b) {
       const double vy = f.oy_ + (b + 0.5) * res - q.y, vy2 = vy * vy;
-      if (!(vy2 < never)) continue;
+      if (!(vy2 < start)) continue;
       float* d = f.d_.data() + static_cast<size_t>(b) * f.w_;
       int* owner = f.nearest_.data() + static_cast<size_t>(b) * f.w_;
       for (int a = a0; a <= a1; ++a) {

@@ -17,6 +17,13 @@ TEST(Evaluation, TrajectoryErrorByHand) {
   EXPECT_NEAR(e.final_xy, 0.2, 1e-9);
   EXPECT_NEAR(e.final_yaw, 0.1, 1e-9);
   EXPECT_EQ(trajectoryError(est, {}).matched, 0u);
+  // A truth whose lines are not in stamp order (a TUM file need not be): the same figures.
+  const std::vector<TimedPose> shuffled{truth[2], truth[0], truth[1]};
+  const TrajectoryError s = trajectoryError(est, shuffled);
+  EXPECT_EQ(s.matched, 2u);
+  EXPECT_DOUBLE_EQ(s.ate_rmse, e.ate_rmse);
+  EXPECT_DOUBLE_EQ(s.final_xy, e.final_xy);
+  EXPECT_DOUBLE_EQ(s.ate_aligned, e.ate_aligned);
 }
 
 TEST(Evaluation, AlignedTrajectoryErrorRemovesTheGauge) {

@@ -23,6 +23,9 @@ struct Relation {
  * ignored; '#' comments). Throws ConfigError naming file and line on a malformed line. */
 std::vector<Relation> loadRelations(const std::string& path);
 
+/** \brief \a traj ordered by stamp (what nearestPose needs; a TUM file need not be). */
+std::vector<TimedPose> sortedByStamp(std::vector<TimedPose> traj);
+
 /** \brief The pose of \a traj (sorted by stamp) nearest to \a t within \a tol s, or nullptr. */
 const TimedPose* nearestPose(const std::vector<TimedPose>& traj, double t, double tol);
 
@@ -32,6 +35,10 @@ struct AteResult {
   double aligned_rmse = 0.0;  ///< after the SE(2) transform that minimises it (Umeyama, no scale)
   double max = 0.0;           ///< unaligned
 };
+
+/** \brief RMS of the distances from \a est[k] to \a truth[k] after the SE(2) transform that
+ * minimises it (rigidFit); 0 without points. */
+double alignedRmse(const std::vector<Point2>& est, const std::vector<Point2>& truth);
 
 /** \brief ATE of \a est against \a truth (nearest stamp within \a tol s). */
 AteResult absoluteTrajectoryError(const std::vector<TimedPose>& est,
