@@ -26,7 +26,9 @@ RobotFootprint::RobotFootprint(std::vector<Point2> polygon) : poly_(std::move(po
     const Point2& a = poly_[k];
     const Point2& b = poly_[(k + 1) % poly_.size()];
     const double len = std::sqrt(dist2(a, b));
-    normals_.push_back({orient * (b.y - a.y) / len, -orient * (b.x - a.x) / len});
+    const double ex = b.x - a.x, ey = b.y - a.y;
+    edges_.push_back({a, b, ex, ey, ex * ex + ey * ey,
+                      {orient * (b.y - a.y) / len, -orient * (b.x - a.x) / len}});
     radius_ = std::max(radius_, std::hypot(a.x, a.y));
     for (const Point2& c : poly_) diameter_ = std::max(diameter_, std::sqrt(dist2(a, c)));
   }
@@ -164,9 +166,10 @@ void everyKthScan(const std::vector<double>& stamps, const std::vector<RobotCand
 }
 
 namespace {
-/** The pose at \a t between the two samples around it, and their relative motion per second. */
-bool interpolate(const std::vector<std::pair<double, Pose2>>& traj, double t, Pose2& pose,
-                 Pose2& velocity, double max_gap) {
+/** The segment of \a traj around \a t: \a i, the index of its first sample. False before the
+ * first or after the last stamp, or across a gap longer than \a max_gap. */
+bool segmentAt(const std::vector<std::pair<double, Pose2>>& traj, double t, double max_gap,
+               size_t& i) {
   if (traj.size() < 2 || !std::isfinite(t)) return false;
   const auto it = std::lower_bound(traj.begin(), traj.end(), t,
                                    [](const std::pair<double, Pose2>& a, double v) {
@@ -174,14 +177,46 @@ bool interpolate(const std::vector<std::pair<double, Pose2>>& traj, double t, Po
                                    });
   if (it == traj.end()) return false;
   if (it == traj.begin() && it->first > t) return false;
-  const auto& b = it == traj.begin() ? *(it + 1) : *it;
-  const auto& a = it == traj.begin() ? *it : *(it - 1);
+  i = it == traj.begin() ? 0 : static_cast<size_t>(it - traj.begin()) - 1;
+  const double span = traj[i + 1].first - traj[i].first;
+  return span > 0.0 && !(span > max_gap);
+}
+
+/** \a a.compose(f rel), with a's yaw's cosine \a c and sine \a s given: Pose2::compose's
+ * arithmetic, so the same value. */
+Pose2 along(const Pose2& a, double c, double s, const Pose2& rel, double f) {
+  const Pose2 d{f * rel.x, f * rel.y, f * rel.yaw};
+  return {a.x + c * d.x - s * d.y, a.y + s * d.x + c * d.y, wrapAngle(a.yaw + d.yaw)};
+}
+
+Pose2 perSecond(const Pose2& rel, double span) {
+  return {rel.x / span, rel.y / span, rel.yaw / span};
+}
+
+/** The velocity over +-0.25 s where the path has it (\a poseAt(t, pose)): a refined path moves
+ * rigidly with each keyframe and steps a little at the next one, and a step between two samples
+ * 0.05 s apart is a wrong velocity (measured: a room sensor's fit cut to 57 % coverage,
+ * refused). Left as it is elsewhere. */
+template <class PoseAt>
+void smoothVelocity(const PoseAt& poseAt, double t, Pose2& velocity) {
+  constexpr double kHalf = 0.25;
+  Pose2 a, b;
+  if (poseAt(t - kHalf, a) && poseAt(t + kHalf, b))
+    velocity = perSecond(a.inverse().compose(b), 2 * kHalf);
+}
+
+/** The pose at \a t between the two samples around it, and their relative motion per second. */
+bool interpolate(const std::vector<std::pair<double, Pose2>>& traj, double t, Pose2& pose,
+                 Pose2& velocity, double max_gap) {
+  size_t i = 0;
+  if (!segmentAt(traj, t, max_gap, i)) return false;
+  const auto& a = traj[i];
+  const auto& b = traj[i + 1];
   const double span = b.first - a.first;
-  if (!(span > 0.0) || span > max_gap) return false;
-  const double f = (t - a.first) / span;
   const Pose2 rel = a.second.inverse().compose(b.second);
-  pose = a.second.compose({f * rel.x, f * rel.y, f * rel.yaw});
-  velocity = {rel.x / span, rel.y / span, rel.yaw / span};
+  pose = along(a.second, std::cos(a.second.yaw), std::sin(a.second.yaw), rel,
+               (t - a.first) / span);
+  velocity = perSecond(rel, span);
   return true;
 }
 }  // namespace
@@ -189,15 +224,42 @@ bool interpolate(const std::vector<std::pair<double, Pose2>>& traj, double t, Po
 bool trajectoryMotionAt(const std::vector<std::pair<double, Pose2>>& traj, double t, Pose2& pose,
                         Pose2& velocity, double max_gap) {
   if (!interpolate(traj, t, pose, velocity, max_gap)) return false;
-  // The velocity over +-0.25 s where the path has it: a refined path moves rigidly with each
-  // keyframe and steps a little at the next one, and a step between two samples 0.05 s apart
-  // is a wrong velocity (measured: a room sensor's fit cut to 57 % coverage, refused).
-  constexpr double kHalf = 0.25;
-  Pose2 a, b, va, vb;
-  if (interpolate(traj, t - kHalf, a, va, max_gap) && interpolate(traj, t + kHalf, b, vb, max_gap)) {
-    const Pose2 rel = a.inverse().compose(b);
-    velocity = {rel.x / (2 * kHalf), rel.y / (2 * kHalf), rel.yaw / (2 * kHalf)};
+  smoothVelocity(
+      [&](double u, Pose2& q) {
+        Pose2 unused;
+        return interpolate(traj, u, q, unused, max_gap);
+      },
+      t, velocity);
+  return true;
+}
+
+TrajectoryMotion::TrajectoryMotion(const std::vector<std::pair<double, Pose2>>& traj,
+                                   double max_gap)
+    : traj_(traj), max_gap_(max_gap) {
+  cos_.reserve(traj.size());
+  sin_.reserve(traj.size());
+  for (const auto& s : traj) {
+    cos_.push_back(std::cos(s.second.yaw));
+    sin_.push_back(std::sin(s.second.yaw));
   }
+  for (size_t k = 0; k + 1 < traj.size(); ++k)
+    rel_.push_back(traj[k].second.inverse().compose(traj[k + 1].second));
+}
+
+bool TrajectoryMotion::interpolate(double t, Pose2& pose, Pose2* velocity) const {
+  size_t i = 0;
+  if (!segmentAt(traj_, t, max_gap_, i)) return false;
+  const double span = traj_[i + 1].first - traj_[i].first;
+  pose = along(traj_[i].second, cos_[i], sin_[i], rel_[i], (t - traj_[i].first) / span);
+  if (velocity) *velocity = perSecond(rel_[i], span);
+  return true;
+}
+
+bool TrajectoryMotion::operator()(double t, Pose2& pose, Pose2* velocity) const {
+  if (!interpolate(t, pose, velocity)) return false;
+  if (velocity)
+    smoothVelocity([this](double u, Pose2& q) { return interpolate(u, q, nullptr); }, t,
+                   *velocity);
   return true;
 }
 

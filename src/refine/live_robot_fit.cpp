@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <stdexcept>
 
 #include "detail.h"
@@ -57,9 +58,8 @@ std::vector<LiveRobotFitEvent> LiveRobotFitter::update(MapSharing& sharing, doub
   dp.max_points_per_detection = std::min(dp.max_points_per_detection, p_.max_points_per_detection);
   s_.resize(sharing.size());
   const auto& traj = sharing.robotTrajectory();
-  const RobotMotionAt motion = [&traj, &dp](double t, Pose2& pose, Pose2& vel) {
-    return trajectoryMotionAt(traj, t, pose, vel, dp.max_trajectory_gap);
-  };
+  std::optional<TrajectoryMotion> live;  // prepared for the first sensor due a fit (called per scan)
+  RobotMotionAt motion;
   const Calibration cal = sharing.calibration();  // sensor i's entry is read before its seed
   for (size_t i = 0; i < sharing.size(); ++i) {
     PerSensor& ps = s_[i];
@@ -72,6 +72,10 @@ std::vector<LiveRobotFitEvent> LiveRobotFitter::update(MapSharing& sharing, doub
     if (ps.interval <= 0.0) ps.interval = p_.interval, ps.full_interval = p_.full_fit_interval;
     ps.seen = store.seen();
     const auto t0 = std::chrono::steady_clock::now();
+    if (!live) {
+      live.emplace(traj, dp.max_trajectory_gap);
+      motion = live->function();
+    }
     const bool placed = st.placed();
     const Pose2 current = cal.sensors[i].pose;
     const bool guessed = placed || st.config.has_initial_pose;

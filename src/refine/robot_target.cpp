@@ -80,8 +80,8 @@ class Fitter {
     out.r.assign(cands_.size(), Point2{});
     out.ok.assign(cands_.size(), 0);
     for (size_t k = 0; k < cands_.size(); ++k) {
-      Pose2 pose, vel;
-      if (!motion_(cands_[k].stamp + dt, pose, vel)) continue;
+      Pose2 pose;
+      if (!motion_(cands_[k].stamp + dt, pose, nullptr)) continue;
       out.r[k] = {pose.x, pose.y};
       out.ok[k] = 1;
     }
@@ -372,8 +372,8 @@ class Fitter {
     size_t seen = 0;
     in_view = 0;
     for (double t : stamps) {
-      Pose2 robot, vel;
-      if (!motion_(t + dt, robot, vel)) continue;
+      Pose2 robot;
+      if (!motion_(t + dt, robot, nullptr)) continue;
       const Point2 q = inv.transform({robot.x, robot.y});
       if (std::hypot(q.x, q.y) > reach + inscribed ||
           std::abs(std::atan2(q.y, q.x)) > bearing)
@@ -393,7 +393,7 @@ class Fitter {
       if (t == dt) return o;
     auto out = std::make_shared<std::vector<RobotObservation>>(cands_.size());
     for (size_t k = 0; k < cands_.size(); ++k)
-      if (motion_(cands_[k].stamp + dt, (*out)[k].robot, (*out)[k].velocity))
+      if (motion_(cands_[k].stamp + dt, (*out)[k].robot, &(*out)[k].velocity))
         (*out)[k].candidate = &cands_[k];
     constexpr size_t kKept = 4;
     if (observed_.size() >= kKept) observed_.erase(observed_.begin());

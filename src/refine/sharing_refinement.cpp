@@ -35,7 +35,7 @@ void attachDetections(const RobotTargetFit& fit, const std::vector<RobotCandidat
     if (it == kfs.begin()) continue;
     RefineSensor::Detection d;
     Pose2 robot;
-    if (!motion(t, robot, d.velocity)) continue;
+    if (!motion(t, robot, &d.velocity)) continue;
     d.keyframe = static_cast<size_t>(it - kfs.begin()) - 1;
     d.delta = kfs[d.keyframe].pose.inverse().compose(robot);
     d.points = c.points;
@@ -182,9 +182,8 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   const std::vector<std::pair<double, Pose2>> path_traj =
       moved ? correctTrajectory(traj, out.kf_stamps, out.kf_before, path_poses, true) : traj;
   const Calibration cal = sharing.calibration();
-  const RobotMotionAt motion = [&path_traj, &dp](double t, Pose2& pose, Pose2& vel) {
-    return trajectoryMotionAt(path_traj, t, pose, vel, dp.max_trajectory_gap);
-  };
+  const TrajectoryMotion path_motion(path_traj, dp.max_trajectory_gap);
+  const RobotMotionAt motion = path_motion.function();
   // Each sensor's fit to the robot's detections: independent of the others, on the threads.
   std::vector<RobotTargetFit> robot_fits(sharing.size());
   std::vector<size_t> to_fit;
@@ -328,9 +327,8 @@ void checkAgainstRobot(const MapSharing& sharing, size_t i, const SharingRefinem
   const RobotDetectionParams& dp = sharing.params().detection;
   const RobotCandidateStore& store = sharing.robotCandidates(i);
   if (!dp.enabled || store.candidates().empty() || r.state == SensorState::kAmbiguous) return;
-  const RobotMotionAt motion = [&ref, &dp](double t, Pose2& pose, Pose2& vel) {
-    return trajectoryMotionAt(ref.trajectory, t, pose, vel, dp.max_trajectory_gap);
-  };
+  const TrajectoryMotion refined(ref.trajectory, dp.max_trajectory_gap);
+  const RobotMotionAt motion = refined.function();
   const RobotTargetFit v = fitSensorToRobot(store.candidates(), motion, dp, &r.after,
                                             lineOfSight(lm, dp.footprint.radius()),
                                             store.scanStamps(), /*search=*/false);

@@ -62,8 +62,11 @@ void observe(const World2D& w, const Pose2& sensor, const LocalMap& map, const P
 }
 
 RobotMotionAt motionOf(const SimRun& run) {
-  return [&run](double t, Pose2& pose, Pose2& vel) {
-    return trajectoryMotionAt(run.traj, t, pose, vel);
+  return [&run](double t, Pose2& pose, Pose2* vel) {
+    Pose2 v;
+    const bool ok = trajectoryMotionAt(run.traj, t, pose, v);
+    if (vel) *vel = v;
+    return ok;
   };
 }
 
@@ -95,6 +98,43 @@ TEST(RobotTarget, TrajectoryMotionInterpolatesAndRefusesGaps) {
     stepped.push_back({0.05 * k, {0.4 * 0.05 * k + (k >= 20 ? 0.01 : 0.0), 0.0, 0.0}});
   ASSERT_TRUE(trajectoryMotionAt(stepped, 0.975, p, v, 1.0));
   EXPECT_NEAR(v.x, 0.4, 0.05);
+}
+
+TEST(RobotTarget, PreparedTrajectoryGivesTrajectoryMotionAtsValuesBitForBit) {
+  // A winding path with uneven steps, a repeated stamp (a zero span) and a gap over max_gap.
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> step(0.01, 0.12), turn(-0.4, 0.4);
+  std::vector<std::pair<double, Pose2>> traj;
+  double t = 0.0;
+  Pose2 q{1.0, -2.0, 3.0};
+  for (int k = 0; k < 400; ++k) {
+    t += k == 100 ? 0.0 : k == 250 ? 0.8 : step(rng);
+    q = q.compose({0.4 * step(rng), 0.02 * turn(rng), turn(rng)});
+    traj.push_back({t, q});
+  }
+  const double gap = 0.5;
+  const TrajectoryMotion prepared(traj, gap);
+  std::uniform_real_distribution<double> when(-1.0, t + 1.0);
+  std::vector<double> queries{traj.front().first, traj.back().first, traj[100].first,
+                              traj[250].first - 0.1, std::nan(""), traj[37].first};
+  for (int k = 0; k < 5000; ++k) queries.push_back(when(rng));
+  size_t inside = 0;
+  for (const double u : queries) {
+    Pose2 p1, v1, p2, v2, p3;
+    const bool ok = trajectoryMotionAt(traj, u, p1, v1, gap);
+    ASSERT_EQ(prepared(u, p2, &v2), ok) << u;
+    ASSERT_EQ(prepared(u, p3, nullptr), ok) << u;
+    if (!ok) continue;
+    ++inside;
+    for (const auto& [a, b] : {std::make_pair(p1, p2), std::make_pair(p1, p3),
+                               std::make_pair(v1, v2)}) {
+      EXPECT_EQ(a.x, b.x) << u;
+      EXPECT_EQ(a.y, b.y) << u;
+      EXPECT_EQ(a.yaw, b.yaw) << u;
+    }
+  }
+  EXPECT_GT(inside, 4000u);  // most queries on the path, some off it and in its gap
+  EXPECT_LT(inside, queries.size());
 }
 
 TEST(RobotTarget, NoGuessPoseAndClockOffsetFromTheRobotAlone) {

@@ -52,24 +52,24 @@ class RobotFootprint {
     double best = 1e300, best_u = 0.0;
     size_t e = 0;
     const double px = scalar(x), py = scalar(y);
-    for (size_t k = 0; k < poly_.size(); ++k) {
-      const Point2& a = poly_[k];
-      if (viewer && normals_[k].x * (viewer->x - a.x) + normals_[k].y * (viewer->y - a.y) <= 0.0)
+    for (size_t k = 0; k < edges_.size(); ++k) {
+      const Edge& g = edges_[k];
+      const Point2& a = g.a;
+      if (viewer && g.n.x * (viewer->x - a.x) + g.n.y * (viewer->y - a.y) <= 0.0)
         continue;  // its back to the viewer
-      const Point2& b = poly_[(k + 1) % poly_.size()];
-      const double ex = b.x - a.x, ey = b.y - a.y;
-      double u = ((px - a.x) * ex + (py - a.y) * ey) / (ex * ex + ey * ey);
+      double u = ((px - a.x) * g.ex + (py - a.y) * g.ey) / g.len2;
       u = u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u);
-      const double dx = px - a.x - u * ex, dy = py - a.y - u * ey;
+      const double dx = px - a.x - u * g.ex, dy = py - a.y - u * g.ey;
       const double d = dx * dx + dy * dy;
       if (d < best) best = d, e = k, best_u = u;
     }
     if (viewer && best == 1e300) return edgeDistance(x, y);
-    const Point2& a = poly_[e];
-    const T line = normals_[e].x * (x - a.x) + normals_[e].y * (y - a.y);
+    const Edge& g = edges_[e];
+    const Point2& a = g.a;
+    const T line = g.n.x * (x - a.x) + g.n.y * (y - a.y);
     if (best_u > 0.0 && best_u < 1.0) return line;
     // Beyond the edge's ends: the distance to the vertex, with the side of the edge's line.
-    const Point2& v = best_u <= 0.0 ? a : poly_[(e + 1) % poly_.size()];
+    const Point2& v = best_u <= 0.0 ? a : g.b;
     if (best < 1e-24) return line;
     const T dist = sqrt((x - v.x) * (x - v.x) + (y - v.y) * (y - v.y));
     return scalar(line) >= 0.0 ? dist : -dist;
@@ -83,8 +83,14 @@ class RobotFootprint {
   }
 
  private:
+  /** Vertex k to vertex k + 1: what edgeDistance needs of it per point, taken once. */
+  struct Edge {
+    Point2 a, b;
+    double ex, ey, len2;  ///< b - a and its squared length
+    Point2 n;             ///< outward unit normal
+  };
   std::vector<Point2> poly_;
-  std::vector<Point2> normals_;  ///< outward unit normal per edge (vertex k to k + 1)
+  std::vector<Edge> edges_;
   double diameter_ = 0.0, radius_ = 0.0;
 };
 
@@ -175,14 +181,38 @@ class RobotCandidateStore {
   size_t seen_ = 0, stride_ = 1;
 };
 
-/** \brief The robot in the map frame at a time, with its velocity in its own frame (m/s, rad/s).
+/** \brief The robot in the map frame at a time and, when \a velocity is given, its velocity in
+ * its own frame (m/s, rad/s); null: the pose alone (the fits' searches ask for positions only).
  * Returns false where the trajectory does not reach. */
-using RobotMotionAt = std::function<bool(double t, Pose2& pose, Pose2& velocity)>;
+using RobotMotionAt = std::function<bool(double t, Pose2& pose, Pose2* velocity)>;
 
 /** \brief Linear interpolation of a trajectory (stamps ascending), velocity from its neighbours;
  * false before the first or after the last stamp, or across a gap longer than \a max_gap. */
 bool trajectoryMotionAt(const std::vector<std::pair<double, Pose2>>& traj, double t, Pose2& pose,
                         Pose2& velocity, double max_gap = 0.5);
+
+/** \brief trajectoryMotionAt for many queries on one trajectory: each sample's cosine and sine
+ * and each segment's relative motion computed once, so a pose costs a binary search and no
+ * trigonometry (the velocity, two sines and cosines). The same values as trajectoryMotionAt,
+ * bit for bit. Holds a reference to \a traj, which must outlive it and not change. */
+class TrajectoryMotion {
+ public:
+  explicit TrajectoryMotion(const std::vector<std::pair<double, Pose2>>& traj,
+                            double max_gap = 0.5);
+  /** The pose at \a t, and the velocity when \a velocity is not null (RobotMotionAt's call). */
+  bool operator()(double t, Pose2& pose, Pose2* velocity) const;
+  /** This object as a RobotMotionAt (a reference to it: it must outlive the function). */
+  RobotMotionAt function() const {
+    return [this](double t, Pose2& pose, Pose2* velocity) { return (*this)(t, pose, velocity); };
+  }
+
+ private:
+  bool interpolate(double t, Pose2& pose, Pose2* velocity) const;
+  const std::vector<std::pair<double, Pose2>>& traj_;
+  double max_gap_;
+  std::vector<double> cos_, sin_;  ///< per sample, of its yaw
+  std::vector<Pose2> rel_;         ///< per segment k: sample k+1 in sample k's frame
+};
 
 /** \brief FootprintResidual's (refine/robot_target.h) geometry at doubles for the returns of
  * one candidate: the sensor's and the robot's sines and cosines once per candidate instead of
