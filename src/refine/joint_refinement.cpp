@@ -29,7 +29,6 @@ Pose2 toPose(const Block& b) { return {b[0], b[1], wrapAngle(b[2])}; }
 using OdometryResidual = refine_detail::RelativePoseResidual;
 using refine_detail::evenly;
 using refine_detail::ScanTarget;
-using refine_detail::rotate;
 using refine_detail::facing;
 using refine_detail::odomStd;
 
@@ -356,11 +355,12 @@ class Refiner {
       const ScanTarget& ti = targets_[pr.i];
       const ScanTarget& tj = targets_[pr.j];
       std::vector<PointCorrespondence>& corr = pair_corr[n];
+      const Transform2 f(tij);
       for (size_t s : tj.sources) {
-        const Point2 q = tij.transform(tj.points[s]);
+        const Point2 q = f.transform(tj.points[s]);
         const int m = ti.nearest(q, gate);
-        if (m >= 0 && sameSurface(q, rotate(tij.yaw, tj.normals[s]), {tij.x, tij.y},
-                                  ti.points[m], ti.normals[m], {0, 0}, p_.max_normal_angle))
+        if (m >= 0 && sameSurface(q, f.rotate(tj.normals[s]), {tij.x, tij.y}, ti.points[m],
+                                     ti.normals[m], {0, 0}, cos_max_normal_))
           corr.push_back({tj.points[s], ti.points[m], ti.normals[m], 1.0 / p_.point_sigma});
       }
     });
@@ -414,10 +414,11 @@ class Refiner {
         const Pose2 xk = toPose(x_[k]);
         if (std::hypot(xk.x - sp.x, xk.y - sp.y) > sen.range) continue;
         const Pose2 t = sinv.compose(xk);
+        const Transform2 f(t);
         std::vector<PointCorrespondence> batch;
         for (size_t s : targets_[k].sensor_sources) {
           const Point2& p = kfs_[k].scan[s];
-          const Point2 q = t.transform(p);
+          const Point2 q = f.transform(p);
           const StaticCell* c = sen.map->nearestStatic(q);
           if (!c || dist2(c->centroid, q) > gate * gate) {
             // A robot return where the sensor saw through and never saw anything (else a
@@ -429,9 +430,8 @@ class Refiner {
             continue;
           }
           if (!usable_[si][sen.map->staticSlot(c->index)]) continue;
-          if (!sameSurface(q, rotate(t.yaw, targets_[k].normals[s]), {t.x, t.y}, c->centroid,
-                           facing(c->normal, c->centroid, {0, 0}), {0, 0},
-                           p_.max_normal_angle))
+          if (!sameSurface(q, f.rotate(targets_[k].normals[s]), {t.x, t.y}, c->centroid,
+                              facing(c->normal, c->centroid, {0, 0}), {0, 0}, cos_max_normal_))
             continue;
           PointCorrespondence pc{p, c->centroid, c->normal};
           pc.inv_sigma = 1.0 / (pc.line() ? sigma : pp_sigma);
@@ -553,6 +553,7 @@ class Refiner {
   const std::vector<RefineKeyframe>& kfs_;
   const std::vector<RefineSensor>& sensors_;
   const JointRefineParams& p_;
+  const double cos_max_normal_ = std::cos(p_.max_normal_angle);
   std::vector<ScanTarget> targets_;
   std::vector<Block> x_, s_;
   std::vector<double> ddt_;  ///< per sensor: robot time added to its detections (s)

@@ -95,7 +95,7 @@ Pose2 icp(const Submap& m, const std::vector<Point2>& pts, Pose2 pose) {
     std::vector<Point2> from, to;
     paired.clear();
     for (const Point2& q : pts) {
-      const int k = m.index.nearest(m.points, pose.transform(q), gate);
+      const int k = m.index.nearest(pose.transform(q), gate);
       paired.push_back(k);
       if (k >= 0) from.push_back(q), to.push_back(m.points[k]);
     }

@@ -8,15 +8,6 @@
 
 namespace ispace_mapshare {
 
-bool sameSurface(const Point2& a, const Point2& na, const Point2& va, const Point2& b,
-                 const Point2& nb, const Point2& vb, double max_normal_angle) {
-  const bool has_a = na.x != 0.0 || na.y != 0.0, has_b = nb.x != 0.0 || nb.y != 0.0;
-  if (has_a && has_b) return na.x * nb.x + na.y * nb.y >= std::cos(max_normal_angle);
-  if (has_a) return na.x * (vb.x - a.x) + na.y * (vb.y - a.y) > 0.0;
-  if (has_b) return nb.x * (va.x - b.x) + nb.y * (va.y - b.y) > 0.0;
-  return (a.x - va.x) * (b.x - vb.x) + (a.y - va.y) * (b.y - vb.y) > 0.0;
-}
-
 PointBatchCost::PointBatchCost(std::vector<PointCorrespondence> corr, double cauchy_scale)
     : corr_(std::move(corr)), a2_(cauchy_scale > 0.0 ? cauchy_scale * cauchy_scale : 0.0) {
   int n = 0;

@@ -56,6 +56,7 @@ bool localise(const TimedScan& src, const std::vector<const ScanTarget*>& target
       double mc, ms;      ///< target -> map (rotation)
     };
     std::vector<Frame> frames;
+    const double cos_max = std::cos(p.max_normal_angle);
     for (const Pose2& tp : poses) {
       const Pose2 rel = tp.inverse().compose(x);
       frames.push_back({std::cos(rel.yaw), std::sin(rel.yaw), rel.x, rel.y, std::cos(tp.yaw),
@@ -82,8 +83,8 @@ bool localise(const TimedScan& src, const std::vector<const ScanTarget*>& target
         }
         const Point2& tm = target.points[static_cast<size_t>(m)];
         const Point2& tn = target.normals[static_cast<size_t>(m)];
-        if (!sameSurface(qt, {f.c * ns.x - f.s * ns.y, f.s * ns.x + f.c * ns.y}, {f.x, f.y}, tm,
-                         tn, {0, 0}, p.max_normal_angle)) {
+        if (!sameSurface(qt, {f.c * ns.x - f.s * ns.y, f.s * ns.x + f.c * ns.y}, {f.x, f.y},
+                            tm, tn, {0, 0}, cos_max)) {
           all = false;
           break;
         }
@@ -96,7 +97,7 @@ bool localise(const TimedScan& src, const std::vector<const ScanTarget*>& target
         const MapCorrespondence &u = found[0], &v = found[t];
         all = std::abs(u.n.x * (v.m.x - u.m.x) + u.n.y * (v.m.y - u.m.y)) <= agree &&
               std::abs(v.n.x * (u.m.x - v.m.x) + v.n.y * (u.m.y - v.m.y)) <= agree &&
-              u.n.x * v.n.x + u.n.y * v.n.y >= std::cos(p.max_normal_angle);
+              u.n.x * v.n.x + u.n.y * v.n.y >= cos_max;
       }
       if (!all) continue;
       ++matched;

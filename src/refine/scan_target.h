@@ -18,11 +18,6 @@
 namespace ispace_mapshare {
 namespace refine_detail {
 
-inline Point2 rotate(double yaw, const Point2& v) {
-  const double c = std::cos(yaw), s = std::sin(yaw);
-  return {c * v.x - s * v.y, s * v.x + c * v.y};
-}
-
 /** \a n, or -n, whichever points from \a at towards \a viewer: the side a surface was seen from. */
 inline Point2 facing(const Point2& n, const Point2& at, const Point2& viewer) {
   return n.x * (viewer.x - at.x) + n.y * (viewer.y - at.y) >= 0.0 ? n : Point2{-n.x, -n.y};
@@ -55,7 +50,7 @@ struct ScanTarget {
   }
 
   /** Nearest point with a normal within \a gate of q, or -1. */
-  int nearest(const Point2& q, double gate) const { return grid.nearest(points, q, gate); }
+  int nearest(const Point2& q, double gate) const { return grid.nearest(q, gate); }
 
  private:
   /** The normal of each point's line (of the points \a only, when given; (0, 0) elsewhere). */

@@ -378,7 +378,7 @@ double pointsMatched(const std::vector<Point2>& ref, const std::vector<Point2>& 
   grid.build();
   size_t hits = 0, n = 0;
   for (size_t k = 0; k < pts.size(); k += static_cast<size_t>(stride), ++n)
-    hits += grid.nearest(ref, at.transform(pts[k]), radius) >= 0;
+    hits += grid.nearest(at.transform(pts[k]), radius) >= 0;
   return n ? static_cast<double>(hits) / static_cast<double>(n) : 0.0;
 }
 }  // namespace

@@ -18,21 +18,21 @@ TEST(PointGrid, NearestWithinTheGateAfterBuild) {
                                    {2.0, 2.0},   {0.31, 0.0}};
   PointGrid g(0.3);
   for (size_t k = 0; k < pts.size(); ++k) g.add(pts[k], static_cast<int>(k));
-  EXPECT_THROW(g.nearest(pts, {0, 0}, 0.3), std::logic_error);
+  EXPECT_THROW(g.nearest({0, 0}, 0.3), std::logic_error);
   g.build();
-  EXPECT_EQ(g.nearest(pts, {0.01, 0.0}, 0.3), 3);    // across the cell border at 0
-  EXPECT_EQ(g.nearest(pts, {-0.25, 0.0}, 0.3), 1);   // a negative cell
-  EXPECT_EQ(g.nearest(pts, {0.29, 0.0}, 0.3), 2);    // of two at the same place, the first
-  EXPECT_EQ(g.nearest(pts, {1.0, 1.0}, 0.3), -1);    // nothing within the gate
-  EXPECT_EQ(g.nearest(pts, {2.0, 2.1}, 0.05), -1);   // the gate, not the cell
-  EXPECT_EQ(g.nearest(pts, {2.0, 2.1}, 0.3), 4);
+  EXPECT_EQ(g.nearest({0.01, 0.0}, 0.3), 3);    // across the cell border at 0
+  EXPECT_EQ(g.nearest({-0.25, 0.0}, 0.3), 1);   // a negative cell
+  EXPECT_EQ(g.nearest({0.29, 0.0}, 0.3), 2);    // of two at the same place, the first
+  EXPECT_EQ(g.nearest({1.0, 1.0}, 0.3), -1);    // nothing within the gate
+  EXPECT_EQ(g.nearest({2.0, 2.1}, 0.05), -1);   // the gate, not the cell
+  EXPECT_EQ(g.nearest({2.0, 2.1}, 0.3), 4);
   // No gate, a negative or a NaN one: nothing is nearer (the point itself neither).
-  EXPECT_EQ(g.nearest(pts, {2.0, 2.0}, 0.0), -1);
-  EXPECT_EQ(g.nearest(pts, {2.0, 2.0}, -0.1), -1);
-  EXPECT_EQ(g.nearest(pts, {2.0, 2.0}, std::nan("")), -1);
-  EXPECT_EQ(g.nearest(pts, {2.0, 2.0}, 1e-6), 4);
+  EXPECT_EQ(g.nearest({2.0, 2.0}, 0.0), -1);
+  EXPECT_EQ(g.nearest({2.0, 2.0}, -0.1), -1);
+  EXPECT_EQ(g.nearest({2.0, 2.0}, std::nan("")), -1);
+  EXPECT_EQ(g.nearest({2.0, 2.0}, 1e-6), 4);
   PointGrid empty;
-  EXPECT_EQ(empty.nearest(pts, {0, 0}, 0.3), -1);    // nothing added: nothing to build
+  EXPECT_EQ(empty.nearest({0, 0}, 0.3), -1);    // nothing added: nothing to build
 }
 
 TEST(PointGrid, SameAsABruteForceSearchAcrossTheAxes) {
@@ -51,7 +51,7 @@ TEST(PointGrid, SameAsABruteForceSearchAcrossTheAxes) {
     double bd = gate * gate;
     for (size_t k = 0; k < pts.size(); ++k)
       if (dist2(pts[k], q) < bd) bd = dist2(pts[k], q), best = static_cast<int>(k);
-    ASSERT_EQ(g.nearest(pts, q, gate), best) << "query " << q.x << ", " << q.y;
+    ASSERT_EQ(g.nearest(q, gate), best) << "query " << q.x << ", " << q.y;
     found += best >= 0;
   }
   EXPECT_GT(found, 1000);  // the queries do find points (not only -1 == -1)

@@ -248,28 +248,28 @@ TEST(PointBatch, SameMinimumAsOneBlockPerPointWithTheLoss) {
 }
 
 TEST(SameSurface, OneFaceSeenFromOneSide) {
-  const double max_angle = deg2rad(30.0);
+  const double cos_max = std::cos(deg2rad(30.0));
   // A wall along x at y = 2 seen from below by both (normals towards the viewers): the same
   // face, even from far apart; its other face seen from above is not.
-  EXPECT_TRUE(sameSurface({0, 2}, {0, -1}, {-3, 0}, {0.1, 2}, {0.1, -0.99}, {3, 0}, max_angle));
-  EXPECT_FALSE(sameSurface({0, 2}, {0, -1}, {0, 0}, {0, 2.1}, {0, 1}, {0, 4}, max_angle));
-  EXPECT_FALSE(sameSurface({0, 2}, {0, -1}, {0, 0}, {0, 2}, {1, 0}, {3, 2}, max_angle));
+  EXPECT_TRUE(sameSurface({0, 2}, {0, -1}, {-3, 0}, {0.1, 2}, {0.1, -0.99}, {3, 0}, cos_max));
+  EXPECT_FALSE(sameSurface({0, 2}, {0, -1}, {0, 0}, {0, 2.1}, {0, 1}, {0, 4}, cos_max));
+  EXPECT_FALSE(sameSurface({0, 2}, {0, -1}, {0, 0}, {0, 2}, {1, 0}, {3, 2}, cos_max));
 }
 
 TEST(SameSurface, ACornerSeenFromItsOtherSideIsNotTheSame) {
-  const double max_angle = deg2rad(30.0);
+  const double cos_max = std::cos(deg2rad(30.0));
   // A room's inner corner at (2, 2.1) seen from inside (0.3, 4.3), no normal; the block's outer
   // corner at (2.1, 2.0) seen from the corridor (1.5, 1.0), no normal either: lines of sight
   // 150 deg apart.
-  EXPECT_FALSE(sameSurface({2.1, 2.0}, {0, 0}, {1.5, 1.0}, {2.0, 2.1}, {0, 0}, {0.3, 4.3}, max_angle));
+  EXPECT_FALSE(sameSurface({2.1, 2.0}, {0, 0}, {1.5, 1.0}, {2.0, 2.1}, {0, 0}, {0.3, 4.3}, cos_max));
   // The same corner seen from two places on one side: lines of sight within 90 deg.
-  EXPECT_TRUE(sameSurface({2.0, 2.1}, {0, 0}, {0.3, 4.3}, {2.0, 2.1}, {0, 0}, {-1.0, 3.5}, max_angle));
+  EXPECT_TRUE(sameSurface({2.0, 2.1}, {0, 0}, {0.3, 4.3}, {2.0, 2.1}, {0, 0}, {-1.0, 3.5}, cos_max));
   // One normal: the other observer must be on the side it faces. The outer wall's face
   // (normal towards the corridor) is not the inner corner the sensor in the room sees.
-  EXPECT_FALSE(sameSurface({1.9, 2.0}, {0, -1}, {1.5, 1.0}, {2.0, 2.1}, {0, 0}, {0.3, 4.3}, max_angle));
-  EXPECT_TRUE(sameSurface({1.9, 2.1}, {0, 1}, {0.3, 4.3}, {2.0, 2.1}, {0, 0}, {-1.0, 3.5}, max_angle));
+  EXPECT_FALSE(sameSurface({1.9, 2.0}, {0, -1}, {1.5, 1.0}, {2.0, 2.1}, {0, 0}, {0.3, 4.3}, cos_max));
+  EXPECT_TRUE(sameSurface({1.9, 2.1}, {0, 1}, {0.3, 4.3}, {2.0, 2.1}, {0, 0}, {-1.0, 3.5}, cos_max));
   // ... the same with the normal on the other side.
-  EXPECT_FALSE(sameSurface({2.0, 2.1}, {0, 0}, {0.3, 4.3}, {1.9, 2.0}, {0, -1}, {1.5, 1.0}, max_angle));
+  EXPECT_FALSE(sameSurface({2.0, 2.1}, {0, 0}, {0.3, 4.3}, {1.9, 2.0}, {0, -1}, {1.5, 1.0}, cos_max));
 }
 
 }  // namespace

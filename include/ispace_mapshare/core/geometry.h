@@ -61,6 +61,15 @@ struct Pose2 {
   bool isFinite() const { return std::isfinite(x) && std::isfinite(y) && std::isfinite(yaw); }
 };
 
+/** \brief A pose's cosine and sine taken once, for many points: transform() and rotate() are
+ * Pose2::transform's and a rotation by its yaw, the same arithmetic and so the same values. */
+struct Transform2 {
+  explicit Transform2(const Pose2& T) : x(T.x), y(T.y), c(std::cos(T.yaw)), s(std::sin(T.yaw)) {}
+  Point2 transform(const Point2& p) const { return {x + c * p.x - s * p.y, y + s * p.x + c * p.y}; }
+  Point2 rotate(const Point2& v) const { return {c * v.x - s * v.y, s * v.x + c * v.y}; }
+  double x, y, c, s;
+};
+
 /** \brief Maps every point of \a in by \a T into \a out (resized). */
 inline void transformPoints(const Pose2& T, const std::vector<Point2>& in,
                             std::vector<Point2>& out) {

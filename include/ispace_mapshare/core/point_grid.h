@@ -18,13 +18,15 @@ namespace ispace_mapshare {
  * cell (of the 3 x 3 cells around the query, those the gate reaches are searched). add() the
  * points, build() once (sorts them by cell), then nearest(); a grid queried unbuilt throws
  * std::logic_error. Sorted, not hashed: the SLAM's slip check builds one for every scan (no
- * allocation per cell). */
+ * allocation per cell). Each entry holds its point's coordinates: a query reads the entries of
+ * its cells in a row instead of the caller's array at their indices (the scans' localisation
+ * spent most of its time in that loop). */
 class PointGrid {
  public:
   explicit PointGrid(double cell = 0.3) : cell_(cell) {}
   /** Point \a q, known to the caller as \a index (into its own array). */
   void add(const Point2& q, int index) {
-    entries_.push_back({key(q), index});
+    entries_.push_back({key(q), index, q});
     built_ = false;
   }
   /** Sorts the points by cell, in the order they were added within one. */
@@ -33,9 +35,9 @@ class PointGrid {
                      [](const Entry& a, const Entry& b) { return a.key < b.key; });
     built_ = true;
   }
-  /** The index of the nearest of \a points (the caller's array) within \a gate of \a q, or -1;
-   * of points equally near, the first added. */
-  int nearest(const std::vector<Point2>& points, const Point2& q, double gate) const {
+  /** The index (add()'s) of the nearest point within \a gate of \a q, or -1; of points equally
+   * near, the first added. */
+  int nearest(const Point2& q, double gate) const {
     if (!built_ && !entries_.empty())
       throw std::logic_error("PointGrid::nearest() before build()");
     if (!(gate > 0.0)) return -1;  // (nothing is nearer than 0, nor than NaN)
@@ -64,7 +66,7 @@ class PointGrid {
       auto it = std::lower_bound(entries_.begin(), entries_.end(), lo_key,
                                  [](const Entry& e, uint64_t v) { return e.key < v; });
       for (; it != entries_.end() && it->key <= hi_key; ++it) {
-        const double d = dist2(points[it->index], q);
+        const double d = dist2(it->p, q);
         if (d < bd) bd = d, best = it->index;
       }
     };
@@ -83,6 +85,7 @@ class PointGrid {
   struct Entry {
     uint64_t key;
     int index;
+    Point2 p;
   };
   /** Cell (i, j) as one key; the unsigned casts keep negative cells well defined. */
   static uint64_t key(int i, int j) {

@@ -35,15 +35,22 @@ struct PointCorrespondence {
 
 /** \brief Whether point \a a seen from \a va (with \a na, the normal of its line pointing to
  * the side it was seen from, or (0, 0) = none) and point \a b seen from \a vb (likewise \a nb)
- * can be one surface seen from one side, all in one frame: normals within \a max_normal_angle
- * (rad). The two faces of a thin wall are not the same surface: a sensor in a room sees its
+ * can be one surface seen from one side, all in one frame: normals within the angle whose cosine
+ * is \a cos_max_normal_angle (the matching loops take it once, not once per point). The two
+ * faces of a thin wall are not the same surface: a sensor in a room sees its
  * inside, the robot in the corridor its outside (measured: a room sensor pulled 0.9 deg by its
  * 0.1 m front wall). Where a normal is missing (a wall's end, a corner, a pillar), the other
  * observer must be on the side the normal faces, and with neither the two lines of sight must
  * be within 90 deg (measured: the robot's returns on the outer corners of a room's front wall
  * matched to the room sensor's inner corners, 0.1 m apart, pulled it 0.8-1.1 deg). */
-bool sameSurface(const Point2& a, const Point2& na, const Point2& va, const Point2& b,
-                 const Point2& nb, const Point2& vb, double max_normal_angle);
+inline bool sameSurface(const Point2& a, const Point2& na, const Point2& va, const Point2& b,
+                        const Point2& nb, const Point2& vb, double cos_max_normal_angle) {
+  const bool has_a = na.x != 0.0 || na.y != 0.0, has_b = nb.x != 0.0 || nb.y != 0.0;
+  if (has_a && has_b) return na.x * nb.x + na.y * nb.y >= cos_max_normal_angle;
+  if (has_a) return na.x * (vb.x - a.x) + na.y * (vb.y - a.y) > 0.0;
+  if (has_b) return nb.x * (va.x - b.x) + nb.y * (va.y - b.y) > 0.0;
+  return (a.x - va.x) * (b.x - vb.x) + (a.y - va.y) * (b.y - vb.y) > 0.0;
+}
 
 /** \brief Parameters: pose A (x, y, yaw), pose B (x, y, yaw), both in one common frame. */
 class PointBatchCost final : public ceres::CostFunction {
