@@ -170,10 +170,11 @@ def write_benchmarks_md(r):
     sc = r["scaling_sensors"]
     if len(sc) >= 2:
         a0, a1 = sc[0], sc[-1]
-        L += ["", "From %d to %d sensors (%.0fx), the CPU per bag second grew %.1fx and the comparisons per bag second %.1fx;"
+        L += ["", "From %d to %d sensors (%.0fx), the wall time per bag second grew %.1fx and the comparisons per bag second %.1fx;"
               % (a0["sensors"], a1["sensors"], a1["sensors"] / a0["sensors"], a1["ms_per_bag_second"] / a0["ms_per_bag_second"],
                  (a1["comparisons"] / a1["bag_s"]) / (a0["comparisons"] / a0["bag_s"])),
-              "the per-scan p50 stays below a tenth of a millisecond. The cost follows the sensors in range and the size",
+              "the per-scan p50 stays within %.2f-%.2f ms. The cost follows the sensors in range and the size"
+              % (min(a["scan_ms_p50"] for a in sc), max(a["scan_ms_p50"] for a in sc)),
               "of the floor (not measured apart: every particle's grid, inserted into and copied at resampling, grows with it),",
               "not the total number of sensors."]
     L += ["",
