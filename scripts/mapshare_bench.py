@@ -559,6 +559,101 @@ def published_relations(args, log_path, name, d, trajectories):
     return out
 
 
+def scan_consistency(bag_path, trajectories, max_revisits=3000, reach=20.0, gate=0.5):
+    """How well each trajectory (TUM files, the first one choosing the revisits) lays the robot's own
+    scans onto each other, with no ground truth: for a pair of scans, every 3rd point of the later one
+    moved into the earlier one's frame by the trajectory's relative pose, its distance to the nearest
+    point of the earlier scan (those within `gate`), the pair's median. Pairs: consecutive scans, and
+    revisits (10 or more scans apart, within 2 m and 45 deg by the first trajectory; at most
+    `max_revisits`, drawn with a fixed seed); a pair is kept when every trajectory has both stamps and
+    more than 20 points within the gate. Returns per trajectory {consecutive, revisits: median of the
+    pairs' medians (m)}, the pair counts and, per kind, how many pairs each trajectory fits best; None
+    without the rosbag module."""
+    try:
+        import rosbag
+    except ImportError:
+        return None
+    import random
+
+    def load(path):
+        out = {}
+        for line in open(path):
+            if line.startswith("#") or not line.strip():
+                continue
+            v = [float(x) for x in line.split()]
+            out[round(v[0], 3)] = (v[1], v[2], 2.0 * math.atan2(v[6], v[7]))
+        return out
+    T = [load(t) for t in trajectories]
+    off = (0.0, 0.0, 0.0)
+    scans = []
+    with rosbag.Bag(bag_path) as b:
+        for topic, msg, _ in b.read_messages(topics=["/tf_static", "/scan"]):
+            if topic == "/tf_static":
+                for tr in msg.transforms:  # the import's one static transform: base_link -> laser
+                    q = tr.transform.rotation
+                    off = (tr.transform.translation.x, tr.transform.translation.y, 2.0 * math.atan2(q.z, q.w))
+                continue
+            c, s = math.cos(off[2]), math.sin(off[2])
+            pts = []
+            for i, r in enumerate(msg.ranges):
+                if msg.range_min <= r < min(msg.range_max, reach):
+                    a = msg.angle_min + i * msg.angle_increment
+                    x, y = r * math.cos(a), r * math.sin(a)
+                    pts.append((off[0] + c * x - s * y, off[1] + s * x + c * y))
+            scans.append((round(msg.header.stamp.to_sec(), 3), pts))
+
+    def grid(pts):
+        g = {}
+        for q in pts:
+            g.setdefault((math.floor(q[0] / gate), math.floor(q[1] / gate)), []).append(q)
+        return g
+
+    def nearest(g, q):
+        i, j, best = math.floor(q[0] / gate), math.floor(q[1] / gate), gate * gate
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                for p in g.get((i + di, j + dj), ()):
+                    best = min(best, (p[0] - q[0]) ** 2 + (p[1] - q[1]) ** 2)
+        return math.sqrt(best) if best < gate * gate else None
+
+    def pair_medians(i, j):
+        ta, tb = scans[i][0], scans[j][0]
+        if not all(ta in t and tb in t for t in T):
+            return None
+        g, meds = grid(scans[i][1]), []
+        for t in T:
+            a, b = t[ta], t[tb]
+            ca, sa = math.cos(a[2]), math.sin(a[2])
+            dx, dy = b[0] - a[0], b[1] - a[1]
+            rx, ry, rth = ca * dx + sa * dy, -sa * dx + ca * dy, b[2] - a[2]
+            c, s = math.cos(rth), math.sin(rth)
+            d = [nearest(g, (rx + c * p[0] - s * p[1], ry + s * p[0] + c * p[1])) for p in scans[j][1][::3]]
+            d = sorted(x for x in d if x is not None)
+            if len(d) <= 20:
+                return None
+            meds.append(d[len(d) // 2])
+        return meds
+    first = T[0]
+    revisits = []
+    for i in range(len(scans)):
+        a = first.get(scans[i][0])
+        if not a:
+            continue
+        for j in range(i + 10, len(scans)):
+            b = first.get(scans[j][0])
+            if b and math.hypot(a[0] - b[0], a[1] - b[1]) < 2.0 and abs(math.remainder(a[2] - b[2], 2 * math.pi)) < math.radians(45):
+                revisits.append((i, j))
+    if len(revisits) > max_revisits:
+        revisits = random.Random(1).sample(revisits, max_revisits)
+    out = {"trajectories": trajectories}
+    for kind, pairs in (("consecutive", [(k, k + 1) for k in range(len(scans) - 1)]), ("revisits", revisits)):
+        per = [m for m in (pair_medians(i, j) for i, j in pairs) if m]
+        out[kind + "_pairs"] = len(per)
+        out[kind] = [statistics.median(m[n] for m in per) if per else None for n in range(len(T))]
+        out[kind + "_best"] = [sum(1 for m in per if m[n] == min(m)) for n in range(len(T))]
+    return out
+
+
 def reallogs(args):
     """Real recordings: every CARMEN log in --logs (e.g. acschaefer/ple data/carmen/*-corrected.log.gz),
     imported with the robot's own odometry (mapshare_import's default; a synthesised drifting one where
@@ -622,6 +717,7 @@ def reallogs(args):
         rep_dir = d + "/rep" + ("" if row["seed"] == 1 else "_%d" % row["seed"])
         row["published"] = published_relations(args, os.path.join(args.logs, f), name, d, {
             "slam": rep_dir + "/trajectory.tum", "reference": d + "/ground_truth.tum"})
+        row["consistency"] = scan_consistency(d + "/log.bag", [d + "/ground_truth.tum", rep_dir + "/trajectory.tum"])
         if row["odometry_source"] == "own":
             ds = d + "_synthetic"
             run([os.path.join(BIN, "mapshare_import"), "--carmen", os.path.join(args.logs, f), "--out", ds,
@@ -672,6 +768,25 @@ def reallogs(args):
               ", ".join(r["log"] for r in rows if met(r["eval"]["slam"], "")) or "none",
               ", ".join(r["log"] for r in rows if met(r["eval"]["slam"], "local_")) or "none",
               ", ".join(r["log"] for r in rows if not met(r["eval"]["slam"], "local_")) or "none")]
+    cons = [r for r in rows if r.get("consistency")]
+    if cons:
+        L += ["", "How well each trajectory lays the robot's own scans onto each other, no truth needed (`scan_consistency` in",
+              "scripts/mapshare_bench.py): for a pair of scans, every 3rd point of one moved into the other's frame by the",
+              "trajectory's relative pose, its distance to the nearest point of the other (within 0.5 m), the pair's",
+              "median; the table gives the median over the pairs, and in how many pairs each trajectory is the lower.",
+              "Consecutive scans, and revisits (10 or more scans apart, within 2 m and 45 deg in the corrected trajectory;",
+              "at most 3000). The distance cannot reach 0 (two scans sample a wall at different points): it compares",
+              "trajectories on one log, not logs. Where this package's path lays the scans as well as the corrected",
+              "trajectory or better, the relations against that trajectory measure its errors as much as the SLAM's:", "",
+              "| log | consecutive pairs | corrected trajectory m | this package m (median run) | lower in (corrected / this package) | revisit pairs | corrected m | this package m | lower in |",
+              "|---|---|---|---|---|---|---|---|---|"]
+        for r in cons:
+            c = r["consistency"]
+            fmt = lambda v: "%.4f" % v if v is not None else "-"
+            L.append("| %s | %d | %s | %s | %d / %d | %d | %s | %s | %d / %d |" % (
+                r["log"], c["consecutive_pairs"], fmt(c["consecutive"][0]), fmt(c["consecutive"][1]),
+                c["consecutive_best"][0], c["consecutive_best"][1], c["revisits_pairs"], fmt(c["revisits"][0]),
+                fmt(c["revisits"][1]), c["revisits_best"][0], c["revisits_best"][1]))
     pub = [r for r in rows if r.get("published")]
     if pub:
         L += ["", "The published relations files themselves (github.com/Enigmatisms/Radish data/, put in the logs folder): only",
