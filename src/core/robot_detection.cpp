@@ -196,7 +196,7 @@ Pose2 perSecond(const Pose2& rel, double span) {
 /** The velocity over +-0.25 s where the path has it (\a poseAt(t, pose)): a refined path moves
  * rigidly with each keyframe and steps a little at the next one, and a step between two samples
  * 0.05 s apart is a wrong velocity (measured: a room sensor's fit cut to 57 % coverage,
- * refused). Left as it is elsewhere. */
+ * refused). Where the path does not reach t -+ 0.25 s, \a velocity is left as it came. */
 template <class PoseAt>
 void smoothVelocity(const PoseAt& poseAt, double t, Pose2& velocity) {
   constexpr double kHalf = 0.25;

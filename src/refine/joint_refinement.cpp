@@ -360,7 +360,7 @@ class Refiner {
         const Point2 q = f.transform(tj.points[s]);
         const int m = ti.nearest(q, gate);
         if (m >= 0 && sameSurface(q, f.rotate(tj.normals[s]), {tij.x, tij.y}, ti.points[m],
-                                     ti.normals[m], {0, 0}, cos_max_normal_))
+                                  ti.normals[m], {0, 0}, cos_max_normal_))
           corr.push_back({tj.points[s], ti.points[m], ti.normals[m], 1.0 / p_.point_sigma});
       }
     });
@@ -431,7 +431,7 @@ class Refiner {
           }
           if (!usable_[si][sen.map->staticSlot(c->index)]) continue;
           if (!sameSurface(q, f.rotate(targets_[k].normals[s]), {t.x, t.y}, c->centroid,
-                              facing(c->normal, c->centroid, {0, 0}), {0, 0}, cos_max_normal_))
+                           facing(c->normal, c->centroid, {0, 0}), {0, 0}, cos_max_normal_))
             continue;
           PointCorrespondence pc{p, c->centroid, c->normal};
           pc.inv_sigma = 1.0 / (pc.line() ? sigma : pp_sigma);

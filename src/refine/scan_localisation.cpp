@@ -83,8 +83,8 @@ bool localise(const TimedScan& src, const std::vector<const ScanTarget*>& target
         }
         const Point2& tm = target.points[static_cast<size_t>(m)];
         const Point2& tn = target.normals[static_cast<size_t>(m)];
-        if (!sameSurface(qt, {f.c * ns.x - f.s * ns.y, f.s * ns.x + f.c * ns.y}, {f.x, f.y},
-                            tm, tn, {0, 0}, cos_max)) {
+        if (!sameSurface(qt, {f.c * ns.x - f.s * ns.y, f.s * ns.x + f.c * ns.y}, {f.x, f.y}, tm,
+                         tn, {0, 0}, cos_max)) {
           all = false;
           break;
         }

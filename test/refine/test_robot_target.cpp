@@ -2,6 +2,9 @@
 // its clock offset recovered, a person walking by rejected.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <random>
+
 #include "fixtures/synthetic_scene.h"
 #include "ispace_mapshare/refine/robot_target.h"
 
