@@ -19,22 +19,20 @@ TrajectoryError trajectoryError(const std::vector<TimedPose>& est,
   TrajectoryError e;
   if (truth_in.empty()) return e;
   const std::vector<TimedPose> truth = sortedByStamp(truth_in);
-  double se = 0.0;
-  std::vector<Point2> from, to;  // the matched positions, for the aligned ATE
-  for (const auto& [t, p] : est) {
-    const TimedPose* best = nearestPose(truth, t, tol);
+  const AteResult ate = absoluteTrajectoryError(est, truth, tol);
+  e.ate_rmse = ate.rmse;
+  e.max_xy = ate.max;
+  e.ate_aligned = ate.aligned_rmse;
+  e.matched = ate.matched;
+  // The loop-closure error: at the last pose of the estimate that has a truth.
+  for (auto it = est.rbegin(); it != est.rend(); ++it) {
+    const TimedPose* best = nearestPose(truth, it->first, tol);
     if (!best) continue;
-    from.push_back({p.x, p.y});
-    to.push_back({best->second.x, best->second.y});
-    const PoseError pe = poseError(p, best->second);
-    se += pe.xy * pe.xy;
-    e.max_xy = std::max(e.max_xy, pe.xy);
+    const PoseError pe = poseError(it->second, best->second);
     e.final_xy = pe.xy;
     e.final_yaw = pe.yaw;
-    ++e.matched;
+    break;
   }
-  e.ate_rmse = e.matched ? std::sqrt(se / e.matched) : 0.0;
-  e.ate_aligned = alignedRmse(from, to);
   return e;
 }
 

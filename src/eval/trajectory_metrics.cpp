@@ -56,22 +56,21 @@ std::vector<TimedPose> sortedByStamp(std::vector<TimedPose> v) {
 AteResult absoluteTrajectoryError(const std::vector<TimedPose>& est,
                                   const std::vector<TimedPose>& truth_in, double tol) {
   const std::vector<TimedPose> truth = sortedByStamp(truth_in);
-  std::vector<std::pair<Point2, Point2>> pairs;  // (estimate, truth)
+  std::vector<Point2> from, to;  // the matched positions: estimate, truth
   AteResult r;
   double se = 0.0;
   for (const auto& [t, p] : est) {
     const TimedPose* g = nearestPose(truth, t, tol);
     if (!g) continue;
-    pairs.push_back({{p.x, p.y}, {g->second.x, g->second.y}});
-    const double d2 = dist2(pairs.back().first, pairs.back().second);
+    from.push_back({p.x, p.y});
+    to.push_back({g->second.x, g->second.y});
+    const double d2 = dist2(from.back(), to.back());
     se += d2;
     r.max = std::max(r.max, std::sqrt(d2));
   }
-  r.matched = pairs.size();
-  if (pairs.empty()) return r;
-  r.rmse = std::sqrt(se / pairs.size());
-  std::vector<Point2> from, to;
-  for (const auto& [e, g] : pairs) from.push_back(e), to.push_back(g);
+  r.matched = from.size();
+  if (from.empty()) return r;
+  r.rmse = std::sqrt(se / from.size());
   r.aligned_rmse = alignedRmse(from, to);
   return r;
 }
