@@ -182,11 +182,11 @@ bool segmentAt(const std::vector<std::pair<double, Pose2>>& traj, double t, doub
   return span > 0.0 && !(span > max_gap);
 }
 
-/** \a a.compose(f rel), with a's yaw's cosine \a c and sine \a s given: Pose2::compose's
+/** Pose \a a (its rotation \a fa) composed with the fraction \a f of \a rel: Pose2::compose's
  * arithmetic, so the same value. */
-Pose2 along(const Pose2& a, double c, double s, const Pose2& rel, double f) {
-  const Pose2 d{f * rel.x, f * rel.y, f * rel.yaw};
-  return {a.x + c * d.x - s * d.y, a.y + s * d.x + c * d.y, wrapAngle(a.yaw + d.yaw)};
+Pose2 along(const Pose2& a, const Transform2& fa, const Pose2& rel, double f) {
+  const Point2 q = fa.transform({f * rel.x, f * rel.y});
+  return {q.x, q.y, wrapAngle(a.yaw + f * rel.yaw)};
 }
 
 Pose2 perSecond(const Pose2& rel, double span) {
@@ -214,8 +214,7 @@ bool interpolate(const std::vector<std::pair<double, Pose2>>& traj, double t, Po
   const auto& b = traj[i + 1];
   const double span = b.first - a.first;
   const Pose2 rel = a.second.inverse().compose(b.second);
-  pose = along(a.second, std::cos(a.second.yaw), std::sin(a.second.yaw), rel,
-               (t - a.first) / span);
+  pose = along(a.second, Transform2(a.second), rel, (t - a.first) / span);
   velocity = perSecond(rel, span);
   return true;
 }
@@ -236,12 +235,8 @@ bool trajectoryMotionAt(const std::vector<std::pair<double, Pose2>>& traj, doubl
 TrajectoryMotion::TrajectoryMotion(const std::vector<std::pair<double, Pose2>>& traj,
                                    double max_gap)
     : traj_(traj), max_gap_(max_gap) {
-  cos_.reserve(traj.size());
-  sin_.reserve(traj.size());
-  for (const auto& s : traj) {
-    cos_.push_back(std::cos(s.second.yaw));
-    sin_.push_back(std::sin(s.second.yaw));
-  }
+  frames_.reserve(traj.size());
+  for (const auto& s : traj) frames_.emplace_back(s.second);
   for (size_t k = 0; k + 1 < traj.size(); ++k)
     rel_.push_back(traj[k].second.inverse().compose(traj[k + 1].second));
 }
@@ -250,7 +245,7 @@ bool TrajectoryMotion::interpolate(double t, Pose2& pose, Pose2* velocity) const
   size_t i = 0;
   if (!segmentAt(traj_, t, max_gap_, i)) return false;
   const double span = traj_[i + 1].first - traj_[i].first;
-  pose = along(traj_[i].second, cos_[i], sin_[i], rel_[i], (t - traj_[i].first) / span);
+  pose = along(traj_[i].second, frames_[i], rel_[i], (t - traj_[i].first) / span);
   if (velocity) *velocity = perSecond(rel_[i], span);
   return true;
 }

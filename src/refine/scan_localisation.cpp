@@ -52,16 +52,12 @@ bool localise(const TimedScan& src, const std::vector<const ScanTarget*>& target
     corr.clear();
     // The scan at x in each target's frame, and each target in the map frame.
     struct Frame {
-      double c, s, x, y;  ///< scan -> target (rotation, translation)
-      double mc, ms;      ///< target -> map (rotation)
+      Transform2 to_target, to_map;
     };
     std::vector<Frame> frames;
     const double cos_max = std::cos(p.max_normal_angle);
-    for (const Pose2& tp : poses) {
-      const Pose2 rel = tp.inverse().compose(x);
-      frames.push_back({std::cos(rel.yaw), std::sin(rel.yaw), rel.x, rel.y, std::cos(tp.yaw),
-                        std::sin(tp.yaw)});
-    }
+    for (const Pose2& tp : poses)
+      frames.push_back({Transform2(tp.inverse().compose(x)), Transform2(tp)});
     // Each source point against every target: a point of the static world is seen by both
     // keyframes around the scan, on one surface (their two points on each other's lines within
     // `agree`). A person walking with the robot is not: matched to the nearer keyframe's view of
@@ -73,8 +69,8 @@ bool localise(const TimedScan& src, const std::vector<const ScanTarget*>& target
       const Point2 ps{sp[0], sp[1]}, ns{sp[2], sp[3]};
       bool all = true;
       for (size_t t = 0; t < targets.size(); ++t) {
-        const Frame& f = frames[t];
-        const Point2 qt{f.x + f.c * ps.x - f.s * ps.y, f.y + f.s * ps.x + f.c * ps.y};
+        const Transform2& f = frames[t].to_target;
+        const Point2 qt = f.transform(ps);
         const ScanTarget& target = *targets[t];
         const int m = target.nearest(qt, gate);
         if (m < 0) {
@@ -83,15 +79,12 @@ bool localise(const TimedScan& src, const std::vector<const ScanTarget*>& target
         }
         const Point2& tm = target.points[static_cast<size_t>(m)];
         const Point2& tn = target.normals[static_cast<size_t>(m)];
-        if (!sameSurface(qt, {f.c * ns.x - f.s * ns.y, f.s * ns.x + f.c * ns.y}, {f.x, f.y}, tm,
-                         tn, {0, 0}, cos_max)) {
+        if (!sameSurface(qt, f.rotate(ns), {f.x, f.y}, tm, tn, {0, 0}, cos_max)) {
           all = false;
           break;
         }
-        const Pose2& tp = poses[t];
-        found[t] = {ps,
-                    {tp.x + f.mc * tm.x - f.ms * tm.y, tp.y + f.ms * tm.x + f.mc * tm.y},
-                    {f.mc * tn.x - f.ms * tn.y, f.ms * tn.x + f.mc * tn.y}};
+        const Transform2& g = frames[t].to_map;
+        found[t] = {ps, g.transform(tm), g.rotate(tn)};
       }
       for (size_t t = 1; t < targets.size() && all; ++t) {
         const MapCorrespondence &u = found[0], &v = found[t];

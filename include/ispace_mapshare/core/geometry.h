@@ -73,11 +73,9 @@ struct Transform2 {
 /** \brief Maps every point of \a in by \a T into \a out (resized). */
 inline void transformPoints(const Pose2& T, const std::vector<Point2>& in,
                             std::vector<Point2>& out) {
-  const double c = std::cos(T.yaw), s = std::sin(T.yaw);
+  const Transform2 f(T);
   out.resize(in.size());
-  for (size_t i = 0; i < in.size(); ++i) {
-    out[i] = {T.x + c * in[i].x - s * in[i].y, T.y + s * in[i].x + c * in[i].y};
-  }
+  for (size_t i = 0; i < in.size(); ++i) out[i] = f.transform(in[i]);
 }
 
 /** \brief Weighted mean of poses (circular mean for yaw) and, if \a cov is given, their

@@ -210,7 +210,7 @@ class TrajectoryMotion {
   bool interpolate(double t, Pose2& pose, Pose2* velocity) const;
   const std::vector<std::pair<double, Pose2>>& traj_;
   double max_gap_;
-  std::vector<double> cos_, sin_;  ///< per sample, of its yaw
+  std::vector<Transform2> frames_;  ///< per sample, its rotation taken once
   std::vector<Pose2> rel_;         ///< per segment k: sample k+1 in sample k's frame
 };
 
