@@ -1,7 +1,7 @@
 // PointGrid: the nearest point within the gate across cell borders (negative cells too), the
-// first added of points equally near, nothing beyond the gate, and a query before build() refused;
-// against a brute-force search on points around the origin (rows of cells that cross from
-// negative to positive cells are searched cell by cell, the others as one range).
+// first added of points equally near (in one cell or in two), nothing beyond the gate, and a
+// query before build() refused; against a brute-force search on points around the origin (the
+// query's own cell first, then only the neighbours that could hold a nearer point).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -33,6 +33,18 @@ TEST(PointGrid, NearestWithinTheGateAfterBuild) {
   EXPECT_EQ(g.nearest({2.0, 2.0}, 1e-6), 4);
   PointGrid empty;
   EXPECT_EQ(empty.nearest({0, 0}, 0.3), -1);    // nothing added: nothing to build
+}
+
+TEST(PointGrid, OfTwoEquallyNearInTwoCellsTheFirstAdded) {
+  // The query's own cell is searched first; the tie still goes to the point added first.
+  for (const bool own_first : {true, false}) {
+    PointGrid g(0.25);
+    const Point2 own{0.375, 0.1}, other{0.125, 0.1};  // 0.125 either side of (0.25, 0.1)
+    g.add(own_first ? own : other, 0);
+    g.add(own_first ? other : own, 1);
+    g.build();
+    EXPECT_EQ(g.nearest({0.25, 0.1}, 0.2), 0) << (own_first ? "own cell's first" : "other's");
+  }
 }
 
 TEST(PointGrid, SameAsABruteForceSearchAcrossTheAxes) {
