@@ -52,21 +52,39 @@ TEST(PointGrid, SameAsABruteForceSearchAcrossTheAxes) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   std::vector<Point2> pts;
   for (int k = 0; k < 400; ++k) pts.push_back({u(rng), u(rng)});
+  for (int k = 0; k < 40; ++k) pts.push_back(pts[static_cast<size_t>(k) * 7]);  // exact ties
   PointGrid g(0.15);
   for (size_t k = 0; k < pts.size(); ++k) g.add(pts[k], static_cast<int>(k));
   g.build();
+  // Gates within one cell, of several rings (0.5: 4 cells) and of more than 16 cells (every
+  // point searched).
+  const double gates[] = {0.05, 0.15, 0.3, 0.5, 3.0};
   int found = 0;
-  for (int n = 0; n < 2000; ++n) {
-    const Point2 q{u(rng), u(rng)};
-    const double gate = n % 2 ? 0.15 : 0.05;
+  for (int n = 0; n < 5000; ++n) {
+    const Point2 q = n % 3 ? Point2{u(rng), u(rng)} : pts[static_cast<size_t>(n) % pts.size()];
+    const double gate = gates[n % 5];
     int best = -1;
     double bd = gate * gate;
     for (size_t k = 0; k < pts.size(); ++k)
       if (dist2(pts[k], q) < bd) bd = dist2(pts[k], q), best = static_cast<int>(k);
-    ASSERT_EQ(g.nearest(q, gate), best) << "query " << q.x << ", " << q.y;
+    ASSERT_EQ(g.nearest(q, gate), best) << "query " << q.x << ", " << q.y << " gate " << gate;
     found += best >= 0;
   }
-  EXPECT_GT(found, 1000);  // the queries do find points (not only -1 == -1)
+  EXPECT_GT(found, 3000);  // the queries do find points (not only -1 == -1)
+}
+
+TEST(PointGrid, NonFiniteQueriesAndPointsAndABadCell) {
+  PointGrid g(0.1);
+  g.add({std::nan(""), 0.0}, 0);
+  g.add({0.0, INFINITY}, 1);
+  g.add({0.02, 0.0}, 2);
+  g.build();
+  EXPECT_EQ(g.nearest({0.0, 0.0}, 0.5), 2);  // the finite one; the others are never found
+  EXPECT_EQ(g.nearest({std::nan(""), 0.0}, 0.5), -1);
+  EXPECT_EQ(g.nearest({0.0, -INFINITY}, 1e3), -1);
+  EXPECT_EQ(g.nearest({0.0, 0.0}, INFINITY), 2);  // every point searched
+  EXPECT_THROW(PointGrid(0.0), std::invalid_argument);
+  EXPECT_THROW(PointGrid(std::nan("")), std::invalid_argument);
 }
 
 }  // namespace ispace_mapshare
