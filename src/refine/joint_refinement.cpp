@@ -15,6 +15,9 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <memory>
+#include <stdexcept>
+#include <string>
 #include <unordered_map>
 
 namespace ispace_mapshare {
@@ -155,9 +158,16 @@ class Refiner {
   /** \a closures: keyframe pairs the loop search matched, matched here too whatever their
    * distance (as loop pairs: each round checks their overlap). */
   Refiner(const std::vector<RefineKeyframe>& kfs, const std::vector<RefineSensor>& sensors,
-          const JointRefineParams& p, const std::vector<LoopClosure>& closures = {})
-      : kfs_(kfs), sensors_(sensors), p_(p), targets_(kfs.size()) {
-    parallelFor(kfs.size(), p.threads, [&](size_t k, int) { targets_[k].build(kfs[k].scan, p); });
+          const JointRefineParams& p, const std::vector<LoopClosure>& closures = {},
+          const KeyframeTargets* targets = nullptr)
+      : kfs_(kfs), sensors_(sensors), p_(p) {
+    if (targets) {
+      targets->check(kfs, p, "refineJointly");
+    } else {
+      own_targets_ = std::make_unique<KeyframeTargets>(kfs, p);
+      targets = own_targets_.get();
+    }
+    targets_ = targets;
     for (const RefineKeyframe& k : kfs) x_.push_back(toBlock(k.pose));
     for (const auto& s : sensors) {
       s_.push_back(toBlock(s.pose));
@@ -352,8 +362,8 @@ class Refiner {
     parallelFor(pairs_.size(), p_.threads, [&](size_t n, int) {
       const Pair& pr = pairs_[n];
       const Pose2 tij = toPose(x_[pr.i]).inverse().compose(toPose(x_[pr.j]));
-      const ScanTarget& ti = targets_[pr.i];
-      const ScanTarget& tj = targets_[pr.j];
+      const ScanTarget& ti = (*targets_)[pr.i];
+      const ScanTarget& tj = (*targets_)[pr.j];
       std::vector<PointCorrespondence>& corr = pair_corr[n];
       const Transform2 f(tij);
       for (size_t s : tj.sources) {
@@ -367,7 +377,7 @@ class Refiner {
     for (size_t n = 0; n < pairs_.size(); ++n) {
       const Pair& pr = pairs_[n];
       std::vector<PointCorrespondence>& corr = pair_corr[n];
-      const double sources = static_cast<double>(targets_[pr.j].sources.size());
+      const double sources = static_cast<double>((*targets_)[pr.j].sources.size());
       if (pr.check_overlap && corr.size() < p_.min_pair_overlap * sources) {
         if (pr.closure) {
           // Measured on aces (own odometry): the loop search's closures put the path 0.41 m
@@ -416,7 +426,7 @@ class Refiner {
         const Pose2 t = sinv.compose(xk);
         const Transform2 f(t);
         std::vector<PointCorrespondence> batch;
-        for (size_t s : targets_[k].sensor_sources) {
+        for (size_t s : (*targets_)[k].sensor_sources) {
           const Point2& p = kfs_[k].scan[s];
           const Point2 q = f.transform(p);
           const StaticCell* c = sen.map->nearestStatic(q);
@@ -430,7 +440,7 @@ class Refiner {
             continue;
           }
           if (!usable_[si][sen.map->staticSlot(c->index)]) continue;
-          if (!sameSurface(q, f.rotate(targets_[k].normals[s]), {t.x, t.y}, c->centroid,
+          if (!sameSurface(q, f.rotate((*targets_)[k].normals[s]), {t.x, t.y}, c->centroid,
                            facing(c->normal, c->centroid, {0, 0}), {0, 0}, cos_max_normal_))
             continue;
           PointCorrespondence pc{p, c->centroid, c->normal};
@@ -554,7 +564,8 @@ class Refiner {
   const std::vector<RefineSensor>& sensors_;
   const JointRefineParams& p_;
   const double cos_max_normal_ = std::cos(p_.max_normal_angle);
-  std::vector<ScanTarget> targets_;
+  std::unique_ptr<KeyframeTargets> own_targets_;  ///< when none were given
+  const KeyframeTargets* targets_ = nullptr;
   std::vector<Block> x_, s_;
   std::vector<double> ddt_;  ///< per sensor: robot time added to its detections (s)
   bool calibrate_ = false;   ///< the odometry's systematic errors estimated (calib_)
@@ -594,9 +605,50 @@ bool startResult(const std::vector<RefineKeyframe>& keyframes,
 }
 }  // namespace
 
+KeyframeTargets::KeyframeTargets(const std::vector<RefineKeyframe>& keyframes,
+                                 const JointRefineParams& p)
+    : targets_(keyframes.size()),
+      points_per_scan_(p.points_per_scan),
+      sensor_points_per_scan_(p.sensor_points_per_scan),
+      normal_radius_(p.normal_radius),
+      max_line_rms_(p.max_line_rms) {
+  parallelFor(keyframes.size(), p.threads,
+              [&](size_t k, int) { targets_[k].build(keyframes[k].scan, p); });
+}
+
+KeyframeTargets::~KeyframeTargets() = default;
+
+void KeyframeTargets::check(const std::vector<RefineKeyframe>& keyframes,
+                            const JointRefineParams& p, const char* who) const {
+  const auto fail = [who](const std::string& why) {
+    throw std::invalid_argument(std::string(who) + ": the keyframe targets given " + why);
+  };
+  if (keyframes.size() != targets_.size())
+    fail("are of " + std::to_string(targets_.size()) + " keyframes, not " +
+         std::to_string(keyframes.size()));
+  if (p.points_per_scan != points_per_scan_ || p.sensor_points_per_scan != sensor_points_per_scan_ ||
+      p.normal_radius != normal_radius_ || p.max_line_rms != max_line_rms_)
+    fail("were built with other points_per_scan, sensor_points_per_scan, normal_radius or "
+         "max_line_rms");
+  for (size_t k = 0; k < keyframes.size(); ++k) {
+    const std::vector<Point2>& a = keyframes[k].scan;
+    const std::vector<Point2>& b = targets_[k].points;
+    if (a.size() != b.size() || !std::equal(a.begin(), a.end(), b.begin(), [](auto& u, auto& v) {
+          return u.x == v.x && u.y == v.y;
+        }))
+      fail("are of another scan at keyframe " + std::to_string(k));
+  }
+}
+
+const refine_detail::ScanTarget& KeyframeTargets::operator[](size_t k) const {
+  return targets_[k];
+}
+
+size_t KeyframeTargets::size() const { return targets_.size(); }
+
 JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
                                 const std::vector<RefineSensor>& sensors,
-                                const JointRefineParams& p) {
+                                const JointRefineParams& p, const KeyframeTargets* targets) {
   const auto t0 = std::chrono::steady_clock::now();
   JointRefineResult res;
   if (!startResult(keyframes, sensors, p, res)) return res;
@@ -612,7 +664,7 @@ JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
       res.closures = loops.closures;
     }
   }
-  Refiner r(closed.empty() ? keyframes : closed, sensors, p, res.closures);
+  Refiner r(closed.empty() ? keyframes : closed, sensors, p, res.closures, targets);
   r.run(res);
   res.ok = true;
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -623,13 +675,14 @@ JointRefineResult refineJointRounds(const std::vector<RefineKeyframe>& keyframes
                                     const std::vector<RefineSensor>& sensors,
                                     const JointRefineParams& p,
                                     const std::vector<LoopClosure>& closures,
-                                    const OdometryCalibration& odometry) {
+                                    const OdometryCalibration& odometry,
+                                    const KeyframeTargets* targets) {
   const auto t0 = std::chrono::steady_clock::now();
   JointRefineResult res;
   if (!startResult(keyframes, sensors, p, res)) return res;
   JointRefineParams q = p;
   q.refine_path = true;  // the path free (and its odometry calibration)
-  Refiner r(keyframes, sensors, q, closures);
+  Refiner r(keyframes, sensors, q, closures, targets);
   r.runJoint(odometry, res);
   res.closures = closures;
   res.ok = true;

@@ -145,7 +145,7 @@ std::vector<std::pair<double, Pose2>> localiseScans(
     const std::vector<std::pair<double, Pose2>>& traj, const std::vector<RefineKeyframe>& keyframes,
     const std::vector<Pose2>& kf_before, const std::vector<Pose2>& kf_after,
     const std::vector<TimedScan>& scans, const JointRefineParams& p,
-    ScanLocalisationCounts* counts) {
+    ScanLocalisationCounts* counts, const KeyframeTargets* given) {
   const auto t0 = std::chrono::steady_clock::now();
   if (kf_before.size() != keyframes.size() || kf_after.size() != keyframes.size())
     throw std::invalid_argument("localiseScans: " + std::to_string(keyframes.size()) +
@@ -176,13 +176,22 @@ std::vector<std::pair<double, Pose2>> localiseScans(
     if (s == scans.size() || scans[s].stamp != t || scans[s].sources.empty()) continue;
     jobs.push_back({i, s, static_cast<size_t>(it - kf_stamps.begin()) - 1});
   }
-  // The keyframes' targets, built once, only those next to a job (on the threads).
-  std::vector<char> needed(keyframes.size(), 0);
-  for (const Job& j : jobs) needed[j.before] = needed[j.before + 1] = 1;
-  std::vector<ScanTarget> targets(keyframes.size());
-  parallelFor(keyframes.size(), p.threads, [&](size_t k, int) {
-    if (needed[k]) targets[k].build(keyframes[k].scan, q);
-  });
+  // The keyframes' targets: those given, or built once, only those next to a job (on the
+  // threads).
+  std::vector<const ScanTarget*> targets(keyframes.size(), nullptr);
+  std::vector<ScanTarget> built;
+  if (given) {
+    given->check(keyframes, p, "localiseScans");
+    for (size_t k = 0; k < keyframes.size(); ++k) targets[k] = &(*given)[k];
+  } else {
+    std::vector<char> needed(keyframes.size(), 0);
+    for (const Job& j : jobs) needed[j.before] = needed[j.before + 1] = 1;
+    built.resize(keyframes.size());
+    parallelFor(keyframes.size(), p.threads, [&](size_t k, int) {
+      if (needed[k]) built[k].build(keyframes[k].scan, q);
+    });
+    for (size_t k = 0; k < keyframes.size(); ++k) targets[k] = &built[k];
+  }
   std::vector<char> ok(jobs.size(), 0);
   std::vector<Pose2> found(jobs.size());
   parallelFor(jobs.size(), p.threads, [&](size_t n, int) {
@@ -199,7 +208,7 @@ std::vector<std::pair<double, Pose2>> localiseScans(
                        refine_detail::odomStd(p.odom_a1, p.odom_a2, lin, ang, p.odom_min_std_xy);
     const double syaw = p.localise_prior_scale *
                         refine_detail::odomStd(p.odom_a3, p.odom_a4, lin, ang, p.odom_min_std_yaw);
-    ok[n] = localise(scans[j.scan], {&targets[j.before], &targets[j.before + 1]},
+    ok[n] = localise(scans[j.scan], {targets[j.before], targets[j.before + 1]},
                      {kf_after[j.before], kf_after[j.before + 1]}, prior, sxy, syaw, q, found[n]);
   });
   size_t localised = 0;

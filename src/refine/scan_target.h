@@ -23,6 +23,9 @@ inline Point2 facing(const Point2& n, const Point2& at, const Point2& viewer) {
   return n.x * (viewer.x - at.x) + n.y * (viewer.y - at.y) >= 0.0 ? n : Point2{-n.x, -n.y};
 }
 
+/** (m) The cells of a target's grid, whatever the gates (PointGrid searches rings of them). */
+constexpr double kTargetCell = 0.1;
+
 /** A keyframe scan as a matching target: every point with the normal of its line (or none). */
 struct ScanTarget {
   std::vector<Point2> points, normals;
@@ -35,8 +38,7 @@ struct ScanTarget {
     sources = evenly(pts.size(), p.points_per_scan);
     sensor_sources = evenly(pts.size(), p.sensor_points_per_scan);
     computeNormals(pts, p, nullptr);
-    grid = refine_detail::PointGrid(
-        p.gates.empty() ? 0.3 : *std::max_element(p.gates.begin(), p.gates.end()));
+    grid = refine_detail::PointGrid(kTargetCell);
     for (size_t k = 0; k < pts.size(); ++k)
       if (normals[k].x != 0.0 || normals[k].y != 0.0) grid.add(pts[k], static_cast<int>(k));
     grid.build();

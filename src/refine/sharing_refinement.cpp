@@ -59,10 +59,11 @@ double lap(std::chrono::steady_clock::time_point& t) {
 template <typename Spread>
 void jointRounds(const std::vector<RefineKeyframe>& kfs, std::vector<RefineSensor> sensors,
                  const JointRefineParams& p, const JointRefineResult& path, const Spread& spread,
-                 bool also_without, SharingRefinement& out) {
+                 bool also_without, const KeyframeTargets& targets, SharingRefinement& out) {
   for (size_t k = 0; k < sensors.size(); ++k)
     if (out.result.sensors[k].refined) sensors[k].pose = out.result.sensors[k].pose;
-  JointRefineResult joint = refineJointRounds(kfs, sensors, p, path.closures, path.odometry);
+  JointRefineResult joint =
+      refineJointRounds(kfs, sensors, p, path.closures, path.odometry, &targets);
   if (!joint.ok) return;
   out.joint_ran = true;
   out.spread_joint = spread(joint.keyframes);
@@ -80,7 +81,7 @@ void jointRounds(const std::vector<RefineKeyframe>& kfs, std::vector<RefineSenso
   }
   if (!also_without) return;
   auto t = std::chrono::steady_clock::now();
-  out.without_sensors = refineJointRounds(kfs, {}, p, path.closures, path.odometry);
+  out.without_sensors = refineJointRounds(kfs, {}, p, path.closures, path.odometry, &targets);
   out.has_without = out.without_sensors.ok;
   out.times.report_only += lap(t);
 }
@@ -120,6 +121,8 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     out.trajectory = traj;
     return out;
   }
+  // The keyframes' scans as targets, for every stage below (they do not depend on the poses).
+  const KeyframeTargets targets(kfs, p);
   const auto spread = [&kfs, &p](const std::vector<Pose2>& poses) {  // (only the scans of kfs)
     return mapSpread(kfs, poses, 0.05, 10.0, p.threads);
   };
@@ -138,7 +141,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   if (p.refine_path) {
     JointRefineParams q = pd;
     q.use_sensors = false;
-    path = refineJointly(kfs, {}, q);
+    path = refineJointly(kfs, {}, q, &targets);
     if (!path.ok) {
       out.skipped = path.message;
       out.trajectory = traj;
@@ -175,7 +178,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     for (const Pose2& q : path_poses) early_poses.push_back({q.x, q.y, wrapAngle(q.yaw)});
     early = std::async(std::launch::async, [&, kf_before = out.kf_before] {
       ScanLocalisationCounts c;
-      auto t = localiseScans(traj, kfs, kf_before, early_poses, *scans, p, &c);
+      auto t = localiseScans(traj, kfs, kf_before, early_poses, *scans, p, &c, &targets);
       return std::make_pair(std::move(t), c);
     });
   }
@@ -233,7 +236,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   // closures, which this problem does not have), and its odometry calibration estimated.
   const bool counted = p.refine_path && !out.path_rejected;
   q.count_pairs = !counted;
-  out.result = refineJointly(kfs, sensors, q);
+  out.result = refineJointly(kfs, sensors, q, &targets);
   if (!out.result.ok) {
     out.skipped = out.result.message;
     out.trajectory = traj;
@@ -249,7 +252,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   }
   out.result.loop_search = path.loop_search;
   if (p.joint_rounds > 0 && counted && !sensors.empty())
-    jointRounds(kfs, sensors, pd, path, spread, also_without_sensors, out);
+    jointRounds(kfs, sensors, pd, path, spread, also_without_sensors, targets, out);
   if (!p.refine_path) {
     out.spread_before = spread(out.kf_before);
     out.spread_after = spread(out.result.keyframes);
@@ -259,7 +262,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   // The poses between the keyframes: moved with them, then each scan matched against them.
   const auto corrected = [&](const std::vector<Pose2>& after, ScanLocalisationCounts* counts) {
     return scans && p.localise_scans
-               ? localiseScans(traj, kfs, out.kf_before, after, *scans, p, counts)
+               ? localiseScans(traj, kfs, out.kf_before, after, *scans, p, counts, &targets)
                : correctTrajectory(traj, out.kf_stamps, out.kf_before, after);
   };
   const auto same = [](const std::vector<Pose2>& a, const std::vector<Pose2>& b) {

@@ -2,6 +2,8 @@
 #include <gtest/gtest.h>
 
 #include <limits>
+#include <stdexcept>
+#include <string>
 
 #include "fixtures/synthetic_scene.h"
 #include "ispace_mapshare/refine/joint_refinement.h"
@@ -66,6 +68,44 @@ TEST(JointRefinement, TwoKeyframesAndOneSensorRecovered) {
     EXPECT_LT(rad2deg(es.yaw), 0.02);
     EXPECT_GT(r.sensors[0].residuals, 100u);
     EXPECT_LT(r.sensors[0].weak_std_xy, 0.01);
+  }
+}
+
+TEST(JointRefinement, TheSameWithTheKeyframesTargetsGivenAndOthersRefused) {
+  World2D w;
+  w.addPolyline({{0, 0}, {9, 0.5}, {8, 4}, {4, 5}, {0.5, 4.5}}, true);
+  const Pose2 kf1{3.8, 2.6, 0.45};
+  std::vector<RefineKeyframe> kfs{keyframe(w, {3.0, 2.0, 0.1}, 0.0), keyframe(w, kf1, 1.0)};
+  kfs[1].pose = {kf1.x + 0.08, kf1.y - 0.06, kf1.yaw + deg2rad(2.0)};
+  RefineSensor s;
+  s.map = noiselessLocalMap(w, {7.0, 2.0, 3.0});
+  s.pose = {6.88, 2.1, 3.0 - deg2rad(3.0)};
+  s.range = 8.0;
+  const JointRefineParams p;
+  const KeyframeTargets targets(kfs, p);
+  const JointRefineResult a = refineJointly(kfs, {s}, p), b = refineJointly(kfs, {s}, p, &targets);
+  ASSERT_TRUE(a.ok && b.ok);
+  EXPECT_EQ(a.keyframes[1].x, b.keyframes[1].x);
+  EXPECT_EQ(a.keyframes[1].yaw, b.keyframes[1].yaw);
+  EXPECT_EQ(a.sensors[0].pose.x, b.sensors[0].pose.x);
+  EXPECT_EQ(a.sensors[0].pose.yaw, b.sensors[0].pose.yaw);
+  const JointRefineResult c = refineJointRounds(kfs, {s}, p, {}, {}, &targets);
+  ASSERT_TRUE(c.ok);
+  EXPECT_EQ(c.sensors[0].pose.x, refineJointRounds(kfs, {s}, p, {}, {}).sensors[0].pose.x);
+  // Targets of other scans, or built with other target parameters, are refused by name.
+  std::vector<RefineKeyframe> other = kfs;
+  other[0].scan.pop_back();
+  const KeyframeTargets others(other, p);
+  EXPECT_THROW(refineJointly(kfs, {s}, p, &others), std::invalid_argument);
+  JointRefineParams q = p;
+  q.points_per_scan = 45;
+  try {
+    refineJointly(kfs, {s}, q, &targets);
+    FAIL() << "no exception";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "refineJointly: the keyframe targets given were built with other points_per_scan, "
+              "sensor_points_per_scan, normal_radius or max_line_rms");
   }
 }
 

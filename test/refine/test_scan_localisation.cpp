@@ -1,7 +1,9 @@
 // The poses between the refined keyframes (localiseScans): a scan whose odometry put it off is
 // matched back to where it was taken; one that matches nothing keeps the odometry's pose; poses
 // outside the keyframes' stretch and the keyframes themselves are left as correctTrajectory
-// leaves them; the same on any number of threads; sizes that disagree are a named error.
+// leaves them; the same on any number of threads and with the keyframes' targets given (built
+// once for the refinement's stages); sizes, and targets of other scans or parameters, that
+// disagree are named errors.
 #include <gtest/gtest.h>
 
 #include <limits>
@@ -133,6 +135,46 @@ TEST(ScanLocalisation, SameOnAnyThreads) {
     EXPECT_EQ(a[i].second.x, b[i].second.x);
     EXPECT_EQ(a[i].second.yaw, b[i].second.yaw);
   }
+}
+
+TEST(ScanLocalisation, SameWithTheKeyframesTargetsGiven) {
+  const Scene sc;
+  const JointRefineParams p;
+  const KeyframeTargets targets(sc.kfs, p);
+  ScanLocalisationCounts n;
+  const auto a = localiseScans(sc.traj, sc.kfs, sc.before, sc.after, sc.scans, p);
+  const auto b = localiseScans(sc.traj, sc.kfs, sc.before, sc.after, sc.scans, p, &n, &targets);
+  EXPECT_EQ(n.localised, 2u);
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i].second.x, b[i].second.x) << i;
+    EXPECT_EQ(a[i].second.y, b[i].second.y) << i;
+    EXPECT_EQ(a[i].second.yaw, b[i].second.yaw) << i;
+  }
+}
+
+TEST(ScanLocalisation, TargetsOfOtherKeyframesOrParametersAreNamedErrors) {
+  const Scene sc;
+  const JointRefineParams p;
+  const auto message = [&](const std::vector<RefineKeyframe>& kfs, const JointRefineParams& q,
+                           const KeyframeTargets& t) {
+    try {
+      localiseScans(sc.traj, kfs, sc.before, sc.after, sc.scans, q, nullptr, &t);
+    } catch (const std::invalid_argument& e) {
+      return std::string(e.what());
+    }
+    return std::string("no exception");
+  };
+  std::vector<RefineKeyframe> other = sc.kfs;
+  other[1].scan[10].x += 0.01;
+  EXPECT_EQ(message(sc.kfs, p, KeyframeTargets(other, p)),
+            "localiseScans: the keyframe targets given are of another scan at keyframe 1");
+  JointRefineParams q = p;
+  q.normal_radius = 0.2;
+  EXPECT_NE(message(sc.kfs, q, KeyframeTargets(sc.kfs, p)).find("built with other"),
+            std::string::npos);
+  const std::vector<RefineKeyframe> one(sc.kfs.begin(), sc.kfs.begin() + 1);
+  EXPECT_EQ(message(sc.kfs, p, KeyframeTargets(one, p)),
+            "localiseScans: the keyframe targets given are of 1 keyframes, not 2");
 }
 
 TEST(ScanLocalisation, PosesThatDisagreeWithTheKeyframesOrABadPriorAreNamedErrors) {

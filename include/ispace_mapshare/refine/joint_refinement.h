@@ -24,6 +24,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -244,11 +245,43 @@ struct JointRefineResult {
   double seconds = 0.0;
 };
 
-/** \brief Refines \a keyframes (first one fixed) and \a sensors jointly. Never throws on data:
- * fewer than two keyframes gives ok = false with the reason and the input unchanged. */
+namespace refine_detail {
+struct ScanTarget;  // (src/refine/scan_target.h)
+}
+
+/** \brief The keyframes' scans as matching targets (each point's line normal, a grid for the
+ * nearest point): what refineJointly, refineJointRounds and localiseScans each build from the
+ * keyframes' scans when they are not given one. They depend on the scans and on
+ * points_per_scan, sensor_points_per_scan, normal_radius and max_line_rms only, not on the
+ * poses: the refinement after the bag builds them once for its stages (they had been built
+ * three times, 7 % of its CPU on the paper scenario). */
+class KeyframeTargets {
+ public:
+  KeyframeTargets(const std::vector<RefineKeyframe>& keyframes, const JointRefineParams& p);
+  ~KeyframeTargets();
+  KeyframeTargets(const KeyframeTargets&) = delete;
+  KeyframeTargets& operator=(const KeyframeTargets&) = delete;
+  /** Throws std::invalid_argument naming \a who unless built from these keyframes' scans (the
+   * same points) with \a p's four target parameters. */
+  void check(const std::vector<RefineKeyframe>& keyframes, const JointRefineParams& p,
+             const char* who) const;
+  const refine_detail::ScanTarget& operator[](size_t k) const;
+  size_t size() const;
+
+ private:
+  std::vector<refine_detail::ScanTarget> targets_;
+  int points_per_scan_, sensor_points_per_scan_;
+  double normal_radius_, max_line_rms_;
+};
+
+/** \brief Refines \a keyframes (first one fixed) and \a sensors jointly, matching against
+ * \a targets when given (else built; targets of other scans or parameters throw
+ * std::invalid_argument). Never throws on data: fewer than two keyframes gives ok = false with
+ * the reason and the input unchanged. */
 JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
                                 const std::vector<RefineSensor>& sensors,
-                                const JointRefineParams& p = {});
+                                const JointRefineParams& p = {},
+                                const KeyframeTargets* targets = nullptr);
 
 /** \brief The last stage of refineJointly alone: `joint_rounds` rounds at the finest gate with
  * the path, the sensors and the odometry's systematic errors all free, from the poses given
@@ -256,12 +289,13 @@ JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
  * that refinement had besides its scan pairs: the loop search's \a closures and the odometry
  * calibration \a odometry as the start. With \a sensors empty: the same rounds without them,
  * what the sensors' residuals are compared with (claim B). The loop search is not run again.
- * Never throws on data (ok = false as refineJointly). */
+ * \a targets as refineJointly's. Never throws on data (ok = false as refineJointly). */
 JointRefineResult refineJointRounds(const std::vector<RefineKeyframe>& keyframes,
                                     const std::vector<RefineSensor>& sensors,
                                     const JointRefineParams& p,
                                     const std::vector<LoopClosure>& closures,
-                                    const OdometryCalibration& odometry);
+                                    const OdometryCalibration& odometry,
+                                    const KeyframeTargets* targets = nullptr);
 
 /** \brief How spread the robot's map is when each keyframe's scan is placed at \a poses: the
  * number of distinct \a cell x \a cell cells hit by the scan points within \a max_range of

@@ -54,12 +54,13 @@ struct ScanLocalisationCounts {
  * max_normal_angle, the odometry's noise (odom_a*, odom_min_std_*) times localise_prior_scale
  * for the prior, threads. Poses outside the keyframes' stretch, and the keyframes', are as
  * correctTrajectory leaves them. Throws std::invalid_argument when \a keyframes and the poses
- * differ in size or localise_prior_scale is not > 0. The same result for any number of
- * threads. */
+ * differ in size or localise_prior_scale is not > 0, or when \a targets (the keyframes'
+ * scans as targets, built here when not given) are not those keyframes'. The same result for
+ * any number of threads. */
 std::vector<std::pair<double, Pose2>> localiseScans(
     const std::vector<std::pair<double, Pose2>>& traj, const std::vector<RefineKeyframe>& keyframes,
     const std::vector<Pose2>& kf_before, const std::vector<Pose2>& kf_after,
     const std::vector<TimedScan>& scans, const JointRefineParams& p,
-    ScanLocalisationCounts* counts = nullptr);
+    ScanLocalisationCounts* counts = nullptr, const KeyframeTargets* targets = nullptr);
 
 }  // namespace ispace_mapshare
