@@ -3,11 +3,11 @@
 #include "detail.h"
 #include "ispace_mapshare/refine/point_batch.h"
 
-#include <ceres/ceres.h>
-
 #include <Eigen/Dense>
 #include <algorithm>
 #include <array>
+#include <cmath>
+#include <memory>
 #include <random>
 
 namespace ispace_mapshare {
@@ -40,6 +40,117 @@ struct Hypothesis {
   double dt = 0.0;
   size_t inliers = 0;
   double cost = 1e300;
+};
+
+/** \brief One round of a fit: the footprint costs of the detections (pose s = x(0..2), clock
+ * offset x(3) added to the round's) and a weak prior on the total offset, x(3) bounded, solved
+ * by Levenberg-Marquardt on the four scalars. Ceres' solver had done it: a problem of four
+ * parameters solved a few hundred times per run, half of it Ceres' own machinery (callgrind, the
+ * paper scenario: 1.6 G instructions, 7 M per solve). The same steps as its trust region
+ * (Marquardt's scaling, its radius updates and tolerances), without its problem set-up. */
+struct FitProblem {
+  std::vector<std::unique_ptr<FootprintBatchCost>> costs;
+  double clock_base = 0.0, clock_w = 0.0;  ///< the prior: (x(3) + base) * w
+  double lo = 0.0, hi = 0.0;               ///< x(3)'s bounds
+  bool fix_clock = false;                  ///< x(3) held
+
+  /** Half the sum of squares at \a x; with \a h and \a g: J^T J and J^T r over the free
+   * scalars (x(3) held: its row and column 0), and with \a r every residual. */
+  double evaluate(const Eigen::Vector4d& x, Eigen::Matrix4d* h = nullptr,
+                  Eigen::Vector4d* g = nullptr, std::vector<double>* r = nullptr) const {
+    const double s[3] = {x(0), x(1), x(2)}, dt = x(3);
+    const double* params[2] = {s, &dt};
+    if (h) h->setZero();
+    if (g) g->setZero();
+    if (r) r->clear();
+    double cost = 0.0;
+    std::vector<double> res, js, jt;
+    for (const auto& c : costs) {
+      const size_t n = static_cast<size_t>(c->num_residuals());
+      res.resize(n);
+      js.resize(3 * n);
+      jt.resize(n);
+      double* jac[2] = {js.data(), jt.data()};
+      c->Evaluate(params, res.data(), h ? jac : nullptr);
+      for (size_t k = 0; k < n; ++k) {
+        cost += 0.5 * res[k] * res[k];
+        if (r) r->push_back(res[k]);
+        if (!h) continue;
+        const Eigen::Vector4d row(js[3 * k], js[3 * k + 1], js[3 * k + 2],
+                                  fix_clock ? 0.0 : jt[k]);
+        *h += row * row.transpose();
+        *g += row * res[k];
+      }
+    }
+    const double prior = (dt + clock_base) * clock_w;
+    if (r) r->push_back(prior);
+    if (!fix_clock) {
+      cost += 0.5 * prior * prior;
+      if (h) (*h)(3, 3) += clock_w * clock_w;
+      if (g) (*g)(3) += clock_w * prior;
+    }
+    return cost;
+  }
+
+  /** Levenberg-Marquardt from \a x, at most \a iterations steps: the damping as Ceres'
+   * (radius 1e4, the diagonal of J^T J clamped to [1e-6, 1e32]), its step acceptance (relative
+   * decrease > 1e-3) and radius updates, its function (1e-6), gradient (1e-10) and parameter
+   * (1e-8) tolerances; x(3) kept within its bounds (the step projected onto them). */
+  void minimise(Eigen::Vector4d& x, int iterations) const {
+    const int n = fix_clock ? 3 : 4;
+    x(3) = std::clamp(x(3), lo, hi);
+    Eigen::Matrix4d h;
+    Eigen::Vector4d g;
+    double cost = evaluate(x, &h, &g);
+    double radius = 1e4, decrease = 2.0;
+    for (int it = 0; it < iterations; ++it) {
+      // The gradient projected onto the bounds: a step along it that the bounds stop is none.
+      Eigen::Vector4d projected = -g;
+      if (!fix_clock) projected(3) = std::clamp(x(3) - g(3), lo, hi) - x(3);
+      if (projected.head(n).lpNorm<Eigen::Infinity>() <= 1e-10) return;
+      Eigen::Matrix4d a = h;
+      for (int i = 0; i < n; ++i) a(i, i) += std::clamp(h(i, i), 1e-6, 1e32) / radius;
+      if (fix_clock) a(3, 3) = 1.0;  // (its row, column and gradient are 0: no step)
+      Eigen::Vector4d step = a.ldlt().solve(-g);
+      if (!step.allFinite()) return;
+      Eigen::Vector4d candidate = x + step;
+      candidate(3) = std::clamp(candidate(3), lo, hi);
+      step = candidate - x;
+      if (step.head(n).norm() <= 1e-8 * (x.head(n).norm() + 1e-8)) return;
+      const double model = -g.dot(step) - 0.5 * step.dot(h * step);  // predicted decrease
+      const double next = evaluate(candidate);
+      const double actual = cost - next;
+      const double rho = model > 0.0 ? actual / model : -1.0;
+      if (rho > 1e-3 && std::isfinite(next)) {
+        x = candidate;
+        const double before = cost;
+        cost = evaluate(x, &h, &g);
+        radius /= std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * rho - 1.0, 3));
+        radius = std::min(radius, 1e16);
+        decrease = 2.0;
+        if (std::abs(before - cost) <= 1e-6 * before) return;
+      } else {
+        radius /= decrease;
+        decrease *= 2.0;
+        if (radius < 1e-32) return;
+      }
+    }
+  }
+
+  /** The clock offset's std-dev at \a x from the residuals' information (pose and offset
+   * jointly): their variance (about 4 parameters) times the offset's term of its inverse. */
+  double clockStd(const Eigen::Vector4d& x) const {
+    Eigen::Matrix4d h;
+    Eigen::Vector4d g;
+    std::vector<double> r;
+    evaluate(x, &h, &g, &r);
+    double ss = 0;
+    for (double v : r) ss += v * v;
+    const double unit = std::max(1e-4, ss / std::max(1.0, static_cast<double>(r.size()) - 4.0));
+    const Eigen::FullPivLU<Eigen::Matrix4d> lu(h);
+    if (lu.rank() < 4) return 1e6;
+    return std::sqrt(std::max(0.0, unit * lu.inverse()(3, 3)));
+  }
 };
 
 class Fitter {
@@ -279,36 +390,27 @@ class Fitter {
       for (size_t k = 0; k < obs.size(); ++k)
         if (onFootprint(obs[k], h.pose, gate)) near.push_back(k);
       if (near.size() < 3) break;
-      std::array<double, 3> s = {h.pose.x, h.pose.y, h.pose.yaw};
-      double ddt = 0.0;
-      ceres::Problem problem;
-      // One block per detection, the Cauchy loss (scale 2) on each return's residual: the same
-      // cost as a block per return, without Ceres' overhead per block.
+      // One cost per detection, the Cauchy loss (scale 2) on each return's residual.
+      FitProblem problem;
       for (size_t k : evenly(near.size(), p_.max_detections)) {
         const RobotObservation& o = obs[near[k]];
         const auto& pts = o.candidate->points;
         std::vector<Point2> used;
         for (size_t q : evenly(pts.size(), p_.max_points_per_detection)) used.push_back(pts[q]);
-        problem.AddResidualBlock(new FootprintBatchCost(std::move(used), o.robot, o.velocity,
-                                                        &p_.footprint, 1.0 / p_.point_sigma, 2.0),
-                                 nullptr, s.data(), &ddt);
+        problem.costs.push_back(std::make_unique<FootprintBatchCost>(
+            std::move(used), o.robot, o.velocity, &p_.footprint, 1.0 / p_.point_sigma, 2.0));
       }
       // Weak: only where the detections cannot tell an offset from a shift along the path.
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ClockPrior, 1, 1>(new ClockPrior(
-                                   h.dt, 1.0 / std::max(1e-3, p_.max_clock_offset))),
-                               nullptr, &ddt);
-      problem.SetParameterLowerBound(&ddt, 0, -p_.max_clock_offset - h.dt);
-      problem.SetParameterUpperBound(&ddt, 0, p_.max_clock_offset - h.dt);
-      if (fix_clock) problem.SetParameterBlockConstant(&ddt);
-      ceres::Solver::Options so;
-      so.max_num_iterations = 30;
-      so.linear_solver_type = ceres::DENSE_QR;
-      so.logging_type = ceres::SILENT;
-      ceres::Solver::Summary sum;
-      ceres::Solve(so, &problem, &sum);
-      h.pose = {s[0], s[1], wrapAngle(s[2])};
-      h.dt += ddt;
-      if (!fix_clock) fit.clock_offset_std = clockStd(problem, s.data(), &ddt);
+      problem.clock_base = h.dt;
+      problem.clock_w = 1.0 / std::max(1e-3, p_.max_clock_offset);
+      problem.lo = -p_.max_clock_offset - h.dt;
+      problem.hi = p_.max_clock_offset - h.dt;
+      problem.fix_clock = fix_clock;
+      Eigen::Vector4d x(h.pose.x, h.pose.y, h.pose.yaw, 0.0);
+      problem.minimise(x, 30);
+      h.pose = {x(0), x(1), wrapAngle(x(2))};
+      h.dt += x(3);
+      if (!fix_clock) fit.clock_offset_std = problem.clockStd(x);
     }
   }
 
@@ -402,18 +504,6 @@ class Fitter {
   }
 
  private:
-  /** The clock offset's std-dev from the residuals' information (pose and offset jointly). */
-  static double clockStd(ceres::Problem& problem, double* s, double* dt) {
-    std::vector<double> r;
-    const Eigen::Matrix4d h = refine_detail::information(problem, {s, dt}, {}, r);
-    double ss = 0;
-    for (double v : r) ss += v * v;
-    const double unit = std::max(1e-4, ss / std::max(1.0, static_cast<double>(r.size()) - 4.0));
-    const Eigen::FullPivLU<Eigen::Matrix4d> lu(h);
-    if (lu.rank() < 4) return 1e6;
-    return std::sqrt(std::max(0.0, unit * lu.inverse()(3, 3)));
-  }
-
   const std::vector<RobotCandidate>& cands_;
   const RobotMotionAt& motion_;
   const RobotDetectionParams& p_;
