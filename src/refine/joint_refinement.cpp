@@ -15,6 +15,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -626,16 +627,17 @@ void KeyframeTargets::check(const std::vector<RefineKeyframe>& keyframes,
   if (keyframes.size() != targets_.size())
     fail("are of " + std::to_string(targets_.size()) + " keyframes, not " +
          std::to_string(keyframes.size()));
-  if (p.points_per_scan != points_per_scan_ || p.sensor_points_per_scan != sensor_points_per_scan_ ||
-      p.normal_radius != normal_radius_ || p.max_line_rms != max_line_rms_)
+  if (p.points_per_scan != points_per_scan_ ||
+      p.sensor_points_per_scan != sensor_points_per_scan_ || p.normal_radius != normal_radius_ ||
+      p.max_line_rms != max_line_rms_)
     fail("were built with other points_per_scan, sensor_points_per_scan, normal_radius or "
          "max_line_rms");
+  // Byte for byte: the targets hold copies of the scans (a NaN is no different from itself).
   for (size_t k = 0; k < keyframes.size(); ++k) {
     const std::vector<Point2>& a = keyframes[k].scan;
     const std::vector<Point2>& b = targets_[k].points;
-    if (a.size() != b.size() || !std::equal(a.begin(), a.end(), b.begin(), [](auto& u, auto& v) {
-          return u.x == v.x && u.y == v.y;
-        }))
+    if (a.size() != b.size() ||
+        (!a.empty() && std::memcmp(a.data(), b.data(), a.size() * sizeof(Point2)) != 0))
       fail("are of another scan at keyframe " + std::to_string(k));
   }
 }
