@@ -174,6 +174,24 @@ TEST(RobotTarget, NoGuessPoseAndClockOffsetFromTheRobotAlone) {
   }
 }
 
+TEST(RobotTarget, TheClockOffsetStaysWithinItsBound) {
+  // The sensor's clock 0.15 s off, the fit allowed 0.1 s: the offset found is at most the bound
+  // (the fits' solver projects its steps onto it), its std-dev finite.
+  const Pose2 sensor{0.3, 0.3, deg2rad(45.0)};
+  const SimRun run = simulateRun(sensor, -0.15);
+  RobotDetectionParams p;
+  p.max_clock_offset = 0.1;
+  const Pose2 guess{0.32, 0.28, deg2rad(46.0)};
+  const RobotTargetFit f = fitSensorToRobot(run.candidates, motionOf(run), p, &guess);
+  EXPECT_LE(std::abs(f.clock_offset), 0.1 + 1e-9);
+  EXPECT_TRUE(std::isfinite(f.clock_offset_std));
+  // Allowed the full offset, the same detections give it back.
+  p.max_clock_offset = 0.3;
+  const RobotTargetFit g = fitSensorToRobot(run.candidates, motionOf(run), p, &guess);
+  ASSERT_TRUE(g.ok) << g.message;
+  EXPECT_NEAR(g.clock_offset, -0.15, 0.01);
+}
+
 TEST(RobotTarget, AGuessIsKeptWhenTheRobotFitsItAndReplacedWhenNot) {
   const Pose2 sensor{0.3, 0.3, deg2rad(45.0)};
   const SimRun run = simulateRun(sensor, 0.08);
