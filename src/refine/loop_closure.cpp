@@ -37,7 +37,9 @@ std::vector<Point2> pointsOf(const RefineKeyframe& k, double range, int n) {
  * the ICP, and as an occupancy grid (1 where a point fell) for the search. */
 struct Submap {
   std::vector<Point2> points;
-  refine_detail::PointGrid index{0.3};
+  /** 0.1 m cells: the ICP's gates shrink to 0.05 m (0.3 m cells, one per widest gate, cost its
+   * nearest-point searches twice the instructions: 164 M against 76 M on the paper scenario). */
+  refine_detail::PointGrid index{0.1};
   GridMap grid;
 };
 
