@@ -25,10 +25,9 @@ RobotFootprint::RobotFootprint(std::vector<Point2> polygon) : poly_(std::move(po
   for (size_t k = 0; k < poly_.size(); ++k) {
     const Point2& a = poly_[k];
     const Point2& b = poly_[(k + 1) % poly_.size()];
-    const double len = std::sqrt(dist2(a, b));
-    const double ex = b.x - a.x, ey = b.y - a.y;
-    edges_.push_back({a, b, ex, ey, ex * ex + ey * ey,
-                      {orient * (b.y - a.y) / len, -orient * (b.x - a.x) / len}});
+    const double ex = b.x - a.x, ey = b.y - a.y, len2 = ex * ex + ey * ey;
+    const double len = std::sqrt(len2);
+    edges_.push_back({a, b, ex, ey, len2, {orient * ey / len, -orient * ex / len}});
     radius_ = std::max(radius_, std::hypot(a.x, a.y));
     for (const Point2& c : poly_) diameter_ = std::max(diameter_, std::sqrt(dist2(a, c)));
   }

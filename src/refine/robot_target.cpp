@@ -54,8 +54,8 @@ struct FitProblem {
   double lo = 0.0, hi = 0.0;               ///< x(3)'s bounds
   bool fix_clock = false;                  ///< x(3) held
 
-  /** Half the sum of squares at \a x; with \a h and \a g: J^T J and J^T r over the free
-   * scalars (x(3) held: its row and column 0), and with \a r every residual. */
+  /** Half the sum of squares at \a x; with \a h, J^T J, and with \a g, J^T r, over the free
+   * scalars (x(3) held: its row and column 0); with \a r every residual. */
   double evaluate(const Eigen::Vector4d& x, Eigen::Matrix4d* h = nullptr,
                   Eigen::Vector4d* g = nullptr, std::vector<double>* r = nullptr) const {
     const double s[3] = {x(0), x(1), x(2)}, dt = x(3);
@@ -71,15 +71,15 @@ struct FitProblem {
       js.resize(3 * n);
       jt.resize(n);
       double* jac[2] = {js.data(), jt.data()};
-      c->Evaluate(params, res.data(), h ? jac : nullptr);
+      c->Evaluate(params, res.data(), h || g ? jac : nullptr);
       for (size_t k = 0; k < n; ++k) {
         cost += 0.5 * res[k] * res[k];
         if (r) r->push_back(res[k]);
-        if (!h) continue;
+        if (!h && !g) continue;
         const Eigen::Vector4d row(js[3 * k], js[3 * k + 1], js[3 * k + 2],
                                   fix_clock ? 0.0 : jt[k]);
-        *h += row * row.transpose();
-        *g += row * res[k];
+        if (h) *h += row * row.transpose();
+        if (g) *g += row * res[k];
       }
     }
     const double prior = (dt + clock_base) * clock_w;
@@ -141,9 +141,8 @@ struct FitProblem {
    * jointly): their variance (about 4 parameters) times the offset's term of its inverse. */
   double clockStd(const Eigen::Vector4d& x) const {
     Eigen::Matrix4d h;
-    Eigen::Vector4d g;
     std::vector<double> r;
-    evaluate(x, &h, &g, &r);
+    evaluate(x, &h, nullptr, &r);
     double ss = 0;
     for (double v : r) ss += v * v;
     const double unit = std::max(1e-4, ss / std::max(1.0, static_cast<double>(r.size()) - 4.0));

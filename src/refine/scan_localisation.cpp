@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <optional>
 #include <stdexcept>
 
 #include "detail.h"
@@ -176,22 +177,13 @@ std::vector<std::pair<double, Pose2>> localiseScans(
     if (s == scans.size() || scans[s].stamp != t || scans[s].sources.empty()) continue;
     jobs.push_back({i, s, static_cast<size_t>(it - kf_stamps.begin()) - 1});
   }
-  // The keyframes' targets: those given, or built once, only those next to a job (on the
-  // threads).
-  std::vector<const ScanTarget*> targets(keyframes.size(), nullptr);
-  std::vector<ScanTarget> built;
-  if (given) {
+  // The keyframes' targets: those given, or built here (KeyframeTargets, on the threads).
+  std::optional<KeyframeTargets> built;
+  if (given)
     given->check(keyframes, p, "localiseScans");
-    for (size_t k = 0; k < keyframes.size(); ++k) targets[k] = &(*given)[k];
-  } else {
-    std::vector<char> needed(keyframes.size(), 0);
-    for (const Job& j : jobs) needed[j.before] = needed[j.before + 1] = 1;
-    built.resize(keyframes.size());
-    parallelFor(keyframes.size(), p.threads, [&](size_t k, int) {
-      if (needed[k]) built[k].build(keyframes[k].scan, q);
-    });
-    for (size_t k = 0; k < keyframes.size(); ++k) targets[k] = &built[k];
-  }
+  else
+    given = &built.emplace(keyframes, p);
+  const KeyframeTargets& targets = *given;
   std::vector<char> ok(jobs.size(), 0);
   std::vector<Pose2> found(jobs.size());
   parallelFor(jobs.size(), p.threads, [&](size_t n, int) {
@@ -208,7 +200,7 @@ std::vector<std::pair<double, Pose2>> localiseScans(
                        refine_detail::odomStd(p.odom_a1, p.odom_a2, lin, ang, p.odom_min_std_xy);
     const double syaw = p.localise_prior_scale *
                         refine_detail::odomStd(p.odom_a3, p.odom_a4, lin, ang, p.odom_min_std_yaw);
-    ok[n] = localise(scans[j.scan], {targets[j.before], targets[j.before + 1]},
+    ok[n] = localise(scans[j.scan], {&targets[j.before], &targets[j.before + 1]},
                      {kf_after[j.before], kf_after[j.before + 1]}, prior, sxy, syaw, q, found[n]);
   });
   size_t localised = 0;
