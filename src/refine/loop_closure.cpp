@@ -242,15 +242,24 @@ LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& kfs,
   gp.separation_xy = 1.0;
   gp.separation_yaw = deg2rad(10.0);
   std::mutex mu;
-  parallelFor(groups.size(), p.threads, [&](size_t g, int) {
+  // Each keyframe's reach: its farthest matched point.
+  std::vector<double> reach(kfs.size(), 0.0);
+  for (size_t k = 0; k < kfs.size(); ++k)
+    for (const Point2& q : matched[k]) reach[k] = std::max(reach[k], std::hypot(q.x, q.y));
+  // One search map per worker, rebuilt for each of its submaps in the same memory (new levels
+  // for each had the kernel map and zero their pages: measured, 364k page faults on intel).
+  std::vector<std::unique_ptr<GlobalSearchMap>> maps(static_cast<size_t>(std::max(1, p.threads)));
+  parallelFor(groups.size(), p.threads, [&](size_t g, int worker) {
     const size_t i = groups[g].first;
     const Submap sub = submapOf(kfs, i, p);
-    const GlobalSearchMap map(sub.grid, gp);
-    if (map.empty()) return;
+    // The group's windows, and how far their points may fall off the submap's grid: stored as
+    // zeros around it (measured, intel: half of the search's bounds had points off the grid).
+    std::vector<std::pair<size_t, SearchWindow>> windows;
+    double off = 0.0;  // (m)
+    const GridMap& grid = sub.grid;
     for (size_t c : groups[g].second) {
       const size_t j = cands[c].j;
-      const std::vector<Point2>& pts = matched[j];
-      if (static_cast<int>(pts.size()) < p.points / 3) continue;
+      if (static_cast<int>(matched[j].size()) < p.points / 3) continue;
       const double len = along[j] - along[i];
       SearchWindow w;
       w.center = kfs[i].pose.inverse().compose(kfs[j].pose);
@@ -258,6 +267,22 @@ LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& kfs,
       w.radius_yaw = std::min(p.yaw_max, p.yaw_min + p.yaw_per_m * len);
       w.min_score = p.min_score;  // a weaker best is rejected anyway: not searched for
       w.second_fraction = 1.0 - p.ambiguity;  // ... and so is a weaker second mode
+      const double r = w.radius_xy + reach[j];
+      off = std::max({off, grid.origin_x - (w.center.x - r), grid.origin_y - (w.center.y - r),
+                      w.center.x + r - (grid.origin_x + grid.width * grid.resolution),
+                      w.center.y + r - (grid.origin_y + grid.height * grid.resolution)});
+      windows.push_back({j, w});
+    }
+    const int margin = static_cast<int>(std::ceil(off / grid.resolution)) + 2;
+    std::unique_ptr<GlobalSearchMap>& mine = maps[static_cast<size_t>(worker)];
+    if (mine)
+      mine->rebuild(grid, margin);
+    else
+      mine = std::make_unique<GlobalSearchMap>(grid, gp, margin);
+    const GlobalSearchMap& map = *mine;
+    if (map.empty()) return;
+    for (const auto& [j, w] : windows) {
+      const std::vector<Point2>& pts = matched[j];
       const GlobalSearchResult r = map.search(pts, w);
       if (!r.best.found || r.best.score < p.min_score || r.ambiguous(p.ambiguity)) continue;
       const double score = r.best.score;

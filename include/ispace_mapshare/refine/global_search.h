@@ -57,7 +57,10 @@ struct SearchWindow {
  * for the searches of several sensors and for scoring given poses on the same terms. */
 class GlobalSearchMap {
  public:
-  GlobalSearchMap(const GridMap& map, const GlobalSearchParams& p = {});
+  /** \a margin: cells of zeros stored around the map, as far as the searches' points may fall
+   * off it (a window's translations plus its points' reach): where a point falls off the
+   * stored cells, the search takes a slower path (the same results). */
+  GlobalSearchMap(const GridMap& map, const GlobalSearchParams& p = {}, int margin = 0);
   ~GlobalSearchMap();
   GlobalSearchMap(const GlobalSearchMap&) = delete;
   GlobalSearchMap& operator=(const GlobalSearchMap&) = delete;
@@ -71,7 +74,10 @@ class GlobalSearchMap {
    * the mean likelihood, in [0, 1]. */
   double score(const std::vector<Point2>& points, const Pose2& pose) const;
   /** \brief Whether the map had no cell (nothing is found in it). */
-  bool empty() const { return !pyr_; }
+  bool empty() const { return empty_; }
+  /** \brief The same as a new GlobalSearchMap(map, p, margin) with this one's parameters, in
+   * this one's memory (one per thread for many maps: the loop search's submaps). */
+  void rebuild(const GridMap& map, int margin = 0);
 
  private:
   class Pyramid;
@@ -84,6 +90,7 @@ class GlobalSearchMap {
   Geometry map_;
   GlobalSearchParams p_;
   std::unique_ptr<Pyramid> pyr_;
+  bool empty_ = true;
 };
 
 /** \brief GlobalSearchMap(map, p).search(points). */
