@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 namespace ispace_mapshare {
@@ -92,6 +94,12 @@ GlobalSearchMap::GlobalSearchMap(const GridMap& map, const GlobalSearchParams& p
 }
 
 void GlobalSearchMap::rebuild(const GridMap& map, int margin) {
+  if (!map.empty() && !(map.resolution > 0.0 && std::isfinite(map.resolution)))
+    throw std::invalid_argument("GlobalSearchMap: the map's resolution must be finite and > 0");
+  if (!map.empty() && map.occupancy.size() != static_cast<size_t>(map.width) * map.height)
+    throw std::invalid_argument("GlobalSearchMap: the map has " +
+                                std::to_string(map.occupancy.size()) + " cells, not " +
+                                std::to_string(map.width) + " x " + std::to_string(map.height));
   map_ = {map.origin_x, map.origin_y, map.resolution, map.width, map.height};
   empty_ = map.empty();
   if (!empty_) pyr_->build(map, p_, std::max(0, margin));

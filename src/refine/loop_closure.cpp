@@ -273,7 +273,11 @@ LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& kfs,
                       w.center.y + r - (grid.origin_y + grid.height * grid.resolution)});
       windows.push_back({j, w});
     }
-    const int margin = static_cast<int>(std::ceil(off / grid.resolution)) + 2;
+    // (A path that is not finite gives no margin; nor more than a few times the submap.)
+    const int margin =
+        std::isfinite(off) ? static_cast<int>(std::min(std::ceil(off / grid.resolution) + 2.0,
+                                                        4.0 * std::max(grid.width, grid.height)))
+                           : 0;
     std::unique_ptr<GlobalSearchMap>& mine = maps[static_cast<size_t>(worker)];
     if (mine)
       mine->rebuild(grid, margin);

@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <limits>
+#include <stdexcept>
 
 #include "fixtures/synthetic_scene.h"
 #include "ispace_mapshare/refine/global_search.h"
@@ -166,6 +167,13 @@ TEST(GlobalSearch, AMarginAndARebuildGiveTheSameResults) {
     EXPECT_LE(b.evaluated, a.evaluated);
   }
   EXPECT_EQ(wide.score(pts, truth), plain.score(pts, truth));
+  // A map that cannot be searched: a named error, not a crash.
+  GridMap bad = grid;
+  bad.resolution = 0.0;
+  EXPECT_THROW(wide.rebuild(bad), std::invalid_argument);
+  bad = grid;
+  bad.occupancy.pop_back();
+  EXPECT_THROW(GlobalSearchMap{bad}, std::invalid_argument);
   // Rebuilt on another map: as one built for it.
   const GridMap coarse = synthetic::rasterise(w, 0.1);
   wide.rebuild(coarse, 3);
