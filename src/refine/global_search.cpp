@@ -19,6 +19,15 @@ class GlobalSearchMap::Pyramid {
     const size_t cells = static_cast<size_t>(w_) * h_;
     levels_.resize(static_cast<size_t>(p.depth) + 1);
     const int r = std::max(1, static_cast<int>(std::ceil(3.0 * p.hit_sigma / m.resolution)));
+    // The hit likelihood of a cell di, dj from an occupied one, once (not per occupied cell).
+    const int side = 2 * r + 1;
+    std::vector<float> disc(static_cast<size_t>(side) * side);
+    for (int dj = -r; dj <= r; ++dj)
+      for (int di = -r; di <= r; ++di) {
+        const double d2 = (di * di + dj * dj) * m.resolution * m.resolution;
+        disc[static_cast<size_t>(dj + r) * side + di + r] =
+            static_cast<float>(std::exp(-0.5 * d2 / (p.hit_sigma * p.hit_sigma)));
+      }
     std::vector<float>& base = levels_[0];
     base.assign(cells, 0.0f);
     for (int j = 0; j < m.height; ++j)
@@ -28,9 +37,8 @@ class GlobalSearchMap::Pyramid {
           for (int di = -r; di <= r; ++di) {
             const int x = i + di, y = j + dj;
             if (x < 0 || y < 0 || x >= m.width || y >= m.height) continue;
-            const double d2 = (di * di + dj * dj) * m.resolution * m.resolution;
             float& c = base[static_cast<size_t>(y + pad) * w_ + x + pad];
-            c = std::max(c, static_cast<float>(std::exp(-0.5 * d2 / (p.hit_sigma * p.hit_sigma))));
+            c = std::max(c, disc[static_cast<size_t>(dj + r) * side + di + r]);
           }
       }
     for (int lv = 1; lv <= p.depth; ++lv) {
