@@ -368,38 +368,29 @@ std::vector<Relocation> relocateSensors(MapSharing& sharing, const SharingRefine
     kfs.back().pose = ref.result.keyframes[static_cast<size_t>(it - ref.kf_stamps.begin())];
   }
   const Calibration cal = sharing.calibration();
-  // The sensors to search for, and their static structure's points (sensor frame).
-  std::vector<size_t> todo;
-  std::vector<std::vector<Point2>> points;
+  // One search map for all the sensors searched, built for the first (its cost grows with the
+  // map's area; it is in that sensor's search time). No margin around it: the points that fall
+  // off the map at some translations are many over a whole map, and reading zeros for them cost
+  // more than the checks (measured, intel, one sensor's search 0.25 -> 0.35 s with a margin of its
+  // reach).
+  std::unique_ptr<GlobalSearchMap> search_map;
   for (size_t i = 0; i < sharing.size(); ++i) {
     const SensorStatus& st = sharing.status(i);
     const auto lm = sharing.localMap(i);
     const bool inconsistent = cal.sensors[i].state == SensorState::kInconsistent;
     if (!lm || lm->staticCells().empty() || (!inconsistent && st.config.has_initial_pose)) continue;
     if (placedByRobot(ref, i, sharing.params().detection)) continue;
-    todo.push_back(i);
-    points.emplace_back();
-    for (const StaticCell& c : lm->staticCells()) points.back().push_back(c.centroid);
-  }
-  // One search map for all of them: its cost grows with the map's area. (No margin around it:
-  // the points that fall off the map at some translations are many over a whole map, and reading
-  // zeros for them cost more than the checks: measured, intel, one sensor's search 0.25 -> 0.35 s
-  // with a margin of its reach.)
-  std::unique_ptr<GlobalSearchMap> search_map;
-  if (!todo.empty()) search_map = std::make_unique<GlobalSearchMap>(map, rp.search);
-  for (size_t n = 0; n < todo.size(); ++n) {
-    const size_t i = todo[n];
-    const SensorStatus& st = sharing.status(i);
-    const auto lm = sharing.localMap(i);
-    const bool inconsistent = cal.sensors[i].state == SensorState::kInconsistent;
     const auto t0 = std::chrono::steady_clock::now();
     Relocation r;
     r.index = i;
     r.id = st.config.id;
     r.why = inconsistent ? "inconsistent" : "no initial guess";
     r.before = cal.sensors[i].pose;
+    std::vector<Point2> pts;
+    for (const StaticCell& c : lm->staticCells()) pts.push_back(c.centroid);
     const auto ts = std::chrono::steady_clock::now();
-    r.search = search_map->search(points[n]);
+    if (!search_map) search_map = std::make_unique<GlobalSearchMap>(map, rp.search);
+    r.search = search_map->search(pts);
     r.search_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - ts).count();
     r.map_width_m = map.width * map.resolution;
     r.map_height_m = map.height * map.resolution;
