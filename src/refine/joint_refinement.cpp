@@ -201,6 +201,9 @@ class Refiner {
     }
   }
 
+  /** The first round's report whose solve failed or whose cost is not finite; "" if none. */
+  const std::string& failure() const { return failure_; }
+
   /** Coarse to fine, one subsystem at a time, then together: a wide gate admits wrong
    * correspondences, and with every pose free they drag the robot path and the sensors along
    * together (measured on the paper scenario: from the true poses to 3.4 cm / 0.8 deg off).
@@ -273,7 +276,10 @@ class Refiner {
     res.initial_cost = sum.initial_cost;
     res.final_cost = sum.final_cost;
     res.message = sum.BriefReport();
+    if ((!sum.IsSolutionUsable() || !std::isfinite(sum.final_cost)) && failure_.empty())
+      failure_ = res.message;
   }
+
 
   /** A new loss per block (the problem owns and deletes it), or none: quadratic. */
   ceres::LossFunction* odometryLoss() const {
@@ -566,6 +572,7 @@ class Refiner {
   const JointRefineParams& p_;
   const double cos_max_normal_ = std::cos(p_.max_normal_angle);
   std::unique_ptr<KeyframeTargets> own_targets_;  ///< when none were given
+  std::string failure_;                           ///< (failure())
   const KeyframeTargets* targets_ = nullptr;
   std::vector<Block> x_, s_;
   std::vector<double> ddt_;  ///< per sensor: robot time added to its detections (s)
@@ -582,9 +589,10 @@ class Refiner {
 namespace {
 /** The result before any solve (the input's poses), false with the reason when the input
  * cannot be refined. */
-bool startResult(const std::vector<RefineKeyframe>& keyframes,
-                 const std::vector<RefineSensor>& sensors, const JointRefineParams& p,
-                 JointRefineResult& res) {
+/** The input as the result: nothing refined (ok false). */
+JointRefineResult unrefined(const std::vector<RefineKeyframe>& keyframes,
+                            const std::vector<RefineSensor>& sensors) {
+  JointRefineResult res;
   for (const auto& s : sensors) {
     RefinedSensor r;
     r.id = s.id;
@@ -593,8 +601,20 @@ bool startResult(const std::vector<RefineKeyframe>& keyframes,
     res.sensors.push_back(r);
   }
   for (const auto& k : keyframes) res.keyframes.push_back(k.pose);
+  return res;
+}
+
+bool startResult(const std::vector<RefineKeyframe>& keyframes,
+                 const std::vector<RefineSensor>& sensors, const JointRefineParams& p,
+                 JointRefineResult& res) {
+  res = unrefined(keyframes, sensors);
   if (keyframes.size() < 2) {
     res.message = "fewer than two keyframes: nothing to refine";
+    return false;
+  }
+  const std::string bad = nonFiniteInput(keyframes, sensors);
+  if (!bad.empty()) {
+    res.message = bad + ": nothing refined";
     return false;
   }
   if (p.gates.empty() || p.point_sigma <= 0.0) {
@@ -604,7 +624,55 @@ bool startResult(const std::vector<RefineKeyframe>& keyframes,
   res.keyframes.clear();
   return true;
 }
+
+/** Sets \a res ok; or back to the input (ok false, the reason) when a solve failed (\a failure,
+ * its report) or the solution is not finite. */
+void finishResult(const std::vector<RefineKeyframe>& keyframes,
+                  const std::vector<RefineSensor>& sensors, const std::string& failure,
+                  JointRefineResult& res) {
+  bool finite = true;
+  for (const Pose2& k : res.keyframes) finite = finite && k.isFinite();
+  for (const RefinedSensor& s : res.sensors) finite = finite && s.pose.isFinite();
+  if (finite && failure.empty()) {
+    res.ok = true;
+    return;
+  }
+  const std::string why = failure.empty() ? "the solution is not finite (" + res.message + ")"
+                                          : "a solve failed (" + failure + ")";
+  res = unrefined(keyframes, sensors);
+  res.message = why + ": nothing refined";
+}
 }  // namespace
+
+std::string nonFiniteInput(const std::vector<RefineKeyframe>& keyframes,
+                           const std::vector<RefineSensor>& sensors) {
+  const auto finite = [](const Pose2& q) { return q.isFinite(); };
+  for (size_t k = 0; k < keyframes.size(); ++k) {
+    const RefineKeyframe& f = keyframes[k];
+    const char* what = !finite(f.pose)                   ? "pose"
+                       : !finite(f.odom)                 ? "odometry"
+                       : !std::isfinite(f.stamp)         ? "stamp"
+                       : !std::isfinite(f.travelled + f.turned) ? "travel since the previous"
+                                                                : nullptr;
+    if (what) return "keyframe " + std::to_string(k) + "'s " + what + " is not finite";
+  }
+  for (const RefineSensor& s : sensors) {
+    bool detections = true;
+    for (const auto& d : s.detections) {
+      detections = detections && finite(d.delta) && finite(d.velocity);
+      for (const Point2& q : d.points) detections = detections && std::isfinite(q.x + q.y);
+    }
+    const char* what = !finite(s.pose)                         ? "pose"
+                       : !std::isfinite(s.range)               ? "range"
+                       : !std::isfinite(s.clock_offset)        ? "clock offset"
+                       : !std::isfinite(s.clock_offset_std)    ? "clock offset's std-dev"
+                       : !detections                           ? "detections"
+                       : !std::isfinite(s.clock_velocity.x + s.clock_velocity.y) ? "clock velocity"
+                                                                : nullptr;
+    if (what) return "sensor " + std::to_string(s.id) + "'s " + what + " is not finite";
+  }
+  return "";
+}
 
 KeyframeTargets::KeyframeTargets(const std::vector<RefineKeyframe>& keyframes,
                                  const JointRefineParams& p)
@@ -668,7 +736,7 @@ JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
   }
   Refiner r(closed.empty() ? keyframes : closed, sensors, p, res.closures, targets);
   r.run(res);
-  res.ok = true;
+  finishResult(keyframes, sensors, r.failure(), res);
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;
 }
@@ -687,7 +755,7 @@ JointRefineResult refineJointRounds(const std::vector<RefineKeyframe>& keyframes
   Refiner r(keyframes, sensors, q, closures, targets);
   r.runJoint(odometry, res);
   res.closures = closures;
-  res.ok = true;
+  finishResult(keyframes, sensors, r.failure(), res);
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;
 }

@@ -70,9 +70,15 @@ GridMap rasterise(const std::vector<Point2>& pts, double resolution) {
     x0 = std::min(x0, q.x), x1 = std::max(x1, q.x);
     y0 = std::min(y0, q.y), y1 = std::max(y1, q.y);
   }
+  // A submap wider than this (its keyframes' poses hundreds of metres apart, which no laser's
+  // submap spans: 0.4 km at 0.1 m cells) is left empty, not searched.
+  constexpr double kMaxCells = 4096.0;
+  const double w = std::ceil((x1 - x0 + 2.0) / resolution) + 1.0;
+  const double h = std::ceil((y1 - y0 + 2.0) / resolution) + 1.0;
+  if (!(w <= kMaxCells) || !(h <= kMaxCells)) return m;
   m.origin_x = x0 - 1.0, m.origin_y = y0 - 1.0;
-  m.width = static_cast<int>(std::ceil((x1 - x0 + 2.0) / resolution)) + 1;
-  m.height = static_cast<int>(std::ceil((y1 - y0 + 2.0) / resolution)) + 1;
+  m.width = static_cast<int>(w);
+  m.height = static_cast<int>(h);
   m.occupancy.assign(static_cast<size_t>(m.width) * m.height, 0.0f);
   for (const Point2& q : pts) {
     const int u = static_cast<int>(std::floor((q.x - m.origin_x) / resolution));
@@ -220,6 +226,8 @@ LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& kfs,
   LoopSearchResult res;
   for (const auto& k : kfs) res.poses.push_back(k.pose);
   if (!params.enabled || kfs.size() < static_cast<size_t>(params.min_index_gap) + 1) return res;
+  res.skipped = nonFiniteInput(kfs);
+  if (!res.skipped.empty()) return res;
   LoopSearchParams p = params;
   p.resolution = searchResolution(kfs, params);
   // Each keyframe's matched points, once: a keyframe is searched against up to `candidates`

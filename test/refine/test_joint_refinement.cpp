@@ -1,6 +1,7 @@
 // The joint refinement on hand-built problems with known answers.
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -589,6 +590,55 @@ TEST(JointRefinement, TooFewKeyframesIsANamedNoOp) {
       refineJointRounds({RefineKeyframe{}, RefineKeyframe{}}, {}, rounds, {}, {});
   EXPECT_FALSE(g.ok);
   EXPECT_NE(g.message.find("no correspondence gates"), std::string::npos);
+}
+
+TEST(JointRefinement, InputNotFiniteOrASolveThatFailsIsANamedNoOp) {
+  World2D w;
+  w.addPolyline({{0, 0}, {9, 0.5}, {8, 4}, {4, 5}, {0.5, 4.5}}, true);
+  const Pose2 kf1{3.8, 2.6, 0.45};
+  std::vector<RefineKeyframe> kfs{keyframe(w, {3.0, 2.0, 0.1}, 0.0), keyframe(w, kf1, 1.0)};
+  kfs[1].pose = {kf1.x + 0.08, kf1.y - 0.06, kf1.yaw};
+  RefineSensor s;
+  s.id = 3;
+  s.map = noiselessLocalMap(w, {7.0, 2.0, 3.0});
+  s.pose = {6.9, 2.1, 3.0};
+  s.range = 8.0;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const auto expectNoOp = [&](const std::vector<RefineKeyframe>& k,
+                              const std::vector<RefineSensor>& ss, const std::string& why) {
+    const JointRefineResult r = refineJointly(k, ss);
+    EXPECT_FALSE(r.ok);
+    EXPECT_NE(r.message.find(why), std::string::npos) << r.message;
+    ASSERT_EQ(r.keyframes.size(), k.size());
+    for (size_t i = 0; i < k.size(); ++i)
+      EXPECT_EQ(std::memcmp(&r.keyframes[i], &k[i].pose, sizeof(Pose2)), 0) << i;
+    ASSERT_EQ(r.sensors.size(), ss.size());
+    for (size_t i = 0; i < ss.size(); ++i)
+      EXPECT_EQ(std::memcmp(&r.sensors[i].pose, &ss[i].pose, sizeof(Pose2)), 0) << i;
+  };
+  ASSERT_TRUE(refineJointly(kfs, {s}).ok);  // (the same problem, finite, is solved)
+  std::vector<RefineKeyframe> bad = kfs;
+  bad[1].pose.yaw = nan;
+  expectNoOp(bad, {s}, "keyframe 1's pose is not finite");
+  bad = kfs;
+  bad[0].stamp = std::numeric_limits<double>::infinity();
+  expectNoOp(bad, {s}, "keyframe 0's stamp is not finite");
+  RefineSensor t = s;
+  t.pose.x = nan;
+  expectNoOp(kfs, {t}, "sensor 3's pose is not finite");
+  t = s;
+  t.clock_offset = nan;
+  expectNoOp(kfs, {t}, "sensor 3's clock offset is not finite");
+  // NaN points in the scans are left out, not refused.
+  bad = kfs;
+  bad[1].scan[7] = {nan, 1.0};
+  EXPECT_TRUE(refineJointly(bad, {s}).ok);
+  // Finite but absurd (a keyframe 1e200 m away): the residuals overflow and the solve fails.
+  bad = kfs;
+  bad[1].pose.x = 1e200;
+  bad[1].odom.x = 1e200;
+  expectNoOp(bad, {s}, "a solve failed");
+  EXPECT_EQ(nonFiniteInput(kfs, {s}), "");
 }
 
 TEST(JointRefinement, TrajectoryCorrectionMovesEachSegmentWithItsKeyframe) {

@@ -1,6 +1,7 @@
 // The loop search: a drifted path around a block closed; rooms that do not match left apart.
 #include <gtest/gtest.h>
 
+#include <limits>
 #include <stdexcept>
 
 #include "fixtures/synthetic_scene.h"
@@ -214,6 +215,30 @@ TEST(LoopClosure, ParametersOutOfRangeAreNamedErrors) {
     EXPECT_NE(std::string(e.what()).find("sigma_xy"), std::string::npos) << e.what();
   }
   EXPECT_NO_THROW(validateLoopSearchParams(LoopSearchParams{}));
+}
+
+TEST(LoopClosure, AKeyframeNotFiniteIsNamedAndThePathLeftAsGiven) {
+  const World2D w = blockWorld();
+  std::vector<RefineKeyframe> kfs = driftedKeyframes(w, loopTruth());
+  kfs[20].pose.x = std::numeric_limits<double>::quiet_NaN();
+  const LoopSearchResult nan = closeLoops(kfs);
+  EXPECT_NE(nan.skipped.find("keyframe 20's pose is not finite"), std::string::npos)
+      << nan.skipped;
+  EXPECT_EQ(nan.searched, 0u);
+  ASSERT_EQ(nan.poses.size(), kfs.size());
+  EXPECT_EQ(nan.poses[30].x, kfs[30].pose.x);
+  kfs[20].pose = kfs[20].odom;
+  kfs[25].odom.yaw = std::numeric_limits<double>::infinity();
+  EXPECT_NE(closeLoops(kfs).skipped.find("keyframe 25's odometry"), std::string::npos);
+  // Finite but absurd (a pose 1e200 m away): its submaps are too large to search, the rest
+  // are searched; no throw (it had been std::length_error from the submap's grid).
+  kfs[25].odom = kfs[25].pose;
+  kfs[20].pose.x = 1e200;
+  LoopSearchResult far;
+  ASSERT_NO_THROW(far = closeLoops(kfs));
+  EXPECT_TRUE(far.skipped.empty());
+  EXPECT_GT(far.searched, 0u);
+  EXPECT_EQ(far.poses.size(), kfs.size());
 }
 
 }  // namespace

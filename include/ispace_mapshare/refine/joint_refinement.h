@@ -273,10 +273,17 @@ class KeyframeTargets {
   double normal_radius_, max_line_rms_;
 };
 
+/** \brief What of the input is not finite, e.g. "keyframe 20's pose is not finite", or "" when all
+ * is: each keyframe's stamp, pose, odometry, travelled and turned; each sensor's pose, range and
+ * clock offset, and its detections' deltas, velocities and points. */
+std::string nonFiniteInput(const std::vector<RefineKeyframe>& keyframes,
+                           const std::vector<RefineSensor>& sensors = {});
+
 /** \brief Refines \a keyframes (first one fixed) and \a sensors jointly, matching against
  * \a targets when given (else built; targets of other scans or parameters throw
- * std::invalid_argument). Never throws on data: fewer than two keyframes gives ok = false with
- * the reason and the input unchanged. */
+ * std::invalid_argument). Never throws on data: fewer than two keyframes, or input that is not
+ * finite (nonFiniteInput; the scans' points may be, they are left out), gives ok = false with
+ * the reason and the input unchanged; so does a solution that is not finite. */
 JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
                                 const std::vector<RefineSensor>& sensors,
                                 const JointRefineParams& p = {},

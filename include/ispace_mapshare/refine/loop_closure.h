@@ -88,6 +88,8 @@ struct LoopSearchResult {
   size_t used = 0;                    ///< closures kept by the graph
   size_t missed = 0;                  ///< of them, loops the path missed (poses moved only then)
   double seconds = 0.0;
+  /** Why nothing was searched when the input is not finite (nonFiniteInput's reason), else "". */
+  std::string skipped;
   LoopSearchCounts counts() const { return {searched, closures.size(), used, missed, seconds}; }
 };
 
@@ -127,7 +129,8 @@ std::vector<Pose2> solveLoopGraph(const std::vector<RefineKeyframe>& keyframes,
                                   const LoopSearchParams& params = {});
 
 /** \brief Finds and closes the loops of \a keyframes (their poses are the path). Never throws on
- * data: no candidate or no accepted closure returns the poses as given. Throws
+ * data: no candidate or no accepted closure returns the poses as given; so does a keyframe whose
+ * pose, odometry or stamp is not finite (with the reason in `skipped`). Throws
  * std::invalid_argument on parameters out of range. */
 LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& keyframes,
                             const LoopSearchParams& p = {});
