@@ -87,6 +87,14 @@ std::string quoted(const std::string& s) {
 }  // namespace
 
 namespace {
+/** `, "<key>": {"xy_m": .., "yaw_deg": ..}` */
+std::string errorJson(const char* key, const PoseError& e) {
+  std::ostringstream o;
+  o << ", \"" << key << "\": {\"xy_m\": " << num(e.xy) << ", \"yaw_deg\": " << num(rad2deg(e.yaw))
+    << "}";
+  return o.str();
+}
+
 std::string trajectoryJson(const TrajectoryError& e) {
   std::ostringstream o;
   o << "{\"ate_rmse_m\": " << num(e.ate_rmse) << ", \"final_xy_m\": " << num(e.final_xy)
@@ -171,11 +179,7 @@ std::string refinementJson(const ReplayReport& r) {
       << ", \"before\": {\"x\": " << num(s.before.x, 9) << ", \"y\": " << num(s.before.y, 9)
       << ", \"yaw_deg\": " << num(rad2deg(s.before.yaw), 9) << "}";
     const auto t = r.truth.find(s.id);
-    if (t != r.truth.end()) {
-      const PoseError pe = poseError(s.before, t->second);
-      o << ", \"error_before\": {\"xy_m\": " << num(pe.xy) << ", \"yaw_deg\": " << num(rad2deg(pe.yaw))
-        << "}";
-    }
+    if (t != r.truth.end()) o << errorJson("error_before", poseError(s.before, t->second));
     o << "}";
   }
   o << "], \"relocated\": [";
@@ -187,7 +191,18 @@ std::string refinementJson(const ReplayReport& r) {
       << ", \"robot_in_view\": " << x.robot_in_view << ", \"robot_coverage\": " << num(x.robot_coverage)
       << ", \"seconds\": " << num(x.seconds) << ", \"search_s\": " << num(x.search_seconds)
       << ", \"evaluated\": " << x.evaluated << ", \"map_m\": [" << num(x.map_width_m) << ", "
-      << num(x.map_height_m) << ", " << num(x.map_resolution) << "]}";
+      << num(x.map_height_m) << ", " << num(x.map_resolution) << "], \"modes\": [";
+    const auto t = r.truth.find(x.id);
+    for (size_t k = 0; k < x.modes.size(); ++k) {
+      const auto& m = x.modes[k];
+      o << (k ? ", " : "") << "{\"x\": " << num(m.pose.x) << ", \"y\": " << num(m.pose.y)
+        << ", \"yaw_deg\": " << num(rad2deg(m.pose.yaw)) << ", \"score\": " << num(m.score)
+        << ", \"consistent\": " << (m.consistent ? "true" : "false")
+        << ", \"residuals\": " << m.residuals << ", \"conflicts\": " << m.conflicts;
+      if (t != r.truth.end()) o << errorJson("error", poseError(m.pose, t->second));
+      o << "}";
+    }
+    o << "]}";
   }
   o << "]}";
   return o.str();
@@ -238,30 +253,20 @@ std::string reportJson(const ReplayReport& r) {
     }
     const auto t = r.truth.find(e.id);
     if (t != r.truth.end()) {
-      const PoseError pe = poseError(e.pose, t->second);
-      o << ", \"error\": {\"xy_m\": " << num(pe.xy) << ", \"yaw_deg\": " << num(rad2deg(pe.yaw))
-        << "}";
+      o << errorJson("error", poseError(e.pose, t->second));
       for (const auto& [key, errors] : {std::make_pair("local_error", &r.local_error),
                                         std::make_pair("aligned_error", &r.aligned_error)}) {
         const auto it = errors->find(e.id);
-        if (it != errors->end())
-          o << ", \"" << key << "\": {\"xy_m\": " << num(it->second.xy)
-            << ", \"yaw_deg\": " << num(rad2deg(it->second.yaw)) << "}";
+        if (it != errors->end()) o << errorJson(key, it->second);
       }
       if (has_mapping) {
-        const PoseError pm = poseError(r.mapping_calibration.sensors[i].pose, t->second);
-        o << ", \"mapping_error\": {\"xy_m\": " << num(pm.xy)
-          << ", \"yaw_deg\": " << num(rad2deg(pm.yaw)) << "}";
+        o << errorJson("mapping_error",
+                       poseError(r.mapping_calibration.sensors[i].pose, t->second));
         const auto ml = r.mapping_local_error.find(e.id);
-        if (ml != r.mapping_local_error.end())
-          o << ", \"mapping_local_error\": {\"xy_m\": " << num(ml->second.xy)
-            << ", \"yaw_deg\": " << num(rad2deg(ml->second.yaw)) << "}";
+        if (ml != r.mapping_local_error.end()) o << errorJson("mapping_local_error", ml->second);
       }
-      if (i < r.sensors.size() && r.sensors[i].most_matched_cells >= 0) {
-        const PoseError pm = poseError(r.sensors[i].most_matched_pose, t->second);
-        o << ", \"most_matched_error\": {\"xy_m\": " << num(pm.xy)
-          << ", \"yaw_deg\": " << num(rad2deg(pm.yaw)) << "}";
-      }
+      if (i < r.sensors.size() && r.sensors[i].most_matched_cells >= 0)
+        o << errorJson("most_matched_error", poseError(r.sensors[i].most_matched_pose, t->second));
     }
     o << "}";
   }

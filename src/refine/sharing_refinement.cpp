@@ -354,6 +354,12 @@ bool placedByRobot(const SharingRefinement& ref, size_t i, const RobotDetectionP
 }
 }  // namespace
 
+int keptMode(const std::vector<Relocation::Mode>& modes) {
+  for (size_t k = 0; k < modes.size(); ++k)
+    if (modes[k].refined && modes[k].consistent) return static_cast<int>(k);
+  return -1;
+}
+
 std::vector<Relocation> relocateSensors(MapSharing& sharing, const SharingRefinement& ref,
                                         const std::vector<RefineKeyframe>& keyframes,
                                         const GridMap& map, const JointRefineParams& p,
@@ -400,15 +406,16 @@ std::vector<Relocation> relocateSensors(MapSharing& sharing, const SharingRefine
     s.map = lm;
     s.range = sharing.monitoringRange(i);
     std::vector<RefinedSensor> fits;
-    for (const SearchCandidate* c : {&r.search.best, &r.search.second})
-      if (c->found) fits.push_back(fitAt(kfs, s, c->pose, p));
-    const RefinedSensor* keep = nullptr;
-    int consistent = 0;
-    for (const RefinedSensor& f : fits) {
-      if (!f.refined || !f.consistent) continue;
-      ++consistent;
-      if (!keep || f.residuals > keep->residuals) keep = &f;
+    for (const SearchCandidate* c : {&r.search.best, &r.search.second}) {
+      if (!c->found) continue;
+      const RefinedSensor& f = fits.emplace_back(fitAt(kfs, s, c->pose, p));
+      r.modes.push_back({f.pose, c->score, f.refined, f.consistent, f.residuals, f.conflicts});
     }
+    const int kept = keptMode(r.modes);
+    const RefinedSensor* keep = kept < 0 ? nullptr : &fits[static_cast<size_t>(kept)];
+    const long consistent = std::count_if(r.modes.begin(), r.modes.end(), [](const auto& m) {
+      return m.refined && m.consistent;
+    });
     if (keep) {
       r.after = keep->pose;
       r.conflict_ratio = keep->conflictRatio();

@@ -6,6 +6,7 @@
 
 #include "fixtures/synthetic_scene.h"
 #include "ispace_mapshare/refine/global_search.h"
+#include "ispace_mapshare/refine/sharing_refinement.h"
 
 namespace ispace_mapshare {
 namespace {
@@ -240,6 +241,24 @@ TEST(GlobalSearch, TheSecondModeBelowTheFloorIsStillTheBestOutsideTheFirst) {
   EXPECT_EQ(f.second.score, r.second.score);
   const GlobalSearchResult alone = map.search(pattern, {{5.5, 2.5, 0.0}, 0.6, deg2rad(3.0)});
   EXPECT_EQ(alone.best.score, r.second.score);
+}
+
+TEST(Relocation, TheBestScoringModeThatFitsIsKeptWhateverItsCorrespondences) {
+  // freiburg-101's sensor 5 (fixed sensors, no guess): the true mode scored 0.855 with 1625
+  // residuals, a mode 13 m off 0.785 with 2042; both consistent.
+  Relocation::Mode best{{7.81, -4.69, 2.45}, 0.855, true, true, 1625, 0};
+  Relocation::Mode second{{-3.21, 2.24, -2.22}, 0.785, true, true, 2042, 0};
+  EXPECT_EQ(keptMode({best, second}), 0);
+  // One that does not fit (conflicts: the robot's points in its free space), or was not refined
+  // (nothing corresponds), is passed over.
+  Relocation::Mode conflicting = best;
+  conflicting.consistent = false;
+  EXPECT_EQ(keptMode({conflicting, second}), 1);
+  Relocation::Mode unrefined = best;
+  unrefined.refined = false;
+  EXPECT_EQ(keptMode({unrefined, second}), 1);
+  EXPECT_EQ(keptMode({conflicting, unrefined}), -1);
+  EXPECT_EQ(keptMode({}), -1);
 }
 
 }  // namespace

@@ -123,6 +123,15 @@ struct RefinementSummary {
     size_t robot_in_view = 0;    ///< scans with the robot in the kept pose's view (0: no check)
     double robot_coverage = 0.0;  ///< ... of which with a detection
     Pose2 before, after;
+    /** The search's modes refined (Relocation::Mode's fields): pose, score, residuals,
+     * conflicts, consistent. */
+    struct Mode {
+      Pose2 pose;
+      double score = 0.0;
+      bool consistent = false;
+      size_t residuals = 0, conflicts = 0;
+    };
+    std::vector<Mode> modes;
   };
   std::vector<Relocated> relocated;
 };

@@ -108,6 +108,15 @@ struct Relocation {
   double seconds = 0.0;         ///< the search and the fits of its modes
   double search_seconds = 0.0;  ///< the search alone
   double map_width_m = 0.0, map_height_m = 0.0, map_resolution = 0.0;  ///< what was searched
+  /** The search's modes (best first) refined against the path: the evidence the pose kept was
+   * chosen on. */
+  struct Mode {
+    Pose2 pose;          ///< refined from the mode
+    double score = 0.0;  ///< the search's score of the mode
+    bool refined = false, consistent = false;
+    size_t residuals = 0, conflicts = 0;
+  };
+  std::vector<Mode> modes;
 };
 
 struct RelocationParams {
@@ -116,10 +125,18 @@ struct RelocationParams {
   double ambiguity_margin = 0.05;
 };
 
+/** \brief Of the search's modes refined against the path (best-scoring first), the one a
+ * relocation keeps: the first that was refined and is consistent; -1 when none is. Not the one
+ * with the most correspondences: their count follows the robot's traffic through the view as
+ * much as the fit (measured, freiburg-101 with fixed sensors and no guess: a mode 13 m off, 2042
+ * residuals and no conflict, had been kept as converged over the true one's 1625, scoring 0.785
+ * against 0.855). */
+int keptMode(const std::vector<Relocation::Mode>& modes);
+
 /** \brief The global search (no guess) for every sensor that the refinement found
  * inconsistent, or that was configured without an initial pose: its static local map against
  * \a map (the refined global map); the best two modes are each refined against the refined
- * path (held fixed) and the consistent one with the most correspondences is kept; state
+ * path (held fixed) and the first consistent one (the best-scoring) is kept; state
  * converged, unobservable, ambiguous (both modes consistent and scoring within the margin) or
  * inconsistent (neither fits, or the robot drove through the kept pose's view unseen:
  * RobotDetectionParams::min_unseen_scans). Sensors the refinement placed by their detections of
