@@ -118,7 +118,8 @@ std::string refinementJson(const ReplayReport& r) {
     << ", \"held_loop_closures\": " << f.held_closures
     << ", \"loop_search\": {\"searched\": " << f.loop_searched
     << ", \"matches\": " << f.loop_matches << ", \"closures\": " << f.loop_closures
-    << ", \"missed\": " << f.loop_missed << ", \"seconds\": " << num(f.loop_seconds) << "}"
+    << ", \"missed\": " << f.loop_missed << ", \"searches\": " << f.loop_searches
+    << ", \"seconds\": " << num(f.loop_seconds) << "}"
     << ", \"map_spread_before\": " << num(f.spread_before)
     << ", \"map_spread_after\": " << num(f.spread_after)
     << ", \"map_spread_loops\": " << num(f.spread_loops)
@@ -482,8 +483,8 @@ std::string refinementMarkdown(const ReplayReport& r) {
     << f.loop_searched
     << " keyframe pairs searched, " << f.loop_matches << " matched, " << f.loop_closures
     << " kept by the pose graph (" << f.loop_missed
-    << " of them loops the SLAM's path missed), in " << std::setprecision(2) << f.loop_seconds
-    << " s. Map spread (cells per scan point) "
+    << " of them loops the SLAM's path missed), " << f.loop_searches << " search(es), in "
+    << std::setprecision(2) << f.loop_seconds << " s. Map spread (cells per scan point) "
     << std::setprecision(4) << f.spread_before << " with the SLAM's path, ";
   if (f.spread_loops > 0.0) o << f.spread_loops << " with the loop search's graph, ";
   o << f.spread_after;

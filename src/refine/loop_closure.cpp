@@ -8,6 +8,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <set>
 #include <stdexcept>
 
 #include "detail.h"
@@ -123,17 +124,17 @@ struct Candidate {
 
 /** Per searched keyframe j: up to `candidates` earlier keyframes within the window's reach, the
  * nearest of each pass (passes apart by min_index_gap). */
-std::vector<Candidate> candidatesOf(const std::vector<RefineKeyframe>& kfs,
+std::vector<Candidate> candidatesOf(const std::vector<Pose2>& path,
                                     const std::vector<double>& along, const LoopSearchParams& p) {
   std::vector<Candidate> out;
   const size_t gap = static_cast<size_t>(p.min_index_gap);
-  for (size_t j = gap; j < kfs.size(); j += static_cast<size_t>(p.stride)) {
+  for (size_t j = gap; j < path.size(); j += static_cast<size_t>(p.stride)) {
     std::vector<std::pair<double, size_t>> near;
     for (size_t i = 0; i + gap <= j; ++i) {
       const double reach =
           std::min(p.radius_max, p.radius_min + p.radius_per_m * (along[j] - along[i])) +
           p.overlap_distance;
-      const double d = std::hypot(kfs[i].pose.x - kfs[j].pose.x, kfs[i].pose.y - kfs[j].pose.y);
+      const double d = std::hypot(path[i].x - path[j].x, path[i].y - path[j].y);
       if (d <= reach) near.push_back({d, i});
     }
     std::sort(near.begin(), near.end());
@@ -238,12 +239,6 @@ LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& kfs,
   for (size_t k = 1; k < kfs.size(); ++k)
     along[k] = along[k - 1] + std::hypot(kfs[k].pose.x - kfs[k - 1].pose.x,
                                          kfs[k].pose.y - kfs[k - 1].pose.y);
-  const std::vector<Candidate> cands = candidatesOf(kfs, along, p);
-  res.searched = cands.size();
-  // Grouped by i: one submap each, built when its group is searched and then freed.
-  std::map<size_t, std::vector<size_t>> by_i;
-  for (size_t c = 0; c < cands.size(); ++c) by_i[cands[c].i].push_back(c);
-  std::vector<std::pair<size_t, std::vector<size_t>>> groups(by_i.begin(), by_i.end());
   GlobalSearchParams gp;
   gp.occupied = 0.5;
   gp.hit_sigma = p.resolution;
@@ -257,76 +252,130 @@ LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& kfs,
   // One search map per worker, rebuilt for each of its submaps in the same memory (new levels
   // for each had the kernel map and zero their pages: measured, 364k page faults on intel).
   std::vector<std::unique_ptr<GlobalSearchMap>> maps(static_cast<size_t>(std::max(1, p.threads)));
-  parallelFor(groups.size(), p.threads, [&](size_t g, int worker) {
-    const size_t i = groups[g].first;
-    const Submap sub = submapOf(kfs, i, p);
-    // The group's windows, and how far their points may fall off the submap's grid: stored as
-    // zeros around it (measured, intel: half of the search's bounds had points off the grid).
-    std::vector<std::pair<size_t, SearchWindow>> windows;
-    double off = 0.0;  // (m)
-    const GridMap& grid = sub.grid;
-    for (size_t c : groups[g].second) {
-      const size_t j = cands[c].j;
-      if (static_cast<int>(matched[j].size()) < p.points / 3) continue;
-      const double len = along[j] - along[i];
-      SearchWindow w;
-      w.center = kfs[i].pose.inverse().compose(kfs[j].pose);
-      w.radius_xy = std::min(p.radius_max, p.radius_min + p.radius_per_m * len);
-      w.radius_yaw = std::min(p.yaw_max, p.yaw_min + p.yaw_per_m * len);
-      w.min_score = p.min_score;  // a weaker best is rejected anyway: not searched for
-      w.second_fraction = 1.0 - p.ambiguity;  // ... and so is a weaker second mode
-      const double r = w.radius_xy + reach[j];
-      off = std::max({off, grid.origin_x - (w.center.x - r), grid.origin_y - (w.center.y - r),
-                      w.center.x + r - (grid.origin_x + grid.width * grid.resolution),
-                      w.center.y + r - (grid.origin_y + grid.height * grid.resolution)});
-      windows.push_back({j, w});
-    }
-    // (A path that is not finite gives no margin; nor more than a few times the submap.)
-    const int margin =
-        std::isfinite(off) ? static_cast<int>(std::min(std::ceil(off / grid.resolution) + 2.0,
-                                                        4.0 * std::max(grid.width, grid.height)))
-                           : 0;
-    std::unique_ptr<GlobalSearchMap>& mine = maps[static_cast<size_t>(worker)];
-    if (mine)
-      mine->rebuild(grid, margin);
-    else
-      mine = std::make_unique<GlobalSearchMap>(grid, gp, margin);
-    const GlobalSearchMap& map = *mine;
-    if (map.empty()) return;
-    for (const auto& [j, w] : windows) {
-      const std::vector<Point2>& pts = matched[j];
-      const GlobalSearchResult r = map.search(pts, w);
-      if (!r.best.found || r.best.score < p.min_score || r.ambiguous(p.ambiguity)) continue;
-      const double score = r.best.score;
-      const Pose2 match = icp(sub, pts, r.best.pose);
-      // j's neighbours at the same correction.
-      double sum = 0.0;
-      int n = 0;
-      for (size_t k : {j - 1, j + 1}) {
-        if (k >= kfs.size()) continue;  // j - 1 wraps round when j = 0
-        const Pose2 rel = match.compose(kfs[j].pose.inverse().compose(kfs[k].pose));
-        sum += map.score(matched[k], rel);
-        ++n;
+  std::set<std::pair<size_t, size_t>> matched_pairs;  // (i, j) of the closures
+  // One search's candidates, in windows around where \a path puts them.
+  const auto searchPass = [&](const std::vector<Candidate>& cands,
+                               const std::vector<Pose2>& path) {
+    // Grouped by i: one submap each, built when its group is searched and then freed.
+    std::map<size_t, std::vector<size_t>> by_i;
+    for (size_t c = 0; c < cands.size(); ++c) by_i[cands[c].i].push_back(c);
+    std::vector<std::pair<size_t, std::vector<size_t>>> groups(by_i.begin(), by_i.end());
+    parallelFor(groups.size(), p.threads, [&](size_t g, int worker) {
+      const size_t i = groups[g].first;
+      const Submap sub = submapOf(kfs, i, p);
+      // The group's windows, and how far their points may fall off the submap's grid: stored as
+      // zeros around it (measured, intel: half of the search's bounds had points off the grid).
+      std::vector<std::pair<size_t, SearchWindow>> windows;
+      double off = 0.0;  // (m)
+      const GridMap& grid = sub.grid;
+      for (size_t c : groups[g].second) {
+        const size_t j = cands[c].j;
+        if (static_cast<int>(matched[j].size()) < p.points / 3) continue;
+        const double len = along[j] - along[i];
+        SearchWindow w;
+        w.center = path[i].inverse().compose(path[j]);
+        w.radius_xy = std::min(p.radius_max, p.radius_min + p.radius_per_m * len);
+        w.radius_yaw = std::min(p.yaw_max, p.yaw_min + p.yaw_per_m * len);
+        w.min_score = p.min_score;  // a weaker best is rejected anyway: not searched for
+        w.second_fraction = 1.0 - p.ambiguity;  // ... and so is a weaker second mode
+        const double r = w.radius_xy + reach[j];
+        off = std::max({off, grid.origin_x - (w.center.x - r), grid.origin_y - (w.center.y - r),
+                        w.center.x + r - (grid.origin_x + grid.width * grid.resolution),
+                        w.center.y + r - (grid.origin_y + grid.height * grid.resolution)});
+        windows.push_back({j, w});
       }
-      const double nb = n ? sum / n : 0.0;
-      if (nb < p.min_score) continue;
-      std::lock_guard<std::mutex> lock(mu);
-      res.closures.push_back({i, j, match, score, nb, false});
+      // (A path that is not finite gives no margin; nor more than a few times the submap.)
+      const int margin =
+          std::isfinite(off) ? static_cast<int>(std::min(std::ceil(off / grid.resolution) + 2.0,
+                                                          4.0 * std::max(grid.width, grid.height)))
+                             : 0;
+      std::unique_ptr<GlobalSearchMap>& mine = maps[static_cast<size_t>(worker)];
+      if (mine)
+        mine->rebuild(grid, margin);
+      else
+        mine = std::make_unique<GlobalSearchMap>(grid, gp, margin);
+      const GlobalSearchMap& map = *mine;
+      if (map.empty()) return;
+      for (const auto& [j, w] : windows) {
+        const std::vector<Point2>& pts = matched[j];
+        const GlobalSearchResult r = map.search(pts, w);
+        if (!r.best.found || r.best.score < p.min_score || r.ambiguous(p.ambiguity)) continue;
+        const double score = r.best.score;
+        const Pose2 match = icp(sub, pts, r.best.pose);
+        // j's neighbours at the same correction.
+        double sum = 0.0;
+        int n = 0;
+        for (size_t k : {j - 1, j + 1}) {
+          if (k >= kfs.size()) continue;  // j - 1 wraps round when j = 0
+          const Pose2 rel = match.compose(kfs[j].pose.inverse().compose(kfs[k].pose));
+          sum += map.score(matched[k], rel);
+          ++n;
+        }
+        const double nb = n ? sum / n : 0.0;
+        if (nb < p.min_score) continue;
+        std::lock_guard<std::mutex> lock(mu);
+        if (matched_pairs.insert({i, j}).second)  // (a pair searched again: its first match)
+          res.closures.push_back({i, j, match, score, nb, false});
+      }
+    });
+  };
+  // Search after search: the candidates where the path puts them, then where the graph's
+  // solution does, those not searched yet; while the graph moves the path (it closed a loop the
+  // path missed) by more than the candidates' slack and the search finds matches. A path whose
+  // drift is more than a window's reach off a revisit has that revisit among the candidates only
+  // once the loops before it are closed (measured, freiburg-079 with fixed sensors, no guess,
+  // seed 2: the SLAM's path 8.5 m off, refined 5.9 m off after one search, 0.11 m after three).
+  std::vector<Pose2> path = res.poses;
+  // Per j, each i searched with it and j's place in i's frame then (the window's centre). A
+  // candidate is searched again unless an i within min_index_gap of it (the same pass by j's
+  // place: its nearest keyframe shifts as the path moves) was searched with j within the
+  // candidates' slack of where the path puts j now.
+  std::vector<std::vector<std::pair<size_t, Point2>>> searched(kfs.size());
+  const auto isNew = [&](const Candidate& c, const std::vector<Pose2>& at) {
+    for (const auto& [i, centre] : searched[c.j]) {
+      if ((i > c.i ? i - c.i : c.i - i) >= static_cast<size_t>(p.min_index_gap)) continue;
+      const Pose2 now = at[i].inverse().compose(at[c.j]);
+      if (std::hypot(now.x - centre.x, now.y - centre.y) <= p.overlap_distance) return false;
     }
-  });
-  // Same input, same graph: the threads found them in any order.
-  std::sort(res.closures.begin(), res.closures.end(),
-            [](const LoopClosure& a, const LoopClosure& b) {
-              return a.j != b.j ? a.j < b.j : a.i < b.i;
-            });
-  if (!res.closures.empty()) res.poses = solveLoopGraph(kfs, res.closures, p);
-  for (LoopClosure& c : res.closures) {
-    if (!c.used) continue;
-    ++res.used;
-    const PoseError e = poseError(c.relative, kfs[c.i].pose.inverse().compose(kfs[c.j].pose));
-    c.missed = e.xy >= p.missed_xy || e.yaw >= p.missed_yaw;
-    res.missed += c.missed;
+    const Pose2 centre = at[c.i].inverse().compose(at[c.j]);
+    searched[c.j].push_back({c.i, {centre.x, centre.y}});
+    return true;
+  };
+  for (int n = 0; n < p.searches; ++n) {
+    std::vector<Candidate> cands;
+    for (const Candidate& c : candidatesOf(path, along, p))
+      if (isNew(c, path)) cands.push_back(c);
+    if (cands.empty()) break;
+    res.searched += cands.size();
+    const size_t before = res.closures.size();
+    searchPass(cands, path);
+    if (res.closures.size() == before && n > 0) break;
+    // Same input, same graph: the threads found them in any order.
+    std::sort(res.closures.begin(), res.closures.end(),
+              [](const LoopClosure& a, const LoopClosure& b) {
+                return a.j != b.j ? a.j < b.j : a.i < b.i;
+              });
+    if (res.closures.empty()) break;
+    const std::vector<Pose2> searched_at = path;
+    path = solveLoopGraph(kfs, res.closures, p);
+    double moved = 0.0;  // (m) the most a keyframe moved from where this search placed it
+    for (size_t k = 0; k < path.size(); ++k)
+      moved = std::max(moved, std::hypot(path[k].x - searched_at[k].x,
+                                         path[k].y - searched_at[k].y));
+    res.used = res.missed = 0;
+    for (LoopClosure& c : res.closures) {
+      c.missed = false;
+      if (!c.used) continue;
+      ++res.used;
+      const PoseError e = poseError(c.relative, kfs[c.i].pose.inverse().compose(kfs[c.j].pose));
+      c.missed = e.xy >= p.missed_xy || e.yaw >= p.missed_yaw;
+      res.missed += c.missed;
+    }
+    res.searches = n + 1;
+    // No new candidates where the path moved less than the candidates' slack.
+    if (!res.missed || !(moved > p.overlap_distance)) break;
   }
+  if (res.missed) res.poses = path;
   if (!res.missed)
     for (size_t k = 0; k < kfs.size(); ++k) res.poses[k] = kfs[k].pose;
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -238,6 +238,7 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
   l.max_range = ini.read_double(sec, "loop_max_range", l.max_range);
   l.resolution = ini.read_double(sec, "loop_resolution", l.resolution);
   l.candidates = ini.read_int(sec, "loop_candidates", l.candidates);
+  l.searches = ini.read_int(sec, "loop_searches", l.searches);
   l.min_index_gap = p.min_loop_index_gap;
   l.threads = std::max(1, p.threads);
   validateLoopSearchParams(l);

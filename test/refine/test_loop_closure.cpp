@@ -1,6 +1,7 @@
 // The loop search: a drifted path around a block closed; rooms that do not match left apart.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <limits>
 #include <stdexcept>
 
@@ -215,6 +216,68 @@ TEST(LoopClosure, ParametersOutOfRangeAreNamedErrors) {
     EXPECT_NE(std::string(e.what()).find("sigma_xy"), std::string::npos) << e.what();
   }
   EXPECT_NO_THROW(validateLoopSearchParams(LoopSearchParams{}));
+}
+
+TEST(LoopClosure, ARevisitBeyondTheWindowsReachIsClosedOnceTheLoopBeforeItIs) {
+  // Round the block and along its south corridor again. The path comes back 1 m north of the
+  // truth (it stretched the west corridor), and slips 1 m more to the north from x = 12 to 28 on
+  // the second pass. With windows of at most 1.2 m and 0.5 m of slack, the first search closes the
+  // second pass where it is within a window's reach; the rest, up to 2 m off, is nobody's
+  // candidate, and its graph leaves the second pass's end 0.3-0.6 m from the first lap; from
+  // there, the second search closes it.
+  const World2D w = blockWorld();
+  const size_t lap = loopTruth().size();
+  std::vector<Pose2> truth = loopTruth();
+  for (int k = 1; k <= 46; ++k) truth.push_back({5.5 + 0.5 * k, 1.5, 0.0});  // to x = 28.5
+  LaserSpec spec = synthetic::robotLaserSpec();
+  spec.noise_sigma = 0.0;
+  std::vector<RefineKeyframe> kfs;
+  for (size_t k = 0; k < truth.size(); ++k) {
+    const Pose2& t = truth[k];
+    double dy = 0.0;  // along the west corridor (x = 1.5, y 14.5 -> 1.5), then held
+    if (k > lap / 2 && t.x < 2.0 && t.y > 1.5) dy = (14.5 - t.y) / 13.0;
+    else if (k > lap / 2) dy = 1.0;
+    if (k >= lap) dy += std::clamp((t.x - 12.0) / 16.0, 0.0, 1.0);  // the slip, x 12 -> 28
+    RefineKeyframe kf;
+    kf.stamp = static_cast<double>(k);
+    kf.pose = kf.odom = {t.x, t.y + dy, t.yaw};
+    kf.scan = scanToPoints(simulateScan(w, t, spec, nullptr));
+    kfs.push_back(std::move(kf));
+  }
+  const size_t last = kfs.size() - 1;
+  ASSERT_NEAR(poseError(kfs[last].pose, truth[last]).xy, 2.0, 1e-9);
+  LoopSearchParams p;
+  p.radius_max = 1.2;
+  p.overlap_distance = 0.5;
+  p.searches = 1;
+  const LoopSearchResult one = closeLoops(kfs, p);
+  p.searches = 3;
+  const LoopSearchResult three = closeLoops(kfs, p);
+  EXPECT_EQ(one.searches, 1);
+  EXPECT_GE(three.searches, 2);
+  EXPECT_GT(three.searched, one.searched);
+  EXPECT_GT(three.used, one.used);
+  // The second half of the second pass against the first lap at the same place (x 20 - 28):
+  // where the graph puts the two relative to each other (the graph bends both laps alike, so
+  // not against the truth: the refinement's own pairs finish that).
+  const auto revisit = [&](const std::vector<Pose2>& poses, size_t j) {
+    size_t i = 0;  // the first lap's south corridor (heading east, y = 1.5)
+    for (size_t k = 1; k < lap / 2; ++k)
+      if (truth[k].yaw == 0.0 && truth[k].y == 1.5 &&
+          std::abs(truth[k].x - truth[j].x) < std::abs(truth[i].x - truth[j].x))
+        i = k;
+    const Pose2 z = truth[i].inverse().compose(truth[j]);
+    return poseError(poses[i].inverse().compose(poses[j]), z).xy;
+  };
+  for (size_t j = lap + 33; j <= last; j += 4) {  // (measured 0.31-0.62 m; 0-0.04 m)
+    EXPECT_GT(revisit(one.poses, j), 0.25) << j;
+    EXPECT_LT(revisit(three.poses, j), 0.05) << j;
+  }
+  for (const LoopClosure& c : three.closures) {
+    if (!c.used) continue;
+    const Pose2 z = truth[c.i].inverse().compose(truth[c.j]);
+    EXPECT_LT(poseError(c.relative, z).xy, 0.15) << c.i << "-" << c.j;
+  }
 }
 
 TEST(LoopClosure, AKeyframeNotFiniteIsNamedAndThePathLeftAsGiven) {

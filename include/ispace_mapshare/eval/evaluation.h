@@ -79,6 +79,7 @@ struct RefinementSummary {
    * them loops the SLAM's path missed. */
   size_t loop_searched = 0, loop_matches = 0, loop_closures = 0, loop_missed = 0;
   double loop_seconds = 0.0;
+  int loop_searches = 0;  ///< searches whose matches its graph solved
   /** SharingRefinement's map spread: the SLAM's path, the refined one, the loop search's graph
    * (0: it closed no loop the path missed). */
   double spread_before = 0.0, spread_after = 0.0, spread_loops = 0.0;

@@ -62,6 +62,11 @@ struct LoopSearchParams {
    * 0.011 / 0.018 m, every observable sensor within 0.03 m in 20 runs instead of 19; the paper
    * runs with every sensor within 0.02 m / 0.3 deg went from 88 to 86 %. */
   double missed_xy = 0.1, missed_yaw = deg2rad(1.0);
+  /** Searches at most: the first where the path puts the keyframes, each next one (the pairs
+   * not searched yet) where the graph's solution puts them, while it closes loops the path
+   * missed and finds closures (a revisit farther off than a window's reach is a candidate only
+   * once the loops before it are closed). */
+  int searches = 3;
   int threads = 2;
 };
 
@@ -79,6 +84,7 @@ struct LoopClosure {
 struct LoopSearchCounts {
   size_t searched = 0, matches = 0, closures = 0, missed = 0;
   double seconds = 0.0;
+  int searches = 0;  ///< searches whose matches the graph solved
 };
 
 struct LoopSearchResult {
@@ -87,10 +93,13 @@ struct LoopSearchResult {
   size_t searched = 0;                ///< (i, j) pairs searched
   size_t used = 0;                    ///< closures kept by the graph
   size_t missed = 0;                  ///< of them, loops the path missed (poses moved only then)
+  int searches = 0;                   ///< searches whose matches the graph solved
   double seconds = 0.0;
   /** Why nothing was searched when the input is not finite (nonFiniteInput's reason), else "". */
   std::string skipped;
-  LoopSearchCounts counts() const { return {searched, closures.size(), used, missed, seconds}; }
+  LoopSearchCounts counts() const {
+    return {searched, closures.size(), used, missed, seconds, searches};
+  }
 };
 
 /** \brief Throws std::invalid_argument naming the first parameter out of range (inline: the
@@ -112,10 +121,10 @@ inline void validateLoopSearchParams(const LoopSearchParams& p) {
       p.points < 10 || !(p.radius_min >= 0) || !(p.radius_per_m >= 0) || !(p.yaw_min >= 0) ||
       !(p.yaw_per_m >= 0) || !(p.overlap_distance >= 0) || !(p.min_score > 0 && p.min_score < 1) ||
       !(p.ambiguity >= 0 && p.ambiguity < 1) || !(p.chain_sigma_xy_per_m >= 0) ||
-      !(p.chain_sigma_yaw_per_rad >= 0) || p.threads < 1)
+      !(p.chain_sigma_yaw_per_rad >= 0) || p.threads < 1 || p.searches < 1)
     throw std::invalid_argument(
-        "loop search: submap_keyframes >= 0, min_index_gap, candidates, stride, threads >= 1, "
-        "points >= 10, radius/yaw terms and overlap_distance >= 0, min_score in (0, 1), "
+        "loop search: submap_keyframes >= 0, min_index_gap, candidates, stride, searches, "
+        "threads >= 1, points >= 10, radius/yaw terms and overlap_distance >= 0, min_score in (0, 1), "
         "ambiguity in [0, 1)");
 }
 

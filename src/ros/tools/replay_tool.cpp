@@ -441,6 +441,7 @@ RefinementSummary summarise(const SharingRefinement& ref, const std::vector<Time
   f.loop_closures = r.loop_search.closures;
   f.loop_missed = r.loop_search.missed;
   f.loop_seconds = r.loop_search.seconds;
+  f.loop_searches = r.loop_search.searches;
   f.spread_before = ref.spread_before;
   const OdometryCalibration& oc = r.odometry;
   f.odom_estimated = oc.estimated;
