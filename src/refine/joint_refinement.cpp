@@ -280,7 +280,6 @@ class Refiner {
       failure_ = res.message;
   }
 
-
   /** A new loss per block (the problem owns and deletes it), or none: quadratic. */
   ceres::LossFunction* odometryLoss() const {
     return p_.odom_huber > 0 ? new ceres::HuberLoss(p_.odom_huber) : nullptr;
@@ -587,8 +586,6 @@ class Refiner {
 }  // namespace
 
 namespace {
-/** The result before any solve (the input's poses), false with the reason when the input
- * cannot be refined. */
 /** The input as the result: nothing refined (ok false). */
 JointRefineResult unrefined(const std::vector<RefineKeyframe>& keyframes,
                             const std::vector<RefineSensor>& sensors) {
@@ -604,6 +601,8 @@ JointRefineResult unrefined(const std::vector<RefineKeyframe>& keyframes,
   return res;
 }
 
+/** The result before any solve (the input's poses), false with the reason when the input
+ * cannot be refined. */
 bool startResult(const std::vector<RefineKeyframe>& keyframes,
                  const std::vector<RefineSensor>& sensors, const JointRefineParams& p,
                  JointRefineResult& res) {
