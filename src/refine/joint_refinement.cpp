@@ -749,6 +749,12 @@ JointRefineResult refineJointRounds(const std::vector<RefineKeyframe>& keyframes
   const auto t0 = std::chrono::steady_clock::now();
   JointRefineResult res;
   if (!startResult(keyframes, sensors, p, res)) return res;
+  const std::string bad = closureProblem(closures, keyframes.size());
+  if (!bad.empty()) {
+    res = unrefined(keyframes, sensors);
+    res.message = bad + ": nothing refined";
+    return res;
+  }
   JointRefineParams q = p;
   q.refine_path = true;  // the path free (and its odometry calibration)
   Refiner r(keyframes, sensors, q, closures, targets);

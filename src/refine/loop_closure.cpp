@@ -153,10 +153,24 @@ std::vector<Candidate> candidatesOf(const std::vector<Pose2>& path,
 
 }  // namespace
 
+std::string closureProblem(const std::vector<LoopClosure>& closures, size_t keyframes) {
+  for (size_t c = 0; c < closures.size(); ++c) {
+    const LoopClosure& l = closures[c];
+    const std::string name = "closure " + std::to_string(c) + " (" + std::to_string(l.i) + " - " +
+                             std::to_string(l.j) + ")";
+    if (!(l.i < l.j && l.j < keyframes))
+      return name + " is not of " + std::to_string(keyframes) + " keyframes (i < j < keyframes)";
+    if (!l.relative.isFinite()) return name + "'s relative pose is not finite";
+  }
+  return "";
+}
+
 std::vector<Pose2> solveLoopGraph(const std::vector<RefineKeyframe>& kfs,
                                   std::vector<LoopClosure>& closures, const LoopSearchParams& p) {
   using Block = std::array<double, 3>;
   using Residual = refine_detail::RelativePoseResidual;
+  const std::string problem = closureProblem(closures, kfs.size());
+  if (!problem.empty()) throw std::invalid_argument("solveLoopGraph: " + problem);
   for (auto& c : closures) c.used = true;
   std::vector<Block> x;
   for (int round = 0; round < 5; ++round) {

@@ -280,6 +280,42 @@ TEST(LoopClosure, ARevisitBeyondTheWindowsReachIsClosedOnceTheLoopBeforeItIs) {
   }
 }
 
+TEST(LoopClosure, ClosuresNotOfTheKeyframesAreNamed) {
+  const World2D w = blockWorld();
+  std::vector<Pose2> truth = loopTruth();
+  truth.resize(40);
+  const std::vector<RefineKeyframe> kfs = driftedKeyframes(w, truth);
+  std::vector<LoopClosure> closures(2);
+  closures[0].i = 3, closures[0].j = 30;
+  closures[0].relative = truth[3].inverse().compose(truth[30]);
+  closures[1] = closures[0];
+  closures[1].j = 40;  // one past the last keyframe
+  EXPECT_EQ(closureProblem({closures[0]}, kfs.size()), "");
+  try {
+    solveLoopGraph(kfs, closures);
+    FAIL() << "no error";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("closure 1 (3 - 40) is not of 40 keyframes"),
+              std::string::npos)
+        << e.what();
+  }
+  closures[1].i = 30, closures[1].j = 3;  // the wrong way round
+  EXPECT_NE(closureProblem(closures, kfs.size()).find("closure 1 (30 - 3)"), std::string::npos);
+  closures[1] = closures[0];
+  closures[1].relative.yaw = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_NE(closureProblem(closures, kfs.size()).find("closure 1 (3 - 30)'s relative pose"),
+            std::string::npos);
+  // The joint rounds, given them: the input back, named (never an index past the path).
+  closures[1].j = 400;
+  closures[1].relative = closures[0].relative;
+  const JointRefineResult r = refineJointRounds(kfs, {}, JointRefineParams{}, closures, {});
+  EXPECT_FALSE(r.ok);
+  EXPECT_NE(r.message.find("closure 1 (3 - 400) is not of 40 keyframes"), std::string::npos)
+      << r.message;
+  ASSERT_EQ(r.keyframes.size(), kfs.size());
+  EXPECT_EQ(r.keyframes[20].x, kfs[20].pose.x);
+}
+
 TEST(LoopClosure, AKeyframeNotFiniteIsNamedAndThePathLeftAsGiven) {
   const World2D w = blockWorld();
   std::vector<RefineKeyframe> kfs = driftedKeyframes(w, loopTruth());

@@ -295,7 +295,8 @@ JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
  * that refinement had besides its scan pairs: the loop search's \a closures and the odometry
  * calibration \a odometry as the start. With \a sensors empty: the same rounds without them,
  * what the sensors' residuals are compared with (claim B). The loop search is not run again.
- * \a targets as refineJointly's. Never throws on data (ok = false as refineJointly). */
+ * \a targets as refineJointly's. Never throws on data (ok = false as refineJointly; so do
+ * closures that are not of these keyframes, closureProblem). */
 JointRefineResult refineJointRounds(const std::vector<RefineKeyframe>& keyframes,
                                     const std::vector<RefineSensor>& sensors,
                                     const JointRefineParams& p,

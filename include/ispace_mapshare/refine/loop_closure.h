@@ -128,11 +128,17 @@ inline void validateLoopSearchParams(const LoopSearchParams& p) {
         "ambiguity in [0, 1)");
 }
 
+/** \brief What is wrong with \a closures for a path of \a keyframes keyframes, e.g. "closure 3
+ * (12 - 400) is not of 200 keyframes" (each needs i < j < keyframes and a finite relative pose),
+ * or "" when nothing is. */
+std::string closureProblem(const std::vector<LoopClosure>& closures, size_t keyframes);
+
 /** \brief The loop search's pose graph: the path's relative poses between consecutive
  * keyframes (chain_sigma_*) and the closures (sigma_xy / sigma_yaw, Cauchy), the first keyframe
  * fixed. Drops the closures the solution disagrees with by more than max_outlier std-devs
  * (LoopClosure::used false) and solves again, until none is dropped. Returns the keyframes'
- * poses as given when no closure is kept. */
+ * poses as given when no closure is kept. Throws std::invalid_argument on closures that are not
+ * of these keyframes (closureProblem). */
 std::vector<Pose2> solveLoopGraph(const std::vector<RefineKeyframe>& keyframes,
                                   std::vector<LoopClosure>& closures,
                                   const LoopSearchParams& params = {});
