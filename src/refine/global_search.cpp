@@ -225,7 +225,8 @@ GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points,
       s = sum4(r.offsets.size(), [&](size_t q) { return base[o[q]]; });
     } else {  // some off them (the map's margin too narrow for this search)
       const auto* c = r.cells.data();
-      s = sum4(r.cells.size(), [&](size_t q) { return pyr.at(lv, i + c[q].first, j + c[q].second); });
+      s = sum4(r.cells.size(),
+               [&](size_t q) { return pyr.at(lv, i + c[q].first, j + c[q].second); });
     }
     ++res.evaluated;
     return s / static_cast<double>(points.size());
@@ -307,7 +308,8 @@ GlobalSearchResult GlobalSearchMap::search(const std::vector<Point2>& points,
   std::vector<Node> top_nodes;
   for (int k = 0; k < nyaw; ++k)
     for (int j = j_lo; j < j_hi; j += block)
-      for (int i = i_lo; i < i_hi; i += block) top_nodes.push_back({score(top, k, i, j), k, i, j, top});
+      for (int i = i_lo; i < i_hi; i += block)
+        top_nodes.push_back({score(top, k, i, j), k, i, j, top});
   std::vector<Node> rest;
   res.best = search(nullptr, min_score, top_nodes, &rest);
   if (res.best.found)

@@ -370,7 +370,7 @@ LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& kfs,
                 return a.j != b.j ? a.j < b.j : a.i < b.i;
               });
     if (res.closures.empty()) break;
-    const std::vector<Pose2> searched_at = path;
+    const std::vector<Pose2> searched_at = std::move(path);
     path = solveLoopGraph(kfs, res.closures, p);
     double moved = 0.0;  // (m) the most a keyframe moved from where this search placed it
     for (size_t k = 0; k < path.size(); ++k)
@@ -389,9 +389,7 @@ LoopSearchResult closeLoops(const std::vector<RefineKeyframe>& kfs,
     // No new candidates where the path moved less than the candidates' slack.
     if (!res.missed || !(moved > p.overlap_distance)) break;
   }
-  if (res.missed) res.poses = path;
-  if (!res.missed)
-    for (size_t k = 0; k < kfs.size(); ++k) res.poses[k] = kfs[k].pose;
+  if (res.missed) res.poses = path;  // (else the keyframes' poses, as given)
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;
 }

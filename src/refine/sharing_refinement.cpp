@@ -356,7 +356,7 @@ bool placedByRobot(const SharingRefinement& ref, size_t i, const RobotDetectionP
 
 int keptMode(const std::vector<Relocation::Mode>& modes) {
   for (size_t k = 0; k < modes.size(); ++k)
-    if (modes[k].refined && modes[k].consistent) return static_cast<int>(k);
+    if (modes[k].fits()) return static_cast<int>(k);
   return -1;
 }
 
@@ -413,9 +413,8 @@ std::vector<Relocation> relocateSensors(MapSharing& sharing, const SharingRefine
     }
     const int kept = keptMode(r.modes);
     const RefinedSensor* keep = kept < 0 ? nullptr : &fits[static_cast<size_t>(kept)];
-    const long consistent = std::count_if(r.modes.begin(), r.modes.end(), [](const auto& m) {
-      return m.refined && m.consistent;
-    });
+    const long consistent = std::count_if(r.modes.begin(), r.modes.end(),
+                                          [](const Relocation::Mode& m) { return m.fits(); });
     if (keep) {
       r.after = keep->pose;
       r.conflict_ratio = keep->conflictRatio();

@@ -157,7 +157,8 @@ TEST(GlobalSearch, AMarginAndARebuildGiveTheSameResults) {
     const GlobalSearchResult a = sw ? plain.search(pts, *sw) : plain.search(pts);
     const GlobalSearchResult b = sw ? wide.search(pts, *sw) : wide.search(pts);
     ASSERT_TRUE(a.best.found && b.best.found && a.second.found && b.second.found);
-    for (const auto& [x, y] : {std::make_pair(a.best, b.best), std::make_pair(a.second, b.second)}) {
+    for (const auto& [x, y] :
+         {std::make_pair(a.best, b.best), std::make_pair(a.second, b.second)}) {
       EXPECT_EQ(x.pose.x, y.pose.x);
       EXPECT_EQ(x.pose.y, y.pose.y);
       EXPECT_EQ(x.pose.yaw, y.pose.yaw);

@@ -124,7 +124,8 @@ inline void validateLoopSearchParams(const LoopSearchParams& p) {
       !(p.chain_sigma_yaw_per_rad >= 0) || p.threads < 1 || p.searches < 1)
     throw std::invalid_argument(
         "loop search: submap_keyframes >= 0, min_index_gap, candidates, stride, searches, "
-        "threads >= 1, points >= 10, radius/yaw terms and overlap_distance >= 0, min_score in (0, 1), "
+        "threads >= 1, points >= 10, radius/yaw terms and overlap_distance >= 0, "
+        "min_score in (0, 1), "
         "ambiguity in [0, 1)");
 }
 

@@ -115,6 +115,7 @@ struct Relocation {
     double score = 0.0;  ///< the search's score of the mode
     bool refined = false, consistent = false;
     size_t residuals = 0, conflicts = 0;
+    bool fits() const { return refined && consistent; }  ///< a pose the relocation may keep
   };
   std::vector<Mode> modes;
 };

@@ -515,7 +515,7 @@ void addRelocations(RefinementSummary& f, const std::vector<Relocation>& reloc) 
     x.before = r.before;
     x.after = r.after;
     for (const Relocation::Mode& m : r.modes)
-      x.modes.push_back({m.pose, m.score, m.refined && m.consistent, m.residuals, m.conflicts});
+      x.modes.push_back({m.pose, m.score, m.fits(), m.residuals, m.conflicts});
     f.relocated.push_back(x);
     f.seconds += r.seconds;
     for (auto& s : f.sensors)
