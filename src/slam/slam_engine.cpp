@@ -498,8 +498,12 @@ bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Po
   for (const auto& r : impl_->refs) refs.push_back({r.path_index, &r.elements});
   const std::vector<Point2> match_pts = matchPoints(scan_in_base);
   // The matches, in parallel (each particle against its own references, nothing shared but
-  // read-only inputs); then the draws and weights in particle order on this thread.
+  // read-only inputs); then the draws in particle order on this thread, the weights and the
+  // maps' insertions in parallel again.
   const size_t n = pdf.m_particles.size();
+  const int threads = impl_->proposal.threads > 0
+                          ? impl_->proposal.threads
+                          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
   std::vector<Proposal> proposals(n);
   if (!first) {
     // Copies of one particle (the resampling's) have the same poses where their references and
@@ -522,9 +526,6 @@ bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Po
         }
       if (source[i] == i) fitted.push_back(i);
     }
-    const int threads = impl_->proposal.threads > 0
-                            ? impl_->proposal.threads
-                            : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
     std::vector<std::vector<SurfaceElement>> ref_elements(static_cast<size_t>(threads));
     parallelFor(fitted.size(), threads, [&](size_t k, int worker) {
       const size_t i = fitted[k];
@@ -538,31 +539,38 @@ bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Po
     proposals_fitted_ += fitted.size();
     proposals_needed_ += n;
   }
+  // The draws in particle order (one generator), then each particle's weight and map on the
+  // threads: its own maps, the frame read only. The first particle's weight is taken here first:
+  // it builds the points that the frame's scan caches for the grid's likelihood field (MRPT
+  // builds them on first use, unguarded), which the others then only read.
   for (size_t i = 0; i < n; ++i) {
-    auto& part = pdf.m_particles[i];
-    auto& d = *part.d;
-    const Pose2 prev = toPose2(d.robotPath.back());
-    Pose2 next = prev;
-    if (!first) {
-      next = samplePose(proposals[i].mean, proposals[i].covariance, impl_->rng);
-      // The weight as MRPT's standard proposal gives it: the multi-map likelihood (grid + the
-      // distributed-sensor term) at the drawn pose.
-      const mrpt::poses::CPose3D q(next.x, next.y, 0.0, next.yaw, 0.0, 0.0);
-      double ll = 0.0;
-      for (const auto& o : sf) ll += d.mapTillNow.computeObservationLikelihood(*o, q);
-      part.log_w += impl_->pf.powFactor * ll;
-    }
+    auto& d = *pdf.m_particles[i].d;
+    Pose2 next = toPose2(d.robotPath.back());
+    if (!first) next = samplePose(proposals[i].mean, proposals[i].covariance, impl_->rng);
     d.robotPath.push_back(mrpt::math::TPose3D(next.x, next.y, 0.0, next.yaw, 0.0, 0.0));
+  }
+  if (!first) {
+    // The weight as MRPT's standard proposal gives it: the multi-map likelihood (grid + the
+    // distributed-sensor term) at the drawn pose.
+    const auto weigh = [&](size_t i, int) {
+      auto& part = pdf.m_particles[i];
+      const mrpt::poses::CPose3D q(part.d->robotPath.back());
+      double ll = 0.0;
+      for (const auto& o : sf) ll += part.d->mapTillNow.computeObservationLikelihood(*o, q);
+      part.log_w += impl_->pf.powFactor * ll;
+    };
+    if (n > 0) weigh(0, 0);
+    parallelFor(n > 0 ? n - 1 : 0, threads, [&](size_t i, int w) { weigh(i + 1, w); });
   }
   pdf.normalizeWeights();
   if (pdf.ESS() < impl_->pf.BETA) resampleParticles(pdf, impl_->pf);
   // Into every particle's maps, as CMultiMetricMapPDF::insertObservation does, without the copy
   // of the frame that it keeps in its CSimpleMap (never read here): memory follows the map, not
   // the distance driven (bench/soak.md).
-  for (auto& part : pdf.m_particles) {
-    const mrpt::math::TPose3D& at = part.d->robotPath.back();
-    sf.insertObservationsInto(part.d->mapTillNow, mrpt::poses::CPose3D(at));
-  }
+  parallelFor(n, threads, [&](size_t i, int) {
+    auto& part = pdf.m_particles[i];
+    sf.insertObservationsInto(part.d->mapTillNow, mrpt::poses::CPose3D(part.d->robotPath.back()));
+  });
   impl_->inserted = true;
   // This scan is a reference for the next ones.
   Impl::RefScan r;

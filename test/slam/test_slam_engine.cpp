@@ -186,8 +186,9 @@ TEST(SlamEngine, ProducesMapTrajectoryAndCovariance) {
   EXPECT_FALSE(slam.processScan(LaserScan2D{}, {std::nan(""), 0, 0}, cfg.robot.laser_pose, {}));
 }
 
-// The particles are matched on several threads ([ImprovedProposal] threads); the draws and the
-// weights stay in particle order, so the trajectory is the same, bit for bit, with 1 or 3.
+// The particles are matched, weighed and given the scan on several threads ([ImprovedProposal]
+// threads); the draws stay in particle order and each particle's weight and map are its own, so
+// the trajectory is the same, bit for bit, with 1 or 3.
 TEST(SlamEngine, SameResultWithAnyNumberOfThreads) {
   ScenarioConfig cfg = loadScenarioYaml(std::string(ISPACE_MAPSHARE_SOURCE_DIR) +
                                         "/config/scenarios/paper_corridor.yaml");

@@ -19,8 +19,10 @@
 #include <limits>
 #include <map>
 #include <set>
+#include <thread>
 #include <tuple>
 
+#include "ispace_mapshare/core/parallel.h"
 #include "ispace_mapshare/eval/evaluation.h"
 #include "ispace_mapshare/io/calibration.h"
 #include "ispace_mapshare/io/map_io.h"
@@ -220,17 +222,18 @@ class Replay {
     } else if (topic != o_.tf_static_topic) {
       const auto it = sensor_by_topic_.find(topic);
       if (it == sensor_by_topic_.end()) return;
-      if (auto s = msg.instantiate<sensor_msgs::LaserScan>()) {
-        const std::string why = sensorStep(sharing_, it->second, sensors_[it->second], *s);
-        if (!why.empty() && sensor_drops_++ < 5)
-          std::cerr << "mapshare_replay: dropping a scan of sensor " << sensors_[it->second].id
-                    << ": " << why << "\n";
-      }
+      if (auto s = msg.instantiate<sensor_msgs::LaserScan>())
+        sensor_pending_.push_back({it->second, std::move(s)});
+      // (A bag without robot scans, or a long wait for odometry, holds no more than this.)
+      if (sensor_pending_.size() >= kMaxPendingSensorScans) applySensorScans();
     }
   }
 
   /** \brief At the end of the bag: what still waits has no odometry after it. */
-  void flush() { drain(true); }
+  void flush() {
+    applySensorScans();
+    drain(true);
+  }
 
   size_t processed() const { return processed_; }
   /** \brief Robot scans used that had at least one valid return. */
@@ -269,6 +272,32 @@ class Replay {
                 << reason << "\n";
   }
 
+  /** \brief The fixed sensors' scans received since the last robot scan, before the next one
+   * uses them (the robot's step reads their local maps and detections; so does the end of the
+   * run), or when kMaxPendingSensorScans wait: each sensor's in order,
+   * the sensors on the threads (each has its own map builder and detections; nothing else is
+   * written), the drops reported in the bag's order. The same state as one scan at a time. */
+  void applySensorScans() {
+    if (sensor_pending_.empty()) return;
+    std::vector<std::vector<size_t>> of(sensors_.size());
+    for (size_t k = 0; k < sensor_pending_.size(); ++k) of[sensor_pending_[k].first].push_back(k);
+    std::vector<size_t> busy;
+    for (size_t i = 0; i < of.size(); ++i)
+      if (!of[i].empty()) busy.push_back(i);
+    std::vector<std::string> why(sensor_pending_.size());
+    parallelFor(busy.size(), static_cast<int>(std::max(1u, std::thread::hardware_concurrency())),
+                [&](size_t b, int) {
+                  const size_t i = busy[b];
+                  for (const size_t k : of[i])
+                    why[k] = sensorStep(sharing_, i, sensors_[i], *sensor_pending_[k].second);
+                });
+    for (size_t k = 0; k < why.size(); ++k)
+      if (!why[k].empty() && sensor_drops_++ < 5)
+        std::cerr << "mapshare_replay: dropping a scan of sensor "
+                  << sensors_[sensor_pending_[k].first].id << ": " << why[k] << "\n";
+    sensor_pending_.clear();
+  }
+
   void drain(bool final_flush) {
     while (!pending_.empty()) {
       const sensor_msgs::LaserScan& m = *pending_.front();
@@ -292,6 +321,7 @@ class Replay {
         if (last_stamp_ == -1e300) first_stamp_ = stamp;
         last_stamp_ = stamp;
         with_returns_ += !rs.points_in_base.empty();
+        applySensorScans();
         const auto t0 = std::chrono::steady_clock::now();
         const RobotStepResult step = robotStep(rs, &slam_, sharing_.termSensors(), &sharing_);
         if (o_.live_robot_fit)
@@ -334,9 +364,12 @@ class Replay {
   tf2::BufferCore tf_;
   std::map<std::string, size_t> sensor_by_topic_;
   std::deque<sensor_msgs::LaserScan::ConstPtr> pending_;
+  /** The fixed sensors' scans not applied yet (applySensorScans), with their sensor's index. */
+  std::vector<std::pair<size_t, sensor_msgs::LaserScan::ConstPtr>> sensor_pending_;
   double latest_odom_ = -1e300, last_stamp_ = -1e300, first_stamp_ = 0.0;
   size_t processed_ = 0, with_returns_ = 0, sensor_drops_ = 0, bad_tf_ = 0;
   static constexpr double kGapWarning = 5.0;  ///< s between robot scans that is worth a word
+  static constexpr size_t kMaxPendingSensorScans = 256;
   std::map<std::string, size_t> drops_;
   ReplayTiming timing_;
   KeyframeRecorder recorder_;
