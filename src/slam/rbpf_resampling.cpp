@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <vector>
 
+#include "ispace_mapshare/core/parallel.h"
+
 namespace ispace_mapshare {
 
 mrpt::maps::CRBPFParticleData* copyParticle(const mrpt::maps::CRBPFParticleData& from) {
@@ -17,7 +19,8 @@ mrpt::maps::CRBPFParticleData* copyParticle(const mrpt::maps::CRBPFParticleData&
 }
 
 void resampleParticles(mrpt::maps::CMultiMetricMapPDF& pdf,
-                       const mrpt::bayes::CParticleFilter::TParticleFilterOptions& pf) {
+                       const mrpt::bayes::CParticleFilter::TParticleFilterOptions& pf,
+                       int threads) {
   const size_t n = pdf.m_particles.size();
   std::vector<double> log_w(n);
   for (size_t i = 0; i < n; ++i) log_w[i] = pdf.m_particles[i].log_w;
@@ -26,6 +29,7 @@ void resampleParticles(mrpt::maps::CMultiMetricMapPDF& pdf,
   std::sort(idx.begin(), idx.end());
   decltype(pdf.m_particles) parts(n);
   std::vector<long> first_copy(n, -1);  // per old particle, where it went first
+  std::vector<size_t> copies;            // the others: copies of their first
   for (size_t i = 0; i < n; ++i) {
     const size_t from = idx[i];
     // Equal weights after the draw. MRPT 2.5.8's performResampling() with its default count (0)
@@ -35,9 +39,13 @@ void resampleParticles(mrpt::maps::CMultiMetricMapPDF& pdf,
       parts[i].d = std::move(pdf.m_particles[from].d);
       first_copy[from] = static_cast<long>(i);
     } else {
-      parts[i].d.reset(copyParticle(*parts[first_copy[from]].d));
+      copies.push_back(i);
     }
   }
+  parallelFor(copies.size(), threads, [&](size_t k, int) {
+    const size_t i = copies[k];
+    parts[i].d.reset(copyParticle(*parts[static_cast<size_t>(first_copy[idx[i]])].d));
+  });
   pdf.m_particles = std::move(parts);
 }
 

@@ -563,7 +563,7 @@ bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Po
     parallelFor(n > 0 ? n - 1 : 0, threads, [&](size_t i, int w) { weigh(i + 1, w); });
   }
   pdf.normalizeWeights();
-  if (pdf.ESS() < impl_->pf.BETA) resampleParticles(pdf, impl_->pf);
+  if (pdf.ESS() < impl_->pf.BETA) resampleParticles(pdf, impl_->pf, threads);
   // Into every particle's maps, as CMultiMetricMapPDF::insertObservation does, without the copy
   // of the frame that it keeps in its CSimpleMap (never read here): memory follows the map, not
   // the distance driven (bench/soak.md).

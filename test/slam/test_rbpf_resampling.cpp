@@ -6,6 +6,7 @@
 #include <mrpt/maps/CMultiMetricMapPDF.h>
 
 #include <set>
+#include <string>
 
 #include "ispace_mapshare/slam/rbpf_resampling.h"
 
@@ -30,34 +31,37 @@ COccupancyGridMap2D& grid(mrpt::maps::CMultiMetricMapPDF& pdf, size_t i) {
 }  // namespace
 
 TEST(RbpfResampling, EqualWeightsAndDeepCopiesOfTheSurvivor) {
-  auto pdf = makePdf(4);
-  ASSERT_EQ(pdf.m_particles.size(), 4u);
-  // Particle 2 alone has weight: every particle becomes a copy of it.
-  for (size_t i = 0; i < 4; ++i) {
-    pdf.m_particles[i].log_w = i == 2 ? 0.0 : -200.0;
-    grid(pdf, i).setCell(5, 5, 0.2f + 0.2f * static_cast<float>(i));
-    pdf.m_particles[i].d->robotPath.assign(1, mrpt::math::TPose3D(double(i), 0, 0, 0, 0, 0));
+  for (int threads : {1, 3}) {  // the copies on the threads: each its own, the survivor read
+    SCOPED_TRACE("threads " + std::to_string(threads));
+    auto pdf = makePdf(4);
+    ASSERT_EQ(pdf.m_particles.size(), 4u);
+    // Particle 2 alone has weight: every particle becomes a copy of it.
+    for (size_t i = 0; i < 4; ++i) {
+      pdf.m_particles[i].log_w = i == 2 ? 0.0 : -200.0;
+      grid(pdf, i).setCell(5, 5, 0.2f + 0.2f * static_cast<float>(i));
+      pdf.m_particles[i].d->robotPath.assign(1, mrpt::math::TPose3D(double(i), 0, 0, 0, 0, 0));
+    }
+    const float survivor = grid(pdf, 2).getCell(5, 5);  // 0.6 as the grid's log-odds store it
+    ASSERT_NE(survivor, grid(pdf, 1).getCell(5, 5));
+    mrpt::bayes::CParticleFilter::TParticleFilterOptions pf;
+    resampleParticles(pdf, pf, threads);
+    ASSERT_EQ(pdf.m_particles.size(), 4u);
+    std::set<const void*> maps;
+    for (size_t i = 0; i < 4; ++i) {
+      EXPECT_EQ(pdf.m_particles[i].log_w, 0.0) << i;  // MRPT 2.5.8 would leave -200 / 0 here
+      EXPECT_EQ(grid(pdf, i).getCell(5, 5), survivor) << i;
+      ASSERT_EQ(pdf.m_particles[i].d->robotPath.size(), 1u);
+      EXPECT_EQ(pdf.m_particles[i].d->robotPath[0].x, 2.0);
+      EXPECT_FLOAT_EQ(grid(pdf, i).insertionOptions.maxFreenessUpdateCertainty, 0.3f) << i;
+      maps.insert(&grid(pdf, i));
+    }
+    EXPECT_EQ(maps.size(), 4u) << "copies share a map";
+    // Deep: changing one copy leaves the others.
+    grid(pdf, 1).setCell(5, 5, 0.9f);
+    ASSERT_NE(grid(pdf, 1).getCell(5, 5), survivor);
+    EXPECT_EQ(grid(pdf, 0).getCell(5, 5), survivor);
+    EXPECT_EQ(grid(pdf, 3).getCell(5, 5), survivor);
   }
-  const float survivor = grid(pdf, 2).getCell(5, 5);  // 0.6 as the grid's log-odds store it
-  ASSERT_NE(survivor, grid(pdf, 1).getCell(5, 5));
-  mrpt::bayes::CParticleFilter::TParticleFilterOptions pf;
-  resampleParticles(pdf, pf);
-  ASSERT_EQ(pdf.m_particles.size(), 4u);
-  std::set<const void*> maps;
-  for (size_t i = 0; i < 4; ++i) {
-    EXPECT_EQ(pdf.m_particles[i].log_w, 0.0) << i;  // MRPT 2.5.8 would leave -200 / 0 here
-    EXPECT_EQ(grid(pdf, i).getCell(5, 5), survivor) << i;
-    ASSERT_EQ(pdf.m_particles[i].d->robotPath.size(), 1u);
-    EXPECT_EQ(pdf.m_particles[i].d->robotPath[0].x, 2.0);
-    EXPECT_FLOAT_EQ(grid(pdf, i).insertionOptions.maxFreenessUpdateCertainty, 0.3f) << i;
-    maps.insert(&grid(pdf, i));
-  }
-  EXPECT_EQ(maps.size(), 4u) << "copies share a map";
-  // Deep: changing one copy leaves the others.
-  grid(pdf, 1).setCell(5, 5, 0.9f);
-  ASSERT_NE(grid(pdf, 1).getCell(5, 5), survivor);
-  EXPECT_EQ(grid(pdf, 0).getCell(5, 5), survivor);
-  EXPECT_EQ(grid(pdf, 3).getCell(5, 5), survivor);
 }
 
 TEST(RbpfResampling, EqualWeightsKeepEveryParticleOnAverage) {

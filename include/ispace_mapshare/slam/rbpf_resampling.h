@@ -21,8 +21,10 @@ mrpt::maps::CRBPFParticleData* copyParticle(const mrpt::maps::CRBPFParticleData&
 
 /** \brief MRPT's resampling draw (CParticleFilterCapable::computeResampling with \a pf's method:
  * the same random numbers as performResampling), then every survivor with log-weight 0; the first
- * copy of a particle takes its data, the others copyParticle(). */
+ * copy of a particle takes its data, the others copyParticle(), on \a threads (each copy its own,
+ * the copied only read: the same particles for any number). */
 void resampleParticles(mrpt::maps::CMultiMetricMapPDF& pdf,
-                       const mrpt::bayes::CParticleFilter::TParticleFilterOptions& pf);
+                       const mrpt::bayes::CParticleFilter::TParticleFilterOptions& pf,
+                       int threads = 1);
 
 }  // namespace ispace_mapshare
