@@ -4,6 +4,8 @@
 #include <cmath>
 #include <limits>
 
+#include "ispace_mapshare/core/parallel.h"
+
 namespace ispace_mapshare {
 
 const char* toString(MapSharingMode m) {
@@ -251,24 +253,31 @@ Pose2 MapSharing::bestJointPose(Sensor& s, const LocalMap& map, const std::vecto
   ap.min_inliers = std::max(ap.min_inliers, 50);
   std::vector<Pose2> candidates{s.status.estimate.mean};
   if (s.status.most_matched_cells >= 0) candidates.push_back(s.status.most_matched_pose);
-  double best_score = -std::numeric_limits<double>::max();
-  Pose2 best = s.status.estimate.mean;
-  std::vector<Point2> local;
-  for (const Pose2& c : candidates) {
+  // Each candidate aligned and scored on its own thread; the best chosen in their order.
+  std::vector<Pose2> aligned(candidates.size());
+  std::vector<double> score(candidates.size());
+  std::vector<int> points(candidates.size());
+  parallelFor(candidates.size(), p_.filter.threads, [&](size_t k, int) {
+    const Pose2& c = candidates[k];
     const AlignmentResult a = alignToLocalMap(map, world, c, ap);
-    const Pose2 cand =
+    aligned[k] =
         a.updated && a.pose.isFinite() && std::hypot(a.pose.x - c.x, a.pose.y - c.y) < 0.5 ? a.pose
                                                                                            : c;
-    transformPoints(cand.inverse(), world, local);
+    std::vector<Point2> local;
+    transformPoints(aligned[k].inverse(), world, local);
     const CorrespondenceResult cr =
         countCorrespondences(map, local, p_.filter.comparison.correspondence);
-    const double score = correspondenceScore(cr, world.size(), p_.filter.comparison.conflict_weight);
-    if (score > best_score) {
-      best_score = score;
-      best = cand;
-      matched = cr.matched_points;
+    score[k] = correspondenceScore(cr, world.size(), p_.filter.comparison.conflict_weight);
+    points[k] = cr.matched_points;
+  });
+  double best_score = -std::numeric_limits<double>::max();
+  Pose2 best = s.status.estimate.mean;
+  for (size_t k = 0; k < candidates.size(); ++k)
+    if (score[k] > best_score) {
+      best_score = score[k];
+      best = aligned[k];
+      matched = points[k];
     }
-  }
   return best;
 }
 
