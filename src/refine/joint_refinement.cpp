@@ -16,7 +16,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstring>
-#include <limits>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -769,64 +768,24 @@ JointRefineResult refineJointRounds(const std::vector<RefineKeyframe>& keyframes
 std::vector<std::pair<double, Pose2>> correctTrajectory(
     const std::vector<std::pair<double, Pose2>>& traj, const std::vector<double>& kf_stamps,
     const std::vector<Pose2>& kf_before, const std::vector<Pose2>& kf_after, bool blend) {
-  const auto segment = [&kf_stamps](double t) {  // the keyframe at or before t, or -1
-    const auto it = std::upper_bound(kf_stamps.begin(), kf_stamps.end(), t);
-    return static_cast<long>(it - kf_stamps.begin()) - 1;
-  };
-  const auto between = [&kf_stamps](size_t k) {  // a stretch with a keyframe after it
-    return k + 1 < kf_stamps.size() && kf_stamps[k + 1] > kf_stamps[k];
-  };
-  // Blended: where each stretch's rigid correction would have taken the path at the next
-  // keyframe's stamp without the step the filter made there (its last two poses before it,
-  // extrapolated), and that pose's offset from the refined keyframe, spread over the stretch.
-  std::vector<Pose2> offset(blend ? kf_stamps.size() : 0);
-  if (blend) {
-    struct Last {
-      double t = -std::numeric_limits<double>::infinity(), t2 = t;
-      Pose2 p, p2;
-    };
-    std::vector<Last> last(kf_stamps.size());
-    for (const auto& [t, pose] : traj) {
-      const long k = segment(t);
-      if (k < 0 || !between(static_cast<size_t>(k))) continue;
-      Last& l = last[static_cast<size_t>(k)];
-      if (t > l.t) {
-        l.t2 = l.t, l.p2 = l.p, l.t = t, l.p = pose;
-      } else if (t > l.t2 && t < l.t) {
-        l.t2 = t, l.p2 = pose;
-      }
-    }
-    for (size_t k = 0; k < last.size(); ++k) {
-      const Last& l = last[k];
-      if (!std::isfinite(l.t)) continue;
-      Pose2 end = l.p;
-      const double r = std::isfinite(l.t2) ? (kf_stamps[k + 1] - l.t) / (l.t - l.t2) : -1.0;
-      if (r > 0.0 && r <= 2.0) {  // (not across a gap in the poses)
-        const Pose2 v = l.p2.inverse().compose(l.p);
-        end = l.p.compose({r * v.x, r * v.y, r * v.yaw});
-      }
-      const Pose2 e = kf_after[k].compose(kf_before[k].inverse().compose(end));
-      offset[k] = {kf_after[k + 1].x - e.x, kf_after[k + 1].y - e.y,
-                   wrapAngle(kf_after[k + 1].yaw - e.yaw)};
-    }
-  }
   std::vector<std::pair<double, Pose2>> out;
   out.reserve(traj.size());
   for (const auto& [t, pose] : traj) {
-    const long sk = segment(t);
-    if (sk < 0) {
+    auto it = std::upper_bound(kf_stamps.begin(), kf_stamps.end(), t);
+    if (it == kf_stamps.begin()) {
       out.push_back({t, pose});
       continue;
     }
-    const size_t k = static_cast<size_t>(sk);
+    const size_t k = static_cast<size_t>(it - kf_stamps.begin()) - 1;
     const Pose2 a = kf_after[k].compose(kf_before[k].inverse().compose(pose));
-    if (!blend || !between(k)) {
+    if (!blend || k + 1 >= kf_stamps.size() || kf_stamps[k + 1] <= kf_stamps[k]) {
       out.push_back({t, a});
       continue;
     }
+    const Pose2 b = kf_after[k + 1].compose(kf_before[k + 1].inverse().compose(pose));
     const double f = (t - kf_stamps[k]) / (kf_stamps[k + 1] - kf_stamps[k]);
-    const Pose2& d = offset[k];
-    out.push_back({t, {a.x + f * d.x, a.y + f * d.y, wrapAngle(a.yaw + f * d.yaw)}});
+    out.push_back({t, {a.x + f * (b.x - a.x), a.y + f * (b.y - a.y),
+                       wrapAngle(a.yaw + f * wrapAngle(b.yaw - a.yaw))}});
   }
   return out;
 }

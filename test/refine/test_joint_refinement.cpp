@@ -651,51 +651,13 @@ TEST(JointRefinement, TrajectoryCorrectionMovesEachSegmentWithItsKeyframe) {
   EXPECT_NEAR(out[2].second.y, 0.1, 1e-12);
   EXPECT_NEAR(out[3].second.x, 1.0, 1e-12);  // 0.5 ahead of keyframe 1, now along +y
   EXPECT_NEAR(out[3].second.y, 0.6, 1e-12);
-  // Blended: the stretch reaches (1, 0, 0) at keyframe 1's stamp (its poses extrapolated),
-  // which was refined to (1, 0.1, 90 deg): half-way, half that miss; after the last keyframe,
-  // rigid with it.
+  // Blended: half-way, half keyframe 0's (0.5, 0, 0) and half keyframe 1's (1, -0.4, 90 deg);
+  // after the last keyframe, rigid with it.
   const auto bl = correctTrajectory(traj, {0.0, 1.0}, before, after, true);
-  EXPECT_NEAR(bl[1].second.x, 0.5, 1e-12);
-  EXPECT_NEAR(bl[1].second.y, 0.05, 1e-12);
+  EXPECT_NEAR(bl[1].second.x, 0.75, 1e-12);
+  EXPECT_NEAR(bl[1].second.y, -0.2, 1e-12);
   EXPECT_NEAR(bl[1].second.yaw, kPi / 4, 1e-12);
-  EXPECT_NEAR(bl[2].second.y, 0.1, 1e-12);
   EXPECT_NEAR(bl[3].second.y, 0.6, 1e-12);
-}
-
-// The filter's step at a keyframe (the SLAM's pose there 5 cm off the odometry of the stretch
-// before it) is not carried back over the stretch by the keyframe's correction: blended, the path
-// reaches each refined keyframe with no step, whatever the filter's step was. The two keyframes'
-// corrections blended had left the step at the keyframe (the refined path here is the SLAM's).
-TEST(JointRefinement, BlendedTrajectoryHasNoStepAtTheKeyframes) {
-  std::vector<std::pair<double, Pose2>> traj;
-  for (int i = 0; i < 10; ++i) traj.push_back({0.1 * i, {0.1 * i, 0.0, 0.0}});
-  traj.push_back({1.0, {1.0, 0.05, 0.02}});  // keyframe 1, after the filter's step
-  for (int i = 1; i < 10; ++i) traj.push_back({1.0 + 0.1 * i, {1.0 + 0.1 * i, 0.05, 0.02}});
-  traj.push_back({2.0, {2.0, 0.08, 0.02}});  // keyframe 2
-  const std::vector<double> stamps{0.0, 1.0, 2.0};
-  const std::vector<Pose2> kfs{traj[0].second, traj[10].second, traj[20].second};
-  std::vector<Pose2> after = kfs;
-  after[2] = {2.0, 0.1, 0.03};  // the refinement moved keyframe 2
-  const auto bl = correctTrajectory(traj, stamps, kfs, after, true);
-  ASSERT_EQ(bl.size(), traj.size());
-  for (size_t k = 0; k < 3; ++k)  // the keyframes are the refined ones
-    EXPECT_NEAR(std::hypot(bl[10 * k].second.x - after[k].x, bl[10 * k].second.y - after[k].y),
-                0.0, 1e-12)
-        << k;
-  // Consecutive poses 0.1 s apart never jump: 0.1 m of travel, give or take the spread steps.
-  double worst = 0.0;
-  for (size_t i = 1; i < bl.size(); ++i)
-    worst = std::max(worst, std::abs(std::hypot(bl[i].second.x - bl[i - 1].second.x,
-                                                bl[i].second.y - bl[i - 1].second.y) -
-                                     0.1));
-  EXPECT_LT(worst, 0.006);
-  // The filter's 5 cm step spread over the first stretch: 2.5 cm half-way.
-  EXPECT_NEAR(bl[5].second.y, 0.025, 1e-9);
-  EXPECT_NEAR(bl[5].second.yaw, 0.01, 1e-9);
-  // Over the second stretch, the filter's 3 cm step at keyframe 2 and the refinement's 2 cm
-  // there: 2.5 cm half-way.
-  EXPECT_NEAR(bl[15].second.y, 0.05 + 0.025, 1e-3);
-  EXPECT_NEAR(bl[15].second.yaw, 0.02 + 0.005, 1e-3);
 }
 
 }  // namespace

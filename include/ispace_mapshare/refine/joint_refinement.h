@@ -326,13 +326,9 @@ PathChoice choosePath(double spread_slam, double spread_loops, double spread_ref
 /** \brief Moves each pose of a trajectory rigidly with the keyframe at or before its stamp
  * (before: \a kf_before, after: \a kf_after, stamps \a kf_stamps ascending): the SLAM's path
  * between keyframes is odometry from the last one, so this is the better path (lower ATE),
- * with a small step at each keyframe. \a blend: a path without steps instead (what the robot's
- * detections are paired with: the steps cut a room sensor's fit, seen through a door, to 57 %
- * coverage): each stretch rigidly with its keyframe, plus its miss at the next keyframe spread
- * over it by time. The miss is the refined keyframe's offset from where the stretch's last two
- * poses, extrapolated to its stamp and moved with the stretch, put the robot: the refinement's
- * own correction, without the step the filter made at the keyframe (the two keyframes'
- * corrections blended had carried that step back over the stretch). */
+ * with a small step at each keyframe. \a blend: between two keyframes the two corrections are
+ * blended by time instead, a path without steps (what the robot's detections are paired with:
+ * the steps cut a room sensor's fit, seen through a door, to 57 % coverage). */
 std::vector<std::pair<double, Pose2>> correctTrajectory(
     const std::vector<std::pair<double, Pose2>>& traj, const std::vector<double>& kf_stamps,
     const std::vector<Pose2>& kf_before, const std::vector<Pose2>& kf_after, bool blend = false);
