@@ -125,7 +125,8 @@ struct RefinementSummary {
     double robot_coverage = 0.0;  ///< ... of which with a detection
     Pose2 before, after;
     /** The search's modes refined (Relocation::Mode's fields): pose, score, residuals,
-     * conflicts, consistent. */
+     * conflicts; consistent is Relocation::Mode::fits() (refined and consistent: a pose the
+     * relocation may keep), report.json's relocated[].modes[].consistent. */
     struct Mode {
       Pose2 pose;
       double score = 0.0;
