@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "ispace_mapshare/core/geometry.h"
+#include "ispace_mapshare/core/parallel.h"
 #include "ispace_mapshare/core/point_grid.h"
 
 namespace ispace_mapshare {
@@ -26,6 +27,10 @@ inline void requirePositive(const char* what, double v, const char* name) {
     throw std::invalid_argument(std::string(what) + ": " + name + " must be finite and > 0");
 }
 
+/** \brief \a threads for Ceres: at most this machine's cores (more, Ceres logs a warning to
+ * stderr at every solve and uses its maximum anyway), at least 1. */
+inline int solverThreads(int threads) { return std::clamp(threads, 1, hardwareThreads()); }
+
 /** \brief Solver options for a pose graph or path (sparse normal equations, \a threads, silent):
  * Eigen's sparse Cholesky where Ceres has it. On the paper scenario's path (141 keyframes, 700
  * blocks) its linear solves took 0.037 s of the refinement's 0.061 s with SuiteSparse, to the
@@ -36,7 +41,7 @@ inline ceres::Solver::Options sparseOptions(int max_iterations, int threads) {
   if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(ceres::EIGEN_SPARSE))
     so.sparse_linear_algebra_library_type = ceres::EIGEN_SPARSE;
   so.max_num_iterations = max_iterations;
-  so.num_threads = std::max(1, threads);
+  so.num_threads = solverThreads(threads);
   so.logging_type = ceres::SILENT;
   return so;
 }

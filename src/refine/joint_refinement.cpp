@@ -325,7 +325,7 @@ class Refiner {
     blocks.push_back(calib_.data());
     ceres::Problem::EvaluateOptions eo;
     eo.parameter_blocks = blocks;
-    eo.num_threads = std::max(1, p_.threads);
+    eo.num_threads = refine_detail::solverThreads(p_.threads);
     ceres::CRSMatrix jac;
     if (!problem.Evaluate(eo, nullptr, nullptr, nullptr, &jac)) return;
     const int free = 3 - static_cast<int>(calib_held_.size());  // the calibration's tangent size

@@ -20,7 +20,6 @@
 #include <fstream>
 #include <random>
 #include <stdexcept>
-#include <thread>
 #include <tuple>
 
 #include "ispace_mapshare/core/names.h"
@@ -126,7 +125,7 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
         "pair_distance", "sequential_pairs", "sequential_max_turn_deg", "max_pairs",
         "min_loop_index_gap", "min_pair_overlap", "solver_iterations", "joint_rounds", "localise_scans",
         "localise_prior_scale",
-        "max_normal_angle_deg", "max_spread_increase",
+        "max_normal_angle_deg", "max_spread_increase", "threads",
         "unobservable_std_xy", "unobservable_std_yaw_deg", "free_log_odds", "conflict_clearance",
         "max_conflict_ratio", "loop_search", "loop_min_score", "loop_radius_max",
         "loop_yaw_max_deg", "loop_stride", "loop_max_range", "loop_resolution",
@@ -240,7 +239,12 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
   l.candidates = ini.read_int(sec, "loop_candidates", l.candidates);
   l.searches = ini.read_int(sec, "loop_searches", l.searches);
   l.min_index_gap = p.min_loop_index_gap;
-  l.threads = std::max(1, p.threads);
+  const int threads = ini.read_int(sec, "threads", 0);
+  if (threads < 0 || threads > 256)
+    throw std::invalid_argument("[JointRefinement] threads = " + std::to_string(threads) +
+                                ": must be from 0 (one per core) to 256");
+  p.threads = threads > 0 ? threads : hardwareThreads();
+  l.threads = p.threads;
   validateLoopSearchParams(l);
   if (!(p.point_sigma > 0) || p.points_per_scan < 1 || p.sensor_points_per_scan < 1 ||
       p.solver_iterations < 1 || p.max_pairs < 0 || p.sequential_pairs < 1 ||
@@ -501,9 +505,7 @@ bool SlamEngine::improvedStep(mrpt::obs::CSensoryFrame& sf, const std::vector<Po
   // read-only inputs); then the draws in particle order on this thread, the weights and the
   // maps' insertions in parallel again.
   const size_t n = pdf.m_particles.size();
-  const int threads = impl_->proposal.threads > 0
-                          ? impl_->proposal.threads
-                          : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  const int threads = impl_->proposal.threads > 0 ? impl_->proposal.threads : hardwareThreads();
   std::vector<Proposal> proposals(n);
   if (!first) {
     // Copies of one particle (the resampling's) have the same poses where their references and

@@ -511,6 +511,24 @@ TEST(JointRefinement, TheOdometrysSystematicErrorsAreEstimatedWithThePath) {
   ASSERT_TRUE(s.ok);
   EXPECT_FALSE(s.odometry.estimated);
   EXPECT_EQ(s.odometry.scale_error, 0.0);
+  // The threads (default: one per core) do not change the solution: the loop search's and the
+  // pairs' correspondences are each their own; Ceres adds its threads' partial costs in the
+  // order they come, which can move the last bits (a nanometre here).
+  for (int threads : {1, 3}) {
+    SCOPED_TRACE("threads " + std::to_string(threads));
+    JointRefineParams t = all;
+    t.threads = t.loop.threads = threads;
+    const JointRefineResult x = refineJointly(kfs, {}, t);
+    ASSERT_TRUE(x.ok) << x.message;
+    ASSERT_EQ(x.keyframes.size(), r.keyframes.size());
+    for (size_t k = 0; k < kfs.size(); ++k) {
+      EXPECT_NEAR(x.keyframes[k].x, r.keyframes[k].x, 1e-9) << k;
+      EXPECT_NEAR(x.keyframes[k].y, r.keyframes[k].y, 1e-9) << k;
+      EXPECT_NEAR(x.keyframes[k].yaw, r.keyframes[k].yaw, 1e-9) << k;
+    }
+    EXPECT_NEAR(x.odometry.drift, r.odometry.drift, 1e-9);
+    EXPECT_EQ(x.scan_pairs, r.scan_pairs);
+  }
 }
 
 TEST(JointRefinement, MapSpreadGrowsWhenAKeyframeIsMisplaced) {

@@ -417,7 +417,8 @@ TEST(SlamEngine, TheCompanionReadsTheProfilesRefinementAsTheEngineDoes) {
       {"real", "odom_huber = -1", "odom_huber finite and >= 0"},
       {"paper", "odom_huber = nan", "odom_huber finite and >= 0"},
       {"real", "localise_scans = on", "localise_scans = on: must be true, false, yes, no"},
-      {"paper", "loop_search = maybe", "loop_search = maybe: must be"}};
+      {"paper", "loop_search = maybe", "loop_search = maybe: must be"},
+      {"real", "threads = -1", "threads = -1: must be from 0 (one per core) to 256"}};
   for (const auto& [profile, line, what] : bad)
     EXPECT_NE(message(withIniSection(profile, "JointRefinement", line).ini_file).find(what),
               std::string::npos)
@@ -442,6 +443,13 @@ TEST(SlamEngine, TheCompanionReadsTheProfilesRefinementAsTheEngineDoes) {
   EXPECT_FALSE(loc.localise_scans);
   EXPECT_DOUBLE_EQ(loc.localise_prior_scale, 5.0);
   EXPECT_DOUBLE_EQ(set.odom_huber, 5.0);  // the default
+  // The threads: one per core unless set; the loop search's with them.
+  EXPECT_EQ(set.threads, hardwareThreads());
+  EXPECT_EQ(set.loop.threads, hardwareThreads());
+  const JointRefineParams three =
+      loadJointRefineParams(withIniSection("real", "JointRefinement", "threads = 3").ini_file);
+  EXPECT_EQ(three.threads, 3);
+  EXPECT_EQ(three.loop.threads, 3);
   EXPECT_DOUBLE_EQ(
       loadJointRefineParams(withIniSection("real", "JointRefinement", "odom_huber = 0").ini_file)
           .odom_huber,

@@ -13,6 +13,12 @@
 
 namespace ispace_mapshare {
 
+/** \brief The cores this machine runs threads on (std::thread::hardware_concurrency(); 1 when
+ * it cannot tell): what a `threads` setting of 0 means. */
+inline int hardwareThreads() {
+  return static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+}
+
 /** \brief Calls fn(i, worker) for every i in [0, n), on min(threads, n) workers (this thread
  * among them, so threads <= 1 runs them all here, in order); items are handed out in order as
  * workers free up, and worker (in [0, max(1, threads))) indexes per-worker scratch. Each item

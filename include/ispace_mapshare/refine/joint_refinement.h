@@ -162,7 +162,10 @@ struct JointRefineParams {
    * +2.0 .. +3.7 %; good ones fall (intel -29 %, the paper scenario and its perfect-odometry
    * variant -6 .. -17 %). */
   double max_spread_increase = 0.01;
-  int threads = 2;
+  /** Threads of the solves, the correspondences, the robot fits, the scans' localisation and
+   * the loop search (LoopSearchParams::threads is set from it when read from an ini; default:
+   * one per core, ini key `threads`, 0 = one per core). */
+  int threads = hardwareThreads();
   /** The loops the SLAM missed, closed first (refine/loop_closure.h) when the path is refined. */
   LoopSearchParams loop;
   int min_sensor_points = 30;  ///< a sensor with fewer corresponding points keeps its pose

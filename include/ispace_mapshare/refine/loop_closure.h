@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "ispace_mapshare/core/geometry.h"
+#include "ispace_mapshare/core/parallel.h"
 
 namespace ispace_mapshare {
 
@@ -67,7 +68,7 @@ struct LoopSearchParams {
    * missed and finds closures (a revisit farther off than a window's reach is a candidate only
    * once the loops before it are closed). */
   int searches = 3;
-  int threads = 2;
+  int threads = hardwareThreads();  ///< the submaps searched at once (default: one per core)
 };
 
 struct LoopClosure {

@@ -19,7 +19,6 @@
 #include <limits>
 #include <map>
 #include <set>
-#include <thread>
 #include <tuple>
 
 #include "ispace_mapshare/core/parallel.h"
@@ -285,7 +284,7 @@ class Replay {
     for (size_t i = 0; i < of.size(); ++i)
       if (!of[i].empty()) busy.push_back(i);
     std::vector<std::string> why(sensor_pending_.size());
-    parallelFor(busy.size(), static_cast<int>(std::max(1u, std::thread::hardware_concurrency())),
+    parallelFor(busy.size(), hardwareThreads(),
                 [&](size_t b, int) {
                   const size_t i = busy[b];
                   for (const size_t k : of[i])
