@@ -513,7 +513,7 @@ TEST(JointRefinement, TheOdometrysSystematicErrorsAreEstimatedWithThePath) {
   EXPECT_EQ(s.odometry.scale_error, 0.0);
   // The threads (default: one per core) do not change the solution: the loop search's and the
   // pairs' correspondences are each their own; Ceres adds its threads' partial costs in the
-  // order they come, which can move the last bits (a nanometre here).
+  // order they come, which can move the last bits (allowed here: a nanometre).
   for (int threads : {1, 3}) {
     SCOPED_TRACE("threads " + std::to_string(threads));
     JointRefineParams t = all;
