@@ -187,6 +187,15 @@ bool readBool(const mrpt::config::CConfigFileBase& ini, const std::string& sec,
                               ": must be true, false, yes, no or an integer (0 = false)");
 }
 
+/** [sec] threads: 0 (one per core) to 256, else an error naming the key. */
+int readThreads(const mrpt::config::CConfigFileBase& ini, const std::string& sec, int def) {
+  const int t = ini.read_int(sec, "threads", def);
+  if (t < 0 || t > 256)
+    throw std::invalid_argument("[" + sec + "] threads = " + std::to_string(t) +
+                                ": must be from 0 (one per core) to 256");
+  return t;
+}
+
 /** [JointRefinement], with the odometry noise of [MotionModel]. */
 JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
                                    const mrpt::obs::CActionRobotMovement2D::TMotionModelOptions& m) {
@@ -239,10 +248,7 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
   l.candidates = ini.read_int(sec, "loop_candidates", l.candidates);
   l.searches = ini.read_int(sec, "loop_searches", l.searches);
   l.min_index_gap = p.min_loop_index_gap;
-  const int threads = ini.read_int(sec, "threads", 0);
-  if (threads < 0 || threads > 256)
-    throw std::invalid_argument("[JointRefinement] threads = " + std::to_string(threads) +
-                                ": must be from 0 (one per core) to 256");
+  const int threads = readThreads(ini, sec, 0);
   p.threads = threads > 0 ? threads : hardwareThreads();
   l.threads = p.threads;
   validateLoopSearchParams(l);
@@ -300,10 +306,7 @@ ProposalParams loadProposalParams(const mrpt::config::CConfigFileBase& ini) {
   p.gauss_newton = readBool(ini, sec, "gauss_newton", p.gauss_newton);
   p.gauss_newton_iterations = ini.read_int(sec, "gauss_newton_iterations", p.gauss_newton_iterations);
   p.information_divisor = ini.read_double(sec, "information_divisor", p.information_divisor);
-  p.threads = ini.read_int(sec, "threads", p.threads);
-  if (p.threads < 0 || p.threads > 256)
-    throw std::invalid_argument("[ImprovedProposal] threads = " + std::to_string(p.threads) +
-                                ": must be from 0 (one per core) to 256");
+  p.threads = readThreads(ini, sec, p.threads);
   if (!(p.step_xy > 0) || !(p.step_yaw > 0) || p.refinements < 0 || !(p.hessian_xy > 0) ||
       !(p.hessian_yaw > 0) || p.min_match_fraction < 0 || p.min_match_fraction > 1 ||
       p.reference_scans < 1 || !(p.field_resolution > 0) || !(p.tangent_reach >= 0) ||

@@ -342,6 +342,14 @@ TEST(SlamEngine, MisspeltMapCountAndZeroParticlesAreNamedErrors) {
           << e.what();
     }
   }
+  // The proposal's threads (the profile's own line): out of range is named.
+  try {
+    SlamEngine s(withReplaced("threads = 0 ", "threads = 300 "));
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "[ImprovedProposal] threads = 300: must be from 0 (one per core) to 256");
+  }
   for (const char* bad : {"sampleSize         = 0", "sampleSize         = lots"}) {
     try {
       SlamEngine s(withReplaced("sampleSize         = 30", bad));

@@ -284,12 +284,11 @@ class Replay {
     for (size_t i = 0; i < of.size(); ++i)
       if (!of[i].empty()) busy.push_back(i);
     std::vector<std::string> why(sensor_pending_.size());
-    parallelFor(busy.size(), hardwareThreads(),
-                [&](size_t b, int) {
-                  const size_t i = busy[b];
-                  for (const size_t k : of[i])
-                    why[k] = sensorStep(sharing_, i, sensors_[i], *sensor_pending_[k].second);
-                });
+    parallelFor(busy.size(), hardwareThreads(), [&](size_t b, int) {
+      const size_t i = busy[b];
+      for (const size_t k : of[i])
+        why[k] = sensorStep(sharing_, i, sensors_[i], *sensor_pending_[k].second);
+    });
     for (size_t k = 0; k < why.size(); ++k)
       if (!why[k].empty() && sensor_drops_++ < 5)
         std::cerr << "mapshare_replay: dropping a scan of sensor "
