@@ -407,6 +407,9 @@ TEST(RealLog, ImportReplayEvaluate) {
   rosbag::Bag bag(dir + "/bag/log.bag", rosbag::bagmode::Read);
   rosbag::View scans(bag, rosbag::TopicQuery("/scan"));
   EXPECT_EQ(scans.size(), 40u);
+  rosbag::View statics(bag, rosbag::TopicQuery("/tf_static"));
+  ASSERT_EQ(statics.getConnections().size(), 1u);  // latched, for `rosbag play`
+  EXPECT_EQ(statics.getConnections()[0]->header->at("latching"), "1");
   bag.close();
   ReplayOptions o;
   ASSERT_TRUE(parse({"--bag", dir + "/bag/log.bag", "--out", dir + "/rep", "--max-range", "20",

@@ -73,6 +73,12 @@ TEST_F(SimulatedBag, TopicsCountsAndFrames) {
     EXPECT_EQ(frame[topic], "sensor_" + std::to_string(i));
   }
   EXPECT_EQ(frame["/scan"], "laser");
+  // /tf_static latched, as a recorded bag's: `rosbag play` latches it for late subscribers.
+  for (const rosbag::ConnectionInfo* c : view.getConnections()) {
+    const bool latched = c->header && c->header->count("latching") &&
+                         c->header->at("latching") == "1";
+    EXPECT_EQ(latched, c->topic == "/tf_static") << c->topic;
+  }
 }
 
 TEST_F(SimulatedBag, SidecarsLoad) {
