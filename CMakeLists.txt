@@ -243,12 +243,19 @@ if(CATKIN_ENABLE_TESTING)
   endif()
   add_rostest(test/ros/paper_scenario.test ARGS dir:=${TEST_SIM_DIR} rate:=${ROSTEST_RATE}
     sensors:=${PROJECT_SOURCE_DIR}/test/fixtures/paper_sensors_with_phantoms.yaml DEPENDENCIES test_paper_scenario_node)
+  # The same nodes at 4x (40 Hz robot laser): no scan dropped, no transform stamped twice.
+  if(NOT CMAKE_CXX_FLAGS MATCHES "sanitize")
+    add_rostest(test/ros/paper_scenario_fast.test ARGS dir:=${TEST_SIM_DIR}
+      sensors:=${PROJECT_SOURCE_DIR}/test/fixtures/paper_sensors_with_phantoms.yaml
+      DEPENDENCIES test_paper_scenario_node)
+  endif()
   add_dependencies(tests ispace_mapshare_test_bag)
   roslaunch_add_file_check(launch/mapshare.launch USE_TEST_DEPENDENCIES sensors:=x)
   roslaunch_add_file_check(launch/sensor_unit.launch USE_TEST_DEPENDENCIES id:=0)
   roslaunch_add_file_check(launch/replay.launch USE_TEST_DEPENDENCIES bag:=x sensors:=x)
   roslaunch_add_file_check(launch/demo.launch USE_TEST_DEPENDENCIES)
   roslaunch_add_file_check(test/ros/paper_scenario.test USE_TEST_DEPENDENCIES dir:=x)
+  roslaunch_add_file_check(test/ros/paper_scenario_fast.test USE_TEST_DEPENDENCIES dir:=x)
 
   catkin_add_gtest(test_conversions test/ros/test_conversions.cpp)
   target_link_libraries(test_conversions ispace_mapshare_ros ispace_mapshare_sim gtest_main)

@@ -97,7 +97,16 @@ std::vector<SensorConfig> yaml_util::parseSensorList(const YAML::Node& list,
 
 std::string readFile(const std::string& path) {
   std::ifstream f(path, std::ios::binary);
-  if (!f) throw std::runtime_error("cannot open '" + path + "': " + std::strerror(errno));
+  if (!f) {
+    std::string why = std::strerror(errno);
+    // A node started by roslaunch runs in ROS_HOME (~/.ros): a path relative to the shell's
+    // directory is not found there. Say where it was looked for.
+    char cwd[4096];
+    if (!path.empty() && path[0] != '/' && ::getcwd(cwd, sizeof cwd))
+      why += std::string(" (a relative path, looked for in the working directory '") + cwd +
+             "'; give an absolute one)";
+    throw std::runtime_error("cannot open '" + path + "': " + why);
+  }
   std::ostringstream ss;
   ss << f.rdbuf();
   return ss.str();

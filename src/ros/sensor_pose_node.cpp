@@ -472,7 +472,11 @@ void SensorPoseNode::publishTf(const ros::TimerEvent&) {
       dynamic.push_back(t);
     }
   }
-  if (!dynamic.empty()) tf_pub_.sendTransform(dynamic);
+  // (Not twice at one stamp: a timer catching up under a bag's /clock; TF_REPEATED_DATA.)
+  if (!dynamic.empty() && now != last_tf_) {
+    tf_pub_.sendTransform(dynamic);
+    last_tf_ = now;
+  }
   // All static sensors together in one latched /tf_static message.
   if (resend) tf_static_pub_.sendTransform(statics);
 }

@@ -88,15 +88,21 @@ void SlamNode::setRosInterfaces() {
   scan_filter_ = std::make_unique<tf2_ros::MessageFilter<sensor_msgs::LaserScan>>(
       *scan_sub_, *tf_, odom_frame_, 50, nh_);
   scan_filter_->registerCallback(&SlamNode::onScan, this);
-  scan_filter_->registerFailureCallback([this](
-                                            const sensor_msgs::LaserScan::ConstPtr& m,
-                                            tf2_ros::filter_failure_reasons::FilterFailureReason) {
-    ROS_WARN_THROTTLE(
-        10.0,
-        "mapshare_slam_node: no transform %s <- %s at the scan's stamp (odometry?); scan dropped",
-        odom_frame_.c_str(), m->header.frame_id.c_str());
-    ++drops_["no transform at the stamp"];
-  });
+  scan_filter_->registerFailureCallback(
+      [this](const sensor_msgs::LaserScan::ConstPtr& m,
+             tf2_ros::filter_failure_reasons::FilterFailureReason reason) {
+        // OutTheBack: the scan is older than every transform kept; Unknown: the filter's queue
+        // overflowed before the transform came (the node too slow, or no odometry at all).
+        const char* why = reason == tf2_ros::filter_failure_reasons::OutTheBack
+                              ? "older than the transforms kept"
+                          : reason == tf2_ros::filter_failure_reasons::EmptyFrameID
+                              ? "empty frame_id"
+                              : "no transform before the queue filled";
+        ROS_WARN_THROTTLE(10.0, "mapshare_slam_node: scan dropped: %s (%s <- '%s' at its stamp; "
+                                "odometry?)",
+                          why, odom_frame_.c_str(), m->header.frame_id.c_str());
+        ++drops_[why];
+      });
   for (const auto& [id_, sh] : shared_) {
     const int id = id_;
     local_map_subs_.push_back(nh_.subscribe<LocalMapData>(
@@ -262,6 +268,10 @@ void SlamNode::publishTf(const ros::TimerEvent&) {
   geometry_msgs::TransformStamped t;
   t.header.stamp =
       ros::Time::now() + ros::Duration(tf_delay_);  // valid a little ahead, like gmapping
+  // Under a bag's /clock (100 Hz) a timer that falls behind fires twice at one time: the same
+  // stamp again makes every listener print TF_REPEATED_DATA (seen with a bag played at 4x).
+  if (t.header.stamp == last_tf_) return;
+  last_tf_ = t.header.stamp;
   t.header.frame_id = map_frame_;
   t.child_frame_id = odom_frame_;
   t.transform = ros_conv::toTransformMsg(m2o);

@@ -120,6 +120,18 @@ TEST(SensorsYaml, UnknownKeysAndImpossibleYawsAreErrors) {
 
 TEST(SensorsYaml, MissingFileIsAConfigError) {
   EXPECT_THROW(loadSensorsYaml("/nonexistent/sensors.yaml"), ConfigError);
+  // A relative path names the directory it was looked in (a roslaunch'ed node's is ROS_HOME).
+  try {
+    loadSensorsYaml("no_such_dir_here/sensors.yaml");
+    FAIL();
+  } catch (const ConfigError& e) {
+    char cwd[4096];
+    ASSERT_NE(getcwd(cwd, sizeof cwd), nullptr);
+    EXPECT_NE(std::string(e.what()).find("relative path, looked for in the working directory '" +
+                                         std::string(cwd) + "'"),
+              std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(CalibrationYaml, RoundTrip) {

@@ -14,6 +14,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <map>
 #include <set>
 
@@ -28,6 +29,8 @@ using namespace ispace_mapshare;
 namespace {
 struct Fixture {
   std::set<std::string> static_children;
+  std::map<std::string, ros::Time> last_map_tf;  ///< per child of map on /tf, its last stamp
+  int map_tf = 0, repeated_map_tf = 0;  ///< ... and how often a stamp came twice
   SensorEstimateArray::ConstPtr sensors;
   bool have_map = false;
 };
@@ -52,6 +55,8 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
   if (!sensors_file.empty())
     for (const SensorConfig& c : loadSensorsYaml(sensors_file))
       if (!c.has_initial_pose) unguessed.insert(c.id);
+  // Played fast (the 10 Hz laser at 4x: 40 Hz), the nodes must keep up: no scan dropped.
+  const bool expect_no_drops = pnh.param("expect_no_drops", false);
   std::vector<int> expect_unseen;
   pnh.param("expect_unseen", expect_unseen, std::vector<int>{});
   const auto truth = loadGroundTruthSensors(gt_file);
@@ -66,6 +71,18 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
                                                   if (t.header.frame_id == "map")
                                                     f.static_children.insert(t.child_frame_id);
                                               });
+  // The nodes' map -> odom and map -> tracking sensors on /tf: never one stamp twice (every
+  // listener prints TF_REPEATED_DATA for it; seen under a bag's /clock at 4x).
+  auto s0 = nh.subscribe<tf2_msgs::TFMessage>(
+      "/tf", 200, [&](const tf2_msgs::TFMessage::ConstPtr& m) {
+        for (const auto& t : m->transforms) {
+          if (t.header.frame_id != "map") continue;
+          ++f.map_tf;
+          ros::Time& last = f.last_map_tf[t.child_frame_id];
+          f.repeated_map_tf += t.header.stamp == last;
+          last = t.header.stamp;
+        }
+      });
   auto s2 = nh.subscribe<SensorEstimateArray>(
       "/sensor_pose_node/sensors", 1,
       [&](const SensorEstimateArray::ConstPtr& m) { f.sensors = m; });
@@ -139,6 +156,8 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
         << "no local map from the unit of sensor " << id;
   ASSERT_TRUE(f.sensors) << "/sensor_pose_node/sensors was never published";
   EXPECT_TRUE(tf.canTransform("map", "odom", ros::Time(0))) << "no map -> odom";
+  EXPECT_GT(f.map_tf, 100);
+  EXPECT_EQ(f.repeated_map_tf, 0) << "of " << f.map_tf << " transforms from map on /tf";
 
   int ok = 0;
   std::string log;
@@ -232,6 +251,18 @@ TEST(PaperScenario, SensorsCalibratedThroughTheNodes) {
   }
   EXPECT_GT(std::atoi(from_service.c_str()), 0) << "'" << from_service << "'";
   EXPECT_EQ(from_path, "0");
+  for (const char* key : {"robot SLAM/scans dropped", "fixed sensors/robot scans dropped"}) {
+    std::string dropped;
+    for (const auto& [k, value] : diag_values)
+      if (k.size() >= std::strlen(key) && k.compare(k.size() - std::strlen(key), std::string::npos,
+                                                     key) == 0)
+        dropped = value;
+    std::cout << key << ": " << dropped << "\n";
+    EXPECT_FALSE(dropped.empty()) << "no '" << key << "' on /diagnostics";
+    if (expect_no_drops) {
+      EXPECT_EQ(dropped, "0") << key;
+    }
+  }
 
   // ~trajectory holds the RBPF steps; ~poses_at gives the same poses at their stamps, and says
   // "not found" for a stamp no scan had.

@@ -85,6 +85,7 @@ class SensorPoseNode {
   std::unique_ptr<tf2_ros::Buffer> tf_;
   std::unique_ptr<tf2_ros::TransformListener> tf_listener_;
   tf2_ros::TransformBroadcaster tf_pub_;
+  ros::Time last_tf_;  ///< the stamp of the last tracking sensors sent on /tf
   tf2_ros::StaticTransformBroadcaster tf_static_pub_;
   std::unique_ptr<message_filters::Subscriber<sensor_msgs::LaserScan>> scan_sub_;
   std::unique_ptr<message_filters::Subscriber<geometry_msgs::PoseWithCovarianceStamped>> pose_sub_;
