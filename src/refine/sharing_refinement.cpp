@@ -1,7 +1,9 @@
 #include "ispace_mapshare/refine/sharing_refinement.h"
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <future>
 #include <limits>
 #include <map>
@@ -98,6 +100,68 @@ void KeyframeRecorder::add(double stamp, const Pose2& odom,
   k.travelled = travelled;
   k.turned = turned;
   kfs_.push_back(std::move(k));
+}
+
+namespace {
+/** A sensor's fit is restarted when its std-dev along the weakest direction is at least this
+ * many times the one across it. */
+constexpr double kRestartAnisotropy = 3.0;
+}  // namespace
+
+void restartAlongWeakest(const std::vector<RefineKeyframe>& kfs,
+                         const std::vector<RefineSensor>& sensors, const JointRefineParams& p,
+                         const KeyframeTargets& targets, std::vector<RefinedSensor>& fits) {
+  if (!(p.restart_shift > 0.0)) return;
+  JointRefineParams q = p;
+  q.threads = 1;  // one sensor's solve per thread
+  q.count_pairs = false;
+  const auto score = [](const RefinedSensor& r) {
+    return static_cast<double>(r.residuals) - static_cast<double>(r.conflicts);
+  };
+  parallelFor(fits.size(), p.threads, [&](size_t k, int) {
+    RefinedSensor& base = fits[k];
+    if (!base.refined || !base.consistent) return;
+    // Only a view much weaker along one direction than across it (a corridor's) has a plateau
+    // to stop on (measured on a 100-sensor building: the five sensors the restarts moved by
+    // more than 5 mm had 6.9-9.2 times the std-dev along their weakest direction as across
+    // it; the paper scenario's sensors 1.1-2, the restarts moved them 0.1-4 mm).
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(
+        base.covariance.topLeftCorner<2, 2>());
+    if (es.eigenvalues()(1) < kRestartAnisotropy * kRestartAnisotropy * es.eigenvalues()(0))
+      return;
+    const Point2 d{std::cos(base.weak_direction), std::sin(base.weak_direction)};
+    std::vector<RefinedSensor> all{base};
+    for (const double side : {-1.0, 1.0}) {
+      RefineSensor s = sensors[k];
+      s.pose = {base.pose.x + side * p.restart_shift * d.x,
+                base.pose.y + side * p.restart_shift * d.y, base.pose.yaw};
+      RefinedSensor r = refineJointly(kfs, {s}, q, &targets).sensors.at(0);
+      if (r.refined && r.consistent) all.push_back(std::move(r));
+    }
+    size_t best = 0;  // (the first fit on a tie)
+    for (size_t i = 1; i < all.size(); ++i)
+      if (score(all[i]) > score(all[best])) best = i;
+    RefinedSensor kept = all[best];
+    kept.before = base.before;
+    // The fits that explain nearly as many points: how far apart they stopped along the way.
+    double lo = 0.0, hi = 0.0;
+    const Point2 w{std::cos(kept.weak_direction), std::sin(kept.weak_direction)};
+    for (const RefinedSensor& r : all) {
+      if (score(r) < 0.98 * score(kept)) continue;
+      const double along = (r.pose.x - kept.pose.x) * w.x + (r.pose.y - kept.pose.y) * w.y;
+      lo = std::min(lo, along);
+      hi = std::max(hi, along);
+    }
+    const double half = 0.5 * (hi - lo);
+    const double var = kept.weak_std_xy * kept.weak_std_xy;
+    if (half * half > var) {
+      const Eigen::Vector2d v(w.x, w.y);
+      kept.covariance.topLeftCorner<2, 2>() += (half * half - var) * v * v.transpose();
+      kept.weak_std_xy = half;
+      kept.observable = kept.observable && half <= p.unobservable_std_xy;
+    }
+    base = std::move(kept);
+  });
 }
 
 SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKeyframe>& keyframes,
@@ -243,6 +307,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     out.trajectory = traj;
     return out;
   }
+  restartAlongWeakest(kfs, sensors, q, targets, out.result.sensors);
   out.result.seconds += path_seconds;
   if (counted) {
     out.result.scan_pairs = path.scan_pairs;

@@ -127,7 +127,7 @@ void checkOwnSections(const mrpt::config::CConfigFileBase& ini, const std::strin
         "localise_prior_scale",
         "max_normal_angle_deg", "max_spread_increase", "threads",
         "unobservable_std_xy", "unobservable_std_yaw_deg", "free_log_odds", "conflict_clearance",
-        "max_conflict_ratio", "loop_search", "loop_min_score", "loop_radius_max",
+        "max_conflict_ratio", "restart_shift", "loop_search", "loop_min_score", "loop_radius_max",
         "loop_yaw_max_deg", "loop_stride", "loop_max_range", "loop_resolution",
         "loop_candidates", "odom_calibration", "odom_scale_std", "odom_drift_std_deg_per_m",
         "odom_rotation_scale_std", "odom_calibration_min_path", "odom_huber"}},
@@ -235,6 +235,7 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
   p.free_log_odds = ini.read_double(sec, "free_log_odds", p.free_log_odds);
   p.conflict_clearance = ini.read_double(sec, "conflict_clearance", p.conflict_clearance);
   p.max_conflict_ratio = ini.read_double(sec, "max_conflict_ratio", p.max_conflict_ratio);
+  p.restart_shift = ini.read_double(sec, "restart_shift", p.restart_shift);
   p.unobservable_std_yaw =
       deg2rad(ini.read_double(sec, "unobservable_std_yaw_deg", rad2deg(p.unobservable_std_yaw)));
   LoopSearchParams& l = p.loop;
@@ -258,13 +259,14 @@ JointRefineParams loadRefineParams(const mrpt::config::CConfigFileBase& ini,
       !(p.localise_prior_scale > 0) || !std::isfinite(p.localise_prior_scale) ||
       !(p.odom_scale_std >= 0) || !(p.odom_drift_std >= 0) || !(p.odom_rotation_scale_std >= 0) ||
       !(p.odom_huber >= 0) || !std::isfinite(p.odom_huber) ||
-      !(p.conflict_clearance >= 0 && p.conflict_clearance < 10))
+      !(p.conflict_clearance >= 0 && p.conflict_clearance < 10) ||
+      !(p.restart_shift >= 0 && p.restart_shift <= 5))
     throw std::invalid_argument(
         "[JointRefinement]: point_sigma must be > 0, points_per_scan, sensor_points_per_scan, "
         "solver_iterations and sequential_pairs >= 1, sequential_max_turn_deg, max_pairs and "
         "joint_rounds >= 0, localise_prior_scale finite and > 0, the odom_*_std >= 0, "
-        "odom_huber finite and >= 0, conflict_clearance in "
-        "[0, 10) m");
+        "odom_huber finite and >= 0, conflict_clearance in [0, 10) m, restart_shift in "
+        "[0, 5] m");
   return p;
 }
 

@@ -1,6 +1,7 @@
 // The joint refinement on hand-built problems with known answers.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstring>
 #include <limits>
 #include <stdexcept>
@@ -8,6 +9,7 @@
 
 #include "fixtures/synthetic_scene.h"
 #include "ispace_mapshare/refine/joint_refinement.h"
+#include "ispace_mapshare/refine/sharing_refinement.h"
 
 namespace ispace_mapshare {
 namespace {
@@ -676,6 +678,95 @@ TEST(JointRefinement, TrajectoryCorrectionMovesEachSegmentWithItsKeyframe) {
   EXPECT_NEAR(bl[1].second.y, -0.2, 1e-12);
   EXPECT_NEAR(bl[1].second.yaw, kPi / 4, 1e-12);
   EXPECT_NEAR(bl[3].second.y, 0.6, 1e-12);
+}
+
+/** A corridor along x, 2 m wide, with a door niche 1 m wide in its lower wall at x in [0.5, 1.5]
+ * (\a niche false: plain), and 12 keyframes along its middle. */
+World2D nicheCorridor(bool niche) {
+  World2D w;
+  w.addSegment({-20, 2}, {20, 2});
+  if (!niche) {
+    w.addSegment({-20, 0}, {20, 0});
+    return w;
+  }
+  w.addSegment({-20, 0}, {0.5, 0});
+  w.addPolyline({{0.5, 0}, {0.5, -0.4}, {1.5, -0.4}, {1.5, 0}}, false);
+  w.addSegment({1.5, 0}, {20, 0});
+  return w;
+}
+
+TEST(JointRefinement, RestartsAlongTheWeakestDirectionKeepTheFitThatExplainsMost) {
+  // The sensor sees a stretch of corridor and a niche: its fit stops wherever it starts within
+  // a few centimetres of the truth, with a covariance of half a millimetre (noiseless scans).
+  const Pose2 sensor{1.0, 1.9, -kPi / 2};  // on the upper wall, facing the niche
+  const auto score = [](const RefinedSensor& r) {
+    return static_cast<double>(r.residuals) - static_cast<double>(r.conflicts);
+  };
+  for (const bool niche : {true, false}) {
+    SCOPED_TRACE(niche);
+    const World2D w = nicheCorridor(niche);
+    std::vector<RefineKeyframe> kfs;
+    for (int k = 0; k < 12; ++k) kfs.push_back(keyframe(w, {-2.0 + 0.5 * k, 1.0, 0.0}, k));
+    RefineSensor s;
+    s.map = noiselessLocalMap(w, sensor);
+    s.range = 5.0;
+    JointRefineParams p;
+    const KeyframeTargets targets(kfs, p);
+    int stalled = 0;
+    for (const double off : {0.0, 0.12, -0.2}) {
+      SCOPED_TRACE(off);
+      s.pose = {sensor.x + off, sensor.y + 0.02, sensor.yaw};
+      std::vector<RefinedSensor> fits = refineJointly(kfs, {s}, p, &targets).sensors;
+      const RefinedSensor before = fits[0];
+      ASSERT_TRUE(before.refined);
+      EXPECT_LT(before.weak_std_xy, niche ? 1e-3 : 1e6);  // plain: unobservable anyway
+      stalled += niche && std::abs(before.pose.x - sensor.x) > 0.03;
+      p.restart_shift = 0.0;  // off: nothing changes
+      std::vector<RefinedSensor> same = fits;
+      restartAlongWeakest(kfs, {s}, p, targets, same);
+      EXPECT_EQ(same[0].pose.x, before.pose.x);
+      EXPECT_EQ(same[0].weak_std_xy, before.weak_std_xy);
+      p.restart_shift = 0.15;
+      restartAlongWeakest(kfs, {s}, p, targets, fits);
+      const RefinedSensor& r = fits[0];
+      EXPECT_GE(score(r), score(before));
+      EXPECT_EQ(r.before.x, before.before.x);
+      if (r.pose.x == before.pose.x) {  // kept: its covariance only widened
+        EXPECT_GE(r.weak_std_xy, before.weak_std_xy);
+      }
+      EXPECT_NEAR(r.pose.y, sensor.y, 5e-3);  // across the corridor: pinned
+      // Within 3 cm along it, or not observable: never converged farther (measured: from
+      // 0.2 m off 0.886 -> 1.013; from 0.12 off the fit at 1.042 kept, its restarts 7 cm
+      // apart: unobservable; from the truth 0.998, std 0.021).
+      if (r.observable) {
+        EXPECT_LT(std::abs(r.pose.x - sensor.x), 0.03) << r.pose.x;
+      }
+      if (!niche) {
+        EXPECT_FALSE(r.observable);
+      }
+    }
+    if (niche) {
+      EXPECT_GE(stalled, 1);  // the case the restarts are for
+    }
+  }
+  // Where every start comes back (walls none parallel to another): the same fit, observable.
+  World2D w;
+  w.addPolyline({{0, 0}, {9, 0.5}, {8, 4}, {4, 5}, {0.5, 4.5}}, true);
+  std::vector<RefineKeyframe> kfs{keyframe(w, {3.0, 2.0, 0.1}, 0.0),
+                                  keyframe(w, {3.8, 2.6, 0.45}, 1.0)};
+  RefineSensor s;
+  s.map = noiselessLocalMap(w, {7.0, 2.0, 3.0});
+  s.pose = {6.9, 2.05, 3.0};
+  s.range = 8.0;
+  const JointRefineParams p;
+  const KeyframeTargets targets(kfs, p);
+  std::vector<RefinedSensor> fits = refineJointly(kfs, {s}, p, &targets).sensors;
+  const RefinedSensor before = fits[0];
+  restartAlongWeakest(kfs, {s}, p, targets, fits);
+  EXPECT_TRUE(fits[0].observable);
+  EXPECT_NEAR(fits[0].pose.x, before.pose.x, 1e-4);
+  EXPECT_NEAR(fits[0].pose.y, before.pose.y, 1e-4);
+  EXPECT_LT(fits[0].weak_std_xy, 1e-3);
 }
 
 }  // namespace

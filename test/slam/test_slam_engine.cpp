@@ -475,12 +475,17 @@ TEST(SlamEngine, JointRefinementConflictClearanceIsReadAndChecked) {
     EXPECT_DOUBLE_EQ(s.refineParams().max_conflict_ratio, 0.3);
   }
   EXPECT_DOUBLE_EQ(SlamEngine(withRefinement("")).refineParams().conflict_clearance, 0.1);
-  for (const char* bad : {"conflict_clearance = -1", "conflict_clearance = nan"}) {
+  EXPECT_DOUBLE_EQ(SlamEngine(withRefinement("")).refineParams().restart_shift, 0.15);
+  EXPECT_DOUBLE_EQ(SlamEngine(withRefinement("restart_shift = 0")).refineParams().restart_shift,
+                   0.0);
+  for (const char* bad : {"conflict_clearance = -1", "conflict_clearance = nan",
+                          "restart_shift = -0.1", "restart_shift = nan", "restart_shift = 6"}) {
+    const std::string key = std::string(bad).substr(0, std::string(bad).find(' '));
     try {
       SlamEngine s(withRefinement(bad));
       FAIL() << bad;
     } catch (const std::invalid_argument& e) {
-      EXPECT_NE(std::string(e.what()).find("conflict_clearance"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(key), std::string::npos) << e.what();
     }
   }
 }

@@ -186,6 +186,18 @@ struct JointRefineParams {
    * through a door fit somewhere, precisely and wrongly (measured on the views scenario: 131
    * residuals, 11.8 m off; well-placed sensors have thousands). */
   int min_observable_residuals = 300;
+  /** (m) A sensor fitted to the path whose std-dev along its weakest direction is 3 or more
+   * times the one across it is fitted again from this far either side along it (0: never).
+   * Along a corridor the cost is nearly flat where the robot's points and the sensor's map
+   * overlap: the fit stops wherever it started, the points the shift moved out of the gate no
+   * longer counting against it. The fit kept is the one with the most corresponding points net
+   * of conflicts (the paper's count of corresponding cells); fits within 2 % of its count that
+   * stopped apart widen its covariance along that direction to half their spread, so a plateau
+   * longer than 2 x unobservable_std_xy is `unobservable` (restartAlongWeakest). Measured on a
+   * 100-sensor random building: 6 sensors had converged 0.034-0.19 m off with 1 mm of std
+   * along their corridor; restarted, none converged more than 0.03 m off, and the one 0.051 m
+   * off is unobservable. */
+  double restart_shift = 0.15;
   double unobservable_std_xy = 0.05;           ///< (m) see the file comment
   double unobservable_std_yaw = deg2rad(1.0);  ///< (rad)
 };

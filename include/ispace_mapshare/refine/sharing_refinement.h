@@ -92,6 +92,17 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
                                 const JointRefineParams& p, bool also_without_sensors,
                                 const std::vector<TimedScan>* scans = nullptr);
 
+/** \brief Each refined, consistent sensor of \a fits (refineJointly's for \a sensors against
+ * \a kfs held fixed) whose std-dev along its weakest direction is 3 or more times the one across
+ * it, fitted again from p.restart_shift either side along that direction, on p.threads; the
+ * fit with the most correspondences net of conflicts kept, its covariance widened along that
+ * direction to half the spread of the fits within 2 % of it (and `observable` false when that
+ * is more than p.unobservable_std_xy). See JointRefineParams::restart_shift; refineSharing calls
+ * it after fitting the sensors to the path. */
+void restartAlongWeakest(const std::vector<RefineKeyframe>& kfs,
+                         const std::vector<RefineSensor>& sensors, const JointRefineParams& p,
+                         const KeyframeTargets& targets, std::vector<RefinedSensor>& fits);
+
 /** \brief What the global search did for one sensor. */
 struct Relocation {
   size_t index = 0;  ///< MapSharing index
