@@ -124,7 +124,7 @@ void restartAlongWeakest(const std::vector<RefineKeyframe>& kfs,
     // Only a view much weaker along one direction than across it (a corridor's) has a plateau
     // to stop on (measured on a 100-sensor building: the five sensors the restarts moved by
     // more than 5 mm had 6.9-9.2 times the std-dev along their weakest direction as across
-    // it; the paper scenario's sensors 1.1-2, the restarts moved them 0.1-4 mm).
+    // it; paper scenario seed 1's sensors 1.1-2, the restarts moved them 0.1-4 mm).
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(
         base.covariance.topLeftCorner<2, 2>());
     if (es.eigenvalues()(1) < kRestartAnisotropy * kRestartAnisotropy * es.eigenvalues()(0))
