@@ -181,7 +181,7 @@ def write_benchmarks_md(r):
           "## Scaling with particles (paper scenario, seed 1)", "", "| particles | real-time factor | wall s | scan p99 ms | ATE m |", "|---|---|---|---|---|"]
     for x in r["scaling_particles"]:
         L.append("| %d | %.1fx | %.1f | %.1f | %.3f |" % (x["particles"], x["realtime_factor"], x["wall_s"], x["scan_ms_p99"], x["ate_rmse_m"]))
-    for extra in ("refine.md", "noguess.md", "noguess_nolive.md", "noguess_nodet.md", "noguess_nosearch_nodet.md", "views.md", "buildings.md", "search.md", "slam.md", "claimb.md", "reallogs.md", "fixedlogs.md", "fixedlogs_noguess.md", "soak.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
+    for extra in ("refine.md", "noguess.md", "noguess_nolive.md", "noguess_nodet.md", "noguess_nosearch_nodet.md", "views.md", "buildings.md", "search.md", "slam.md", "claimb.md", "reallogs.md", "fixedlogs.md", "fixedlogs_noguess.md", "crowd.md", "soak.md"):  # written by `scripts/bench refine` / `scripts/bench slam`
         path = os.path.join(HERE, "bench", extra)
         if os.path.exists(path):
             L += [""] + open(path).read().rstrip().split("\n")
@@ -920,6 +920,47 @@ def views(args):
     print("\n".join(L))
 
 
+def crowd(args):
+    """A building full of sensors: random buildings with 100 sensors (1445 s, 560 m of path), profile
+    real, the defaults, --seeds of them (seed 1 is where the restarts along a corridor were measured)."""
+    tmp = os.path.join(HERE, "bench", "tmp")
+    os.makedirs(tmp, exist_ok=True)
+    res = []
+    for seed in range(1, args.seeds + 1):
+        sim = simulate(os.path.join(tmp, "crowd_%d" % seed), seed,
+                       ["--random-building", "100", "--robot-rate", "10", "--sensor-rate", "2"])
+        rep = replay(sim, os.path.join(tmp, "crowd_%d_rep" % seed), "proposed", 1, profile="real")
+        rows = [{"id": x["id"], "xy": x["error"]["xy_m"], "yaw": x["error"]["yaw_deg"], "state": x["state"],
+                 "local_xy": x.get("local_error", {}).get("xy_m")} for x in rep["sensors"]]
+        conv = [x for x in rows if x["state"] == "converged"]
+        r = {"seed": seed, "sensors": rows, "ate": rep["slam"]["ate_rmse_m"], "wall_s": rep["timing"]["wall_s"],
+             "bag_s": rep["timing"]["bag_s"], "phase_s": phase_s(rep["refinement"]), "rss": rep["_peak_rss_mib"],
+             "within_03": sum(1 for x in conv if x["xy"] <= 0.03 and x["yaw"] <= 0.5),
+             "within_05": sum(1 for x in conv if x["xy"] <= 0.05 and x["yaw"] <= 0.5),
+             "wrong_03": sum(1 for x in conv if x["xy"] > 0.03 or x["yaw"] > 0.5),
+             "wrong_10": sum(1 for x in conv if x["xy"] > 0.10 or x["yaw"] > 1.0),
+             "local_03": sum(1 for x in conv if x["local_xy"] is not None and x["local_xy"] <= 0.03),
+             "local_wrong_05": sorted("%d: %.2f" % (x["id"], x["local_xy"]) for x in conv
+                                      if x["local_xy"] is not None and x["local_xy"] > 0.05),
+             "flagged": sorted("%d %s %.3f m" % (x["id"], x["state"], x["xy"]) for x in rows if x["state"] != "converged")}
+        print("crowd seed %d: ATE %.3f, converged within 0.03 m %d, farther %d, flagged %s, %.1fx" % (
+            seed, r["ate"], r["within_03"], r["wrong_03"], r["flagged"], r["bag_s"] / r["wall_s"]), flush=True)
+        res.append(r)
+    L = ["## A building full of sensors (`scripts/bench crowd`, %s)" % time.strftime("%Y-%m-%d %H:%M"), "",
+         "`mapshare_simulate --random-building 100 --robot-rate 10 --sensor-rate 2` (100 sensors, 4 people, guesses up to",
+         "1 m / 10 deg), replayed with the defaults (profile real). Right: `converged` within the bound; wrong: `converged`",
+         "farther; flagged: any other state (with its error); in the map around it: after fitting the SLAM path",
+         "within the sensor's range onto the truth (report.json local_error). Seed 1 is where the restarts along a",
+         "corridor (`restart_shift`) were measured; the others are data they were not tuned on.", "",
+         "| seed | robot ATE m | converged within 0.03 m / 0.5 deg | within 0.05 m / 0.5 deg | converged farther than 0.03 m / 0.5 deg; than 0.1 m / 1 deg | in the map around them: within 0.03 m; converged farther than 0.05 m (id: m) | flagged | the phase after the bag s | real-time | peak MiB |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in res:
+        L.append("| %d | %.3f | %d of 100 | %d | %d; %d | %d; %s | %s | %.1f | %.1fx | %.0f |" % (
+            r["seed"], r["ate"], r["within_03"], r["within_05"], r["wrong_03"], r["wrong_10"],
+            r["local_03"], ", ".join(r["local_wrong_05"]) or "none", ", ".join(r["flagged"]) or "none", r["phase_s"], r["bag_s"] / r["wall_s"], r["rss"]))
+    write_section("crowd", L, res)
+
+
 HARD_VIEWS = ["ordinary", "plain_corridor", "room", "sparse", "low_mount", "clock_80ms"]
 
 
@@ -1229,7 +1270,7 @@ def search_md(res, seeds):
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("what", choices=["bench", "slam", "refine", "reallogs", "experiments", "views", "search", "buildings", "fixedlogs", "claimb"])
+    ap.add_argument("what", choices=["bench", "slam", "refine", "reallogs", "experiments", "views", "search", "buildings", "fixedlogs", "claimb", "crowd"])
     ap.add_argument("--logs", default=os.path.join(HERE, "bench", "logs"), help="folder of CARMEN logs (reallogs, fixedlogs)")
     ap.add_argument("--max-range", type=float, default=None, help="real logs: override the profile's robot range cap")
     ap.add_argument("--no-guess", action="store_true", help="refine, fixedlogs: remove every initial_pose (-> bench/noguess.md, fixedlogs_noguess.md)")
@@ -1248,6 +1289,6 @@ if __name__ == "__main__":
     ap.add_argument("--particle-counts", type=int, nargs="+", default=[30, 100, 300])
     a = ap.parse_args()
     if a.seeds is None:
-        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 3, "experiments": 20, "views": 8, "search": 8, "buildings": 20, "fixedlogs": 3, "claimb": 12}[a.what]
+        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 3, "experiments": 20, "views": 8, "search": 8, "buildings": 20, "fixedlogs": 3, "claimb": 12, "crowd": 2}[a.what]
     {"bench": bench, "slam": slam, "refine": refine, "reallogs": reallogs, "experiments": experiments,
-     "views": views, "search": search, "buildings": buildings, "fixedlogs": fixedlogs, "claimb": claimb}[a.what](a)
+     "views": views, "search": search, "buildings": buildings, "fixedlogs": fixedlogs, "claimb": claimb, "crowd": crowd}[a.what](a)
