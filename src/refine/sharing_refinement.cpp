@@ -106,6 +106,16 @@ namespace {
 /** A sensor's fit is restarted when its std-dev along the weakest direction is at least this
  * many times the one across it. */
 constexpr double kRestartAnisotropy = 3.0;
+
+/** Sensor \a s refined at \a start against the path held fixed (\a targets: the keyframes'
+ * scans as targets, when the caller has them). */
+RefinedSensor fitAt(const std::vector<RefineKeyframe>& kfs, RefineSensor s, const Pose2& start,
+                    const JointRefineParams& p, const KeyframeTargets* targets = nullptr) {
+  JointRefineParams q = p;
+  q.refine_path = false;
+  s.pose = start;
+  return refineJointly(kfs, {s}, q, targets).sensors.at(0);
+}
 }  // namespace
 
 void restartAlongWeakest(const std::vector<RefineKeyframe>& kfs,
@@ -132,10 +142,10 @@ void restartAlongWeakest(const std::vector<RefineKeyframe>& kfs,
     const Point2 d{std::cos(base.weak_direction), std::sin(base.weak_direction)};
     std::vector<RefinedSensor> all{base};
     for (const double side : {-1.0, 1.0}) {
-      RefineSensor s = sensors[k];
-      s.pose = {base.pose.x + side * p.restart_shift * d.x,
-                base.pose.y + side * p.restart_shift * d.y, base.pose.yaw};
-      RefinedSensor r = refineJointly(kfs, {s}, q, &targets).sensors.at(0);
+      RefinedSensor r = fitAt(kfs, sensors[k],
+                              {base.pose.x + side * p.restart_shift * d.x,
+                               base.pose.y + side * p.restart_shift * d.y, base.pose.yaw},
+                              q, &targets);
       if (r.refined && r.consistent) all.push_back(std::move(r));
     }
     size_t best = 0;  // (the first fit on a tie)
@@ -378,15 +388,6 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
 namespace ispace_mapshare {
 
 namespace {
-/** Sensor \a s refined at \a start against the path held fixed. */
-RefinedSensor fitAt(const std::vector<RefineKeyframe>& kfs, RefineSensor s, const Pose2& start,
-                    const JointRefineParams& p) {
-  JointRefineParams q = p;
-  q.refine_path = false;
-  s.pose = start;
-  return refineJointly(kfs, {s}, q).sensors.at(0);
-}
-
 /** The robot as negative evidence for a pose found from the static map alone: where the
  * refined trajectory drove the robot through that pose's line of sight, the sensor should have
  * detected it. Mostly unseen: the pose is not the sensor's (state inconsistent). A sensor with
