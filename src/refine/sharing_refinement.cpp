@@ -107,6 +107,16 @@ namespace {
  * many times the one across it. */
 constexpr double kRestartAnisotropy = 3.0;
 
+/** The paper's count of corresponding cells, net: a fit's corresponding points less its
+ * conflicting ones (how the fits of one sensor from several starts are told apart). */
+double netCorrespondences(const RefinedSensor& r) {
+  return static_cast<double>(r.residuals) - static_cast<double>(r.conflicts);
+}
+
+/** A carried start (carriedWithPath) this far from the calibration's pose is fitted from that
+ * pose too (m, rad): nearer, the two fits end in the same place. */
+constexpr double kStartsApartXy = 0.05, kStartsApartYaw = 0.0175;
+
 /** Sensor \a s refined at \a start against the path held fixed (\a targets: the keyframes'
  * scans as targets, when the caller has them). */
 RefinedSensor fitAt(const std::vector<RefineKeyframe>& kfs, RefineSensor s, const Pose2& start,
@@ -125,9 +135,7 @@ void restartAlongWeakest(const std::vector<RefineKeyframe>& kfs,
   JointRefineParams q = p;
   q.threads = 1;  // one sensor's solve per thread
   q.count_pairs = false;
-  const auto score = [](const RefinedSensor& r) {
-    return static_cast<double>(r.residuals) - static_cast<double>(r.conflicts);
-  };
+  const auto score = netCorrespondences;
   parallelFor(fits.size(), p.threads, [&](size_t k, int) {
     RefinedSensor& base = fits[k];
     if (!base.refined || !base.consistent) return;
@@ -172,6 +180,21 @@ void restartAlongWeakest(const std::vector<RefineKeyframe>& kfs,
     }
     base = std::move(kept);
   });
+}
+
+Pose2 carriedWithPath(const Pose2& s, double range, const std::vector<Pose2>& before,
+                      const std::vector<Pose2>& after) {
+  std::vector<Pose2> moved;
+  size_t nearest = 0;
+  double best = std::numeric_limits<double>::infinity();
+  const auto carried = [&](size_t k) { return after[k].compose(before[k].inverse().compose(s)); };
+  for (size_t k = 0; k < before.size() && k < after.size(); ++k) {
+    const double d = std::hypot(before[k].x - s.x, before[k].y - s.y);
+    if (d <= range) moved.push_back(carried(k));
+    if (d < best) best = d, nearest = k;
+  }
+  if (moved.empty()) return std::isfinite(best) ? carried(nearest) : s;
+  return weightedPoseMean(moved, std::vector<double>(moved.size(), 1.0));
 }
 
 SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKeyframe>& keyframes,
@@ -260,6 +283,12 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
   const std::vector<std::pair<double, Pose2>> path_traj =
       moved ? correctTrajectory(traj, out.kf_stamps, out.kf_before, path_poses, true) : traj;
   const Calibration cal = sharing.calibration();
+  // Each sensor's start: its calibration's pose, in the refined path's frame.
+  std::vector<Pose2> start(sharing.size());
+  for (size_t i = 0; i < sharing.size(); ++i)
+    start[i] = moved ? carriedWithPath(cal.sensors[i].pose, sharing.monitoringRange(i),
+                                       out.kf_before, path_poses)
+                     : cal.sensors[i].pose;
   const TrajectoryMotion path_motion(path_traj, dp.max_trajectory_gap);
   const RobotMotionAt motion = path_motion.function();
   // Each sensor's fit to the robot's detections: independent of the others, on the threads.
@@ -272,7 +301,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     const size_t i = to_fit[k];
     const SensorStatus& st = sharing.status(i);
     const RobotCandidateStore& store = sharing.robotCandidates(i);
-    const Pose2 guess = cal.sensors[i].pose;
+    const Pose2& guess = start[i];
     const bool use_guess = st.estimate.accepted > 0 || st.config.has_initial_pose;
     robot_fits[i] = fitSensorToRobot(store.candidates(), motion, dp, use_guess ? &guess : nullptr,
                                      lineOfSight(sharing.localMap(i), dp.footprint.radius()),
@@ -294,7 +323,7 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     // seen (a filter slides along a corridor; the robot's body does not), from the filter's pose
     // it is that pose refined on the detections (measured: filters restarted by the live fits
     // 0.2-0.35 m off handed to the refinement as they were, in 12 of 200 sensors).
-    s.pose = fit.ok ? fit.pose : cal.sensors[i].pose;
+    s.pose = fit.ok ? fit.pose : start[i];
     s.map = map;
     s.range = sharing.monitoringRange(i);
     if (fit.ok)
@@ -316,6 +345,36 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
     out.skipped = out.result.message;
     out.trajectory = traj;
     return out;
+  }
+  // The carried start is right for a pose matched in the SLAM's map and wrong for one that is
+  // still the user's guess, given in the building's frame (measured, freiburg-079 with fixed
+  // sensors: a tracking filter at its guess 0.9 m from the truth, where the SLAM had torn the
+  // map, carried 8.7 m off). Where the two starts are apart, the sensor is fitted from the
+  // calibration's pose too; the fit kept is the one that fits (refined, consistent) with the
+  // most correspondences net of conflicts, the carried one on a tie.
+  std::vector<size_t> apart;
+  for (size_t k = 0; k < sensors.size(); ++k) {
+    const size_t i = out.sensor_index[k];
+    const PoseError e = poseError(start[i], cal.sensors[i].pose);
+    if (!out.robot_fits[k].ok && (e.xy > kStartsApartXy || e.yaw > kStartsApartYaw))
+      apart.push_back(k);
+  }
+  {
+    JointRefineParams one = q;
+    one.threads = 1;
+    one.count_pairs = false;
+    parallelFor(apart.size(), p.threads, [&](size_t n, int) {
+      const size_t k = apart[n];
+      RefinedSensor& carried = out.result.sensors[k];
+      RefinedSensor r = fitAt(kfs, sensors[k], cal.sensors[out.sensor_index[k]].pose, one,
+                              &targets);
+      const bool fits = r.refined && r.consistent;
+      if (fits && (!(carried.refined && carried.consistent) ||
+                   netCorrespondences(r) > netCorrespondences(carried))) {
+        sensors[k].pose = r.before;  // the start of the fit kept
+        carried = std::move(r);
+      }
+    });
   }
   restartAlongWeakest(kfs, sensors, q, targets, out.result.sensors);
   out.result.seconds += path_seconds;

@@ -680,6 +680,32 @@ TEST(JointRefinement, TrajectoryCorrectionMovesEachSegmentWithItsKeyframe) {
   EXPECT_NEAR(bl[3].second.y, 0.6, 1e-12);
 }
 
+TEST(JointRefinement, ASensorIsCarriedWithThePathAroundIt) {
+  // Two keyframes near the sensor, both moved by the same rigid correction (0.4 m along y and
+  // 5 deg about the origin); a third one far from it, moved otherwise, is not used.
+  const Pose2 fix{0.0, 0.4, deg2rad(5.0)};
+  const std::vector<Pose2> before{{1, 0, 0}, {2, 0, 0.3}, {40, 0, 0}};
+  const std::vector<Pose2> after{fix.compose(before[0]), fix.compose(before[1]), {41, 3, 1}};
+  const Pose2 sensor{2.5, 1.0, -1.0};
+  const Pose2 c = carriedWithPath(sensor, 5.0, before, after);
+  const Pose2 want = fix.compose(sensor);
+  EXPECT_NEAR(c.x, want.x, 1e-12);
+  EXPECT_NEAR(c.y, want.y, 1e-12);
+  EXPECT_NEAR(c.yaw, want.yaw, 1e-12);
+  // Keyframes moved apart: the mean of the two moves (0 and 0.2 m along x).
+  const Pose2 m = carriedWithPath(sensor, 5.0, before,
+                                  {before[0], {2.2, 0, 0.3}, before[2]});
+  EXPECT_NEAR(m.x, 2.6, 1e-12);
+  EXPECT_NEAR(m.y, 1.0, 1e-12);
+  EXPECT_NEAR(m.yaw, -1.0, 1e-12);
+  // None within range: the nearest keyframe's move; no keyframes: the pose itself.
+  const Pose2 n = carriedWithPath(sensor, 0.5, before, after);
+  EXPECT_NEAR(n.x, fix.compose(sensor).x, 1e-12);
+  const Pose2 z = carriedWithPath(sensor, 5.0, {}, {});
+  EXPECT_EQ(z.x, sensor.x);
+  EXPECT_EQ(z.yaw, sensor.yaw);
+}
+
 /** A corridor along x, 2 m wide, with a door niche 1 m wide in its lower wall at x in [0.5, 1.5]
  * (\a niche false: plain), and 12 keyframes along its middle. */
 World2D nicheCorridor(bool niche) {
