@@ -119,6 +119,47 @@ std::vector<char> usableStaticCells(const LocalMap& map, double radius) {
   return ok;
 }
 
+/** The robot points of the keyframes within sensor \a sen's range of it at \a sp (keyframe k
+ * at pose_of(k)) matched with its static local map at \a gate, keyframe by keyframe:
+ * on_match(k, point, cell) for each correspondence (nearest static cell within the gate,
+ * \a usable, on the same surface). Returns the conflicts: points that fall where the sensor saw
+ * through and never saw anything (JointRefineParams::free_log_odds, conflict_clearance). */
+template <typename PoseOf, typename OnMatch>
+size_t matchSensorPoints(const RefineSensor& sen, const std::vector<char>& usable, const Pose2& sp,
+                         const std::vector<RefineKeyframe>& kfs, const PoseOf& pose_of,
+                         const KeyframeTargets& targets, const JointRefineParams& p, double gate,
+                         const OnMatch& on_match) {
+  const Pose2 sinv = sp.inverse();
+  const double cos_max_normal = std::cos(p.max_normal_angle);
+  size_t conflicts = 0;
+  for (size_t k = 0; k < kfs.size(); ++k) {
+    const Pose2 xk = pose_of(k);
+    if (std::hypot(xk.x - sp.x, xk.y - sp.y) > sen.range) continue;
+    const Pose2 t = sinv.compose(xk);
+    const Transform2 f(t);
+    for (size_t s : targets[k].sensor_sources) {
+      const Point2& pt = kfs[k].scan[s];
+      const Point2 q = f.transform(pt);
+      const StaticCell* c = sen.map->nearestStatic(q);
+      if (!c || dist2(c->centroid, q) > gate * gate) {
+        // A robot return where the sensor saw through and never saw anything (else a person
+        // the robot saw there): free space contradicts the pose.
+        const int cell = sen.map->cellIndex(q);
+        conflicts += cell >= 0 && !c && sen.map->observed(cell) &&
+                     sen.map->logOdds(cell) < p.free_log_odds &&
+                     !sen.map->hitWithin(cell, p.conflict_clearance);
+        continue;
+      }
+      if (!usable[sen.map->staticSlot(c->index)]) continue;
+      if (!sameSurface(q, f.rotate(targets[k].normals[s]), {t.x, t.y}, c->centroid,
+                       facing(c->normal, c->centroid, {0, 0}), {0, 0}, cos_max_normal))
+        continue;
+      on_match(k, pt, *c);
+    }
+  }
+  return conflicts;
+}
+
 /** Odometry between two keyframes \a a, \a b, its reading \a z first undone by the systematic
  * errors \a c (OdometryCalibration: scale error, drift per metre, rotation scale error): the
  * true distance d / (1 + c0), the true turn (yaw - c1 d_true) / (1 + c2), the translation turned
@@ -419,43 +460,22 @@ class Refiner {
       RefinedSensor& out = res.sensors[si];
       if (!sen.map) continue;
       const Pose2 sp = toPose(s_[si]);
-      const Pose2 sinv = sp.inverse();
       // A centroid is where the sensor's hits fell in its cell, not where the robot's point
       // fell: point-to-point residuals carry the cell's own spread.
       const double sigma = p_.sensor_point_sigma > 0 ? p_.sensor_point_sigma : p_.point_sigma;
       const double pp_sigma = std::max(sigma, 0.5 * sen.map->resolution());
       std::vector<std::pair<size_t, std::vector<PointCorrespondence>>> per_keyframe;
-      size_t corr = 0, conflicts = 0;
-      for (size_t k = 0; k < kfs_.size(); ++k) {
-        const Pose2 xk = toPose(x_[k]);
-        if (std::hypot(xk.x - sp.x, xk.y - sp.y) > sen.range) continue;
-        const Pose2 t = sinv.compose(xk);
-        const Transform2 f(t);
-        std::vector<PointCorrespondence> batch;
-        for (size_t s : (*targets_)[k].sensor_sources) {
-          const Point2& p = kfs_[k].scan[s];
-          const Point2 q = f.transform(p);
-          const StaticCell* c = sen.map->nearestStatic(q);
-          if (!c || dist2(c->centroid, q) > gate * gate) {
-            // A robot return where the sensor saw through and never saw anything (else a
-            // person the robot saw there): free space contradicts the pose.
-            const int cell = sen.map->cellIndex(q);
-            conflicts += cell >= 0 && !c && sen.map->observed(cell) &&
-                         sen.map->logOdds(cell) < p_.free_log_odds &&
-                         !sen.map->hitWithin(cell, p_.conflict_clearance);
-            continue;
-          }
-          if (!usable_[si][sen.map->staticSlot(c->index)]) continue;
-          if (!sameSurface(q, f.rotate((*targets_)[k].normals[s]), {t.x, t.y}, c->centroid,
-                           facing(c->normal, c->centroid, {0, 0}), {0, 0}, cos_max_normal_))
-            continue;
-          PointCorrespondence pc{p, c->centroid, c->normal};
-          pc.inv_sigma = 1.0 / (pc.line() ? sigma : pp_sigma);
-          batch.push_back(pc);
-        }
-        corr += batch.size();
-        if (!batch.empty()) per_keyframe.emplace_back(k, std::move(batch));
-      }
+      size_t corr = 0;
+      const size_t conflicts = matchSensorPoints(
+          sen, usable_[si], sp, kfs_, [this](size_t k) { return toPose(x_[k]); }, *targets_, p_,
+          gate, [&](size_t k, const Point2& pt, const StaticCell& c) {
+            if (per_keyframe.empty() || per_keyframe.back().first != k)
+              per_keyframe.emplace_back(k, std::vector<PointCorrespondence>{});
+            PointCorrespondence pc{pt, c.centroid, c.normal};
+            pc.inv_sigma = 1.0 / (pc.line() ? sigma : pp_sigma);
+            per_keyframe.back().second.push_back(pc);
+            ++corr;
+          });
       out.keyframes = per_keyframe.size();
       out.residuals = corr;
       out.conflicts = conflicts;
@@ -569,7 +589,7 @@ class Refiner {
   const std::vector<RefineKeyframe>& kfs_;
   const std::vector<RefineSensor>& sensors_;
   const JointRefineParams& p_;
-  const double cos_max_normal_ = std::cos(p_.max_normal_angle);
+  const double cos_max_normal_ = std::cos(p_.max_normal_angle);  ///< (the scan pairs')
   std::unique_ptr<KeyframeTargets> own_targets_;  ///< when none were given
   std::string failure_;                           ///< (failure())
   const KeyframeTargets* targets_ = nullptr;
@@ -714,6 +734,24 @@ const refine_detail::ScanTarget& KeyframeTargets::operator[](size_t k) const {
 }
 
 size_t KeyframeTargets::size() const { return targets_.size(); }
+
+SensorMatchCounter::SensorMatchCounter(const std::vector<RefineKeyframe>& keyframes,
+                                       const RefineSensor& sensor, const KeyframeTargets& targets,
+                                       const JointRefineParams& p)
+    : kfs_(keyframes), sensor_(sensor), targets_(targets), p_(p) {
+  targets.check(keyframes, p, "SensorMatchCounter");
+  if (sensor.map)
+    usable_ = usableStaticCells(*sensor.map, sensor.map->featureParams().normal_radius);
+}
+
+SensorMatchCount SensorMatchCounter::at(const Pose2& pose) const {
+  SensorMatchCount n;
+  if (!sensor_.map) return n;
+  n.conflicts = matchSensorPoints(
+      sensor_, usable_, pose, kfs_, [this](size_t k) { return kfs_[k].pose; }, targets_, p_,
+      p_.gates.back(), [&n](size_t, const Point2&, const StaticCell&) { ++n.residuals; });
+  return n;
+}
 
 JointRefineResult refineJointly(const std::vector<RefineKeyframe>& keyframes,
                                 const std::vector<RefineSensor>& sensors,

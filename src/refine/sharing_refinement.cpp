@@ -106,6 +106,12 @@ namespace {
 /** A sensor's fit is restarted when its std-dev along the weakest direction is at least this
  * many times the one across it. */
 constexpr double kRestartAnisotropy = 3.0;
+/** (m) Step of the count along its weakest direction (restartAlongWeakest). */
+constexpr double kAlongStep = 0.01;
+/** Fits whose counts net of conflicts are within this fraction of the best one's are on its
+ * plateau (restartAlongWeakest): they widen its covariance, and a count along the way is
+ * fitted from only when it beats the fit's by more. */
+constexpr double kPlateau = 0.02;
 
 /** The paper's count of corresponding cells, net: a fit's corresponding points less its
  * conflicting ones (how the fits of one sensor from several starts are told apart). */
@@ -148,13 +154,39 @@ void restartAlongWeakest(const std::vector<RefineKeyframe>& kfs,
     if (es.eigenvalues()(1) < kRestartAnisotropy * kRestartAnisotropy * es.eigenvalues()(0))
       return;
     const Point2 d{std::cos(base.weak_direction), std::sin(base.weak_direction)};
+    const auto along = [&base, &d](double t) {  // the fit's pose moved t along the direction
+      return Pose2{base.pose.x + t * d.x, base.pose.y + t * d.y, base.pose.yaw};
+    };
     std::vector<RefinedSensor> all{base};
     for (const double side : {-1.0, 1.0}) {
-      RefinedSensor r = fitAt(kfs, sensors[k],
-                              {base.pose.x + side * p.restart_shift * d.x,
-                               base.pose.y + side * p.restart_shift * d.y, base.pose.yaw},
-                              q, &targets);
+      RefinedSensor r = fitAt(kfs, sensors[k], along(side * p.restart_shift), q, &targets);
       if (r.refined && r.consistent) all.push_back(std::move(r));
+    }
+    // The count along the way, every kAlongStep within restart_shift either side: a peak off
+    // the fit's plateau, narrower than the restarts' basins, is fitted from at the finest gate
+    // alone (the wider gates pair points with the structure beside theirs and slide the fit off
+    // it), and that fit kept if it too is off the plateau (measured, a 100-sensor random
+    // building, seed 2: a sensor fitted 0.16 m off along its corridor, whose restarts slid to
+    // 0.08 m off, fitted from the count's peak 14 cm away: 2.5 % more points net, 0.027 m off;
+    // fits from peaks that ended within 2 % moved two others from 1 to 8-10 mm off).
+    const SensorMatchCounter counter(kfs, sensors[k], targets, q);
+    const int steps = static_cast<int>(std::floor(p.restart_shift / kAlongStep));
+    const double here = counter.at(base.pose).net();
+    double peak = here;
+    int at = 0;
+    for (int i = -steps; i <= steps; ++i) {
+      if (i == 0) continue;
+      const double v = counter.at(along(i * kAlongStep)).net();
+      if (v > peak) peak = v, at = i;
+    }
+    if (at != 0 && peak > here + kPlateau * std::fabs(here)) {
+      JointRefineParams fine = q;
+      fine.gates = {q.gates.back()};
+      RefinedSensor r = fitAt(kfs, sensors[k], along(at * kAlongStep), fine, &targets);
+      double most = score(all[0]);
+      for (const RefinedSensor& a : all) most = std::max(most, score(a));
+      if (r.refined && r.consistent && score(r) > most + kPlateau * std::fabs(most))
+        all.push_back(std::move(r));
     }
     size_t best = 0;  // (the first fit on a tie)
     for (size_t i = 1; i < all.size(); ++i)
@@ -165,7 +197,7 @@ void restartAlongWeakest(const std::vector<RefineKeyframe>& kfs,
     double lo = 0.0, hi = 0.0;
     const Point2 w{std::cos(kept.weak_direction), std::sin(kept.weak_direction)};
     for (const RefinedSensor& r : all) {
-      if (score(r) < 0.98 * score(kept)) continue;
+      if (score(r) < (1.0 - kPlateau) * score(kept)) continue;
       const double along = (r.pose.x - kept.pose.x) * w.x + (r.pose.y - kept.pose.y) * w.y;
       lo = std::min(lo, along);
       hi = std::max(hi, along);

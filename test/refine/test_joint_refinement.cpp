@@ -74,6 +74,38 @@ TEST(JointRefinement, TwoKeyframesAndOneSensorRecovered) {
   }
 }
 
+TEST(JointRefinement, TheMatchCounterCountsAsTheFitDid) {
+  World2D w;
+  w.addPolyline({{0, 0}, {9, 0.5}, {8, 4}, {4, 5}, {0.5, 4.5}}, true);
+  const Pose2 sensor{7.0, 2.0, 3.0};
+  std::vector<RefineKeyframe> kfs{keyframe(w, {3.0, 2.0, 0.1}, 0.0),
+                                  keyframe(w, {3.8, 2.6, 0.45}, 1.0)};
+  RefineSensor s;
+  s.map = noiselessLocalMap(w, sensor);
+  s.pose = {6.9, 2.05, 3.0};
+  s.range = 8.0;
+  JointRefineParams p;
+  p.refine_path = false;  // the counter's keyframes are where the fit's were
+  const KeyframeTargets targets(kfs, p);
+  const RefinedSensor fit = refineJointly(kfs, {s}, p, &targets).sensors.at(0);
+  ASSERT_TRUE(fit.refined);
+  const SensorMatchCounter counter(kfs, s, targets, p);
+  const SensorMatchCount n = counter.at(fit.pose);
+  EXPECT_EQ(n.residuals, fit.residuals);
+  EXPECT_EQ(n.conflicts, fit.conflicts);
+  EXPECT_GT(n.residuals, 100u);
+  // 0.3 m off: fewer points correspond (the finest gate is 5 cm; measured 247 of 479 net).
+  const SensorMatchCount off = counter.at({fit.pose.x + 0.3, fit.pose.y, fit.pose.yaw});
+  EXPECT_LT(off.net(), 0.6 * n.net());
+  // No local map: nothing; other keyframes than the targets': refused.
+  RefineSensor blind = s;
+  blind.map = nullptr;
+  EXPECT_EQ(SensorMatchCounter(kfs, blind, targets, p).at(fit.pose).residuals, 0u);
+  std::vector<RefineKeyframe> other = kfs;
+  other.pop_back();
+  EXPECT_THROW(SensorMatchCounter(other, s, targets, p), std::invalid_argument);
+}
+
 TEST(JointRefinement, TheSameWithTheKeyframesTargetsGivenAndOthersRefused) {
   World2D w;
   w.addPolyline({{0, 0}, {9, 0.5}, {8, 4}, {4, 5}, {0.5, 4.5}}, true);

@@ -193,10 +193,11 @@ struct JointRefineParams {
    * longer counting against it. The fit kept is the one with the most corresponding points net
    * of conflicts (the paper's count of corresponding cells); fits within 2 % of its count that
    * stopped apart widen its covariance along that direction to half their spread, so a plateau
-   * longer than 2 x unobservable_std_xy is `unobservable` (restartAlongWeakest). Measured on a
-   * 100-sensor random building: 6 sensors had converged 0.034-0.19 m off with 1 mm of std
-   * along their corridor; restarted, none converged more than 0.03 m off, and the one 0.051 m
-   * off is unobservable. */
+   * longer than 2 x unobservable_std_xy is `unobservable` (restartAlongWeakest). The count is
+   * also taken every centimetre within this far either side, and a peak well above it fitted
+   * from. Measured on a 100-sensor random building: 6 sensors had converged 0.034-0.19 m off
+   * with 1 mm of std along their corridor; restarted, none converged more than 0.03 m off, and
+   * the one 0.051 m off is unobservable. */
   double restart_shift = 0.15;
   double unobservable_std_xy = 0.05;           ///< (m) see the file comment
   double unobservable_std_yaw = deg2rad(1.0);  ///< (rad)
@@ -286,6 +287,33 @@ class KeyframeTargets {
   std::vector<refine_detail::ScanTarget> targets_;
   int points_per_scan_, sensor_points_per_scan_;
   double normal_radius_, max_line_rms_;
+};
+
+/** \brief A sensor's robot points at one pose, counted as the refinement counts them at its
+ * finest gate (RefinedSensor::residuals, conflicts). */
+struct SensorMatchCount {
+  size_t residuals = 0, conflicts = 0;
+  /** The paper's count of corresponding cells, net of the conflicting points. */
+  double net() const { return static_cast<double>(residuals) - static_cast<double>(conflicts); }
+};
+
+/** \brief Counts sensor \a sensor's correspondences and conflicts with \a keyframes (at their
+ * poses, their scans' \a targets) at any pose, without solving: the refinement's own matching
+ * at the finest gate of \a p (its counts at a solution are these at its pose). Keeps references
+ * to its arguments. */
+class SensorMatchCounter {
+ public:
+  /** Throws std::invalid_argument unless \a targets are those of \a keyframes and \a p. */
+  SensorMatchCounter(const std::vector<RefineKeyframe>& keyframes, const RefineSensor& sensor,
+                     const KeyframeTargets& targets, const JointRefineParams& p);
+  SensorMatchCount at(const Pose2& pose) const;  ///< none without a local map
+
+ private:
+  const std::vector<RefineKeyframe>& kfs_;
+  const RefineSensor& sensor_;
+  const KeyframeTargets& targets_;
+  const JointRefineParams& p_;
+  std::vector<char> usable_;  ///< per static cell (as the refinement's)
 };
 
 /** \brief What of the input is not finite, e.g. "keyframe 20's pose is not finite", or "" when all

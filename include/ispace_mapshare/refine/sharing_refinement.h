@@ -107,10 +107,13 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
 
 /** \brief Each refined, consistent sensor of \a fits (refineJointly's for \a sensors against
  * \a kfs held fixed) whose std-dev along its weakest direction is 3 or more times the one across
- * it, fitted again from p.restart_shift either side along that direction, on p.threads; the
- * fit with the most correspondences net of conflicts kept, its covariance widened along that
- * direction to half the spread of the fits within 2 % of it (and `observable` false when that
- * is more than p.unobservable_std_xy). See JointRefineParams::restart_shift; refineSharing calls
+ * it, fitted again from p.restart_shift either side along that direction, and, where the count
+ * of correspondences net of conflicts (SensorMatchCounter) every centimetre along it within
+ * p.restart_shift peaks more than 2 % above the fit's, from that peak at the finest gate alone,
+ * on p.threads; the fit with the most correspondences net of conflicts kept (a peak's only if
+ * more than 2 % above the others), its covariance widened along that direction to half the
+ * spread of the fits within 2 % of it (and `observable` false when that is more than
+ * p.unobservable_std_xy). See JointRefineParams::restart_shift; refineSharing calls
  * it after fitting the sensors to the path. */
 void restartAlongWeakest(const std::vector<RefineKeyframe>& kfs,
                          const std::vector<RefineSensor>& sensors, const JointRefineParams& p,
