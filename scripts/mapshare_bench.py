@@ -351,7 +351,8 @@ def refine(args):
          ("Paper scenario, %d seeds, every `initial_pose` removed (the filters start global; the robot's detections, or else the global search, place the sensors), defaults." % n
           if args.no_guess else
           "Paper scenario, %d seeds, initial guesses up to 1.5 m / 15 deg, defaults (`mapshare_replay` refines at the end)." % n),
-         "Before = the filters' final estimates (what the tables above measure); after = the refined poses.", "",
+         "Before = where each sensor's final fit started: its filter's final estimate (what the tables above measure)",
+         "moved with the refined path around it, or its fit to the robot's detections; after = the refined poses.", "",
          "| figure | before | after | target |", "|---|---|---|---|",
          "| sensor position error, median / p90 / max | %.3f / %.3f / %.3f m | %.3f / %.3f / %.3f m | - |" % (
              med([e[0] for e in b]), pct([e[0] for e in b], 0.9), max(e[0] for e in b), med([e[0] for e in a]), pct([e[0] for e in a], 0.9), max(e[0] for e in a)),
@@ -922,7 +923,8 @@ def views(args):
 
 def crowd(args):
     """A building full of sensors: random buildings with 100 sensors (1445 s, 560 m of path), profile
-    real, the defaults, --seeds of them (seed 1 is where the restarts along a corridor were measured)."""
+    real, the defaults, --seeds of them (seed 1 is where the restarts along a corridor were measured, seed 2
+    the starts carried with the path and the count along a corridor; seed 3 neither)."""
     tmp = os.path.join(HERE, "bench", "tmp")
     os.makedirs(tmp, exist_ok=True)
     res = []
@@ -951,7 +953,8 @@ def crowd(args):
          "1 m / 10 deg), replayed with the defaults (profile real). Right: `converged` within the bound; wrong: `converged`",
          "farther; flagged: any other state (with its error); in the map around it: after fitting the SLAM path",
          "within the sensor's range onto the truth (report.json local_error). Seed 1 is where the restarts along a",
-         "corridor (`restart_shift`) were measured; the others are data they were not tuned on.", "",
+         "corridor (`restart_shift`) were measured, seed 2 where the starts carried with the refined path and the count",
+         "along a corridor were; seed 3 and later are data none of them was tuned on.", "",
          "| seed | robot ATE m | converged within 0.03 m / 0.5 deg | within 0.05 m / 0.5 deg | converged farther than 0.03 m / 0.5 deg; than 0.1 m / 1 deg | in the map around them: within 0.03 m; converged farther than 0.05 m (id: m) | flagged | the phase after the bag s | real-time | peak MiB |",
          "|---|---|---|---|---|---|---|---|---|---|"]
     for r in res:
@@ -1289,6 +1292,6 @@ if __name__ == "__main__":
     ap.add_argument("--particle-counts", type=int, nargs="+", default=[30, 100, 300])
     a = ap.parse_args()
     if a.seeds is None:
-        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 3, "experiments": 20, "views": 8, "search": 8, "buildings": 20, "fixedlogs": 3, "claimb": 12, "crowd": 2}[a.what]
+        a.seeds = {"bench": 50, "slam": 10, "refine": 50, "reallogs": 3, "experiments": 20, "views": 8, "search": 8, "buildings": 20, "fixedlogs": 3, "claimb": 12, "crowd": 3}[a.what]
     {"bench": bench, "slam": slam, "refine": refine, "reallogs": reallogs, "experiments": experiments,
      "views": views, "search": search, "buildings": buildings, "fixedlogs": fixedlogs, "claimb": claimb, "crowd": crowd}[a.what](a)
