@@ -162,6 +162,9 @@ void restartAlongWeakest(const std::vector<RefineKeyframe>& kfs,
       RefinedSensor r = fitAt(kfs, sensors[k], along(side * p.restart_shift), q, &targets);
       if (r.refined && r.consistent) all.push_back(std::move(r));
     }
+    size_t best = 0;  // (the first fit on a tie)
+    for (size_t i = 1; i < all.size(); ++i)
+      if (score(all[i]) > score(all[best])) best = i;
     // The count along the way, every kAlongStep within restart_shift either side: a peak off
     // the fit's plateau, narrower than the restarts' basins, is fitted from at the finest gate
     // alone (the wider gates pair points with the structure beside theirs and slide the fit off
@@ -169,9 +172,10 @@ void restartAlongWeakest(const std::vector<RefineKeyframe>& kfs,
     // building, seed 2: a sensor fitted 0.16 m off along its corridor, whose restarts slid to
     // 0.08 m off, fitted from the count's peak 14 cm away: 2.5 % more points net, 0.027 m off;
     // fits from peaks that ended within 2 % moved two others from 1 to 8-10 mm off).
+    // (The counter's count at a fit's pose is the fit's own: score(base).)
     const SensorMatchCounter counter(kfs, sensors[k], targets, q);
     const int steps = static_cast<int>(std::floor(p.restart_shift / kAlongStep));
-    const double here = counter.at(base.pose).net();
+    const double here = score(base);
     double peak = here;
     int at = 0;
     for (int i = -steps; i <= steps; ++i) {
@@ -183,14 +187,12 @@ void restartAlongWeakest(const std::vector<RefineKeyframe>& kfs,
       JointRefineParams fine = q;
       fine.gates = {q.gates.back()};
       RefinedSensor r = fitAt(kfs, sensors[k], along(at * kAlongStep), fine, &targets);
-      double most = score(all[0]);
-      for (const RefinedSensor& a : all) most = std::max(most, score(a));
-      if (r.refined && r.consistent && score(r) > most + kPlateau * std::fabs(most))
+      const double most = score(all[best]);
+      if (r.refined && r.consistent && score(r) > most + kPlateau * std::fabs(most)) {
         all.push_back(std::move(r));
+        best = all.size() - 1;
+      }
     }
-    size_t best = 0;  // (the first fit on a tie)
-    for (size_t i = 1; i < all.size(); ++i)
-      if (score(all[i]) > score(all[best])) best = i;
     RefinedSensor kept = all[best];
     kept.before = base.before;
     // The fits that explain nearly as many points: how far apart they stopped along the way.
@@ -402,10 +404,8 @@ SharingRefinement refineSharing(MapSharing& sharing, const std::vector<RefineKey
                               &targets);
       const bool fits = r.refined && r.consistent;
       if (fits && (!(carried.refined && carried.consistent) ||
-                   netCorrespondences(r) > netCorrespondences(carried))) {
-        sensors[k].pose = r.before;  // the start of the fit kept
+                   netCorrespondences(r) > netCorrespondences(carried)))
         carried = std::move(r);
-      }
     });
   }
   restartAlongWeakest(kfs, sensors, q, targets, out.result.sensors);
